@@ -1,0 +1,53 @@
+"""vproto: virtual prototypes of machinery drive trains on MuJoCo.
+
+Typical use::
+
+    import vproto
+    machine = vproto.load_machine(vproto.example_model("i4_crank"))
+    modes = vproto.modes(machine)                  # ModalResult
+    result = vproto.sweep(machine, vproto.parse_rpm_range("750:6500:250"))
+    result.plot().savefig("sweep.png")
+
+SI units and radians everywhere inside; see the README for conventions.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path as _Path
+
+# In a source checkout the top-level ``controllers/`` folder is the
+# ``vproto.controllers`` subpackage (the wheel installs it there).
+if not (_Path(__file__).parent / "controllers").is_dir() and (
+    _Path(__file__).parent.parent / "controllers" / "__init__.py"
+).is_file():
+    __path__.append(str(_Path(__file__).parent.parent))  # type: ignore[name-defined]  # noqa: F821
+
+from vproto.assets import example_model
+from vproto.errors import BuildError, ModelError, SimulationError, VprotoError
+from vproto.lumped import LumpedTwin
+from vproto.machine import (
+    AnalysisSettings, Cylinder, Damper, Excitation, Gear, Inertia, Machine, Shaft, TunedDamper,
+)
+from vproto.modelfile import load_machine, loads_machine
+from vproto.modes import ModalResult
+from vproto.sweep import SweepResult, parse_rpm_range, sweep
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "AnalysisSettings", "BuildError", "Cylinder", "Damper", "Excitation", "Gear", "Inertia",
+    "LumpedTwin", "Machine", "ModalResult", "ModelError", "Shaft", "SimulationError", "SweepResult",
+    "TunedDamper", "VprotoError", "example_model", "load_machine", "loads_machine", "modes",
+    "parse_rpm_range", "sweep",
+]
+
+
+def modes(machine: Machine, *, engine: str = "lumped") -> ModalResult:
+    """Natural frequencies, damping ratios and shapes, from the lumped twin or the MuJoCo model."""
+    if engine == "lumped":
+        return LumpedTwin.from_machine(machine).modes()
+    if engine == "mujoco":
+        from vproto.mujoco_modes import mujoco_modes
+
+        return mujoco_modes(machine)
+    raise ValueError(f"engine must be 'lumped' or 'mujoco', got {engine!r}")

@@ -1,0 +1,173 @@
+"""The analytic lumped twin: inertia, stiffness and damping matrices.
+
+Built from a :class:`~vproto.machine.Machine`: one coordinate per node (the
+node's absolute angle), rigid gears eliminated by the constraint
+transformation ``θ = T q``, the mean slider-crank inertia added at each throw.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Union
+
+import numpy as np
+
+from vproto.machine import Machine
+from vproto.modes import ModalResult, modal_analysis
+from vproto import slider_crank
+
+__all__ = ["LumpedTwin", "CylinderInertia", "gear_transform", "tuned_damper_stiffness"]
+
+CylinderInertia = Union[str, float]  # "mean" | "cycle_mean" | a crank angle [rad]
+
+
+def gear_transform(machine: Machine) -> tuple[np.ndarray, tuple[str, ...]]:
+    """Constraint transformation for rigid gears.
+
+    Returns ``T`` (n_nodes × n_independent) with ``θ = T q`` and the names of
+    the independent coordinates (each the first-listed node of its geared
+    group, in node order).
+    """
+    names = machine.node_names
+    index = {n: i for i, n in enumerate(names)}
+    factor: dict[str, tuple[str, float]] = {}
+    adj: dict[str, list[tuple[str, float]]] = {n: [] for n in names}
+    for g in machine.gears:
+        a, b = g.between
+        adj[a].append((b, g.ratio))
+        adj[b].append((a, 1.0 / g.ratio))
+    for n in names:
+        if n in factor:
+            continue
+        factor[n] = (n, 1.0)
+        stack = [n]
+        while stack:
+            u = stack.pop()
+            root, fu = factor[u]
+            for v, ratio in adj[u]:
+                fv = fu * ratio
+                if v in factor:
+                    continue  # consistency of gear loops is checked by Machine validation
+                factor[v] = (root, fv)
+                stack.append(v)
+    roots = [n for n in names if factor[n][0] == n]
+    col = {r: j for j, r in enumerate(roots)}
+    T = np.zeros((len(names), len(roots)))
+    for n, (root, f) in factor.items():
+        T[index[n], col[root]] = f
+    return T, tuple(roots)
+
+
+def tuned_damper_stiffness(machine: Machine) -> dict[str, float]:
+    """Rubber stiffness [N m/rad] of each tuned damper (explicit or from the tuning ratio)."""
+    out: dict[str, float] = {}
+    f1 = None
+    for td in machine.tuned_dampers:
+        if td.stiffness is not None:
+            out[td.name] = td.stiffness
+            continue
+        if f1 is None:
+            f1 = float(LumpedTwin.from_machine(machine.without_tuned_dampers()).modes().frequencies_hz[0])
+        out[td.name] = (2.0 * math.pi * td.tuning_ratio * f1) ** 2 * td.ring_inertia
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class LumpedTwin:
+    """Linear torsional model of a machine (full node space plus gear reduction).
+
+    Attributes are SI: ``J`` [kg m²] (vector), ``K`` [N m/rad], ``C`` [N m s/rad]
+    (viscous elements incl. the tuned dampers' viscous equivalent), ``K_loss``
+    (the hysteretic part ``k/M`` of the rubber, used instead of its viscous
+    equivalent in the frequency domain), ``C_hyst_free`` = C without the rubber.
+    """
+
+    machine: Machine
+    node_names: tuple[str, ...]
+    J: np.ndarray
+    K: np.ndarray
+    C: np.ndarray
+    C_no_rubber: np.ndarray
+    K_loss: np.ndarray
+    transform: np.ndarray
+    coordinates: tuple[str, ...]
+
+    @classmethod
+    def from_machine(cls, machine: Machine, *, cylinder_inertia: CylinderInertia = "mean") -> "LumpedTwin":
+        names = machine.node_names
+        idx = {n: i for i, n in enumerate(names)}
+        n = len(names)
+        J = np.array([machine.inertia_of(x) for x in names], dtype=float)
+        K = np.zeros((n, n))
+        C = np.zeros((n, n))
+        for cyl in machine.cylinders:
+            J[idx[cyl.at]] += _cylinder_inertia(cyl, cylinder_inertia)
+            C[idx[cyl.at], idx[cyl.at]] += cyl.damping
+
+        def couple(M: np.ndarray, a: str, b: str, v: float) -> None:
+            i, j = idx[a], idx[b]
+            M[i, i] += v
+            M[j, j] += v
+            M[i, j] -= v
+            M[j, i] -= v
+
+        for s in machine.shafts:
+            couple(K, *s.between, s.stiffness)
+            couple(C, *s.between, s.damping)
+        for d in machine.dampers:
+            C[idx[d.at], idx[d.at]] += d.damping
+        C_no_rubber = C.copy()
+        K_loss = np.zeros((n, n))
+        if machine.tuned_dampers:
+            ks = tuned_damper_stiffness(machine)
+            for td in machine.tuned_dampers:
+                k = ks[td.name]
+                wd = math.sqrt(k / td.ring_inertia)
+                couple(K, td.at, td.name, k)
+                couple(K_loss, td.at, td.name, k / td.dynamic_magnifier)
+                couple(C, td.at, td.name, k / (td.dynamic_magnifier * wd))
+        T, coords = gear_transform(machine)
+        return cls(machine=machine, node_names=names, J=J, K=K, C=C, C_no_rubber=C_no_rubber,
+                   K_loss=K_loss, transform=T, coordinates=coords)
+
+    # reduced matrices (gear constraints eliminated)
+    @cached_property
+    def Jr(self) -> np.ndarray:
+        return self.transform.T @ np.diag(self.J) @ self.transform
+
+    @cached_property
+    def Kr(self) -> np.ndarray:
+        return self.transform.T @ self.K @ self.transform
+
+    @cached_property
+    def Cr(self) -> np.ndarray:
+        return self.transform.T @ self.C @ self.transform
+
+    def modes(self) -> ModalResult:
+        """Undamped and damped modes (tuned-damper rubber as its viscous equivalent)."""
+        return modal_analysis(self.Jr, self.Kr, self.Cr, self.transform, self.node_names,
+                              engine="lumped", machine_name=self.machine.name)
+
+    def dynamic_stiffness(self, omega: float) -> np.ndarray:
+        """Reduced ``K(1 + i·loss) − ω² J + i ω C`` at excitation frequency ω [rad/s]."""
+        T = self.transform
+        Z = self.K + 1j * self.K_loss - omega**2 * np.diag(self.J) + 1j * omega * self.C_no_rubber
+        return T.T @ Z @ T
+
+    def max_frequency_hz(self) -> float:
+        """Highest natural frequency [Hz] (for time-step checks)."""
+        f = self.modes().frequencies_hz
+        return float(f[-1]) if len(f) else 0.0
+
+
+def _cylinder_inertia(cyl, how: CylinderInertia) -> float:
+    r, l, e, m = cyl.throw, cyl.rod_length, cyl.eccentricity, cyl.reciprocating_mass
+    if isinstance(how, str):
+        if how == "mean":
+            return cyl.mean_inertia
+        if how == "cycle_mean":
+            return slider_crank.cycle_mean_inertia(m, r, l, e)
+        raise ValueError(f"cylinder_inertia must be 'mean', 'cycle_mean' or a crank angle [rad], got {how!r}")
+    return float(slider_crank.equivalent_inertia(float(how) - cyl.tdc_angle, m, r, l, e))

@@ -1,0 +1,197 @@
+"""Model files (TOML): the user's main interface.
+
+Numbers are SI (radians for angles); strings carry units and are parsed with
+pint (``"1200 kg*mm^2"``, ``"80 mm"``, ``"0.9 deg"``).  Every bad input fails
+with one :class:`~vproto.errors.ModelError` naming the file, the element, the
+field, what is allowed and what was given.  See the README for the format.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+from vproto.errors import ModelError
+from vproto.machine import (
+    AnalysisSettings, Cylinder, Damper, Excitation, Gear, Inertia, Machine, Shaft, TunedDamper,
+)
+from vproto.pressure import load_pressure_tables
+from vproto.units import to_si
+
+__all__ = ["load_machine", "loads_machine", "SCHEMA"]
+
+
+@dataclass(frozen=True)
+class Field:
+    kind: str  # a unit kind of vproto.units, or "str", "nodes2", "int"
+    required: bool = True
+    default: Any = None
+
+
+_STR = Field("str")
+SCHEMA: dict[str, dict[str, Field]] = {
+    "inertia": {"name": _STR, "inertia": Field("inertia")},
+    "shaft": {"name": _STR, "between": Field("nodes2"), "stiffness": Field("stiffness"),
+              "damping": Field("damping", False, 0.0)},
+    "damper": {"at": _STR, "damping": Field("damping")},
+    "gear": {"between": Field("nodes2"), "ratio": Field("ratio")},
+    "excitation": {"at": _STR, "order": Field("ratio"), "amplitude": Field("torque"),
+                   "phase": Field("angle", False, 0.0)},
+    "cylinder": {"name": Field("str", False), "at": _STR, "bore": Field("length"),
+                 "throw": Field("length"), "rod_length": Field("length"),
+                 "reciprocating_mass": Field("mass"), "tdc_angle": Field("angle"),
+                 "offset": Field("length", False, 0.0), "pin_offset": Field("length", False, 0.0),
+                 "damping": Field("damping", False, 0.0), "pressure": Field("str", False)},
+    "tuned_damper": {"name": Field("str", False), "at": _STR, "ring_inertia": Field("inertia"),
+                     "tuning_ratio": Field("ratio", False), "stiffness": Field("stiffness", False),
+                     "dynamic_magnifier": Field("ratio")},
+}
+ANALYSIS: dict[str, Field] = {
+    "max_order": Field("ratio", False), "harmonics_points": Field("int", False),
+    "nose": Field("str", False), "flywheel": Field("str", False), "twist": Field("nodes2", False),
+    "nose_limit": Field("angle", False), "strokes": Field("int", False),
+    "sweep_rpm": Field("rpm3", False),
+}
+TOP_LEVEL = {"name", "description", "analysis", *SCHEMA}
+
+
+def load_machine(path: str | Path) -> Machine:
+    """Read a model file into a :class:`Machine` (pressure tables beside it)."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ModelError(file=str(path), element="model file", field=None, allowed="a readable TOML file",
+                         given=f"<{exc.strerror}>") from None
+    return loads_machine(text, base_dir=path.parent, file=str(path))
+
+
+def loads_machine(text: str, *, base_dir: str | Path = ".", file: str | None = None) -> Machine:
+    """Parse model-file text; ``base_dir`` is where pressure tables are looked up."""
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ModelError(file=file, element="model file", field=None, allowed="valid TOML",
+                         given=f"<{exc}>") from None
+    return _Loader(file, Path(base_dir)).machine(doc)
+
+
+class _Loader:
+    def __init__(self, file: str | None, base_dir: Path) -> None:
+        self.file = file
+        self.base_dir = base_dir
+
+    def err(self, element: str, field: str | None, allowed: str, given: Any) -> ModelError:
+        return ModelError(file=self.file, element=element, field=field, allowed=allowed, given=given)
+
+    def machine(self, doc: dict) -> Machine:
+        for key in doc:
+            if key not in TOP_LEVEL:
+                raise self.err("model file", key, f"one of the keys {sorted(TOP_LEVEL)}", key)
+        name = doc.get("name")
+        if not isinstance(name, str) or not name.strip():
+            raise self.err("model file", "name", "a non-empty string", name)
+        tables = {k: self.array(doc, k) for k in SCHEMA}
+        inertias = tuple(self.build(Inertia, "inertia", i, t) for i, t in enumerate(tables["inertia"]))
+        if not inertias:
+            raise self.err("model file", "inertia", "at least one [[inertia]] table", "none")
+        shafts = tuple(self.build(Shaft, "shaft", i, t) for i, t in enumerate(tables["shaft"]))
+        dampers = tuple(self.build(Damper, "damper", i, t) for i, t in enumerate(tables["damper"]))
+        gears = tuple(self.build(Gear, "gear", i, t) for i, t in enumerate(tables["gear"]))
+        excit = tuple(self.build(Excitation, "excitation", i, t) for i, t in enumerate(tables["excitation"]))
+        cyls = tuple(self.build(Cylinder, "cylinder", i, t, self.cylinder_extra)
+                     for i, t in enumerate(tables["cylinder"]))
+        tds = tuple(self.build(TunedDamper, "tuned_damper", i, t, self.damper_extra)
+                    for i, t in enumerate(tables["tuned_damper"]))
+        analysis = self.analysis(doc.get("analysis", {}))
+        return self.wrap(lambda: Machine(
+            name=name, inertias=inertias, shafts=shafts, dampers=dampers, gears=gears,
+            excitations=excit, cylinders=cyls, tuned_dampers=tds, analysis=analysis, source=self.file,
+        ), {})
+
+    def array(self, doc: dict, key: str) -> list[dict]:
+        v = doc.get(key, [])
+        if isinstance(v, dict) or not isinstance(v, list) or not all(isinstance(t, dict) for t in v):
+            raise self.err("model file", key, f"an array of tables [[{key}]]", v)
+        return v
+
+    def label(self, kind: str, index: int, table: dict) -> str:
+        name = table.get("name")
+        if isinstance(name, str):
+            return f"[[{kind}]] '{name}'"
+        at = table.get("at")
+        tail = f" (at '{at}')" if isinstance(at, str) else ""
+        return f"[[{kind}]] #{index + 1}{tail}"
+
+    def fields(self, schema: dict[str, Field], table: dict, element: str) -> dict[str, Any]:
+        for key in table:
+            if key not in schema:
+                raise self.err(element, key, f"one of the fields {sorted(schema)}", key)
+        out: dict[str, Any] = {}
+        for key, f in schema.items():
+            if key not in table:
+                if f.required:
+                    raise self.err(element, key, f"a value (required field '{key}' is missing)", "<missing>")
+                if f.default is not None:
+                    out[key] = f.default
+                continue
+            out[key] = self.value(element, key, f.kind, table[key])
+        return out
+
+    def value(self, element: str, key: str, kind: str, raw: Any) -> Any:
+        if kind == "str":
+            if not isinstance(raw, str) or not raw.strip():
+                raise self.err(element, key, "a non-empty string", raw)
+            return raw
+        if kind == "int":
+            if isinstance(raw, bool) or not isinstance(raw, int):
+                raise self.err(element, key, "an integer", raw)
+            return raw
+        if kind == "nodes2":
+            if not (isinstance(raw, list) and len(raw) == 2 and all(isinstance(x, str) for x in raw)):
+                raise self.err(element, key, 'two node names, e.g. ["a", "b"]', raw)
+            return tuple(raw)
+        if kind == "rpm3":
+            if not (isinstance(raw, list) and len(raw) == 3
+                    and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in raw)):
+                raise self.err(element, key, "[start, stop, step] in rev/min, e.g. [750, 6500, 250]", raw)
+            return tuple(float(x) for x in raw)
+        try:
+            return to_si(raw, kind)
+        except ValueError as exc:
+            raise self.err(element, key, str(exc), raw) from None
+
+    def build(self, cls: type, kind: str, index: int, table: dict,
+              extra: Callable[[dict, dict, str, int], None] | None = None):
+        element = self.label(kind, index, table)
+        kw = self.fields(SCHEMA[kind], table, element)
+        if extra is not None:
+            extra(kw, table, element, index)
+        return self.wrap(lambda: cls(**kw), table)
+
+    def wrap(self, make: Callable[[], Any], table: dict):
+        """Construct, re-raising element checks with this file and the value as written."""
+        try:
+            return make()
+        except ModelError as exc:
+            numeric = isinstance(exc.given, (int, float)) and not isinstance(exc.given, bool)
+            given = table.get(exc.field, exc.given) if (exc.field and numeric) else exc.given
+            raise ModelError(file=self.file, element=exc.element, field=exc.field,
+                             allowed=exc.allowed, given=given) from None
+
+    def cylinder_extra(self, kw: dict, table: dict, element: str, index: int) -> None:
+        kw.setdefault("name", f"cyl{index + 1}")
+        prefix = kw.pop("pressure", None)
+        if prefix is not None:
+            kw["pressure"] = load_pressure_tables(prefix, self.base_dir, model_file=self.file, element=element)
+
+    def damper_extra(self, kw: dict, table: dict, element: str, index: int) -> None:
+        kw.setdefault("name", f"{kw['at']}_damper_ring")
+
+    def analysis(self, table: Any) -> AnalysisSettings:
+        if not isinstance(table, dict):
+            raise self.err("model file", "analysis", "a table [analysis]", table)
+        kw = self.fields(ANALYSIS, table, "[analysis]")
+        return self.wrap(lambda: AnalysisSettings(**kw), table)

@@ -1,0 +1,145 @@
+"""The main job (``vproto run``): modes, sweep, plots and ``summary.json``.
+
+For each model: lumped and MuJoCo modes, the order-response sweep over the
+model's ``[analysis] sweep_rpm``, PNG plots, JSON/CSV results; with several
+models a comparison of their crank twist; everything summarised in
+``summary.json`` at the top of the report folder.  Files are written
+atomically.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import sys
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from vproto.io import write_atomic, write_text_atomic
+from vproto.lumped import LumpedTwin
+from vproto.machine import Machine
+from vproto.modelfile import load_machine
+from vproto.sweep import SweepResult, order_key, parse_rpm_range, sweep
+from vproto.units import RAD2DEG
+
+__all__ = ["run_report", "model_summary"]
+
+
+def _save(fig, path: Path) -> None:
+    write_atomic(path, lambda p: fig.savefig(p, format="png", dpi=120))
+    fig.clear()
+
+
+def _max_with_rpm(values: np.ndarray, rpm: np.ndarray) -> dict:
+    i = int(np.argmax(values))
+    return {"value": float(values[i]), "at_rpm": float(rpm[i])}
+
+
+def model_summary(machine: Machine, modes, result: SweepResult, mujoco_modes=None) -> dict:
+    """The per-model block of ``summary.json``."""
+    over = result.nose_exceedances()
+    out = {
+        "model": machine.name,
+        "file": machine.source,
+        "first_mode_hz": float(modes.frequencies_hz[0]) if len(modes.modes) else None,
+        "frequencies_hz": [float(f) for f in modes.frequencies_hz],
+        "damping_ratios": [float(z) for z in modes.damping_ratios],
+        "rigid_body_modes": modes.rigid_body_modes,
+        "sweep_rpm": [float(result.rpm[0]), float(result.rpm[-1]), len(result.rpm)],
+        "orders": [order_key(o) for o in result.orders],
+        "nose": result.nose,
+        "nose_limit_deg": result.nose_limit * RAD2DEG,
+        "orders_above_nose_limit": [e["order"] for e in over],
+        "nose_exceedances": over,
+        "max_nose_total_deg": _max_with_rpm(result.total_deg[result.nose], result.rpm),
+        "twist": list(result.twist_nodes),
+        "max_twist_deg": {order_key(o): _max_with_rpm(result.twist_deg(o), result.rpm) for o in result.orders},
+        "max_twist_total_deg": _max_with_rpm(result.twist_total_deg, result.rpm),
+        "max_flywheel_speed_variation_rpm": _max_with_rpm(result.flywheel_speed_total_rpm, result.rpm),
+        "max_shaft_torque_total_nm": {s: _max_with_rpm(v, result.rpm)
+                                      for s, v in result.shaft_torque_total_nm.items()},
+    }
+    if mujoco_modes is not None:
+        out["mujoco_frequencies_hz"] = [float(f) for f in mujoco_modes.frequencies_hz]
+    return out
+
+
+def _compare(base: dict, variant: dict, orders=("4", "6", "8")) -> dict:
+    red = {}
+    for o in orders:
+        if o in base["max_twist_deg"] and o in variant["max_twist_deg"]:
+            b = base["max_twist_deg"][o]["value"]
+            v = variant["max_twist_deg"][o]["value"]
+            red[o] = {"baseline_deg": b, "variant_deg": v, "ratio": v / b if b else None}
+    return {"baseline": base["model"], "variant": variant["model"], "max_twist_by_order": red}
+
+
+def run_report(models: Sequence[str | Path] | None, out: Path, *, progress: bool = True) -> Path:
+    """Run the main job for ``models`` (default: the shipped I4 with and without damper)."""
+    from vproto import plots
+    from vproto.assets import DEFAULT_MODELS, example_model
+
+    paths = [Path(m) for m in models] if models else [example_model(n) for n in DEFAULT_MODELS]
+    machines = [load_machine(p) for p in paths]  # validate every input before any work
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    def say(msg: str) -> None:
+        if progress:
+            print(msg, file=sys.stderr, flush=True)
+
+    summaries: list[dict] = []
+    sweeps: dict[str, SweepResult] = {}
+    for k, machine in enumerate(machines, start=1):
+        tag = f"[{k}/{len(machines)}] {machine.name}"
+        folder = out / machine.name
+        folder.mkdir(parents=True, exist_ok=True)
+        say(f"{tag}: modes (lumped twin)")
+        twin = LumpedTwin.from_machine(machine)
+        modes = twin.modes()
+        say(f"{tag}: modes (MuJoCo linearisation)")
+        from vproto.mujoco_modes import mujoco_modes
+
+        mj = mujoco_modes(machine)
+        a, b, c = machine.analysis.sweep_rpm
+        rpm = parse_rpm_range(f"{a}:{b}:{c}")
+        say(f"{tag}: order-response sweep, {len(rpm)} speeds")
+        result = sweep(machine, rpm, twin=twin)
+        sweeps[machine.name] = result
+        say(f"{tag}: plots and tables -> {folder}")
+        modes.to_json(folder / "modes.json")
+        mj.to_json(folder / "modes_mujoco.json")
+        result.to_json(folder / "sweep.json")
+        result.to_csv(folder / "sweep.csv")
+        _save(plots.plot_nose_motion(result), folder / "nose_motion.png")
+        _save(plots.plot_twist(result), folder / "crank_twist.png")
+        _save(plots.plot_flywheel_speed(result), folder / "flywheel_speed.png")
+        _save(plots.plot_campbell(result, rpm_range=(float(rpm[0]), float(rpm[-1])),
+                                  orders=[o for o in result.orders if float(o).is_integer()]),
+              folder / "campbell.png")
+        _save(plots.plot_mode_shapes(modes, n=min(4, len(modes.modes))), folder / "mode_shapes.png")
+        _save(plots.plot_sweep(result), folder / "sweep_summary.png")
+        summaries.append(model_summary(machine, modes, result, mj))
+
+    summary: dict = {
+        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "vproto_version": _version(),
+        "models": {s["model"]: s for s in summaries},
+    }
+    if len(summaries) >= 2:
+        names = list(sweeps)
+        _save(plots.plot_comparison(sweeps, quantity="twist", orders=(4, 6, 8)), out / "comparison_twist.png")
+        _save(plots.plot_comparison(sweeps, quantity="nose", orders=(4, 6, 8)), out / "comparison_nose.png")
+        summary["comparison"] = [_compare(summaries[0], s) for s in summaries[1:]]
+        summary["comparison_plots"] = ["comparison_twist.png", "comparison_nose.png"]
+        del names
+    write_text_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    return out
+
+
+def _version() -> str:
+    from vproto import __version__
+
+    return __version__
