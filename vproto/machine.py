@@ -255,6 +255,16 @@ class Machine:
         return tuple(i.name for i in self.inertias) + tuple(t.name for t in self.tuned_dampers)
 
     @property
+    def train_order(self) -> tuple[str, ...]:
+        """Nodes in the order to draw them along the train: each tuned-damper ring
+        next to its hub, on the outside when the hub is the first node."""
+        order = [i.name for i in self.inertias]
+        for t in self.tuned_dampers:
+            k = order.index(t.at)
+            order.insert(k if k == 0 else k + 1, t.name)
+        return tuple(order)
+
+    @property
     def nose(self) -> str:
         return self.analysis.nose or self.inertias[0].name
 

@@ -119,7 +119,8 @@ def run_report(models: Sequence[str | Path] | None, out: Path, *, progress: bool
         _save(plots.plot_campbell(result, rpm_range=(float(rpm[0]), float(rpm[-1])),
                                   orders=[o for o in result.orders if float(o).is_integer()]),
               folder / "campbell.png")
-        _save(plots.plot_mode_shapes(modes, n=min(4, len(modes.modes))), folder / "mode_shapes.png")
+        _save(plots.plot_mode_shapes(modes, n=min(4, len(modes.modes)), node_order=list(machine.train_order)),
+              folder / "mode_shapes.png")
         _save(plots.plot_sweep(result), folder / "sweep_summary.png")
         summaries.append(model_summary(machine, modes, result, mj))
 
