@@ -12,7 +12,9 @@ amplitude ``c_n`` with ``T(θ) = T0 + Σ Re(c_n e^{i n θ})``.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Sequence
 
 import numpy as np
@@ -99,40 +101,96 @@ def excited_orders(machine: Machine) -> tuple[float, ...]:
     return tuple(sorted(orders))
 
 
-def excitation_vectors(machine: Machine, rpm: float, orders: Sequence[float]) -> np.ndarray:
-    """Complex torque amplitudes (n_orders, n_nodes) [N m] at ``rpm``."""
+def _spectrum(samples: np.ndarray) -> np.ndarray:
+    """One-sided complex amplitudes c_j (j = 0..N/2) of samples over the cycle."""
+    N = samples.shape[-1]
+    c = np.fft.rfft(samples, axis=-1) * (2.0 / N)
+    if N % 2 == 0:
+        c[..., -1] /= 2.0
+    return c
+
+
+@lru_cache(maxsize=1024)
+def _cylinder_spectra(cyl: Cylinder, points: int, cycle: float) -> tuple[np.ndarray, np.ndarray | None]:
+    """Harmonics of one cylinder's torque pieces that do not depend on speed.
+
+    Returns the reciprocating-inertia spectrum at Ω = 1 rad/s (scale by Ω²)
+    and the gas-torque spectrum of every pressure table (n_tables, N/2+1).
+    Both are linear in what varies with speed (Ω² and the pressure, itself
+    linear in the table weights), so a sweep is exact with each computed once.
+    """
+    from vproto.controllers.gas_pressure import pressure_angle
+
+    theta = np.arange(points) * (cycle / points)
+    r, l, e = cyl.throw, cyl.rod_length, cyl.eccentricity
+    tc = theta - cyl.tdc_angle
+    inertia = _spectrum(slider_crank.inertia_torque(tc, cyl.reciprocating_mass, 1.0, r, l, e))
+    if cyl.pressure is None:
+        return inertia, None
+    psi = pressure_angle(cyl, theta)
+    p = np.stack([t.at(psi) for t in cyl.pressure.tables])
+    return inertia, _spectrum(slider_crank.gas_torque(tc, p * cyl.piston_area, r, l, e))
+
+
+def table_weights(speeds_rpm: Sequence[float], rpm: np.ndarray) -> np.ndarray:
+    """(n_rpm, n_tables) weights of the linear speed interpolation (nearest table outside)."""
+    s = np.asarray(speeds_rpm, dtype=float)
+    r = np.clip(np.asarray(rpm, dtype=float), s[0], s[-1])
+    W = np.zeros((r.size, s.size))
+    if s.size == 1:
+        W[:, 0] = 1.0
+        return W
+    j = np.clip(np.searchsorted(s, r, side="right"), 1, s.size - 1)
+    w = (r - s[j - 1]) / (s[j] - s[j - 1])
+    rows = np.arange(r.size)
+    W[rows, j - 1] = 1.0 - w
+    W[rows, j] += w
+    return W
+
+
+def excitation_vectors(machine: Machine, rpm: float | Sequence[float], orders: Sequence[float]) -> np.ndarray:
+    """Complex torque amplitudes [N m] per order and node at ``rpm``.
+
+    Shape (n_orders, n_nodes) for one speed, (n_rpm, n_orders, n_nodes) for a
+    sequence.  Exact harmonic analysis of the cylinder torques.
+    """
+    scalar = np.ndim(rpm) == 0
+    rpms = np.atleast_1d(np.asarray(rpm, dtype=float))
     names = machine.node_names
     idx = {n: i for i, n in enumerate(names)}
-    F = np.zeros((len(orders), len(names)), dtype=complex)
-    pos = {round(float(o), 12): k for k, o in enumerate(orders)}
-    for x in machine.excitations:
-        k = pos.get(round(float(x.order), 12))
-        if k is not None:
-            F[k, idx[x.at]] += x.amplitude * np.exp(1j * x.phase)
+    F = np.zeros((rpms.size, len(orders), len(names)), dtype=complex)
+    for k, o in enumerate(orders):
+        for x in machine.excitations:
+            if abs(float(x.order) - float(o)) < 1e-12:
+                F[:, k, idx[x.at]] += x.amplitude * np.exp(1j * x.phase)
     if machine.cylinders:
-        points = machine.analysis.harmonics_points
-        theta = np.arange(points) * (machine.cycle_angle / points)
-        samples = np.stack([cylinder_torque(c, rpm, theta) for c in machine.cylinders])
-        N = points
-        spec = np.fft.rfft(samples, axis=1) / N
-        coeffs = 2.0 * spec
-        if N % 2 == 0:
-            coeffs[:, -1] /= 2.0
-        for k, o in enumerate(orders):
-            j = o * machine.cycle_angle / (2 * math.pi)
-            jj = int(round(j))
-            if abs(j - jj) > 1e-9 or jj < 1 or jj > N // 2:
-                continue
-            for ci, c in enumerate(machine.cylinders):
-                F[k, idx[c.at]] += coeffs[ci, jj]
-    return F
+        points, cycle = machine.analysis.harmonics_points, machine.cycle_angle
+        j = np.asarray(orders, dtype=float) * cycle / (2 * math.pi)
+        jj = np.rint(j).astype(int)
+        ok = (np.abs(j - jj) < 1e-9) & (jj >= 1) & (jj <= points // 2)
+        cols, js = np.flatnonzero(ok), jj[ok]
+        omega2 = rpm_to_rad_s(rpms) ** 2
+        weights: dict[int, np.ndarray] = {}  # cylinders usually share one set of tables
+        for cyl in machine.cylinders:
+            inertia, gas = _cylinder_spectra(cyl, points, cycle)
+            load = omega2[:, None] * inertia[js][None, :]
+            if gas is not None:
+                W = weights.get(id(cyl.pressure))
+                if W is None:
+                    W = weights[id(cyl.pressure)] = table_weights(cyl.pressure.speeds_rpm, rpms)
+                load = load + W @ gas[:, js]
+            F[:, cols, idx[cyl.at]] += load
+    return F[0] if scalar else F
 
 
 def check_orders(orders: Sequence[float]) -> tuple[float, ...]:
-    """Validate user-given orders (positive, finite)."""
-    out = []
+    """Validate user-given orders (positive, finite); repeats are dropped, order kept."""
+    out: list[float] = []
     for o in orders:
-        if not (isinstance(o, (int, float)) and math.isfinite(o) and o > 0):
-            raise ModelError(file=None, element="sweep", field="orders", allowed="positive orders", given=o)
-        out.append(float(o))
+        ok = isinstance(o, numbers.Real) and not isinstance(o, bool) and math.isfinite(o) and o > 0
+        if not ok:
+            raise ModelError(file=None, element="sweep", field="orders",
+                             allowed="positive, finite orders (per crank revolution)", given=o)
+        if all(abs(float(o) - x) > 1e-12 for x in out):
+            out.append(float(o))
     return tuple(out)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -47,7 +48,7 @@ class PressureTables:
     prefix: str
     tables: tuple[PressureTable, ...]
 
-    @property
+    @cached_property
     def speeds_rpm(self) -> tuple[float, ...]:
         return tuple(t.rpm for t in self.tables)
 

@@ -1,0 +1,163 @@
+"""Order-response sweep: vproto ``sweep()`` against openTorsion on the same train.
+
+Prints one JSON line on stdout (see ``benchmarks/README.md``)::
+
+    {"speeds": 24, "orders": 24, "vproto_s": ..., "opentorsion_s": ...,
+     "speedup": ..., "max_abs_diff_deg": ...}
+
+Run from the repository root::
+
+    python benchmarks/sweep.py [--model PATH] [--repeats N] [--breakdown]
+
+openTorsion is a benchmark-only dependency (``pip install .[bench]``); it is
+imported inside this script only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+try:
+    import vproto  # noqa: F401  (installed)
+except ImportError:  # a source checkout: the repository root is the parent of benchmarks/
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from vproto.errors import ModelError
+from vproto.excitation import excitation_vectors, excited_orders
+from vproto.lumped import LumpedTwin
+from vproto.machine import Machine
+from vproto.modelfile import load_machine
+from vproto.sweep import parse_rpm_range, sweep
+from vproto.units import RAD2DEG, rpm_to_rad_s
+
+RPM = "750:6500:250"
+# used only while the shipped example still lacks its pressure tables
+FALLBACK_MODEL = Path("/tmp/t4/i4_crank.toml")
+
+
+def load_example(path: str | None) -> Machine:
+    if path is not None:
+        return load_machine(path)
+    from vproto.assets import example_model
+
+    try:
+        return load_machine(example_model("i4_crank"))
+    except (ModelError, FileNotFoundError) as exc:
+        if FALLBACK_MODEL.is_file():
+            print(f"benchmark: shipped i4_crank not loadable ({exc}); using {FALLBACK_MODEL}", file=sys.stderr)
+            return load_machine(FALLBACK_MODEL)
+        raise
+
+
+def opentorsion_assembly(machine: Machine, twin: LumpedTwin):
+    """The lumped twin as an openTorsion Assembly: a Disk per node (J incl. the mean
+    reciprocating inertia Mrec r²/2 at the throws, absolute damping of cylinders and
+    [[damper]]s as the Disk's c to ground) and a Shaft(k, c) per vproto shaft."""
+    import opentorsion as ot
+
+    if machine.gears or machine.tuned_dampers:
+        raise SystemExit("benchmark: the openTorsion comparison supports trains without gears "
+                         "and tuned dampers only")
+    idx = {n: i for i, n in enumerate(twin.node_names)}
+    absolute = np.zeros(len(idx))
+    for c in machine.cylinders:
+        absolute[idx[c.at]] += c.damping
+    for d in machine.dampers:
+        absolute[idx[d.at]] += d.damping
+    disks = [ot.Disk(i, I=float(twin.J[i]), c=float(absolute[i])) for i in range(len(idx))]
+    shafts = [ot.Shaft(idx[s.between[0]], idx[s.between[1]], None, None, k=s.stiffness, c=s.damping)
+              for s in machine.shafts]
+    return ot.Assembly(shafts, disk_elements=disks)
+
+
+def run_opentorsion(machine: Machine, twin: LumpedTwin, rpm: np.ndarray, orders: tuple[float, ...],
+                    loads: list[np.ndarray]) -> np.ndarray:
+    """What an openTorsion user does with given complex excitation: build the Assembly,
+    then per speed a PeriodicExcitation over all order frequencies (amplitude and phase
+    per node) and ``ss_response``.  Returns node phasors (n_rpm, n_orders, n_nodes)."""
+    import opentorsion as ot
+
+    asm = opentorsion_assembly(machine, twin)
+    n = asm.M.shape[0]
+    o = np.asarray(orders)
+    out = np.empty((rpm.size, o.size, n), dtype=complex)
+    for i, r in enumerate(rpm):
+        w = rpm_to_rad_s(r) * o
+        exc = ot.PeriodicExcitation(n, w)
+        F = loads[i]  # (n_orders, n_nodes)
+        for j in range(n):
+            if np.any(F[:, j]):
+                exc.add_sines(j, w, np.abs(F[:, j]), np.angle(F[:, j]))
+        q, _ = asm.ss_response(exc.excitation_matrix(), w)
+        out[i] = q.T
+    return out
+
+
+def median_times(fns: dict, repeats: int) -> tuple[dict, dict]:
+    """Median wall time of each callable; the callables take turns in every repeat so
+    that load drift on the machine affects them alike.  Returns (times, last results)."""
+    results = {name: fn() for name, fn in fns.items()}  # warm-up (imports, caches)
+    times: dict = {name: [] for name in fns}
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            t0 = time.perf_counter()
+            results[name] = fn()
+            times[name].append(time.perf_counter() - t0)
+    return {name: statistics.median(t) for name, t in times.items()}, results
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--model", help="model file (default: the shipped i4_crank example)")
+    ap.add_argument("--repeats", type=int, default=15, help="timed repeats per tool (median reported)")
+    ap.add_argument("--breakdown", action="store_true",
+                    help="also print the cost of the excitation alone and of openTorsion with it, on stderr")
+    args = ap.parse_args(argv)
+
+    machine = load_example(args.model)
+    rpm = parse_rpm_range(RPM)
+    orders = excited_orders(machine)
+    twin = LumpedTwin.from_machine(machine)
+
+    # sanity: the openTorsion matrices are the twin's
+    asm = opentorsion_assembly(machine, twin)
+    np.testing.assert_allclose(asm.M, np.diag(twin.J), rtol=1e-15)
+    np.testing.assert_allclose(asm.K, twin.K, rtol=1e-15)
+    np.testing.assert_allclose(asm.C, twin.C_no_rubber, rtol=1e-15)
+
+    # the same excitation for openTorsion, computed once outside its timing
+    loads = [excitation_vectors(machine, r, orders) for r in rpm]
+
+    fns = {
+        "vproto": lambda: sweep(machine, rpm),
+        "opentorsion": lambda: run_opentorsion(machine, twin, rpm, orders, loads),
+    }
+    if args.breakdown:
+        fns["excitation"] = lambda: [excitation_vectors(machine, r, orders) for r in rpm]
+        fns["opentorsion_exc"] = lambda: run_opentorsion(
+            machine, twin, rpm, orders, [excitation_vectors(machine, r, orders) for r in rpm])
+    t, out = median_times(fns, args.repeats)
+    res, q_ot = out["vproto"], out["opentorsion"]
+
+    assert res.orders == tuple(float(x) for x in orders)
+    diff = float(np.max(np.abs(np.abs(res.response) * RAD2DEG - np.abs(q_ot) * RAD2DEG)))
+    print(json.dumps({"speeds": int(rpm.size), "orders": len(orders), "vproto_s": t["vproto"],
+                      "opentorsion_s": t["opentorsion"], "speedup": t["opentorsion"] / t["vproto"],
+                      "max_abs_diff_deg": diff}))
+    if args.breakdown:
+        print(json.dumps({"excitation_only_s": t["excitation"],
+                          "vproto_solve_share": 1.0 - t["excitation"] / t["vproto"],
+                          "opentorsion_incl_excitation_s": t["opentorsion_exc"],
+                          "speedup_incl_excitation": t["opentorsion_exc"] / t["vproto"]}), file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
