@@ -135,8 +135,17 @@ def main(argv: list[str] | None = None) -> int:
     # the same excitation for openTorsion, computed once outside its timing
     loads = [excitation_vectors(machine, r, orders) for r in rpm]
 
+    from vproto.excitation import _cylinder_spectra
+    from vproto.lumped import _cached_twin
+
+    def cold():  # first sweep of a machine: twin, eigenbasis and spectra built from scratch
+        _cylinder_spectra.cache_clear()
+        _cached_twin.cache_clear()
+        return sweep(machine, rpm)
+
     fns = {
         "vproto": lambda: sweep(machine, rpm),
+        "vproto_cold": cold,
         "opentorsion": lambda: run_opentorsion(machine, twin, rpm, orders, loads),
     }
     if args.breakdown:
@@ -150,7 +159,8 @@ def main(argv: list[str] | None = None) -> int:
     diff = float(np.max(np.abs(np.abs(res.response) * RAD2DEG - np.abs(q_ot) * RAD2DEG)))
     print(json.dumps({"speeds": int(rpm.size), "orders": len(orders), "vproto_s": t["vproto"],
                       "opentorsion_s": t["opentorsion"], "speedup": t["opentorsion"] / t["vproto"],
-                      "max_abs_diff_deg": diff}))
+                      "max_abs_diff_deg": diff, "vproto_cold_s": t["vproto_cold"],
+                      "speedup_cold": t["opentorsion"] / t["vproto_cold"]}))
     if args.breakdown:
         print(json.dumps({"excitation_only_s": t["excitation"],
                           "vproto_solve_share": 1.0 - t["excitation"] / t["vproto"],

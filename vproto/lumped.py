@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 from typing import Union
 
 import numpy as np
+import scipy.linalg
 
+from vproto.harmonic import HarmonicSolver
 from vproto.machine import Machine
 from vproto.modes import ModalResult, modal_analysis
 from vproto import slider_crank
@@ -145,6 +147,34 @@ class LumpedTwin:
     def Cr(self) -> np.ndarray:
         return self.transform.T @ self.C @ self.transform
 
+    @classmethod
+    def cached(cls, machine: Machine) -> "LumpedTwin":
+        """The default twin of ``machine``, built once per machine (machines are immutable)."""
+        return _cached_twin(machine)
+
+    @cached_property
+    def natural_frequencies_hz(self) -> np.ndarray:
+        """Flexible undamped natural frequencies [Hz], ascending (no shapes, no damping)."""
+        w2 = scipy.linalg.eigh(self.Kr, self.Jr, eigvals_only=True)
+        return np.sqrt(w2[w2 > 1e-9 * max(float(np.max(np.abs(w2))), 1e-300)]) / (2 * math.pi)
+
+    @cached_property
+    def harmonic_solver(self) -> HarmonicSolver:
+        """Receptance of the reduced train with the rubber as complex stiffness."""
+        T = self.transform
+        return HarmonicSolver.build(T.T @ (self.K + 1j * self.K_loss) @ T, T.T @ self.C_no_rubber @ T, self.Jr)
+
+    @cached_property
+    def shaft_operator(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(S, k, c): shaft twists ``S θ`` and the shafts' stiffness and damping."""
+        idx = {n: i for i, n in enumerate(self.node_names)}
+        shafts = self.machine.shafts
+        S = np.zeros((len(shafts), len(self.node_names)))
+        for j, s in enumerate(shafts):
+            S[j, idx[s.between[0]]] = 1.0
+            S[j, idx[s.between[1]]] = -1.0
+        return S, np.array([s.stiffness for s in shafts]), np.array([s.damping for s in shafts])
+
     def modes(self) -> ModalResult:
         """Undamped and damped modes (tuned-damper rubber as its viscous equivalent)."""
         return modal_analysis(self.Jr, self.Kr, self.Cr, self.transform, self.node_names,
@@ -171,3 +201,8 @@ def _cylinder_inertia(cyl, how: CylinderInertia) -> float:
             return slider_crank.cycle_mean_inertia(m, r, l, e)
         raise ValueError(f"cylinder_inertia must be 'mean', 'cycle_mean' or a crank angle [rad], got {how!r}")
     return float(slider_crank.equivalent_inertia(float(how) - cyl.tdc_angle, m, r, l, e))
+
+
+@lru_cache(maxsize=64)
+def _cached_twin(machine: Machine) -> LumpedTwin:
+    return LumpedTwin.from_machine(machine)

@@ -18,7 +18,6 @@ from functools import cached_property
 from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
-import scipy.linalg
 
 from vproto.excitation import check_orders, excitation_vectors, excited_orders
 from vproto.errors import ModelError
@@ -243,49 +242,6 @@ class SweepResult:
         return plot_sweep(self)
 
 
-def _direct(Kc, C, J, F, w):
-    Z = Kc[None] - (w**2)[:, None, None] * J[None] + 1j * w[:, None, None] * C[None]
-    return np.linalg.solve(Z, F[..., None])[..., 0]
-
-
-def harmonic_response(Kc: np.ndarray, C: np.ndarray, J: np.ndarray, F: np.ndarray,
-                      w: np.ndarray, *, rigid_mode: np.ndarray | None = None) -> np.ndarray:
-    """Solve ``(Kc − ω_k² J + i ω_k C) x_k = F_k`` for many frequencies ω_k > 0.
-
-    Uses the eigen-decomposition of the first-order system once (complex
-    stiffness allowed), so each frequency costs a few vector operations.  A
-    free rigid-body mode without absolute damping (a defective zero
-    eigenvalue) is split off analytically; an ill-conditioned eigenbasis
-    falls back to direct solves.  ``F`` is (n_freq, n), ``w`` (n_freq,);
-    ``rigid_mode`` (K u = 0), if known, saves an eigen-solve.
-    """
-    n = J.shape[0]
-    if n == 1:
-        return F / (Kc[0, 0] - w**2 * J[0, 0] + 1j * w * C[0, 0])[:, None]
-    u = rigid_mode
-    if u is None:
-        w2, modes = scipy.linalg.eigh(Kc.real, J)
-        u = modes[:, 0] if abs(w2[0]) < 1e-9 * max(abs(w2[-1]), 1e-300) else None
-    scale = np.abs(u).max() if u is not None else 0.0
-    free = (u is not None and np.abs(Kc @ u).max() <= 1e-12 * np.abs(Kc).max() * scale
-            and np.abs(C @ u).max() <= 1e-12 * max(np.abs(C).max(), 1e-300) * scale)
-    if free:
-        # q = u a + Q b with Qᵀ J u = 0:  a = −uᵀF / (ω² uᵀJu),  (QᵀZQ) b = QᵀF
-        Ju = J @ u
-        Q = scipy.linalg.null_space(Ju[None, :])
-        rigid = -(F @ u)[:, None] / (w**2 * (u @ Ju))[:, None] * u[None, :]
-        b = harmonic_response(Q.T @ Kc @ Q, Q.T @ C @ Q, Q.T @ J @ Q, F @ Q, w)
-        return rigid + b @ Q.T
-    Jinv = np.linalg.inv(J)
-    A = np.block([[np.zeros((n, n)), np.eye(n)], [-Jinv @ Kc, -Jinv @ C]])
-    lam, V = np.linalg.eig(A)
-    if np.linalg.cond(V) > 1e8:
-        return _direct(Kc, C, J, F, w)
-    R = np.linalg.solve(V, np.vstack([np.zeros((n, n)), Jinv]))  # (2n, n)
-    G = (F @ R.T) / (1j * w[:, None] - lam[None, :])
-    return G @ V[:n].T
-
-
 def sweep(machine: Machine, rpm: Sequence[float] | np.ndarray, *, orders: Sequence[float] | None = None,
           twin: LumpedTwin | None = None) -> SweepResult:
     """Order-response sweep of ``machine`` over speeds ``rpm`` [rev/min].
@@ -301,37 +257,20 @@ def sweep(machine: Machine, rpm: Sequence[float] | np.ndarray, *, orders: Sequen
         raise ModelError(file=machine.source, element="machine", field="excitation",
                          allowed="at least one [[excitation]] or [[cylinder]] to drive the sweep",
                          given="none")
-    twin = twin or LumpedTwin.from_machine(machine)
-    T = twin.transform
-    n_nodes = T.shape[0]
+    twin = twin or LumpedTwin.cached(machine)
     o = np.asarray(orders)
-    Jd = np.diag(twin.J)
-    Kc = T.T @ (twin.K + 1j * twin.K_loss) @ T
-    Jr = T.T @ Jd @ T
-    Cr = T.T @ twin.C_no_rubber @ T
-    # shaft torque operator: (k + iωc)(θa − θb)
-    idx = {n: i for i, n in enumerate(twin.node_names)}
-    S = np.zeros((len(machine.shafts), n_nodes))
-    for j, s in enumerate(machine.shafts):
-        S[j, idx[s.between[0]]] = 1.0
-        S[j, idx[s.between[1]]] = -1.0
-    ks = np.array([s.stiffness for s in machine.shafts])
-    cs = np.array([s.damping for s in machine.shafts])
-
     w_all = rpm_to_rad_s(rpm)[:, None] * o[None, :]  # (n_rpm, n_orders)
-    geared = bool(machine.gears)
     F = excitation_vectors(machine, rpm, orders)
+    T = twin.transform
+    geared = bool(machine.gears)
     if geared:
         F = F @ T  # reduced loads (n_rpm, n_orders, m)
-    w2, vecs = scipy.linalg.eigh(twin.Kr, twin.Jr)
-    rigid = np.abs(w2) < 1e-9 * max(float(np.max(np.abs(w2))), 1e-300)
-    X = harmonic_response(Kc, Cr, Jr, F.reshape(-1, F.shape[-1]), w_all.ravel(),
-                          rigid_mode=vecs[:, 0] if rigid[0] else None).reshape(F.shape)
+    X = twin.harmonic_solver.solve(F.reshape(-1, F.shape[-1]), w_all.ravel()).reshape(F.shape)
     if geared:
         X = X @ T.T
-    rel = X @ S.T  # (n_rpm, n_orders, n_shafts)
-    torque = rel * (ks[None, None, :] + 1j * w_all[..., None] * cs[None, None, :])
-    fn = tuple(float(f) for f in np.sqrt(w2[~rigid]) / (2 * math.pi))
+    S, ks, cs = twin.shaft_operator
+    torque = (X @ S.T) * (ks[None, None, :] + 1j * w_all[..., None] * cs[None, None, :])
+    fn = tuple(float(f) for f in twin.natural_frequencies_hz)
     return SweepResult(
         machine_name=machine.name, rpm=rpm, orders=tuple(float(x) for x in orders),
         node_names=twin.node_names, shaft_names=tuple(s.name for s in machine.shafts),
