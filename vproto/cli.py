@@ -68,13 +68,11 @@ def _cmd_modes(args: argparse.Namespace) -> int:
     print(f"{machine.name}: natural frequencies ({result.engine} engine), "
           f"{result.rigid_body_modes} rigid-body mode(s)")
     nodes = list(result.node_names)
-    width = max(8, *(len(n) for n in nodes))
-    print(f"{'mode':>4} {'f [Hz]':>10} {'zeta [%]':>9}   shape")
+    widths = [max(7, len(n)) for n in nodes]
+    print(f"{'mode':>4} {'f [Hz]':>10} {'zeta [%]':>9}  " + " ".join(f"{n:>{w}}" for n, w in zip(nodes, widths)))
     for k, m in enumerate(result.modes, start=1):
-        shape = " ".join(f"{m.shape[n]:+.3f}" for n in nodes)
-        print(f"{k:>4} {m.frequency_hz:>10.2f} {100 * m.damping_ratio:>9.3f}   {shape}")
-    print(f"{'':>26}   " + " ".join(f"{n[:6]:>6}" for n in nodes))
-    del width
+        shape = " ".join(f"{m.shape[n]:>+{w}.3f}" for n, w in zip(nodes, widths))
+        print(f"{k:>4} {m.frequency_hz:>10.2f} {100 * m.damping_ratio:>9.3f}  {shape}")
     return 0
 
 

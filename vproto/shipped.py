@@ -1,0 +1,39 @@
+"""Regenerate the shipped MJCF folders and meshes from the example model files.
+
+    python -m vproto.shipped [ROOT]
+
+writes ``ROOT/mjcf/<machine>/`` (menagerie-style, self-contained) and
+``ROOT/meshes/<machine>/*.stl`` for every shipped example; ROOT defaults to
+the source checkout.  ``tests/test_shipped_assets.py`` checks that the
+committed files equal what this produces.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from vproto.assets import DEFAULT_MODELS, example_model
+from vproto.meshes import generate_meshes
+from vproto.modelfile import load_machine
+from vproto.mujoco_build import export_mjcf
+
+__all__ = ["regenerate"]
+
+
+def regenerate(root: str | Path) -> list[Path]:
+    """Write the shipped assets under ``root``; returns the folders written."""
+    root = Path(root)
+    written = []
+    for name in DEFAULT_MODELS:
+        machine = load_machine(example_model(name))
+        written.append(export_mjcf(machine, root / "mjcf" / machine.name).parent)
+        generate_meshes(machine, root / "meshes" / machine.name)
+        written.append(root / "meshes" / machine.name)
+    return written
+
+
+if __name__ == "__main__":  # pragma: no cover
+    target = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).resolve().parents[1]
+    for folder in regenerate(target):
+        print(folder)

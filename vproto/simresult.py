@@ -1,0 +1,120 @@
+"""Time-domain results: time-first, labelled, with units and metadata.
+
+``SimResult.data[i, j]`` is signal ``labels[j]`` (unit ``units[j]``) at
+``time[i]``.  Labels follow one pattern, ``<kind>/<element>/<quantity>``:
+
+- ``node/<node>/angle`` [rad] (absolute), ``node/<node>/speed`` [rad/s]
+- ``shaft/<shaft>/twist`` [rad], ``shaft/<shaft>/torque`` [N*m]
+- ``cylinder/<cyl>/pressure`` [Pa], ``cylinder/<cyl>/piston_force`` [N],
+  ``cylinder/<cyl>/piston_position`` [m]
+- ``constraint/residual`` [m] (largest loop-closure violation)
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Iterable, Sequence
+
+import numpy as np
+
+from vproto.io import write_atomic
+
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.figure import Figure
+
+__all__ = ["SimResult", "label"]
+
+
+def label(kind: str, element: str, quantity: str) -> str:
+    """The one way signal names are formed: ``kind/element/quantity``."""
+    return f"{kind}/{element}/{quantity}"
+
+
+@dataclass(frozen=True, eq=False)
+class SimResult:
+    """Sampled signals of one simulation run."""
+
+    time: np.ndarray  # (n,) [s]
+    data: np.ndarray  # (n, m), time first
+    labels: tuple[str, ...]
+    units: tuple[str, ...]
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.data.shape != (self.time.size, len(self.labels)) or len(self.units) != len(self.labels):
+            raise ValueError(f"SimResult: data {self.data.shape} does not match time ({self.time.size}) "
+                             f"and labels ({len(self.labels)}) / units ({len(self.units)})")
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        try:
+            return self.data[:, self.labels.index(name)]
+        except ValueError:
+            raise KeyError(f"no signal {name!r}; signals are {list(self.labels)}") from None
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.labels
+
+    def unit(self, name: str) -> str:
+        return self.units[self.labels.index(name)]
+
+    def select(self, pattern: str) -> list[str]:
+        """Labels matching a glob pattern, e.g. ``"node/*/speed"``."""
+        from fnmatch import fnmatchcase
+
+        return [x for x in self.labels if fnmatchcase(x, pattern)]
+
+    def window(self, t0: float, t1: float | None = None) -> "SimResult":
+        """The samples with ``t0 <= time <= t1``."""
+        t1 = self.time[-1] if t1 is None else t1
+        keep = (self.time >= t0 - 1e-15) & (self.time <= t1 + 1e-15)
+        return SimResult(self.time[keep], self.data[keep], self.labels, self.units, dict(self.meta))
+
+    # ----- persistence
+    def save(self, path: str | Path) -> Path:
+        """Write an ``.npz`` (atomically) that :meth:`load` reads back exactly."""
+        def writer(p: Path) -> None:
+            with open(p, "wb") as fh:
+                np.savez_compressed(fh, time=self.time, data=self.data,
+                                    labels=np.array(self.labels), units=np.array(self.units),
+                                    meta=np.array(json.dumps(self.meta, default=str)))
+        return write_atomic(path, writer)
+
+    @classmethod
+    def load(cls, path: str | Path) -> "SimResult":
+        with np.load(path, allow_pickle=False) as z:
+            return cls(time=z["time"], data=z["data"], labels=tuple(str(x) for x in z["labels"]),
+                       units=tuple(str(x) for x in z["units"]), meta=json.loads(str(z["meta"])))
+
+    def to_csv(self, path: str | Path | None = None, signals: Sequence[str] | None = None) -> str:
+        names = list(signals or self.labels)
+        cols = [self[n] for n in names]
+        head = "time [s]," + ",".join(f"{n} [{self.unit(n)}]" for n in names)
+        rows = "\n".join(",".join(f"{v:.10g}" for v in (t, *vals)) for t, *vals in zip(self.time, *cols))
+        text = head + "\n" + rows + "\n"
+        if path is not None:
+            write_atomic(path, lambda p: p.write_text(text))
+        return text
+
+    def plot(self, signals: Iterable[str] | None = None) -> "Figure":
+        """One axis per quantity type (shared time axis)."""
+        from matplotlib.figure import Figure
+
+        names = list(signals) if signals is not None else (
+            self.select("node/*/speed") + self.select("shaft/*/torque"))
+        groups: dict[str, list[str]] = {}
+        for n in names:
+            groups.setdefault(n.rsplit("/", 1)[-1], []).append(n)
+        fig = Figure(figsize=(10, 2.6 * max(1, len(groups))), dpi=110, layout="constrained")
+        axes = fig.subplots(len(groups) or 1, 1, sharex=True, squeeze=False)[:, 0]
+        for ax, (q, members) in zip(axes, groups.items()):
+            scale, unit = (30.0 / np.pi, "rev/min") if q == "speed" else (1.0, self.unit(members[0]))
+            for n in members:
+                ax.plot(self.time, self[n] * scale, lw=0.9, label=n.split("/")[1])
+            ax.set_ylabel(f"{q} [{unit}]")
+            ax.grid(True, alpha=0.3)
+            ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+        axes[-1].set_xlabel("time [s]")
+        fig.suptitle(str(self.meta.get("machine", "")))
+        return fig
