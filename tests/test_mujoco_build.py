@@ -149,7 +149,7 @@ def test_gears_use_joint_equality_between_roots_else_tendon_equality():
         np.testing.assert_allclose(m.equality(e).solref, constraint_solref(1e-5, "implicitfast"))
         np.testing.assert_allclose(m.equality(e).solimp, SOLIMP)
     assert constraint_solref(1e-5, "implicitfast") == (2e-5, 1.0)
-    assert constraint_solref(1e-5, "RK4") == (1e-4, 1.0)
+    assert constraint_solref(1e-5, "RK4") == (5e-5, 1.0)
 
 
 def test_absolute_dampers_on_root_joint_or_angle_tendon():

@@ -487,6 +487,13 @@ def _rpm_name(rpm: float) -> str:
     return f"{rpm:g}" if rpm != int(rpm) else str(int(rpm))
 
 
+def motored(params: EngineCombustion) -> EngineCombustion:
+    """The same engine with no heat release: the pressure trace of a misfiring (motored) cylinder."""
+    from dataclasses import replace
+
+    return replace(params, combustion_efficiency=0.0)
+
+
 def write_tables(prefix: Path, rpms, params: EngineCombustion | None = None) -> list[Path]:
     """Write ``PREFIX.<rpm>`` tables (0..719 deg, 1 deg) for each speed.
 
@@ -547,9 +554,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("prefix", type=Path, help="output prefix, e.g. examples/pressure/cylpress")
     ap.add_argument("--rpm", default="750:6500:250", help="START:STOP:STEP (inclusive) or a,b,c [rev/min]")
     ap.add_argument("--summary", action="store_true", help="also print the Markdown peak-pressure table")
+    ap.add_argument("--motored", action="store_true",
+                    help="no heat release (combustion efficiency 0): the motored trace of a misfiring cylinder")
     args = ap.parse_args(argv)
     rpms = _rpm_range(args.rpm)
-    for path in write_tables(args.prefix, rpms):
+    params = motored(EngineCombustion()) if args.motored else None
+    for path in write_tables(args.prefix, rpms, params):
         print(path)
     if args.summary:
         print(summary_table(rpms))

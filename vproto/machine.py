@@ -45,6 +45,7 @@ __all__ = [
     "Excitation",
     "Cylinder",
     "TunedDamper",
+    "Governor",
     "AnalysisSettings",
     "Machine",
 ]
@@ -141,6 +142,7 @@ class Cylinder:
     pin_offset: float = 0.0  # [m]
     damping: float = 0.0  # cylinder damping to the mean-speed reference [N m s/rad]
     pressure: Optional["PressureTables"] = None
+    motored_pressure: Optional["PressureTables"] = None  # trace of a misfiring cylinder (time domain)
 
     def __post_init__(self) -> None:
         el = f"[[cylinder]] '{self.name}'"
@@ -201,6 +203,28 @@ class TunedDamper:
 
 
 @dataclass(frozen=True, kw_only=True)
+class Governor:
+    """Mean-speed governor at node ``at`` for the time domain.
+
+    A torsional spring and damper to a driver turning at the reference speed:
+    ``T = stiffness (θ_ref − θ) + damping (Ω_ref − ω)``.  This is also the PI
+    speed governor ``T = kp (Ω_ref − ω) + ki ∫(Ω_ref − ω) dt`` with
+    ``kp = damping`` and ``ki = stiffness``.
+    """
+
+    at: str
+    stiffness: float  # [N m/rad] (PI: ki)
+    damping: float  # [N m s/rad] (PI: kp)
+
+    def __post_init__(self) -> None:
+        el = f"[governor] at '{self.at}'"
+        _nonneg(el, "stiffness", self.stiffness, "governor stiffness (ki)", "N*m/rad")
+        _nonneg(el, "damping", self.damping, "governor damping (kp)", "N*m*s/rad")
+        _need(el, "stiffness", self.stiffness > 0 or self.damping > 0,
+              "a governor with stiffness (ki) or damping (kp) > 0", "both zero")
+
+
+@dataclass(frozen=True, kw_only=True)
 class AnalysisSettings:
     """Report and analysis settings (``[analysis]`` table of the model file)."""
 
@@ -238,6 +262,7 @@ class Machine:
     cylinders: tuple[Cylinder, ...] = ()
     tuned_dampers: tuple[TunedDamper, ...] = ()
     analysis: AnalysisSettings = field(default_factory=AnalysisSettings)
+    governor: Optional[Governor] = None
     source: Optional[str] = None  # the model file it came from, if any
 
     def __post_init__(self) -> None:
@@ -344,6 +369,8 @@ def _validate_topology(m: Machine) -> None:
         _need(el, "at", seen.get(c.at) != "tuned_damper", "an [[inertia]] node (a crank throw)", c.at)
     for t in m.tuned_dampers:
         ref(f"[[tuned_damper]] '{t.name}'", "at", t.at)
+    if m.governor is not None:
+        ref("[governor]", "at", m.governor.at)
     a = m.analysis
     for fld, n in (("nose", a.nose), ("flywheel", a.flywheel)):
         if n is not None:

@@ -43,7 +43,8 @@ SCHEMA: dict[str, dict[str, Field]] = {
                  "throw": Field("length"), "rod_length": Field("length"),
                  "reciprocating_mass": Field("mass"), "tdc_angle": Field("angle"),
                  "offset": Field("length", False, 0.0), "pin_offset": Field("length", False, 0.0),
-                 "damping": Field("damping", False, 0.0), "pressure": Field("str", False)},
+                 "damping": Field("damping", False, 0.0), "pressure": Field("str", False),
+                 "motored_pressure": Field("str", False)},
     "tuned_damper": {"name": Field("str", False), "at": _STR, "ring_inertia": Field("inertia"),
                      "tuning_ratio": Field("ratio", False), "stiffness": Field("stiffness", False),
                      "dynamic_magnifier": Field("ratio")},
@@ -54,7 +55,13 @@ ANALYSIS: dict[str, Field] = {
     "nose_limit": Field("angle", False), "strokes": Field("int", False),
     "sweep_rpm": Field("rpm3", False),
 }
-TOP_LEVEL = {"name", "description", "analysis", *SCHEMA}
+GOVERNOR: dict[str, Field] = {
+    "at": Field("str", False), "type": Field("str", False),
+    "stiffness": Field("stiffness", False), "damping": Field("damping", False),
+    "ki": Field("stiffness", False), "kp": Field("damping", False),
+    "frequency": Field("frequency", False), "damping_ratio": Field("ratio", False),
+}
+TOP_LEVEL = {"name", "description", "analysis", "governor", *SCHEMA}
 
 
 def load_machine(path: str | Path) -> Machine:
@@ -106,10 +113,45 @@ class _Loader:
         tds = tuple(self.build(TunedDamper, "tuned_damper", i, t, self.damper_extra)
                     for i, t in enumerate(tables["tuned_damper"]))
         analysis = self.analysis(doc.get("analysis", {}))
-        return self.wrap(lambda: Machine(
+        machine = self.wrap(lambda: Machine(
             name=name, inertias=inertias, shafts=shafts, dampers=dampers, gears=gears,
             excitations=excit, cylinders=cyls, tuned_dampers=tds, analysis=analysis, source=self.file,
         ), {})
+        if "governor" in doc:
+            from dataclasses import replace
+
+            gov = self.governor(doc["governor"], machine)
+            machine = self.wrap(lambda: replace(machine, governor=gov), doc["governor"])
+        return machine
+
+    def governor(self, table: Any, machine: Machine):
+        """``[governor]``: spring/damper (stiffness, damping), PI (kp, ki), or (frequency, damping_ratio)
+        of the rigid train on the governor spring."""
+        from vproto.machine import Governor
+
+        if not isinstance(table, dict):
+            raise self.err("model file", "governor", "a table [governor]", table)
+        kw = self.fields(GOVERNOR, table, "[governor]")
+        kind = kw.pop("type", "spring")
+        if kind not in ("spring", "pi"):
+            raise self.err("[governor]", "type", "'spring' or 'pi'", kind)
+        at = kw.pop("at", machine.flywheel)
+        groups = {"spring": ("stiffness", "damping"), "pi": ("ki", "kp"), "tuned": ("frequency", "damping_ratio")}
+        given = [g for g, keys in groups.items() if any(k in kw for k in keys)]
+        if len(given) != 1:
+            raise self.err("[governor]", None, "one of: stiffness and damping; kp and ki (type = 'pi'); "
+                           "frequency and damping_ratio", sorted(kw) or "none")
+        g = given[0]
+        a, b = groups[g]
+        if g == "tuned":
+            if a not in kw:
+                raise self.err("[governor]", a, "a governor frequency, e.g. '2 Hz'", "<missing>")
+            from vproto.governor import tuned_governor
+
+            k, c = tuned_governor(machine, kw[a], kw.get(b, 0.7))
+        else:
+            k, c = kw.get(a, 0.0), kw.get(b, 0.0)
+        return self.wrap(lambda: Governor(at=at, stiffness=k, damping=c), table)
 
     def array(self, doc: dict, key: str) -> list[dict]:
         v = doc.get(key, [])
@@ -183,9 +225,11 @@ class _Loader:
 
     def cylinder_extra(self, kw: dict, table: dict, element: str, index: int) -> None:
         kw.setdefault("name", f"cyl{index + 1}")
-        prefix = kw.pop("pressure", None)
-        if prefix is not None:
-            kw["pressure"] = load_pressure_tables(prefix, self.base_dir, model_file=self.file, element=element)
+        for key in ("pressure", "motored_pressure"):
+            prefix = kw.pop(key, None)
+            if prefix is not None:
+                kw[key] = load_pressure_tables(prefix, self.base_dir, model_file=self.file, element=element,
+                                               field=key)
 
     def damper_extra(self, kw: dict, table: dict, element: str, index: int) -> None:
         kw.setdefault("name", f"{kw['at']}_damper_ring")

@@ -41,7 +41,7 @@ Topology (world x is the shaft axis of every shaft line; angles in radians):
   geoms (class ``visual``, group 2).
 
 Equality constraints use ``solimp = (0.9999, 0.9999, 0.001, 0.5, 2)`` and
-``solref = (2·dt, 1)`` (Euler / implicit / implicitfast) or ``(10·dt, 1)``
+``solref = (2·dt, 1)`` (Euler / implicit / implicitfast) or ``(5·dt, 1)``
 (RK4), the settings measured in the project notes.
 
 At ``qpos0`` every node angle is 0 and the slider-cranks are closed exactly
@@ -99,8 +99,8 @@ _COLORS = {
 
 
 def constraint_solref(timestep: float, integrator: str) -> tuple[float, float]:
-    """``solref`` of the equality constraints: ``(2·dt, 1)``, or ``(10·dt, 1)`` for RK4."""
-    return ((10.0 if integrator.lower() == "rk4" else 2.0) * timestep, 1.0)
+    """``solref`` of the equality constraints: ``(2·dt, 1)``, or ``(5·dt, 1)`` for RK4 (notes §3: crank acceleration error 4e-5)."""
+    return ((5.0 if integrator.lower() == "rk4" else 2.0) * timestep, 1.0)
 
 
 @dataclass(frozen=True)
@@ -132,6 +132,7 @@ class MujocoBuild:
     cylinder_piston_joint: Mapping[str, str]
     cylinder_equality: Mapping[str, str]
     mesh_files: Mapping[str, str]  # mesh name -> STL file name (in the spec's assets)
+    driver_joint: str | None = None  # the constant-speed driver's hinge (time-domain builds only)
 
     def compile(self) -> mujoco.MjModel:
         """Compile the spec; MuJoCo's compile errors come back as :class:`BuildError`."""
@@ -353,6 +354,7 @@ def build_spec(
     timestep: float = 2e-5,
     integrator: str = "implicitfast",
     meshdir: str | Path | None = None,
+    driver: bool = False,
 ) -> MujocoBuild:
     """Build the ``MjSpec`` of ``machine`` (see the module docstring for the topology).
 
@@ -364,6 +366,10 @@ def build_spec(
     meshdir : folder for the visual meshes.  ``None`` keeps the STL data in
         the spec's in-memory assets; a path writes the STL files there (via
         :func:`vproto.meshes.generate_meshes`) and points the spec at it.
+    driver : add the constant-speed driver of the time domain: a body hinged to
+        the world (unit inertia, nothing attached) whose angle and speed are the
+        mean-speed reference θ_ref, Ω_ref of governors, reference dampers and
+        harmonic excitations; integrated exactly at constant speed.
     """
     key = str(integrator).lower()
     if key not in _INTEGRATORS:
@@ -372,14 +378,15 @@ def build_spec(
     if not _finite_pos(timestep):
         raise BuildError(f"machine {machine.name!r}: timestep: expected a positive time step [s], got {timestep!r}")
     try:
-        return _build(machine, float(timestep), key, meshdir)
+        return _build(machine, float(timestep), key, meshdir, driver)
     except BuildError:
         raise
     except ValueError as err:  # MjSpec rejects an element (e.g. a repeated name)
         raise BuildError(f"machine {machine.name!r}: MuJoCo could not compile the model: {err}") from err
 
 
-def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | None) -> MujocoBuild:
+def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | None,
+           driver: bool = False) -> MujocoBuild:
     spec = mujoco.MjSpec()
     spec.modelname = machine.name
     spec.compiler.degree = False
@@ -546,6 +553,18 @@ def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | No
         names = _add_cylinder(spec, visual, c, bodies[c.at], pos[c.at], offsets[c.name], solref)
         rod_body[c.name], rod_joint[c.name], piston_body[c.name], piston_joint[c.name], cyl_eq[c.name] = names
 
+    driver_joint = None
+    if driver:
+        body = spec.worldbody.add_body(name="driver", pos=[-0.25, 0.0, 0.0],
+                                       info="constant-speed driver: the mean-speed reference of the time domain")
+        body.explicitinertial = True
+        body.mass = 1.0
+        body.ipos = [0.0, 0.0, 0.0]
+        body.iquat = [1.0, 0.0, 0.0, 0.0]
+        body.inertia = [1.0, 1.0, 1.0]
+        driver_joint = body.add_joint(name="driver/hinge", type=mujoco.mjtJoint.mjJNT_HINGE,
+                                      axis=[1.0, 0.0, 0.0]).name
+
     return MujocoBuild(
         machine=machine, spec=spec, timestep=float(timestep), integrator=key,
         node_body=node_body, node_joint=node_joint, node_parent=parent, node_tendon=node_tendon,
@@ -553,6 +572,7 @@ def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | No
         tuned_damper_stiffness=dict(k_td), tuned_damper_damping=c_td,
         cylinder_rod_body=rod_body, cylinder_rod_joint=rod_joint, cylinder_piston_body=piston_body,
         cylinder_piston_joint=piston_joint, cylinder_equality=cyl_eq, mesh_files=mesh_files,
+        driver_joint=driver_joint,
     )
 
 

@@ -116,7 +116,7 @@ _SUFFIX = re.compile(r"^(?P<rpm>\d+(?:\.\d+)?)$")
 
 
 def load_pressure_tables(prefix: str, directory: Path, *, model_file: str | None,
-                         element: str) -> PressureTables:
+                         element: str, field: str = "pressure") -> PressureTables:
     """Find and read every ``PREFIX.<rpm>`` file in ``directory``."""
     base = Path(prefix)
     folder = (directory / base.parent) if not base.is_absolute() else base.parent
@@ -130,7 +130,7 @@ def load_pressure_tables(prefix: str, directory: Path, *, model_file: str | None
             if m and path.is_file():
                 tables.append(read_pressure_table(path, float(m.group("rpm"))))
     if not tables:
-        raise ModelError(file=model_file, element=element, field="pressure",
+        raise ModelError(file=model_file, element=element, field=field,
                          allowed=f"a prefix with files '{stem}.<rpm>' in {folder}",
                          given=prefix)
     tables.sort(key=lambda t: t.rpm)

@@ -41,6 +41,7 @@ class SimResult:
     labels: tuple[str, ...]
     units: tuple[str, ...]
     meta: dict = field(default_factory=dict)
+    qpos: np.ndarray | None = None  # (n, nq) MuJoCo positions at the samples, for 3-D replay
 
     def __post_init__(self) -> None:
         if self.data.shape != (self.time.size, len(self.labels)) or len(self.units) != len(self.labels):
@@ -69,23 +70,26 @@ class SimResult:
         """The samples with ``t0 <= time <= t1``."""
         t1 = self.time[-1] if t1 is None else t1
         keep = (self.time >= t0 - 1e-15) & (self.time <= t1 + 1e-15)
-        return SimResult(self.time[keep], self.data[keep], self.labels, self.units, dict(self.meta))
+        return SimResult(self.time[keep], self.data[keep], self.labels, self.units, dict(self.meta),
+                         None if self.qpos is None else self.qpos[keep])
 
     # ----- persistence
     def save(self, path: str | Path) -> Path:
         """Write an ``.npz`` (atomically) that :meth:`load` reads back exactly."""
         def writer(p: Path) -> None:
+            extra = {} if self.qpos is None else {"qpos": self.qpos}
             with open(p, "wb") as fh:
                 np.savez_compressed(fh, time=self.time, data=self.data,
                                     labels=np.array(self.labels), units=np.array(self.units),
-                                    meta=np.array(json.dumps(self.meta, default=str)))
+                                    meta=np.array(json.dumps(self.meta, default=str)), **extra)
         return write_atomic(path, writer)
 
     @classmethod
     def load(cls, path: str | Path) -> "SimResult":
         with np.load(path, allow_pickle=False) as z:
             return cls(time=z["time"], data=z["data"], labels=tuple(str(x) for x in z["labels"]),
-                       units=tuple(str(x) for x in z["units"]), meta=json.loads(str(z["meta"])))
+                       units=tuple(str(x) for x in z["units"]), meta=json.loads(str(z["meta"])),
+                       qpos=z["qpos"] if "qpos" in z.files else None)
 
     def to_csv(self, path: str | Path | None = None, signals: Sequence[str] | None = None) -> str:
         names = list(signals or self.labels)

@@ -32,6 +32,7 @@ DIMENSIONS: dict[str, tuple[str, str]] = {
     "linear_stiffness": ("[mass] / [time] ** 2", "N/m"),
     "linear_damping": ("[mass] / [time]", "N*s/m"),
     "time": ("[time]", "s"),
+    "frequency": ("1 / [time]", "Hz"),
 }
 
 
@@ -101,6 +102,7 @@ def _example(kind: str) -> str:
         "linear_stiffness": "5e8 N/m",
         "linear_damping": "5000 N*s/m",
         "time": "0.1 s",
+        "frequency": "2 Hz",
     }[kind]
 
 

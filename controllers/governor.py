@@ -1,0 +1,24 @@
+"""Mean-speed governor: spring and damper to the constant-speed driver (or PI on speed).
+
+``T = k (θ_ref − θ) + c (Ω_ref − ω)``; with ``ki = k`` and ``kp = c`` this is
+the PI governor ``T = kp (Ω_ref − ω) + ki ∫ (Ω_ref − ω) dt`` (the integral of the
+speed error is the angle lag behind the driver).
+"""
+
+from __future__ import annotations
+
+__all__ = ["governor_torque"]
+
+
+def _njit(fn):
+    try:
+        import numba
+    except ImportError:  # pragma: no cover
+        return fn
+    return numba.njit(cache=False, nogil=True)(fn)
+
+
+@_njit
+def governor_torque(k, c, theta_ref, omega_ref, theta, omega):
+    """Torque [N m] on the governed node."""
+    return k * (theta_ref - theta) + c * (omega_ref - omega)

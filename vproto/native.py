@@ -1,0 +1,203 @@
+"""The compiled control callback of the time domain (numba ``cfunc``).
+
+MuJoCo calls ``mjcb_control`` at every evaluation of the dynamics (four
+times per RK4 step); a Python callable there costs as much as the step
+itself, so the built-in controllers run in one compiled kernel.  Its physics
+lives in the controllers' cores (:mod:`vproto.controllers`), which are plain
+numba functions, callable and tested from Python.
+
+The kernel is compiled once per process.  It finds the arrays of the current
+run through a small context block (``_Context``): the addresses of ``qpos``,
+``qvel``, ``qfrc_applied`` and of the run's parameter arrays.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+from functools import cache
+
+import numpy as np
+
+__all__ = ["KernelPlan", "compile_kernel", "install", "uninstall", "kernel_torques"]
+
+# layout of the integer parameter block (offsets into I)
+_HEADER = 16
+
+
+@dataclass(frozen=True, eq=False)
+class KernelPlan:
+    """Everything the kernel needs, as flat arrays (see :func:`vproto.simulate.plan_kernel`).
+
+    Integer block ``I`` (header then CSR lists), float block ``P``.
+    """
+
+    I: np.ndarray  # int64
+    P: np.ndarray  # float64
+    tables: np.ndarray  # float64, pressure tables (n_sets*n_speeds*n_angles), uniform in angle
+
+
+def _numba():
+    import numba
+    from numba import types
+    from numba.core import cgutils
+    from numba.extending import intrinsic
+
+    @intrinsic
+    def voidptr(typingctx, src):
+        sig = types.voidptr(src)
+
+        def codegen(cgctx, builder, sig, args):
+            return builder.inttoptr(args[0], cgutils.voidptr_t)
+
+        return sig, codegen
+
+    return numba, types, voidptr
+
+
+@cache
+def _compiled():
+    """Compile the kernel (once per process) and allocate its context block."""
+    numba, types, voidptr = _numba()
+    from numba import carray
+
+    from vproto.controllers.gas_pressure import table_pressure
+    from vproto.controllers.governor import governor_torque
+
+    ctx = np.zeros(8, dtype=np.int64)
+    CTX = ctx.ctypes.data
+
+    @numba.njit(cache=False, nogil=True)
+    def body(qpos, qvel, qfrc, I, P, tables):
+        nv = I[0]
+        n_nodes = I[1]
+        n_cyl = I[2]
+        n_ref = I[3]
+        n_exc = I[4]
+        gov_node = I[5]
+        drv = I[6]
+        ptr = I[7]  # node CSR start (n_nodes + 1 entries) in I
+        idx = I[8]  # node CSR dof list in I
+        cyl = I[9]  # per cylinder: throw node, piston dof, table set  (3 ints) in I
+        refn = I[10]  # per reference damper: node (1 int)
+        excn = I[11]  # per excitation: node (1 int)
+        n_ang = I[12]
+        n_spd = I[13]
+        for k in range(nv):
+            qfrc[k] = 0.0
+        th_ref = qpos[drv]
+        w_ref = qvel[drv]
+        # ramp of the driver: P[0] = angular acceleration [rad/s²] until P[1] = end speed
+        if P[0] > 0.0 and w_ref < P[1]:
+            qfrc[drv] += P[0]
+        elif P[0] < 0.0 and w_ref > P[1]:
+            qfrc[drv] += P[0]
+        # governor on node gov_node: P[2] = k, P[3] = c
+        if gov_node >= 0:
+            th = 0.0
+            w = 0.0
+            for j in range(I[ptr + gov_node], I[ptr + gov_node + 1]):
+                th += qpos[I[idx + j]]
+                w += qvel[I[idx + j]]
+            t = governor_torque(P[2], P[3], th_ref, w_ref, th, w)
+            for j in range(I[ptr + gov_node], I[ptr + gov_node + 1]):
+                qfrc[I[idx + j]] += t
+        # reference dampers: the model damps absolute speed (−cω); adding cΩ_ref makes it −c(ω − Ω_ref)
+        base = 8
+        for r in range(n_ref):
+            node = I[refn + r]
+            t = P[base + r] * w_ref
+            for j in range(I[ptr + node], I[ptr + node + 1]):
+                qfrc[I[idx + j]] += t
+        base += n_ref
+        # harmonic excitations A cos(n θ_ref + φ)
+        for e in range(n_exc):
+            node = I[excn + e]
+            t = P[base + 3 * e] * np.cos(P[base + 3 * e + 1] * th_ref + P[base + 3 * e + 2])
+            for j in range(I[ptr + node], I[ptr + node + 1]):
+                qfrc[I[idx + j]] += t
+        base += 3 * n_exc
+        # gas force on the pistons: p(ψ, speed)·A towards the crank
+        speed_rpm = 0.0
+        if gov_node >= 0:
+            for j in range(I[ptr + gov_node], I[ptr + gov_node + 1]):
+                speed_rpm += qvel[I[idx + j]]
+        speed_rpm *= 30.0 / np.pi
+        speeds = P[base: base + n_spd]
+        base += n_spd
+        for c in range(n_cyl):
+            node = I[cyl + 3 * c]
+            dof = I[cyl + 3 * c + 1]
+            tset = I[cyl + 3 * c + 2]
+            if tset < 0:
+                continue
+            th = 0.0
+            for j in range(I[ptr + node], I[ptr + node + 1]):
+                th += qpos[I[idx + j]]
+            psi = th - P[base + 2 * c]  # tdc angle + geometric TDC offset
+            p = table_pressure(tables, tset, n_spd, n_ang, speeds, speed_rpm, psi)
+            qfrc[dof] -= p * P[base + 2 * c + 1]
+
+    @numba.cfunc(types.void(types.voidptr, types.voidptr), nopython=True)
+    def callback(m_, d_):
+        c = carray(voidptr(CTX), (8,), dtype=np.int64)
+        qpos = carray(voidptr(c[0]), (c[6],), dtype=np.float64)
+        qvel = carray(voidptr(c[1]), (c[7],), dtype=np.float64)
+        qfrc = carray(voidptr(c[2]), (c[7],), dtype=np.float64)
+        I = carray(voidptr(c[3]), (c[4] & 0xFFFFFFFF,), dtype=np.int64)
+        P = carray(voidptr(c[5]), (c[4] >> 32,), dtype=np.float64)
+        tables = carray(voidptr(I[14]), (I[15],), dtype=np.float64)
+        body(qpos, qvel, qfrc, I, P, tables)
+
+    return ctx, callback, body
+
+
+_LOCK = threading.Lock()
+
+
+def compile_kernel() -> None:
+    """Compile the kernel now (a second or two, once per process) rather than in the first step."""
+    _compiled()
+
+
+def install(model, data, plan: KernelPlan) -> None:
+    """Point the kernel at ``data`` and ``plan`` and register it as MuJoCo's control callback."""
+    import mujoco
+
+    ctx, callback, _ = _compiled()
+    if not _LOCK.acquire(blocking=False):
+        from vproto.errors import SimulationError
+
+        raise SimulationError("another vproto simulation is running in this process; MuJoCo's control "
+                              "callback is process-global: run simulations one after another or in processes")
+    plan.I[14] = plan.tables.ctypes.data
+    plan.I[15] = plan.tables.size
+    ctx[0] = data.qpos.ctypes.data
+    ctx[1] = data.qvel.ctypes.data
+    ctx[2] = data.qfrc_applied.ctypes.data
+    ctx[3] = plan.I.ctypes.data
+    ctx[4] = plan.I.size | (plan.P.size << 32)
+    ctx[5] = plan.P.ctypes.data
+    ctx[6] = model.nq
+    ctx[7] = model.nv
+    mujoco.set_mjcb_control(callback.ctypes)
+
+
+def uninstall() -> None:
+    import mujoco
+
+    mujoco.set_mjcb_control(None)
+    ctx, _, _ = _compiled()
+    ctx[:] = 0
+    if _LOCK.locked():
+        _LOCK.release()
+
+
+def kernel_torques(plan: KernelPlan, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
+    """The generalised forces the kernel writes for one state (for tests and probes)."""
+    _, _, body = _compiled()
+    plan.I[14] = plan.tables.ctypes.data
+    plan.I[15] = plan.tables.size
+    qfrc = np.zeros(qvel.size)
+    body(np.ascontiguousarray(qpos, float), np.ascontiguousarray(qvel, float), qfrc, plan.I, plan.P, plan.tables)
+    return qfrc

@@ -1,0 +1,560 @@
+"""Time-domain simulation of a machine on its MuJoCo model.
+
+``simulate(machine, config)`` builds the real-body MuJoCo model (with a
+constant-speed driver as the mean-speed reference), installs the compiled
+control kernel (:mod:`vproto.native`) that runs the built-in controllers at
+every evaluation of the dynamics, integrates, and returns a
+:class:`~vproto.simresult.SimResult` of probes computed from the sampled
+MuJoCo state.
+
+Integrator and step (see README, "Time domain"): RK4 by default.  Its phase
+error on a mode of angular frequency ω is ``−(ωh)⁴/120`` and it treats the
+damping without the first-order ``ζωh/2`` frequency shift of Euler-type
+schemes, so the I4's 496 Hz mode comes out within 1e-4 at h = 8e-5 s; the
+stability limit is ``ω_max h < 2.78`` (the stiffest mode of the lumped twin).
+At constant speed the step is shortened so that a working cycle is a whole
+number of steps and samples (order analysis without leakage).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time as _time
+import warnings
+from dataclasses import dataclass, field
+from typing import Protocol, Sequence
+
+import numpy as np
+
+from vproto import slider_crank
+from vproto.errors import ModelError, SimulationError
+from vproto.machine import Governor, Machine
+from vproto.native import KernelPlan
+from vproto.simresult import SimResult, label
+from vproto.units import rpm_to_rad_s
+
+__all__ = ["SimConfig", "simulate", "Controller", "GasPressure", "ReferenceDamping", "HarmonicExcitation",
+           "SpeedGovernor", "default_controllers", "expected_frequency_error", "TABLE_POINTS"]
+
+TABLE_POINTS = 2880  # 0.25 deg grid: exact for tables given every 1, 0.5 or 0.25 deg
+RK4_STABILITY = 2.78  # |λ h| limit of RK4 on the imaginary axis
+
+
+@dataclass(frozen=True, kw_only=True)
+class SimConfig:
+    """How to run: speed, length, step, integrator, sampling.
+
+    ``rpm`` is the driver's (mean) speed at the start; with ``rpm_end`` and
+    ``ramp_time`` the driver ramps linearly to ``rpm_end`` over ``ramp_time``
+    seconds (a run-up or run-down) and holds it.  Give ``cycles`` (working
+    cycles at ``rpm``) or ``duration`` [s].
+    """
+
+    rpm: float
+    cycles: float | None = None
+    duration: float | None = None
+    timestep: float = 8e-5  # the largest step [s]; shortened to fit whole cycles
+    integrator: str = "RK4"
+    samples_per_cycle: int = 240
+    rpm_end: float | None = None
+    ramp_time: float | None = None
+    misfire: tuple[str, ...] = ()
+    start: str = "periodic"  # "periodic": the linear steady state; "rigid": all nodes at speed, no twist
+    check_timestep: bool = True
+    max_residual: float = 5e-4  # largest loop-closure violation [m] before the run is stopped
+    progress: bool = False
+
+    def __post_init__(self) -> None:
+        def bad(fld: str, allowed: str, given) -> ModelError:
+            return ModelError(file=None, element="simulation", field=fld, allowed=allowed, given=given)
+
+        if not (math.isfinite(self.rpm) and self.rpm > 0):
+            raise bad("rpm", "a positive speed [rev/min]", self.rpm)
+        if (self.cycles is None) == (self.duration is None):
+            raise bad("cycles", "exactly one of cycles and duration", "both" if self.cycles else "neither")
+        length = self.cycles if self.cycles is not None else self.duration
+        if not (math.isfinite(length) and length > 0):
+            raise bad("cycles" if self.cycles is not None else "duration", "a positive value", length)
+        if not (math.isfinite(self.timestep) and 0 < self.timestep < 1e-2):
+            raise bad("timestep", "a step between 0 and 0.01 s", self.timestep)
+        if self.integrator not in ("RK4", "implicitfast", "Euler", "implicit"):
+            raise bad("integrator", "'RK4', 'implicitfast', 'Euler' or 'implicit'", self.integrator)
+        if (self.rpm_end is None) != (self.ramp_time is None):
+            raise bad("rpm_end", "rpm_end together with ramp_time", "only one of them")
+        if self.ramp_time is not None and not (self.ramp_time > 0 and self.rpm_end > 0):
+            raise bad("ramp_time", "a positive ramp time [s] and end speed [rev/min]", self.ramp_time)
+        if self.start not in ("periodic", "rigid"):
+            raise bad("start", "'periodic' or 'rigid'", self.start)
+        if self.samples_per_cycle < 24:
+            raise bad("samples_per_cycle", "at least 24", self.samples_per_cycle)
+
+
+# ---------------------------------------------------------------- controllers
+
+@dataclass
+class _Plan:
+    """Collects what the controllers contribute to the kernel."""
+
+    machine: Machine
+    build: object
+    model: object
+    rpm: float
+    node_index: dict
+    governor: Governor | None = None
+    ref_damping: list = field(default_factory=list)  # (node, c)
+    excitations: list = field(default_factory=list)  # (node, amplitude, order, phase)
+    cylinders: list = field(default_factory=list)  # (cylinder, tables or None)
+
+
+class Controller(Protocol):
+    """A controller adds its physics to the compiled kernel.
+
+    Each built-in controller is a thin adapter: it reads the machine
+    description and hands the parameters of its pure core (a numba function
+    in :mod:`vproto.controllers`) to the kernel plan.
+    """
+
+    def contribute(self, plan: _Plan) -> None: ...
+
+
+@dataclass(frozen=True)
+class GasPressure:
+    """Gas force on each piston from its pressure tables at the current crank angle and speed;
+    cylinders named in ``misfire`` use their motored trace."""
+
+    misfire: tuple[str, ...] = ()
+
+    def contribute(self, plan: _Plan) -> None:
+        names = {c.name for c in plan.machine.cylinders}
+        for n in self.misfire:
+            if n not in names:
+                raise ModelError(file=plan.machine.source, element="simulation", field="misfire",
+                                 allowed=f"a cylinder name, one of {sorted(names)}", given=n)
+        for c in plan.machine.cylinders:
+            tables = c.pressure
+            if c.name in self.misfire:
+                if c.motored_pressure is None:
+                    raise ModelError(file=plan.machine.source, element=f"[[cylinder]] '{c.name}'",
+                                     field="motored_pressure",
+                                     allowed="motored pressure tables to simulate a misfire", given="<missing>")
+                tables = c.motored_pressure
+            plan.cylinders.append((c, tables))
+
+
+@dataclass(frozen=True)
+class ReferenceDamping:
+    """Cylinder damping and ``[[damper]]``s relative to a reference turning at the mean speed.
+
+    The MuJoCo model damps the absolute speed (``−cω``, integrated with the
+    passive forces); this adds ``c Ω_ref`` so the net torque is ``−c (ω − Ω_ref)``.
+    """
+
+    def contribute(self, plan: _Plan) -> None:
+        for d in plan.machine.dampers:
+            plan.ref_damping.append((d.at, d.damping))
+        for c in plan.machine.cylinders:
+            if c.damping:
+                plan.ref_damping.append((c.at, c.damping))
+
+
+@dataclass(frozen=True)
+class HarmonicExcitation:
+    """``[[excitation]]`` torques ``A cos(n θ_ref + φ)``, θ_ref the driver (mean) crank angle."""
+
+    def contribute(self, plan: _Plan) -> None:
+        for x in plan.machine.excitations:
+            plan.excitations.append((x.at, x.amplitude, x.order, x.phase))
+
+
+@dataclass(frozen=True)
+class SpeedGovernor:
+    """Holds the mean speed: spring and damper from a node to the driver (= PI on speed)."""
+
+    governor: Governor
+
+    def contribute(self, plan: _Plan) -> None:
+        plan.governor = self.governor
+
+
+def default_controllers(machine: Machine, config: SimConfig) -> list:
+    """Gas pressure, reference damping, harmonic excitation and the model's governor
+    (or a default soft one that leaves the excited orders unaffected)."""
+    from vproto.excitation import excited_orders
+    from vproto.governor import default_governor
+
+    gov = machine.governor
+    if gov is None:
+        orders = excited_orders(machine) or (1.0,)
+        gov = default_governor(machine, min(config.rpm, config.rpm_end or config.rpm), min(orders))
+    return [GasPressure(misfire=tuple(config.misfire)), ReferenceDamping(), HarmonicExcitation(),
+            SpeedGovernor(gov)]
+
+
+def _kernel_plan(plan: _Plan, ramp_accel: float, ramp_end: float) -> KernelPlan:
+    model, build = plan.model, plan.build
+    A = build.node_map(model)
+    names = plan.machine.node_names
+    ptr = [0]
+    dofs: list[int] = []
+    for i in range(len(names)):
+        nz = np.flatnonzero(A[i])
+        dofs.extend(int(j) for j in nz)
+        ptr.append(len(dofs))
+    sets: list = []
+    cyl_rows = []
+    for c, tables in plan.cylinders:
+        if tables is None:
+            tset = -1
+        else:
+            if all(t is not tables for t in sets):
+                sets.append(tables)
+            tset = next(k for k, t in enumerate(sets) if t is tables)
+        dof = int(model.jnt_dofadr[model.joint(build.cylinder_piston_joint[c.name]).id])
+        cyl_rows.append((plan.node_index[c.at], dof, tset))
+    speeds = np.unique(np.concatenate([np.array(t.speeds_rpm, float) for t in sets])) if sets else np.zeros(1)
+    if sets:
+        from vproto.controllers.gas_pressure import resample_tables
+        from vproto.excitation import table_weights
+
+        data = []
+        for t in sets:
+            sp, grid = resample_tables(t, TABLE_POINTS)
+            data.append(table_weights(sp, speeds) @ grid)  # exact: piecewise linear in speed
+        tables = np.ascontiguousarray(np.stack(data).ravel())
+    else:
+        tables = np.zeros(1)
+    ref = [(plan.node_index[n], c) for n, c in plan.ref_damping]
+    exc = [(plan.node_index[n], a, o, p) for n, a, o, p in plan.excitations]
+    gov = plan.governor
+    driver_dof = int(model.jnt_dofadr[model.joint(build.driver_joint).id])
+    n_i = 16
+    I = [model.nv, len(names), len(cyl_rows), len(ref), len(exc),
+         plan.node_index[gov.at] if gov else -1, driver_dof, 0, 0, 0, 0, 0, TABLE_POINTS, speeds.size, 0, 0]
+    I[7] = n_i
+    I.extend(ptr)
+    I[8] = len(I)
+    I.extend(dofs)
+    I[9] = len(I)
+    for row in cyl_rows:
+        I.extend(row)
+    I[10] = len(I)
+    I.extend(n for n, _ in ref)
+    I[11] = len(I)
+    I.extend(n for n, *_ in exc)
+    P = [ramp_accel, ramp_end, gov.stiffness if gov else 0.0, gov.damping if gov else 0.0, 0.0, 0.0, 0.0, 0.0]
+    P.extend(c for _, c in ref)
+    for _, a, o, p in exc:
+        P.extend((a, o, p))
+    P.extend(speeds.tolist())
+    for c, _ in plan.cylinders:
+        P.extend((c.tdc_angle + slider_crank.tdc_angle_offset(c.throw, c.rod_length, c.eccentricity),
+                  c.piston_area))
+    return KernelPlan(I=np.array(I, dtype=np.int64), P=np.array(P, dtype=float), tables=tables)
+
+
+# ---------------------------------------------------------------- checks
+
+def expected_frequency_error(f_hz: float, h: float, integrator: str, zeta: float = 0.0) -> float:
+    """Relative frequency error of a mode integrated with step h (measured error laws, notes §1)."""
+    wh = 2 * math.pi * f_hz * h
+    if integrator == "RK4":
+        return wh**4 / 120.0
+    return wh**2 / 24.0 + zeta * wh / 2.0
+
+
+def _check_step(machine: Machine, h: float, integrator: str, gov: Governor | None) -> dict:
+    from vproto.lumped import LumpedTwin
+
+    modes = LumpedTwin.cached(machine).modes()
+    f = modes.frequencies_hz
+    if not len(f):
+        return {"first_mode_hz": None, "max_mode_hz": None, "expected_first_mode_error": 0.0}
+    w_max = 2 * math.pi * float(f[-1])
+    limit = RK4_STABILITY if integrator == "RK4" else 2.0
+    if w_max * h > 0.9 * limit:
+        h_ok = 0.8 * limit / w_max
+        raise SimulationError(
+            f"time step {h:.3g} s is too large for the stiffest mode of '{machine.name}' ({f[-1]:.0f} Hz): "
+            f"{integrator} is stable only for ω_max·h < {limit:g} (here {w_max * h:.2f}); "
+            f"use a step of at most {h_ok:.2g} s (--dt {h_ok:.2g})")
+    err = expected_frequency_error(float(f[0]), h, integrator, float(modes.damping_ratios[0]))
+    if err > 1e-3:
+        warnings.warn(f"time step {h:.3g} s with {integrator}: expected error of the first mode "
+                      f"({f[0]:.1f} Hz) {100 * err:.2g} % (> 0.1 %); a smaller step or RK4 reduces it",
+                      stacklevel=3)
+    return {"first_mode_hz": float(f[0]), "max_mode_hz": float(f[-1]), "expected_first_mode_error": err}
+
+
+# ---------------------------------------------------------------- initial state
+
+def _initial_state(machine: Machine, rpm: float, gov: Governor | None, how: str) -> tuple[np.ndarray, np.ndarray]:
+    """Node angles and speeds at t = 0 (θ_ref = 0, Ω_ref = Ω).
+
+    ``periodic``: the linear periodic steady state at ``rpm`` (the sweep's
+    phasors of every excited order) plus the static twist under the mean
+    torque held by the governor, so start-up transients are small.
+    """
+    from vproto.excitation import excited_orders
+    from vproto.lumped import LumpedTwin
+    from vproto.sweep import sweep
+
+    twin = LumpedTwin.cached(machine)
+    n = len(twin.node_names)
+    omega = rpm_to_rad_s(rpm)
+    T = twin.transform
+    angles = np.zeros(n)
+    speeds = omega * (T @ np.ones(T.shape[1]))  # geared nodes turn at their ratio
+    if how == "rigid":
+        return angles, speeds
+    orders = excited_orders(machine)
+    if orders:
+        res = sweep(machine, [rpm], twin=twin)
+        X = res.response[0]  # (n_orders, n_nodes)
+        w = omega * np.asarray(res.orders)
+        angles = angles + X.real.sum(axis=0)
+        speeds = speeds + (1j * w[:, None] * X).real.sum(axis=0)
+    # mean torque per node (cylinders' mean gas torque) held by the governor spring
+    mean = np.zeros(n)
+    if machine.cylinders:
+        from vproto.excitation import cylinder_torque
+
+        theta = np.arange(machine.analysis.harmonics_points) * (machine.cycle_angle / machine.analysis.harmonics_points)
+        for c in machine.cylinders:
+            mean[twin.node_names.index(c.at)] += float(np.mean(cylinder_torque(c, rpm, theta)))
+    if gov is not None and gov.stiffness > 0 and np.any(mean):
+        K = twin.K.copy()
+        g = twin.node_names.index(gov.at)
+        K[g, g] += gov.stiffness
+        Kr = T.T @ K @ T
+        angles = angles + T @ np.linalg.solve(Kr, T.T @ mean)
+    return angles, speeds
+
+
+# ---------------------------------------------------------------- probes
+
+def _probes(machine: Machine, build, model, qpos: np.ndarray, qvel: np.ndarray, plan: KernelPlan,
+            gov: Governor | None, cyl_tables: dict) -> tuple[np.ndarray, list[str], list[str]]:
+    A = build.node_map(model)
+    theta = qpos[:, :model.nv] @ A.T  # hinges and slides: qpos index = dof index (no free/ball joints)
+    omega = qvel @ A.T
+    cols: list[np.ndarray] = []
+    labels: list[str] = []
+    units: list[str] = []
+
+    def add(lbl: str, unit: str, values: np.ndarray) -> None:
+        labels.append(lbl)
+        units.append(unit)
+        cols.append(np.asarray(values, float))
+
+    names = machine.node_names
+    for i, n in enumerate(names):
+        add(label("node", n, "angle"), "rad", theta[:, i])
+    for i, n in enumerate(names):
+        add(label("node", n, "speed"), "rad/s", omega[:, i])
+    idx = {n: i for i, n in enumerate(names)}
+    for s in machine.shafts:
+        a, b = idx[s.between[0]], idx[s.between[1]]
+        tw = theta[:, a] - theta[:, b]
+        add(label("shaft", s.name, "twist"), "rad", tw)
+        add(label("shaft", s.name, "torque"), "N*m", s.stiffness * tw + s.damping * (omega[:, a] - omega[:, b]))
+    drv = int(model.jnt_dofadr[model.joint(build.driver_joint).id])
+    add(label("driver", "driver", "angle"), "rad", qpos[:, drv])
+    add(label("driver", "driver", "speed"), "rad/s", qvel[:, drv])
+    if gov is not None:
+        g = idx[gov.at]
+        add(label("governor", gov.at, "torque"), "N*m",
+            gov.stiffness * (qpos[:, drv] - theta[:, g]) + gov.damping * (qvel[:, drv] - omega[:, g]))
+    residual = np.zeros(qpos.shape[0])
+    speed_rpm = (omega[:, idx[gov.at]] if gov is not None else qvel[:, drv]) * 30.0 / math.pi
+    for c in machine.cylinders:
+        j = int(model.jnt_qposadr[model.joint(build.cylinder_piston_joint[c.name]).id])
+        th = theta[:, idx[c.at]]
+        tc = th - c.tdc_angle
+        x = qpos[:, j]
+        residual = np.maximum(residual, np.abs(x - slider_crank.piston_position(tc, c.throw, c.rod_length,
+                                                                                 c.eccentricity)))
+        tables = cyl_tables.get(c.name)
+        if tables is not None:
+            from vproto.excitation import table_weights
+
+            psi = tc - slider_crank.tdc_angle_offset(c.throw, c.rod_length, c.eccentricity)
+            W = table_weights(tables.speeds_rpm, speed_rpm)  # (n, n_tables)
+            P = np.stack([t.at(psi) for t in tables.tables], axis=1)
+            p = np.sum(W * P, axis=1)
+        else:
+            p = np.zeros_like(x)
+        add(label("cylinder", c.name, "pressure"), "Pa", p)
+        add(label("cylinder", c.name, "piston_force"), "N", p * c.piston_area)
+        add(label("cylinder", c.name, "piston_position"), "m", x)
+    if machine.cylinders:
+        add("constraint/loop/residual", "m", residual)
+    return np.stack(cols, axis=1), labels, units
+
+
+# ---------------------------------------------------------------- the loop
+
+def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | None = None) -> SimResult:
+    """Run ``machine`` in the time domain; returns the sampled probes (see :mod:`vproto.simresult`)."""
+    import mujoco
+
+    from vproto import native
+    from vproto.mujoco_build import build_spec
+
+    controllers = list(controllers) if controllers is not None else default_controllers(machine, config)
+    omega0 = rpm_to_rad_s(config.rpm)
+    cycle_time = machine.cycle_angle / omega0
+    ramp = config.rpm_end is not None
+    if config.cycles is not None:
+        duration = config.cycles * cycle_time
+    else:
+        duration = float(config.duration)
+    if ramp:
+        h = config.timestep
+        every = max(1, int(round(cycle_time / config.samples_per_cycle / h)))
+    else:  # whole steps per cycle, a whole number of them per sample
+        steps = math.ceil(cycle_time / config.timestep - 1e-9)
+        every = max(1, steps // config.samples_per_cycle)
+        steps = every * math.ceil(steps / every)
+        h = cycle_time / steps
+    n_samples = int(math.floor(duration / (h * every) + 1e-9))
+    gov_probe = next((c.governor for c in controllers if isinstance(c, SpeedGovernor)), None)
+    step_info = _check_step(machine, h, config.integrator, gov_probe) if config.check_timestep else {}
+
+    build = build_spec(machine, timestep=h, integrator=config.integrator, driver=True)
+    model = build.compile()
+    data = mujoco.MjData(model)
+    plan = _Plan(machine=machine, build=build, model=model, rpm=config.rpm,
+                 node_index={n: i for i, n in enumerate(machine.node_names)})
+    for c in controllers:
+        c.contribute(plan)
+    accel = 0.0
+    end = 0.0
+    if ramp:
+        w1 = rpm_to_rad_s(config.rpm_end)
+        accel = (w1 - omega0) / config.ramp_time
+        end = w1
+    kplan = _kernel_plan(plan, accel, end)
+
+    angles, speeds = _initial_state(machine, config.rpm, plan.governor, config.start)
+    data.qpos[:] = build.qpos(model, angles)
+    data.qvel[:] = build.qvel(model, angles, speeds)
+    drv = int(model.jnt_dofadr[model.joint(build.driver_joint).id])
+    data.qpos[drv] = 0.0
+    data.qvel[drv] = omega0
+    mujoco.mj_forward(model, data)
+
+    qpos = np.empty((n_samples + 1, model.nq))
+    qvel = np.empty((n_samples + 1, model.nv))
+    times = np.empty(n_samples + 1)
+    qpos[0], qvel[0], times[0] = data.qpos, data.qvel, data.time
+    limit_speed = 20.0 * rpm_to_rad_s(max(config.rpm, config.rpm_end or 0.0))
+    cyl_cols = [(int(model.jnt_qposadr[model.joint(build.cylinder_piston_joint[c.name]).id]), c)
+                for c in machine.cylinders]
+    A = build.node_map(model)
+    native.compile_kernel()
+    t_wall = _time.perf_counter()
+    bar = _Progress(n_samples, enabled=config.progress)
+    native.install(model, data, kplan)
+    try:
+        for k in range(1, n_samples + 1):
+            mujoco.mj_step(model, data, nstep=every)
+            qpos[k] = data.qpos
+            qvel[k] = data.qvel
+            times[k] = data.time
+            if k % 64 == 0 or k == n_samples:
+                _health(machine, model, data, A, cyl_cols, limit_speed, config, h, times[k])
+                bar.update(k)
+    finally:
+        native.uninstall()
+        bar.close()
+    wall = _time.perf_counter() - t_wall
+    cyl_tables = {c.name: t for c, t in plan.cylinders}
+    values, labels, units = _probes(machine, build, model, qpos, qvel, kplan, plan.governor, cyl_tables)
+    meta = {
+        "machine": machine.name, "source": machine.source, "rpm": config.rpm, "rpm_end": config.rpm_end,
+        "ramp_time": config.ramp_time, "timestep": h, "sample_every": every, "integrator": config.integrator,
+        "cycle_time": cycle_time, "samples_per_cycle": None if ramp else int(round(cycle_time / (h * every))),
+        "cycle_angle": machine.cycle_angle, "misfire": list(config.misfire), "start": config.start,
+        "governor": None if plan.governor is None else {"at": plan.governor.at, "stiffness": plan.governor.stiffness,
+                                                        "damping": plan.governor.damping},
+        "wall_time_s": wall, "steps": n_samples * every, "real_time_factor": (n_samples * every * h) / wall,
+        "versions": _versions(), "model_hash": _model_hash(build),
+        **step_info,
+    }
+    return SimResult(time=times, data=values, labels=tuple(labels), units=tuple(units), meta=meta, qpos=qpos)
+
+
+def _health(machine, model, data, A, cyl_cols, limit_speed, config, h, t) -> None:
+    """Stop a run that diverged or whose slider-crank loops came apart, saying why and what to do."""
+    import mujoco
+
+    if not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
+        raise SimulationError(
+            f"'{machine.name}' diverged at t = {t:.4g} s (NaN in the state): the step {h:.3g} s is too large for "
+            f"the stiffest dynamics or a force is unbounded; halve --dt, or check the excitation amplitudes")
+    w = A @ data.qvel
+    if np.max(np.abs(w)) > limit_speed:
+        raise SimulationError(
+            f"'{machine.name}' diverged at t = {t:.4g} s: a node turns at {np.max(np.abs(w)) * 30 / math.pi:.3g} "
+            f"rev/min, 20x the driver speed; the governor cannot hold the mean torque (stiffen [governor]) "
+            f"or the step {h:.3g} s is unstable (halve --dt)")
+    if cyl_cols:
+        theta = A @ data.qpos[:model.nv]
+        idx = {n: i for i, n in enumerate(machine.node_names)}
+        worst = 0.0
+        for j, c in cyl_cols:
+            x = slider_crank.piston_position(theta[idx[c.at]] - c.tdc_angle, c.throw, c.rod_length, c.eccentricity)
+            worst = max(worst, abs(float(data.qpos[j] - x)))
+        if worst > config.max_residual:
+            raise SimulationError(
+                f"'{machine.name}': the slider-crank loop opened by {worst * 1e3:.3g} mm at t = {t:.4g} s "
+                f"(limit {config.max_residual * 1e3:.3g} mm): the connect constraint cannot follow at step "
+                f"{h:.3g} s; halve --dt (the constraint time constant is 5·dt with RK4)")
+    if np.any(data.warning.number):
+        names = [mujoco.mjtWarning(i).name for i, n in enumerate(data.warning.number) if n]
+        raise SimulationError(f"'{machine.name}': MuJoCo warned {names} at t = {t:.4g} s; "
+                              f"the model or step is ill-conditioned: halve --dt")
+
+
+def _versions() -> dict:
+    import mujoco
+    import numba
+
+    from vproto import __version__
+
+    return {"vproto": __version__, "mujoco": mujoco.__version__, "numpy": np.__version__,
+            "numba": numba.__version__, "python": sys.version.split()[0]}
+
+
+def _model_hash(build) -> str:
+    import hashlib
+
+    return hashlib.sha256(build.spec.to_xml().encode()).hexdigest()[:16]
+
+
+class _Progress:
+    """A one-line progress bar on stderr for long runs."""
+
+    def __init__(self, total: int, *, enabled: bool) -> None:
+        self.total = max(total, 1)
+        self.enabled = enabled and sys.stderr.isatty() or (enabled and total > 0)
+        self.t0 = _time.perf_counter()
+        self.last = -1
+
+    def update(self, k: int) -> None:
+        if not self.enabled:
+            return
+        pct = int(100 * k / self.total)
+        if pct == self.last:
+            return
+        self.last = pct
+        el = _time.perf_counter() - self.t0
+        eta = el / max(k, 1) * (self.total - k)
+        bar = "#" * (pct // 4)
+        print(f"\r  simulating [{bar:<25}] {pct:3d} %  {el:5.1f} s elapsed, {eta:5.1f} s left",
+              end="", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self.enabled:
+            print(file=sys.stderr, flush=True)
