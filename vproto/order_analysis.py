@@ -1,0 +1,155 @@
+"""Order analysis of a time-domain steady state: the same quantities as the sweep.
+
+The run is held at constant mean speed Ω by the governor; the driver's angle
+θ_ref = Ω t is the crank-angle reference.  Over a window of whole working
+cycles each signal (node angle minus θ_ref, shaft torque) is fitted by least
+squares with the harmonics of every order plus a quadratic drift (which takes
+up what is left of the slow governor mode), so an order-n component
+``Re(X e^{i n θ_ref})`` is the same phasor the frequency-domain sweep gives.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Sequence
+
+import numpy as np
+
+from vproto.errors import ModelError
+from vproto.machine import Machine
+from vproto.simresult import SimResult
+from vproto.sweep import order_key
+from vproto.units import RAD2DEG
+
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.figure import Figure
+
+__all__ = ["OrderResult", "order_analysis", "settling_cycles"]
+
+
+@dataclass(frozen=True, eq=False)
+class OrderResult:
+    """Order phasors of one steady-state run (``Re(X e^{i n θ_ref})``)."""
+
+    machine_name: str
+    rpm: float  # mean speed of the window [rev/min]
+    orders: tuple[float, ...]
+    node_names: tuple[str, ...]
+    shaft_names: tuple[str, ...]
+    response: np.ndarray  # (n_orders, n_nodes) [rad]
+    shaft_torque: np.ndarray  # (n_orders, n_shafts) [N m]
+    cycles: int  # whole cycles analysed
+    discarded_cycles: int  # start-up cycles left out
+    window: tuple[float, float]  # [s]
+
+    def amplitude_deg(self, node: str, order: float | None = None) -> np.ndarray | float:
+        a = np.abs(self.response[:, self.node_names.index(node)]) * RAD2DEG
+        return a if order is None else float(a[self._k(order)])
+
+    def shaft_torque_nm(self, shaft: str, order: float | None = None) -> np.ndarray | float:
+        a = np.abs(self.shaft_torque[:, self.shaft_names.index(shaft)])
+        return a if order is None else float(a[self._k(order)])
+
+    def _k(self, order: float) -> int:
+        for k, o in enumerate(self.orders):
+            if abs(o - order) < 1e-9:
+                return k
+        raise KeyError(f"order {order:g} not analysed; orders are {[order_key(o) for o in self.orders]}")
+
+    def to_dict(self) -> dict:
+        """The JSON contract of ``vproto simulate --json``."""
+        amp = np.abs(self.response) * RAD2DEG
+        tq = np.abs(self.shaft_torque)
+        return {
+            "rpm": self.rpm,
+            "amplitude_deg": {n: {order_key(o): float(amp[k, i]) for k, o in enumerate(self.orders)}
+                              for i, n in enumerate(self.node_names)},
+            "shaft_torque_nm": {s: {order_key(o): float(tq[k, i]) for k, o in enumerate(self.orders)}
+                                for i, s in enumerate(self.shaft_names)},
+            "cycles_used": self.cycles,
+            "cycles_discarded": self.discarded_cycles,
+            "window_s": list(self.window),
+        }
+
+    def to_json(self, path=None) -> str:
+        text = json.dumps(self.to_dict(), indent=2)
+        if path is not None:
+            from vproto.io import write_text_atomic
+
+            write_text_atomic(path, text + "\n")
+        return text
+
+    def plot(self, node: str | None = None) -> "Figure":
+        """Bar chart of the order amplitudes of a node."""
+        from matplotlib.figure import Figure
+
+        node = node or self.node_names[0]
+        fig = Figure(figsize=(9, 4.5), dpi=110, layout="constrained")
+        ax = fig.subplots()
+        ax.bar([order_key(o) for o in self.orders], self.amplitude_deg(node), color="tab:blue")
+        ax.set_xlabel("order [per revolution]")
+        ax.set_ylabel(f"{node} amplitude [deg]")
+        ax.set_title(f"{self.machine_name}: order amplitudes at {self.rpm:.0f} rev/min "
+                     f"({self.cycles} cycles after {self.discarded_cycles})")
+        ax.grid(True, axis="y", alpha=0.3)
+        return fig
+
+
+def settling_cycles(machine: Machine, rpm: float, *, decay: float = 0.01) -> int:
+    """Whole cycles for the slowest flexible mode's free vibration to decay to ``decay``."""
+    from vproto.lumped import LumpedTwin
+
+    modes = LumpedTwin.cached(machine).modes()
+    if not modes.modes:
+        return 1
+    rates = [2 * math.pi * m.frequency_hz * max(m.damping_ratio, 1e-4) for m in modes.modes]
+    t = math.log(1.0 / decay) / min(rates)
+    cycle = machine.cycle_angle / (rpm * math.pi / 30.0)
+    return max(1, math.ceil(t / cycle))
+
+
+def order_analysis(result: SimResult, machine: Machine, *, orders: Sequence[float] | None = None,
+                   discard: int | None = None, cycles: int | None = None) -> OrderResult:
+    """Order phasors of a constant-speed run over whole cycles after ``discard`` cycles.
+
+    ``discard`` defaults to :func:`settling_cycles`; ``cycles`` to all whole
+    cycles that remain.
+    """
+    from vproto.excitation import check_orders, excited_orders
+
+    meta = result.meta
+    if meta.get("rpm_end") is not None or not meta.get("samples_per_cycle"):
+        raise ModelError(file=None, element="order analysis", field="result",
+                         allowed="a constant-speed run (no ramp)", given="a ramp")
+    S = int(meta["samples_per_cycle"])
+    rpm = float(meta["rpm"])
+    total = (result.time.size - 1) // S
+    d = settling_cycles(machine, rpm) if discard is None else int(discard)
+    n = total - d if cycles is None else int(cycles)
+    if n < 1 or d + n > total:
+        raise ModelError(file=None, element="order analysis", field="cycles",
+                         allowed=f"at least one whole cycle after {d} settling cycles "
+                                 f"(the run has {total}); simulate more cycles", given=n)
+    orders = check_orders(orders) if orders is not None else excited_orders(machine)
+    i0 = result.time.size - 1 - n * S  # use the last n cycles
+    sl = slice(i0, i0 + n * S)
+    theta_ref = result["driver/driver/angle"][sl]
+    phase = theta_ref - theta_ref[0]
+    o = np.asarray(orders)
+    tau = (phase - phase.mean()) / (phase[-1] - phase[0] + 1e-300)
+    basis = np.concatenate([np.cos(np.outer(phase, o)), np.sin(np.outer(phase, o)),
+                            np.stack([np.ones_like(tau), tau, tau**2], axis=1)], axis=1)
+    nodes = machine.node_names
+    Y = [result[f"node/{nd}/angle"][sl] - theta_ref for nd in nodes]
+    Y += [result[f"shaft/{s.name}/torque"][sl] for s in machine.shafts]
+    coef, *_ = np.linalg.lstsq(basis, np.stack(Y, axis=1), rcond=None)
+    X = coef[:len(o)] - 1j * coef[len(o):2 * len(o)]  # a cos + b sin = Re((a − i b) e^{iφ})
+    omega_mean = (theta_ref[-1] - theta_ref[0]) / (result.time[sl][-1] - result.time[sl][0])
+    return OrderResult(
+        machine_name=machine.name, rpm=float(omega_mean * 30 / math.pi), orders=tuple(float(x) for x in o),
+        node_names=tuple(nodes), shaft_names=tuple(s.name for s in machine.shafts),
+        response=X[:, :len(nodes)], shaft_torque=X[:, len(nodes):], cycles=n, discarded_cycles=total - n,
+        window=(float(result.time[sl][0]), float(result.time[sl][-1])),
+    )
