@@ -114,6 +114,73 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from vproto.order_analysis import order_analysis, settling_cycles
+    from vproto.simulate import SimConfig, simulate
+
+    machine = _load(args.model)
+    kw = {"rpm": args.rpm, "cycles": args.cycles, "duration": args.duration, "misfire": tuple(args.misfire or ()),
+          "progress": not args.quiet}
+    if args.dt is not None:
+        kw["timestep"] = args.dt
+    if args.integrator is not None:
+        kw["integrator"] = args.integrator
+    if args.rpm_end is not None or args.ramp_time is not None:
+        kw.update(rpm_end=args.rpm_end, ramp_time=args.ramp_time)
+    config = SimConfig(**kw)
+    result = simulate(machine, config)
+    out = {"rpm": args.rpm}
+    orders = None
+    if config.rpm_end is None:
+        total = (result.time.size - 1) // int(result.meta["samples_per_cycle"])
+        discard = min(settling_cycles(machine, args.rpm), max(total - 1, 0))
+        orders = order_analysis(result, machine, discard=discard)
+        out.update(orders.to_dict())
+        out["rpm"] = args.rpm
+        out["mean_rpm"] = orders.rpm
+        if discard < settling_cycles(machine, args.rpm):
+            out["warning"] = (f"only {total} cycles simulated: {discard} discarded, fewer than the "
+                              f"{settling_cycles(machine, args.rpm)} the slowest mode needs to settle")
+    meta = result.meta
+    out["simulation"] = {k: meta[k] for k in ("timestep", "integrator", "steps", "wall_time_s", "real_time_factor")}
+    if args.out:
+        folder = Path(args.out)
+        folder.mkdir(parents=True, exist_ok=True)
+        result.save(folder / "simulation.npz")
+        from vproto.io import write_atomic, write_text_atomic
+
+        fig = result.plot()
+        write_atomic(folder / "time_history.png", lambda p: fig.savefig(p, format="png", dpi=110))
+        if orders is not None:
+            write_text_atomic(folder / "orders.json", json.dumps(out, indent=2) + "\n")
+    if args.rerun:
+        from vproto.mujoco_build import build_spec
+        from vproto.rerun_io import record_simulation
+
+        build = build_spec(machine, timestep=meta["timestep"], integrator=meta["integrator"], driver=True)
+        record_simulation(result, build, Path(args.rerun))
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    print(f"{machine.name}: simulated {meta['steps']} steps of {meta['timestep']:.3g} s ({meta['integrator']}), "
+          f"{meta['steps'] * meta['timestep']:.3f} s in {meta['wall_time_s']:.1f} s "
+          f"(real-time factor {meta['real_time_factor']:.2f})")
+    if orders is not None:
+        print(f"steady state: {orders.cycles} cycles after {orders.discarded_cycles} discarded, mean speed "
+              f"{orders.rpm:.1f} rev/min")
+        nose = machine.nose
+        top = sorted(range(len(orders.orders)), key=lambda k: -abs(orders.response[k, 0]))[:8]
+        print(f"{nose} amplitude [deg] by order: " + ", ".join(
+            f"{orders.orders[k]:g}: {orders.amplitude_deg(nose, orders.orders[k]):.4f}" for k in sorted(top)))
+    if "warning" in out:
+        print("warning: " + out["warning"])
+    if args.out:
+        print(f"results in {Path(args.out).resolve()}")
+    if args.rerun:
+        print(f"rerun recording: {Path(args.rerun).resolve()}")
+    return 0
+
+
 def _cmd_export(args: argparse.Namespace) -> int:
     from vproto.mujoco_build import export_mjcf
 
@@ -146,6 +213,23 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--out", default="vproto-report", help="report folder (default: ./vproto-report)")
     r.add_argument("--quiet", action="store_true", help="no progress output")
     r.set_defaults(func=_cmd_run)
+
+    t = sub.add_parser("simulate", help="time-domain run of the MuJoCo model with its controllers")
+    t.add_argument("model")
+    t.add_argument("--rpm", type=float, required=True, help="mean speed held by the governor [rev/min]")
+    g = t.add_mutually_exclusive_group(required=True)
+    g.add_argument("--cycles", type=float, help="working cycles to simulate")
+    g.add_argument("--duration", type=float, help="simulated time [s]")
+    t.add_argument("--rpm-end", type=float, help="ramp the driver to this speed [rev/min] ...")
+    t.add_argument("--ramp-time", type=float, help="... over this time [s]")
+    t.add_argument("--misfire", nargs="+", help="cylinders that misfire (their motored pressure trace)")
+    t.add_argument("--dt", type=float, help="largest time step [s] (default 8e-5 with RK4)")
+    t.add_argument("--integrator", choices=("RK4", "implicitfast", "Euler", "implicit"))
+    t.add_argument("--rerun", help="write a rerun recording (.rrd) of the run")
+    t.add_argument("--out", help="folder for simulation.npz, time_history.png and orders.json")
+    t.add_argument("--json", action="store_true", help="print the steady-state order amplitudes as JSON")
+    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.set_defaults(func=_cmd_simulate)
 
     e = sub.add_parser("export-mjcf", help="write the MuJoCo model as a standalone MJCF folder")
     e.add_argument("model")

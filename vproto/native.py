@@ -99,7 +99,7 @@ def _compiled():
             for j in range(I[ptr + gov_node], I[ptr + gov_node + 1]):
                 th += qpos[I[idx + j]]
                 w += qvel[I[idx + j]]
-            t = governor_torque(P[2], P[3], th_ref, w_ref, th, w)
+            t = governor_torque(P[2], P[3], P[4] * th_ref, P[4] * w_ref, th, w)
             for j in range(I[ptr + gov_node], I[ptr + gov_node + 1]):
                 qfrc[I[idx + j]] += t
         # reference dampers: the model damps absolute speed (−cω); adding cΩ_ref makes it −c(ω − Ω_ref)
@@ -122,7 +122,7 @@ def _compiled():
         if gov_node >= 0:
             for j in range(I[ptr + gov_node], I[ptr + gov_node + 1]):
                 speed_rpm += qvel[I[idx + j]]
-        speed_rpm *= 30.0 / np.pi
+        speed_rpm *= 30.0 / np.pi / P[4]
         speeds = P[base: base + n_spd]
         base += n_spd
         for c in range(n_cyl):

@@ -142,7 +142,8 @@ def order_analysis(result: SimResult, machine: Machine, *, orders: Sequence[floa
     basis = np.concatenate([np.cos(np.outer(phase, o)), np.sin(np.outer(phase, o)),
                             np.stack([np.ones_like(tau), tau, tau**2], axis=1)], axis=1)
     nodes = machine.node_names
-    Y = [result[f"node/{nd}/angle"][sl] - theta_ref for nd in nodes]
+    f = meta.get("node_factors") or [1.0] * len(nodes)
+    Y = [result[f"node/{nd}/angle"][sl] - fk * theta_ref for nd, fk in zip(nodes, f)]
     Y += [result[f"shaft/{s.name}/torque"][sl] for s in machine.shafts]
     coef, *_ = np.linalg.lstsq(basis, np.stack(Y, axis=1), rcond=None)
     X = coef[:len(o)] - 1j * coef[len(o):2 * len(o)]  # a cos + b sin = Re((a − i b) e^{iφ})

@@ -191,6 +191,15 @@ def default_controllers(machine: Machine, config: SimConfig) -> list:
             SpeedGovernor(gov)]
 
 
+def node_factors(machine: Machine) -> np.ndarray:
+    """Mean speed of each node per unit speed of the crank (the first node's gear group): gear ratios."""
+    from vproto.lumped import gear_transform
+
+    T, _ = gear_transform(machine)
+    f = T @ np.ones(T.shape[1])
+    return f / f[0]
+
+
 def _kernel_plan(plan: _Plan, ramp_accel: float, ramp_end: float) -> KernelPlan:
     model, build = plan.model, plan.build
     A = build.node_map(model)
@@ -224,7 +233,8 @@ def _kernel_plan(plan: _Plan, ramp_accel: float, ramp_end: float) -> KernelPlan:
         tables = np.ascontiguousarray(np.stack(data).ravel())
     else:
         tables = np.zeros(1)
-    ref = [(plan.node_index[n], c) for n, c in plan.ref_damping]
+    f = node_factors(plan.machine)
+    ref = [(plan.node_index[n], c * f[plan.node_index[n]]) for n, c in plan.ref_damping]
     exc = [(plan.node_index[n], a, o, p) for n, a, o, p in plan.excitations]
     gov = plan.governor
     driver_dof = int(model.jnt_dofadr[model.joint(build.driver_joint).id])
@@ -242,7 +252,8 @@ def _kernel_plan(plan: _Plan, ramp_accel: float, ramp_end: float) -> KernelPlan:
     I.extend(n for n, _ in ref)
     I[11] = len(I)
     I.extend(n for n, *_ in exc)
-    P = [ramp_accel, ramp_end, gov.stiffness if gov else 0.0, gov.damping if gov else 0.0, 0.0, 0.0, 0.0, 0.0]
+    fg = f[plan.node_index[gov.at]] if gov else 1.0
+    P = [ramp_accel, ramp_end, gov.stiffness if gov else 0.0, gov.damping if gov else 0.0, fg, 0.0, 0.0, 0.0]
     P.extend(c for _, c in ref)
     for _, a, o, p in exc:
         P.extend((a, o, p))
@@ -304,7 +315,7 @@ def _initial_state(machine: Machine, rpm: float, gov: Governor | None, how: str)
     omega = rpm_to_rad_s(rpm)
     T = twin.transform
     angles = np.zeros(n)
-    speeds = omega * (T @ np.ones(T.shape[1]))  # geared nodes turn at their ratio
+    speeds = omega * node_factors(machine)  # geared nodes turn at their ratio
     if how == "rigid":
         return angles, speeds
     orders = excited_orders(machine)
@@ -361,12 +372,13 @@ def _probes(machine: Machine, build, model, qpos: np.ndarray, qvel: np.ndarray, 
     drv = int(model.jnt_dofadr[model.joint(build.driver_joint).id])
     add(label("driver", "driver", "angle"), "rad", qpos[:, drv])
     add(label("driver", "driver", "speed"), "rad/s", qvel[:, drv])
+    f = node_factors(machine)
     if gov is not None:
         g = idx[gov.at]
         add(label("governor", gov.at, "torque"), "N*m",
-            gov.stiffness * (qpos[:, drv] - theta[:, g]) + gov.damping * (qvel[:, drv] - omega[:, g]))
+            gov.stiffness * (f[g] * qpos[:, drv] - theta[:, g]) + gov.damping * (f[g] * qvel[:, drv] - omega[:, g]))
     residual = np.zeros(qpos.shape[0])
-    speed_rpm = (omega[:, idx[gov.at]] if gov is not None else qvel[:, drv]) * 30.0 / math.pi
+    speed_rpm = (omega[:, idx[gov.at]] / f[idx[gov.at]] if gov is not None else qvel[:, drv]) * 30.0 / math.pi
     for c in machine.cylinders:
         j = int(model.jnt_qposadr[model.joint(build.cylinder_piston_joint[c.name]).id])
         th = theta[:, idx[c.at]]
@@ -478,7 +490,7 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
         "cycle_angle": machine.cycle_angle, "misfire": list(config.misfire), "start": config.start,
         "governor": None if plan.governor is None else {"at": plan.governor.at, "stiffness": plan.governor.stiffness,
                                                         "damping": plan.governor.damping},
-        "wall_time_s": wall, "steps": n_samples * every, "real_time_factor": (n_samples * every * h) / wall,
+        "node_factors": node_factors(machine).tolist(), "wall_time_s": wall, "steps": n_samples * every, "real_time_factor": (n_samples * every * h) / wall,
         "versions": _versions(), "model_hash": _model_hash(build),
         **step_info,
     }
@@ -534,27 +546,29 @@ def _model_hash(build) -> str:
 
 
 class _Progress:
-    """A one-line progress bar on stderr for long runs."""
+    """A one-line progress bar on stderr, shown once a run has taken more than a second."""
 
     def __init__(self, total: int, *, enabled: bool) -> None:
         self.total = max(total, 1)
-        self.enabled = enabled and sys.stderr.isatty() or (enabled and total > 0)
+        self.enabled = enabled
         self.t0 = _time.perf_counter()
-        self.last = -1
+        self.shown = False
+        self.last = 0.0
 
     def update(self, k: int) -> None:
         if not self.enabled:
             return
-        pct = int(100 * k / self.total)
-        if pct == self.last:
+        now = _time.perf_counter()
+        el = now - self.t0
+        if el < 1.0 or (now - self.last < 0.25 and k < self.total):
             return
-        self.last = pct
-        el = _time.perf_counter() - self.t0
+        self.last = now
+        self.shown = True
+        pct = int(100 * k / self.total)
         eta = el / max(k, 1) * (self.total - k)
-        bar = "#" * (pct // 4)
-        print(f"\r  simulating [{bar:<25}] {pct:3d} %  {el:5.1f} s elapsed, {eta:5.1f} s left",
+        print(f"\r  simulating [{'#' * (pct // 4):<25}] {pct:3d} %  {el:5.1f} s elapsed, {eta:5.1f} s left",
               end="", file=sys.stderr, flush=True)
 
     def close(self) -> None:
-        if self.enabled:
+        if self.shown:
             print(file=sys.stderr, flush=True)
