@@ -236,6 +236,7 @@ class AnalysisSettings:
     nose_limit: float = math.radians(0.15)  # [rad] per order
     strokes: int = 4  # 4-stroke: cycle of 720 deg, half orders; 2-stroke: 360 deg
     sweep_rpm: tuple[float, float, float] = (750.0, 6500.0, 250.0)  # start, stop (included), step [rev/min]
+    time_domain: bool = False  # `vproto run` adds the time-domain studies (comparison, run-up, misfire, rerun)
 
     def __post_init__(self) -> None:
         el = "[analysis]"

@@ -53,7 +53,7 @@ ANALYSIS: dict[str, Field] = {
     "max_order": Field("ratio", False), "harmonics_points": Field("int", False),
     "nose": Field("str", False), "flywheel": Field("str", False), "twist": Field("nodes2", False),
     "nose_limit": Field("angle", False), "strokes": Field("int", False),
-    "sweep_rpm": Field("rpm3", False),
+    "sweep_rpm": Field("rpm3", False), "time_domain": Field("bool", False),
 }
 GOVERNOR: dict[str, Field] = {
     "at": Field("str", False), "type": Field("str", False),
@@ -186,6 +186,10 @@ class _Loader:
         if kind == "str":
             if not isinstance(raw, str) or not raw.strip():
                 raise self.err(element, key, "a non-empty string", raw)
+            return raw
+        if kind == "bool":
+            if not isinstance(raw, bool):
+                raise self.err(element, key, "true or false", raw)
             return raw
         if kind == "int":
             if isinstance(raw, bool) or not isinstance(raw, int):

@@ -122,7 +122,11 @@ def run_report(models: Sequence[str | Path] | None, out: Path, *, progress: bool
         _save(plots.plot_mode_shapes(modes, n=min(4, len(modes.modes)), node_order=list(machine.train_order)),
               folder / "mode_shapes.png")
         _save(plots.plot_sweep(result), folder / "sweep_summary.png")
-        summaries.append(model_summary(machine, modes, result, mj))
+        block = model_summary(machine, modes, result, mj)
+        if machine.analysis.time_domain:
+            say(f"{tag}: time-domain studies (MuJoCo, real slider-cranks) -> {folder / 'time_domain'}")
+            block["time_domain"] = time_domain_report(machine, modes, folder / "time_domain", say=say)
+        summaries.append(block)
 
     summary: dict = {
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
@@ -137,6 +141,49 @@ def run_report(models: Sequence[str | Path] | None, out: Path, *, progress: bool
         summary["comparison_plots"] = ["comparison_twist.png", "comparison_nose.png"]
         del names
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    return out
+
+
+TD_SPEEDS = (1500.0, 2500.0, 3750.0, 5000.0, 6000.0)
+
+
+def time_domain_report(machine: Machine, modes, folder: Path, *, say=lambda msg: None) -> dict:
+    """Time vs frequency domain at several speeds, a run-up through the first-mode resonances,
+    a single-cylinder misfire, rerun recordings of a steady run and of the mode shapes."""
+    from vproto import studies
+    from vproto.mujoco_build import build_spec
+    from vproto.rerun_io import record_mode_shapes, record_simulation
+    from vproto.simulate import SimConfig, simulate
+
+    folder.mkdir(parents=True, exist_ok=True)
+    out: dict = {}
+    say("    steady state at " + ", ".join(f"{r:.0f}" for r in TD_SPEEDS) + " rev/min vs the sweep")
+    cmp = studies.compare_with_sweep(machine, TD_SPEEDS)
+    _save(cmp.plot(), folder / "time_vs_frequency.png")
+    write_text_atomic(folder / "time_vs_frequency.md", cmp.markdown() + "\n")
+    out["time_vs_frequency"] = {"table": cmp.table(), "cycles_used": list(cmp.cycles),
+                                "plot": "time_domain/time_vs_frequency.png"}
+    f1 = float(modes.frequencies_hz[0])
+    start = round(0.75 * 60 * f1 / 8 / 250) * 250  # below the order-8 crossing
+    end = round(1.08 * 60 * f1 / 4 / 250) * 250  # above the order-4 crossing
+    say(f"    run-up {start:.0f} -> {end:.0f} rev/min through orders 8, 6, 4 x {f1:.0f} Hz")
+    ru = studies.run_up(machine, start, end, ramp_time=2.5)
+    _save(ru.plot(), folder / "run_up.png")
+    out["run_up"] = {"rpm": [start, end], "ramp_time_s": 2.5, "peaks": ru.peaks(), "plot": "time_domain/run_up.png"}
+    cyl = machine.cylinders[1].name if len(machine.cylinders) > 1 else machine.cylinders[0].name
+    if all(c.motored_pressure is not None for c in machine.cylinders if c.name == cyl):
+        say(f"    misfire of {cyl} at 3000 rev/min")
+        mf = studies.misfire(machine, 3000.0, cyl)
+        _save(mf.plot(), folder / "misfire.png")
+        out["misfire"] = {**mf.summary(), "plot": "time_domain/misfire.png"}
+    say("    rerun recordings (steady run at 3000 rev/min, mode shapes)")
+    run = simulate(machine, SimConfig(rpm=3000.0, cycles=4))
+    build = build_spec(machine, timestep=run.meta["timestep"], integrator=run.meta["integrator"], driver=True)
+    record_simulation(run, build, folder / "simulation_3000rpm.rrd")
+    record_mode_shapes(modes, build_spec(machine), folder / "mode_shapes.rrd")
+    out["recordings"] = ["time_domain/simulation_3000rpm.rrd", "time_domain/mode_shapes.rrd"]
+    out["simulation"] = {k: run.meta[k] for k in ("timestep", "integrator", "real_time_factor",
+                                                   "expected_first_mode_error")}
     return out
 
 

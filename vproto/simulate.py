@@ -299,6 +299,17 @@ def _check_step(machine: Machine, h: float, integrator: str, gov: Governor | Non
 
 # ---------------------------------------------------------------- initial state
 
+def _as_run(machine: Machine, plan: _Plan) -> Machine:
+    """The machine with each cylinder's pressure as the controllers apply it (misfires motored)."""
+    from dataclasses import replace
+
+    tables = {c.name: t for c, t in plan.cylinders}
+    if all(tables.get(c.name, c.pressure) is c.pressure for c in machine.cylinders):
+        return machine
+    return replace(machine, cylinders=tuple(replace(c, pressure=tables.get(c.name, c.pressure))
+                                            for c in machine.cylinders))
+
+
 def _initial_state(machine: Machine, rpm: float, gov: Governor | None, how: str) -> tuple[np.ndarray, np.ndarray]:
     """Node angles and speeds at t = 0 (θ_ref = 0, Ω_ref = Ω).
 
@@ -448,7 +459,7 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
         end = w1
     kplan = _kernel_plan(plan, accel, end)
 
-    angles, speeds = _initial_state(machine, config.rpm, plan.governor, config.start)
+    angles, speeds = _initial_state(_as_run(machine, plan), config.rpm, plan.governor, config.start)
     data.qpos[:] = build.qpos(model, angles)
     data.qvel[:] = build.qvel(model, angles, speeds)
     drv = int(model.jnt_dofadr[model.joint(build.driver_joint).id])
