@@ -417,8 +417,15 @@ def _probes(machine: Machine, build, model, qpos: np.ndarray, qvel: np.ndarray, 
 
 # ---------------------------------------------------------------- the loop
 
-def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | None = None) -> SimResult:
-    """Run ``machine`` in the time domain; returns the sampled probes (see :mod:`vproto.simresult`)."""
+def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | None = None,
+             probes: Sequence[str] | None = None) -> SimResult:
+    """Run ``machine`` in the time domain; returns the sampled probes (see :mod:`vproto.simresult`).
+
+    ``controllers`` default to :func:`default_controllers`; ``probes`` are glob
+    patterns of the signals to keep (default: all), e.g. ``["node/*/speed",
+    "shaft/*/torque"]``.  The driver's angle and speed are always kept (they
+    are the crank-angle reference of the order analysis).
+    """
     import mujoco
 
     from vproto import native
@@ -475,6 +482,7 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
     cyl_cols = [(int(model.jnt_qposadr[model.joint(build.cylinder_piston_joint[c.name]).id]), c)
                 for c in machine.cylinders]
     A = build.node_map(model)
+    growth = _Growth(machine, A, samples_per_cycle=max(1, int(round(cycle_time / (h * every)))))
     native.compile_kernel()
     t_wall = _time.perf_counter()
     bar = _Progress(n_samples, enabled=config.progress)
@@ -485,8 +493,9 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
             qpos[k] = data.qpos
             qvel[k] = data.qvel
             times[k] = data.time
-            if k % 64 == 0 or k == n_samples:
+            if k % 32 == 0 or k == n_samples:
                 _health(machine, model, data, A, cyl_cols, limit_speed, config, h, times[k])
+                growth.check(data.qpos, k, times[k], h)
                 bar.update(k)
     finally:
         native.uninstall()
@@ -494,6 +503,16 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
     wall = _time.perf_counter() - t_wall
     cyl_tables = {c.name: t for c, t in plan.cylinders}
     values, labels, units = _probes(machine, build, model, qpos, qvel, kplan, plan.governor, cyl_tables)
+    if probes is not None:
+        from fnmatch import fnmatchcase
+
+        keep = [k for k, lbl in enumerate(labels)
+                if lbl.startswith("driver/") or any(fnmatchcase(lbl, p) for p in probes)]
+        unknown = [p for p in probes if not any(fnmatchcase(lbl, p) for lbl in labels)]
+        if unknown:
+            raise ModelError(file=machine.source, element="simulation", field="probes",
+                             allowed=f"patterns matching the signals {labels}", given=unknown)
+        values, labels, units = values[:, keep], [labels[k] for k in keep], [units[k] for k in keep]
     meta = {
         "machine": machine.name, "source": machine.source, "rpm": config.rpm, "rpm_end": config.rpm_end,
         "ramp_time": config.ramp_time, "timestep": h, "sample_every": every, "integrator": config.integrator,
@@ -506,6 +525,37 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
         **step_info,
     }
     return SimResult(time=times, data=values, labels=tuple(labels), units=tuple(units), meta=meta, qpos=qpos)
+
+
+class _Growth:
+    """Detects exponential growth of the elastic energy ``Σ k θ²/2`` of the shafts (a numerical
+    instability): checked every 32 samples; after two cycles, energy above 1e4 × the largest value
+    seen in the first two stops the run."""
+
+    def __init__(self, machine: Machine, A: np.ndarray, samples_per_cycle: int) -> None:
+        idx = {n: i for i, n in enumerate(machine.node_names)}
+        self.S = np.array([A[idx[s.between[0]]] - A[idx[s.between[1]]] for s in machine.shafts]).reshape(-1, A.shape[1])
+        self.k = np.array([s.stiffness for s in machine.shafts])
+        self.nv = A.shape[1]
+        self.first = 2 * samples_per_cycle
+        self.base = 0.0
+        self.peak = 0.0
+        self.name = machine.name
+
+    def check(self, qpos: np.ndarray, k: int, t: float, h: float) -> None:
+        if not self.k.size:
+            return
+        tw = self.S @ qpos[:self.nv]
+        e = 0.5 * float(self.k @ (tw * tw))
+        if k <= self.first:
+            self.base = max(self.base, e)
+            return
+        self.peak = max(self.peak, e)
+        if self.base > 0 and self.peak > 1e4 * self.base:
+            raise SimulationError(
+                f"'{self.name}': the shafts' elastic energy grew {self.peak / self.base:.3g}x above its first-cycle "
+                f"value by t = {t:.4g} s: a numerical instability (step {h:.3g} s against the stiffest mode) "
+                f"or an unstable controller; halve --dt or check the governor and damper settings")
 
 
 def _health(machine, model, data, A, cyl_cols, limit_speed, config, h, t) -> None:
