@@ -67,7 +67,7 @@ def test_run_writes_the_report(tmp_path):
 
 
 @pytest.mark.cli
-@pytest.mark.parametrize("script", ["i4_sweep.py", "geared_train.py"])
+@pytest.mark.parametrize("script", ["i4_sweep.py", "geared_train.py", "i4_time_domain.py"])
 def test_example_scripts_run(tmp_path, script):
     p = subprocess.run([sys.executable, str(ROOT / "examples" / script), str(tmp_path)], cwd=tmp_path,
                        capture_output=True, text=True, env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})

@@ -77,6 +77,8 @@ __all__ = [
 
 SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
 ROD_MASS_FRACTION = 0.01  # share of the reciprocating mass put at the rod's small end
+MIN_BODY_MASS = 1e-4  # [kg] floor of the rod-end and piston masses (MuJoCo needs positive inertia)
+MIN_ROD_INERTIA = 1e-13  # [kg m^2] floor of the rod's own inertia about its small end
 _ROD_OWN_INERTIA = 1e-9  # rod inertia about its small end, relative to m_rod·l²
 
 _INTEGRATORS = {
@@ -585,7 +587,7 @@ def _add_cylinder(spec: mujoco.MjSpec, visual: mujoco.MjsDefault, c: Cylinder, t
                    info=f"cylinder {c.name!r}: crank pin at radius {r:g} m, on the cylinder axis at "
                         f"crank angle tdc = {c.tdc_angle:g} rad")
     psi0, x0, alpha0 = _rod_and_piston(c, 0.0)  # at qpos0 the throw frame is the world frame
-    m_rod = ROD_MASS_FRACTION * c.reciprocating_mass
+    m_rod = max(ROD_MASS_FRACTION * c.reciprocating_mass, MIN_BODY_MASS)
     rod = throw.add_body(name=f"{c.name}/rod", pos=pin.tolist(), quat=_quat_x(alpha0),
                          info=f"cylinder {c.name!r}: connecting rod, length {l:g} m; its point mass "
                               f"{m_rod:.4g} kg at the small end is {ROD_MASS_FRACTION:.0%} of the "
@@ -594,13 +596,13 @@ def _add_cylinder(spec: mujoco.MjSpec, visual: mujoco.MjsDefault, c: Cylinder, t
     rod.mass = m_rod
     rod.ipos = [0.0, 0.0, l]
     rod.iquat = [1.0, 0.0, 0.0, 0.0]
-    rod.inertia = [_ROD_OWN_INERTIA * m_rod * l * l] * 3
+    rod.inertia = [max(_ROD_OWN_INERTIA * m_rod * l * l, MIN_ROD_INERTIA)] * 3
     rj = rod.add_joint(name=f"{c.name}/rod_hinge", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[1.0, 0.0, 0.0],
                        ref=psi0, info=f"cylinder {c.name!r}: rod angle relative to the crank arm [rad]")
     rod.add_site(name=f"{c.name}/small_end", pos=[0.0, 0.0, l], info=f"cylinder {c.name!r}: rod small end")
     rod.add_geom(default=visual, name=f"{c.name}/rod_visual", meshname=f"{c.name}_rod",
                  rgba=list(_COLORS["rod"]), info=f"visual of cylinder {c.name!r} rod")
-    m_p = (1.0 - ROD_MASS_FRACTION) * c.reciprocating_mass
+    m_p = max(c.reciprocating_mass - m_rod, MIN_BODY_MASS)
     R, H = 0.49 * B, 0.75 * B
     piston = spec.worldbody.add_body(
         name=f"{c.name}/piston", pos=(throw_pos + np.array([dx, -e, x0])).tolist(),
