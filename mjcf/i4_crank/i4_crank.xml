@@ -67,7 +67,7 @@
               </body>
               <!-- cylinder 'cyl4': connecting rod, length 0.13 m; its point mass 0.004 kg at the small end is 1% of the reciprocating mass (rotating rod mass is in the throw inertia) -->
               <body name="cyl4/rod" pos="0 0 0.04" quat="1 -3.7681439973764714e-17 0 0">
-                <inertial pos="0 0 0.13" mass="0.004" diaginertia="6.760000000000002e-14 6.760000000000002e-14 6.760000000000002e-14" />
+                <inertial pos="0 0 0.13" mass="0.004" diaginertia="1e-13 1e-13 1e-13" />
                 <!-- cylinder 'cyl4': rod angle relative to the crank arm [rad] -->
                 <joint name="cyl4/rod_hinge" axis="1 0 0" />
                 <geom name="cyl4/rod_visual" class="visual" rgba="0.35 0.45 0.6 1" mesh="cyl4_rod" />
@@ -76,7 +76,7 @@
             </body>
             <!-- cylinder 'cyl3': connecting rod, length 0.13 m; its point mass 0.004 kg at the small end is 1% of the reciprocating mass (rotating rod mass is in the throw inertia) -->
             <body name="cyl3/rod" pos="0 0 -0.04" quat="1 1.8840719986882357e-17 0 0">
-              <inertial pos="0 0 0.13" mass="0.004" diaginertia="6.760000000000002e-14 6.760000000000002e-14 6.760000000000002e-14" />
+              <inertial pos="0 0 0.13" mass="0.004" diaginertia="1e-13 1e-13 1e-13" />
               <!-- cylinder 'cyl3': rod angle relative to the crank arm [rad] -->
               <joint name="cyl3/rod_hinge" ref="3.141592653589793" axis="1 0 0" />
               <geom name="cyl3/rod_visual" class="visual" rgba="0.35 0.45 0.6 1" mesh="cyl3_rod" />
@@ -85,7 +85,7 @@
           </body>
           <!-- cylinder 'cyl2': connecting rod, length 0.13 m; its point mass 0.004 kg at the small end is 1% of the reciprocating mass (rotating rod mass is in the throw inertia) -->
           <body name="cyl2/rod" pos="0 0 -0.04" quat="1 5.652215996064707e-17 0 0">
-            <inertial pos="0 0 0.13" mass="0.004" diaginertia="6.760000000000002e-14 6.760000000000002e-14 6.760000000000002e-14" />
+            <inertial pos="0 0 0.13" mass="0.004" diaginertia="1e-13 1e-13 1e-13" />
             <!-- cylinder 'cyl2': rod angle relative to the crank arm [rad] -->
             <joint name="cyl2/rod_hinge" ref="-3.141592653589793" axis="1 0 0" />
             <geom name="cyl2/rod_visual" class="visual" rgba="0.35 0.45 0.6 1" mesh="cyl2_rod" />
@@ -94,7 +94,7 @@
         </body>
         <!-- cylinder 'cyl1': connecting rod, length 0.13 m; its point mass 0.004 kg at the small end is 1% of the reciprocating mass (rotating rod mass is in the throw inertia) -->
         <body name="cyl1/rod" pos="0 0 0.04">
-          <inertial pos="0 0 0.13" mass="0.004" diaginertia="6.760000000000002e-14 6.760000000000002e-14 6.760000000000002e-14" />
+          <inertial pos="0 0 0.13" mass="0.004" diaginertia="1e-13 1e-13 1e-13" />
           <!-- cylinder 'cyl1': rod angle relative to the crank arm [rad] -->
           <joint name="cyl1/rod_hinge" axis="1 0 0" />
           <geom name="cyl1/rod_visual" class="visual" rgba="0.35 0.45 0.6 1" mesh="cyl1_rod" />
