@@ -12,13 +12,14 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import scipy.linalg
 
 from vproto.machine import Governor, Machine
 
 __all__ = ["rigid_inertia", "tuned_governor", "default_governor", "DEFAULT_FREQUENCY_RATIO",
            "DEFAULT_DAMPING_RATIO"]
 
-DEFAULT_FREQUENCY_RATIO = 0.05  # governor frequency / lowest excited frequency
+DEFAULT_FREQUENCY_RATIO = 0.01  # governor frequency / lowest excited frequency
 DEFAULT_DAMPING_RATIO = 0.5
 
 
@@ -27,11 +28,10 @@ def rigid_inertia(machine: Machine, at: str | None = None) -> float:
     from vproto.lumped import LumpedTwin
 
     twin = LumpedTwin.cached(machine)
-    T = twin.transform
     at = at or machine.flywheel
-    row = T[twin.node_names.index(at)]
-    col = int(np.argmax(np.abs(row)))
-    u = T[:, col] / row[col]  # node rotations per unit rotation of `at`
+    _, V = scipy.linalg.eigh(twin.Kr, twin.Jr)
+    u = twin.transform @ V[:, 0]  # the rigid-body mode on the nodes (gear ratios included)
+    u = u / u[twin.node_names.index(at)]  # per unit rotation of `at`
     return float(np.sum(twin.J * u**2))
 
 
@@ -44,12 +44,14 @@ def tuned_governor(machine: Machine, frequency_hz: float, damping_ratio: float,
 
 
 def default_governor(machine: Machine, rpm: float, lowest_order: float) -> Governor:
-    """A soft governor whose mode sits at 5 % of the lowest excited frequency, ζ = 0.5.
+    """A soft governor whose mode sits at 1 % of the lowest excited frequency, ζ = 0.5.
 
-    Its dynamic stiffness at order n is ``(f_g / f_n)²`` and its damping
-    ``2 ζ f_g / f_n`` of the train's inertia term: 0.25 % and 5 % (the damping
-    adds in quadrature, so amplitudes change by ≤ 0.13 %) at the lowest order,
-    less at the others.
+    Against the train's inertia term at order n its stiffness is ``(f_g/f_n)²``
+    (1e-4 at the lowest order) and its damping ``2 ζ f_g/f_n`` (1 %, a phase
+    shift of the whole-body motion): order amplitudes change by about 1 % at
+    most, at a node where whole-body and elastic motion nearly cancel, far less
+    elsewhere (``tests/test_timedomain.py``).  The price is a slow mean-speed
+    loop; models that need a stiffer one give a ``[governor]``.
     """
     f_low = lowest_order * rpm / 60.0
     k, c = tuned_governor(machine, DEFAULT_FREQUENCY_RATIO * f_low, DEFAULT_DAMPING_RATIO)

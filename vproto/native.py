@@ -27,7 +27,7 @@ _HEADER = 16
 
 @dataclass(frozen=True, eq=False)
 class KernelPlan:
-    """Everything the kernel needs, as flat arrays (see :func:`vproto.simulate.plan_kernel`).
+    """Everything the kernel needs, as flat arrays (built by ``vproto.simulate._kernel_plan``).
 
     Integer block ``I`` (header then CSR lists), float block ``P``.
     """
@@ -118,11 +118,13 @@ def _compiled():
                 qfrc[I[idx + j]] += t
         base += 3 * n_exc
         # gas force on the pistons: p(ψ, speed)·A towards the crank
-        speed_rpm = 0.0
-        if gov_node >= 0:
+        if gov_node >= 0:  # the governed node's speed, referred to the crank
+            speed_rpm = 0.0
             for j in range(I[ptr + gov_node], I[ptr + gov_node + 1]):
                 speed_rpm += qvel[I[idx + j]]
-        speed_rpm *= 30.0 / np.pi / P[4]
+            speed_rpm *= 30.0 / np.pi / P[4]
+        else:  # no governor: the driver's (mean) speed
+            speed_rpm = w_ref * 30.0 / np.pi
         speeds = P[base: base + n_spd]
         base += n_spd
         for c in range(n_cyl):

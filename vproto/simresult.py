@@ -7,7 +7,8 @@
 - ``shaft/<shaft>/twist`` [rad], ``shaft/<shaft>/torque`` [N*m]
 - ``cylinder/<cyl>/pressure`` [Pa], ``cylinder/<cyl>/piston_force`` [N],
   ``cylinder/<cyl>/piston_position`` [m]
-- ``constraint/residual`` [m] (largest loop-closure violation)
+- ``constraint/loop/residual`` [m] (largest loop-closure violation)
+- ``driver/driver/angle|speed`` (the mean-speed reference), ``governor/<node>/torque`` [N*m]
 """
 
 from __future__ import annotations

@@ -267,7 +267,12 @@ def _kernel_plan(plan: _Plan, ramp_accel: float, ramp_end: float) -> KernelPlan:
 # ---------------------------------------------------------------- checks
 
 def expected_frequency_error(f_hz: float, h: float, integrator: str, zeta: float = 0.0) -> float:
-    """Relative frequency error of a mode integrated with step h (measured error laws, notes §1)."""
+    """Bound on the relative frequency error of a mode integrated with step h (notes §1).
+
+    RK4: ``(ωh)⁴/120`` (the error is negative).  Euler-type: ``(ωh)²/24 + ζωh/2``
+    — the damping term's sign depends on whether damping is implicit
+    (negative) or explicit (positive), so this is a bound on the magnitude.
+    """
     wh = 2 * math.pi * f_hz * h
     if integrator == "RK4":
         return wh**4 / 120.0
