@@ -14,15 +14,17 @@ run through a small context block (``_Context``): the addresses of ``qpos``,
 from __future__ import annotations
 
 import threading
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cache
 
 import numpy as np
 
 __all__ = ["KernelPlan", "compile_kernel", "install", "uninstall", "kernel_torques"]
 
-# layout of the integer parameter block (offsets into I)
-_HEADER = 16
+# layout of the integer parameter block: a header of HEADER ints (see _kernel_plan), then CSR lists
+HEADER = 24
+# motor modes (I[22])
+MOTOR_OFF, MOTOR_SUPPLY, MOTOR_SHORT, MOTOR_OPEN, MOTOR_KLOSS = 0, 1, 2, 3, 4
 
 
 @dataclass(frozen=True, eq=False)
@@ -35,6 +37,13 @@ class KernelPlan:
     I: np.ndarray  # int64
     P: np.ndarray  # float64
     tables: np.ndarray  # float64, pressure tables (n_sets*n_speeds*n_angles), uniform in angle
+    scratch: np.ndarray = field(default_factory=lambda: np.zeros(8))  # motor flux derivatives for act_dyn
+
+    def set_motor_mode(self, mode: int, v_d: float = 0.0, v_q: float = 0.0) -> None:
+        """Switch the motor's supply (takes effect at the next evaluation of the dynamics)."""
+        self.I[22] = mode
+        self.P[5] = v_d
+        self.P[6] = v_q
 
 
 def _numba():
@@ -63,12 +72,16 @@ def _compiled():
 
     from vproto.controllers.gas_pressure import table_pressure
     from vproto.controllers.governor import governor_torque
+    from vproto.controllers.induction_motor import (
+        electromagnetic_torque, flux_derivatives, open_circuit_derivatives,
+    )
+    from vproto.controllers.load import load_torque
 
-    ctx = np.zeros(8, dtype=np.int64)
+    ctx = np.zeros(12, dtype=np.int64)
     CTX = ctx.ctypes.data
 
     @numba.njit(cache=False, nogil=True)
-    def body(qpos, qvel, qfrc, I, P, tables):
+    def body(qpos, qvel, qfrc, I, P, tables, act, scratch):
         nv = I[0]
         n_nodes = I[1]
         n_cyl = I[2]
@@ -139,6 +152,49 @@ def _compiled():
             psi = th - P[base + 2 * c]  # tdc angle + geometric TDC offset
             p = table_pressure(tables, tset, n_spd, n_ang, speeds, speed_rpm, psi)
             qfrc[dof] -= p * P[base + 2 * c + 1]
+        base += 2 * n_cyl
+        # speed-dependent loads and friction: P[base + 3 l .. +2] = constant, linear, quadratic
+        n_load = I[19]
+        loadn = I[20]
+        for q in range(n_load):
+            node = I[loadn + q]
+            w = 0.0
+            for j in range(I[ptr + node], I[ptr + node + 1]):
+                w += qvel[I[idx + j]]
+            t = load_torque(P[base + 3 * q], P[base + 3 * q + 1], P[base + 3 * q + 2], w)
+            for j in range(I[ptr + node], I[ptr + node + 1]):
+                qfrc[I[idx + j]] += t
+        base += 3 * n_load
+        # induction motor on node I[16]: flux states in act[I[17]: I[17] + I[18]], parameters at P[I[21]:]
+        mode = I[22]
+        motor = I[16]
+        if motor >= 0 and mode != 0:
+            w = 0.0
+            for j in range(I[ptr + motor], I[ptr + motor + 1]):
+                w += qvel[I[idx + j]]
+            pm = P[I[21]:]
+            t = 0.0
+            if mode == 4:  # Kloss: P[I[21]] = breakdown torque, +1 breakdown slip, +2 synchronous speed
+                sl = 1.0 - w / pm[2]
+                if abs(sl) > 1e-12:
+                    t = 2.0 * pm[0] / (sl / pm[1] + pm[1] / sl)
+            else:
+                nf = I[18]
+                psi = act[I[17]: I[17] + nf]
+                if mode == 3:
+                    d = open_circuit_derivatives(pm, psi, w)
+                else:
+                    vd = P[5] if mode == 1 else 0.0
+                    vq = P[6] if mode == 1 else 0.0
+                    d = flux_derivatives(pm, psi, w, vd, vq)
+                    t = electromagnetic_torque(pm, psi)
+                for k in range(nf):
+                    scratch[k] = d[k]
+            for j in range(I[ptr + motor], I[ptr + motor + 1]):
+                qfrc[I[idx + j]] += t
+        elif motor >= 0:
+            for k in range(I[18]):
+                scratch[k] = 0.0
 
     @numba.cfunc(types.void(types.voidptr, types.voidptr), nopython=True)
     def callback(m_, d_):
@@ -149,12 +205,22 @@ def _compiled():
         I = carray(voidptr(c[3]), (c[4] & 0xFFFFFFFF,), dtype=np.int64)
         P = carray(voidptr(c[5]), (c[4] >> 32,), dtype=np.float64)
         tables = carray(voidptr(I[14]), (I[15],), dtype=np.float64)
-        body(qpos, qvel, qfrc, I, P, tables)
+        act = carray(voidptr(c[8]), (c[9] + 1,), dtype=np.float64)
+        scratch = carray(voidptr(c[10]), (8,), dtype=np.float64)
+        body(qpos, qvel, qfrc, I, P, tables, act, scratch)
 
-    return ctx, callback, body
+    @numba.cfunc(types.float64(types.voidptr, types.voidptr, types.int32), nopython=True)
+    def act_dyn(m_, d_, i):
+        """d(act_i)/dt: the motor flux derivatives the control kernel left in the scratch block."""
+        c = carray(voidptr(CTX), (12,), dtype=np.int64)
+        scratch = carray(voidptr(c[10]), (8,), dtype=np.float64)
+        return scratch[i - c[11]]
+
+    return ctx, callback, body, act_dyn
 
 
 _LOCK = threading.Lock()
+_KEEP: list = []  # arrays the installed kernel points at, kept alive while it runs
 
 
 def compile_kernel() -> None:
@@ -166,7 +232,7 @@ def install(model, data, plan: KernelPlan) -> None:
     """Point the kernel at ``data`` and ``plan`` and register it as MuJoCo's control callback."""
     import mujoco
 
-    ctx, callback, _ = _compiled()
+    ctx, callback, _, act_dyn = _compiled()
     if not _LOCK.acquire(blocking=False):
         from vproto.errors import SimulationError
 
@@ -182,24 +248,38 @@ def install(model, data, plan: KernelPlan) -> None:
     ctx[5] = plan.P.ctypes.data
     ctx[6] = model.nq
     ctx[7] = model.nv
+    act = data.act if model.na else np.zeros(1)
+    plan.I[23] = 0  # reserved
+    ctx[8] = act.ctypes.data
+    ctx[9] = model.na
+    ctx[10] = plan.scratch.ctypes.data
+    ctx[11] = 0  # first motor actuator id
+    _KEEP[:] = [act, plan]
     mujoco.set_mjcb_control(callback.ctypes)
+    if model.na:
+        mujoco.set_mjcb_act_dyn(act_dyn.ctypes)
 
 
 def uninstall() -> None:
     import mujoco
 
     mujoco.set_mjcb_control(None)
-    ctx, _, _ = _compiled()
+    mujoco.set_mjcb_act_dyn(None)
+    ctx, *_ = _compiled()
     ctx[:] = 0
+    _KEEP.clear()
     if _LOCK.locked():
         _LOCK.release()
 
 
-def kernel_torques(plan: KernelPlan, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
+def kernel_torques(plan: KernelPlan, qpos: np.ndarray, qvel: np.ndarray,
+                   act: np.ndarray | None = None) -> np.ndarray:
     """The generalised forces the kernel writes for one state (for tests and probes)."""
-    _, _, body = _compiled()
+    _, _, body, _ = _compiled()
     plan.I[14] = plan.tables.ctypes.data
     plan.I[15] = plan.tables.size
     qfrc = np.zeros(qvel.size)
-    body(np.ascontiguousarray(qpos, float), np.ascontiguousarray(qvel, float), qfrc, plan.I, plan.P, plan.tables)
+    a = np.zeros(1) if act is None else np.ascontiguousarray(act, float)
+    body(np.ascontiguousarray(qpos, float), np.ascontiguousarray(qvel, float), qfrc, plan.I, plan.P, plan.tables,
+         a, plan.scratch)
     return qfrc

@@ -57,10 +57,11 @@ class SimConfig:
     timestep: float = 8e-5  # the largest step [s]; shortened to fit whole cycles
     integrator: str = "RK4"
     samples_per_cycle: int = 240
+    sample_rate: float | None = None  # [Hz] for runs timed in seconds (ramps, start from rest); default 2 kHz
     rpm_end: float | None = None
     ramp_time: float | None = None
     misfire: tuple[str, ...] = ()
-    start: str = "periodic"  # "periodic": the linear steady state; "rigid": all nodes at speed, no twist
+    start: str = "periodic"  # "periodic": linear steady state; "rigid": all nodes at speed, no twist; "rest"
     check_timestep: bool = True
     max_residual: float = 5e-4  # largest loop-closure violation [m] before the run is stopped
     progress: bool = False
@@ -69,8 +70,10 @@ class SimConfig:
         def bad(fld: str, allowed: str, given) -> ModelError:
             return ModelError(file=None, element="simulation", field=fld, allowed=allowed, given=given)
 
-        if not (math.isfinite(self.rpm) and self.rpm > 0):
-            raise bad("rpm", "a positive speed [rev/min]", self.rpm)
+        if not (math.isfinite(self.rpm) and self.rpm >= 0):
+            raise bad("rpm", "a speed >= 0 [rev/min]", self.rpm)
+        if self.rpm == 0 and (self.start != "rest" or self.cycles is not None):
+            raise bad("rpm", "a positive speed, or rpm = 0 with start = 'rest' and a duration", self.rpm)
         if (self.cycles is None) == (self.duration is None):
             raise bad("cycles", "exactly one of cycles and duration", "both" if self.cycles else "neither")
         length = self.cycles if self.cycles is not None else self.duration
@@ -84,8 +87,8 @@ class SimConfig:
             raise bad("rpm_end", "rpm_end together with ramp_time", "only one of them")
         if self.ramp_time is not None and not (self.ramp_time > 0 and self.rpm_end > 0):
             raise bad("ramp_time", "a positive ramp time [s] and end speed [rev/min]", self.ramp_time)
-        if self.start not in ("periodic", "rigid"):
-            raise bad("start", "'periodic' or 'rigid'", self.start)
+        if self.start not in ("periodic", "rigid", "rest"):
+            raise bad("start", "'periodic', 'rigid' or 'rest'", self.start)
         if self.samples_per_cycle < 24:
             raise bad("samples_per_cycle", "at least 24", self.samples_per_cycle)
 
@@ -105,6 +108,8 @@ class _Plan:
     ref_damping: list = field(default_factory=list)  # (node, c)
     excitations: list = field(default_factory=list)  # (node, amplitude, order, phase)
     cylinders: list = field(default_factory=list)  # (cylinder, tables or None)
+    loads: list = field(default_factory=list)  # (node, constant, linear, quadratic)
+    motor: "InductionMotor | None" = None
 
 
 class Controller(Protocol):
@@ -177,6 +182,41 @@ class SpeedGovernor:
         plan.governor = self.governor
 
 
+@dataclass(frozen=True)
+class LoadTorque:
+    """Friction and speed-dependent load ``−sign(ω)(c0 + c1|ω| + c2 ω²)`` on a node."""
+
+    at: str
+    constant: float = 0.0  # [N m]
+    linear: float = 0.0  # [N m s/rad]
+    quadratic: float = 0.0  # [N m s²/rad²]
+
+    def contribute(self, plan: _Plan) -> None:
+        plan.loads.append((self.at, self.constant, self.linear, self.quadratic))
+
+
+@dataclass(frozen=True)
+class InductionMotor:
+    """Induction motor air-gap torque on node ``at`` (reaction on the grounded stator).
+
+    ``kloss=False``: the dq machine (stator and rotor flux linkages integrated
+    by MuJoCo as actuator activations, with the switching transient); ``True``:
+    the steady Kloss torque–slip curve.  ``events``: ``(time [s], what)`` with
+    ``what`` in ``"on"`` (direct-on-line at voltage angle ``alpha``), ``"off"``
+    (supply cut: stator current zero) or ``"short"`` (terminal short circuit).
+    """
+
+    at: str
+    params: object  # vproto.controllers.induction_motor.InductionMotorParams
+    kloss: bool = False
+    events: tuple = ((0.0, "on"),)
+    alpha: float = 0.0  # voltage phase angle at switch-on [rad]
+    initial_slip: float | None = None  # start with the steady fluxes at this slip (None: zero fluxes)
+
+    def contribute(self, plan: _Plan) -> None:
+        plan.motor = self
+
+
 def default_controllers(machine: Machine, config: SimConfig) -> list:
     """Gas pressure, reference damping, harmonic excitation and the model's governor
     (or a default soft one that leaves the excited orders unaffected)."""
@@ -238,10 +278,13 @@ def _kernel_plan(plan: _Plan, ramp_accel: float, ramp_end: float) -> KernelPlan:
     exc = [(plan.node_index[n], a, o, p) for n, a, o, p in plan.excitations]
     gov = plan.governor
     driver_dof = int(model.jnt_dofadr[model.joint(build.driver_joint).id])
-    n_i = 16
+    from vproto.native import HEADER, MOTOR_KLOSS, MOTOR_OFF
+
     I = [model.nv, len(names), len(cyl_rows), len(ref), len(exc),
-         plan.node_index[gov.at] if gov else -1, driver_dof, 0, 0, 0, 0, 0, TABLE_POINTS, speeds.size, 0, 0]
-    I[7] = n_i
+         plan.node_index[gov.at] if gov else -1, driver_dof, 0, 0, 0, 0, 0, TABLE_POINTS, speeds.size, 0, 0,
+         -1, 0, 0, len(plan.loads), 0, 0, MOTOR_OFF, 0]
+    assert len(I) == HEADER
+    I[7] = HEADER
     I.extend(ptr)
     I[8] = len(I)
     I.extend(dofs)
@@ -252,6 +295,8 @@ def _kernel_plan(plan: _Plan, ramp_accel: float, ramp_end: float) -> KernelPlan:
     I.extend(n for n, _ in ref)
     I[11] = len(I)
     I.extend(n for n, *_ in exc)
+    I[20] = len(I)
+    I.extend(plan.node_index[n] for n, *_ in plan.loads)
     fg = f[plan.node_index[gov.at]] if gov else 1.0
     P = [ramp_accel, ramp_end, gov.stiffness if gov else 0.0, gov.damping if gov else 0.0, fg, 0.0, 0.0, 0.0]
     P.extend(c for _, c in ref)
@@ -261,6 +306,24 @@ def _kernel_plan(plan: _Plan, ramp_accel: float, ramp_end: float) -> KernelPlan:
     for c, _ in plan.cylinders:
         P.extend((c.tdc_angle + slider_crank.tdc_angle_offset(c.throw, c.rod_length, c.eccentricity),
                   c.piston_area))
+    for _, c0, c1, c2 in plan.loads:
+        P.extend((c0, c1, c2))
+    if plan.motor is not None:
+        m = plan.motor
+        I[16] = plan.node_index[m.at]
+        I[21] = len(P)
+        if m.kloss:
+            from vproto.controllers.induction_motor import breakdown
+
+            tb, sb = breakdown(m.params)
+            P.extend((tb, sb, m.params.synchronous_speed))
+            I[18] = 0
+        else:
+            from vproto.controllers.induction_motor import n_flux, pack
+
+            P.extend(pack(m.params).tolist())
+            I[18] = n_flux(m.params)
+        I[22] = MOTOR_KLOSS if m.kloss else MOTOR_OFF
     return KernelPlan(I=np.array(I, dtype=np.int64), P=np.array(P, dtype=float), tables=tables)
 
 
@@ -332,7 +395,7 @@ def _initial_state(machine: Machine, rpm: float, gov: Governor | None, how: str)
     T = twin.transform
     angles = np.zeros(n)
     speeds = omega * node_factors(machine)  # geared nodes turn at their ratio
-    if how == "rigid":
+    if how in ("rigid", "rest"):
         return angles, speeds
     orders = excited_orders(machine)
     if orders:
@@ -437,16 +500,19 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
     from vproto.mujoco_build import build_spec
 
     controllers = list(controllers) if controllers is not None else default_controllers(machine, config)
+    motor = next((c for c in controllers if isinstance(c, InductionMotor)), None)
     omega0 = rpm_to_rad_s(config.rpm)
-    cycle_time = machine.cycle_angle / omega0
+    cycle_time = machine.cycle_angle / omega0 if omega0 > 0 else None
+    timed = config.rpm_end is not None or motor is not None or cycle_time is None
     ramp = config.rpm_end is not None
     if config.cycles is not None:
         duration = config.cycles * cycle_time
     else:
         duration = float(config.duration)
-    if ramp:
+    if timed:  # sampled in time
         h = config.timestep
-        every = max(1, int(round(cycle_time / config.samples_per_cycle / h)))
+        rate = config.sample_rate or (config.samples_per_cycle / cycle_time if cycle_time else 2000.0)
+        every = max(1, int(round(1.0 / (rate * h))))
     else:  # whole steps per cycle, a whole number of them per sample
         steps = math.ceil(cycle_time / config.timestep - 1e-9)
         every = max(1, steps // config.samples_per_cycle)
@@ -456,7 +522,13 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
     gov_probe = next((c.governor for c in controllers if isinstance(c, SpeedGovernor)), None)
     step_info = _check_step(machine, h, config.integrator, gov_probe) if config.check_timestep else {}
 
-    build = build_spec(machine, timestep=h, integrator=config.integrator, driver=True)
+    n_act = 0
+    if motor is not None and not motor.kloss:
+        from vproto.controllers.induction_motor import n_flux
+
+        n_act = n_flux(motor.params)
+    build = build_spec(machine, timestep=h, integrator=config.integrator, driver=True,
+                       motor_states=(motor.at, n_act) if n_act else None)
     model = build.compile()
     data = mujoco.MjData(model)
     plan = _Plan(machine=machine, build=build, model=model, rpm=config.rpm,
@@ -477,23 +549,28 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
     drv = int(model.jnt_dofadr[model.joint(build.driver_joint).id])
     data.qpos[drv] = 0.0
     data.qvel[drv] = omega0
+    events = _motor_events(motor, kplan, data, speeds, plan, h * every) if motor is not None else []
     mujoco.mj_forward(model, data)
 
     qpos = np.empty((n_samples + 1, model.nq))
     qvel = np.empty((n_samples + 1, model.nv))
     times = np.empty(n_samples + 1)
     qpos[0], qvel[0], times[0] = data.qpos, data.qvel, data.time
-    limit_speed = 20.0 * rpm_to_rad_s(max(config.rpm, config.rpm_end or 0.0))
+    sync = motor.params.synchronous_speed_rpm if motor is not None else 0.0
+    limit_speed = 20.0 * rpm_to_rad_s(max(config.rpm, config.rpm_end or 0.0, sync, 100.0))
     cyl_cols = [(int(model.jnt_qposadr[model.joint(build.cylinder_piston_joint[c.name]).id]), c)
                 for c in machine.cylinders]
     A = build.node_map(model)
-    growth = _Growth(machine, A, samples_per_cycle=max(1, int(round(cycle_time / (h * every)))))
+    growth = _Growth(machine, A, samples_per_cycle=max(1, int(round(cycle_time / (h * every)))) if cycle_time else 0,
+                     enabled=motor is None and config.start != "rest")
     native.compile_kernel()
     t_wall = _time.perf_counter()
     bar = _Progress(n_samples, enabled=config.progress)
     native.install(model, data, kplan)
     try:
         for k in range(1, n_samples + 1):
+            while events and events[0][0] <= k - 1:
+                events.pop(0)[1]()
             mujoco.mj_step(model, data, nstep=every)
             qpos[k] = data.qpos
             qvel[k] = data.qvel
@@ -521,7 +598,8 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
     meta = {
         "machine": machine.name, "source": machine.source, "rpm": config.rpm, "rpm_end": config.rpm_end,
         "ramp_time": config.ramp_time, "timestep": h, "sample_every": every, "integrator": config.integrator,
-        "cycle_time": cycle_time, "samples_per_cycle": None if ramp else int(round(cycle_time / (h * every))),
+        "cycle_time": cycle_time, "samples_per_cycle": None if timed else int(round(cycle_time / (h * every))),
+        "motor": None if motor is None else {"at": motor.at, "kloss": motor.kloss, "events": list(motor.events)},
         "cycle_angle": machine.cycle_angle, "misfire": list(config.misfire), "start": config.start,
         "governor": None if plan.governor is None else {"at": plan.governor.at, "stiffness": plan.governor.stiffness,
                                                         "damping": plan.governor.damping},
@@ -532,12 +610,52 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
     return SimResult(time=times, data=values, labels=tuple(labels), units=tuple(units), meta=meta, qpos=qpos)
 
 
+def _motor_events(motor: InductionMotor, kplan: KernelPlan, data, speeds: np.ndarray, plan: _Plan,
+                  sample_dt: float) -> list:
+    """Initial fluxes and the switching events as (sample index, action), applied at sample boundaries."""
+    from vproto.native import MOTOR_KLOSS, MOTOR_OPEN, MOTOR_SHORT, MOTOR_SUPPLY
+
+    if motor.kloss:
+        def switch(mode):
+            return lambda: kplan.set_motor_mode(MOTOR_KLOSS if mode == "on" else 0)
+    else:
+        from vproto.controllers.induction_motor import cut_supply, pack, steady_fluxes, supply_voltage_dq
+
+        p = pack(motor.params)
+        vd, vq = supply_voltage_dq(p, motor.alpha)
+        nf = int(kplan.I[18])
+        if motor.initial_slip is not None:
+            w = (1.0 - motor.initial_slip) * motor.params.synchronous_speed
+            data.act[:nf] = steady_fluxes(motor.params, w, vd, vq)
+
+        def switch(mode):
+            def apply():
+                if mode == "on":
+                    kplan.set_motor_mode(MOTOR_SUPPLY, vd, vq)
+                elif mode == "short":
+                    kplan.set_motor_mode(MOTOR_SHORT)
+                else:
+                    data.act[:nf] = cut_supply(p, np.array(data.act[:nf]))
+                    kplan.set_motor_mode(MOTOR_OPEN)
+            return apply
+    out = []
+    for t, what in sorted(motor.events):
+        if what not in ("on", "off", "short"):
+            raise ModelError(file=plan.machine.source, element="motor", field="events",
+                             allowed="(time, 'on' | 'off' | 'short')", given=what)
+        out.append((int(round(t / sample_dt)), switch(what)))
+    if motor.initial_slip is not None and not any(w == "on" for _, w in motor.events):
+        out.insert(0, (0, switch("on")))
+    return out
+
+
 class _Growth:
     """Detects exponential growth of the elastic energy ``Σ k θ²/2`` of the shafts (a numerical
     instability): checked every 32 samples; after two cycles, energy above 1e4 × the largest value
     seen in the first two stops the run."""
 
-    def __init__(self, machine: Machine, A: np.ndarray, samples_per_cycle: int) -> None:
+    def __init__(self, machine: Machine, A: np.ndarray, samples_per_cycle: int, enabled: bool = True) -> None:
+        self.enabled = enabled and samples_per_cycle > 0
         idx = {n: i for i, n in enumerate(machine.node_names)}
         self.S = np.array([A[idx[s.between[0]]] - A[idx[s.between[1]]] for s in machine.shafts]).reshape(-1, A.shape[1])
         self.k = np.array([s.stiffness for s in machine.shafts])
@@ -548,7 +666,7 @@ class _Growth:
         self.name = machine.name
 
     def check(self, qpos: np.ndarray, k: int, t: float, h: float) -> None:
-        if not self.k.size:
+        if not self.enabled or not self.k.size:
             return
         tw = self.S @ qpos[:self.nv]
         e = 0.5 * float(self.k @ (tw * tw))
