@@ -357,6 +357,7 @@ def build_spec(
     integrator: str = "implicitfast",
     meshdir: str | Path | None = None,
     driver: bool = False,
+    motor_states: tuple[str, int] | None = None,
 ) -> MujocoBuild:
     """Build the ``MjSpec`` of ``machine`` (see the module docstring for the topology).
 
@@ -372,6 +373,9 @@ def build_spec(
         the world (unit inertia, nothing attached) whose angle and speed are the
         mean-speed reference θ_ref, Ω_ref of governors, reference dampers and
         harmonic excitations; integrated exactly at constant speed.
+    motor_states : ``(node, n)``: add ``n`` user-dynamics actuators (zero gain) on the
+        node's hinge whose activations are the induction motor's flux linkages,
+        integrated by MuJoCo with the mechanism (``mjcb_act_dyn``, :mod:`vproto.native`).
     """
     key = str(integrator).lower()
     if key not in _INTEGRATORS:
@@ -380,7 +384,7 @@ def build_spec(
     if not _finite_pos(timestep):
         raise BuildError(f"machine {machine.name!r}: timestep: expected a positive time step [s], got {timestep!r}")
     try:
-        return _build(machine, float(timestep), key, meshdir, driver)
+        return _build(machine, float(timestep), key, meshdir, driver, motor_states)
     except BuildError:
         raise
     except ValueError as err:  # MjSpec rejects an element (e.g. a repeated name)
@@ -388,7 +392,7 @@ def build_spec(
 
 
 def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | None,
-           driver: bool = False) -> MujocoBuild:
+           driver: bool = False, motor_states: tuple[str, int] | None = None) -> MujocoBuild:
     spec = mujoco.MjSpec()
     spec.modelname = machine.name
     spec.compiler.degree = False
@@ -566,6 +570,15 @@ def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | No
         body.inertia = [1.0, 1.0, 1.0]
         driver_joint = body.add_joint(name="driver/hinge", type=mujoco.mjtJoint.mjJNT_HINGE,
                                       axis=[1.0, 0.0, 0.0]).name
+    if motor_states is not None:
+        node, n = motor_states
+        for k in range(n):
+            act = spec.add_actuator(name=f"motor/flux{k}", target=node_joint[node],
+                                    trntype=mujoco.mjtTrn.mjTRN_JOINT, dyntype=mujoco.mjtDyn.mjDYN_USER,
+                                    gaintype=mujoco.mjtGain.mjGAIN_FIXED, biastype=mujoco.mjtBias.mjBIAS_NONE,
+                                    info=f"induction motor on {node!r}: flux linkage state {k} (no force)")
+            act.gainprm[0] = 0.0
+            act.actdim = 1
 
     return MujocoBuild(
         machine=machine, spec=spec, timestep=float(timestep), integrator=key,
