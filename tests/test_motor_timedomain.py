@@ -1,0 +1,74 @@
+"""The induction motor inside the MuJoCo time domain against the reference integration."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from vproto.controllers import induction_motor as im
+from vproto.machine import Inertia, Machine, Shaft
+from vproto.simulate import InductionMotor, LoadTorque, SimConfig, simulate
+
+pytestmark = pytest.mark.mujoco
+
+PARAMS = im.InductionMotorParams.from_nameplate(2.4e6, 371.0, 16, 50.0, 6000.0, 2.3, 0.88, 5.5,
+                                                efficiency=0.965, power_factor=0.84)
+
+
+def single_inertia(J: float) -> Machine:
+    # a rigid-ish shaft to a small tail inertia: MuJoCo needs a train; the tail adds 1 kg m² to J
+    return Machine(name="single", inertias=(Inertia(name="motor", inertia=J - 1.0), Inertia(name="tail", inertia=1.0)),
+                   shafts=(Shaft(name="s", between=("motor", "tail"), stiffness=2e7, damping=1e3),))
+
+
+def test_dol_start_matches_reference_integration():
+    """MuJoCo (RK4, fluxes as activations) vs scipy LSODA on the same dq model: the speed curves agree to
+    the integrators' errors (RK4 at 1e-4 s on the 50 Hz electrical dynamics: (ωh)⁴/120 ~ 1e-8)."""
+    J, c0 = 8200.0, 0.3 * PARAMS.rated_torque
+    r = simulate(single_inertia(J), SimConfig(rpm=0.0, duration=6.0, start="rest", timestep=1e-4),
+                 controllers=[InductionMotor(at="motor", params=PARAMS), LoadTorque(at="motor", constant=c0)])
+    _, w_ref, _ = im.start_up(PARAMS, J, lambda w: c0 * np.tanh(w / 0.01), 6.0, t_eval=r.time)
+    assert_allclose(r["node/motor/speed"], w_ref, rtol=0, atol=1e-6 * PARAMS.synchronous_speed)
+    assert r["node/motor/speed"][-1] > 0.98 * PARAMS.synchronous_speed
+
+
+def test_kloss_start_follows_the_steady_curve():
+    """With the Kloss option the run-up time equals the quadrature ∫ J dω / (T_kloss − T_load) (rtol 1e-3).
+
+    (Kloss through the breakdown point starts with only ~0.2 × rated torque, so the load is light.)"""
+    from scipy.integrate import quad
+
+    J, c0 = 2000.0, 0.05 * PARAMS.rated_torque
+    tb, sb = im.breakdown(PARAMS)
+    ws = PARAMS.synchronous_speed
+    r = simulate(single_inertia(J), SimConfig(rpm=0.0, duration=5.0, start="rest", timestep=1e-4),
+                 controllers=[InductionMotor(at="motor", params=PARAMS, kloss=True),
+                              LoadTorque(at="motor", constant=c0)])
+    w = r["node/motor/speed"]
+    target = 0.9 * ws
+    t90 = float(np.interp(target, w, r.time))
+
+    def rate(x):
+        s = 1.0 - x / ws
+        return J / (float(im.kloss_torque(s, tb, sb)) - c0 * np.tanh(x / 0.01))
+
+    t_quad = quad(rate, 0.0, target, limit=200)[0]
+    assert_allclose(t90, t_quad, rtol=1e-3)
+
+
+def test_supply_cut_coasts_down_and_torque_vanishes():
+    """Running at rated slip, the supply is cut at 0.5 s: the air-gap torque is zero afterwards and the
+    train decelerates by the load alone: ω(t) = ω0 − c0 t / J (friction constant)."""
+    J, c0 = 2000.0, 0.2 * PARAMS.rated_torque
+    s_op = 0.004
+    r = simulate(single_inertia(J), SimConfig(rpm=(1 - s_op) * PARAMS.synchronous_speed_rpm, duration=1.5,
+                                             start="rigid", timestep=1e-4),
+                 controllers=[InductionMotor(at="motor", params=PARAMS, initial_slip=s_op,
+                                             events=((0.0, "on"), (0.5, "off"))),
+                              LoadTorque(at="motor", constant=c0)])
+    t = r.time
+    w = r["node/motor/speed"]
+    after = t > 0.6
+    slope = np.polyfit(t[after], w[after], 1)[0]
+    assert_allclose(slope, -c0 / J, rtol=2e-3)
