@@ -72,3 +72,29 @@ def test_supply_cut_coasts_down_and_torque_vanishes():
     after = t > 0.6
     slope = np.polyfit(t[after], w[after], 1)[0]
     assert_allclose(slope, -c0 / J, rtol=2e-3)
+
+
+def test_coast_down_energy_balance():
+    """After the supply is cut, kinetic energy lost = friction work + energy dissipated in the shaft damping
+    (+ the change of elastic energy): ∫ (c0 ω + c_s (Δω)²) dt by the trapezoid rule on 2 kHz samples
+    (relative quadrature error ~ (Δt/T)², T the shortest time scale here, the 30 Hz shaft mode: ~4e-4)."""
+    J1, J2, k, c = 1500.0, 500.0, 2.0e6, 800.0
+    m = Machine(name="two_mass", inertias=(Inertia(name="motor", inertia=J1), Inertia(name="load", inertia=J2)),
+                shafts=(Shaft(name="coupling", between=("motor", "load"), stiffness=k, damping=c),))
+    c0 = 0.15 * PARAMS.rated_torque
+    s_op = 0.004
+    r = simulate(m, SimConfig(rpm=(1 - s_op) * PARAMS.synchronous_speed_rpm, duration=2.0, start="rigid",
+                              timestep=1e-4),
+                 controllers=[InductionMotor(at="motor", params=PARAMS, initial_slip=s_op,
+                                             events=((0.0, "on"), (0.5, "off"))),
+                              LoadTorque(at="load", constant=c0)])
+    t = r.time
+    sel = t >= 0.55
+    w1, w2 = r["node/motor/speed"][sel], r["node/load/speed"][sel]
+    tw = r["shaft/coupling/twist"][sel]
+    E = 0.5 * J1 * w1**2 + 0.5 * J2 * w2**2 + 0.5 * k * tw**2
+    friction = c0 * np.tanh(w2 / 0.01) * w2
+    dissipated = c * (w1 - w2) ** 2
+    lost = E[0] - E[-1]
+    work = np.trapezoid(friction + dissipated, t[sel])
+    assert_allclose(lost, work, rtol=2e-3)
