@@ -16,11 +16,13 @@ import numpy as np
 import scipy.linalg
 
 from vproto.harmonic import HarmonicSolver
+from vproto.errors import ModelError
 from vproto.machine import Machine
 from vproto.modes import ModalResult, modal_analysis
 from vproto import slider_crank
 
-__all__ = ["LumpedTwin", "CylinderInertia", "gear_transform", "tuned_damper_stiffness"]
+__all__ = ["LumpedTwin", "CylinderInertia", "gear_transform", "tuned_damper_stiffness", "first_flexible_frequency",
+           "assemble_machine", "with_couplings", "with_viscous_dampers"]
 
 CylinderInertia = Union[str, float]  # "mean" | "cycle_mean" | a crank angle [rad]
 
@@ -120,6 +122,8 @@ class LumpedTwin:
             couple(C, *s.between, s.damping)
         for d in machine.dampers:
             C[idx[d.at], idx[d.at]] += d.damping
+        for ld in machine.loads:  # the linear part of a [[load]] is an absolute damper; the rest is ignored
+            C[idx[ld.at], idx[ld.at]] += ld.linear
         C_no_rubber = C.copy()
         K_loss = np.zeros((n, n))
         if machine.tuned_dampers:
@@ -162,7 +166,29 @@ class LumpedTwin:
     def harmonic_solver(self) -> HarmonicSolver:
         """Receptance of the reduced train with the rubber as complex stiffness."""
         T = self.transform
-        return HarmonicSolver.build(T.T @ (self.K + 1j * self.K_loss) @ T, T.T @ self.C_no_rubber @ T, self.Jr)
+        Kc, Cr = T.T @ (self.K + 1j * self.K_loss) @ T, T.T @ self.C_no_rubber @ T
+        return HarmonicSolver.build(Kc, Cr, self.Jr, rigid_mode=self._free_mode(Kc, Cr))
+
+    def _free_mode(self, Kc: np.ndarray, Cr: np.ndarray) -> np.ndarray | None:
+        """The free rigid-body mode (``K u = C u = 0``) when ``K`` has more than one zero mode.
+
+        A viscous-damper ring coupled by damping only gives ``K`` a second zero
+        mode; the solver's own detection (first eigenvector of ``K``) would then
+        pick an arbitrary vector of the null space.  The free mode is the null
+        space of ``K`` and ``C`` together; ``None`` (let the solver decide) when
+        ``K`` has at most one zero mode or there is no free mode.
+        """
+        if not any(v.stiffness == 0.0 for v in self.machine.viscous_dampers):
+            return None
+        n = Kc.shape[0]
+        scale_k = max(float(np.abs(Kc).max()), 1e-300)
+        scale_c = max(float(np.abs(Cr).max()), 1e-300)
+        D = np.diag(1.0 / np.sqrt(np.diag(self.Jr)))  # mass-scaled coordinates
+        stacked = np.vstack([D @ Kc.real @ D / scale_k, D @ Kc.imag @ D / scale_k, D @ Cr @ D / scale_c])
+        null = scipy.linalg.null_space(stacked, rcond=1e-10)
+        if null.shape[1] != 1 or n < 2:
+            return None
+        return D @ null[:, 0]
 
     @cached_property
     def shaft_operator(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -206,3 +232,88 @@ def _cylinder_inertia(cyl, how: CylinderInertia) -> float:
 @lru_cache(maxsize=64)
 def _cached_twin(machine: Machine) -> LumpedTwin:
     return LumpedTwin.from_machine(machine)
+
+
+def first_flexible_frequency(machine: Machine) -> float:
+    """First flexible undamped natural frequency [Hz] of the lumped twin (``cylinder_inertia="mean"``)."""
+    f = LumpedTwin.from_machine(machine).natural_frequencies_hz
+    if not len(f):
+        raise ValueError(f"machine {machine.name!r} has no flexible mode")
+    return float(f[0])
+
+
+def assemble_machine(*, couplings=(), viscous_dampers=(), **kwargs) -> Machine:
+    """A :class:`Machine` from its keyword arguments plus coupling and viscous-damper records.
+
+    ``kwargs`` are :class:`Machine` fields (``name``, ``inertias``, ``shafts``, ...).
+    Each :class:`~vproto.machine.ViscousDamper` adds its ring inertia and its
+    fluid shaft (:meth:`~vproto.machine.ViscousDamper.elements`); each
+    :class:`~vproto.machine.Coupling` adds the shaft of the same name with its
+    stiffness, allowable torque and the equivalent viscous damping
+    ``c = ψ k / (2π ω_ref)``.  A coupling without ``reference_frequency`` is
+    damped at the train's first flexible natural frequency: the lumped twin
+    (``cylinder_inertia="mean"``) of the whole machine with every coupling
+    undamped (undamped frequencies do not depend on damping anyway; viscous
+    damper rings without stiffness are zero-frequency modes, not counted).
+    The records in the result carry the frequency used.  Shaft order: the
+    given shafts, the damper fluids, the couplings.
+    """
+    from dataclasses import replace
+
+    from vproto.machine import Shaft
+
+    inertias = tuple(kwargs.pop("inertias", ()))
+    shafts = tuple(kwargs.pop("shafts", ()))
+    vds = tuple(viscous_dampers)
+    expanded = tuple(kwargs.pop("_expanded_viscous_dampers", ()))  # records whose elements are already in
+    used = {i.name for i in inertias} | {t.name for t in kwargs.get("tuned_dampers", ())}
+    for v in vds:
+        if v.name in used:
+            raise ModelError(file=kwargs.get("source"), element=f"[[viscous_damper]] '{v.name}'", field="name",
+                             allowed="a new node name for the ring (not already used by a node)", given=v.name)
+        used.add(v.name)
+        ring, fluid = v.elements()
+        inertias += (ring,)
+        shafts += (fluid,)
+    common = dict(inertias=inertias, viscous_dampers=expanded + vds, **kwargs)
+    if couplings:  # check with the records first, so that errors in a coupling name the [[coupling]]
+        probe = tuple(replace(c, reference_frequency=1.0) for c in couplings)
+        try:
+            Machine(shafts=shafts + tuple(c.shaft() for c in probe), couplings=probe, **common)
+        except ModelError as exc:
+            if exc.element.startswith("[[coupling]]"):
+                raise
+    undamped = tuple(Shaft(name=c.name, between=tuple(c.between), stiffness=c.stiffness, damping=0.0,
+                           allowable_torque=c.allowable_torque) for c in couplings)
+    m0 = Machine(shafts=shafts + undamped, **common)
+    if not couplings:
+        return m0
+    f1 = None
+    resolved = []
+    for c in couplings:
+        if c.reference_frequency is None:
+            if f1 is None:
+                f1 = first_flexible_frequency(m0)
+            c = replace(c, reference_frequency=f1)
+        resolved.append(c)
+    return replace(m0, shafts=shafts + tuple(c.shaft() for c in resolved), couplings=tuple(resolved))
+
+
+def with_couplings(machine: Machine, *couplings) -> Machine:
+    """``machine`` plus highly flexible couplings (see :func:`assemble_machine` for the damping)."""
+    return _extend(machine, couplings=couplings)
+
+
+def with_viscous_dampers(machine: Machine, *dampers) -> Machine:
+    """``machine`` plus viscous (Houdaille) dampers: ring inertias, fluid shafts and records."""
+    return _extend(machine, viscous_dampers=dampers)
+
+
+def _extend(machine: Machine, *, couplings=(), viscous_dampers=()) -> Machine:
+    import dataclasses
+
+    kw = {f.name: getattr(machine, f.name) for f in dataclasses.fields(machine)}
+    kw["_expanded_viscous_dampers"] = kw.pop("viscous_dampers")
+    existing = kw.pop("couplings")
+    out = assemble_machine(couplings=couplings, viscous_dampers=viscous_dampers, **kw)
+    return dataclasses.replace(out, couplings=existing + out.couplings) if existing else out

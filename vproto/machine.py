@@ -20,7 +20,9 @@ from typing import TYPE_CHECKING, Optional
 from vproto.errors import ModelError
 
 if TYPE_CHECKING:  # pragma: no cover
+    from vproto.motor import MotorSpec
     from vproto.pressure import PressureTables
+    from vproto.scenarios import Scenario
 
 
 def _need(element: str, field: str, ok: bool, allowed: str, given: object) -> None:
@@ -40,6 +42,11 @@ def _nonneg(element: str, field: str, v: float, what: str, unit: str) -> None:
 __all__ = [
     "Inertia",
     "Shaft",
+    "DamperShaft",
+    "Coupling",
+    "ViscousDamper",
+    "Load",
+    "CompressorLoad",
     "Damper",
     "Gear",
     "Excitation",
@@ -70,11 +77,206 @@ class Shaft:
     between: tuple[str, str]
     stiffness: float  # [N m/rad], > 0
     damping: float = 0.0  # [N m s/rad], >= 0 (relative: acts on θ̇a − θ̇b)
+    allowable_torque: Optional[float] = None  # [N m], > 0: peak torque allowed (normal transients)
 
     def __post_init__(self) -> None:
         el = f"[[shaft]] '{self.name}'"
         _pos(el, "stiffness", self.stiffness, "torsional stiffness", "N*m/rad")
         _nonneg(el, "damping", self.damping, "relative damping", "N*m*s/rad")
+        if self.allowable_torque is not None:
+            _pos(el, "allowable_torque", self.allowable_torque, "allowable torque", "N*m")
+
+
+@dataclass(frozen=True, kw_only=True)
+class DamperShaft(Shaft):
+    """The fluid of a :class:`ViscousDamper` as a shaft between housing and ring.
+
+    Unlike a plain :class:`Shaft` its stiffness may be 0 (a ring coupled by
+    damping only); it is made by :meth:`ViscousDamper.elements`, not listed in
+    model files (``[[viscous_damper]]`` creates it, named ``<ring>_fluid``).
+    """
+
+    def __post_init__(self) -> None:
+        el = f"[[viscous_damper]] '{self.between[1]}'"
+        _nonneg(el, "stiffness", self.stiffness, "stiffness", "N*m/rad")
+        _pos(el, "damping", self.damping, "viscous damping", "N*m*s/rad")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Coupling:
+    """Highly flexible coupling between two nodes (the record; the element itself is a :class:`Shaft`).
+
+    Catalogue data: ``stiffness`` (dynamic torsional stiffness), ``relative_damping``
+    ψ (damping energy per cycle / elastic energy at the amplitude) and the
+    allowable torques: ``allowable_torque`` T_Kmax (normal transients: start-up,
+    passing through resonance) and optional ``allowable_fault_torque`` T_Kmax2
+    (short circuit and other faults; >= T_Kmax).  In every engine the coupling
+    is the shaft of the same name with that stiffness and the equivalent viscous
+    damping ``c = ψ k / (2π ω_ref)``, ``ω_ref = 2π · reference_frequency``
+    (a viscous damper dissipates ``π c ω A²`` per cycle of amplitude A, the
+    spring's peak energy is ``k A²/2``: equal to ψ times it exactly at ω_ref).
+    ``reference_frequency`` [Hz] ``None`` means the train's first flexible
+    natural frequency (undamped, lumped twin); :func:`vproto.lumped.with_couplings`
+    and the model-file loader resolve it, so in a :class:`Machine` it is set.
+    """
+
+    name: str
+    between: tuple[str, str]
+    stiffness: float  # [N m/rad]
+    relative_damping: float  # ψ, >= 0
+    allowable_torque: float  # T_Kmax [N m]
+    allowable_fault_torque: Optional[float] = None  # T_Kmax2 [N m]
+    reference_frequency: Optional[float] = None  # [Hz]
+
+    def __post_init__(self) -> None:
+        el = f"[[coupling]] '{self.name}'"
+        _pos(el, "stiffness", self.stiffness, "torsional stiffness", "N*m/rad")
+        _nonneg(el, "relative_damping", self.relative_damping,
+                "relative damping psi (damping energy per cycle / elastic energy)", "1")
+        _pos(el, "allowable_torque", self.allowable_torque, "allowable torque T_Kmax", "N*m")
+        if self.allowable_fault_torque is not None:
+            _pos(el, "allowable_fault_torque", self.allowable_fault_torque, "allowable fault torque T_Kmax2",
+                 "N*m")
+            _need(el, "allowable_fault_torque", self.allowable_fault_torque >= self.allowable_torque,
+                  f"a fault torque T_Kmax2 >= allowable_torque T_Kmax = {self.allowable_torque:.6g} N*m",
+                  self.allowable_fault_torque)
+        if self.reference_frequency is not None:
+            _pos(el, "reference_frequency", self.reference_frequency, "reference frequency", "Hz")
+
+    def damping_at(self, reference_frequency: float) -> float:
+        """Equivalent viscous damping ``ψ k / (2π ω_ref)`` [N m s/rad] at ``reference_frequency`` [Hz]."""
+        return self.relative_damping * self.stiffness / (2.0 * math.pi * 2.0 * math.pi * reference_frequency)
+
+    @property
+    def damping(self) -> float:
+        """Equivalent viscous damping [N m s/rad] at the (resolved) reference frequency."""
+        if self.reference_frequency is None:
+            raise ValueError(f"coupling {self.name!r}: reference_frequency is not resolved "
+                             "(use vproto.lumped.with_couplings)")
+        return self.damping_at(self.reference_frequency)
+
+    def shaft(self, reference_frequency: float | None = None) -> Shaft:
+        """The coupling as a shaft (damping at ``reference_frequency`` [Hz], default the record's own)."""
+        f = self.reference_frequency if reference_frequency is None else reference_frequency
+        c = 0.0 if f is None else self.damping_at(f)
+        return Shaft(name=self.name, between=self.between, stiffness=self.stiffness, damping=c,
+                     allowable_torque=self.allowable_torque)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ViscousDamper:
+    """Houdaille damper: a ring (node ``name``) in a housing (the existing node ``at``).
+
+    The ring is coupled to the housing by viscous ``damping`` (and optional
+    ``stiffness``, default 0).  In every engine the ring is an :class:`Inertia`
+    ``name`` and the fluid a :class:`DamperShaft` ``<name>_fluid`` between
+    ``at`` and the ring (MuJoCo: the ring is a child body of the housing,
+    hinged with that joint damping and stiffness).  With ``stiffness = 0`` the
+    undamped modal analysis has one more zero-frequency mode (the ring turning
+    against the housing), counted in ``rigid_body_modes``.
+    """
+
+    name: str  # the ring node
+    at: str  # the housing node (an existing inertia)
+    ring_inertia: float  # [kg m^2]
+    damping: float  # [N m s/rad]
+    stiffness: float = 0.0  # [N m/rad]
+
+    def __post_init__(self) -> None:
+        el = f"[[viscous_damper]] '{self.name}'"
+        _pos(el, "ring_inertia", self.ring_inertia, "ring inertia", "kg*m^2")
+        _pos(el, "damping", self.damping, "viscous damping", "N*m*s/rad")
+        _nonneg(el, "stiffness", self.stiffness, "stiffness", "N*m/rad")
+
+    @property
+    def shaft_name(self) -> str:
+        return f"{self.name}_fluid"
+
+    def elements(self) -> tuple[Inertia, DamperShaft]:
+        """The ring node and the fluid shaft (housing → ring) that represent the damper."""
+        return (Inertia(name=self.name, inertia=self.ring_inertia),
+                DamperShaft(name=self.shaft_name, between=(self.at, self.name), stiffness=self.stiffness,
+                            damping=self.damping))
+
+
+@dataclass(frozen=True, kw_only=True)
+class Load:
+    """Speed-dependent load / friction torque on node ``at`` (time domain).
+
+    ``T = −sign(ω) (constant + linear |ω| + quadratic ω²)`` with ω the node's
+    absolute speed: opposing rotation, 0 at standstill.  The lumped twin (modes,
+    sweep) keeps only ``linear`` as an absolute damper to ground (the sweep is
+    linear and ignores the constant and quadratic parts, whose linearisation
+    about the mean speed Ω would add ``2·quadratic·Ω`` of damping); the MuJoCo
+    model does not contain it (the time-domain kernel applies the torque).
+    """
+
+    at: str
+    constant: float = 0.0  # [N m]
+    linear: float = 0.0  # [N m s/rad]
+    quadratic: float = 0.0  # [N m s^2/rad^2]
+
+    def __post_init__(self) -> None:
+        el = f"[[load]] at '{self.at}'"
+        _nonneg(el, "constant", self.constant, "friction torque", "N*m")
+        _nonneg(el, "linear", self.linear, "linear coefficient", "N*m*s/rad")
+        _nonneg(el, "quadratic", self.quadratic, "quadratic coefficient", "N*m*s^2/rad^2")
+        _need(el, "constant", self.constant > 0 or self.linear > 0 or self.quadratic > 0,
+              "at least one of 'constant', 'linear', 'quadratic' > 0", "all zero")
+
+    def torque(self, omega: float) -> float:
+        """Load torque [N m] on the node at absolute speed ``omega`` [rad/s]."""
+        if omega == 0.0:
+            return 0.0
+        w = abs(omega)
+        return -math.copysign(self.constant + self.linear * w + self.quadratic * w * w, omega)
+
+
+@dataclass(frozen=True, kw_only=True)
+class CompressorLoad:
+    """Compressor cylinder settings (``load = "compressor"`` of a ``[[cylinder]]``).
+
+    Ideal check-valve indicator diagram per chamber
+    (:mod:`vproto.controllers.compressor`): suction and discharge pressures
+    (absolute), polytropic exponent, clearance volume as a fraction of each
+    chamber's swept volume; double-acting cylinders have a crank-end chamber of
+    area ``A − π d_rod²/4``.  ``unloaded``: suction valves held open, both
+    chambers at suction pressure.  See :mod:`vproto.compressor`.
+    """
+
+    suction_pressure: float  # [Pa]
+    discharge_pressure: float  # [Pa]
+    polytropic_exponent: float = 1.3
+    clearance: float = 0.1  # fraction of swept volume
+    double_acting: bool = True
+    piston_rod_diameter: float = 0.0  # [m]
+    unloaded: bool = False
+
+    def __post_init__(self) -> None:
+        el = "[[cylinder]] compressor"
+        _pos(el, "suction_pressure", self.suction_pressure, "absolute suction pressure", "Pa")
+        _pos(el, "discharge_pressure", self.discharge_pressure, "absolute discharge pressure", "Pa")
+        _need(el, "discharge_pressure", self.discharge_pressure > self.suction_pressure,
+              f"a discharge pressure above the suction pressure {self.suction_pressure:.6g} Pa "
+              "(pressure_ratio > 1)", self.discharge_pressure)
+        n = self.polytropic_exponent
+        _need(el, "polytropic_exponent", isinstance(n, (int, float)) and math.isfinite(n) and 1.0 < n <= 1.67,
+              "a polytropic exponent 1 < n <= 1.67", n)
+        c = self.clearance
+        _need(el, "clearance", isinstance(c, (int, float)) and math.isfinite(c) and 0.0 < c < 1.0,
+              "a clearance volume fraction 0 < clearance < 1 (of the swept volume)", c)
+        _need(el, "double_acting", isinstance(self.double_acting, bool), "true or false", self.double_acting)
+        _need(el, "unloaded", isinstance(self.unloaded, bool), "true or false", self.unloaded)
+        _nonneg(el, "piston_rod_diameter", self.piston_rod_diameter, "piston rod diameter", "m")
+        # the re-expanding clearance gas must reach suction pressure before the bottom dead centre
+        ratio = self.discharge_pressure / self.suction_pressure
+        _need(el, "clearance", c * (ratio ** (1.0 / n) - 1.0) < 1.0,
+              f"a clearance whose re-expansion ends before the dead centre: clearance < "
+              f"1/(ratio^(1/n) - 1) = {1.0 / (ratio ** (1.0 / n) - 1.0):.4g} at pressure ratio {ratio:.4g}", c)
+
+    @property
+    def pressure_ratio(self) -> float:
+        return self.discharge_pressure / self.suction_pressure
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -143,6 +345,7 @@ class Cylinder:
     damping: float = 0.0  # cylinder damping to the mean-speed reference [N m s/rad]
     pressure: Optional["PressureTables"] = None
     motored_pressure: Optional["PressureTables"] = None  # trace of a misfiring cylinder (time domain)
+    compressor: Optional[CompressorLoad] = None  # compressor cylinder: `pressure` is always built from it
 
     def __post_init__(self) -> None:
         el = f"[[cylinder]] '{self.name}'"
@@ -155,6 +358,18 @@ class Cylinder:
         _need(el, "rod_length", self.rod_length > self.throw + e,
               f"a rod longer than throw + |offset + pin_offset| = {self.throw + e:.6g} m",
               self.rod_length)
+        if self.compressor is not None:
+            _need(el, "compressor", isinstance(self.compressor, CompressorLoad),
+                  "a vproto.machine.CompressorLoad", self.compressor)
+            _need(el, "piston_rod_diameter", self.compressor.piston_rod_diameter < self.bore,
+                  f"a piston rod thinner than the bore {self.bore:.6g} m", self.compressor.piston_rod_diameter)
+            _need(el, "motored_pressure", self.motored_pressure is None,
+                  "no motored_pressure on a compressor cylinder (load = 'compressor')", "<given>")
+            # the pressure of a compressor cylinder is always derived (equivalent-pressure table of its
+            # indicator diagram), so that dataclasses.replace of any field cannot leave a stale table
+            from vproto.compressor import compressor_tables
+
+            object.__setattr__(self, "pressure", compressor_tables(self))
 
     @property
     def piston_area(self) -> float:
@@ -264,7 +479,13 @@ class Machine:
     tuned_dampers: tuple[TunedDamper, ...] = ()
     analysis: AnalysisSettings = field(default_factory=AnalysisSettings)
     governor: Optional[Governor] = None
+    motor: Optional["MotorSpec"] = None  # [motor]: induction motor for start-up / shut-down scenarios
+    scenarios: tuple["Scenario", ...] = ()  # [[scenario]]: runs of the motor-driven train
     source: Optional[str] = None  # the model file it came from, if any
+    # records of elements that are represented by shafts and inertias above (see each class)
+    couplings: tuple[Coupling, ...] = ()  # each is also the Shaft of the same name
+    viscous_dampers: tuple[ViscousDamper, ...] = ()  # each is also an Inertia (ring) and a DamperShaft
+    loads: tuple[Load, ...] = ()  # time-domain load torques (lumped twin: `linear` as absolute damper)
 
     def __post_init__(self) -> None:
         try:
@@ -343,14 +564,19 @@ def _validate_topology(m: Machine) -> None:
         _need(el, fld, name in nodes, known, name)
 
     shaft_names: set[str] = set()
+    coupling_names = {c.name for c in m.couplings}
     for s in m.shafts:
-        el = f"[[shaft]] '{s.name}'"
+        el, fields = f"[[shaft]] '{s.name}'", ("between", "between")
+        if isinstance(s, DamperShaft):  # name the element the user wrote
+            el, fields = f"[[viscous_damper]] '{s.between[1]}'", ("at", "name")
+        elif s.name in coupling_names:
+            el = f"[[coupling]] '{s.name}'"
         _need(el, "name", s.name not in shaft_names, "a shaft name not already used", s.name)
         shaft_names.add(s.name)
         _need(el, "between", len(s.between) == 2 and s.between[0] != s.between[1],
               "two different node names", list(s.between))
-        for n in s.between:
-            ref(el, "between", n)
+        for n, fld in zip(s.between, fields):
+            ref(el, fld, n)
     for g in m.gears:
         el = f"[[gear]] '{g.name}'"
         _need(el, "between", len(g.between) == 2 and g.between[0] != g.between[1],
@@ -370,8 +596,13 @@ def _validate_topology(m: Machine) -> None:
         _need(el, "at", seen.get(c.at) != "tuned_damper", "an [[inertia]] node (a crank throw)", c.at)
     for t in m.tuned_dampers:
         ref(f"[[tuned_damper]] '{t.name}'", "at", t.at)
+    _validate_records(m, seen, ref)
     if m.governor is not None:
         ref("[governor]", "at", m.governor.at)
+    if m.motor is not None:
+        ref(f"[motor] at '{m.motor.at}'", "at", m.motor.at)
+    if m.scenarios and m.motor is None:
+        _need("[[scenario]]", "motor", False, "a [motor] table: scenarios switch the motor", "none")
     a = m.analysis
     for fld, n in (("nose", a.nose), ("flywheel", a.flywheel)):
         if n is not None:
@@ -426,3 +657,65 @@ def _validate_topology(m: Machine) -> None:
                     else:
                         factor[y] = want
                         stack.append(y)
+
+
+def _validate_records(m: Machine, seen: dict[str, str], ref) -> None:
+    """Couplings, viscous dampers, loads and compressor cylinders against the elements that represent them."""
+    shafts = {s.name: s for s in m.shafts}
+    names: set[str] = set()
+    for c in m.couplings:
+        el = f"[[coupling]] '{c.name}'"
+        _need(el, "name", c.name not in names, "a coupling name not already used", c.name)
+        names.add(c.name)
+        _need(el, "between", len(c.between) == 2 and c.between[0] != c.between[1],
+              "two different node names", list(c.between))
+        for n in c.between:
+            ref(el, "between", n)
+        s = shafts.get(c.name)
+        _need(el, "name", s is not None and not isinstance(s, DamperShaft),
+              f"a coupling with its shaft of the same name in Machine.shafts (use vproto.lumped.with_couplings)",
+              c.name)
+        _need(el, "between", tuple(s.between) == tuple(c.between), f"the between of its shaft {list(s.between)}",
+              list(c.between))
+        _need(el, "stiffness", s.stiffness == c.stiffness, f"the stiffness of its shaft ({s.stiffness:.6g} N*m/rad)",
+              c.stiffness)
+        _need(el, "allowable_torque", s.allowable_torque == c.allowable_torque,
+              f"the allowable torque of its shaft ({s.allowable_torque!r} N*m)", c.allowable_torque)
+        _need(el, "reference_frequency", c.reference_frequency is not None,
+              "a resolved reference frequency [Hz] (vproto.lumped.with_couplings resolves the default)", None)
+        want = c.damping
+        _need(el, "relative_damping", abs(s.damping - want) <= 1e-12 * max(want, 1e-300) or s.damping == want,
+              f"its shaft damping to be psi k / (2 pi w_ref) = {want:.9g} N*m*s/rad", s.damping)
+    rings: set[str] = set()
+    for v in m.viscous_dampers:
+        el = f"[[viscous_damper]] '{v.name}'"
+        ref(el, "at", v.at)
+        _need(el, "at", seen.get(v.at) == "inertia" and v.at not in rings and v.at != v.name,
+              "an [[inertia]] node (the damper housing)", v.at)
+        _need(el, "name", v.name in seen and v.name not in rings,
+              "the ring node as an Inertia of the machine (use ViscousDamper.elements())", v.name)
+        rings.add(v.name)
+        _need(el, "ring_inertia", m.inertia_of(v.name) == v.ring_inertia,
+              f"the inertia of its ring node ({m.inertia_of(v.name):.6g} kg*m^2)", v.ring_inertia)
+        s = shafts.get(v.shaft_name)
+        _need(el, "name", isinstance(s, DamperShaft) and tuple(s.between) == (v.at, v.name)
+              and s.stiffness == v.stiffness and s.damping == v.damping,
+              f"its fluid DamperShaft '{v.shaft_name}' between ['{v.at}', '{v.name}'] with the same stiffness "
+              "and damping (use ViscousDamper.elements())", v.name)
+        others = [x.name for x in m.shafts if v.name in x.between and x.name != v.shaft_name]
+        others += [g.name for g in m.gears if v.name in g.between]
+        others += [c.name for c in m.cylinders if c.at == v.name]
+        others += [t.name for t in m.tuned_dampers if t.at == v.name]
+        _need(el, "name", not others, "a ring joined only to its housing (by the damper fluid)",
+              f"<ring '{v.name}' also on {', '.join(others)}>")
+    for s in m.shafts:
+        if isinstance(s, DamperShaft):
+            _need(f"[[shaft]] '{s.name}'", "name", any(v.shaft_name == s.name for v in m.viscous_dampers),
+                  "a DamperShaft that belongs to a ViscousDamper of the machine", s.name)
+    for ld in m.loads:
+        ref(f"[[load]] at '{ld.at}'", "at", ld.at)
+    comp = [c for c in m.cylinders if c.compressor is not None]
+    if comp:
+        _need("[analysis]", "strokes", m.analysis.strokes == 2,
+              f"2 for a machine with compressor cylinders ('{comp[0].name}' has load = 'compressor': "
+              "a 360 deg cycle, integer orders)", m.analysis.strokes)

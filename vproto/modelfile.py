@@ -15,12 +15,13 @@ from typing import Any, Callable
 
 from vproto.errors import ModelError
 from vproto.machine import (
-    AnalysisSettings, Cylinder, Damper, Excitation, Gear, Inertia, Machine, Shaft, TunedDamper,
+    AnalysisSettings, CompressorLoad, Coupling, Cylinder, Damper, Excitation, Gear, Inertia, Load, Machine, Shaft,
+    TunedDamper, ViscousDamper,
 )
 from vproto.pressure import load_pressure_tables
 from vproto.units import to_si
 
-__all__ = ["load_machine", "loads_machine", "SCHEMA"]
+__all__ = ["load_machine", "loads_machine", "SCHEMA", "COMPRESSOR_FIELDS"]
 
 
 @dataclass(frozen=True)
@@ -34,7 +35,14 @@ _STR = Field("str")
 SCHEMA: dict[str, dict[str, Field]] = {
     "inertia": {"name": _STR, "inertia": Field("inertia")},
     "shaft": {"name": _STR, "between": Field("nodes2"), "stiffness": Field("stiffness"),
-              "damping": Field("damping", False, 0.0)},
+              "damping": Field("damping", False, 0.0), "allowable_torque": Field("torque", False)},
+    "coupling": {"name": _STR, "between": Field("nodes2"), "stiffness": Field("stiffness"),
+                 "relative_damping": Field("ratio"), "reference_frequency": Field("frequency", False),
+                 "allowable_torque": Field("torque"), "allowable_fault_torque": Field("torque", False)},
+    "viscous_damper": {"name": _STR, "at": _STR, "ring_inertia": Field("inertia"), "damping": Field("damping"),
+                       "stiffness": Field("stiffness", False, 0.0)},
+    "load": {"at": _STR, "constant": Field("torque", False, 0.0), "linear": Field("damping", False, 0.0),
+             "quadratic": Field("quadratic_damping", False, 0.0)},
     "damper": {"at": _STR, "damping": Field("damping")},
     "gear": {"between": Field("nodes2"), "ratio": Field("ratio")},
     "excitation": {"at": _STR, "order": Field("ratio"), "amplitude": Field("torque"),
@@ -44,7 +52,13 @@ SCHEMA: dict[str, dict[str, Field]] = {
                  "reciprocating_mass": Field("mass"), "tdc_angle": Field("angle"),
                  "offset": Field("length", False, 0.0), "pin_offset": Field("length", False, 0.0),
                  "damping": Field("damping", False, 0.0), "pressure": Field("str", False),
-                 "motored_pressure": Field("str", False)},
+                 "motored_pressure": Field("str", False),
+                 # load = "compressor": the pressure table is built from the indicator diagram
+                 "load": Field("str", False), "suction_pressure": Field("pressure", False),
+                 "discharge_pressure": Field("pressure", False), "pressure_ratio": Field("ratio", False),
+                 "polytropic_exponent": Field("ratio", False), "clearance": Field("ratio", False),
+                 "double_acting": Field("bool", False), "piston_rod_diameter": Field("length", False),
+                 "unloaded": Field("bool", False)},
     "tuned_damper": {"name": Field("str", False), "at": _STR, "ring_inertia": Field("inertia"),
                      "tuning_ratio": Field("ratio", False), "stiffness": Field("stiffness", False),
                      "dynamic_magnifier": Field("ratio")},
@@ -61,7 +75,24 @@ GOVERNOR: dict[str, Field] = {
     "ki": Field("stiffness", False), "kp": Field("damping", False),
     "frequency": Field("frequency", False), "damping_ratio": Field("ratio", False),
 }
-TOP_LEVEL = {"name", "description", "analysis", "governor", *SCHEMA}
+MOTOR: dict[str, Field] = {
+    "at": _STR, "model": Field("str", False), "poles": Field("int"), "frequency": Field("frequency"),
+    "voltage": Field("voltage"), "rated_power": Field("power", False), "rated_speed": Field("speed", False),
+    "breakdown_torque_ratio": Field("ratio", False), "locked_rotor_torque_ratio": Field("ratio", False),
+    "starting_current_ratio": Field("ratio", False), "efficiency": Field("ratio", False),
+    "power_factor": Field("ratio", False), "rotor": Field("str", False),
+    "stator_resistance": Field("resistance", False), "rotor_resistance": Field("resistance", False),
+    "stator_leakage_inductance": Field("inductance", False), "rotor_leakage_inductance": Field("inductance", False),
+    "magnetizing_inductance": Field("inductance", False),
+}
+SCENARIO: dict[str, Field] = {
+    "name": _STR, "kind": Field("str", False), "loaded": Field("bool", False), "duration": Field("time", False),
+    "event_time": Field("time", False), "coupling_stiffness": Field("stiffness", False),
+    "timestep": Field("time", False),
+}
+TOP_LEVEL = {"name", "description", "analysis", "governor", "motor", "scenario", *SCHEMA}
+COMPRESSOR_FIELDS = ("suction_pressure", "discharge_pressure", "pressure_ratio", "polytropic_exponent", "clearance",
+                     "double_acting", "piston_rod_diameter", "unloaded")
 
 
 def load_machine(path: str | Path) -> Machine:
@@ -112,17 +143,62 @@ class _Loader:
                      for i, t in enumerate(tables["cylinder"]))
         tds = tuple(self.build(TunedDamper, "tuned_damper", i, t, self.damper_extra)
                     for i, t in enumerate(tables["tuned_damper"]))
-        analysis = self.analysis(doc.get("analysis", {}))
-        machine = self.wrap(lambda: Machine(
+        couplings = tuple(self.build(Coupling, "coupling", i, t) for i, t in enumerate(tables["coupling"]))
+        vds = tuple(self.build(ViscousDamper, "viscous_damper", i, t)
+                    for i, t in enumerate(tables["viscous_damper"]))
+        loads = tuple(self.build(Load, "load", i, t) for i, t in enumerate(tables["load"]))
+        raw_analysis = doc.get("analysis", {})
+        analysis = self.analysis(raw_analysis)
+        if any(c.compressor is not None for c in cyls) and isinstance(raw_analysis, dict) \
+                and "strokes" not in raw_analysis:
+            from dataclasses import replace as _replace
+
+            analysis = _replace(analysis, strokes=2)  # a compressor cycle is one revolution
+        from vproto.lumped import assemble_machine
+
+        machine = self.wrap(lambda: assemble_machine(
             name=name, inertias=inertias, shafts=shafts, dampers=dampers, gears=gears,
             excitations=excit, cylinders=cyls, tuned_dampers=tds, analysis=analysis, source=self.file,
+            loads=loads, couplings=couplings, viscous_dampers=vds,
         ), {})
         if "governor" in doc:
             from dataclasses import replace
 
             gov = self.governor(doc["governor"], machine)
             machine = self.wrap(lambda: replace(machine, governor=gov), doc["governor"])
+        if "motor" in doc or "scenario" in doc:
+            from dataclasses import replace
+
+            motor = self.motor(doc["motor"]) if "motor" in doc else None
+            scenarios = tuple(self.scenario(i, t) for i, t in enumerate(self.array(doc, "scenario")))
+            machine = self.wrap(lambda: replace(machine, motor=motor, scenarios=scenarios), {})
         return machine
+
+    def motor(self, table: Any):
+        """``[motor]``: nameplate data (fitted to an equivalent circuit) or the circuit itself."""
+        from vproto.motor import CIRCUIT, MotorSpec
+
+        if not isinstance(table, dict):
+            raise self.err("model file", "motor", "a table [motor]", table)
+        el = f"[motor] at '{table.get('at')}'" if isinstance(table.get("at"), str) else "[motor]"
+        kw = self.fields(MOTOR, table, el)
+        circuit = {k: kw.pop(k) for k in CIRCUIT if k in kw}
+        if circuit and len(circuit) != len(CIRCUIT):
+            missing = [k for k in CIRCUIT if k not in circuit]
+            raise self.err(el, missing[0], f"all of the circuit fields {list(CIRCUIT)}", "<missing>")
+        spec = self.wrap(lambda: MotorSpec(circuit=circuit or None, source=self.file, **kw), table)
+        try:
+            spec.params  # fit now: a bad nameplate is a model-file error
+        except ModelError:
+            raise
+        return spec
+
+    def scenario(self, index: int, table: dict):
+        from vproto.scenarios import Scenario
+
+        el = self.label("scenario", index, table)
+        kw = self.fields(SCENARIO, table, el)
+        return self.wrap(lambda: Scenario(**kw), table)
 
     def governor(self, table: Any, machine: Machine):
         """``[governor]``: spring/damper (stiffness, damping), PI (kp, ki), or (frequency, damping_ratio)
@@ -204,6 +280,12 @@ class _Loader:
                     and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in raw)):
                 raise self.err(element, key, "[start, stop, step] in rev/min, e.g. [750, 6500, 250]", raw)
             return tuple(float(x) for x in raw)
+        if kind == "quadratic_damping":  # N*m*s^2/rad^2 has the dimension of an inertia
+            try:
+                return to_si(raw, "inertia")
+            except ValueError:
+                raise self.err(element, key, "a quadratic coefficient [N*m*s^2/rad^2], a number or a string "
+                               "with a unit such as '0.2 N*m*s^2'", raw) from None
         try:
             return to_si(raw, kind)
         except ValueError as exc:
@@ -229,11 +311,46 @@ class _Loader:
 
     def cylinder_extra(self, kw: dict, table: dict, element: str, index: int) -> None:
         kw.setdefault("name", f"cyl{index + 1}")
+        load = kw.pop("load", None)
+        comp = {k: kw.pop(k) for k in COMPRESSOR_FIELDS if k in kw}
+        if load is None:
+            if comp:
+                raise self.err(element, next(iter(comp)), "this field only with load = \"compressor\"",
+                               table[next(iter(comp))])
+        elif load != "compressor":
+            raise self.err(element, "load", "\"compressor\" (the only cylinder load besides pressure tables)", load)
+        else:
+            kw["compressor"] = self.compressor(comp, table, element)
+            for key in ("pressure", "motored_pressure"):
+                if key in kw:
+                    raise self.err(element, key, "no pressure tables with load = \"compressor\" (the table is "
+                                   "built from the indicator diagram)", table[key])
         for key in ("pressure", "motored_pressure"):
             prefix = kw.pop(key, None)
             if prefix is not None:
                 kw[key] = load_pressure_tables(prefix, self.base_dir, model_file=self.file, element=element,
                                                field=key)
+
+    def compressor(self, kw: dict, table: dict, element: str) -> CompressorLoad:
+        """``load = "compressor"`` settings of a cylinder (see :class:`~vproto.machine.CompressorLoad`)."""
+        if "suction_pressure" not in kw:
+            raise self.err(element, "suction_pressure", "a value (required with load = \"compressor\")", "<missing>")
+        if ("discharge_pressure" in kw) == ("pressure_ratio" in kw):
+            raise self.err(element, "discharge_pressure",
+                           "exactly one of 'discharge_pressure' and 'pressure_ratio' with load = \"compressor\"",
+                           "both" if "pressure_ratio" in kw else "neither")
+        if "pressure_ratio" in kw:
+            ratio = kw.pop("pressure_ratio")
+            if not ratio > 1.0:
+                raise self.err(element, "pressure_ratio", "a pressure ratio > 1 (discharge / suction)",
+                               table["pressure_ratio"])
+            kw["discharge_pressure"] = ratio * kw["suction_pressure"]
+        try:
+            return CompressorLoad(**kw)
+        except ModelError as exc:  # name the cylinder, show the value as written
+            numeric = isinstance(exc.given, (int, float)) and not isinstance(exc.given, bool)
+            given = table.get(exc.field, exc.given) if (exc.field and numeric) else exc.given
+            raise self.err(element, exc.field, exc.allowed, given) from None
 
     def damper_extra(self, kw: dict, table: dict, element: str, index: int) -> None:
         kw.setdefault("name", f"{kw['at']}_damper_ring")

@@ -20,6 +20,13 @@ Topology (world x is the shaft axis of every shaft line; angles in radians):
   absolute speed: joint damping of a root hinge, else tendon damping of the
   node's ``angle`` tendon.  The mean-speed reference of these dampers is a
   constant torque ``c·Ω`` that the simulator adds; the model damps to rest.
+* **couplings** and **viscous dampers** (``Machine.couplings``,
+  ``Machine.viscous_dampers``) are already shafts and inertias of the machine:
+  a coupling is the shaft of its name (stiffness k, damping ``ψ k / (2π ω_ref)``);
+  a viscous damper's ring is an inertia node, a child body of its housing
+  (its only shaft is the damper fluid), hinged with the fluid's joint damping
+  and stiffness (0 by default).  ``[[load]]`` torques are not in the model
+  (the time-domain kernel applies them).
 * **tuned dampers**: the ring is a child body of its hub, hinged with the
   rubber stiffness ``k`` (explicit, or ``(2π·TR·f1)²·I_ring`` with ``f1`` from
   :func:`vproto.lumped.tuned_damper_stiffness`) and the viscous equivalent
@@ -425,9 +432,19 @@ def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | No
     k_td = tuned_damper_stiffness(machine) if machine.tuned_dampers else {}
     c_td: dict[str, float] = {}
     edges: list[_Edge] = []
+    couplings = {c.name: c for c in machine.couplings}
+    fluids = {v.shaft_name: v for v in machine.viscous_dampers}
     for s in machine.shafts:
-        edges.append(_Edge(s.name, s.between[0], s.between[1], s.stiffness, s.damping,
-                           f"shaft {s.name!r} between {s.between[0]!r} and {s.between[1]!r}"))
+        info = f"shaft {s.name!r} between {s.between[0]!r} and {s.between[1]!r}"
+        if s.name in couplings:
+            c = couplings[s.name]
+            info = (f"coupling {s.name!r} between {s.between[0]!r} and {s.between[1]!r}: relative damping "
+                    f"psi = {c.relative_damping:g} as c = psi k / (2 pi w_ref) at {c.reference_frequency:.6g} Hz")
+        elif s.name in fluids:
+            v = fluids[s.name]
+            info = (f"viscous damper {v.name!r}: ring in housing {v.at!r}, fluid damping {v.damping:g} N*m*s/rad, "
+                    f"stiffness {v.stiffness:g} N*m/rad")
+        edges.append(_Edge(s.name, s.between[0], s.between[1], s.stiffness, s.damping, info))
     for t in machine.tuned_dampers:
         k = k_td[t.name]
         c_td[t.name] = k / (t.dynamic_magnifier * math.sqrt(k / t.ring_inertia))

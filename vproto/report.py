@@ -123,6 +123,9 @@ def run_report(models: Sequence[str | Path] | None, out: Path, *, progress: bool
               folder / "mode_shapes.png")
         _save(plots.plot_sweep(result), folder / "sweep_summary.png")
         block = model_summary(machine, modes, result, mj)
+        if getattr(machine, "motor", None) is not None and getattr(machine, "scenarios", ()):
+            say(f"{tag}: motor scenarios -> {folder / 'scenarios'}")
+            block["scenarios"] = scenario_report(machine, folder / "scenarios", say=say)
         if machine.analysis.time_domain:
             say(f"{tag}: time-domain studies (MuJoCo, real slider-cranks) -> {folder / 'time_domain'}")
             block["time_domain"] = time_domain_report(machine, modes, folder / "time_domain", say=say)
@@ -145,6 +148,37 @@ def run_report(models: Sequence[str | Path] | None, out: Path, *, progress: bool
 
 
 TD_SPEEDS = (1500.0, 2500.0, 3750.0, 5000.0, 6000.0)
+
+
+def scenario_report(machine: Machine, folder: Path, *, say=lambda msg: None) -> dict:
+    """Every ``[[scenario]]`` of a motor-driven machine: torque histories, peaks against allowables,
+    start-up time, a spectrogram of the coupling torque and what share of it is line frequency."""
+    from vproto.scenarios import run_scenario
+
+    folder.mkdir(parents=True, exist_ok=True)
+    out: dict = {"scenarios": []}
+    coupling = machine.couplings[0].name if machine.couplings else None
+    for sc in machine.scenarios:
+        say(f"    {sc.name}: {sc.kind}, {'loaded' if sc.loaded else 'unloaded'}, {sc.duration:g} s")
+        res = run_scenario(machine, sc)
+        block = res.summary()
+        _save(res.plot(), folder / f"{sc.name}_torques.png")
+        block["plots"] = [f"scenarios/{sc.name}_torques.png"]
+        if coupling is not None:
+            _save(res.spectrogram(coupling), folder / f"{sc.name}_{coupling}_spectrogram.png")
+            block["plots"].append(f"scenarios/{sc.name}_{coupling}_spectrogram.png")
+            block["coupling_torque_content"] = res.band_energy(coupling)
+        res.result.save(folder / f"{sc.name}.npz")
+        out["scenarios"].append(block)
+    rows = ["| scenario | shaft | peak [kN m] | at [s] | allowable [kN m] | result |", "|---|---|---:|---:|---:|---|"]
+    for b in out["scenarios"]:
+        for s, p in b["peaks"].items():
+            allow = "" if p["allowable_nm"] is None else f"{p['allowable_nm'] / 1e3:.1f}"
+            verdict = "" if p["pass"] is None else ("pass" if p["pass"] else "FAIL")
+            rows.append(f"| {b['scenario']} | {s} | {p['peak_nm'] / 1e3:.1f} | {p['at_s']:.3f} | {allow} | {verdict} |")
+    write_text_atomic(folder / "peak_torques.md", "\n".join(rows) + "\n")
+    out["peak_table"] = "scenarios/peak_torques.md"
+    return out
 
 
 def time_domain_report(machine: Machine, modes, folder: Path, *, say=lambda msg: None) -> dict:

@@ -227,8 +227,10 @@ def default_controllers(machine: Machine, config: SimConfig) -> list:
     if gov is None:
         orders = excited_orders(machine) or (1.0,)
         gov = default_governor(machine, min(config.rpm, config.rpm_end or config.rpm), min(orders))
+    loads = [LoadTorque(at=ld.at, constant=ld.constant, linear=ld.linear, quadratic=ld.quadratic)
+             for ld in machine.loads]
     return [GasPressure(misfire=tuple(config.misfire)), ReferenceDamping(), HarmonicExcitation(),
-            SpeedGovernor(gov)]
+            SpeedGovernor(gov), *loads]
 
 
 def node_factors(machine: Machine) -> np.ndarray:
@@ -417,7 +419,8 @@ def _initial_state(machine: Machine, rpm: float, gov: Governor | None, how: str)
         g = twin.node_names.index(gov.at)
         K[g, g] += gov.stiffness
         Kr = T.T @ K @ T
-        angles = angles + T @ np.linalg.solve(Kr, T.T @ mean)
+        # least squares: a node held by damping only (a viscous-damper ring) takes no static twist
+        angles = angles + T @ np.linalg.lstsq(Kr, T.T @ mean, rcond=None)[0]
     return angles, speeds
 
 

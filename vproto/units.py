@@ -33,6 +33,10 @@ DIMENSIONS: dict[str, tuple[str, str]] = {
     "linear_damping": ("[mass] / [time]", "N*s/m"),
     "time": ("[time]", "s"),
     "frequency": ("1 / [time]", "Hz"),
+    "power": ("[mass] * [length] ** 2 / [time] ** 3", "W"),
+    "voltage": ("[mass] * [length] ** 2 / [time] ** 3 / [current]", "V"),
+    "resistance": ("[mass] * [length] ** 2 / [time] ** 3 / [current] ** 2", "ohm"),
+    "inductance": ("[mass] * [length] ** 2 / [time] ** 2 / [current] ** 2", "H"),
 }
 
 
@@ -103,6 +107,10 @@ def _example(kind: str) -> str:
         "linear_damping": "5000 N*s/m",
         "time": "0.1 s",
         "frequency": "2 Hz",
+        "power": "2.4 MW",
+        "voltage": "6 kV",
+        "resistance": "0.1 ohm",
+        "inductance": "2.8 mH",
     }[kind]
 
 
