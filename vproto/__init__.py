@@ -8,6 +8,10 @@ Typical use::
     result = vproto.sweep(machine, vproto.parse_rpm_range("750:6500:250"))
     result.plot().savefig("sweep.png")
 
+    from vproto.simulate import simulate        # time domain on the MuJoCo model
+    run = simulate(machine, vproto.SimConfig(rpm=3000, cycles=12))
+    orders = vproto.order_analysis(run, machine)
+
 SI units and radians everywhere inside; see the README for conventions.
 """
 
@@ -29,6 +33,8 @@ from vproto.machine import (
     AnalysisSettings, Cylinder, Damper, Excitation, Gear, Inertia, Machine, Shaft, TunedDamper,
 )
 from vproto.modelfile import load_machine, loads_machine
+from vproto.order_analysis import OrderResult, order_analysis
+from vproto.simresult import SimResult
 from vproto.modes import ModalResult
 from vproto.sweep import SweepResult, parse_rpm_range, sweep
 
@@ -36,7 +42,8 @@ __version__ = "0.1.0"
 
 __all__ = [
     "AnalysisSettings", "BuildError", "Cylinder", "Damper", "Excitation", "Gear", "Inertia",
-    "LumpedTwin", "Machine", "ModalResult", "ModelError", "Shaft", "SimulationError", "SweepResult",
+    "LumpedTwin", "Machine", "ModalResult", "ModelError", "OrderResult", "Shaft", "SimResult", "SimulationError",
+    "SweepResult", "order_analysis", "SimConfig",
     "TunedDamper", "VprotoError", "example_model", "load_machine", "loads_machine", "modes",
     "parse_rpm_range", "sweep",
 ]
@@ -51,3 +58,11 @@ def modes(machine: Machine, *, engine: str = "lumped") -> ModalResult:
 
         return mujoco_modes(machine)
     raise ValueError(f"engine must be 'lumped' or 'mujoco', got {engine!r}")
+
+
+def __getattr__(name: str):
+    if name == "SimConfig":  # lazily: keeps `import vproto` free of MuJoCo
+        from vproto.simulate import SimConfig
+
+        return SimConfig
+    raise AttributeError(f"module 'vproto' has no attribute {name!r}")

@@ -169,6 +169,16 @@ def scenario_report(machine: Machine, folder: Path, *, say=lambda msg: None) -> 
             block["plots"].append(f"scenarios/{sc.name}_{coupling}_spectrogram.png")
             block["coupling_torque_content"] = res.band_energy(coupling)
         res.result.save(folder / f"{sc.name}.npz")
+        if sc.kind == "start" and not any(b.get("recording") for b in out["scenarios"]):
+            from vproto.mujoco_build import build_spec
+            from vproto.rerun_io import record_simulation
+            from vproto.scenarios import _prepared
+
+            meta = res.result.meta  # the motor's flux states are activations, not positions: same qpos
+            build = build_spec(_prepared(machine, sc), timestep=meta["timestep"], integrator=meta["integrator"],
+                               driver=True)
+            record_simulation(res.result, build, folder / f"{sc.name}.rrd")
+            block["recording"] = f"scenarios/{sc.name}.rrd"
         out["scenarios"].append(block)
     rows = ["| scenario | shaft | peak [kN m] | at [s] | allowable [kN m] | result |", "|---|---|---:|---:|---:|---|"]
     for b in out["scenarios"]:

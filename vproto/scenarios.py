@@ -109,6 +109,7 @@ class ScenarioResult:
     result: SimResult
     peaks: dict  # shaft -> {"peak_nm", "at_s", "allowable_nm", "pass"}
     start_up_time_s: Optional[float]
+    coast_down_time_s: Optional[float]  # supply cut to 5 % of synchronous speed
     line_frequency: float
     natural_frequency_hz: float
     motor: str
@@ -116,7 +117,8 @@ class ScenarioResult:
     def summary(self) -> dict:
         return {"scenario": self.scenario.name, "kind": self.scenario.kind, "loaded": self.scenario.loaded,
                 "coupling_stiffness": self.scenario.coupling_stiffness, "peaks": self.peaks,
-                "start_up_time_s": self.start_up_time_s, "first_mode_hz": self.natural_frequency_hz}
+                "start_up_time_s": self.start_up_time_s, "coast_down_time_s": self.coast_down_time_s,
+                "first_mode_hz": self.natural_frequency_hz, "simulated_s": float(self.result.time[-1])}
 
     def plot(self) -> "Figure":
         """Shaft torques and motor speed against time."""
@@ -198,7 +200,11 @@ def run_scenario(machine: Machine, sc: Scenario) -> ScenarioResult:
         cfg = SimConfig(rpm=0.0, duration=sc.duration, start="rest", timestep=sc.timestep)
     else:
         slip, w = operating_point(m)
-        cfg = SimConfig(rpm=w * 30 / math.pi, duration=sc.duration, start="rigid", timestep=sc.timestep)
+        # a coast-down ends near standstill: the ideal p-V tables assume forward rotation, so the rocking
+        # of a stopped crank against trapped gas is not modelled
+        stop = 0.03 * m.motor.params.synchronous_speed_rpm if sc.kind == "shutdown" else None
+        cfg = SimConfig(rpm=w * 30 / math.pi, duration=sc.duration, start="rigid", timestep=sc.timestep,
+                        stop_below_rpm=stop)
     res = simulate(m, cfg, controllers=_controllers(m, sc, slip))
     peaks = {}
     couplings = {c.name: c for c in m.couplings}
@@ -213,6 +219,10 @@ def run_scenario(machine: Machine, sc: Scenario) -> ScenarioResult:
         peaks[s.name] = {"peak_nm": float(abs(tq[k])), "at_s": float(res.time[k]),
                          "allowable_nm": allow, "pass": None if allow is None else bool(abs(tq[k]) <= allow)}
     w = res[f"node/{m.motor.at}/speed"]
+    t_stop = None
+    if sc.kind == "shutdown":
+        below = np.flatnonzero((res.time > sc.event_time) & (np.abs(w) * 30 / math.pi < 0.05 * m.motor.params.synchronous_speed_rpm))
+        t_stop = float(res.time[below[0]] - sc.event_time) if below.size else None
     t_start = None
     if sc.kind == "start":
         final = float(np.mean(w[res.time > 0.9 * sc.duration]))
@@ -220,4 +230,5 @@ def run_scenario(machine: Machine, sc: Scenario) -> ScenarioResult:
         t_start = float(res.time[reached[0]]) if reached.size else None
     f1 = float(LumpedTwin.from_machine(m).natural_frequencies_hz[0])
     return ScenarioResult(scenario=sc, machine_name=m.name, result=res, peaks=peaks, start_up_time_s=t_start,
+                          coast_down_time_s=t_stop,
                           line_frequency=m.motor.frequency, natural_frequency_hz=f1, motor=m.motor.at)

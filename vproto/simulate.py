@@ -62,6 +62,7 @@ class SimConfig:
     ramp_time: float | None = None
     misfire: tuple[str, ...] = ()
     start: str = "periodic"  # "periodic": linear steady state; "rigid": all nodes at speed, no twist; "rest"
+    stop_below_rpm: float | None = None  # end the run early once the first node turns slower [rev/min]
     check_timestep: bool = True
     max_residual: float = 5e-4  # largest loop-closure violation [m] before the run is stopped
     progress: bool = False
@@ -582,6 +583,11 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
                 _health(machine, model, data, A, cyl_cols, limit_speed, config, h, times[k])
                 growth.check(data.qpos, k, times[k], h)
                 bar.update(k)
+                if config.stop_below_rpm is not None and k > 32 and \
+                        abs(float(A[0] @ data.qvel)) * 30 / math.pi < config.stop_below_rpm:
+                    n_samples = k
+                    qpos, qvel, times = qpos[:k + 1], qvel[:k + 1], times[:k + 1]
+                    break
     finally:
         native.uninstall()
         bar.close()
