@@ -109,7 +109,7 @@ class ScenarioResult:
     result: SimResult
     peaks: dict  # shaft -> {"peak_nm", "at_s", "allowable_nm", "pass"}
     start_up_time_s: Optional[float]
-    coast_down_time_s: Optional[float]  # supply cut to 5 % of synchronous speed
+    coast_down_time_s: Optional[float]  # supply cut or fault to 5 % of synchronous speed
     line_frequency: float
     natural_frequency_hz: float
     motor: str
@@ -202,8 +202,8 @@ def run_scenario(machine: Machine, sc: Scenario) -> ScenarioResult:
         slip, w = operating_point(m)
         # a coast-down ends near standstill: the ideal p-V tables assume forward rotation, so the rocking
         # of a stopped crank against trapped gas is not modelled
-        stop = 0.03 * m.motor.params.synchronous_speed_rpm if sc.kind == "shutdown" else None
-        cfg = SimConfig(rpm=w * 30 / math.pi, duration=sc.duration, start="rigid", timestep=sc.timestep,
+        stop = 0.03 * m.motor.params.synchronous_speed_rpm
+        cfg = SimConfig(rpm=w * 30 / math.pi, duration=sc.duration, start="periodic", timestep=sc.timestep,
                         stop_below_rpm=stop)
     res = simulate(m, cfg, controllers=_controllers(m, sc, slip))
     peaks = {}
@@ -220,7 +220,7 @@ def run_scenario(machine: Machine, sc: Scenario) -> ScenarioResult:
                          "allowable_nm": allow, "pass": None if allow is None else bool(abs(tq[k]) <= allow)}
     w = res[f"node/{m.motor.at}/speed"]
     t_stop = None
-    if sc.kind == "shutdown":
+    if sc.kind in ("shutdown", "short_circuit"):
         below = np.flatnonzero((res.time > sc.event_time) & (np.abs(w) * 30 / math.pi < 0.05 * m.motor.params.synchronous_speed_rpm))
         t_stop = float(res.time[below[0]] - sc.event_time) if below.size else None
     t_start = None

@@ -381,12 +381,15 @@ def _as_run(machine: Machine, plan: _Plan) -> Machine:
                                             for c in machine.cylinders))
 
 
-def _initial_state(machine: Machine, rpm: float, gov: Governor | None, how: str) -> tuple[np.ndarray, np.ndarray]:
+def _initial_state(machine: Machine, rpm: float, gov: Governor | None, how: str,
+                   balance_at: str | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Node angles and speeds at t = 0 (θ_ref = 0, Ω_ref = Ω).
 
     ``periodic``: the linear periodic steady state at ``rpm`` (the sweep's
     phasors of every excited order) plus the static twist under the mean
-    torque held by the governor, so start-up transients are small.
+    torque (cylinders and ``[[load]]``s) held by the governor, or — with
+    ``balance_at`` (a motor) — balanced by an equal and opposite torque on that
+    node, so start-up transients are small.
     """
     from vproto.excitation import excited_orders
     from vproto.lumped import LumpedTwin
@@ -415,8 +418,15 @@ def _initial_state(machine: Machine, rpm: float, gov: Governor | None, how: str)
         theta = np.arange(machine.analysis.harmonics_points) * (machine.cycle_angle / machine.analysis.harmonics_points)
         for c in machine.cylinders:
             mean[twin.node_names.index(c.at)] += float(np.mean(cylinder_torque(c, rpm, theta)))
-    if gov is not None and gov.stiffness > 0 and np.any(mean):
-        K = twin.K.copy()
+    for ld in machine.loads:
+        w = omega * node_factors(machine)[twin.node_names.index(ld.at)]
+        mean[twin.node_names.index(ld.at)] -= ld.constant + ld.linear * abs(w) + ld.quadratic * w * w
+    K = twin.K.copy()
+    if balance_at is not None and np.any(mean):
+        mean[twin.node_names.index(balance_at)] -= float(np.sum(mean * node_factors(machine)))
+        Kr = T.T @ K @ T
+        angles = angles + T @ np.linalg.lstsq(Kr, T.T @ mean, rcond=None)[0]
+    elif gov is not None and gov.stiffness > 0 and np.any(mean):
         g = twin.node_names.index(gov.at)
         K[g, g] += gov.stiffness
         Kr = T.T @ K @ T
@@ -547,7 +557,8 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
         end = w1
     kplan = _kernel_plan(plan, accel, end)
 
-    angles, speeds = _initial_state(_as_run(machine, plan), config.rpm, plan.governor, config.start)
+    balance = motor.at if motor is not None and plan.governor is None else None
+    angles, speeds = _initial_state(_as_run(machine, plan), config.rpm, plan.governor, config.start, balance)
     data.qpos[:] = build.qpos(model, angles)
     data.qvel[:] = build.qvel(model, angles, speeds)
     drv = int(model.jnt_dofadr[model.joint(build.driver_joint).id])
