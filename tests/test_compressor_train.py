@@ -538,3 +538,41 @@ def test_load_torque_law():
     assert ld.torque(0.0) == 0.0
     assert_allclose(ld.torque(10.0), -(300 + 60 + 20), rtol=1e-15)
     assert_allclose(ld.torque(-10.0), 300 + 60 + 20, rtol=1e-15)
+
+
+def test_mount_and_stator_errors(tmp_path):
+    """[[mount]] and [motor] stator: clear errors for bad values and unknown nodes; a frame held by a
+    mount may stand apart from the train, an unmounted one may not."""
+    import textwrap
+
+    from vproto.errors import ModelError
+    from vproto.modelfile import load_machine
+
+    base = textwrap.dedent("""
+        name = "m"
+        [[inertia]]
+        name = "a"
+        inertia = 1.0
+        [[inertia]]
+        name = "b"
+        inertia = 2.0
+        [[inertia]]
+        name = "frame"
+        inertia = 3.0
+        [[shaft]]
+        name = "s"
+        between = ["a", "b"]
+        stiffness = 1e5
+    """)
+    p = tmp_path / "m.toml"
+    p.write_text(base + '[[mount]]\nat = "frame"\nstiffness = "1e7 N*m/rad"\n')
+    assert load_machine(p).mounts[0].stiffness == 1e7
+    p.write_text(base)
+    with pytest.raises(ModelError, match="not connected: frame"):
+        load_machine(p)
+    p.write_text(base + '[[mount]]\nat = "frame"\nstiffness = -1\n')
+    with pytest.raises(ModelError, match=r"\[\[mount\]\] at 'frame': field 'stiffness': expected a positive"):
+        load_machine(p)
+    p.write_text(base + '[[mount]]\nat = "nowhere"\nstiffness = 1e7\n')
+    with pytest.raises(ModelError, match="field 'at'"):
+        load_machine(p)

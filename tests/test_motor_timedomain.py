@@ -98,3 +98,28 @@ def test_coast_down_energy_balance():
     lost = E[0] - E[-1]
     work = np.trapezoid(friction + dissipated, t[sel])
     assert_allclose(lost, work, rtol=2e-3)
+
+
+def test_stator_reaction_on_a_mounted_frame():
+    """[motor] stator = "frame" with a [[mount]]: the frame carries −T. In steady running its mean angle is
+    −T_load / k_mount (the motor's mean torque equals the load), and the lumped twin has the frame's own
+    mode sqrt(k/J) next to the train's."""
+    from vproto.lumped import LumpedTwin
+    from vproto.machine import Mount
+
+    J1, J2, Jf, kf = 1500.0, 500.0, 4000.0, 4.0e7
+    m = Machine(name="framed", inertias=(Inertia(name="motor", inertia=J1), Inertia(name="load", inertia=J2),
+                                         Inertia(name="frame", inertia=Jf)),
+                shafts=(Shaft(name="coupling", between=("motor", "load"), stiffness=2e6, damping=800.0),),
+                mounts=(Mount(at="frame", stiffness=kf, damping=2e4),))
+    f = LumpedTwin.from_machine(m).modes().frequencies_hz
+    assert np.min(np.abs(f - np.sqrt(kf / Jf) / (2 * np.pi))) < 1e-9 * f.max()
+    c0 = 0.5 * PARAMS.rated_torque
+    s_op = 0.0055
+    r = simulate(m, SimConfig(rpm=(1 - s_op) * PARAMS.synchronous_speed_rpm, duration=3.0, start="periodic",
+                              timestep=1e-4),
+                 controllers=[InductionMotor(at="motor", params=PARAMS, initial_slip=s_op, stator="frame"),
+                              LoadTorque(at="load", constant=c0)])
+    late = r.time > 2.0
+    assert_allclose(np.mean(r["node/frame/angle"][late]), -c0 / kf, rtol=2e-2)
+    assert abs(np.mean(r["node/frame/speed"][late])) < 1e-4  # it vibrates (~1e-3 rad/s) but does not turn

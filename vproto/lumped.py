@@ -122,6 +122,9 @@ class LumpedTwin:
             couple(C, *s.between, s.damping)
         for d in machine.dampers:
             C[idx[d.at], idx[d.at]] += d.damping
+        for mt in machine.mounts:
+            K[idx[mt.at], idx[mt.at]] += mt.stiffness
+            C[idx[mt.at], idx[mt.at]] += mt.damping
         for ld in machine.loads:  # the linear part of a [[load]] is an absolute damper; the rest is ignored
             C[idx[ld.at], idx[ld.at]] += ld.linear
         C_no_rubber = C.copy()

@@ -200,6 +200,22 @@ class ViscousDamper:
 
 
 @dataclass(frozen=True, kw_only=True)
+class Mount:
+    """Torsional spring and damper from node ``at`` to the ground (foundation), e.g. the
+    flexibly mounted frame that carries a motor's stator reaction.  A node held only by
+    mounts may stand apart from the train: it is a train of its own, grounded."""
+
+    at: str
+    stiffness: float  # [N m/rad], > 0
+    damping: float = 0.0  # [N m s/rad], >= 0
+
+    def __post_init__(self) -> None:
+        el = f"[[mount]] at '{self.at}'"
+        _pos(el, "stiffness", self.stiffness, "mount stiffness", "N*m/rad")
+        _nonneg(el, "damping", self.damping, "mount damping", "N*m*s/rad")
+
+
+@dataclass(frozen=True, kw_only=True)
 class Load:
     """Speed-dependent load / friction torque on node ``at`` (time domain).
 
@@ -486,6 +502,7 @@ class Machine:
     couplings: tuple[Coupling, ...] = ()  # each is also the Shaft of the same name
     viscous_dampers: tuple[ViscousDamper, ...] = ()  # each is also an Inertia (ring) and a DamperShaft
     loads: tuple[Load, ...] = ()  # time-domain load torques (lumped twin: `linear` as absolute damper)
+    mounts: tuple[Mount, ...] = ()  # springs to ground (a motor frame)
 
     def __post_init__(self) -> None:
         try:
@@ -601,6 +618,10 @@ def _validate_topology(m: Machine) -> None:
         ref("[governor]", "at", m.governor.at)
     if m.motor is not None:
         ref(f"[motor] at '{m.motor.at}'", "at", m.motor.at)
+        if m.motor.stator is not None:
+            ref(f"[motor] at '{m.motor.at}'", "stator", m.motor.stator)
+            _need(f"[motor] at '{m.motor.at}'", "stator", m.motor.stator != m.motor.at,
+                  "a frame node other than the rotor", m.motor.stator)
     if m.scenarios and m.motor is None:
         _need("[[scenario]]", "motor", False, "a [motor] table: scenarios switch the motor", "none")
     a = m.analysis
@@ -632,7 +653,24 @@ def _validate_topology(m: Machine) -> None:
             if v not in reach:
                 reach.add(v)
                 stack.append(v)
+    for mt in m.mounts:
+        ref(f"[[mount]] at '{mt.at}'", "at", mt.at)
+    grounded = {mt.at for mt in m.mounts}
     missing = [n for n in m.node_names if n not in reach]
+    # nodes apart from the train are allowed when their group is held by a mount (a motor frame)
+    rest = set(missing)
+    while rest:
+        seed = next(iter(rest))
+        group, stack = {seed}, [seed]
+        while stack:
+            u = stack.pop()
+            for v, _ in adj[u]:
+                if v not in group:
+                    group.add(v)
+                    stack.append(v)
+        rest -= group
+        if group & grounded:
+            missing = [n for n in missing if n not in group]
     _need("machine", "shaft", not missing,
           f"one connected train (every node joined to '{first}' by shafts, gears or dampers)",
           f"<not connected: {', '.join(missing)}>")

@@ -41,6 +41,7 @@ SCHEMA: dict[str, dict[str, Field]] = {
                  "allowable_torque": Field("torque"), "allowable_fault_torque": Field("torque", False)},
     "viscous_damper": {"name": _STR, "at": _STR, "ring_inertia": Field("inertia"), "damping": Field("damping"),
                        "stiffness": Field("stiffness", False, 0.0)},
+    "mount": {"at": _STR, "stiffness": Field("stiffness"), "damping": Field("damping", False, 0.0)},
     "load": {"at": _STR, "constant": Field("torque", False, 0.0), "linear": Field("damping", False, 0.0),
              "quadratic": Field("quadratic_damping", False, 0.0)},
     "damper": {"at": _STR, "damping": Field("damping")},
@@ -76,7 +77,7 @@ GOVERNOR: dict[str, Field] = {
     "frequency": Field("frequency", False), "damping_ratio": Field("ratio", False),
 }
 MOTOR: dict[str, Field] = {
-    "at": _STR, "model": Field("str", False), "poles": Field("int"), "frequency": Field("frequency"),
+    "at": _STR, "stator": Field("str", False), "model": Field("str", False), "poles": Field("int"), "frequency": Field("frequency"),
     "voltage": Field("voltage"), "rated_power": Field("power", False), "rated_speed": Field("speed", False),
     "breakdown_torque_ratio": Field("ratio", False), "locked_rotor_torque_ratio": Field("ratio", False),
     "starting_current_ratio": Field("ratio", False), "efficiency": Field("ratio", False),
@@ -147,6 +148,9 @@ class _Loader:
         vds = tuple(self.build(ViscousDamper, "viscous_damper", i, t)
                     for i, t in enumerate(tables["viscous_damper"]))
         loads = tuple(self.build(Load, "load", i, t) for i, t in enumerate(tables["load"]))
+        from vproto.machine import Mount
+
+        mounts = tuple(self.build(Mount, "mount", i, t) for i, t in enumerate(tables["mount"]))
         raw_analysis = doc.get("analysis", {})
         analysis = self.analysis(raw_analysis)
         if any(c.compressor is not None for c in cyls) and isinstance(raw_analysis, dict) \
@@ -159,7 +163,7 @@ class _Loader:
         machine = self.wrap(lambda: assemble_machine(
             name=name, inertias=inertias, shafts=shafts, dampers=dampers, gears=gears,
             excitations=excit, cylinders=cyls, tuned_dampers=tds, analysis=analysis, source=self.file,
-            loads=loads, couplings=couplings, viscous_dampers=vds,
+            loads=loads, mounts=mounts, couplings=couplings, viscous_dampers=vds,
         ), {})
         if "governor" in doc:
             from dataclasses import replace

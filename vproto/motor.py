@@ -28,6 +28,7 @@ class MotorSpec:
     """Motor on node ``at``; SI (rated_speed in rad/s, frequency in Hz, voltage RMS line-to-line)."""
 
     at: str
+    stator: Optional[str] = None  # node carrying the stator reaction (a mounted frame); None: the ground
     model: str = "dq"
     poles: int = 4
     frequency: float = 50.0

@@ -461,6 +461,12 @@ def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | No
     for d in machine.dampers:
         abs_damping[d.at] = abs_damping.get(d.at, 0.0) + d.damping
         abs_sources.setdefault(d.at, []).append(f"damper at {d.at!r} ({d.damping:g} N*m*s/rad)")
+    abs_stiffness: dict[str, float] = {}
+    for mt in machine.mounts:
+        abs_stiffness[mt.at] = abs_stiffness.get(mt.at, 0.0) + mt.stiffness
+        if mt.damping:
+            abs_damping[mt.at] = abs_damping.get(mt.at, 0.0) + mt.damping
+            abs_sources.setdefault(mt.at, []).append(f"mount at {mt.at!r} ({mt.damping:g} N*m*s/rad)")
     for c in machine.cylinders:
         if c.damping:
             abs_damping[c.at] = abs_damping.get(c.at, 0.0) + c.damping
@@ -499,6 +505,9 @@ def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | No
                 if n in abs_damping:
                     joint.damping[0] = abs_damping[n]
                     joint.info += "; damping: " + ", ".join(abs_sources[n])
+                if n in abs_stiffness:
+                    joint.stiffness[0] = abs_stiffness[n]
+                    joint.info += f"; mounted to ground, stiffness {abs_stiffness[n]:g} N*m/rad"
             else:
                 e = tree_edge[n]
                 joint.stiffness[0] = e.stiffness
@@ -535,6 +544,10 @@ def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | No
         if parent[n] is not None:
             name = angle_tendon(n, "damping " + ", ".join(abs_sources[n]))
             spec.tendon(name).damping[0] = c
+    for n, k in abs_stiffness.items():
+        if parent[n] is not None:
+            name = angle_tendon(n, f"mounted to ground, stiffness {k:g} N*m/rad")
+            spec.tendon(name).stiffness[0] = k
 
     for e in loops:
         coefs = absolute(e.a)

@@ -192,6 +192,10 @@ def _compiled():
                     scratch[k] = d[k]
             for j in range(I[ptr + motor], I[ptr + motor + 1]):
                 qfrc[I[idx + j]] += t
+            stator = I[23]  # the stator reaction −T on a mounted frame (else the ground takes it)
+            if stator >= 0:
+                for j in range(I[ptr + stator], I[ptr + stator + 1]):
+                    qfrc[I[idx + j]] -= t
         elif motor >= 0:
             for k in range(I[18]):
                 scratch[k] = 0.0
@@ -249,7 +253,6 @@ def install(model, data, plan: KernelPlan) -> None:
     ctx[6] = model.nq
     ctx[7] = model.nv
     act = data.act if model.na else np.zeros(1)
-    plan.I[23] = 0  # reserved
     ctx[8] = act.ctypes.data
     ctx[9] = model.na
     ctx[10] = plan.scratch.ctypes.data

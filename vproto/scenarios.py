@@ -95,7 +95,7 @@ def _controllers(machine: Machine, sc: Scenario, slip: float | None):
     elif sc.kind == "short_circuit":
         events.append((sc.event_time, "short"))
     ctrl = [InductionMotor(at=mot.at, params=mot.params, kloss=mot.model == "kloss", events=tuple(events),
-                           initial_slip=slip),
+                           initial_slip=slip, stator=mot.stator),
             GasPressure(), ReferenceDamping()]
     ctrl += [LoadTorque(at=ld.at, constant=ld.constant, linear=ld.linear, quadratic=ld.quadratic)
              for ld in machine.loads]

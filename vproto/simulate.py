@@ -210,6 +210,7 @@ class InductionMotor:
     at: str
     params: object  # vproto.controllers.induction_motor.InductionMotorParams
     kloss: bool = False
+    stator: str | None = None  # node of a mounted frame carrying the reaction −T (None: the ground)
     events: tuple = ((0.0, "on"),)
     alpha: float = 0.0  # voltage phase angle at switch-on [rad]
     initial_slip: float | None = None  # start with the steady fluxes at this slip (None: zero fluxes)
@@ -235,12 +236,33 @@ def default_controllers(machine: Machine, config: SimConfig) -> list:
 
 
 def node_factors(machine: Machine) -> np.ndarray:
-    """Mean speed of each node per unit speed of the crank (the first node's gear group): gear ratios."""
+    """Mean speed of each node per unit speed of the crank (the first node's gear group): gear ratios;
+    0 for nodes of a grounded group (a mounted frame)."""
     from vproto.lumped import gear_transform
 
     T, _ = gear_transform(machine)
     f = T @ np.ones(T.shape[1])
-    return f / f[0]
+    f = f / f[0]
+    if machine.mounts:
+        adj: dict[str, set] = {n: set() for n in machine.node_names}
+        for s in machine.shafts:
+            adj[s.between[0]].add(s.between[1])
+            adj[s.between[1]].add(s.between[0])
+        for g in machine.gears:
+            adj[g.between[0]].add(g.between[1])
+            adj[g.between[1]].add(g.between[0])
+        for t in machine.tuned_dampers:
+            adj[t.at].add(t.name)
+            adj[t.name].add(t.at)
+        stack = [mt.at for mt in machine.mounts]
+        grounded = set(stack)
+        while stack:
+            for v in adj[stack.pop()]:
+                if v not in grounded:
+                    grounded.add(v)
+                    stack.append(v)
+        f = np.array([0.0 if n in grounded else x for n, x in zip(machine.node_names, f)])
+    return f
 
 
 def _kernel_plan(plan: _Plan, ramp_accel: float, ramp_end: float) -> KernelPlan:
@@ -285,7 +307,7 @@ def _kernel_plan(plan: _Plan, ramp_accel: float, ramp_end: float) -> KernelPlan:
 
     I = [model.nv, len(names), len(cyl_rows), len(ref), len(exc),
          plan.node_index[gov.at] if gov else -1, driver_dof, 0, 0, 0, 0, 0, TABLE_POINTS, speeds.size, 0, 0,
-         -1, 0, 0, len(plan.loads), 0, 0, MOTOR_OFF, 0]
+         -1, 0, 0, len(plan.loads), 0, 0, MOTOR_OFF, -1]
     assert len(I) == HEADER
     I[7] = HEADER
     I.extend(ptr)
@@ -327,6 +349,8 @@ def _kernel_plan(plan: _Plan, ramp_accel: float, ramp_end: float) -> KernelPlan:
             P.extend(pack(m.params).tolist())
             I[18] = n_flux(m.params)
         I[22] = MOTOR_KLOSS if m.kloss else MOTOR_OFF
+        if m.stator is not None:
+            I[23] = plan.node_index[m.stator]
     return KernelPlan(I=np.array(I, dtype=np.int64), P=np.array(P, dtype=float), tables=tables)
 
 
@@ -382,7 +406,7 @@ def _as_run(machine: Machine, plan: _Plan) -> Machine:
 
 
 def _initial_state(machine: Machine, rpm: float, gov: Governor | None, how: str,
-                   balance_at: str | None = None) -> tuple[np.ndarray, np.ndarray]:
+                   balance_at: str | None = None, stator_at: str | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Node angles and speeds at t = 0 (θ_ref = 0, Ω_ref = Ω).
 
     ``periodic``: the linear periodic steady state at ``rpm`` (the sweep's
@@ -423,7 +447,10 @@ def _initial_state(machine: Machine, rpm: float, gov: Governor | None, how: str,
         mean[twin.node_names.index(ld.at)] -= ld.constant + ld.linear * abs(w) + ld.quadratic * w * w
     K = twin.K.copy()
     if balance_at is not None and np.any(mean):
-        mean[twin.node_names.index(balance_at)] -= float(np.sum(mean * node_factors(machine)))
+        total = float(np.sum(mean * node_factors(machine)))
+        mean[twin.node_names.index(balance_at)] -= total
+        if stator_at is not None:
+            mean[twin.node_names.index(stator_at)] += total
         Kr = T.T @ K @ T
         angles = angles + T @ np.linalg.lstsq(Kr, T.T @ mean, rcond=None)[0]
     elif gov is not None and gov.stiffness > 0 and np.any(mean):
@@ -558,7 +585,8 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
     kplan = _kernel_plan(plan, accel, end)
 
     balance = motor.at if motor is not None and plan.governor is None else None
-    angles, speeds = _initial_state(_as_run(machine, plan), config.rpm, plan.governor, config.start, balance)
+    angles, speeds = _initial_state(_as_run(machine, plan), config.rpm, plan.governor, config.start, balance,
+                                    motor.stator if motor is not None else None)
     data.qpos[:] = build.qpos(model, angles)
     data.qvel[:] = build.qvel(model, angles, speeds)
     drv = int(model.jnt_dofadr[model.joint(build.driver_joint).id])
