@@ -22,18 +22,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from vproto.controllers._jit import njit
+
 __all__ = ["chamber_pressure", "indicated_work"]
 
 
-def _njit(fn):
-    try:
-        import numba
-    except ImportError:  # pragma: no cover
-        return fn
-    return numba.njit(cache=False, nogil=True)(fn)
-
-
-@_njit
+@njit
 def chamber_pressure(volume, volume_rate, v_min, v_max, ps, pd, n, unloaded):
     """Pressure [Pa] of one chamber at ``volume`` [m³] moving at ``volume_rate`` [m³/s]."""
     if unloaded:

@@ -13,6 +13,8 @@ import numpy as np
 from vproto import slider_crank
 from vproto.machine import Cylinder
 
+from vproto.controllers._jit import njit
+
 __all__ = ["pressure_angle", "piston_gas_force"]
 
 
@@ -39,15 +41,7 @@ def resample_tables(tables, n_angles: int) -> tuple[np.ndarray, np.ndarray]:
     return np.array(tables.speeds_rpm, float), np.stack([t.at(grid) for t in tables.tables])
 
 
-def _njit(fn):
-    try:
-        import numba
-    except ImportError:  # pragma: no cover - numba is a dependency; keep the core importable
-        return fn
-    return numba.njit(cache=False, nogil=True)(fn)
-
-
-@_njit
+@njit
 def table_pressure(tables, tset, n_spd, n_ang, speeds, rpm, psi):
     """Pressure [Pa] at table angle ψ [rad] and speed [rev/min] from uniform-grid tables.
 

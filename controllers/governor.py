@@ -7,18 +7,12 @@ speed error is the angle lag behind the driver).
 
 from __future__ import annotations
 
+from vproto.controllers._jit import njit
+
 __all__ = ["governor_torque"]
 
 
-def _njit(fn):
-    try:
-        import numba
-    except ImportError:  # pragma: no cover
-        return fn
-    return numba.njit(cache=False, nogil=True)(fn)
-
-
-@_njit
+@njit
 def governor_torque(k, c, theta_ref, omega_ref, theta, omega):
     """Torque [N m] on the governed node."""
     return k * (theta_ref - theta) + c * (omega_ref - omega)

@@ -65,6 +65,8 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from vproto.controllers._jit import njit
+
 __all__ = [
     "InductionMotorParams",
     "NameplateFit",
@@ -91,14 +93,6 @@ __all__ = [
 
 SQRT2 = math.sqrt(2.0)
 SQRT3 = math.sqrt(3.0)
-
-
-def _njit(fn):
-    try:
-        import numba
-    except ImportError:  # pragma: no cover - numba is a dependency; keep the core importable
-        return fn
-    return numba.njit(cache=False, nogil=True)(fn)
 
 
 # --------------------------------------------------------------------------- parameters
@@ -636,7 +630,7 @@ def supply_voltage_dq(params_array: np.ndarray, alpha: float = 0.0) -> tuple[flo
     return v * math.cos(alpha), v * math.sin(alpha)
 
 
-@_njit
+@njit
 def currents(p, psi):
     """Winding currents [A] (peak, dq) from the flux linkages: ``i = Γ ψ`` per axis (same layout as psi)."""
     nw = int(p[P_NW])
@@ -650,7 +644,7 @@ def currents(p, psi):
     return i
 
 
-@_njit
+@njit
 def flux_derivatives(p, psi, omega_mech, v_d, v_q):
     """dψ/dt [V] in the synchronous frame at mechanical speed ω_m [rad/s] and stator voltage (v_d, v_q) [V peak]."""
     nw = int(p[P_NW])
@@ -668,7 +662,7 @@ def flux_derivatives(p, psi, omega_mech, v_d, v_q):
     return d
 
 
-@_njit
+@njit
 def electromagnetic_torque(p, psi):
     """Air-gap torque [N m], positive motoring: ``(3/2)(p/2)(ψ_sd i_sq − ψ_sq i_sd)``."""
     nw = int(p[P_NW])
@@ -680,7 +674,7 @@ def electromagnetic_torque(p, psi):
     return 1.5 * p[P_PP] * (psi[0] * isq - psi[1] * isd)
 
 
-@_njit
+@njit
 def _rotor_currents_open(p, psi):
     """Rotor currents with the stator open (i_s = 0): invert the rotor block of L per axis."""
     nw = int(p[P_NW])
@@ -703,7 +697,7 @@ def _rotor_currents_open(p, psi):
     return ir
 
 
-@_njit
+@njit
 def open_circuit_derivatives(p, psi, omega_mech):
     """dψ/dt with the supply cut (stator current zero): rotor fluxes decay, ψ_s = Lm Σ i_rk follows."""
     nw = int(p[P_NW])
@@ -723,7 +717,7 @@ def open_circuit_derivatives(p, psi, omega_mech):
     return d
 
 
-@_njit
+@njit
 def cut_supply(p, psi):
     """State right after the supply is cut: rotor fluxes kept, stator flux set so that i_s = 0."""
     nw = int(p[P_NW])

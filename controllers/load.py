@@ -9,20 +9,14 @@ from __future__ import annotations
 
 import math
 
+from vproto.controllers._jit import njit
+
 __all__ = ["load_torque", "OMEGA_EPS"]
 
 OMEGA_EPS = 0.01  # [rad/s]
 
 
-def _njit(fn):
-    try:
-        import numba
-    except ImportError:  # pragma: no cover
-        return fn
-    return numba.njit(cache=False, nogil=True)(fn)
-
-
-@_njit
+@njit
 def load_torque(constant, linear, quadratic, omega):
     """Torque [N m] on the node (opposing rotation)."""
     a = abs(omega)

@@ -34,7 +34,7 @@ from vproto.assets import example_model
 from vproto.controllers.compressor import indicated_work as chamber_work
 from vproto.controllers.gas_pressure import pressure_angle
 from vproto.errors import ModelError
-from vproto.lumped import LumpedTwin, assemble_machine, first_flexible_frequency, with_viscous_dampers
+from vproto.lumped import LumpedTwin, assemble_machine, with_viscous_dampers
 from vproto.machine import (
     AnalysisSettings, CompressorLoad, Coupling, Cylinder, Inertia, Load, Machine, Shaft, ViscousDamper,
 )

@@ -711,7 +711,7 @@ def _validate_records(m: Machine, seen: dict[str, str], ref) -> None:
             ref(el, "between", n)
         s = shafts.get(c.name)
         _need(el, "name", s is not None and not isinstance(s, DamperShaft),
-              f"a coupling with its shaft of the same name in Machine.shafts (use vproto.lumped.with_couplings)",
+              "a coupling with its shaft of the same name in Machine.shafts (use vproto.lumped.with_couplings)",
               c.name)
         _need(el, "between", tuple(s.between) == tuple(c.between), f"the between of its shaft {list(s.between)}",
               list(c.between))

@@ -83,7 +83,7 @@ def _compiled():
     @numba.njit(cache=False, nogil=True)
     def body(qpos, qvel, qfrc, I, P, tables, act, scratch):
         nv = I[0]
-        n_nodes = I[1]
+        # I[1]: number of nodes (the CSR below has I[1] + 1 entries)
         n_cyl = I[2]
         n_ref = I[3]
         n_exc = I[4]

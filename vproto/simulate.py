@@ -464,7 +464,7 @@ def _initial_state(machine: Machine, rpm: float, gov: Governor | None, how: str,
 
 # ---------------------------------------------------------------- probes
 
-def _probes(machine: Machine, build, model, qpos: np.ndarray, qvel: np.ndarray, plan: KernelPlan,
+def _probes(machine: Machine, build, model, qpos: np.ndarray, qvel: np.ndarray,
             gov: Governor | None, cyl_tables: dict) -> tuple[np.ndarray, list[str], list[str]]:
     A = build.node_map(model)
     theta = qpos[:, :model.nv] @ A.T  # hinges and slides: qpos index = dof index (no free/ball joints)
@@ -632,7 +632,7 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
         bar.close()
     wall = _time.perf_counter() - t_wall
     cyl_tables = {c.name: t for c, t in plan.cylinders}
-    values, labels, units = _probes(machine, build, model, qpos, qvel, kplan, plan.governor, cyl_tables)
+    values, labels, units = _probes(machine, build, model, qpos, qvel, plan.governor, cyl_tables)
     if probes is not None:
         from fnmatch import fnmatchcase
 
