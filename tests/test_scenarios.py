@@ -67,3 +67,33 @@ def test_scenario_errors(compressor):
 
 def test_summary_is_json(starts):
     json.dumps(starts[0].summary())
+
+
+@pytest.mark.validation
+@pytest.mark.parametrize("edit, fragments", [
+    (("poles = 16", "poles = 15"), ["[motor] at 'motor'", "field 'poles'", "even number"]),
+    (("rated_power = \"2.4 MW\"\n", ""), ["[motor] at 'motor'", "field 'rated_power'", "<missing>"]),
+    (("rated_power = \"2.4 MW\"", "rated_power = \"2.4 MN\""), ["field 'rated_power'", "power [W]"]),
+    (("starting_current_ratio = 6.5", "starting_current_ratio = 1.2"), ["[motor] at 'motor'",
+                                                                        "nameplate data an equivalent circuit"]),
+    (("voltage = \"6 kV\"", "voltage = \"6 kV\"\ntorque_constant = 3"), ["field 'torque_constant'", "one of the fields"]),
+    (("kind = \"shutdown\"       # supply cut", "kind = \"explode\"       # supply cut"),
+     ["[[scenario]] 'shutdown_loaded'", "field 'kind'", "one of"]),
+])
+def test_motor_and_scenario_input_errors(tmp_path, edit, fragments):
+    import shutil
+
+    src = example_model("compressor_startup")
+    text = src.read_text()
+    assert edit[0] in text
+    p = tmp_path / "c.toml"
+    p.write_text(text.replace(edit[0], edit[1], 1))
+    for extra in src.parent.iterdir():  # nothing else is needed beside the file, but keep the folder shape
+        if extra.is_dir() and extra.name == "pressure":
+            shutil.copytree(extra, tmp_path / "pressure")
+    with pytest.raises(vproto.ModelError) as info:
+        vproto.load_machine(p)
+    msg = str(info.value)
+    assert msg.startswith(str(p) + ": ") and "\n" not in msg
+    for f in fragments:
+        assert f in msg, (f, msg)
