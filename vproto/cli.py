@@ -4,6 +4,7 @@
     vproto sweep MODEL --rpm START:STOP:STEP [--orders 2 4 6] [--json] [--csv FILE]
     vproto run [MODEL ...] [--out DIR]
     vproto export-mjcf MODEL --out DIR
+    vproto doe AIR_ENGINE_MODEL [--out DIR] [--executor local|serial|dask] [--workers N]
 
 MODEL is a model file or the name of a shipped example (``i4_crank``).
 Errors in the input print one line naming the file, element and field and
@@ -105,12 +106,62 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from vproto.airengine import is_air_engine_file
     from vproto.report import run_report
 
     models = [_model_path(m) for m in args.models] if args.models else None
+    if models and any(is_air_engine_file(m) for m in models):
+        if len(models) != 1:
+            from vproto.errors import ModelError
+
+            raise ModelError(file=None, element="command line", field="models",
+                             allowed="one air-engine model file per `vproto run` (it has its own report)",
+                             given=[str(m) for m in models])
+        return _run_air_engine(models[0], args)
     out = run_report(models, Path(args.out), progress=not args.quiet)
     print(f"report written to {out.resolve()}")
     print(f"  summary: {(out / 'summary.json').resolve()}")
+    return 0
+
+
+def _run_air_engine(path: Path, args: argparse.Namespace) -> int:
+    from vproto.airengine.model import load_air_engine
+    from vproto.airengine.report import air_engine_report
+
+    engine = load_air_engine(path)
+    out = Path(args.out)
+    s = air_engine_report(engine, out, progress=not args.quiet, workers=args.workers, timing=not args.no_doe)
+    print(f"{engine.name}: {s['mean_speed_rpm']:.1f} rev/min, mean torque {s['mean_torque_nm']:.3f} N m, "
+          f"ideal power {s['ideal_power_w']:.1f} W, efficiency {100 * s['efficiency']:.1f} %, "
+          f"mean gas temperature {s['mean_gas_temperature_k']:.1f} K")
+    print(f"report written to {out.resolve()}")
+    print(f"  summary: {(out / 'summary.json').resolve()}")
+    return 0
+
+
+def _cmd_doe(args: argparse.Namespace) -> int:
+    from vproto.airengine.model import load_air_engine
+    from vproto.airengine.report import timing_report
+
+    engine = load_air_engine(_model_path(args.model))
+    client = None
+    if args.executor == "dask" and args.scheduler:
+        from dask.distributed import Client
+
+        client = Client(args.scheduler)
+    try:
+        block = timing_report(engine, Path(args.out), executor=args.executor, workers=args.workers, client=client,
+                              progress=not args.quiet)
+    finally:
+        if client is not None:
+            client.close()
+    b = block["best_indicators"]
+    print(f"{engine.name}: best of {block['array_runs']} runs (grey relational grade): run {block['best_run']} "
+          + ", ".join(f"{k} {v:.4g}" for k, v in block["best_combination"].items()))
+    print(f"  -> {b['ideal_power_w']:.0f} W, efficiency {100 * b['efficiency']:.1f} %, mean gas temperature "
+          f"{b['mean_gas_temperature_k']:.0f} K at {b['mean_speed_rpm']:.0f} rev/min")
+    print("  source optimum: 1 MPa, 5 / 46 / - / 124 deg -> 1.31 kW, 51.1 %, 234 K")
+    print(f"results in {Path(args.out).resolve()} (timing.json, timing.png, cases/timing/*.json)")
     return 0
 
 
@@ -212,7 +263,19 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("models", nargs="*", help="model files (default: the shipped I4, with and without damper)")
     r.add_argument("--out", default="vproto-report", help="report folder (default: ./vproto-report)")
     r.add_argument("--quiet", action="store_true", help="no progress output")
+    r.add_argument("--workers", type=int, help="air engine: local worker processes for the studies")
+    r.add_argument("--no-doe", action="store_true", help="air engine: skip the valve-timing study")
     r.set_defaults(func=_cmd_run)
+
+    d = sub.add_parser("doe", help="air engine: valve-timing study (orthogonal array + grey relational analysis)")
+    d.add_argument("model", help="air-engine model file (.toml) or shipped example name (air_engine)")
+    d.add_argument("--out", default="vproto-doe", help="results folder; finished cases are kept and reused")
+    d.add_argument("--executor", choices=("local", "serial", "dask"), default="local",
+                   help="local processes (default), this process, or a Dask cluster")
+    d.add_argument("--workers", type=int, help="worker processes (local, or a Dask LocalCluster)")
+    d.add_argument("--scheduler", help="dask: address of a running scheduler (default: a LocalCluster)")
+    d.add_argument("--quiet", action="store_true", help="no progress bar")
+    d.set_defaults(func=_cmd_doe)
 
     t = sub.add_parser("simulate", help="time-domain run of the MuJoCo model with its controllers")
     t.add_argument("model")

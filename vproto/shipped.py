@@ -30,6 +30,11 @@ def regenerate(root: str | Path) -> list[Path]:
         written.append(export_mjcf(machine, root / "mjcf" / machine.name).parent)
         generate_meshes(machine, root / "meshes" / machine.name)
         written.append(root / "meshes" / machine.name)
+    from vproto.airengine.build import export_mjcf as export_air_engine
+    from vproto.airengine.model import load_air_engine
+
+    engine = load_air_engine(example_model("air_engine"))
+    written.append(export_air_engine(engine, root / "mjcf" / engine.name).parent)
     return written
 
 

@@ -37,6 +37,11 @@ DIMENSIONS: dict[str, tuple[str, str]] = {
     "voltage": ("[mass] * [length] ** 2 / [time] ** 3 / [current]", "V"),
     "resistance": ("[mass] * [length] ** 2 / [time] ** 3 / [current] ** 2", "ohm"),
     "inductance": ("[mass] * [length] ** 2 / [time] ** 2 / [current] ** 2", "H"),
+    "volume": ("[length] ** 3", "m^3"),
+    "temperature": ("[temperature]", "K"),
+    "specific_gas_constant": ("[length] ** 2 / [time] ** 2 / [temperature]", "J/(kg*K)"),
+    "heat_transfer_coefficient": ("[mass] / [time] ** 3 / [temperature]", "W/(m^2*K)"),
+    "quadratic_damping": ("[mass] * [length] ** 2", "N*m*s^2/rad^2"),
 }
 
 
@@ -68,7 +73,11 @@ def to_si(value: Any, kind: str) -> float:
         raise ValueError(f"a number in {si_unit} or a string with a unit of {kind}")
     ureg = registry()
     try:
-        q = ureg.Quantity(value.strip())
+        if kind == "temperature":  # offset units (degC) cannot be multiplied: number and unit apart
+            num, _, unit = value.strip().partition(" ")
+            q = ureg.Quantity(float(num), unit.strip() or "K")
+        else:
+            q = ureg.Quantity(value.strip())
     except Exception:  # pint raises many types (PintError, TokenError, AttributeError, ...)
         raise ValueError(f"{_article(kind)} {kind} with a unit, such as '{_example(kind)}'") from None
     if isinstance(q, (int, float)):
@@ -77,7 +86,9 @@ def to_si(value: Any, kind: str) -> float:
     if q.dimensionality != want:
         raise ValueError(f"{_article(kind)} {kind} [{si_unit}], but '{value}' has dimension "
                          f"{q.dimensionality or 'dimensionless'}")
-    if kind == "angle" or kind == "ratio":
+    if kind == "temperature":
+        v = float(q.to("kelvin").magnitude)
+    elif kind == "angle" or kind == "ratio":
         v = float(q.to("radian").magnitude) if kind == "angle" else float(q.to("").magnitude)
     else:
         v = float(q.to(si_unit).magnitude)
@@ -111,6 +122,11 @@ def _example(kind: str) -> str:
         "voltage": "6 kV",
         "resistance": "0.1 ohm",
         "inductance": "2.8 mH",
+        "volume": "12 cm^3",
+        "temperature": "293.15 K",
+        "specific_gas_constant": "287 J/(kg*K)",
+        "heat_transfer_coefficient": "30 W/(m^2*K)",
+        "quadratic_damping": "1e-4 N*m*s^2",
     }[kind]
 
 

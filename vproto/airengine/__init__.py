@@ -1,0 +1,32 @@
+"""Compressed-air engine virtual prototype (DESIGN §3.4; seed ``003_...``).
+
+* :mod:`~vproto.airengine.model` — the frozen description and its TOML model file;
+* :mod:`~vproto.airengine.build` — the MuJoCo mechanism (crank, rod, piston, flywheel,
+  timing gears, camshaft, followers, rockers, balanced valves with springs);
+* :mod:`~vproto.airengine.kernel` — the compiled control callback: cylinder gas,
+  cam and valve-train contact forces, load, friction, starting torque;
+* :mod:`~vproto.airengine.run` — :func:`simulate`, cycles and indicators;
+* :mod:`~vproto.airengine.studies` — validation point, flywheel, valve timing (OA + GRA),
+  preload / rise angle;
+* :mod:`~vproto.airengine.report` — the ``vproto run`` report.
+
+Nothing heavy is imported here.
+"""
+
+from __future__ import annotations
+
+__all__ = ["load_air_engine", "is_air_engine_file"]
+
+
+def load_air_engine(path):
+    """Read an air-engine model file (see :mod:`vproto.airengine.model`)."""
+    from vproto.airengine.model import load_air_engine as _load
+
+    return _load(path)
+
+
+def is_air_engine_file(path) -> bool:
+    """True if the TOML file at ``path`` describes an air engine (has an ``[air_engine]`` table)."""
+    from vproto.airengine.model import is_air_engine_file as _is
+
+    return _is(path)
