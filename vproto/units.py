@@ -9,6 +9,7 @@ first use, not on import.
 from __future__ import annotations
 
 import math
+import re
 from functools import cache
 from typing import Any
 
@@ -74,8 +75,10 @@ def to_si(value: Any, kind: str) -> float:
     ureg = registry()
     try:
         if kind == "temperature":  # offset units (degC) cannot be multiplied: number and unit apart
-            num, _, unit = value.strip().partition(" ")
-            q = ureg.Quantity(float(num), unit.strip() or "K")
+            m = re.match(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(.*?)\s*$", value)
+            if m is None:
+                raise ValueError(value)
+            q = ureg.Quantity(float(m.group(1)), m.group(2) or "K")
         else:
             q = ureg.Quantity(value.strip())
     except Exception:  # pint raises many types (PintError, TokenError, AttributeError, ...)

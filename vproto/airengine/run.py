@@ -391,10 +391,17 @@ def simulate(engine: AirEngine, *, duration: float | None = None, until_steady: 
             n += 1
             if n >= n_rec:
                 break
-            if start_on and d.time >= e.start.duration - 0.5 * h:
-                kd.set("start_torque", 0.0)
-                start_on = False
-            mujoco.mj_step(m, d, every)
+            todo = every
+            if start_on:  # switch the starting torque off at its step, not at a record boundary
+                k_off = int(round((e.start.duration - d.time) / h))
+                if k_off <= every:
+                    if k_off > 0:
+                        mujoco.mj_step(m, d, k_off)
+                        todo -= k_off
+                    kd.set("start_torque", 0.0)
+                    start_on = False
+            if todo > 0:
+                mujoco.mj_step(m, d, todo)
             steps += every
             bar.update(d.time, d.qvel[crank] * 30 / math.pi)
             k = math.floor(d.qpos[crank] / (2 * math.pi))
