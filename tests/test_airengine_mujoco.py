@@ -523,7 +523,7 @@ def test_engine_starts_from_rest_with_its_starting_torque(engine):
     assert_allclose(core.cam_lift(e.start.angle, e.exhaust_valve.timing(math.pi))[1], 0.0, atol=0)
     alpha = r.speed[1] / r.t[1]
     assert_allclose(alpha, e.start.torque / e.geometry.crank_train_inertia, rtol=reaction / e.start.torque + 0.01)
-    # the starting torque acts exactly while t < duration (switched at a record boundary)
+    # the starting torque acts exactly while t < duration (the sample at t = duration may show either)
     st = r.signal("start_torque")
     h_rec = e.settings.record_interval
     assert_allclose(st[r.t < e.start.duration - 0.5 * h_rec], e.start.torque, rtol=0)
@@ -562,3 +562,12 @@ def test_temperature_without_a_space_reads_like_other_quantities(tmp_path):
     path.write_text(text.replace(old, old.replace('"0.24 MPa"', '"0.24MPa"').replace('"293.15 K"', '"293.15K"')))
     e = load_air_engine(path)
     assert_allclose([e.supply.pressure, e.supply.temperature], [0.24e6, 293.15], rtol=1e-15)
+
+
+def test_run_ends_at_the_requested_duration(engine):
+    # the records are every 10 steps of 20 µs; 24 ms is 120 of them: the last sample is at 24 ms
+    # (to the rounding of d.time summed over 1200 steps, ~1e-15 s)
+    e = engine.replace(**{"start.torque": 0.0, "start.speed": 20.0})
+    r = simulate(e, duration=0.024, progress=False)
+    assert_allclose(r.t[-1], 0.024, rtol=0, atol=1e-9)
+    assert len(r.t) == 121

@@ -361,7 +361,7 @@ def simulate(engine: AirEngine, *, duration: float | None = None, until_steady: 
     start_on = e.start.torque > 0 and e.start.duration > 0
     kd.set("start_torque", e.start.torque if start_on else 0.0)
     every = max(1, int(round(e.settings.record_interval / h)))
-    n_rec = int(math.ceil(T_end / (every * h))) + 1
+    n_rec = int(math.ceil(T_end / (every * h) - 1e-9)) + 1  # "20 us" reads as 1.9999999999999998e-05
     t = np.empty(n_rec)
     Q = np.empty((n_rec, m.nq))
     W = np.empty((n_rec, m.nv))
