@@ -227,7 +227,7 @@ def test_gear_zero_ratio_and_inconsistent_loop(tmp_path):
     expect(tmp_path, text, "[[gear]]", "field 'ratio'", "non-zero")
     loop = GOOD + ('\n[[inertia]]\nname = "c"\ninertia = 1.0\n[[gear]]\nbetween = ["a", "c"]\nratio = 2\n'
                    '[[gear]]\nbetween = ["c", "b"]\nratio = 2\n[[gear]]\nbetween = ["a", "b"]\nratio = 3\n')
-    expect(tmp_path, loop, "[[gear]]", "field 'ratio'", "consistent with the other gears of its loop")
+    expect(tmp_path, loop, "[[gear]]", "field 'ratio'", "consistent with the shafts and gears of its loop")
 
 
 def test_analysis_section_errors(tmp_path):

@@ -21,7 +21,7 @@ from vproto.errors import BuildError
 from vproto.lumped import tuned_damper_stiffness
 from vproto.machine import Damper, Gear, Inertia, Machine, Shaft, TunedDamper
 from vproto.meshes import build_meshes, generate_meshes, stl_bytes
-from vproto.mujoco_build import SOLIMP, MujocoBuild, build_spec, constraint_solref, export_mjcf
+from vproto.mujoco_build import SOLIMP, MujocoBuild, build_spec, constraint_solref, export_mjcf, gear_solref
 
 pytestmark = pytest.mark.mujoco
 
@@ -146,10 +146,15 @@ def test_gears_use_joint_equality_between_roots_else_tendon_equality():
     assert eq3.type[0] == mujoco.mjtEq.mjEQ_TENDON  # gear3 hangs off pinion1's shaft
     assert tendon_coefs(m, "gear3/angle") == {"gear3/hinge": 1.0, "pinion1/hinge": 1.0}
     for e in b.gear_equality.values():
-        np.testing.assert_allclose(m.equality(e).solref, constraint_solref(1e-5, "implicitfast"))
+        np.testing.assert_allclose(m.equality(e).solref, gear_solref(1e-5, "implicitfast"))
         np.testing.assert_allclose(m.equality(e).solimp, SOLIMP)
     assert constraint_solref(1e-5, "implicitfast") == (2e-5, 1.0)
     assert constraint_solref(1e-5, "RK4") == (5e-5, 1.0)
+    assert gear_solref(1e-5, "implicitfast") == (2e-5, 1.0)
+    assert gear_solref(1e-5, "RK4") == (1e-5, 1.0)  # below MuJoCo's refsafe floor: the flag is off
+    rk4 = build_spec(mc, timestep=1e-5, integrator="RK4").compile()
+    assert rk4.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_REFSAFE
+    np.testing.assert_allclose(rk4.equality(b.gear_equality["gear gear3-wheel"]).solref, (1e-5, 1.0))
 
 
 def test_absolute_dampers_on_root_joint_or_angle_tendon():

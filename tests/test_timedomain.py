@@ -439,28 +439,24 @@ def test_steady_state_orders_match_the_sweep(rpm):
     assert np.all(np.abs(o.shaft_torque - T_gov).max(axis=1) <= tol * np.abs(T_gov).max(axis=1))
 
 
-def test_default_governor_influence_is_the_whole_difference_to_the_sweep():
-    """The same train without a model governor gets ``default_governor`` (5 % of the lowest excited
-    frequency, ζ 0.5).  The time domain still equals the linear solution with that governor
-    (≤ 3e-5 measured); the difference to the sweep is the governor's and no more.  Measured: up to
-    12 % on node 'a' at order 2 (3000 rev/min), where the rigid-body part (4.9e-4 rad) and the
-    elastic part nearly cancel (|X| = 6.7e-5 rad) and the governor's damping shifts the rigid part
-    by 2 ζ_g f_g/f_n = 5 % (in phase)."""
+def test_without_a_governor_the_hold_leaves_every_order_phasor_as_the_sweep_has_it():
+    """The same train without a model governor gets the cycle-mean hold (a torque constant over
+    each cycle): the order phasors (amplitude and phase) equal the sweep's within the integrator
+    bound.  With the former default governor (a spring and damper at 1 % of the lowest excited
+    frequency) node 'a' at order 2 was 12 % off, where its rigid-body and elastic parts nearly
+    cancel (|X| = 6.7e-5 rad).  Measured ≤ 3e-5 of the largest phasor."""
     from vproto.order_analysis import order_analysis
     from vproto.sweep import sweep
 
     rpm = 3000.0
     m = _linear_train(None)
     r = simulate(m, SimConfig(rpm=rpm, cycles=20, start="rigid"))
-    o = order_analysis(r, m, discard=10)
-    X_gov = _linear_solution(m, rpm, r.meta["governor"])
+    assert r.meta["governor"] is None and r.meta["mean_speed_hold"]["at"] == "d"
+    o = order_analysis(r, m, discard=12)
     X_sweep = sweep(m, [rpm]).response[0]
     tol = 3 * _integrator_tolerance(m, rpm, r.meta["timestep"]) + 1e-5
-    scale = np.abs(X_gov).max(axis=1)
-    assert np.all(np.abs(o.response - X_gov).max(axis=1) <= tol * scale)
-    gov_influence = np.abs(np.abs(X_gov) / np.abs(X_sweep) - 1)
-    rel = np.abs(np.abs(o.response) / np.abs(X_sweep) - 1)
-    assert np.all(np.abs(rel - gov_influence) <= (tol * scale)[:, None] / np.abs(X_sweep))
+    scale = np.abs(X_sweep).max(axis=1)
+    assert np.all(np.abs(o.response - X_sweep).max(axis=1) <= tol * scale)
 
 
 # ---------------------------------------------------------------- 5. governor

@@ -182,18 +182,22 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     result = simulate(machine, config)
     out = {"rpm": args.rpm}
     orders = None
+    warnings_ = []
     if config.rpm_end is None:
         total = (result.time.size - 1) // int(result.meta["samples_per_cycle"])
-        discard = min(settling_cycles(machine, args.rpm), max(total - 1, 0))
+        need = settling_cycles(machine, args.rpm)
+        discard = min(need, max(total - 1, 0))
         orders = order_analysis(result, machine, discard=discard)
         out.update(orders.to_dict())
-        out["rpm"] = args.rpm
-        out["mean_rpm"] = orders.rpm
-        if discard < settling_cycles(machine, args.rpm):
-            out["warning"] = (f"only {total} cycles simulated: {discard} discarded, fewer than the "
-                              f"{settling_cycles(machine, args.rpm)} the slowest mode needs to settle")
+        warnings_ = list(orders.warnings)
+        if discard < need:
+            warnings_.append(f"only {total} cycles simulated: {discard} discarded, fewer than the {need} the slowest "
+                             f"transient (flexible modes, mean-speed control) needs to decay to 1 %; simulate at least "
+                             f"{need + 1} cycles")
+        out["warnings"] = warnings_
     meta = result.meta
     out["simulation"] = {k: meta[k] for k in ("timestep", "integrator", "steps", "wall_time_s", "real_time_factor")}
+    out["health"] = result.health()
     if args.out:
         folder = Path(args.out)
         folder.mkdir(parents=True, exist_ok=True)
@@ -211,6 +215,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         build = build_spec(machine, timestep=meta["timestep"], integrator=meta["integrator"], driver=True)
         record_simulation(result, build, Path(args.rerun))
     if args.json:
+        for w in warnings_:
+            print("vproto: warning: " + w, file=sys.stderr)
         print(json.dumps(out))
         return 0
     print(f"{machine.name}: simulated {meta['steps']} steps of {meta['timestep']:.3g} s ({meta['integrator']}), "
@@ -223,8 +229,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         top = sorted(range(len(orders.orders)), key=lambda k: -abs(orders.response[k, 0]))[:8]
         print(f"{nose} amplitude [deg] by order: " + ", ".join(
             f"{orders.orders[k]:g}: {orders.amplitude_deg(nose, orders.orders[k]):.4f}" for k in sorted(top)))
-    if "warning" in out:
-        print("warning: " + out["warning"])
+    for w in warnings_:
+        print("vproto: warning: " + w, file=sys.stderr)
     if args.out:
         print(f"results in {Path(args.out).resolve()}")
     if args.rerun:

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Optional
 
 from vproto.errors import ModelError
+from vproto.rigid_motion import links, propagate
 
 if TYPE_CHECKING:  # pragma: no cover
     from vproto.motor import MotorSpec
@@ -674,27 +675,16 @@ def _validate_topology(m: Machine) -> None:
     _need("machine", "shaft", not missing,
           f"one connected train (every node joined to '{first}' by shafts, gears or dampers)",
           f"<not connected: {', '.join(missing)}>")
-    factor: dict[str, float] = {}
-    for start in m.node_names:
-        if start in factor:
-            continue
-        factor[start] = 1.0
-        stack = [start]
-        while stack:
-            u = stack.pop()
-            for g in m.gears:
-                for x, y, r in ((g.between[0], g.between[1], g.ratio), (g.between[1], g.between[0], 1 / g.ratio)):
-                    if x != u:
-                        continue
-                    want = factor[u] * r
-                    if y in factor:
-                        _need(f"[[gear]] '{g.name}'", "ratio",
-                              abs(factor[y] - want) <= 1e-9 * max(abs(want), abs(factor[y])),
-                              f"a ratio consistent with the other gears of its loop ({want / factor[u]:.6g})",
-                              g.ratio)
-                    else:
-                        factor[y] = want
-                        stack.append(y)
+    _, conflict = propagate(m.node_names, links(m))
+    if conflict is not None:
+        el, needed = conflict
+        if isinstance(el, Gear):
+            _need(f"[[gear]] '{el.name}'", "ratio", False,
+                  f"a ratio consistent with the shafts and gears of its loop ({needed:.6g}): with any other "
+                  "the train cannot turn", el.ratio)
+        _need(f"[[shaft]] '{el.name}'", "between", False,
+              "a shaft that closes no loop through gears whose ratios multiply to other than 1 "
+              "(the train could not turn)", list(el.between))
 
 
 def _validate_records(m: Machine, seen: dict[str, str], ref) -> None:

@@ -68,7 +68,7 @@ import mujoco
 import numpy as np
 
 from vproto.errors import BuildError
-from vproto.lumped import gear_transform, tuned_damper_stiffness
+from vproto.lumped import tuned_damper_stiffness
 from vproto.machine import Cylinder, Machine
 from vproto import meshes as _meshes
 from vproto import slider_crank
@@ -79,6 +79,7 @@ __all__ = [
     "MujocoBuild",
     "build_spec",
     "constraint_solref",
+    "gear_solref",
     "export_mjcf",
 ]
 
@@ -105,6 +106,22 @@ _COLORS = {
     "rod": (0.35, 0.45, 0.60, 1.0),
     "piston": (0.80, 0.80, 0.82, 1.0),
 }
+
+
+def gear_solref(timestep: float, integrator: str) -> tuple[float, float]:
+    """``solref`` of the rigid-gear equalities: with RK4 ``(dt, 1)`` (MuJoCo's ``refsafe`` clamp
+    tc >= 2·dt off), else ``(2·dt, 1)``.
+
+    A joint equality is a stiff critically damped spring whose compliance
+    grows like ``tc²``: on geared trains near resonance the order amplitudes
+    came out 0.27 % low with ``tc = 5·dt`` and 0.05 % with ``2·dt``, 0.01 % with
+    ``dt`` (dt = 8e-5 s, RK4; ``tests/test_timedomain_trains.py``).  The
+    constraint's own eigenvalue is then ``−1/tc`` (``λh = −1``), inside the
+    stability region of RK4 (−2.78); ``tc = dt/4`` diverges.  The Euler-type
+    integrators, which treat the constraint force semi-implicitly, diverge at
+    ``tc = dt`` on a train with two pinions and keep ``2·dt``.
+    """
+    return ((1.0 if integrator.lower() == "rk4" else 2.0) * float(timestep), 1.0)
 
 
 def constraint_solref(timestep: float, integrator: str) -> tuple[float, float]:
@@ -173,11 +190,13 @@ class MujocoBuild:
     def rigid_node_angles(self, crank_angle: float) -> dict[str, float]:
         """Absolute node angles of the rigid train turned by ``crank_angle`` [rad].
 
-        The first node of each geared group (``vproto.lumped.gear_transform``)
-        turns by ``crank_angle``; geared nodes follow with their ratios.
+        The first node turns by ``crank_angle``; every other node by its rigid-body
+        factor (:func:`vproto.rigid_motion.rigid_motion`: gear ratios with their
+        signs through shafts and gears, 0 for a mounted frame).
         """
-        T, _ = gear_transform(self.machine)
-        angles = T @ np.full(T.shape[1], float(crank_angle))
+        from vproto.rigid_motion import rigid_motion
+
+        angles = rigid_motion(self.machine) * float(crank_angle)
         return dict(zip(self.machine.node_names, map(float, angles)))
 
     def qpos(self, model: mujoco.MjModel, node_angles: Mapping[str, float] | Sequence[float]) -> np.ndarray:
@@ -407,6 +426,8 @@ def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | No
     spec.option.integrator = _INTEGRATORS[key]
     spec.option.gravity = [0.0, 0.0, 0.0]
     solref = list(constraint_solref(timestep, key))
+    if machine.gears and key == "rk4":  # gears use a time constant below MuJoCo's 2·dt floor (see gear_solref)
+        spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_REFSAFE)
     visual = spec.add_default("visual", spec.default)
     visual.geom.type = mujoco.mjtGeom.mjGEOM_MESH
     visual.geom.contype = 0
@@ -571,12 +592,13 @@ def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | No
         info = f"{g.name}: angle({b}) = {g.ratio:g} * angle({a})"
         if parent[a] is None and parent[b] is None:
             eq = spec.add_equality(name=name, type=mujoco.mjtEq.mjEQ_JOINT, name1=node_joint[b],
-                                   name2=node_joint[a], solref=solref, solimp=list(SOLIMP), info=info)
+                                   name2=node_joint[a], solref=list(gear_solref(timestep, key)), solimp=list(SOLIMP),
+                                   info=info)
         else:
             ta = angle_tendon(a, f"for {g.name}")
             tb = angle_tendon(b, f"for {g.name}")
             eq = spec.add_equality(name=name, type=mujoco.mjtEq.mjEQ_TENDON, name1=tb, name2=ta,
-                                   solref=solref, solimp=list(SOLIMP), info=info)
+                                   solref=list(gear_solref(timestep, key)), solimp=list(SOLIMP), info=info)
         eq.data[:5] = [0.0, g.ratio, 0.0, 0.0, 0.0]  # polycoef: b − b0 = ratio·(a − a0); rest stays default
         gear_equality[g.name] = name
 
@@ -850,7 +872,10 @@ def _readme(build: MujocoBuild, model: mujoco.MjModel) -> str:
         "7. qpos0 is the configuration with all node angles 0 with every loop closed exactly (joint `ref`).",
         "   Comments above the elements of the model file name the machine element each comes from.",
         f"8. Equality constraints: solref = ({solref[0]:.3g}, {solref[1]:g}) (= {solref[0] / build.timestep:g} dt), "
-        f"solimp = {SOLIMP}; timestep {build.timestep:g} s, integrator {build.integrator}.",
+        f"solimp = {SOLIMP}; timestep {build.timestep:g} s, integrator {build.integrator}."
+        + (f" Gear equalities: solref = ({gear_solref(build.timestep, build.integrator)[0]:.3g}, 1)"
+           + (" (= 1 dt, MuJoCo's refsafe clamp disabled)" if build.integrator == "rk4" else "")
+           + " so that a rigid gear adds no measurable compliance." if mc.gears else ""),
         "",
         "## Nodes",
         "",

@@ -22,7 +22,7 @@ import numpy as np
 __all__ = ["KernelPlan", "compile_kernel", "install", "uninstall", "kernel_torques"]
 
 # layout of the integer parameter block: a header of HEADER ints (see _kernel_plan), then CSR lists
-HEADER = 24
+HEADER = 25
 # motor modes (I[22])
 MOTOR_OFF, MOTOR_SUPPLY, MOTOR_SHORT, MOTOR_OPEN, MOTOR_KLOSS = 0, 1, 2, 3, 4
 
@@ -38,6 +38,10 @@ class KernelPlan:
     P: np.ndarray  # float64
     tables: np.ndarray  # float64, pressure tables (n_sets*n_speeds*n_angles), uniform in angle
     scratch: np.ndarray = field(default_factory=lambda: np.zeros(8))  # motor flux derivatives for act_dyn
+
+    def set_hold_torque(self, torque: float) -> None:
+        """The mean-speed hold's torque on its node [N m] (takes effect at the next evaluation)."""
+        self.P[7] = torque
 
     def set_motor_mode(self, mode: int, v_d: float = 0.0, v_q: float = 0.0) -> None:
         """Switch the motor's supply (takes effect at the next evaluation of the dynamics)."""
@@ -115,6 +119,11 @@ def _compiled():
             t = governor_torque(P[2], P[3], P[4] * th_ref, P[4] * w_ref, th, w)
             for j in range(I[ptr + gov_node], I[ptr + gov_node + 1]):
                 qfrc[I[idx + j]] += t
+        # mean-speed hold on node I[24]: a torque P[7], held constant by the simulator over each cycle
+        hold = I[24]
+        if hold >= 0:
+            for j in range(I[ptr + hold], I[ptr + hold + 1]):
+                qfrc[I[idx + j]] += P[7]
         # reference dampers: the model damps absolute speed (−cω); adding cΩ_ref makes it −c(ω − Ω_ref)
         base = 8
         for r in range(n_ref):

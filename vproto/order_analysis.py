@@ -26,7 +26,9 @@ from vproto.units import RAD2DEG
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
 
-__all__ = ["OrderResult", "order_analysis", "settling_cycles"]
+__all__ = ["OrderResult", "order_analysis", "settling_cycles", "SPEED_TOLERANCE"]
+
+SPEED_TOLERANCE = 1e-3  # a measured mean speed further than this from the request is reported
 
 
 @dataclass(frozen=True, eq=False)
@@ -34,7 +36,7 @@ class OrderResult:
     """Order phasors of one steady-state run (``Re(X e^{i n θ_ref})``)."""
 
     machine_name: str
-    rpm: float  # mean speed of the window [rev/min]
+    rpm: float  # mean speed of the crank (the first node) over the window, measured [rev/min]
     orders: tuple[float, ...]
     node_names: tuple[str, ...]
     shaft_names: tuple[str, ...]
@@ -43,6 +45,12 @@ class OrderResult:
     cycles: int  # whole cycles analysed
     discarded_cycles: int  # start-up cycles left out
     window: tuple[float, float]  # [s]
+    requested_rpm: float = float("nan")  # the driver's (reference) speed [rev/min]
+    warnings: tuple[str, ...] = ()
+
+    def speed_error(self) -> float:
+        """Relative difference of the measured mean speed from the requested one."""
+        return self.rpm / self.requested_rpm - 1.0
 
     def amplitude_deg(self, node: str, order: float | None = None) -> np.ndarray | float:
         a = np.abs(self.response[:, self.node_names.index(node)]) * RAD2DEG
@@ -63,7 +71,8 @@ class OrderResult:
         amp = np.abs(self.response) * RAD2DEG
         tq = np.abs(self.shaft_torque)
         return {
-            "rpm": self.rpm,
+            "rpm": self.requested_rpm,
+            "mean_rpm": self.rpm,
             "amplitude_deg": {n: {order_key(o): float(amp[k, i]) for k, o in enumerate(self.orders)}
                               for i, n in enumerate(self.node_names)},
             "shaft_torque_nm": {s: {order_key(o): float(tq[k, i]) for k, o in enumerate(self.orders)}
@@ -71,6 +80,7 @@ class OrderResult:
             "cycles_used": self.cycles,
             "cycles_discarded": self.discarded_cycles,
             "window_s": list(self.window),
+            "warnings": list(self.warnings),
         }
 
     def to_json(self, path=None) -> str:
@@ -98,16 +108,33 @@ class OrderResult:
 
 
 def settling_cycles(machine: Machine, rpm: float, *, decay: float = 0.01) -> int:
-    """Whole cycles for the slowest flexible mode's free vibration to decay to ``decay``."""
+    """Whole cycles for the slowest transient of a constant-speed run to decay to ``decay``.
+
+    The transients: the free vibration of every flexible mode of the lumped
+    twin, and the mean-speed control: the model's ``[governor]`` (the rigid
+    train on its spring and damper, with the train's absolute dampers) or the
+    default cycle-mean hold (:func:`vproto.governor.hold_settling_cycles`).
+    """
+    from vproto.governor import hold_settling_cycles
     from vproto.lumped import LumpedTwin
 
-    modes = LumpedTwin.cached(machine).modes()
-    if not modes.modes:
-        return 1
+    twin = LumpedTwin.cached(machine)
+    modes = twin.modes()
     rates = [2 * math.pi * m.frequency_hz * max(m.damping_ratio, 1e-4) for m in modes.modes]
-    t = math.log(1.0 / decay) / min(rates)
     cycle = machine.cycle_angle / (rpm * math.pi / 30.0)
-    return max(1, math.ceil(t / cycle))
+    n_modes = math.ceil(math.log(1.0 / decay) / min(rates) / cycle) if rates else 1
+    gov = machine.governor
+    if gov is None:
+        return max(1, n_modes, hold_settling_cycles(decay))
+    from vproto.rigid_motion import rigid_motion
+
+    u = rigid_motion(machine)
+    u = u / u[machine.node_names.index(gov.at)]
+    J, c = float(twin.J @ u**2), float(u @ twin.C @ u) + gov.damping  # the rigid train on the governor
+    roots = np.roots([J, c, gov.stiffness])
+    rate = float(np.min(-roots.real)) if gov.stiffness > 0 else c / J
+    n_gov = math.ceil(math.log(1.0 / decay) / max(rate, 1e-300) / cycle)
+    return max(1, n_modes, n_gov)
 
 
 def order_analysis(result: SimResult, machine: Machine, *, orders: Sequence[float] | None = None,
@@ -147,10 +174,17 @@ def order_analysis(result: SimResult, machine: Machine, *, orders: Sequence[floa
     Y += [result[f"shaft/{s.name}/torque"][sl] for s in machine.shafts]
     coef, *_ = np.linalg.lstsq(basis, np.stack(Y, axis=1), rcond=None)
     X = coef[:len(o)] - 1j * coef[len(o):2 * len(o)]  # a cos + b sin = Re((a − i b) e^{iφ})
-    omega_mean = (theta_ref[-1] - theta_ref[0]) / (result.time[sl][-1] - result.time[sl][0])
+    span = result.time[sl][-1] - result.time[sl][0]
+    crank = result[f"node/{nodes[0]}/angle"][sl]
+    rpm_mean = float((crank[-1] - crank[0]) / span * 30 / math.pi)  # whole cycles: the periodic part cancels
+    notes = []
+    if abs(rpm_mean / rpm - 1.0) > SPEED_TOLERANCE:
+        notes.append(f"the crank's measured mean speed {rpm_mean:.6g} rev/min differs from the requested {rpm:.6g} "
+                     f"by {100 * (rpm_mean / rpm - 1):+.3g} % (more than {100 * SPEED_TOLERANCE:g} %): the mean-speed "
+                     "control does not hold the train (check the [governor] or the loads)")
     return OrderResult(
-        machine_name=machine.name, rpm=float(omega_mean * 30 / math.pi), orders=tuple(float(x) for x in o),
+        machine_name=machine.name, rpm=rpm_mean, orders=tuple(float(x) for x in o),
         node_names=tuple(nodes), shaft_names=tuple(s.name for s in machine.shafts),
         response=X[:, :len(nodes)], shaft_torque=X[:, len(nodes):], cycles=n, discarded_cycles=total - n,
-        window=(float(result.time[sl][0]), float(result.time[sl][-1])),
+        window=(float(result.time[sl][0]), float(result.time[sl][-1])), requested_rpm=rpm, warnings=tuple(notes),
     )

@@ -7,7 +7,8 @@
 - ``shaft/<shaft>/twist`` [rad], ``shaft/<shaft>/torque`` [N*m]
 - ``cylinder/<cyl>/pressure`` [Pa], ``cylinder/<cyl>/piston_force`` [N],
   ``cylinder/<cyl>/piston_position`` [m]
-- ``constraint/loop/residual`` [m] (largest loop-closure violation)
+- ``constraint/loop/residual`` [m] (largest loop-closure violation),
+  ``constraint/gear/residual`` [rad] (largest violation of a gear's ``θb = ratio·θa``)
 - ``driver/driver/angle|speed`` (the mean-speed reference), ``governor/<node>/torque`` [N*m]
 """
 
@@ -48,6 +49,11 @@ class SimResult:
         if self.data.shape != (self.time.size, len(self.labels)) or len(self.units) != len(self.labels):
             raise ValueError(f"SimResult: data {self.data.shape} does not match time ({self.time.size}) "
                              f"and labels ({len(self.labels)}) / units ({len(self.units)})")
+
+    def health(self) -> dict:
+        """Largest constraint residuals of the run: ``loop_residual_m`` (slider-crank loops) and
+        ``gear_residual_rad`` (rigid gears), for the elements the machine has."""
+        return dict(self.meta.get("health", {}))
 
     def __getitem__(self, name: str) -> np.ndarray:
         try:

@@ -31,6 +31,7 @@ from vproto import slider_crank
 from vproto.errors import ModelError, SimulationError
 from vproto.machine import Governor, Machine
 from vproto.native import KernelPlan
+from vproto.rigid_motion import rigid_motion
 from vproto.simresult import SimResult, label
 from vproto.units import rpm_to_rad_s
 
@@ -111,6 +112,7 @@ class _Plan:
     cylinders: list = field(default_factory=list)  # (cylinder, tables or None)
     loads: list = field(default_factory=list)  # (node, constant, linear, quadratic)
     motor: "InductionMotor | None" = None
+    hold: "MeanSpeedHold | None" = None
 
 
 class Controller(Protocol):
@@ -184,6 +186,33 @@ class SpeedGovernor:
 
 
 @dataclass(frozen=True)
+class MeanSpeedHold:
+    """The default mean-speed control of constant-speed runs: a torque on node ``at``, constant over
+    each working cycle and updated at its end from the crank's cycle-mean speed and angle errors
+    (:func:`vproto.governor.hold_gains`), starting from the train's mean torque at the requested speed.
+
+    A torque that is constant over whole cycles has no content at any order of
+    the cycle, so at the steady state the order response is the free train's
+    (the lumped twin's forced response), unlike a spring-and-damper governor,
+    which adds stiffness and damping to the rigid-body motion at every order.
+    """
+
+    at: str
+
+    def contribute(self, plan: _Plan) -> None:
+        plan.hold = self
+
+
+def hold_node(machine: Machine) -> str:
+    """Where the hold's torque acts: the flywheel (the load of an engine), unless it does not turn."""
+    u = rigid_motion(machine)
+    fw = machine.flywheel
+    if u[machine.node_names.index(fw)] != 0.0:
+        return fw
+    return machine.node_names[0]
+
+
+@dataclass(frozen=True)
 class LoadTorque:
     """Friction and speed-dependent load ``−sign(ω)(c0 + c1|ω| + c2 ω²)`` on a node."""
 
@@ -220,49 +249,26 @@ class InductionMotor:
 
 
 def default_controllers(machine: Machine, config: SimConfig) -> list:
-    """Gas pressure, reference damping, harmonic excitation and the model's governor
-    (or a default soft one that leaves the excited orders unaffected)."""
+    """Gas pressure, reference damping, harmonic excitation, loads and the mean-speed control.
+
+    Mean speed: the model's ``[governor]`` if it has one; else, at constant
+    speed, the cycle-mean hold (:class:`MeanSpeedHold`, which leaves every
+    order amplitude alone), and for a ramp the soft default governor
+    (:func:`vproto.governor.default_governor`) that follows the driver.
+    """
     from vproto.excitation import excited_orders
     from vproto.governor import default_governor
 
-    gov = machine.governor
-    if gov is None:
-        orders = excited_orders(machine) or (1.0,)
-        gov = default_governor(machine, min(config.rpm, config.rpm_end or config.rpm), min(orders))
     loads = [LoadTorque(at=ld.at, constant=ld.constant, linear=ld.linear, quadratic=ld.quadratic)
              for ld in machine.loads]
-    return [GasPressure(misfire=tuple(config.misfire)), ReferenceDamping(), HarmonicExcitation(),
-            SpeedGovernor(gov), *loads]
-
-
-def node_factors(machine: Machine) -> np.ndarray:
-    """Mean speed of each node per unit speed of the crank (the first node's gear group): gear ratios;
-    0 for nodes of a grounded group (a mounted frame)."""
-    from vproto.lumped import gear_transform
-
-    T, _ = gear_transform(machine)
-    f = T @ np.ones(T.shape[1])
-    f = f / f[0]
-    if machine.mounts:
-        adj: dict[str, set] = {n: set() for n in machine.node_names}
-        for s in machine.shafts:
-            adj[s.between[0]].add(s.between[1])
-            adj[s.between[1]].add(s.between[0])
-        for g in machine.gears:
-            adj[g.between[0]].add(g.between[1])
-            adj[g.between[1]].add(g.between[0])
-        for t in machine.tuned_dampers:
-            adj[t.at].add(t.name)
-            adj[t.name].add(t.at)
-        stack = [mt.at for mt in machine.mounts]
-        grounded = set(stack)
-        while stack:
-            for v in adj[stack.pop()]:
-                if v not in grounded:
-                    grounded.add(v)
-                    stack.append(v)
-        f = np.array([0.0 if n in grounded else x for n, x in zip(machine.node_names, f)])
-    return f
+    common = [GasPressure(misfire=tuple(config.misfire)), ReferenceDamping(), HarmonicExcitation(), *loads]
+    if machine.governor is not None:
+        return common + [SpeedGovernor(machine.governor)]
+    if config.rpm_end is None and config.rpm > 0:
+        return common + [MeanSpeedHold(at=hold_node(machine))]
+    orders = excited_orders(machine) or (1.0,)
+    gov = default_governor(machine, min(config.rpm, config.rpm_end or config.rpm), min(orders))
+    return common + [SpeedGovernor(gov)]
 
 
 def _kernel_plan(plan: _Plan, ramp_accel: float, ramp_end: float) -> KernelPlan:
@@ -298,7 +304,7 @@ def _kernel_plan(plan: _Plan, ramp_accel: float, ramp_end: float) -> KernelPlan:
         tables = np.ascontiguousarray(np.stack(data).ravel())
     else:
         tables = np.zeros(1)
-    f = node_factors(plan.machine)
+    f = rigid_motion(plan.machine)
     ref = [(plan.node_index[n], c * f[plan.node_index[n]]) for n, c in plan.ref_damping]
     exc = [(plan.node_index[n], a, o, p) for n, a, o, p in plan.excitations]
     gov = plan.governor
@@ -307,7 +313,8 @@ def _kernel_plan(plan: _Plan, ramp_accel: float, ramp_end: float) -> KernelPlan:
 
     I = [model.nv, len(names), len(cyl_rows), len(ref), len(exc),
          plan.node_index[gov.at] if gov else -1, driver_dof, 0, 0, 0, 0, 0, TABLE_POINTS, speeds.size, 0, 0,
-         -1, 0, 0, len(plan.loads), 0, 0, MOTOR_OFF, -1]
+         -1, 0, 0, len(plan.loads), 0, 0, MOTOR_OFF, -1,
+         plan.node_index[plan.hold.at] if plan.hold is not None else -1]
     assert len(I) == HEADER
     I[7] = HEADER
     I.extend(ptr)
@@ -389,7 +396,25 @@ def _check_step(machine: Machine, h: float, integrator: str, gov: Governor | Non
         warnings.warn(f"time step {h:.3g} s with {integrator}: expected error of the first mode "
                       f"({f[0]:.1f} Hz) {100 * err:.2g} % (> 0.1 %); a smaller step or RK4 reduces it",
                       stacklevel=3)
-    return {"first_mode_hz": float(f[0]), "max_mode_hz": float(f[-1]), "expected_first_mode_error": err}
+    info = {"first_mode_hz": float(f[0]), "max_mode_hz": float(f[-1]), "expected_first_mode_error": err}
+    if machine.gears:
+        from vproto.mujoco_build import gear_solref
+
+        tc = gear_solref(h, integrator)[0]
+        gear_err = expected_gear_error(float(f[0]), tc)
+        info["expected_gear_error"] = gear_err
+        if gear_err > 1e-3:
+            warnings.warn(f"time step {h:.3g} s with {integrator}: the gear constraints' time constant {tc:.3g} s is "
+                          f"not far below the first mode's period ({1 / f[0]:.3g} s): expected error of the geared "
+                          f"response {100 * gear_err:.2g} % (> 0.1 %); halve --dt (and use RK4)", stacklevel=3)
+    return info
+
+
+def expected_gear_error(f_hz: float, tc: float) -> float:
+    """Relative error of the response near a mode of ``f_hz`` from the compliance of a gear equality
+    with time constant ``tc`` [s]: ``(2π f tc)²/6``, measured on random geared trains near resonance
+    (0.27 % at tc = 4e-4 s, 0.012 % at 8e-5 s for a 56 Hz mode; ``tests/test_timedomain_trains.py``)."""
+    return (2 * math.pi * f_hz * tc) ** 2 / 6.0
 
 
 # ---------------------------------------------------------------- initial state
@@ -405,15 +430,39 @@ def _as_run(machine: Machine, plan: _Plan) -> Machine:
                                             for c in machine.cylinders))
 
 
+def mean_torques(machine: Machine, rpm: float) -> np.ndarray:
+    """Cycle-mean torque on each node at constant speed ``rpm`` [N m]: the cylinders' mean gas torque
+    (the inertia torque of the reciprocating masses has zero mean) and the ``[[load]]`` torques at the
+    nodes' rigid-body speeds."""
+    names = machine.node_names
+    mean = np.zeros(len(names))
+    if machine.cylinders:
+        from vproto.excitation import cylinder_torque
+
+        n = machine.analysis.harmonics_points
+        theta = np.arange(n) * (machine.cycle_angle / n)
+        for c in machine.cylinders:
+            mean[names.index(c.at)] += float(np.mean(cylinder_torque(c, rpm, theta)))
+    u = rigid_motion(machine)
+    for ld in machine.loads:
+        w = rpm_to_rad_s(rpm) * u[names.index(ld.at)]
+        mean[names.index(ld.at)] -= math.copysign(1.0, w) * (ld.constant + ld.linear * abs(w)
+                                                              + ld.quadratic * w * w) if w else 0.0
+    return mean
+
+
 def _initial_state(machine: Machine, rpm: float, gov: Governor | None, how: str,
                    balance_at: str | None = None, stator_at: str | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Node angles and speeds at t = 0 (θ_ref = 0, Ω_ref = Ω).
 
     ``periodic``: the linear periodic steady state at ``rpm`` (the sweep's
     phasors of every excited order) plus the static twist under the mean
-    torque (cylinders and ``[[load]]``s) held by the governor, or — with
-    ``balance_at`` (a motor) — balanced by an equal and opposite torque on that
-    node, so start-up transients are small.
+    torque (:func:`mean_torques`) held by the governor's spring, or — with
+    ``balance_at`` (the mean-speed hold's node, or a motor) — balanced by the
+    torque on that node that cancels it on the rigid train (and its reaction on
+    the motor's ``stator_at`` frame); the static twist then leaves the crank
+    (the first node) at angle 0.  So only what the linear twin leaves out has
+    to settle.
     """
     from vproto.excitation import excited_orders
     from vproto.lumped import LumpedTwin
@@ -423,8 +472,9 @@ def _initial_state(machine: Machine, rpm: float, gov: Governor | None, how: str,
     n = len(twin.node_names)
     omega = rpm_to_rad_s(rpm)
     T = twin.transform
+    u = rigid_motion(machine)
     angles = np.zeros(n)
-    speeds = omega * node_factors(machine)  # geared nodes turn at their ratio
+    speeds = omega * u  # geared nodes turn at their ratio
     if how in ("rigid", "rest"):
         return angles, speeds
     orders = excited_orders(machine)
@@ -434,38 +484,33 @@ def _initial_state(machine: Machine, rpm: float, gov: Governor | None, how: str,
         w = omega * np.asarray(res.orders)
         angles = angles + X.real.sum(axis=0)
         speeds = speeds + (1j * w[:, None] * X).real.sum(axis=0)
-    # mean torque per node (cylinders' mean gas torque) held by the governor spring
-    mean = np.zeros(n)
-    if machine.cylinders:
-        from vproto.excitation import cylinder_torque
-
-        theta = np.arange(machine.analysis.harmonics_points) * (machine.cycle_angle / machine.analysis.harmonics_points)
-        for c in machine.cylinders:
-            mean[twin.node_names.index(c.at)] += float(np.mean(cylinder_torque(c, rpm, theta)))
-    for ld in machine.loads:
-        w = omega * node_factors(machine)[twin.node_names.index(ld.at)]
-        mean[twin.node_names.index(ld.at)] -= ld.constant + ld.linear * abs(w) + ld.quadratic * w * w
+    mean = mean_torques(machine, rpm)
+    if not np.any(mean):
+        return angles, speeds
     K = twin.K.copy()
-    if balance_at is not None and np.any(mean):
-        total = float(np.sum(mean * node_factors(machine)))
-        mean[twin.node_names.index(balance_at)] -= total
+    if balance_at is not None:
+        b = twin.node_names.index(balance_at)
+        torque = -float(u @ mean) / u[b]
+        mean[b] += torque
         if stator_at is not None:
-            mean[twin.node_names.index(stator_at)] += total
-        Kr = T.T @ K @ T
-        angles = angles + T @ np.linalg.lstsq(Kr, T.T @ mean, rcond=None)[0]
-    elif gov is not None and gov.stiffness > 0 and np.any(mean):
+            mean[twin.node_names.index(stator_at)] -= torque
+        # least squares: a node held by damping only (a viscous-damper ring) takes no static twist
+        static = T @ np.linalg.lstsq(T.T @ K @ T, T.T @ mean, rcond=None)[0]
+        static -= u * static[0]
+    elif gov is not None and gov.stiffness > 0:
         g = twin.node_names.index(gov.at)
         K[g, g] += gov.stiffness
-        Kr = T.T @ K @ T
-        # least squares: a node held by damping only (a viscous-damper ring) takes no static twist
-        angles = angles + T @ np.linalg.lstsq(Kr, T.T @ mean, rcond=None)[0]
-    return angles, speeds
+        static = T @ np.linalg.lstsq(T.T @ K @ T, T.T @ mean, rcond=None)[0]
+    else:
+        return angles, speeds
+    return angles + static, speeds
 
 
 # ---------------------------------------------------------------- probes
 
 def _probes(machine: Machine, build, model, qpos: np.ndarray, qvel: np.ndarray,
-            gov: Governor | None, cyl_tables: dict) -> tuple[np.ndarray, list[str], list[str]]:
+            gov: Governor | None, cyl_tables: dict,
+            hold: tuple[str, np.ndarray] | None = None) -> tuple[np.ndarray, list[str], list[str]]:
     A = build.node_map(model)
     theta = qpos[:, :model.nv] @ A.T  # hinges and slides: qpos index = dof index (no free/ball joints)
     omega = qvel @ A.T
@@ -492,11 +537,13 @@ def _probes(machine: Machine, build, model, qpos: np.ndarray, qvel: np.ndarray,
     drv = int(model.jnt_dofadr[model.joint(build.driver_joint).id])
     add(label("driver", "driver", "angle"), "rad", qpos[:, drv])
     add(label("driver", "driver", "speed"), "rad/s", qvel[:, drv])
-    f = node_factors(machine)
+    f = rigid_motion(machine)
     if gov is not None:
         g = idx[gov.at]
         add(label("governor", gov.at, "torque"), "N*m",
             gov.stiffness * (f[g] * qpos[:, drv] - theta[:, g]) + gov.damping * (f[g] * qvel[:, drv] - omega[:, g]))
+    if hold is not None:
+        add(label("governor", hold[0], "torque"), "N*m", hold[1])
     residual = np.zeros(qpos.shape[0])
     speed_rpm = (omega[:, idx[gov.at]] / f[idx[gov.at]] if gov is not None else qvel[:, drv]) * 30.0 / math.pi
     for c in machine.cylinders:
@@ -521,6 +568,10 @@ def _probes(machine: Machine, build, model, qpos: np.ndarray, qvel: np.ndarray,
         add(label("cylinder", c.name, "piston_position"), "m", x)
     if machine.cylinders:
         add("constraint/loop/residual", "m", residual)
+    if machine.gears:  # largest violation of θb = ratio·θa (the absolute angles start at 0)
+        gear_res = np.max(np.abs(np.stack([theta[:, idx[g.between[1]]] - g.ratio * theta[:, idx[g.between[0]]]
+                                           for g in machine.gears], axis=1)), axis=1)
+        add("constraint/gear/residual", "rad", gear_res)
     return np.stack(cols, axis=1), labels, units
 
 
@@ -584,7 +635,13 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
         end = w1
     kplan = _kernel_plan(plan, accel, end)
 
+    if plan.hold is not None and timed:
+        raise ModelError(file=machine.source, element="simulation", field="controllers",
+                         allowed="MeanSpeedHold only in constant-speed runs (no ramp, motor or start from rest)",
+                         given="MeanSpeedHold")
     balance = motor.at if motor is not None and plan.governor is None else None
+    if plan.hold is not None:
+        balance = plan.hold.at
     angles, speeds = _initial_state(_as_run(machine, plan), config.rpm, plan.governor, config.start, balance,
                                     motor.stator if motor is not None else None)
     data.qpos[:] = build.qpos(model, angles)
@@ -604,6 +661,13 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
     cyl_cols = [(int(model.jnt_qposadr[model.joint(build.cylinder_piston_joint[c.name]).id]), c)
                 for c in machine.cylinders]
     A = build.node_map(model)
+    spc = int(round(cycle_time / (h * every))) if not timed else 0  # samples per cycle
+    hold = _HoldLoop(_as_run(machine, plan), plan.hold.at, config.rpm, cycle_time, spc, A[0], drv) \
+        if plan.hold is not None else None
+    hold_torque = np.zeros(n_samples + 1)
+    if hold is not None:
+        kplan.set_hold_torque(hold.torque)
+        hold_torque[0] = hold.torque
     growth = _Growth(machine, A, samples_per_cycle=max(1, int(round(cycle_time / (h * every)))) if cycle_time else 0,
                      enabled=motor is None and config.start != "rest")
     native.compile_kernel()
@@ -618,6 +682,10 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
             qpos[k] = data.qpos
             qvel[k] = data.qvel
             times[k] = data.time
+            if hold is not None:
+                hold_torque[k] = hold.torque
+                if k % spc == 0:
+                    kplan.set_hold_torque(hold.update(qpos[k - spc:k + 1]))
             if k % 32 == 0 or k == n_samples:
                 _health(machine, model, data, A, cyl_cols, limit_speed, config, h, times[k])
                 growth.check(data.qpos, k, times[k], h)
@@ -626,13 +694,17 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
                         abs(float(A[0] @ data.qvel)) * 30 / math.pi < config.stop_below_rpm:
                     n_samples = k
                     qpos, qvel, times = qpos[:k + 1], qvel[:k + 1], times[:k + 1]
+                    hold_torque = hold_torque[:k + 1]
                     break
     finally:
         native.uninstall()
         bar.close()
     wall = _time.perf_counter() - t_wall
     cyl_tables = {c.name: t for c, t in plan.cylinders}
-    values, labels, units = _probes(machine, build, model, qpos, qvel, plan.governor, cyl_tables)
+    values, labels, units = _probes(machine, build, model, qpos, qvel, plan.governor, cyl_tables,
+                                    (plan.hold.at, hold_torque) if hold is not None else None)
+    health = {f"{kind}_residual_{unit}": float(np.max(values[:, labels.index(f"constraint/{kind}/residual")]))
+              for kind, unit in (("loop", "m"), ("gear", "rad")) if f"constraint/{kind}/residual" in labels}
     if probes is not None:
         from fnmatch import fnmatchcase
 
@@ -651,8 +723,10 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
         "cycle_angle": machine.cycle_angle, "misfire": list(config.misfire), "start": config.start,
         "governor": None if plan.governor is None else {"at": plan.governor.at, "stiffness": plan.governor.stiffness,
                                                         "damping": plan.governor.damping},
-        "node_factors": node_factors(machine).tolist(), "wall_time_s": wall, "steps": n_samples * every, "real_time_factor": (n_samples * every * h) / wall,
-        "versions": _versions(), "model_hash": _model_hash(build),
+        "mean_speed_hold": None if hold is None else {"at": plan.hold.at, "kp": hold.kp, "ki": hold.ki,
+                                                      "feed_forward": hold.feed_forward},
+        "node_factors": rigid_motion(machine).tolist(), "wall_time_s": wall, "steps": n_samples * every, "real_time_factor": (n_samples * every * h) / wall,
+        "versions": _versions(), "model_hash": _model_hash(build), "health": health,
         **step_info,
     }
     return SimResult(time=times, data=values, labels=tuple(labels), units=tuple(units), meta=meta, qpos=qpos)
@@ -695,6 +769,32 @@ def _motor_events(motor: InductionMotor, kplan: KernelPlan, data, speeds: np.nda
     if motor.initial_slip is not None and not any(w == "on" for _, w in motor.events):
         out.insert(0, (0, switch("on")))
     return out
+
+
+class _HoldLoop:
+    """The update of :class:`MeanSpeedHold` at the end of each cycle (gains: :func:`vproto.governor.hold_gains`)."""
+
+    def __init__(self, machine: Machine, at: str, rpm: float, cycle_time: float, samples_per_cycle: int,
+                 crank_row: np.ndarray, driver_dof: int) -> None:
+        from vproto.governor import hold_gains
+        from vproto.lumped import LumpedTwin
+
+        twin = LumpedTwin.cached(machine)
+        u = rigid_motion(machine)
+        self.kp, self.ki = hold_gains(float(twin.J @ u**2), float(u @ twin.C @ u), cycle_time)
+        self.u_at = float(u[machine.node_names.index(at)])
+        self.feed_forward = -float(u @ mean_torques(machine, rpm)) / self.u_at
+        self.torque = self.feed_forward
+        self.T, self.S = cycle_time, samples_per_cycle
+        self.crank, self.drv, self.nv = crank_row, driver_dof, crank_row.size
+
+    def update(self, qpos: np.ndarray) -> float:
+        """New torque from the samples of the cycle just ended (``S + 1`` rows of ``qpos``)."""
+        y = qpos[:, :self.nv] @ self.crank - qpos[:, self.drv]  # crank angle minus the reference
+        a_bar = (0.5 * (y[0] + y[-1]) + float(np.sum(y[1:-1]))) / self.S  # cycle-mean angle error
+        v_bar = (y[-1] - y[0]) / self.T  # cycle-mean speed error
+        self.torque = self.feed_forward - (self.kp * v_bar + self.ki * a_bar) / self.u_at
+        return self.torque
 
 
 class _Growth:
