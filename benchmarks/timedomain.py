@@ -162,6 +162,13 @@ def main(argv=None) -> int:
     h = runs[0].meta["timestep"]
     steps = runs[0].meta["steps"]
 
+    # (a') the same machine without its [governor]: the default cycle-mean hold (a Python update per cycle)
+    from dataclasses import replace
+
+    held = replace(machine, governor=None)
+    hold_runs = [simulate(held, config) for _ in range(max(3, args.repeats // 2))]
+    wall_hold = statistics.median(r.meta["wall_time_s"] for r in hold_runs)
+
     # (b) kernel overhead on the bare step, same compiled model and initial state
     t_ctrl, t_bare, rtf_bare = stepping_overhead(machine, config, h, steps, args.repeats)
 
@@ -187,6 +194,7 @@ def main(argv=None) -> int:
         "first_mode_hz_frozen_range": [round(min(v[1] for v in errs.values()), 3),
                                        round(max(v[1] for v in errs.values()), 3)],
         "overhead_ratio_simulate": round(wall_sim / t_bare, 4),
+        "hold_over_governor": round(wall_hold / wall_sim, 4),
         "bare_real_time_factor": round(rtf_bare, 3),
         "us_per_step": round(1e6 * t_ctrl / steps, 2),
         "us_per_step_bare": round(1e6 * t_bare / steps, 2),
