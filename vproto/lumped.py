@@ -24,6 +24,8 @@ from vproto import slider_crank
 __all__ = ["LumpedTwin", "CylinderInertia", "gear_transform", "tuned_damper_stiffness", "first_flexible_frequency",
            "assemble_machine", "with_couplings", "with_viscous_dampers"]
 
+ACCURACY_LOSS = 1e-6  # largest relative error of the lowest flexible frequency accepted from eigh
+
 CylinderInertia = Union[str, float]  # "mean" | "cycle_mean" | a crank angle [rad]
 
 
@@ -173,7 +175,9 @@ class LumpedTwin:
         return HarmonicSolver.build(Kc, Cr, self.Jr, rigid_mode=self._free_mode(Kc, Cr))
 
     def _free_mode(self, Kc: np.ndarray, Cr: np.ndarray) -> np.ndarray | None:
-        """The free rigid-body mode (``K u = C u = 0``) when ``K`` has more than one zero mode.
+        """The free rigid-body mode (``K u = C u = 0``): the structural rigid-body motion
+        (:func:`vproto.rigid_motion.rigid_motion`), or, when ``K`` has more than one zero mode, the
+        null space of ``K`` and ``C`` together.
 
         A viscous-damper ring coupled by damping only gives ``K`` a second zero
         mode; the solver's own detection (first eigenvector of ``K``) would then
@@ -182,7 +186,13 @@ class LumpedTwin:
         ``K`` has at most one zero mode or there is no free mode.
         """
         if not any(v.stiffness == 0.0 for v in self.machine.viscous_dampers):
-            return None
+            # the rigid-body motion from the structure (exact, whatever the stiffness ratios)
+            from vproto.rigid_motion import rigid_body_mode_count, rigid_motion
+
+            if rigid_body_mode_count(self.machine) != 1:
+                return None
+            u = rigid_motion(self.machine)
+            return u[[self.node_names.index(c) for c in self.coordinates]]
         n = Kc.shape[0]
         scale_k = max(float(np.abs(Kc).max()), 1e-300)
         scale_c = max(float(np.abs(Cr).max()), 1e-300)
@@ -205,9 +215,48 @@ class LumpedTwin:
         return S, np.array([s.stiffness for s in shafts]), np.array([s.damping for s in shafts])
 
     def modes(self) -> ModalResult:
-        """Undamped and damped modes (tuned-damper rubber as its viscous equivalent)."""
-        return modal_analysis(self.Jr, self.Kr, self.Cr, self.transform, self.node_names,
-                              engine="lumped", machine_name=self.machine.name)
+        """Undamped and damped modes (tuned-damper rubber as its viscous equivalent).
+
+        The rigid-body modes are counted from the structure; a train whose
+        stiffest element is so much stiffer than the rest that the lowest
+        flexible frequency would lose more than 1e-6 of its value in double
+        precision is refused, naming that element.
+        """
+        from vproto.rigid_motion import rigid_body_mode_count
+
+        result = modal_analysis(self.Jr, self.Kr, self.Cr, self.transform, self.node_names,
+                                engine="lumped", machine_name=self.machine.name,
+                                rigid_modes=rigid_body_mode_count(self.machine))
+        self._check_conditioning(result)
+        return result
+
+    def _check_conditioning(self, result: ModalResult) -> None:
+        f = result.frequencies_hz
+        if not len(f):
+            return
+        w2 = (2 * math.pi * f) ** 2
+        # eigh's absolute error on ω² is about eps·max ω², so ω_low loses eps·max/min (half of it in f)
+        loss = 0.5 * np.finfo(float).eps * float(w2[-1]) / max(float(w2[0]), 1e-300)
+        if loss <= ACCURACY_LOSS and np.all(np.isfinite(f)) and f[0] > 0:
+            return
+        mc = self.machine
+        why = (f"its {f[-1]:.4g} Hz mode is {f[-1] / f[0]:.3g} times the lowest ({f[0]:.4g} Hz), so the lowest "
+               f"would lose {loss:.1e} of its value (limit {ACCURACY_LOSS:g})")
+        ks = np.array([s.stiffness for s in mc.shafts if s.stiffness > 0])
+        Js = np.array([mc.inertia_of(n) for n in mc.node_names])
+        stiff = max((s for s in mc.shafts if s.stiffness > 0), key=lambda s: s.stiffness)
+        light = mc.node_names[int(np.argmin(Js))]
+        if stiff.stiffness / np.median(ks) >= np.median(Js) / Js.min():
+            raise ModelError(file=mc.source, element=f"[[shaft]] '{stiff.name}'", field="stiffness",
+                             allowed=(f"a stiffness that keeps the modes accurate: {why}; it is "
+                                      f"{stiff.stiffness / np.median(ks):.3g} times the median shaft: join its two "
+                                      "nodes into one inertia if it is meant to be rigid"), given=stiff.stiffness)
+        el = "tuned_damper" if light in {t.name for t in mc.tuned_dampers} else "inertia"
+        raise ModelError(file=mc.source, element=f"[[{el}]] '{light}'",
+                         field="ring_inertia" if el == "tuned_damper" else "inertia",
+                         allowed=(f"an inertia that keeps the modes accurate: {why}; it is "
+                                  f"{np.median(Js) / Js.min():.3g} times smaller than the median node: add it to a "
+                                  "neighbour if it is meant to be rigid"), given=float(Js.min()))
 
     def dynamic_stiffness(self, omega: float) -> np.ndarray:
         """Reduced ``K(1 + i·loss) − ω² J + i ω C`` at excitation frequency ω [rad/s]."""

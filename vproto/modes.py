@@ -91,19 +91,26 @@ def modal_analysis(
     *,
     engine: str,
     machine_name: str = "",
+    rigid_modes: int | None = None,
 ) -> ModalResult:
     """Undamped and damped modes of ``J q̈ + C q̇ + K q = 0`` (reduced coordinates).
 
     ``transform`` maps reduced coordinates to node angles (``θ = T q``); shapes
     are reported on the nodes, normalised to a largest absolute value of 1
-    with that entry positive.
+    with that entry positive.  ``rigid_modes``: the number of zero-frequency
+    modes known from the structure (:func:`vproto.rigid_motion.rigid_body_mode_count`);
+    the lowest that many eigenvalues are the rigid-body modes, however small the
+    flexible ones are next to the largest.  ``None``: a threshold on the eigenvalues.
     """
     J = np.asarray(J, float)
     K = np.asarray(K, float)
     C = np.asarray(C, float)
     w2, vecs = scipy.linalg.eigh(K, J)
     scale = max(float(np.max(np.abs(w2))), 1e-300)
-    rigid = w2 < _RIGID_TOL * scale
+    if rigid_modes is None:
+        rigid = w2 < _RIGID_TOL * scale
+    else:
+        rigid = np.arange(w2.size) < rigid_modes
     n_rigid = int(np.count_nonzero(rigid))
     flex = np.flatnonzero(~rigid)
     omegas = np.sqrt(w2[flex])

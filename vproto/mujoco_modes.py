@@ -175,5 +175,7 @@ def mujoco_modes(machine: Machine, *, crank_angle: float | None = None,
         lins = [linearize_build(build, model, crank_angle=2.0 * np.pi * k / n_angles) for k in range(n_angles)]
         lin = lins[0]
         M = np.mean([x.M for x in lins], axis=0)
+    from vproto.rigid_motion import rigid_body_mode_count
+
     return modal_analysis(M, lin.K, lin.C, lin.transform, lin.node_names, engine="mujoco",
-                          machine_name=machine.name)
+                          machine_name=machine.name, rigid_modes=rigid_body_mode_count(machine))

@@ -22,7 +22,7 @@ import numpy as np
 if TYPE_CHECKING:  # pragma: no cover
     from vproto.machine import Machine
 
-__all__ = ["rigid_motion", "propagate", "links", "RATIO_TOLERANCE"]
+__all__ = ["rigid_motion", "rigid_body_mode_count", "propagate", "links", "RATIO_TOLERANCE"]
 
 RATIO_TOLERANCE = 1e-9  # relative mismatch of two paths' speed factors that counts as a contradiction
 
@@ -83,3 +83,26 @@ def rigid_motion(machine: "Machine") -> np.ndarray:
     if conflict is not None:  # Machine validation refuses such trains; reached only by hand-made objects
         raise ValueError(f"machine {machine.name!r}: element {conflict[0]!r} closes a loop that cannot turn")
     return np.array([factor[n] for n in machine.node_names])
+
+
+def rigid_body_mode_count(machine: "Machine") -> int:
+    """Zero-frequency modes of the lumped twin, from the structure: the node groups joined by
+    stiffness (shafts with k > 0, tuned-damper rubbers, gears) that no ``[[mount]]`` spring holds.
+
+    A viscous-damper ring coupled by damping only is a group of its own (it turns freely against
+    its housing in the undamped analysis).
+    """
+    stiff = [link for link in links(machine) if getattr(link[3], "stiffness", 1.0) != 0.0]
+    nodes = list(machine.node_names)
+    parent = {n: n for n in nodes}
+
+    def find(n: str) -> str:
+        while parent[n] != n:
+            parent[n] = parent[parent[n]]
+            n = parent[n]
+        return n
+
+    for a, b, _, _ in stiff:
+        parent[find(b)] = find(a)
+    held = {find(mt.at) for mt in machine.mounts if mt.stiffness > 0}
+    return len({find(n) for n in nodes} - held)
