@@ -36,7 +36,8 @@ from vproto.simresult import SimResult, label
 from vproto.units import rpm_to_rad_s
 
 __all__ = ["SimConfig", "simulate", "Controller", "GasPressure", "ReferenceDamping", "HarmonicExcitation",
-           "SpeedGovernor", "default_controllers", "expected_frequency_error", "TABLE_POINTS"]
+           "SpeedGovernor", "MeanSpeedHold", "LoadTorque", "InductionMotor", "default_controllers", "hold_node",
+           "mean_torques", "expected_frequency_error", "expected_gear_error", "TABLE_POINTS"]
 
 TABLE_POINTS = 2880  # 0.25 deg grid: exact for tables given every 1, 0.5 or 0.25 deg
 RK4_STABILITY = 2.78  # |λ h| limit of RK4 on the imaginary axis
