@@ -48,10 +48,11 @@ def default_governor(machine: Machine, rpm: float, lowest_order: float) -> Gover
 
     Against the train's inertia term at order n its stiffness is ``(f_g/f_n)²``
     (1e-4 at the lowest order) and its damping ``2 ζ f_g/f_n`` (1 %, a phase
-    shift of the whole-body motion): order amplitudes change by about 1 % at
-    most, at a node where whole-body and elastic motion nearly cancel, far less
-    elsewhere (``tests/test_timedomain.py``).  The price is a slow mean-speed
-    loop; models that need a stiffer one give a ``[governor]``.
+    shift of the whole-body motion).  Near a lightly damped resonance, and at
+    nodes where whole-body and elastic motion nearly cancel, that changes order
+    amplitudes by much more (15 % at a three-inertia chain's resonance peak), so
+    constant-speed runs use the cycle-mean hold instead; this governor serves
+    ramps without a ``[governor]``, where it follows the driver.
     """
     f_low = lowest_order * rpm / 60.0
     k, c = tuned_governor(machine, DEFAULT_FREQUENCY_RATIO * f_low, DEFAULT_DAMPING_RATIO)
@@ -84,7 +85,7 @@ def hold_gains(inertia: float, damping: float, cycle_time: float) -> tuple[float
     return a * J / T + b * c, d * J / T**2 + e * c / T
 
 
-HOLD_RADIUS = 0.68  # bound on hold_loop_radius for the gains of hold_gains (tests/test_governor.py)
+HOLD_RADIUS = 0.68  # bound on hold_loop_radius for the gains of hold_gains (tests/test_timedomain_trains.py)
 
 
 def hold_loop_radius(kp: float, ki: float, inertia: float, damping: float, cycle_time: float) -> float:

@@ -48,10 +48,6 @@ class OrderResult:
     requested_rpm: float = float("nan")  # the driver's (reference) speed [rev/min]
     warnings: tuple[str, ...] = ()
 
-    def speed_error(self) -> float:
-        """Relative difference of the measured mean speed from the requested one."""
-        return self.rpm / self.requested_rpm - 1.0
-
     def amplitude_deg(self, node: str, order: float | None = None) -> np.ndarray | float:
         a = np.abs(self.response[:, self.node_names.index(node)]) * RAD2DEG
         return a if order is None else float(a[self._k(order)])

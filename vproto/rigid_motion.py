@@ -27,17 +27,11 @@ __all__ = ["rigid_motion", "rigid_body_mode_count", "propagate", "links", "RATIO
 RATIO_TOLERANCE = 1e-9  # relative mismatch of two paths' speed factors that counts as a contradiction
 
 
-def propagate(nodes: Iterable[str], links: Iterable[tuple[str, str, float, object]],
-              grounded: Iterable[str] = ()) -> tuple[dict[str, float], tuple | None]:
-    """Speed factors along ``links`` ``(a, b, ratio, element)`` (``u_b = ratio · u_a``).
-
-    Each connected group has factor 1 at its first node in ``nodes`` order
-    (0 throughout when it holds a ``grounded`` node).  Returns the factors and
-    ``None``, or, for a loop that cannot turn, ``(element, ratio it would
-    need)``: links of ratio 1 (shafts) are joined first, so the element named
-    is a gear of the loop whenever the loop has one.
-    """
-    nodes = list(nodes)
+def _join(nodes: list[str], links: Iterable[tuple[str, str, float, object]]) -> tuple[dict, tuple | None]:
+    """Weighted union-find over ``links`` ``(a, b, ratio, element)``: each node's group root and factor
+    (``u_node = factor · u_root``), and the first contradicting link as ``(element, ratio it would
+    need)`` or ``None``.  Links of ratio 1 (shafts) are joined first, so a contradiction names a gear
+    of the loop whenever the loop has one."""
     parent = {n: n for n in nodes}
     to_parent = {n: 1.0 for n in nodes}  # u_n = to_parent[n] · u_parent[n]
 
@@ -58,10 +52,22 @@ def propagate(nodes: Iterable[str], links: Iterable[tuple[str, str, float, objec
             continue
         parent[rb] = ra  # u_b = r u_a: u_rb = u_b / fb = r fa / fb · u_ra
         to_parent[rb] = r * fa / fb
-    grounded = set(grounded)
-    roots: dict[str, tuple[str, float]] = {n: find(n) for n in nodes}
-    first: dict[str, float] = {}  # per group: the factor of its first node
+    return {n: find(n) for n in nodes}, conflict
+
+
+def propagate(nodes: Iterable[str], links: Iterable[tuple[str, str, float, object]],
+              grounded: Iterable[str] = ()) -> tuple[dict[str, float], tuple | None]:
+    """Speed factors along ``links`` ``(a, b, ratio, element)`` (``u_b = ratio · u_a``).
+
+    Each connected group has factor 1 at its first node in ``nodes`` order
+    (0 throughout when it holds a ``grounded`` node).  Returns the factors and
+    ``None``, or, for a loop that cannot turn, ``(element, ratio it would
+    need)`` (see :func:`_join`).
+    """
+    nodes = list(nodes)
+    roots, conflict = _join(nodes, links)
     held = {roots[n][0] for n in grounded if n in roots}
+    first: dict[str, float] = {}  # per group: the factor of its first node
     for n in nodes:
         first.setdefault(roots[n][0], roots[n][1])
     factor = {n: 0.0 if root in held else f / first[root] for n, (root, f) in roots.items()}
@@ -93,16 +99,6 @@ def rigid_body_mode_count(machine: "Machine") -> int:
     its housing in the undamped analysis).
     """
     stiff = [link for link in links(machine) if getattr(link[3], "stiffness", 1.0) != 0.0]
-    nodes = list(machine.node_names)
-    parent = {n: n for n in nodes}
-
-    def find(n: str) -> str:
-        while parent[n] != n:
-            parent[n] = parent[parent[n]]
-            n = parent[n]
-        return n
-
-    for a, b, _, _ in stiff:
-        parent[find(b)] = find(a)
-    held = {find(mt.at) for mt in machine.mounts if mt.stiffness > 0}
-    return len({find(n) for n in nodes} - held)
+    roots, _ = _join(list(machine.node_names), stiff)
+    held = {roots[mt.at][0] for mt in machine.mounts if mt.stiffness > 0}
+    return len({root for root, _ in roots.values()} - held)

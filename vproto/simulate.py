@@ -447,8 +447,8 @@ def mean_torques(machine: Machine, rpm: float) -> np.ndarray:
     u = rigid_motion(machine)
     for ld in machine.loads:
         w = rpm_to_rad_s(rpm) * u[names.index(ld.at)]
-        mean[names.index(ld.at)] -= math.copysign(1.0, w) * (ld.constant + ld.linear * abs(w)
-                                                              + ld.quadratic * w * w) if w else 0.0
+        if w:  # a load opposes the motion; a node that does not turn (a mounted frame) takes none
+            mean[names.index(ld.at)] -= math.copysign(ld.constant + ld.linear * abs(w) + ld.quadratic * w * w, w)
     return mean
 
 
@@ -643,7 +643,8 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
     balance = motor.at if motor is not None and plan.governor is None else None
     if plan.hold is not None:
         balance = plan.hold.at
-    angles, speeds = _initial_state(_as_run(machine, plan), config.rpm, plan.governor, config.start, balance,
+    as_run = _as_run(machine, plan)
+    angles, speeds = _initial_state(as_run, config.rpm, plan.governor, config.start, balance,
                                     motor.stator if motor is not None else None)
     data.qpos[:] = build.qpos(model, angles)
     data.qvel[:] = build.qvel(model, angles, speeds)
@@ -662,14 +663,13 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
     cyl_cols = [(int(model.jnt_qposadr[model.joint(build.cylinder_piston_joint[c.name]).id]), c)
                 for c in machine.cylinders]
     A = build.node_map(model)
-    spc = int(round(cycle_time / (h * every))) if not timed else 0  # samples per cycle
-    hold = _HoldLoop(_as_run(machine, plan), plan.hold.at, config.rpm, cycle_time, spc, A[0], drv) \
-        if plan.hold is not None else None
+    spc = int(round(cycle_time / (h * every))) if cycle_time else 0  # samples per cycle (whole when not timed)
+    hold = _HoldLoop(as_run, plan.hold.at, config.rpm, cycle_time, spc, A[0], drv) if plan.hold is not None else None
     hold_torque = np.zeros(n_samples + 1)
     if hold is not None:
         kplan.set_hold_torque(hold.torque)
         hold_torque[0] = hold.torque
-    growth = _Growth(machine, A, samples_per_cycle=max(1, int(round(cycle_time / (h * every)))) if cycle_time else 0,
+    growth = _Growth(machine, A, samples_per_cycle=max(1, spc) if cycle_time else 0,
                      enabled=motor is None and config.start != "rest")
     native.compile_kernel()
     t_wall = _time.perf_counter()
