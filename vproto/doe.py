@@ -40,6 +40,15 @@ arguments and returns a JSON-able ``dict`` (numpy scalars and arrays are
 converted). A script that calls :func:`run_cases` with ``executor="local"``
 or ``"dask"`` must guard its top level with ``if __name__ == "__main__":``
 (spawned workers import the main module).
+
+**Worker lifetime.** Worker processes never outlive the process that runs
+the sweep: each local worker watches its parent (:func:`_watch_parent`, every
+0.2 s) and exits at once when the parent is gone, even if the parent was
+killed with SIGKILL; the finished records stay, and the sweep started again
+resumes. The workers of a Dask ``LocalCluster`` are watched by Dask itself
+(its worker processes exit within about 2 s of their parent). A running Dask
+scheduler is reached with :func:`connect_scheduler`, which waits at most
+:data:`SCHEDULER_TIMEOUT` (5 s).
 """
 
 from __future__ import annotations
@@ -54,6 +63,7 @@ import os
 import pickle
 import socket
 import sys
+import threading
 import time
 import traceback
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -65,8 +75,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from vproto.errors import VprotoError
-from vproto.io import write_text_atomic
+from vproto.errors import CaseFunctionError, DesignError  # defined there, importable from here
+from vproto.io import output_folder, write_text_atomic
 
 __all__ = [
     "ORTHOGONAL_ARRAYS",
@@ -76,8 +86,10 @@ __all__ = [
     "GreyRelationalResult",
     "MainEffectTable",
     "best_levels",
+    "SCHEDULER_TIMEOUT",
     "case_id",
     "choose_array",
+    "connect_scheduler",
     "design",
     "galois_array",
     "grey_relational",
@@ -86,14 +98,6 @@ __all__ = [
     "orthogonal_array",
     "run_cases",
 ]
-
-
-class DesignError(VprotoError, ValueError):
-    """A design, a response matrix or a list of cases is invalid; the message says what and why."""
-
-
-class CaseFunctionError(VprotoError, TypeError):
-    """The function given to :func:`run_cases` cannot be sent to worker processes."""
 
 
 # --------------------------------------------------------------------------------------------
@@ -712,8 +716,7 @@ def run_cases(
         except TypeError as exc:
             raise DesignError(f"run_cases: {exc}") from None
     ids = [case_id(p) for p in params_list]
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_folder(out_dir, option="run_cases: out_dir")
 
     unique: dict[str, dict[str, Any]] = {}
     for cid, p in zip(ids, params_list):
@@ -773,11 +776,40 @@ def _usable_cores() -> int:
         return os.cpu_count() or 1
 
 
+PARENT_POLL_S = 0.2  #: how often a local worker checks that its parent process is still there
+
+
+def _watch_parent(parent_pid: int, interval: float = PARENT_POLL_S) -> None:
+    """Worker initializer: exit this worker process as soon as its parent ``parent_pid`` is gone.
+
+    A process whose parent dies is adopted by another (init or a subreaper), so
+    ``os.getppid()`` changes; a daemon thread polls it every ``interval`` s and
+    ends the worker with ``os._exit`` (no cleanup to wait for: the parent that
+    would collect results is gone). Works whatever killed the parent, SIGKILL
+    included, on Linux and macOS.
+    """
+    if os.getppid() != parent_pid:  # already orphaned while starting
+        os._exit(70)
+
+    def watch() -> None:
+        while True:
+            time.sleep(interval)
+            if os.getppid() != parent_pid:
+                os._exit(70)
+
+    threading.Thread(target=watch, name="vproto-parent-watch", daemon=True).start()
+
+
+def _pool(n: int, ctx) -> cf.ProcessPoolExecutor:
+    return cf.ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_watch_parent,
+                                  initargs=(os.getpid(),))
+
+
 def _run_local(fn, pending, unique, workers, finish, lost) -> None:
     n = min(workers or _usable_cores(), len(pending))
     ctx = multiprocessing.get_context("spawn")
     broken: list[str] = []
-    pool = cf.ProcessPoolExecutor(max_workers=n, mp_context=ctx)
+    pool = _pool(n, ctx)
     try:
         futures = {pool.submit(_execute_case, fn, unique[cid]): cid for cid in pending}
         for fut in cf.as_completed(futures):
@@ -801,7 +833,7 @@ def _run_local(fn, pending, unique, workers, finish, lost) -> None:
     # every unfinished case with it. Run those again, each in a process of its own,
     # so that the case that kills its process is recorded and no other is lost.
     def isolated(cid: str) -> tuple[str, dict[str, Any]]:
-        with cf.ProcessPoolExecutor(max_workers=1, mp_context=ctx) as one:
+        with _pool(1, ctx) as one:
             try:
                 return cid, one.submit(_execute_case, fn, unique[cid]).result()
             except Exception as exc:  # noqa: BLE001 - BrokenProcessPool: this case killed its process
@@ -865,6 +897,38 @@ def _run_dask(fn, pending, unique, workers, client, finish, lost) -> None:
         if own_client is not None:
             own_client.close()
             cluster.close()
+
+
+SCHEDULER_TIMEOUT = 5.0  #: seconds :func:`connect_scheduler` waits for a Dask scheduler to answer
+
+
+def connect_scheduler(address: str, *, timeout: float = SCHEDULER_TIMEOUT, option: str = "scheduler") -> Any:
+    """A ``dask.distributed.Client`` of the running scheduler at ``address`` (``tcp://host:port``).
+
+    Waits at most ``timeout`` seconds (default 5 s, not Dask's 30 s); an
+    address that is malformed or where no scheduler answers raises
+    :class:`~vproto.errors.OptionError` naming ``option``, the address and what
+    to check.
+    """
+    from vproto.errors import OptionError
+
+    allowed = "the address of a running Dask scheduler, e.g. tcp://host:8786"
+    if not isinstance(address, str) or not address.strip():
+        raise OptionError(option, allowed, address, "an empty address")
+    try:
+        from dask.distributed import Client
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise OptionError(option, allowed, address,
+                          f"dask.distributed is not installed: pip install 'vproto[dask]' ({exc})") from None
+    try:
+        return Client(address, timeout=timeout)
+    except (OSError, TimeoutError) as exc:
+        raise OptionError(option, allowed, address,
+                          f"no scheduler answered within {timeout:g} s: check that `dask scheduler` is running "
+                          "there, that host and port are right and that no firewall blocks the port; "
+                          f"{type(exc).__name__}: {exc}") from None
+    except (ValueError, TypeError) as exc:
+        raise OptionError(option, allowed, address, f"not an address: {exc}") from None
 
 
 def load_results(out_dir: str | os.PathLike, *, ok_only: bool = False) -> list[CaseResult]:

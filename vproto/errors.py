@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["VprotoError", "ModelError", "BuildError", "SimulationError"]
+__all__ = ["VprotoError", "ModelError", "BuildError", "SimulationError", "OutputError"]
 
 
 class VprotoError(Exception):
@@ -45,9 +45,46 @@ class ModelError(VprotoError, ValueError):
         super().__init__(f"{where}{element}{fld}: expected {allowed}, got {given_txt}")
 
 
+class ModelFileError(ModelError):
+    """A model-file error told in a sentence of its own (a required table missing, a file of another kind).
+
+    ``file``, ``element``, ``field``, ``allowed`` and ``given`` are set as in :class:`ModelError`;
+    ``str(exc)`` is ``message``.
+    """
+
+    def __init__(self, message: str, *, file: str | None, element: str, field: str | None = None,
+                 allowed: str = "", given: Any = None) -> None:
+        super().__init__(file=file, element=element, field=field, allowed=allowed, given=given)
+        self.args = (message,)
+
+
+class OptionError(ModelError):
+    """A command-line option is invalid (element ``"command line"``, field the option)::
+
+        --out: expected a folder (existing or to be created), got 'x.txt' (a file)
+    """
+
+    def __init__(self, option: str, allowed: str, given: Any, why: str | None = None) -> None:
+        super().__init__(file=None, element="command line", field=option, allowed=allowed, given=given)
+        self.why = why
+        self.args = (f"{option}: expected {allowed}, got {given!r}" + (f" ({why})" if why else ""),)
+
+
 class BuildError(VprotoError, ValueError):
     """A valid description cannot be turned into a MuJoCo model."""
 
 
 class SimulationError(VprotoError, RuntimeError):
     """A simulation diverged or cannot run as configured; the message says why and what to do."""
+
+
+class OutputError(VprotoError, OSError):
+    """A result cannot be written where the user asked (the message names the path and the reason)."""
+
+
+class DesignError(VprotoError, ValueError):
+    """A design, a response matrix or a list of cases is invalid (:mod:`vproto.doe`); the message says what and why."""
+
+
+class CaseFunctionError(VprotoError, TypeError):
+    """The function given to :func:`vproto.doe.run_cases` cannot be sent to worker processes."""

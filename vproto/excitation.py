@@ -183,14 +183,46 @@ def excitation_vectors(machine: Machine, rpm: float | Sequence[float], orders: S
     return F[0] if scalar else F
 
 
-def check_orders(orders: Sequence[float]) -> tuple[float, ...]:
-    """Validate user-given orders (positive, finite); repeats are dropped, order kept."""
+def check_orders(orders: Sequence[float], machine: Machine | None = None, *,
+                 field: str = "orders") -> tuple[float, ...]:
+    """Validate user-given orders; repeats are dropped, order kept.
+
+    Each must be positive, finite and at most ``MAX_ORDER``.  With ``machine``, each must also be
+    excited: an order of its cycle (a multiple of 0.5 for a 720 deg cycle) that the harmonic analysis
+    resolves (``[analysis] harmonics_points``), or an ``[[excitation]]`` order.  Anything else would
+    come out as a silent zero.
+    """
+    from vproto.machine import MAX_ORDER
+
+    source = machine.source if machine is not None else None
     out: list[float] = []
     for o in orders:
-        ok = isinstance(o, numbers.Real) and not isinstance(o, bool) and math.isfinite(o) and o > 0
+        ok = isinstance(o, numbers.Real) and not isinstance(o, bool) and math.isfinite(o) and 0 < o <= MAX_ORDER
         if not ok:
-            raise ModelError(file=None, element="sweep", field="orders",
-                             allowed="positive, finite orders (per crank revolution)", given=o)
+            raise ModelError(file=source, element="sweep", field=field,
+                             allowed=f"positive, finite orders (per crank revolution) up to {MAX_ORDER:g}", given=o)
+        if machine is not None:
+            _check_excited(machine, float(o), field)
         if all(abs(float(o) - x) > 1e-12 for x in out):
             out.append(float(o))
     return tuple(out)
+
+
+def _check_excited(machine: Machine, order: float, field: str) -> None:
+    if any(abs(float(x.order) - order) < 1e-12 for x in machine.excitations):
+        return
+    base = 2 * math.pi / machine.cycle_angle  # 0.5 for a 720 deg cycle
+    j = order / base
+    cycle_deg = math.degrees(machine.cycle_angle)
+    exc = sorted({float(x.order) for x in machine.excitations})
+    also = f" or an [[excitation]] order ({', '.join(f'{x:g}' for x in exc)})" if exc else ""
+    if abs(j - round(j)) > 1e-9:
+        raise ModelError(file=machine.source, element="sweep", field=field,
+                         allowed=f"an order of the {cycle_deg:g} deg cycle (a multiple of {base:g}){also}; "
+                                 "another order has no excitation", given=order)
+    points = machine.analysis.harmonics_points
+    if machine.cylinders and round(j) > points // 2:
+        raise ModelError(file=machine.source, element="sweep", field=field,
+                         allowed=f"an order up to {points // 2 * base:g}, the highest that [analysis] "
+                                 f"harmonics_points = {points} resolves (raise harmonics_points for higher orders)",
+                         given=order)

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Optional
 
 from vproto.errors import ModelError
 from vproto.rigid_motion import links, propagate
+from vproto.units import limit_text, within_limit
 
 if TYPE_CHECKING:  # pragma: no cover
     from vproto.motor import MotorSpec
@@ -32,13 +33,31 @@ def _need(element: str, field: str, ok: bool, allowed: str, given: object) -> No
 
 
 def _pos(element: str, field: str, v: float, what: str, unit: str) -> None:
-    _need(element, field, isinstance(v, (int, float)) and math.isfinite(v) and v > 0,
-          f"a positive {what} [{unit}]", v)
+    _need(element, field, isinstance(v, (int, float)) and within_limit(v, unit) and v > 0,
+          f"a positive {what} [{unit}], {limit_text(unit)}", v)
 
 
 def _nonneg(element: str, field: str, v: float, what: str, unit: str) -> None:
-    _need(element, field, isinstance(v, (int, float)) and math.isfinite(v) and v >= 0,
-          f"a {what} >= 0 [{unit}]", v)
+    _need(element, field, isinstance(v, (int, float)) and within_limit(v, unit) and v >= 0,
+          f"a {what} >= 0 [{unit}], {limit_text(unit)}", v)
+
+# Plausibility bounds and sizes (see the README's "Limits" section)
+MIN_GEAR_RATIO = 1e-3  # |speed ratio| of one gear stage from 1/1000 to 1000
+MAX_ORDER = 200.0  # highest order of an [[excitation]], --orders or [analysis] max_order
+MAX_PHASE = 4 * math.pi  # |tdc_angle|, |phase| <= 720 deg
+MAX_BORE = 2.0  # [m] bore and throw; rods up to 4x
+RECIPROCATING_DENSITY = 7850.0 * math.pi / 4 * 8  # [kg/m^3 of bore^3]: steel cylinder, bore diameter, 8 bores long
+MAX_HARMONICS_POINTS = 2 ** 18  # samples per cycle of the harmonic analysis
+MAX_RPM = 1e6  # [rev/min]
+MAX_SPEEDS = 20_000  # speeds of one sweep (about 25 s of sweep on two cores)
+MIN_INERTIA = 1e-20  # [kg m^2]: below, stiffness / inertia overflows the eigensolver (a unit slip anyway)
+
+
+def _inertia(element: str, field: str, v: float, what: str) -> None:
+    _pos(element, field, v, what, "kg*m^2")
+    _need(element, field, v >= MIN_INERTIA, f"{'an' if what[0] in 'aeiou' else 'a'} {what} >= {MIN_INERTIA:g} "
+          "kg*m^2 (check the unit)", v)
+
 
 __all__ = [
     "Inertia",
@@ -67,7 +86,7 @@ class Inertia:
     inertia: float  # [kg m^2], > 0
 
     def __post_init__(self) -> None:
-        _pos(f"[[inertia]] '{self.name}'", "inertia", self.inertia, "inertia", "kg*m^2")
+        _inertia(f"[[inertia]] '{self.name}'", "inertia", self.inertia, "inertia")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -185,7 +204,7 @@ class ViscousDamper:
 
     def __post_init__(self) -> None:
         el = f"[[viscous_damper]] '{self.name}'"
-        _pos(el, "ring_inertia", self.ring_inertia, "ring inertia", "kg*m^2")
+        _inertia(el, "ring_inertia", self.ring_inertia, "ring inertia")
         _pos(el, "damping", self.damping, "viscous damping", "N*m*s/rad")
         _nonneg(el, "stiffness", self.stiffness, "stiffness", "N*m/rad")
 
@@ -315,9 +334,11 @@ class Gear:
     ratio: float  # non-zero; negative for an external mesh if the user wants the sense reversed
 
     def __post_init__(self) -> None:
+        ok = isinstance(self.ratio, (int, float)) and math.isfinite(self.ratio) and self.ratio != 0
         _need(f"[[gear]] '{self.name}'", "ratio",
-              isinstance(self.ratio, (int, float)) and math.isfinite(self.ratio) and self.ratio != 0,
-              "a non-zero speed ratio (speed of b / speed of a)", self.ratio)
+              ok and MIN_GEAR_RATIO <= abs(self.ratio) <= 1.0 / MIN_GEAR_RATIO,
+              f"a non-zero speed ratio (speed of b / speed of a) with {MIN_GEAR_RATIO:g} <= |ratio| <= "
+              f"{1.0 / MIN_GEAR_RATIO:g}", self.ratio)
 
     @property
     def name(self) -> str:
@@ -337,8 +358,11 @@ class Excitation:
         el = f"[[excitation]] at '{self.at}' order {self.order:g}" if isinstance(self.order, (int, float)) \
             else f"[[excitation]] at '{self.at}'"
         _pos(el, "order", self.order, "order (per crank revolution)", "1")
-        _need(el, "amplitude", isinstance(self.amplitude, (int, float)) and math.isfinite(self.amplitude),
-              "a finite torque amplitude [N*m]", self.amplitude)
+        _need(el, "order", self.order <= MAX_ORDER, f"an order <= {MAX_ORDER:g}", self.order)
+        _need(el, "amplitude", isinstance(self.amplitude, (int, float)) and within_limit(self.amplitude, "N*m"),
+              f"a torque amplitude [N*m] {limit_text('N*m')}", self.amplitude)
+        _need(el, "phase", isinstance(self.phase, (int, float)) and math.isfinite(self.phase)
+              and abs(self.phase) <= MAX_PHASE, f"a phase within ±{math.degrees(MAX_PHASE):g} deg", self.phase)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -371,6 +395,23 @@ class Cylinder:
         _pos(el, "rod_length", self.rod_length, "rod length", "m")
         _nonneg(el, "reciprocating_mass", self.reciprocating_mass, "reciprocating mass", "kg")
         _nonneg(el, "damping", self.damping, "cylinder damping", "N*m*s/rad")
+        # plausibility: a slip of the unit (km for mm, t for kg) is refused, every real engine passes
+        _need(el, "bore", self.bore <= MAX_BORE, f"a bore <= {MAX_BORE:g} m (the largest engines have about "
+              "1 m; check the unit)", self.bore)
+        _need(el, "throw", self.throw <= MAX_BORE, f"a crank throw <= {MAX_BORE:g} m (check the unit)", self.throw)
+        _need(el, "rod_length", self.rod_length <= 4 * MAX_BORE, f"a rod length <= {4 * MAX_BORE:g} m "
+              "(check the unit)", self.rod_length)
+        m_max = RECIPROCATING_DENSITY * self.bore ** 3
+        _need(el, "reciprocating_mass", self.reciprocating_mass <= m_max,
+              f"a reciprocating mass <= {m_max:.4g} kg for a {self.bore * 1e3:.4g} mm bore (a solid steel "
+              "cylinder of the bore's diameter, 8 bores long; check the unit)", self.reciprocating_mass)
+        _need(el, "tdc_angle", isinstance(self.tdc_angle, (int, float)) and math.isfinite(self.tdc_angle)
+              and abs(self.tdc_angle) <= MAX_PHASE, f"an angle within ±{math.degrees(MAX_PHASE):g} deg "
+              "(one 720 deg cycle either way)", self.tdc_angle)
+        for name in ("offset", "pin_offset"):
+            v = getattr(self, name)
+            _need(el, name, isinstance(v, (int, float)) and math.isfinite(v) and abs(v) <= MAX_BORE,
+                  f"an offset within ±{MAX_BORE:g} m", v)
         e = abs(self.offset + self.pin_offset)
         _need(el, "rod_length", self.rod_length > self.throw + e,
               f"a rod longer than throw + |offset + pin_offset| = {self.throw + e:.6g} m",
@@ -423,7 +464,7 @@ class TunedDamper:
 
     def __post_init__(self) -> None:
         el = f"[[tuned_damper]] '{self.name}'"
-        _pos(el, "ring_inertia", self.ring_inertia, "ring inertia", "kg*m^2")
+        _inertia(el, "ring_inertia", self.ring_inertia, "ring inertia")
         _pos(el, "dynamic_magnifier", self.dynamic_magnifier, "dynamic magnifier (1/loss factor)", "1")
         _need(el, "tuning_ratio", (self.tuning_ratio is None) != (self.stiffness is None),
               "exactly one of 'tuning_ratio' and 'stiffness'",
@@ -472,14 +513,28 @@ class AnalysisSettings:
 
     def __post_init__(self) -> None:
         el = "[analysis]"
-        _pos(el, "max_order", self.max_order, "highest order", "1")
-        _need(el, "harmonics_points", isinstance(self.harmonics_points, int) and self.harmonics_points >= 64,
-              "an integer >= 64", self.harmonics_points)
-        _pos(el, "nose_limit", self.nose_limit, "amplitude limit", "rad")
         _need(el, "strokes", self.strokes in (2, 4), "2 or 4", self.strokes)
+        lowest = 2.0 / self.strokes  # the cycle's fundamental: 0.5 (4-stroke) or 1 (2-stroke)
+        _need(el, "max_order", isinstance(self.max_order, (int, float)) and math.isfinite(self.max_order)
+              and lowest <= self.max_order <= MAX_ORDER,
+              f"a highest order from {lowest:g} (the {self.strokes}-stroke cycle's lowest) to {MAX_ORDER:g}",
+              self.max_order)
+        need_points = max(64, int(math.ceil(4 * self.max_order * self.strokes / 2)))
+        _need(el, "harmonics_points", isinstance(self.harmonics_points, int)
+              and need_points <= self.harmonics_points <= MAX_HARMONICS_POINTS,
+              f"an integer from {need_points} (4 samples per period of max_order {self.max_order:g}) to "
+              f"{MAX_HARMONICS_POINTS}", self.harmonics_points)
+        _pos(el, "nose_limit", self.nose_limit, "amplitude limit", "rad")
         a, b, c = self.sweep_rpm
-        _need(el, "sweep_rpm", 0 < a <= b and c > 0,
-              "[start, stop, step] in rev/min with 0 < start <= stop and step > 0", list(self.sweep_rpm))
+        _need(el, "sweep_rpm", all(math.isfinite(x) for x in (a, b, c)) and 0 < a <= b <= MAX_RPM and c > 0,
+              f"[start, stop, step] in rev/min with 0 < start <= stop <= {MAX_RPM:g} and step > 0",
+              list(self.sweep_rpm))
+        n = (b - a) / c + 1 if c > 0 else math.inf
+        _need(el, "sweep_rpm", n <= MAX_SPEEDS, f"at most {MAX_SPEEDS} speeds ((stop - start) / step + 1)",
+              list(self.sweep_rpm))
+        if self.twist is not None:
+            _need(el, "twist", len(self.twist) == 2 and self.twist[0] != self.twist[1],
+                  "two different node names", list(self.twist))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -625,6 +680,11 @@ def _validate_topology(m: Machine) -> None:
                   "a frame node other than the rotor", m.motor.stator)
     if m.scenarios and m.motor is None:
         _need("[[scenario]]", "motor", False, "a [motor] table: scenarios switch the motor", "none")
+    seen_scenarios: set[str] = set()
+    for sc in m.scenarios:  # each names its result files: one name, one run
+        _need(f"[[scenario]] '{sc.name}'", "name", sc.name not in seen_scenarios,
+              "a scenario name not already used", sc.name)
+        seen_scenarios.add(sc.name)
     a = m.analysis
     for fld, n in (("nose", a.nose), ("flywheel", a.flywheel)):
         if n is not None:

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import io
 import math
-import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -281,8 +280,10 @@ def build_meshes(machine: Machine) -> dict[str, trimesh.Trimesh]:
 
 
 def mesh_file_name(mesh_name: str) -> str:
-    """File name of a mesh: the name with unsafe characters replaced, plus ``.stl``."""
-    return re.sub(r"[^A-Za-z0-9_.-]", "_", mesh_name) + ".stl"
+    """File name of a mesh: :func:`vproto.io.safe_name` of the name (never a path, never too long), ``.stl``."""
+    from vproto.io import safe_name
+
+    return safe_name(mesh_name) + ".stl"
 
 
 def stl_bytes(mesh: trimesh.Trimesh) -> bytes:

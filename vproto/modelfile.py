@@ -8,8 +8,9 @@ field, what is allowed and what was given.  See the README for the format.
 
 from __future__ import annotations
 
+import re
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -99,22 +100,63 @@ COMPRESSOR_FIELDS = ("suction_pressure", "discharge_pressure", "pressure_ratio",
 def load_machine(path: str | Path) -> Machine:
     """Read a model file into a :class:`Machine` (pressure tables beside it)."""
     path = Path(path)
+    return loads_machine(read_text_file(path, "model file", "a readable TOML file"), base_dir=path.parent,
+                         file=str(path))
+
+
+MAX_FILE_BYTES = 16 * 2**20  # a model file or pressure table larger than this is not one
+
+
+def read_text_file(path: Path, element: str, allowed: str) -> str:
+    """The UTF-8 text of a user's file, or a ModelError naming it (missing, a folder, binary, too large)."""
     try:
-        text = path.read_text()
+        size = path.stat().st_size
+        if path.is_dir():
+            raise IsADirectoryError(21, "is a folder")
+        if size > MAX_FILE_BYTES:
+            raise ModelError(file=str(path), element=element, field=None,
+                             allowed=f"{allowed} of at most {MAX_FILE_BYTES // 2**20} MiB", given=f"<{size} bytes>")
+        data = path.read_bytes()
     except OSError as exc:
-        raise ModelError(file=str(path), element="model file", field=None, allowed="a readable TOML file",
-                         given=f"<{exc.strerror}>") from None
-    return loads_machine(text, base_dir=path.parent, file=str(path))
+        raise ModelError(file=str(path), element=element, field=None, allowed=allowed,
+                         given=f"<{exc.strerror or exc}>") from None
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        utf16 = data[:2] in (b"\xff\xfe", b"\xfe\xff")
+        raise ModelError(file=str(path), element=element, field=None,
+                         allowed="UTF-8 text" + (" (this file is UTF-16: save it as UTF-8)" if utf16 else ""),
+                         given=f"<byte {data[exc.start]:#04x} at offset {exc.start}"
+                               + (">" if utf16 else ", not UTF-8: a binary file?>")) from None
 
 
 def loads_machine(text: str, *, base_dir: str | Path = ".", file: str | None = None) -> Machine:
     """Parse model-file text; ``base_dir`` is where pressure tables are looked up."""
+    return _Loader(file, Path(base_dir)).machine(parse_toml(text, file))
+
+
+MAX_KEY_PARTS = 64  # parts of one dotted key (tomllib takes quadratic time in them: 50000 parts, minutes)
+_DOTTED = re.compile(r"""(?:\.[ \t]*(?:[A-Za-z0-9_-]+|"[^"\n]*"|'[^'\n]*')[ \t]*)+""")
+
+
+def parse_toml(text: str, file: str | None) -> dict:
+    """``tomllib.loads`` with every failure a ModelError naming the file (syntax, nesting, sizes)."""
+    for m in _DOTTED.finditer(text):
+        if m.group().count(".") >= MAX_KEY_PARTS:
+            raise ModelError(file=file, element="model file", field=None,
+                             allowed=f"valid TOML with dotted keys of at most {MAX_KEY_PARTS} parts",
+                             given=f"<a dotted key of {m.group().count('.') + 1} or more parts>")
     try:
-        doc = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ModelError(file=file, element="model file", field=None, allowed="valid TOML",
                          given=f"<{exc}>") from None
-    return _Loader(file, Path(base_dir)).machine(doc)
+    except RecursionError:
+        raise ModelError(file=file, element="model file", field=None, allowed="TOML nested to a sane depth",
+                         given="<arrays or tables nested too deeply to read>") from None
+    except ValueError as exc:  # an integer of more than 4300 digits
+        raise ModelError(file=file, element="model file", field=None, allowed="valid TOML with numbers a "
+                         "double can hold", given=f"<{str(exc).split(':')[0]}>") from None
 
 
 class _Loader:
@@ -126,6 +168,10 @@ class _Loader:
         return ModelError(file=self.file, element=element, field=field, allowed=allowed, given=given)
 
     def machine(self, doc: dict) -> Machine:
+        from vproto.airengine import ModelFileError, air_engine_hint
+
+        if (hint := air_engine_hint(doc, self.file)) is not None:
+            raise ModelFileError(hint, file=self.file, element="model file", field="air_engine")
         for key in doc:
             if key not in TOP_LEVEL:
                 raise self.err("model file", key, f"one of the keys {sorted(TOP_LEVEL)}", key)
@@ -155,9 +201,7 @@ class _Loader:
         analysis = self.analysis(raw_analysis)
         if any(c.compressor is not None for c in cyls) and isinstance(raw_analysis, dict) \
                 and "strokes" not in raw_analysis:
-            from dataclasses import replace as _replace
-
-            analysis = _replace(analysis, strokes=2)  # a compressor cycle is one revolution
+            analysis = replace(analysis, strokes=2)  # a compressor cycle is one revolution
         from vproto.lumped import assemble_machine
 
         machine = self.wrap(lambda: assemble_machine(
@@ -166,13 +210,9 @@ class _Loader:
             loads=loads, mounts=mounts, couplings=couplings, viscous_dampers=vds,
         ), {})
         if "governor" in doc:
-            from dataclasses import replace
-
             gov = self.governor(doc["governor"], machine)
             machine = self.wrap(lambda: replace(machine, governor=gov), doc["governor"])
         if "motor" in doc or "scenario" in doc:
-            from dataclasses import replace
-
             motor = self.motor(doc["motor"]) if "motor" in doc else None
             scenarios = tuple(self.scenario(i, t) for i, t in enumerate(self.array(doc, "scenario")))
             machine = self.wrap(lambda: replace(machine, motor=motor, scenarios=scenarios), {})
@@ -226,6 +266,11 @@ class _Loader:
         if g == "tuned":
             if a not in kw:
                 raise self.err("[governor]", a, "a governor frequency, e.g. '2 Hz'", "<missing>")
+            if not kw[a] > 0:
+                raise self.err("[governor]", a, "a positive governor frequency [Hz], e.g. '2 Hz'", table[a])
+            zeta = kw.get(b, 0.7)
+            if not 0 <= zeta <= 10:
+                raise self.err("[governor]", b, "a damping ratio from 0 to 10", table[b])
             from vproto.governor import tuned_governor
 
             k, c = tuned_governor(machine, kw[a], kw.get(b, 0.7))

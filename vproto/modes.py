@@ -6,7 +6,6 @@ linearised MuJoCo model and reports shapes on the named nodes.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Sequence
 
@@ -68,10 +67,10 @@ class ModalResult:
         }
 
     def to_json(self, path=None) -> str:
-        text = json.dumps(self.to_dict(), indent=2)
-        if path is not None:
-            from vproto.io import write_text_atomic
+        from vproto.io import json_text, write_text_atomic
 
+        text = json_text(self.to_dict(), indent=2)
+        if path is not None:
             write_text_atomic(path, text + "\n")
         return text
 

@@ -10,7 +10,6 @@ up what is left of the slow governor mode), so an order-n component
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Sequence
@@ -80,10 +79,10 @@ class OrderResult:
         }
 
     def to_json(self, path=None) -> str:
-        text = json.dumps(self.to_dict(), indent=2)
-        if path is not None:
-            from vproto.io import write_text_atomic
+        from vproto.io import json_text, write_text_atomic
 
+        text = json_text(self.to_dict(), indent=2)
+        if path is not None:
             write_text_atomic(path, text + "\n")
         return text
 
@@ -155,7 +154,7 @@ def order_analysis(result: SimResult, machine: Machine, *, orders: Sequence[floa
         raise ModelError(file=None, element="order analysis", field="cycles",
                          allowed=f"at least one whole cycle after {d} settling cycles "
                                  f"(the run has {total}); simulate more cycles", given=n)
-    orders = check_orders(orders) if orders is not None else excited_orders(machine)
+    orders = check_orders(orders, machine) if orders is not None else excited_orders(machine)
     i0 = result.time.size - 1 - n * S  # use the last n cycles
     sl = slice(i0, i0 + n * S)
     theta_ref = result["driver/driver/angle"][sl]

@@ -23,6 +23,7 @@ from vproto.errors import ModelError
 __all__ = ["PressureTable", "PressureTables", "load_pressure_tables", "write_pressure_table"]
 
 BAR = 1.0e5
+MAX_PRESSURE_BAR = 3000.0  # highest peak cylinder pressure accepted (large diesels fire at about 250 bar)
 CYCLE = 4.0 * math.pi
 
 
@@ -73,10 +74,9 @@ def _table_error(path: Path, line: int | None, allowed: str, given: object) -> M
 
 def read_pressure_table(path: Path, rpm: float) -> PressureTable:
     """Read and check one table file."""
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise _table_error(path, None, "a readable file", f"<{exc.strerror}>") from None
+    from vproto.modelfile import read_text_file
+
+    text = read_text_file(path, "pressure table", "a readable two-column text file")
     angles: list[float] = []
     bars: list[float] = []
     for no, raw in enumerate(text.splitlines(), start=1):
@@ -96,15 +96,22 @@ def read_pressure_table(path: Path, rpm: float) -> PressureTable:
             raise _table_error(path, no, "an absolute pressure >= 0 bar", raw.strip())
         if angles and a <= angles[-1]:
             raise _table_error(path, no, f"strictly increasing angles (previous {angles[-1]:g} deg)", raw.strip())
+        if p > MAX_PRESSURE_BAR:
+            hint = " (the values look like Pa: the table is in bar)" if 1e4 < p <= 1e9 else ""
+            raise _table_error(path, no, f"pressures up to {MAX_PRESSURE_BAR:g} bar{hint}", raw.strip())
         angles.append(a)
         bars.append(p)
     if len(angles) < 8:
         raise _table_error(path, None, "at least 8 points covering the 720 deg cycle", f"{len(angles)} points")
     a = np.asarray(angles)
     span = a[-1] - a[0]
-    if a[0] < -720.0 or a[-1] > 1440.0 or span > 720.0 + 1e-9 or span < 360.0:
-        raise _table_error(path, None, "angles spanning one 720 deg cycle (e.g. 0..719 or -360..359)",
-                           f"{a[0]:g}..{a[-1]:g} deg")
+    steps = np.diff(a)
+    gap = 720.0 - span  # from the last point round to the first of the next cycle
+    if a[0] < -720.0 or a[-1] > 1440.0 or span > 720.0 + 1e-9 or gap > max(2.0 * float(np.median(steps)), 1.0):
+        raise _table_error(path, None, "angles covering the whole 720 deg cycle (e.g. 0..719 or -360..359; the gap "
+                           f"from the last angle round to the first at most twice the median step, "
+                           f"{max(2.0 * float(np.median(steps)), 1.0):g} deg here)", f"{a[0]:g}..{a[-1]:g} deg")
+
     rad = np.mod(np.radians(a), CYCLE)
     order = np.argsort(rad, kind="stable")
     rad, p = rad[order], np.asarray(bars)[order] * BAR

@@ -4,20 +4,26 @@ For each model: lumped and MuJoCo modes, the order-response sweep over the
 model's ``[analysis] sweep_rpm``, PNG plots, JSON/CSV results; with several
 models a comparison of their crank twist; everything summarised in
 ``summary.json`` at the top of the report folder.  Files are written
-atomically.
+atomically; each model's files go to ``out/<safe_name(model name)>/``
+(:func:`vproto.io.safe_name`: never outside ``out``).  ``manifest.json`` is
+rewritten first as ``"complete": false`` and last as ``"complete": true``
+with the model files' hashes and every file of the run
+(:class:`vproto.io.ReportManifest`), so a folder of an interrupted run is
+never mistaken for a finished report.
 """
 
 from __future__ import annotations
 
 import datetime as _dt
-import json
 import sys
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
-from vproto.io import write_atomic, write_text_atomic
+from vproto.io import (
+    ReportManifest, file_sha256, json_text, output_folder, safe_name, write_atomic, write_text_atomic,
+)
 from vproto.lumped import LumpedTwin
 from vproto.machine import Machine
 from vproto.modelfile import load_machine
@@ -83,8 +89,20 @@ def run_report(models: Sequence[str | Path] | None, out: Path, *, progress: bool
 
     paths = [Path(m) for m in models] if models else [example_model(n) for n in DEFAULT_MODELS]
     machines = [load_machine(p) for p in paths]  # validate every input before any work
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    seen: dict[str, Path] = {}
+    for p, m in zip(paths, machines):
+        if m.name in seen:
+            from vproto.errors import ModelError
+
+            raise ModelError(file=str(p), element="model file", field="name",
+                             allowed=f"a name no other model of this run has ({seen[m.name]} is named so too): "
+                                     "each model gets a folder and a block of summary.json by its name",
+                             given=m.name)
+        seen[m.name] = p
+    out = output_folder(out, option="out")
+    manifest = ReportManifest(out, command="vproto run", inputs={"models": [
+        {"name": m.name, "file": str(p), "sha256": file_sha256(p), "folder": safe_name(m.name)}
+        for p, m in zip(paths, machines)]}).start()
 
     def say(msg: str) -> None:
         if progress:
@@ -94,7 +112,7 @@ def run_report(models: Sequence[str | Path] | None, out: Path, *, progress: bool
     sweeps: dict[str, SweepResult] = {}
     for k, machine in enumerate(machines, start=1):
         tag = f"[{k}/{len(machines)}] {machine.name}"
-        folder = out / machine.name
+        folder = out / safe_name(machine.name)
         folder.mkdir(parents=True, exist_ok=True)
         say(f"{tag}: modes (lumped twin)")
         twin = LumpedTwin.from_machine(machine)
@@ -123,6 +141,7 @@ def run_report(models: Sequence[str | Path] | None, out: Path, *, progress: bool
               folder / "mode_shapes.png")
         _save(plots.plot_sweep(result), folder / "sweep_summary.png")
         block = model_summary(machine, modes, result, mj)
+        block["folder"] = folder.name
         if getattr(machine, "motor", None) is not None and getattr(machine, "scenarios", ()):
             say(f"{tag}: motor scenarios -> {folder / 'scenarios'}")
             block["scenarios"] = scenario_report(machine, folder / "scenarios", say=say)
@@ -137,13 +156,12 @@ def run_report(models: Sequence[str | Path] | None, out: Path, *, progress: bool
         "models": {s["model"]: s for s in summaries},
     }
     if len(summaries) >= 2:
-        names = list(sweeps)
         _save(plots.plot_comparison(sweeps, quantity="twist", orders=(4, 6, 8)), out / "comparison_twist.png")
         _save(plots.plot_comparison(sweeps, quantity="nose", orders=(4, 6, 8)), out / "comparison_nose.png")
         summary["comparison"] = [_compare(summaries[0], s) for s in summaries[1:]]
         summary["comparison_plots"] = ["comparison_twist.png", "comparison_nose.png"]
-        del names
-    write_text_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    write_text_atomic(out / "summary.json", json_text(summary, indent=2) + "\n")
+    manifest.finish()
     return out
 
 
@@ -162,13 +180,15 @@ def scenario_report(machine: Machine, folder: Path, *, say=lambda msg: None) -> 
         say(f"    {sc.name}: {sc.kind}, {'loaded' if sc.loaded else 'unloaded'}, {sc.duration:g} s")
         res = run_scenario(machine, sc)
         block = res.summary()
-        _save(res.plot(), folder / f"{sc.name}_torques.png")
-        block["plots"] = [f"scenarios/{sc.name}_torques.png"]
+        base = safe_name(sc.name)
+        _save(res.plot(), folder / f"{base}_torques.png")
+        block["plots"] = [f"scenarios/{base}_torques.png"]
         if coupling is not None:
-            _save(res.spectrogram(coupling), folder / f"{sc.name}_{coupling}_spectrogram.png")
-            block["plots"].append(f"scenarios/{sc.name}_{coupling}_spectrogram.png")
+            spec = safe_name(f"{sc.name}_{coupling}_spectrogram")
+            _save(res.spectrogram(coupling), folder / f"{spec}.png")
+            block["plots"].append(f"scenarios/{spec}.png")
             block["coupling_torque_content"] = res.band_energy(coupling)
-        res.result.save(folder / f"{sc.name}.npz")
+        res.result.save(folder / f"{base}.npz")
         if sc.kind == "start" and not any(b.get("recording") for b in out["scenarios"]):
             from vproto.mujoco_build import build_spec
             from vproto.rerun_io import record_simulation
@@ -177,8 +197,8 @@ def scenario_report(machine: Machine, folder: Path, *, say=lambda msg: None) -> 
             meta = res.result.meta  # the motor's flux states are activations, not positions: same qpos
             build = build_spec(_prepared(machine, sc), timestep=meta["timestep"], integrator=meta["integrator"],
                                driver=True)
-            record_simulation(res.result, build, folder / f"{sc.name}.rrd")
-            block["recording"] = f"scenarios/{sc.name}.rrd"
+            record_simulation(res.result, build, folder / f"{base}.rrd")
+            block["recording"] = f"scenarios/{base}.rrd"
         out["scenarios"].append(block)
     rows = ["| scenario | shaft | peak [kN m] | at [s] | allowable [kN m] | result |", "|---|---|---:|---:|---:|---|"]
     for b in out["scenarios"]:

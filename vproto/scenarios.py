@@ -25,6 +25,7 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = ["Scenario", "ScenarioResult", "run_scenario", "operating_point"]
 
 KINDS = ("start", "shutdown", "short_circuit")
+MAX_DURATION = 600.0  # [s] of one scenario run (at the default step: 6e6 steps)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -42,10 +43,12 @@ class Scenario:
     def __post_init__(self) -> None:
         el = f"[[scenario]] '{self.name}'"
         checks = [("kind", self.kind in KINDS, f"one of {list(KINDS)}", self.kind),
-                  ("duration", self.duration > 0, "a positive duration [s]", self.duration),
+                  ("name", isinstance(self.name, str) and self.name.strip() != "", "a non-empty name", self.name),
+                  ("duration", 0 < self.duration <= MAX_DURATION, f"a duration from 0 to {MAX_DURATION:g} s",
+                   self.duration),
                   ("event_time", 0 <= self.event_time < self.duration, "a time within the run [s]",
                    self.event_time),
-                  ("timestep", 0 < self.timestep <= 1e-3, "a step in (0, 1e-3] s", self.timestep)]
+                  ("timestep", 1e-7 <= self.timestep <= 1e-3, "a step from 1e-7 s to 1e-3 s", self.timestep)]
         if self.coupling_stiffness is not None:
             checks.append(("coupling_stiffness", self.coupling_stiffness > 0, "a positive stiffness [N*m/rad]",
                            self.coupling_stiffness))

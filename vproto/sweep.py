@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -22,13 +21,15 @@ import numpy as np
 from vproto.excitation import check_orders, excitation_vectors, excited_orders
 from vproto.errors import ModelError
 from vproto.lumped import LumpedTwin
-from vproto.machine import Machine
+from vproto.machine import MAX_RPM, MAX_SPEEDS, Machine
 from vproto.units import RAD2DEG, rpm_to_rad_s
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
 
-__all__ = ["SweepResult", "sweep", "order_key", "parse_rpm_range"]
+__all__ = ["SweepResult", "sweep", "order_key", "parse_rpm_range", "MAX_SWEEP_BYTES"]
+
+MAX_SWEEP_BYTES = 2 * 2**30
 
 RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 
@@ -38,35 +39,51 @@ def order_key(order: float) -> str:
     return f"{float(order):.10g}"
 
 
-def parse_rpm_range(text: str) -> np.ndarray:
-    """``START:STOP:STEP`` (STOP included) or a comma list, in rev/min."""
+def parse_rpm_range(text: str, *, field: str = "--rpm") -> np.ndarray:
+    """``START:STOP:STEP`` (STOP included) or a comma list, in rev/min; at most ``MAX_SPEEDS`` speeds
+    from 0 to ``MAX_RPM``."""
+    allowed = (f"START:STOP:STEP with 0 < START <= STOP <= {MAX_RPM:g} and STEP > 0 (rev/min), or a comma list "
+               "of positive speeds")
     try:
         if ":" in text:
             parts = [float(p) for p in text.split(":")]
             if len(parts) != 3:
                 raise ValueError
             start, stop, step = parts
-            if step <= 0 or stop < start or start <= 0:
+            if not all(math.isfinite(x) for x in parts) or step <= 0 or stop < start or start <= 0 \
+                    or stop > MAX_RPM:
                 raise ValueError
-            n = int(math.floor((stop - start) / step + 1e-9)) + 1
-            return start + step * np.arange(n)
+            n = (stop - start) / step + 1
+            if n > MAX_SPEEDS:
+                raise ModelError(file=None, element="command line", field=field,
+                                 allowed=f"at most {MAX_SPEEDS} speeds ((STOP - START) / STEP + 1 = {n:.3g}): "
+                                         "a larger STEP", given=text)
+            return start + step * np.arange(int(math.floor(n - 1 + 1e-9)) + 1)
         vals = np.array([float(p) for p in text.split(",") if p.strip()])
-        if vals.size == 0 or np.any(vals <= 0):
+        if vals.size == 0 or np.any(~np.isfinite(vals)) or np.any(vals <= 0) or np.any(vals > MAX_RPM):
             raise ValueError
+        if vals.size > MAX_SPEEDS:
+            raise ModelError(file=None, element="command line", field=field,
+                             allowed=f"at most {MAX_SPEEDS} speeds", given=f"<{vals.size} speeds>")
         return vals
+    except ModelError:
+        raise
     except ValueError:
-        raise ModelError(file=None, element="command line", field="--rpm",
-                         allowed="START:STOP:STEP with 0 < START <= STOP and STEP > 0 (rev/min), "
-                                 "or a comma list of positive speeds", given=text) from None
+        raise ModelError(file=None, element="command line", field=field, allowed=allowed, given=text) from None
 
 
 def _half_peak_to_peak(spectrum: np.ndarray, cycle_index: np.ndarray, n_samples: int) -> np.ndarray:
     """Half peak-to-peak over the cycle of ``Σ Re(X_j e^{i j φ})`` (last axis: orders)."""
     shape = spectrum.shape[:-1]
-    full = np.zeros(shape + (n_samples // 2 + 1,), dtype=complex)
-    np.add.at(full, (..., cycle_index), spectrum)  # duplicates summed (orders given twice)
-    wave = np.fft.irfft(full * (n_samples / 2.0), n=n_samples, axis=-1)
-    return 0.5 * (wave.max(axis=-1) - wave.min(axis=-1))
+    rows = spectrum.reshape(-1, spectrum.shape[-1])
+    out = np.empty(rows.shape[0])
+    block = max(1, 2**22 // n_samples)  # bounded memory (about 64 MB of waves) for any sweep size
+    for i in range(0, rows.shape[0], block):
+        full = np.zeros((min(block, rows.shape[0] - i), n_samples // 2 + 1), dtype=complex)
+        np.add.at(full, (slice(None), cycle_index), rows[i:i + block])  # duplicates summed (orders given twice)
+        wave = np.fft.irfft(full * (n_samples / 2.0), n=n_samples, axis=-1)
+        out[i:i + block] = 0.5 * (wave.max(axis=-1) - wave.min(axis=-1))
+    return out.reshape(shape)
 
 
 @dataclass(frozen=True, eq=False)
@@ -204,10 +221,10 @@ class SweepResult:
         }
 
     def to_json(self, path=None) -> str:
-        text = json.dumps(self.to_dict())
-        if path is not None:
-            from vproto.io import write_text_atomic
+        from vproto.io import json_text, write_text_atomic
 
+        text = json_text(self.to_dict())
+        if path is not None:
             write_text_atomic(path, text + "\n")
         return text
 
@@ -252,11 +269,17 @@ def sweep(machine: Machine, rpm: Sequence[float] | np.ndarray, *, orders: Sequen
     if rpm.size == 0 or np.any(~np.isfinite(rpm)) or np.any(rpm <= 0):
         raise ModelError(file=machine.source, element="sweep", field="rpm",
                          allowed="positive, finite speeds [rev/min]", given=rpm.tolist())
-    orders = check_orders(orders) if orders is not None else excited_orders(machine)
+    orders = check_orders(orders, machine) if orders is not None else excited_orders(machine)
     if not orders:
         raise ModelError(file=machine.source, element="machine", field="excitation",
                          allowed="at least one [[excitation]] or [[cylinder]] to drive the sweep",
                          given="none")
+    size = rpm.size * len(orders) * len(machine.node_names) * 16 * 4  # loads, responses, torques, temporaries
+    if size > MAX_SWEEP_BYTES:
+        raise ModelError(file=machine.source, element="sweep", field="rpm",
+                         allowed=f"a sweep whose results fit in {MAX_SWEEP_BYTES / 2**30:.0f} GiB (here "
+                                 f"{rpm.size} speeds x {len(orders)} orders x {len(machine.node_names)} nodes: "
+                                 f"{size / 2**30:.3g} GiB); fewer speeds or orders", given=f"<{rpm.size} speeds>")
     twin = twin or LumpedTwin.cached(machine)
     o = np.asarray(orders)
     w_all = rpm_to_rad_s(rpm)[:, None] * o[None, :]  # (n_rpm, n_orders)

@@ -13,7 +13,8 @@ import re
 from functools import cache
 from typing import Any
 
-__all__ = ["DIMENSIONS", "registry", "to_si", "rpm_to_rad_s", "rad_s_to_rpm", "RAD2DEG"]
+__all__ = ["DIMENSIONS", "LIMITS", "registry", "to_si", "limit_text", "within_limit", "rpm_to_rad_s", "rad_s_to_rpm",
+           "RAD2DEG"]
 
 RAD2DEG = 180.0 / math.pi
 
@@ -45,6 +46,35 @@ DIMENSIONS: dict[str, tuple[str, str]] = {
     "quadratic_damping": ("[mass] * [length] ** 2", "N*m*s^2/rad^2"),
 }
 
+# Largest magnitude accepted per kind, SI.  Generous: one to three decades beyond the largest
+# machines (a 100 MW marine line has inertias near 1e6 kg m^2, shaft stiffnesses near 1e10 N m/rad,
+# torques near 1e7 N m).  A value beyond is a unit mistake or a number a double cannot carry through
+# the analysis (squares of frequencies, products of stiffness and angle), so it is refused.
+LIMITS: dict[str, float] = {
+    "inertia": 1e9, "stiffness": 1e16, "damping": 1e12, "torque": 1e10, "length": 1e3, "mass": 1e7,
+    "angle": 1e4, "ratio": 1e6, "speed": 1e6, "pressure": 1e10, "force": 1e12, "linear_stiffness": 1e16,
+    "linear_damping": 1e12, "time": 1e7, "frequency": 1e7, "power": 1e10, "voltage": 1e7, "resistance": 1e6,
+    "inductance": 1e4, "volume": 1e3, "temperature": 1e5, "specific_gas_constant": 1e6,
+    "heat_transfer_coefficient": 1e7, "quadratic_damping": 1e9,
+}
+_KIND_OF_UNIT = {unit: kind for kind, (_, unit) in DIMENSIONS.items() if kind not in ("ratio", "angle")}
+_KIND_OF_UNIT.update({"1": "ratio", "rad": "angle"})
+
+
+def within_limit(value: float, kind_or_unit: str) -> bool:
+    """``|value|`` is finite and at most the :data:`LIMITS` of the kind (or of its SI unit string)."""
+    kind = kind_or_unit if kind_or_unit in LIMITS else _KIND_OF_UNIT.get(kind_or_unit)
+    return math.isfinite(value) and (kind is None or abs(value) <= LIMITS[kind])
+
+
+def limit_text(kind_or_unit: str) -> str:
+    """``"|x| <= 1e+09 kg*m^2"``: the bound of :func:`within_limit` for messages."""
+    kind = kind_or_unit if kind_or_unit in LIMITS else _KIND_OF_UNIT.get(kind_or_unit)
+    if kind is None:
+        return "a finite value"
+    unit = DIMENSIONS[kind][1]
+    return f"at most {LIMITS[kind]:g}{'' if unit == '1' else ' ' + unit} in magnitude"
+
 
 @cache
 def registry() -> Any:
@@ -66,12 +96,16 @@ def to_si(value: Any, kind: str) -> float:
     if isinstance(value, bool):
         raise ValueError(f"a number in {si_unit} or a string with a unit of {kind}")
     if isinstance(value, (int, float)):
-        v = float(value)
-        if not math.isfinite(v):
-            raise ValueError(f"a finite {kind} [{si_unit}]")
-        return v
+        try:
+            v = float(value)
+        except OverflowError:  # an integer beyond any double (TOML integers are unbounded)
+            v = math.inf
+        return _checked(v, kind)
     if not isinstance(value, str):
         raise ValueError(f"a number in {si_unit} or a string with a unit of {kind}")
+    if len(value) > MAX_TEXT or not _bounded_powers(value):  # pint evaluates integer powers exactly
+        raise ValueError(f"{_article(kind)} {kind} with a unit, such as '{_example(kind)}' (at most {MAX_TEXT} "
+                         "characters, powers with exponents of at most two digits)")
     ureg = registry()
     try:
         if kind == "temperature":  # offset units (degC) cannot be multiplied: number and unit apart
@@ -87,16 +121,41 @@ def to_si(value: Any, kind: str) -> float:
         q = ureg.Quantity(float(q), "")
     want = ureg.Quantity(1.0, si_unit if si_unit != "1" else "").dimensionality
     if q.dimensionality != want:
-        raise ValueError(f"{_article(kind)} {kind} [{si_unit}], but '{value}' has dimension "
+        raise ValueError(f"{_article(kind)} {kind} [{si_unit}], but {value!r} has dimension "
                          f"{q.dimensionality or 'dimensionless'}")
-    if kind == "temperature":
-        v = float(q.to("kelvin").magnitude)
-    elif kind == "angle" or kind == "ratio":
-        v = float(q.to("radian").magnitude) if kind == "angle" else float(q.to("").magnitude)
-    else:
-        v = float(q.to(si_unit).magnitude)
+    try:
+        if kind == "temperature":
+            v = float(q.to("kelvin").magnitude)
+        elif kind == "angle" or kind == "ratio":
+            v = float(q.to("radian").magnitude) if kind == "angle" else float(q.to("").magnitude)
+        else:
+            v = float(q.to(si_unit).magnitude)
+    except (OverflowError, ArithmeticError):  # '10**400 mm': an integer magnitude beyond any double
+        v = math.inf
+    return _checked(v, kind)
+
+
+MAX_TEXT = 200  # characters of a value with a unit
+_POWER = re.compile(r"\*\*|\^")
+_EXPONENT = re.compile(r"\s*(\(\s*)?[-+]?\d{1,2}(?:\.\d*)?(?(1)\s*\))")
+
+
+def _bounded_powers(text: str) -> bool:
+    """Every power in ``text`` has a literal exponent of at most two digits and is not raised again:
+    pint evaluates powers of integers exactly, so ``'9**9**9 mm'`` would run for hours."""
+    for m in _POWER.finditer(text):
+        e = _EXPONENT.match(text, m.end())
+        if e is None or _POWER.match(text[e.end():].lstrip()):
+            return False
+    return True
+
+
+def _checked(v: float, kind: str) -> float:
     if not math.isfinite(v):
-        raise ValueError(f"a finite {kind} [{si_unit}]")
+        raise ValueError(f"a finite {kind} [{DIMENSIONS[kind][1]}]")
+    if not within_limit(v, kind):
+        raise ValueError(f"{_article(kind)} {kind} {limit_text(kind)} (a larger value is beyond any machine: "
+                         f"check the unit)")
     return v
 
 

@@ -15,7 +15,9 @@ Nothing heavy is imported here.
 
 from __future__ import annotations
 
-__all__ = ["load_air_engine", "is_air_engine_file"]
+from vproto.errors import ModelFileError
+
+__all__ = ["load_air_engine", "is_air_engine_file", "air_engine_hint", "ModelFileError"]
 
 
 def load_air_engine(path):
@@ -30,3 +32,25 @@ def is_air_engine_file(path) -> bool:
     from vproto.airengine.model import is_air_engine_file as _is
 
     return _is(path)
+
+
+def air_engine_hint(path, file: str | None = None) -> str | None:
+    """For commands that take crank-train and compressor models: what to say when given an air engine.
+
+    ``path`` is a model file, or its parsed TOML table (then ``file`` names it
+    in the message).  Returns ``None`` unless it describes an air engine (has
+    an ``[air_engine]`` table), else the sentence::
+
+        X is an air-engine model file: `vproto run X` and `vproto doe X` analyse it;
+        modes, sweep, simulate and export-mjcf take crank-train and compressor models
+    """
+    if isinstance(path, dict):
+        doc_is_air = "air_engine" in path
+        name = file if file is not None else "this model"
+    else:
+        doc_is_air = is_air_engine_file(path)
+        name = file if file is not None else str(path)
+    if not doc_is_air:
+        return None
+    return (f"{name} is an air-engine model file: `vproto run {name}` and `vproto doe {name}` analyse it; "
+            "modes, sweep, simulate and export-mjcf take crank-train and compressor models")

@@ -262,20 +262,22 @@ def build(engine: AirEngine, timestep: float | None = None) -> AirEngineBuild:
 
 
 def export_mjcf(engine: AirEngine, folder: str | Path) -> Path:
-    """Write ``folder/<name>.xml`` (the mechanism, cam meshes inline), ``scene.xml`` and a README.
+    """Write ``folder/<safe_name(name)>.xml`` (the mechanism, cam meshes inline), ``scene.xml`` and a README.
 
     The XML holds bodies, joints, joint springs, the loop and gear equalities and the six gas-state
     actuators; the valve-train contacts and the gas are the kernel's (:mod:`vproto.airengine.kernel`),
     so in a plain MuJoCo viewer the mechanism moves but is not driven.
     """
-    from vproto.io import write_text_atomic
+    from xml.sax.saxutils import quoteattr
+
+    from vproto.io import output_folder, safe_name, write_text_atomic
 
     b = build(engine)
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
+    folder = output_folder(folder, option="folder")
     xml = b.spec.to_xml()
-    path = write_text_atomic(folder / f"{engine.name}.xml", xml)
-    scene = (f'<mujoco model="{engine.name} scene">\n  <include file="{engine.name}.xml"/>\n'
+    base = safe_name(engine.name)  # the file name never leaves the folder
+    path = write_text_atomic(folder / f"{base}.xml", xml)
+    scene = (f'<mujoco model={quoteattr(engine.name + " scene")}>\n  <include file="{base}.xml"/>\n'
              '  <visual>\n    <global azimuth="120" elevation="-20"/>\n  </visual>\n'
              '  <worldbody>\n    <light pos="0.3 -0.5 0.8" dir="-0.3 0.5 -0.8"/>\n'
              '    <geom name="floor" type="plane" size="0.5 0.5 0.01" pos="0 0 -0.2" rgba="0.9 0.9 0.9 1"'

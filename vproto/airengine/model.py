@@ -17,6 +17,15 @@ documentation)::
     [load] [friction] [start] [simulation]
     [study]               levels of the studies (validation point, flywheel, timing DOE, preload, rise)
 
+``[air_engine]``, ``[geometry]``, ``[supply]``, ``[exhaust]``, ``[valve.intake]`` and
+``[valve.exhaust]`` are required (they describe the engine); the other tables
+default to air, no load, the example's friction, start, simulation and study
+settings.  Besides each field's range the loader refuses contradictions: a
+supply pressure not above the exhaust pressure, a valve whose lash eats its
+lift (``rocker_ratio * cam_lift <= lash``), a duration shorter than the rise
+angle or an event longer than a revolution, a stem as wide as the port, a
+record interval shorter than the time step, fewer than two flywheel inertias.
+
 Timing convention (the source's): ``advance`` is the crank angle before the
 reference dead centre (TDC for the intake, BDC for the exhaust) at which the
 valve starts to open; ``duration`` runs from that opening to the *start of
@@ -28,13 +37,12 @@ duration of 46° fits its rise and return angles of about 30°).
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
 from vproto.controllers.air_engine import CamTiming
-from vproto.errors import ModelError
+from vproto.errors import ModelError, ModelFileError
 from vproto.units import to_si
 
 __all__ = [
@@ -248,6 +256,12 @@ class Settings(_Checked):
     record_interval: float = _f("time", 2.0e-4, hi=1.0)
     linear_ratio: float = _f("ratio", 0.98, 0.5, 1.0, doc="nozzle law linearised above this pressure ratio")
 
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.record_interval < self.timestep * (1.0 - 1e-9):
+            raise ModelError(file=None, element=self._element, field="record_interval",
+                             allowed=f">= timestep ({self.timestep:g} s) [s]", given=self.record_interval)
+
 
 DEFAULT_TIMING_LEVELS: dict[str, tuple[float, ...]] = {
     "supply_pressure": (0.6e6, 0.7e6, 0.8e6, 0.9e6, 1.0e6),
@@ -271,6 +285,7 @@ class Studies(_Checked):
                                                  metadata={"kind": "list", "of": "inertia"})
     timing_levels: tuple[tuple[str, tuple[float, ...]], ...] = field(
         default=tuple(DEFAULT_TIMING_LEVELS.items()), metadata={"kind": "str"})
+    flywheel_duration: float = _f("time", 16.0, hi=3600.0, doc="simulated time of each flywheel start-up")
     timing_load: float = _f("damping", 0.075, doc="load damping of the timing study (1 kW at ~1100 rev/min)")
     timing_duration: float = _f("time", 3.0, hi=600.0)
     expected_power: float = _f("power", 1000.0, doc="expected ideal power D*_1 of the grey relational analysis")
@@ -279,6 +294,13 @@ class Studies(_Checked):
                                         metadata={"kind": "list", "of": "force"})
     rise_angles: tuple[float, ...] = field(default=tuple(math.radians(d) for d in (15, 20, 25, 30, 35, 40, 45)),
                                            metadata={"kind": "list", "of": "angle"})
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if len(set(self.flywheel_inertias)) < 2:
+            raise ModelError(file=None, element=self._element, field="flywheel_inertias",
+                             allowed="at least two distinct inertias (the fluctuation's power law is fitted to them)",
+                             given=list(self.flywheel_inertias))
 
     @property
     def levels(self) -> dict[str, tuple[float, ...]]:
@@ -303,6 +325,12 @@ class AirEngine:
     settings: Settings = Settings()
     studies: Studies = Studies()
     source: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.supply.pressure <= self.exhaust.pressure:
+            raise ModelError(file=self.source, element="[supply]", field="pressure",
+                             allowed=f"a pressure above the [exhaust] pressure ({self.exhaust.pressure:g} Pa): "
+                                     "the engine runs on the difference [Pa]", given=self.supply.pressure)
 
     @property
     def intake_timing(self) -> CamTiming:
@@ -331,7 +359,14 @@ class AirEngine:
             if not hasattr(self, sec):
                 raise ModelError(file=self.source, element="AirEngine.replace", field=sec,
                                  allowed=f"one of {[f.name for f in fields(self)]}", given=sec)
-            top[sec] = replace(getattr(self, sec), **kw)
+            try:
+                top[sec] = replace(getattr(self, sec), **kw)
+            except ModelError as exc:  # name the table: [valve.exhaust], not the class's [valve]
+                raise ModelError(file=self.source, element=TABLE_OF.get(sec, exc.element), field=exc.field,
+                                 allowed=exc.allowed, given=exc.given) from None
+            except TypeError as exc:  # an unknown field
+                raise ModelError(file=self.source, element=TABLE_OF.get(sec, sec), field=None,
+                                 allowed=f"fields of {TABLE_OF.get(sec, sec)}", given=f"<{exc}>") from None
         return replace(self, **top)
 
 
@@ -345,31 +380,34 @@ _SECTIONS: dict[str, tuple[str, type]] = {
     "start": ("start", Start), "simulation": ("settings", Settings), "study": ("studies", Studies),
 }
 _TOP = {"air_engine", "valve", *_SECTIONS}
+#: engine attribute -> its table in the model file
+TABLE_OF = {attr: f"[{sec}]" for sec, (attr, _) in _SECTIONS.items()} | {
+    "intake_valve": "[valve.intake]", "exhaust_valve": "[valve.exhaust]"}
+#: tables an air-engine model file must have: the defaults of the others (air, no load, ...) are generic,
+#: these describe the engine
+REQUIRED_TABLES = ("geometry", "supply", "exhaust", "valve.intake", "valve.exhaust")
 
 
 def is_air_engine_file(path: str | Path) -> bool:
+    from vproto.modelfile import parse_toml, read_text_file
+
     try:
-        return "air_engine" in tomllib.loads(Path(path).read_text())
-    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError):
+        return "air_engine" in parse_toml(read_text_file(Path(path), "model file", "a readable TOML file"), str(path))
+    except ModelError:  # missing, a folder, binary, not TOML: not an air-engine file
         return False
 
 
 def load_air_engine(path: str | Path) -> AirEngine:
+    from vproto.modelfile import read_text_file  # UTF-8 (or a ModelError: missing, a folder, binary, too large)
+
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ModelError(file=str(path), element="model file", field=None, allowed="a readable TOML file",
-                         given=f"<{exc.strerror}>") from None
-    return loads_air_engine(text, file=str(path))
+    return loads_air_engine(read_text_file(path, "model file", "a readable TOML file"), file=str(path))
 
 
 def loads_air_engine(text: str, *, file: str | None = None) -> AirEngine:
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ModelError(file=file, element="model file", field=None, allowed="valid TOML", given=f"<{exc}>") from None
-    return _Loader(file).engine(doc)
+    from vproto.modelfile import parse_toml  # syntax, nesting and size errors as ModelError
+
+    return _Loader(file).engine(parse_toml(text, file))
 
 
 class _Loader:
@@ -380,12 +418,15 @@ class _Loader:
         return ModelError(file=self.file, element=element, field=fld, allowed=allowed, given=given)
 
     def engine(self, doc: dict) -> AirEngine:
+        head = doc.get("air_engine")
+        if not isinstance(head, dict):
+            what = ("a crank-train or compressor model file? those go to vproto modes, sweep, simulate, run"
+                    if "name" in doc or "inertia" in doc else "no [air_engine] table")
+            raise self.err("model file", "air_engine", "an air-engine model file: a table [air_engine] with a "
+                           "name (see examples/air_engine.toml)", f"<{what}>" if head is None else head)
         for key in doc:
             if key not in _TOP:
                 raise self.err("model file", key, f"one of the tables {sorted(_TOP)}", key)
-        head = doc.get("air_engine")
-        if not isinstance(head, dict):
-            raise self.err("model file", "air_engine", "a table [air_engine] with a name", head)
         for key in head:
             if key not in ("name", "description"):
                 raise self.err("[air_engine]", key, "one of the fields ['description', 'name']", key)
@@ -405,10 +446,30 @@ class _Loader:
                 raise self.err("[valve]", key, "'intake' or 'exhaust'", key)
             attr = f"{key}_valve"
             kw[attr] = self.section(table, f"[valve.{key}]", Valve, getattr(defaults, attr))
+        self.required(doc)
+        for key in ("intake", "exhaust"):
+            v = kw[f"{key}_valve"]
+            if v.max_valve_lift <= 0.0:
+                raise self.err(f"[valve.{key}]", "lash",
+                               f"a lash below the lift at the valve, rocker_ratio * cam_lift = "
+                               f"{v.rocker_ratio * v.cam_lift * 1e3:g} mm (the valve would never open) [m]",
+                               valves[key].get("lash", v.lash))
         try:
             return AirEngine(**kw)
-        except ModelError as exc:  # pragma: no cover - sections are checked one by one above
-            raise self.err(exc.element, exc.field, exc.allowed, exc.given) from None
+        except ModelError as exc:  # cross-table checks (supply above exhaust): the value as the file gives it
+            table = doc.get(exc.element.strip("[]"))
+            given = table.get(exc.field, exc.given) if isinstance(table, dict) else exc.given
+            raise self.err(exc.element, exc.field, exc.allowed, given) from None
+
+    def required(self, doc: dict) -> None:
+        for name in REQUIRED_TABLES:
+            sec, _, sub = name.partition(".")
+            if sec not in doc or (sub and sub not in doc[sec]):
+                need = ", ".join(f"[{t}]" for t in REQUIRED_TABLES)
+                raise ModelFileError(
+                    f"{self.file or '<text>'}: required table [{name}] is missing (an air-engine model file "
+                    f"needs {need}; see examples/air_engine.toml)",
+                    file=self.file, element=f"[{name}]", allowed="a table", given=None)
 
     def section(self, table: Any, element: str, cls: type, default: Any) -> Any:
         if not isinstance(table, dict):

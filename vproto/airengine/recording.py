@@ -223,4 +223,6 @@ def record_run(result: AirEngineResult, path: str | Path, *, max_frames: int = 3
                                  columns=rr.Scalars.columns(scalars=_signal_values(result, label)))
         rec.send_blueprint(_blueprint(name))
 
-    return _write(path, _app_id(name, "air_engine_run"), f"{name} run", fill)
+    from vproto.io import safe_name
+
+    return _write(path, _app_id(safe_name(name, 40), "air_engine_run"), f"{name} run", fill)

@@ -8,6 +8,13 @@ Folder layout::
     startup.png pv.png ptheta.png startup.npz startup.rrd
     flywheel.png timing.png impact.png rise.png
     cases/<study>/<case id>.json   one record per finished case (resumable)
+    manifest.json       written first with "complete": false, last with "complete": true, the model file's
+                        hash and every file of the run (vproto.io.ReportManifest)
+
+Before anything runs, every case of every study is built and checked
+(:func:`vproto.airengine.studies.check_studies`): a bad level of ``[study]`` is
+refused in milliseconds, not after the cases before it ran.  No file name
+comes from the model's name.
 """
 
 from __future__ import annotations
@@ -38,24 +45,55 @@ def _say(progress: bool):
     return say
 
 
+def _inputs(engine: AirEngine) -> dict:
+    """What the report was made from: the model file's and the whole description's SHA-256."""
+    import hashlib
+    from dataclasses import asdict
+
+    from vproto.airengine.studies import flatten
+    from vproto.io import file_sha256
+
+    desc = json.dumps({"engine": flatten(engine), "studies": asdict(engine.studies)}, sort_keys=True, default=float)
+    src = Path(engine.source) if engine.source else None
+    return {"model": engine.name, "file": engine.source,
+            "sha256": file_sha256(src) if src is not None and src.is_file() else None,
+            "description_sha256": hashlib.sha256(desc.encode()).hexdigest()}
+
+
+def _records(cases, folder: Path) -> list[Path]:
+    """The record files of these cases (as :func:`vproto.doe.run_cases` names them)."""
+    from vproto.doe import case_id
+
+    return [folder / f"{case_id(c)}.json" for c in cases]
+
+
 def air_engine_report(engine: AirEngine, out: Path, *, progress: bool = True, executor: str = "local",
-                      workers: int | None = None, timing: bool = True) -> dict:
-    """Run everything for ``engine`` into ``out``; returns the summary written to ``out/summary.json``."""
+                      workers: int | None = None, timing: bool = True, client: Any = None) -> dict:
+    """Run everything for ``engine`` into ``out``; returns the summary written to ``out/summary.json``.
+
+    Every case of the studies is checked first (:func:`~vproto.airengine.studies.check_studies`);
+    ``out/manifest.json`` marks the folder complete only once everything is written.
+    """
     from vproto.airengine.recording import record_run
     from vproto.airengine.run import simulate
     from vproto.airengine.studies import (
         adjust_load,
+        check_studies,
+        flywheel_cases,
         flywheel_study,
+        preload_cases,
         preload_study,
+        rise_cases,
         rise_study,
     )
-    from vproto.io import write_text_atomic
+    from vproto.io import ReportManifest, output_folder, write_text_atomic
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    check_studies(engine, timing=timing)
+    out = output_folder(out, option="out")
+    manifest = ReportManifest(out, command="vproto run", inputs=_inputs(engine)).start()
     say = _say(progress)
     st = engine.studies
-    kw = {"executor": executor, "workers": workers, "progress": progress}
+    kw = {"executor": executor, "workers": workers, "progress": progress, "client": client}
     rpm_t = st.validation_speed * 30 / math.pi
     say(f"{engine.name}: validation point — load adjusted to {rpm_t:.0f} rev/min at "
         f"{st.validation_pressure / 1e6:.3g} MPa")
@@ -90,17 +128,39 @@ def air_engine_report(engine: AirEngine, out: Path, *, progress: bool = True, ex
     _save(plots.rise_figure(rise), out / "rise.png")
     summary["preload"] = pre
     summary["rise"] = rise
+    manifest.use(_records(flywheel_cases(eng), out / "cases" / "flywheel")
+                 + _records(preload_cases(engine), out / "cases" / "preload")
+                 + _records(rise_cases(engine), out / "cases" / "rise"))
     if timing:
-        summary["timing"] = timing_report(engine, out, **kw)
+        summary["timing"] = _timing_block(engine, out, manifest, **kw)
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=2, default=float) + "\n")
     write_text_atomic(out / "report.md", _markdown(engine, summary))
+    manifest.finish()
     return summary
 
 
 def timing_report(engine: AirEngine, out: Path, *, executor: str = "local", workers: int | None = None,
                   client: Any = None, progress: bool = True) -> dict:
-    """The valve-timing study (orthogonal array + grey relational analysis) into ``out``."""
-    from vproto.airengine.studies import timing_study
+    """The valve-timing study (orthogonal array + grey relational analysis) into ``out`` (``vproto doe``).
+
+    Every case of the design is checked before the first runs; ``out/manifest.json`` as in
+    :func:`air_engine_report`.
+    """
+    from vproto.airengine.studies import check_studies
+    from vproto.io import ReportManifest, output_folder
+
+    check_studies(engine, timing=True, others=False)
+    out = output_folder(out, option="out")
+    manifest = ReportManifest(out, command="vproto doe", inputs=_inputs(engine)).start()
+    block = _timing_block(engine, out, manifest, executor=executor, workers=workers, client=client,
+                          progress=progress)
+    manifest.finish()
+    return block
+
+
+def _timing_block(engine: AirEngine, out: Path, manifest, *, executor: str = "local", workers: int | None = None,
+                  client: Any = None, progress: bool = True) -> dict:
+    from vproto.airengine.studies import timing_cases, timing_design, timing_study
     from vproto.io import write_text_atomic
 
     say = _say(progress)
@@ -144,6 +204,7 @@ def timing_report(engine: AirEngine, out: Path, *, executor: str = "local", work
             **{k: t["results"][i][k] for k in ("ideal_power_w", "efficiency", "mean_gas_temperature_k",
                                                "mean_speed_rpm")}}
     write_text_atomic(Path(out) / "timing.json", json.dumps(block, indent=2, default=float) + "\n")
+    manifest.use(_records(timing_cases(engine, timing_design(engine)), Path(out) / "cases" / "timing"))
     return block
 
 

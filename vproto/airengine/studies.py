@@ -27,7 +27,7 @@ import numpy as np
 from vproto.airengine.model import AirEngine
 
 __all__ = ["engine_case", "case_engine", "flatten", "adjust_load", "flywheel_study", "timing_study", "preload_study",
-           "rise_study", "SOURCE", "TIMING_FACTORS", "fit_power_law", "run_study"]
+           "rise_study", "SOURCE", "TIMING_FACTORS", "fit_power_law", "run_study", "check_studies"]
 
 SOURCE = {
     "validation_mean_torque_nm_basic_model": 2.11,
@@ -180,8 +180,10 @@ def fit_power_law(x: Sequence[float], y: Sequence[float]) -> dict:
     return {"exponent": float(b), "log_a": float(la), "r2": r2}
 
 
-def flywheel_cases(engine: AirEngine, duration: float = 16.0) -> list[dict]:
-    """Start from rest with each flywheel inertia of ``[study]`` (the engine's load and start torque)."""
+def flywheel_cases(engine: AirEngine, duration: float | None = None) -> list[dict]:
+    """Start from rest with each flywheel inertia of ``[study]`` (the engine's load and start torque),
+    for ``[study] flywheel_duration`` (16 s by default) unless ``duration`` is given."""
+    duration = engine.studies.flywheel_duration if duration is None else duration
     return [_case(engine, {"geometry.flywheel_inertia": I, "load.linear": engine.load.linear,
                            "start.speed": 0.0, "start.torque": engine.start.torque},
                   duration, until_steady=False, curves=True)
@@ -201,8 +203,15 @@ def flywheel_study(engine: AirEngine, out_dir, **kw) -> dict:
 def timing_design(engine: AirEngine) -> list[dict]:
     """The orthogonal-array rows over the five timing factors of ``[study]`` (factor name -> SI value)."""
     from vproto.doe import design
+    from vproto.errors import DesignError, ModelError
 
-    return design(engine.studies.levels)
+    levels = engine.studies.levels
+    try:
+        return design(levels)
+    except DesignError as exc:
+        raise ModelError(file=engine.source, element="[study]", field=", ".join(levels),
+                         allowed=f"level counts that fit a standard orthogonal array ({exc})",
+                         given={k: len(v) for k, v in levels.items()}) from None
 
 
 def timing_cases(engine: AirEngine, rows: Sequence[dict] | None = None) -> list[dict]:
@@ -273,3 +282,93 @@ def rise_study(engine: AirEngine, out_dir, **kw) -> list[dict]:
     return [{"rise_deg": math.degrees(a), "efficiency": r["efficiency"], "ideal_power_w": r["ideal_power_w"],
              "peak_push_force_n": r["peak_push_force_in_n"], "mean_speed_rpm": r["mean_speed_rpm"]}
             for a, r in zip(engine.studies.rise_angles, res)]
+
+
+# ---------------------------------------------------------------------------------------------
+# the whole design checked before the first case runs
+# ---------------------------------------------------------------------------------------------
+
+#: [study] field -> (the engine field each of its levels sets, display unit, SI -> display factor)
+STUDY_FIELDS: dict[str, tuple[str, str, float]] = {
+    "validation_pressure": ("supply.pressure", "MPa", 1e-6),
+    "flywheel_inertias": ("geometry.flywheel_inertia", "kg*m^2", 1.0),
+    "preloads": ("intake_valve.spring_preload", "N", 1.0),
+    "rise_angles": ("intake_valve.rise_angle", "deg", 180 / math.pi),
+    **{k: (TIMING_FACTORS[k], *FACTOR_UNITS[k]) for k in TIMING_FACTORS},
+}
+
+
+def _study_runs(engine: AirEngine, timing: bool, others: bool) -> list[tuple[str, int, int, dict, dict]]:
+    """The cases the studies will run: ``(study, run, runs, {[study] field: level}, case)``;
+    ``others``: validation point, flywheel, preload, rise (``vproto run``); ``timing``: the DOE."""
+    st = engine.studies
+    runs: list[tuple[str, int, int, dict, dict]] = []
+    if others:
+        c = engine.load.linear if engine.load.linear > 0 else 0.08
+        validation = _case(engine, {"supply.pressure": st.validation_pressure, "start.speed": st.validation_speed,
+                                    "start.torque": 0.0, "load.linear": c}, 1.0)
+        runs.append(("validation point", 1, 1, {"validation_pressure": st.validation_pressure}, validation))
+        groups = [("flywheel study", "flywheel_inertias", st.flywheel_inertias, flywheel_cases(engine)),
+                  ("spring-preload study", "preloads", st.preloads, preload_cases(engine)),
+                  ("rise-angle study", "rise_angles", st.rise_angles, rise_cases(engine))]
+        for label, name, values, cases in groups:
+            runs += [(label, i + 1, len(cases), {name: v}, case) for i, (v, case) in enumerate(zip(values, cases))]
+    if timing:
+        rows = timing_design(engine)
+        runs += [("valve-timing study", i + 1, len(rows), dict(row), case)
+                 for i, (row, case) in enumerate(zip(rows, timing_cases(engine, rows)))]
+    return runs
+
+
+def _show(name: str, value: float) -> str:
+    unit, scale = STUDY_FIELDS[name][1:]
+    return f"{value * scale:.6g} {unit}"
+
+
+def check_studies(engine: AirEngine, *, timing: bool = True, others: bool = True) -> int:
+    """Build every case of the studies before any runs: each must be a valid engine the integrator can run.
+
+    ``others``: the validation point, flywheel, preload and rise studies of
+    ``vproto run``; ``timing``: the valve-timing study (``vproto doe``, and
+    ``vproto run`` without ``--no-doe``).  A level that makes a case invalid
+    raises :class:`~vproto.errors.ModelError` naming the file, the ``[study]``
+    field, the level, the allowed range and the run it belongs to; returns the
+    number of cases checked.  No simulation is run (milliseconds).
+    """
+    from dataclasses import fields as dc_fields
+
+    from vproto.airengine.model import TABLE_OF
+    from vproto.airengine.run import check_timestep
+    from vproto.errors import ModelError, SimulationError
+
+    check_timestep(engine, engine.settings.timestep)  # the start-up run of the engine itself
+    runs = _study_runs(engine, timing, others)
+    attr_of = {table: attr for attr, table in TABLE_OF.items()}
+    for label, i, n, levels, case in runs:
+        where = f"{label} run {i} of {n}: " + ", ".join(f"{k} {_show(k, v)}" for k, v in levels.items())
+        try:
+            e = case_engine(case["engine"])
+        except ModelError as exc:
+            target = f"{attr_of.get(exc.element, exc.element)}.{exc.field}"
+            name = next((k for k in levels if STUDY_FIELDS[k][0] == target), None)
+            if name is None:  # a cross-field check (duration >= rise_angle): the level of the same table
+                sec = target.split(".")[0]
+                name = next((k for k in levels if STUDY_FIELDS[k][0].split(".")[0] == sec), next(iter(levels)))
+            value = levels[name]
+            allowed = exc.allowed
+            if STUDY_FIELDS[name][0] == target:  # its range, in the level's unit
+                sec, fld = target.split(".")
+                md = next(f.metadata for f in dc_fields(getattr(AirEngine(), sec)) if f.name == fld)
+                lo, hi, scale, unit = md["lo"], md["hi"], STUDY_FIELDS[name][2], STUDY_FIELDS[name][1]
+                bad_lo = value <= lo if md["open_lo"] else value < lo
+                if bad_lo or value > hi:
+                    allowed = (">" if md["open_lo"] else ">=") + f" {lo * scale:g}" + (
+                        "" if hi == math.inf else f" and <= {hi * scale:g}") + f" {unit}"
+            raise ModelError(file=engine.source, element="[study]", field=name,
+                             allowed=f"levels for which {exc.element} '{exc.field}' is valid: {allowed} "
+                                     f"({where})", given=_show(name, value)) from None
+        try:
+            check_timestep(e, e.settings.timestep)
+        except SimulationError as exc:
+            raise SimulationError(f"{engine.source or engine.name}: [study] ({where}): {exc}") from None
+    return len(runs)
