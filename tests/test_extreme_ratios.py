@@ -59,7 +59,7 @@ def test_the_sweep_does_not_drift_with_a_stiff_element(i4):
 
 
 @pytest.mark.validation
-@pytest.mark.parametrize("k0", [1e14, 1e20])
+@pytest.mark.parametrize("k0", [1e14, 1e16])
 def test_beyond_the_accuracy_limit_the_stiff_shaft_is_named(i4, k0):
     with pytest.raises(ModelError) as info:
         vproto.modes(_with_k0(i4, k0))

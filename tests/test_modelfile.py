@@ -208,7 +208,7 @@ def test_missing_pressure_tables(tmp_path):
     ("\n".join(f"{x} 1.0" for x in range(0, 720, 10)) + "\n100 1.0", "strictly increasing"),
     ("\n".join(f"{x} -1.0" for x in range(0, 720, 10)), "pressure >= 0"),
     ("0 1\n10 1\n20 1", "at least 8 points"),
-    ("\n".join(f"{x} 1.0" for x in range(0, 300, 10)), "spanning one 720 deg cycle"),
+    ("\n".join(f"{x} 1.0" for x in range(0, 300, 10)), "covering the whole 720 deg cycle"),
 ])
 def test_malformed_table(tmp_path, body, fragment):
     table(tmp_path / "p", 2000, body)

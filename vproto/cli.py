@@ -14,7 +14,8 @@ exit with status 2.
 from __future__ import annotations
 
 import argparse
-import json
+import difflib
+import os
 import sys
 from pathlib import Path
 from typing import Sequence
@@ -33,7 +34,42 @@ def _model_path(text: str) -> Path:
     try:
         return example_model(text)
     except FileNotFoundError:
-        return p
+        from vproto.assets import examples_dir
+        from vproto.errors import ModelError
+
+        names = sorted(x.stem for x in examples_dir().glob("*.toml"))
+        close = difflib.get_close_matches(text, names, n=1)
+        raise ModelError(file=None, element="command line", field="MODEL",
+                         allowed=("a model file or a shipped example: " + ", ".join(names)
+                                  + (f" (did you mean '{close[0]}'?)" if close else "")), given=text) from None
+
+
+def _output_file(text: str | None, option: str) -> Path | None:
+    """Check an output file option before any work: its folder exists or can be made, it is not a folder."""
+    if text is None:
+        return None
+    from vproto.errors import OptionError
+    from vproto.io import output_folder
+
+    allowed = "a file to write (its folder existing or to be created)"
+    p = Path(text)
+    if not text.strip() or p.is_dir():
+        raise OptionError(option, allowed, text, "a folder" if text.strip() else "an empty path")
+    for parent in p.parents:
+        if parent.exists() and not parent.is_dir():
+            raise OptionError(option, allowed, text, f"below the file '{parent}'")
+    try:
+        output_folder(p.parent, option)
+    except OptionError as exc:
+        raise OptionError(option, allowed, text, exc.why) from None
+    return p
+
+
+def _print_json(obj) -> None:
+    """JSON on stdout; a non-finite number is an error, never ``NaN`` or ``Infinity`` in the output."""
+    from vproto.io import json_text
+
+    print(json_text(obj))
 
 
 def _load(text: str):
@@ -64,7 +100,7 @@ def _cmd_modes(args: argparse.Namespace) -> int:
     machine = _load(args.model)
     result = vproto.modes(machine, engine=args.engine)
     if args.json:
-        print(json.dumps(result.to_dict(), indent=2))
+        _print_json(result.to_dict())
         return 0
     print(f"{machine.name}: natural frequencies ({result.engine} engine), "
           f"{result.rigid_body_modes} rigid-body mode(s)")
@@ -80,13 +116,15 @@ def _cmd_modes(args: argparse.Namespace) -> int:
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from vproto.sweep import order_key, parse_rpm_range, sweep
 
+    csv = _output_file(args.csv, "--csv")
     machine = _load(args.model)
     rpm = parse_rpm_range(args.rpm)
     result = sweep(machine, rpm, orders=_orders(args.orders))
-    if args.csv:
-        result.to_csv(args.csv)
     if args.json:
-        print(json.dumps(result.to_dict()))
+        _print_json(result.to_dict())
+    if csv:
+        result.to_csv(csv)
+    if args.json:
         return 0
     print(f"{machine.name}: order response, {len(result.rpm)} speeds x {len(result.orders)} orders")
     print(f"nose '{result.nose}' amplitude [deg] (limit {result.nose_limit * 57.29577951308232:.3g} deg)")
@@ -107,8 +145,13 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from vproto.airengine import is_air_engine_file
+    from vproto.errors import OptionError
+    from vproto.io import output_folder
     from vproto.report import run_report
 
+    # every argument is checked before any work
+    if args.workers is not None and args.workers < 1:
+        raise OptionError("--workers", "a number of worker processes >= 1", args.workers)
     models = [_model_path(m) for m in args.models] if args.models else None
     if models and any(is_air_engine_file(m) for m in models):
         if len(models) != 1:
@@ -118,7 +161,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
                              allowed="one air-engine model file per `vproto run` (it has its own report)",
                              given=[str(m) for m in models])
         return _run_air_engine(models[0], args)
-    out = run_report(models, Path(args.out), progress=not args.quiet)
+    for opt, value in (("--workers", args.workers), ("--no-doe", args.no_doe or None)):
+        if value is not None:
+            raise OptionError(opt, "an air-engine model with it (it sets the air engine's studies)", value,
+                              "the models are crank-train or compressor models")
+    out = output_folder(args.out, "--out")
+    out = run_report(models, out, progress=not args.quiet)
     print(f"report written to {out.resolve()}")
     print(f"  summary: {(out / 'summary.json').resolve()}")
     return 0
@@ -127,9 +175,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _run_air_engine(path: Path, args: argparse.Namespace) -> int:
     from vproto.airengine.model import load_air_engine
     from vproto.airengine.report import air_engine_report
+    from vproto.airengine.studies import check_studies
+    from vproto.io import output_folder
 
     engine = load_air_engine(path)
-    out = Path(args.out)
+    check_studies(engine, timing=not args.no_doe)  # every case of every study, before any work
+    out = output_folder(args.out, "--out")
     s = air_engine_report(engine, out, progress=not args.quiet, workers=args.workers, timing=not args.no_doe)
     print(f"{engine.name}: {s['mean_speed_rpm']:.1f} rev/min, mean torque {s['mean_torque_nm']:.3f} N m, "
           f"ideal power {s['ideal_power_w']:.1f} W, efficiency {100 * s['efficiency']:.1f} %, "
@@ -142,15 +193,36 @@ def _run_air_engine(path: Path, args: argparse.Namespace) -> int:
 def _cmd_doe(args: argparse.Namespace) -> int:
     from vproto.airengine.model import load_air_engine
     from vproto.airengine.report import timing_report
+    from vproto.airengine.studies import check_studies
+    from vproto.doe import SCHEDULER_TIMEOUT, connect_scheduler
+    from vproto.errors import OptionError
+    from vproto.io import output_folder
 
+    # every argument, the model and every case of the design are checked before any work
+    if args.workers is not None and args.workers < 1:
+        raise OptionError("--workers", "a number of worker processes >= 1", args.workers)
+    if args.scheduler is not None and args.executor != "dask":
+        raise OptionError("--scheduler", "--executor dask with it", args.scheduler, f"--executor is {args.executor}")
+    if args.workers is not None and args.executor == "serial":
+        raise OptionError("--workers", "no --workers with --executor serial (one case after the other, here)",
+                          args.workers)
+    if args.workers is not None and args.scheduler is not None:
+        raise OptionError("--workers", "no --workers with --scheduler (its cluster has its own workers)",
+                          args.workers)
+    if args.executor == "dask":
+        try:
+            import dask.distributed  # noqa: F401
+        except ImportError as exc:
+            raise OptionError("--executor", "an installed executor", "dask",
+                              f"dask.distributed is not installed: pip install 'vproto[dask]' ({exc})") from None
     engine = load_air_engine(_model_path(args.model))
-    client = None
-    if args.executor == "dask" and args.scheduler:
-        from dask.distributed import Client
-
-        client = Client(args.scheduler)
+    check_studies(engine, timing=True, others=False)
+    # a running scheduler must answer within SCHEDULER_TIMEOUT (5 s), not Dask's 30 s
+    client = connect_scheduler(args.scheduler, timeout=SCHEDULER_TIMEOUT, option="--scheduler") \
+        if args.scheduler else None
     try:
-        block = timing_report(engine, Path(args.out), executor=args.executor, workers=args.workers, client=client,
+        out = output_folder(args.out, "--out")
+        block = timing_report(engine, out, executor=args.executor, workers=args.workers, client=client,
                               progress=not args.quiet)
     finally:
         if client is not None:
@@ -161,7 +233,7 @@ def _cmd_doe(args: argparse.Namespace) -> int:
     print(f"  -> {b['ideal_power_w']:.0f} W, efficiency {100 * b['efficiency']:.1f} %, mean gas temperature "
           f"{b['mean_gas_temperature_k']:.0f} K at {b['mean_speed_rpm']:.0f} rev/min")
     print("  source optimum: 1 MPa, 5 / 46 / - / 124 deg -> 1.31 kW, 51.1 %, 234 K")
-    print(f"results in {Path(args.out).resolve()} (timing.json, timing.png, cases/timing/*.json)")
+    print(f"results in {out.resolve()} (timing.json, timing.png, cases/timing/*.json, manifest.json)")
     return 0
 
 
@@ -169,6 +241,10 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from vproto.order_analysis import order_analysis, settling_cycles
     from vproto.simulate import SimConfig, simulate
 
+    rerun = _output_file(args.rerun, "--rerun")
+    from vproto.io import output_folder
+
+    folder = output_folder(args.out, "--out") if args.out else None
     machine = _load(args.model)
     kw = {"rpm": args.rpm, "cycles": args.cycles, "duration": args.duration, "misfire": tuple(args.misfire or ()),
           "progress": not args.quiet}
@@ -179,7 +255,10 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     if args.rpm_end is not None or args.ramp_time is not None:
         kw.update(rpm_end=args.rpm_end, ramp_time=args.ramp_time)
     config = SimConfig(**kw)
-    result = simulate(machine, config)
+    from vproto.callbacks import load_callback
+
+    callbacks = [load_callback(spec) for spec in args.callback or ()]
+    result = simulate(machine, config, callbacks=callbacks)
     out = {"rpm": args.rpm}
     orders = None
     warnings_ = []
@@ -198,26 +277,24 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     meta = result.meta
     out["simulation"] = {k: meta[k] for k in ("timestep", "integrator", "steps", "wall_time_s", "real_time_factor")}
     out["health"] = result.health()
-    if args.out:
-        folder = Path(args.out)
-        folder.mkdir(parents=True, exist_ok=True)
+    if folder is not None:
         result.save(folder / "simulation.npz")
-        from vproto.io import write_atomic, write_text_atomic
+        from vproto.io import json_text, write_atomic, write_text_atomic
 
         fig = result.plot()
         write_atomic(folder / "time_history.png", lambda p: fig.savefig(p, format="png", dpi=110))
         if orders is not None:
-            write_text_atomic(folder / "orders.json", json.dumps(out, indent=2) + "\n")
+            write_text_atomic(folder / "orders.json", json_text(out, indent=2) + "\n")
     if args.rerun:
         from vproto.mujoco_build import build_spec
         from vproto.rerun_io import record_simulation
 
         build = build_spec(machine, timestep=meta["timestep"], integrator=meta["integrator"], driver=True)
-        record_simulation(result, build, Path(args.rerun))
+        record_simulation(result, build, rerun)
     if args.json:
         for w in warnings_:
             print("vproto: warning: " + w, file=sys.stderr)
-        print(json.dumps(out))
+        _print_json(out)
         return 0
     print(f"{machine.name}: simulated {meta['steps']} steps of {meta['timestep']:.3g} s ({meta['integrator']}), "
           f"{meta['steps'] * meta['timestep']:.3f} s in {meta['wall_time_s']:.1f} s "
@@ -241,8 +318,11 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 def _cmd_export(args: argparse.Namespace) -> int:
     from vproto.mujoco_build import export_mjcf
 
+    from vproto.io import output_folder
+
+    out = output_folder(args.out, "--out")
     machine = _load(args.model)
-    folder = export_mjcf(machine, Path(args.out))
+    folder = export_mjcf(machine, out)
     print(f"MJCF written to {Path(folder).resolve()}")
     return 0
 
@@ -294,6 +374,9 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--misfire", nargs="+", help="cylinders that misfire (their motored pressure trace)")
     t.add_argument("--dt", type=float, help="largest time step [s] (default 8e-5 with RK4)")
     t.add_argument("--integrator", choices=("RK4", "implicitfast", "Euler", "implicit"))
+    t.add_argument("--callback", action="append", metavar="FILE.py:NAME",
+                   help="a torque callback f(t, angle, speed) -> {node: torque} (or numba f(t, angle, speed, "
+                        "torque)) from a Python file, called at every evaluation of the dynamics; repeatable")
     t.add_argument("--rerun", help="write a rerun recording (.rrd) of the run")
     t.add_argument("--out", help="folder for simulation.npz, time_history.png and orders.json")
     t.add_argument("--json", action="store_true", help="print the steady-state order amplitudes as JSON")
@@ -314,9 +397,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     except VprotoError as exc:
         print(f"vproto: error: {exc}", file=sys.stderr)
         return 2
-    except FileNotFoundError as exc:
-        print(f"vproto: error: {exc}", file=sys.stderr)
+    except BrokenPipeError:  # `vproto ... --json | head`: the reader left; no traceback
+        try:
+            sys.stdout = open(os.devnull, "w")
+        except OSError:
+            pass
+        return 0
+    except OSError as exc:  # a file the user named cannot be read or written
+        name = f" {exc.filename}" if exc.filename else ""
+        print(f"vproto: error: cannot access{name}: {exc.strerror or exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("vproto: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover

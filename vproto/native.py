@@ -19,8 +19,9 @@ from functools import cache
 
 import numpy as np
 
-__all__ = ["KernelPlan", "compile_kernel", "install", "uninstall", "kernel_torques"]
+__all__ = ["KernelPlan", "compile_kernel", "install", "uninstall", "kernel_torques", "user_kernel", "time_offset"]
 
+CTX_SIZE = 16  # context block: 0-11 arrays of the run (see install), 12 address of mjData.time
 # layout of the integer parameter block: a header of HEADER ints (see _kernel_plan), then CSR lists
 HEADER = 25
 # motor modes (I[22])
@@ -81,7 +82,7 @@ def _compiled():
     )
     from vproto.controllers.load import load_torque
 
-    ctx = np.zeros(12, dtype=np.int64)
+    ctx = np.zeros(CTX_SIZE, dtype=np.int64)
     CTX = ctx.ctypes.data
 
     @numba.njit(cache=False, nogil=True)
@@ -232,6 +233,95 @@ def _compiled():
     return ctx, callback, body, act_dyn
 
 
+def _user_torques():
+    """numba function adding a user's torques ``f(t, angle, speed, torque)`` (by node index) to qfrc."""
+    numba, _, _ = _numba()
+
+    @numba.njit(cache=False, nogil=True)
+    def apply(fn, t, qpos, qvel, qfrc, I, angle, speed, torque):
+        n_nodes = I[1]
+        ptr = I[7]
+        idx = I[8]
+        for n in range(n_nodes):
+            th = 0.0
+            w = 0.0
+            for j in range(I[ptr + n], I[ptr + n + 1]):
+                th += qpos[I[idx + j]]
+                w += qvel[I[idx + j]]
+            angle[n] = th
+            speed[n] = w
+            torque[n] = 0.0
+        fn(t, angle, speed, torque)
+        for n in range(n_nodes):
+            for j in range(I[ptr + n], I[ptr + n + 1]):
+                qfrc[I[idx + j]] += torque[n]
+
+    return apply
+
+
+_USER: dict[int, tuple] = {}
+MAX_USER_NODES = 4096
+
+
+def user_kernel(fn, n_nodes: int):
+    """A control callback running the built-in kernel, then the numba function ``fn(t, angle, speed,
+    torque)`` (arrays by node index; ``fn`` adds torques [N m] into ``torque``), compiled into one ``cfunc``
+    (once per function and process: a second or two).  Returns the ``cfunc``."""
+    if n_nodes > MAX_USER_NODES:
+        from vproto.errors import SimulationError
+
+        raise SimulationError(f"numba callbacks serve trains of up to {MAX_USER_NODES} nodes, this one has {n_nodes}")
+    key = id(fn)
+    if key in _USER and _USER[key][0] is fn:
+        return _USER[key][1]
+    numba, types, voidptr = _numba()
+    from numba import carray
+
+    ctx, _, body, _ = _compiled()
+    apply = _user_torques()
+    CTX = ctx.ctypes.data
+    n_work = MAX_USER_NODES
+    work = np.zeros(3 * n_work)  # angle, speed, torque per node
+    WORK = work.ctypes.data
+
+    @numba.cfunc(types.void(types.voidptr, types.voidptr), nopython=True)
+    def callback(m_, d_):
+        c = carray(voidptr(CTX), (CTX_SIZE,), dtype=np.int64)
+        qpos = carray(voidptr(c[0]), (c[6],), dtype=np.float64)
+        qvel = carray(voidptr(c[1]), (c[7],), dtype=np.float64)
+        qfrc = carray(voidptr(c[2]), (c[7],), dtype=np.float64)
+        I = carray(voidptr(c[3]), (c[4] & 0xFFFFFFFF,), dtype=np.int64)
+        P = carray(voidptr(c[5]), (c[4] >> 32,), dtype=np.float64)
+        tables = carray(voidptr(I[14]), (I[15],), dtype=np.float64)
+        act = carray(voidptr(c[8]), (c[9] + 1,), dtype=np.float64)
+        scratch = carray(voidptr(c[10]), (8,), dtype=np.float64)
+        body(qpos, qvel, qfrc, I, P, tables, act, scratch)
+        t = carray(voidptr(c[12]), (1,), dtype=np.float64)[0]
+        w = carray(voidptr(WORK), (3 * n_work,), dtype=np.float64)
+        n = I[1]
+        apply(fn, t, qpos, qvel, qfrc, I, w[:n], w[n_work:n_work + n], w[2 * n_work:2 * n_work + n])
+
+    _USER[key] = (fn, callback, work)
+    return callback
+
+
+def time_offset(data) -> int:
+    """Byte offset of ``time`` in the ``mjData`` struct, found by writing a sentinel (no header needed)."""
+    import ctypes
+
+    saved = data.time
+    try:
+        data.time = 7.377031e17  # a value no other field of a fresh run holds
+        for start in range(0, 2**18, 64):  # in small chunks: never read far past the field (MuJoCo 4.0: 160648)
+            chunk = np.ctypeslib.as_array((ctypes.c_double * 64).from_address(data._address + 8 * start))
+            hits = np.flatnonzero(chunk == data.time)
+            if hits.size:
+                return 8 * (start + int(hits[0]))
+    finally:
+        data.time = saved
+    raise RuntimeError("mjData.time not found in the first 2 MB of mjData")
+
+
 _LOCK = threading.Lock()
 _KEEP: list = []  # arrays the installed kernel points at, kept alive while it runs
 
@@ -241,8 +331,13 @@ def compile_kernel() -> None:
     _compiled()
 
 
-def install(model, data, plan: KernelPlan) -> None:
-    """Point the kernel at ``data`` and ``plan`` and register it as MuJoCo's control callback."""
+def install(model, data, plan: KernelPlan, *, python_hook=None, numba_callback=None) -> None:
+    """Point the kernel at ``data`` and ``plan`` and register it as MuJoCo's control callback.
+
+    ``python_hook(data)``, if given, runs after the kernel at every evaluation of the dynamics (a
+    Python control callback: the kernel is then called through ctypes).  ``numba_callback`` is a
+    ``cfunc`` from :func:`user_kernel`, registered instead of the plain kernel.
+    """
     import mujoco
 
     ctx, callback, _, act_dyn = _compiled()
@@ -266,8 +361,19 @@ def install(model, data, plan: KernelPlan) -> None:
     ctx[9] = model.na
     ctx[10] = plan.scratch.ctypes.data
     ctx[11] = 0  # first motor actuator id
-    _KEEP[:] = [act, plan]
-    mujoco.set_mjcb_control(callback.ctypes)
+    ctx[12] = data._address + time_offset(data)
+    _KEEP[:] = [act, plan, data]
+    if python_hook is not None:
+        kernel = (numba_callback or callback).ctypes
+
+        def control(m, d):
+            kernel(None, None)
+            python_hook(d)
+
+        _KEEP.append(control)
+        mujoco.set_mjcb_control(control)
+    else:
+        mujoco.set_mjcb_control((numba_callback or callback).ctypes)
     if model.na:
         mujoco.set_mjcb_act_dyn(act_dyn.ctypes)
 

@@ -22,14 +22,14 @@ import math
 import sys
 import time as _time
 import warnings
-from dataclasses import dataclass, field
-from typing import Protocol, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Callable, Protocol, Sequence
 
 import numpy as np
 
 from vproto import slider_crank
 from vproto.errors import ModelError, SimulationError
-from vproto.machine import Governor, Machine
+from vproto.machine import MAX_RPM, Governor, Machine
 from vproto.native import KernelPlan
 from vproto.rigid_motion import rigid_motion
 from vproto.simresult import SimResult, label
@@ -40,6 +40,8 @@ __all__ = ["SimConfig", "simulate", "Controller", "GasPressure", "ReferenceDampi
            "mean_torques", "expected_frequency_error", "expected_gear_error", "TABLE_POINTS"]
 
 TABLE_POINTS = 2880  # 0.25 deg grid: exact for tables given every 1, 0.5 or 0.25 deg
+MAX_STEPS = 200_000_000  # longest run: about 6 h at 100 µs per step, 25 GB of samples at the densest sampling
+MAX_SAMPLE_BYTES = 4 * 2**30
 RK4_STABILITY = 2.78  # |λ h| limit of RK4 on the imaginary axis
 
 
@@ -73,8 +75,8 @@ class SimConfig:
         def bad(fld: str, allowed: str, given) -> ModelError:
             return ModelError(file=None, element="simulation", field=fld, allowed=allowed, given=given)
 
-        if not (math.isfinite(self.rpm) and self.rpm >= 0):
-            raise bad("rpm", "a speed >= 0 [rev/min]", self.rpm)
+        if not (math.isfinite(self.rpm) and 0 <= self.rpm <= MAX_RPM):
+            raise bad("rpm", f"a speed from 0 to {MAX_RPM:g} rev/min", self.rpm)
         if self.rpm == 0 and (self.start != "rest" or self.cycles is not None):
             raise bad("rpm", "a positive speed, or rpm = 0 with start = 'rest' and a duration", self.rpm)
         if (self.cycles is None) == (self.duration is None):
@@ -82,13 +84,13 @@ class SimConfig:
         length = self.cycles if self.cycles is not None else self.duration
         if not (math.isfinite(length) and length > 0):
             raise bad("cycles" if self.cycles is not None else "duration", "a positive value", length)
-        if not (math.isfinite(self.timestep) and 0 < self.timestep < 1e-2):
-            raise bad("timestep", "a step between 0 and 0.01 s", self.timestep)
+        if not (math.isfinite(self.timestep) and 1e-9 <= self.timestep < 1e-2):
+            raise bad("timestep", "a step from 1e-9 s to 0.01 s", self.timestep)
         if self.integrator not in ("RK4", "implicitfast", "Euler", "implicit"):
             raise bad("integrator", "'RK4', 'implicitfast', 'Euler' or 'implicit'", self.integrator)
         if (self.rpm_end is None) != (self.ramp_time is None):
             raise bad("rpm_end", "rpm_end together with ramp_time", "only one of them")
-        if self.ramp_time is not None and not (self.ramp_time > 0 and self.rpm_end > 0):
+        if self.ramp_time is not None and not (self.ramp_time > 0 and 0 < self.rpm_end <= MAX_RPM):
             raise bad("ramp_time", "a positive ramp time [s] and end speed [rev/min]", self.ramp_time)
         if self.start not in ("periodic", "rigid", "rest"):
             raise bad("start", "'periodic', 'rigid' or 'rest'", self.start)
@@ -392,6 +394,7 @@ def _check_step(machine: Machine, h: float, integrator: str, gov: Governor | Non
             f"time step {h:.3g} s is too large for the stiffest mode of '{machine.name}' ({f[-1]:.0f} Hz): "
             f"{integrator} is stable only for ω_max·h < {limit:g} (here {w_max * h:.2f}); "
             f"use a step of at most {h_ok:.2g} s (--dt {h_ok:.2g})")
+    _check_governor(machine, h, integrator, gov, float(f[0]), limit)
     err = expected_frequency_error(float(f[0]), h, integrator, float(modes.damping_ratios[0]))
     if err > 1e-3:
         warnings.warn(f"time step {h:.3g} s with {integrator}: expected error of the first mode "
@@ -411,6 +414,26 @@ def _check_step(machine: Machine, h: float, integrator: str, gov: Governor | Non
     return info
 
 
+def _check_governor(machine: Machine, h: float, integrator: str, gov: Governor | None, f1: float,
+                    limit: float) -> None:
+    """A governor is a mean-speed control: its rigid-train mode must lie far below the first flexible mode.
+    A stiff or heavily damped one is refused here, naming it, instead of diverging with 'halve --dt'."""
+    if gov is None or not (gov.stiffness > 0 or gov.damping > 0):
+        return
+    from vproto.governor import rigid_inertia
+
+    J = rigid_inertia(machine, gov.at)
+    lam = np.roots([J, gov.damping, gov.stiffness])  # rigid train on the governor: J s² + c s + k = 0
+    f_g = float(np.max(np.abs(lam))) / (2 * math.pi)
+    if f_g > 0.5 * f1:
+        where = f"{machine.source}: " if machine.source else ""
+        raise SimulationError(
+            f"{where}'{machine.name}': [governor] at '{gov.at}' (stiffness {gov.stiffness:.3g} N m/rad, damping "
+            f"{gov.damping:.3g} N m s/rad) gives the rigid train a mode of {f_g:.4g} Hz, not far below the first "
+            f"flexible mode ({f1:.4g} Hz): it would clamp the train instead of holding its mean speed; give the "
+            f"governor a frequency of at most {0.1 * f1:.3g} Hz (e.g. frequency = '1 Hz', damping_ratio = 0.5)")
+
+
 def expected_gear_error(f_hz: float, tc: float) -> float:
     """Relative error of the response near a mode of ``f_hz`` from the compliance of a gear equality
     with time constant ``tc`` [s]: ``(2π f tc)²/6``, measured on random geared trains near resonance
@@ -422,8 +445,6 @@ def expected_gear_error(f_hz: float, tc: float) -> float:
 
 def _as_run(machine: Machine, plan: _Plan) -> Machine:
     """The machine with each cylinder's pressure as the controllers apply it (misfires motored)."""
-    from dataclasses import replace
-
     tables = {c.name: t for c, t in plan.cylinders}
     if all(tables.get(c.name, c.pressure) is c.pressure for c in machine.cylinders):
         return machine
@@ -453,7 +474,8 @@ def mean_torques(machine: Machine, rpm: float) -> np.ndarray:
 
 
 def _initial_state(machine: Machine, rpm: float, gov: Governor | None, how: str,
-                   balance_at: str | None = None, stator_at: str | None = None) -> tuple[np.ndarray, np.ndarray]:
+                   balance_at: str | None = None, stator_at: str | None = None,
+                   extra_mean: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Node angles and speeds at t = 0 (θ_ref = 0, Ω_ref = Ω).
 
     ``periodic``: the linear periodic steady state at ``rpm`` (the sweep's
@@ -486,6 +508,8 @@ def _initial_state(machine: Machine, rpm: float, gov: Governor | None, how: str,
         angles = angles + X.real.sum(axis=0)
         speeds = speeds + (1j * w[:, None] * X).real.sum(axis=0)
     mean = mean_torques(machine, rpm)
+    if extra_mean is not None:
+        mean = mean + extra_mean
     if not np.any(mean):
         return angles, speeds
     K = twin.K.copy()
@@ -579,13 +603,16 @@ def _probes(machine: Machine, build, model, qpos: np.ndarray, qvel: np.ndarray,
 # ---------------------------------------------------------------- the loop
 
 def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | None = None,
-             probes: Sequence[str] | None = None) -> SimResult:
+             probes: Sequence[str] | None = None, callbacks: Sequence[Callable] = ()) -> SimResult:
     """Run ``machine`` in the time domain; returns the sampled probes (see :mod:`vproto.simresult`).
 
     ``controllers`` default to :func:`default_controllers`; ``probes`` are glob
     patterns of the signals to keep (default: all), e.g. ``["node/*/speed",
     "shaft/*/torque"]``.  The driver's angle and speed are always kept (they
-    are the crank-angle reference of the order analysis).
+    are the crank-angle reference of the order analysis).  ``callbacks`` are
+    user torque functions, plain Python ``f(t, angle, speed) -> {node: torque}``
+    or numba ``f(t, angle, speed, torque)`` (see :mod:`vproto.callbacks`), called
+    at every evaluation of the dynamics after the built-in controllers.
     """
     import mujoco
 
@@ -612,6 +639,10 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
         steps = every * math.ceil(steps / every)
         h = cycle_time / steps
     n_samples = int(math.floor(duration / (h * every) + 1e-9))
+    if n_samples * every > MAX_STEPS:
+        raise ModelError(file=None, element="simulation", field="cycles" if config.cycles is not None else "duration",
+                         allowed=f"a run of at most {MAX_STEPS:.0e} steps (here {n_samples * every:.3g} steps of "
+                                 f"{h:.3g} s); split it or sample less", given=config.cycles or config.duration)
     gov_probe = next((c.governor for c in controllers if isinstance(c, SpeedGovernor)), None)
     step_info = _check_step(machine, h, config.integrator, gov_probe) if config.check_timestep else {}
 
@@ -644,8 +675,14 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
     if plan.hold is not None:
         balance = plan.hold.at
     as_run = _as_run(machine, plan)
+    cb_mean = None
+    if callbacks and config.start == "periodic" and cycle_time:  # the callbacks' harmonics on the rigid motion
+        from vproto.callbacks import rigid_harmonics
+
+        cb_exc, cb_mean = rigid_harmonics(callbacks, as_run, config.rpm)
+        as_run = replace(as_run, excitations=as_run.excitations + cb_exc)
     angles, speeds = _initial_state(as_run, config.rpm, plan.governor, config.start, balance,
-                                    motor.stator if motor is not None else None)
+                                    motor.stator if motor is not None else None, cb_mean)
     data.qpos[:] = build.qpos(model, angles)
     data.qvel[:] = build.qvel(model, angles, speeds)
     drv = int(model.jnt_dofadr[model.joint(build.driver_joint).id])
@@ -654,6 +691,12 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
     events = _motor_events(motor, kplan, data, speeds, plan, h * every) if motor is not None else []
     mujoco.mj_forward(model, data)
 
+    stored = (n_samples + 1) * (model.nq + model.nv + 4) * 8
+    if stored > MAX_SAMPLE_BYTES:
+        raise ModelError(file=None, element="simulation", field="cycles" if config.cycles is not None else "duration",
+                         allowed=f"a run whose samples fit in {MAX_SAMPLE_BYTES / 2**30:.0f} GiB (here "
+                                 f"{stored / 2**30:.3g} GiB for {n_samples} samples); fewer cycles or fewer "
+                                 "samples per cycle", given=config.cycles or config.duration)
     qpos = np.empty((n_samples + 1, model.nq))
     qvel = np.empty((n_samples + 1, model.nv))
     times = np.empty(n_samples + 1)
@@ -664,7 +707,8 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
                 for c in machine.cylinders]
     A = build.node_map(model)
     spc = int(round(cycle_time / (h * every))) if cycle_time else 0  # samples per cycle (whole when not timed)
-    hold = _HoldLoop(as_run, plan.hold.at, config.rpm, cycle_time, spc, A[0], drv) if plan.hold is not None else None
+    hold = _HoldLoop(as_run, plan.hold.at, config.rpm, cycle_time, spc, A[0], drv, cb_mean) \
+        if plan.hold is not None else None
     hold_torque = np.zeros(n_samples + 1)
     if hold is not None:
         kplan.set_hold_torque(hold.torque)
@@ -672,14 +716,17 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
     growth = _Growth(machine, A, samples_per_cycle=max(1, spc) if cycle_time else 0,
                      enabled=motor is None and config.start != "rest")
     native.compile_kernel()
+    py_hook, nb_kernel = _callbacks(callbacks, machine, A)
     t_wall = _time.perf_counter()
     bar = _Progress(n_samples, enabled=config.progress)
-    native.install(model, data, kplan)
+    native.install(model, data, kplan, python_hook=py_hook, numba_callback=nb_kernel)
     try:
         for k in range(1, n_samples + 1):
             while events and events[0][0] <= k - 1:
                 events.pop(0)[1]()
             mujoco.mj_step(model, data, nstep=every)
+            if py_hook is not None:
+                py_hook.check()
             qpos[k] = data.qpos
             qvel[k] = data.qvel
             times[k] = data.time
@@ -733,6 +780,27 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
     return SimResult(time=times, data=values, labels=tuple(labels), units=tuple(units), meta=meta, qpos=qpos)
 
 
+def _callbacks(callbacks: Sequence[Callable], machine: Machine, A: np.ndarray):
+    """(Python hook or None, compiled numba kernel or None) of the user's torque callbacks."""
+    from vproto.callbacks import PythonHook, chain_numba, is_numba
+
+    fns = list(callbacks)
+    for f in fns:
+        if not callable(f):
+            raise ModelError(file=None, element="simulation", field="callbacks",
+                             allowed="callables f(t, angle, speed) -> {node: torque} or numba f(t, angle, speed, "
+                                     "torque)", given=repr(f))
+    numba_fns = [f for f in fns if is_numba(f)]
+    python_fns = [f for f in fns if not is_numba(f)]
+    hook = PythonHook(python_fns, machine.node_names, A) if python_fns else None
+    kernel = None
+    if numba_fns:
+        from vproto import native
+
+        kernel = native.user_kernel(chain_numba(numba_fns), len(machine.node_names))
+    return hook, kernel
+
+
 def _motor_events(motor: InductionMotor, kplan: KernelPlan, data, speeds: np.ndarray, plan: _Plan,
                   sample_dt: float) -> list:
     """Initial fluxes and the switching events as (sample index, action), applied at sample boundaries."""
@@ -776,7 +844,7 @@ class _HoldLoop:
     """The update of :class:`MeanSpeedHold` at the end of each cycle (gains: :func:`vproto.governor.hold_gains`)."""
 
     def __init__(self, machine: Machine, at: str, rpm: float, cycle_time: float, samples_per_cycle: int,
-                 crank_row: np.ndarray, driver_dof: int) -> None:
+                 crank_row: np.ndarray, driver_dof: int, extra_mean: np.ndarray | None = None) -> None:
         from vproto.governor import hold_gains
         from vproto.lumped import LumpedTwin
 
@@ -784,7 +852,8 @@ class _HoldLoop:
         u = rigid_motion(machine)
         self.kp, self.ki = hold_gains(float(twin.J @ u**2), float(u @ twin.C @ u), cycle_time)
         self.u_at = float(u[machine.node_names.index(at)])
-        self.feed_forward = -float(u @ mean_torques(machine, rpm)) / self.u_at
+        mean = mean_torques(machine, rpm) + (0.0 if extra_mean is None else extra_mean)
+        self.feed_forward = -float(u @ mean) / self.u_at
         self.torque = self.feed_forward
         self.T, self.S = cycle_time, samples_per_cycle
         self.crank, self.drv, self.nv = crank_row, driver_dof, crank_row.size
