@@ -3,7 +3,7 @@
 Typical use::
 
     import vproto
-    machine = vproto.load_machine(vproto.example_model("i4_crank"))
+    machine = vproto.load("i4_crank")              # a model file or a shipped example
     modes = vproto.modes(machine)                  # ModalResult
     result = vproto.sweep(machine, vproto.parse_rpm_range("750:6500:250"))
     result.plot().savefig("sweep.png")
@@ -45,8 +45,41 @@ __all__ = [
     "LumpedTwin", "Machine", "ModalResult", "ModelError", "OrderResult", "Shaft", "SimResult", "SimulationError",
     "SweepResult", "order_analysis", "SimConfig",
     "TunedDamper", "VprotoError", "example_model", "load_machine", "loads_machine", "modes",
-    "parse_rpm_range", "sweep",
+    "parse_rpm_range", "sweep", "load",
 ]
+
+
+def load(model: str | _Path):
+    """A model file or the name of a shipped example (``"i4_crank"``), of any machine kind: a
+    :class:`Machine` (crank trains, motor-driven compressors) or an
+    :class:`~vproto.airengine.model.AirEngine`.  Imports none of MuJoCo, numba, matplotlib, rerun."""
+    from vproto.airengine import is_air_engine_file
+
+    path = _model_path(str(model))
+    if is_air_engine_file(path):
+        from vproto.airengine.model import load_air_engine
+
+        return load_air_engine(path)
+    return load_machine(path)
+
+
+def _model_path(text: str) -> _Path:
+    """``text`` as a path, or the shipped example of that name; a ModelError lists the examples."""
+    import difflib
+
+    p = _Path(text)
+    if p.exists() or p.suffix == ".toml" or "/" in text:
+        return p
+    from vproto.assets import examples_dir
+
+    try:
+        return example_model(text)
+    except FileNotFoundError:
+        names = sorted(x.stem for x in examples_dir().glob("*.toml"))
+        close = difflib.get_close_matches(text, names, n=1)
+        raise ModelError(file=None, element="command line", field="MODEL",
+                         allowed=("a model file or a shipped example: " + ", ".join(names)
+                                  + (f" (did you mean '{close[0]}'?)" if close else "")), given=text) from None
 
 
 def modes(machine: Machine, *, engine: str = "lumped") -> ModalResult:

@@ -14,7 +14,6 @@ exit with status 2.
 from __future__ import annotations
 
 import argparse
-import difflib
 import os
 import sys
 from pathlib import Path
@@ -26,22 +25,9 @@ __all__ = ["main"]
 
 
 def _model_path(text: str) -> Path:
-    p = Path(text)
-    if p.exists() or p.suffix == ".toml" or "/" in text:
-        return p
-    from vproto.assets import example_model
+    from vproto import _model_path as model_path
 
-    try:
-        return example_model(text)
-    except FileNotFoundError:
-        from vproto.assets import examples_dir
-        from vproto.errors import ModelError
-
-        names = sorted(x.stem for x in examples_dir().glob("*.toml"))
-        close = difflib.get_close_matches(text, names, n=1)
-        raise ModelError(file=None, element="command line", field="MODEL",
-                         allowed=("a model file or a shipped example: " + ", ".join(names)
-                                  + (f" (did you mean '{close[0]}'?)" if close else "")), given=text) from None
+    return model_path(text)
 
 
 def _output_file(text: str | None, option: str) -> Path | None:

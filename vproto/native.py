@@ -53,6 +53,10 @@ class KernelPlan:
 
 def _numba():
     import numba
+
+    from vproto.controllers._jit import _register
+
+    _register()  # the controller cores (LazyJit) are numba dispatchers to numba code
     from numba import types
     from numba.core import cgutils
     from numba.extending import intrinsic
