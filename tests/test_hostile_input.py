@@ -112,6 +112,17 @@ def test_absurd_elements_are_refused(tmp_path, capsys, i4_text, extra, element, 
     _one_error(code, err, str(path), element, f"field '{field}'", phrase)
 
 
+@pytest.mark.parametrize("old,new,field,phrase", [
+    ('duration = "4 s"', 'duration = "590 s"\ntimestep = "1e-7 s"', "duration", "at most 2e+07 steps"),
+    ('duration = "4 s"', 'duration = "1e6 s"', "duration", "to 600 s"),
+])
+def test_scenario_sizes_are_checked_at_load(tmp_path, capsys, old, new, field, phrase):
+    path = tmp_path / "c.toml"
+    path.write_text((EXAMPLES / "compressor_startup.toml").read_text().replace(old, new, 1))
+    code, _, err = _run(["modes", path], capsys)
+    _one_error(code, err, str(path), "[[scenario]] 'start_unloaded'", f"field '{field}'", phrase)
+
+
 def test_duplicate_scenario_names_are_refused(tmp_path, capsys):
     text = (EXAMPLES / "compressor_startup.toml").read_text()
     text = text.replace('name = "start_loaded"', 'name = "start_unloaded"', 1)
@@ -217,7 +228,7 @@ def test_an_order_above_max_order_is_computed_not_zero(i4_text, tmp_path):
 
 @pytest.mark.parametrize("rpm,phrase", [
     ("750:6500:1e-4", "at most 20000 speeds"), ("750:inf:250", "START:STOP:STEP"), ("750:nan:250", "START"),
-    ("1e300", "comma list"), ("0:100:10", "0 < START"), ("3000,-1", "positive"),
+    ("1e300", "comma list"), ("0:100:10", "0.001 <= START"), ("3000,-1", "from 0.001"), ("1e-300", "from 0.001"),
 ])
 def test_speed_ranges_are_checked_before_allocation(capsys, rpm, phrase):
     code, _, err = _run(["sweep", "i4_crank", "--rpm", rpm], capsys)

@@ -49,6 +49,7 @@ MAX_BORE = 2.0  # [m] bore and throw; rods up to 4x
 RECIPROCATING_DENSITY = 7850.0 * math.pi / 4 * 8  # [kg/m^3 of bore^3]: steel cylinder, bore diameter, 8 bores long
 MAX_HARMONICS_POINTS = 2 ** 18  # samples per cycle of the harmonic analysis
 MAX_RPM = 1e6  # [rev/min]
+MIN_RPM = 1e-3  # [rev/min] slowest speed of a sweep (the rigid-body response grows as 1/speed²)
 MAX_SPEEDS = 20_000  # speeds of one sweep (about 25 s of sweep on two cores)
 MIN_INERTIA = 1e-20  # [kg m^2]: below, stiffness / inertia overflows the eigensolver (a unit slip anyway)
 
@@ -526,8 +527,8 @@ class AnalysisSettings:
               f"{MAX_HARMONICS_POINTS}", self.harmonics_points)
         _pos(el, "nose_limit", self.nose_limit, "amplitude limit", "rad")
         a, b, c = self.sweep_rpm
-        _need(el, "sweep_rpm", all(math.isfinite(x) for x in (a, b, c)) and 0 < a <= b <= MAX_RPM and c > 0,
-              f"[start, stop, step] in rev/min with 0 < start <= stop <= {MAX_RPM:g} and step > 0",
+        _need(el, "sweep_rpm", all(math.isfinite(x) for x in (a, b, c)) and MIN_RPM <= a <= b <= MAX_RPM and c > 0,
+              f"[start, stop, step] in rev/min with {MIN_RPM:g} <= start <= stop <= {MAX_RPM:g} and step > 0",
               list(self.sweep_rpm))
         n = (b - a) / c + 1 if c > 0 else math.inf
         _need(el, "sweep_rpm", n <= MAX_SPEEDS, f"at most {MAX_SPEEDS} speeds ((stop - start) / step + 1)",

@@ -26,6 +26,7 @@ __all__ = ["Scenario", "ScenarioResult", "run_scenario", "operating_point"]
 
 KINDS = ("start", "shutdown", "short_circuit")
 MAX_DURATION = 600.0  # [s] of one scenario run (at the default step: 6e6 steps)
+MAX_SCENARIO_STEPS = 2e7  # about an hour of stepping
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -55,6 +56,10 @@ class Scenario:
         for fld, ok, allowed, given in checks:
             if not ok:
                 raise ModelError(file=None, element=el, field=fld, allowed=allowed, given=given)
+        if self.duration / self.timestep > MAX_SCENARIO_STEPS:
+            raise ModelError(file=None, element=el, field="duration",
+                             allowed=f"a run of at most {MAX_SCENARIO_STEPS:.0e} steps (duration / timestep, here "
+                                     f"{self.duration / self.timestep:.3g})", given=self.duration)
 
 
 def _prepared(machine: Machine, sc: Scenario) -> Machine:

@@ -90,8 +90,10 @@ class SimConfig:
             raise bad("integrator", "'RK4', 'implicitfast', 'Euler' or 'implicit'", self.integrator)
         if (self.rpm_end is None) != (self.ramp_time is None):
             raise bad("rpm_end", "rpm_end together with ramp_time", "only one of them")
-        if self.ramp_time is not None and not (self.ramp_time > 0 and 0 < self.rpm_end <= MAX_RPM):
-            raise bad("ramp_time", "a positive ramp time [s] and end speed [rev/min]", self.ramp_time)
+        if self.ramp_time is not None and not (math.isfinite(self.ramp_time) and 0 < self.ramp_time <= 1e6):
+            raise bad("ramp_time", "a ramp time from 0 to 1e6 s", self.ramp_time)
+        if self.rpm_end is not None and not (math.isfinite(self.rpm_end) and 0 < self.rpm_end <= MAX_RPM):
+            raise bad("rpm_end", f"an end speed from 0 to {MAX_RPM:g} rev/min", self.rpm_end)
         if self.start not in ("periodic", "rigid", "rest"):
             raise bad("start", "'periodic', 'rigid' or 'rest'", self.start)
         if self.samples_per_cycle < 24:

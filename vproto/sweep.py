@@ -21,7 +21,7 @@ import numpy as np
 from vproto.excitation import check_orders, excitation_vectors, excited_orders
 from vproto.errors import ModelError
 from vproto.lumped import LumpedTwin
-from vproto.machine import MAX_RPM, MAX_SPEEDS, Machine
+from vproto.machine import MAX_RPM, MAX_SPEEDS, MIN_RPM, Machine
 from vproto.units import RAD2DEG, rpm_to_rad_s
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -42,15 +42,15 @@ def order_key(order: float) -> str:
 def parse_rpm_range(text: str, *, field: str = "--rpm") -> np.ndarray:
     """``START:STOP:STEP`` (STOP included) or a comma list, in rev/min; at most ``MAX_SPEEDS`` speeds
     from 0 to ``MAX_RPM``."""
-    allowed = (f"START:STOP:STEP with 0 < START <= STOP <= {MAX_RPM:g} and STEP > 0 (rev/min), or a comma list "
-               "of positive speeds")
+    allowed = (f"START:STOP:STEP with {MIN_RPM:g} <= START <= STOP <= {MAX_RPM:g} and STEP > 0 (rev/min), or a "
+               f"comma list of speeds from {MIN_RPM:g} to {MAX_RPM:g}")
     try:
         if ":" in text:
             parts = [float(p) for p in text.split(":")]
             if len(parts) != 3:
                 raise ValueError
             start, stop, step = parts
-            if not all(math.isfinite(x) for x in parts) or step <= 0 or stop < start or start <= 0 \
+            if not all(math.isfinite(x) for x in parts) or step <= 0 or stop < start or start < MIN_RPM \
                     or stop > MAX_RPM:
                 raise ValueError
             n = (stop - start) / step + 1
@@ -60,7 +60,7 @@ def parse_rpm_range(text: str, *, field: str = "--rpm") -> np.ndarray:
                                          "a larger STEP", given=text)
             return start + step * np.arange(int(math.floor(n - 1 + 1e-9)) + 1)
         vals = np.array([float(p) for p in text.split(",") if p.strip()])
-        if vals.size == 0 or np.any(~np.isfinite(vals)) or np.any(vals <= 0) or np.any(vals > MAX_RPM):
+        if vals.size == 0 or np.any(~np.isfinite(vals)) or np.any(vals < MIN_RPM) or np.any(vals > MAX_RPM):
             raise ValueError
         if vals.size > MAX_SPEEDS:
             raise ModelError(file=None, element="command line", field=field,
@@ -266,9 +266,9 @@ def sweep(machine: Machine, rpm: Sequence[float] | np.ndarray, *, orders: Sequen
     ``orders`` default to every excited order (:func:`vproto.excitation.excited_orders`).
     """
     rpm = np.atleast_1d(np.asarray(rpm, dtype=float))
-    if rpm.size == 0 or np.any(~np.isfinite(rpm)) or np.any(rpm <= 0):
+    if rpm.size == 0 or np.any(~np.isfinite(rpm)) or np.any(rpm < MIN_RPM) or np.any(rpm > MAX_RPM):
         raise ModelError(file=machine.source, element="sweep", field="rpm",
-                         allowed="positive, finite speeds [rev/min]", given=rpm.tolist())
+                         allowed=f"speeds from {MIN_RPM:g} to {MAX_RPM:g} rev/min", given=rpm.tolist()[:8])
     orders = check_orders(orders, machine) if orders is not None else excited_orders(machine)
     if not orders:
         raise ModelError(file=machine.source, element="machine", field="excitation",
