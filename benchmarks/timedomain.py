@@ -51,6 +51,7 @@ from vproto.lumped import LumpedTwin
 from vproto.modelfile import load_machine
 from vproto.mujoco_build import build_spec
 from vproto.simulate import SimConfig, _initial_state, _kernel_plan, _Plan, default_controllers, simulate
+from vproto.units import RPM_PER_RAD_S
 
 
 def stepping_overhead(machine, config: SimConfig, h: float, steps: int, repeats: int) -> tuple[float, float, float]:
@@ -67,7 +68,7 @@ def stepping_overhead(machine, config: SimConfig, h: float, steps: int, repeats:
     q0 = build.qpos(model, angles)
     v0 = build.qvel(model, angles, speeds)
     drv = int(model.jnt_dofadr[model.joint(build.driver_joint).id])
-    q0[drv], v0[drv] = 0.0, config.rpm * math.pi / 30.0
+    q0[drv], v0[drv] = 0.0, config.rpm / RPM_PER_RAD_S
 
     def reset() -> None:
         mujoco.mj_resetData(model, data)

@@ -72,6 +72,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from vproto.pressure import BAR, write_pressure_table
+from vproto.units import RPM_PER_RAD_S
 
 __all__ = ["EngineCombustion", "CycleResult", "simulate_cycle", "pressure_trace",
            "write_tables", "summary_table", "main"]
@@ -318,7 +319,7 @@ def _integrate(fun, t0: float, t1: float, y0, atol, method: str) -> object:
 
 def _closed(pe: EngineCombustion, rpm: float, p1: float, m: float, fresh: float):
     """Integrate IVC → EVO; returns (segments, q_total)."""
-    omega = rpm * math.pi / 30.0
+    omega = rpm / RPM_PER_RAD_S
     R = pe.gas_constant
     fa = 1.0 / (pe.lambda_ * pe.afr_stoich)
     q_total = pe.combustion_efficiency * pe.lhv * fresh * fa / (1.0 + fa)
@@ -361,7 +362,7 @@ def _closed(pe: EngineCombustion, rpm: float, p1: float, m: float, fresh: float)
 
 def _open(pe: EngineCombustion, rpm: float, p0: float, m0: float):
     """Integrate EVO → IVC (gas exchange); state (p, m, m_burned)."""
-    omega = rpm * math.pi / 30.0
+    omega = rpm / RPM_PER_RAD_S
     R = pe.gas_constant
     p_in, T_in = pe.intake_pressure(rpm), pe.T_intake
     p_ex, T_ex = pe.exhaust_pressure(rpm), pe.T_exhaust

@@ -20,7 +20,7 @@ from vproto.errors import ModelError
 from vproto.machine import Machine
 from vproto.simresult import SimResult
 from vproto.sweep import order_key
-from vproto.units import RAD2DEG
+from vproto.units import RPM_PER_RAD_S, RAD2DEG
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
@@ -116,7 +116,7 @@ def settling_cycles(machine: Machine, rpm: float, *, decay: float = 0.01) -> int
     twin = LumpedTwin.cached(machine)
     modes = twin.modes()
     rates = [2 * math.pi * m.frequency_hz * max(m.damping_ratio, 1e-4) for m in modes.modes]
-    cycle = machine.cycle_angle / (rpm * math.pi / 30.0)
+    cycle = machine.cycle_angle / (rpm / RPM_PER_RAD_S)
     n_modes = math.ceil(math.log(1.0 / decay) / min(rates) / cycle) if rates else 1
     gov = machine.governor
     if gov is None:
@@ -171,7 +171,7 @@ def order_analysis(result: SimResult, machine: Machine, *, orders: Sequence[floa
     X = coef[:len(o)] - 1j * coef[len(o):2 * len(o)]  # a cos + b sin = Re((a − i b) e^{iφ})
     span = result.time[sl][-1] - result.time[sl][0]
     crank = result[f"node/{nodes[0]}/angle"][sl]
-    rpm_mean = float((crank[-1] - crank[0]) / span * 30 / math.pi)  # whole cycles: the periodic part cancels
+    rpm_mean = float((crank[-1] - crank[0]) / span * RPM_PER_RAD_S)  # whole cycles: the periodic part cancels
     notes = []
     if abs(rpm_mean / rpm - 1.0) > SPEED_TOLERANCE:
         notes.append(f"the crank's measured mean speed {rpm_mean:.6g} rev/min differs from the requested {rpm:.6g} "

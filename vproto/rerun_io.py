@@ -52,6 +52,7 @@ from typing import TYPE_CHECKING, Mapping, Sequence
 import numpy as np
 
 from vproto.io import write_atomic
+from vproto.units import RPM_PER_RAD_S
 
 if TYPE_CHECKING:  # pragma: no cover
     import mujoco
@@ -80,7 +81,7 @@ MODE_TIMELINE = "mode_cycle"  # duration timeline of the mode animation: 1 s = o
 
 # SI unit of a SimResult signal -> (display unit, factor)
 _DISPLAY_UNITS: dict[str, tuple[str, float]] = {
-    "rad/s": ("rev/min", 30.0 / math.pi),
+    "rad/s": ("rev/min", RPM_PER_RAD_S),
     "rad": ("deg", 180.0 / math.pi),
     "Pa": ("bar", 1e-5),
     "m": ("mm", 1e3),

@@ -18,6 +18,7 @@ import numpy as np
 from vproto.errors import ModelError
 from vproto.machine import Machine
 from vproto.simresult import SimResult
+from vproto.units import RPM_PER_RAD_S
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
@@ -82,7 +83,7 @@ def operating_point(machine: Machine) -> tuple[float, float]:
     ws = p.synchronous_speed
 
     def load(w: float) -> float:
-        rpm = w * 30 / math.pi
+        rpm = w * RPM_PER_RAD_S
         theta = np.linspace(0, machine.cycle_angle, 720, endpoint=False)
         t = -sum(float(np.mean(cylinder_torque(c, rpm, theta))) for c in machine.cylinders)
         for ld in machine.loads:
@@ -145,7 +146,7 @@ class ScenarioResult:
         ax.set_title(f"{self.machine_name}: {self.scenario.name} (dashed: allowables)")
         ax.grid(True, alpha=0.3)
         ax.legend(loc="upper right", fontsize=8, ncols=2)
-        ax2.plot(r.time, r[f"node/{self.motor}/speed"] * 30 / math.pi, color="k", lw=1.0)
+        ax2.plot(r.time, r[f"node/{self.motor}/speed"] * RPM_PER_RAD_S, color="k", lw=1.0)
         ax2.set_xlabel("time [s]")
         ax2.set_ylabel("motor speed [rev/min]")
         ax2.grid(True, alpha=0.3)
@@ -211,7 +212,7 @@ def run_scenario(machine: Machine, sc: Scenario) -> ScenarioResult:
         # a coast-down ends near standstill: the ideal p-V tables assume forward rotation, so the rocking
         # of a stopped crank against trapped gas is not modelled
         stop = 0.03 * m.motor.params.synchronous_speed_rpm
-        cfg = SimConfig(rpm=w * 30 / math.pi, duration=sc.duration, start="periodic", timestep=sc.timestep,
+        cfg = SimConfig(rpm=w * RPM_PER_RAD_S, duration=sc.duration, start="periodic", timestep=sc.timestep,
                         stop_below_rpm=stop)
     res = simulate(m, cfg, controllers=_controllers(m, sc, slip))
     peaks = {}
@@ -229,7 +230,7 @@ def run_scenario(machine: Machine, sc: Scenario) -> ScenarioResult:
     w = res[f"node/{m.motor.at}/speed"]
     t_stop = None
     if sc.kind in ("shutdown", "short_circuit"):
-        below = np.flatnonzero((res.time > sc.event_time) & (np.abs(w) * 30 / math.pi < 0.05 * m.motor.params.synchronous_speed_rpm))
+        below = np.flatnonzero((res.time > sc.event_time) & (np.abs(w) * RPM_PER_RAD_S < 0.05 * m.motor.params.synchronous_speed_rpm))
         t_stop = float(res.time[below[0]] - sc.event_time) if below.size else None
     t_start = None
     if sc.kind == "start":

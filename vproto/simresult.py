@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Iterable, Sequence
 import numpy as np
 
 from vproto.io import write_atomic
+from vproto.units import RPM_PER_RAD_S
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
@@ -120,7 +121,7 @@ class SimResult:
         fig = Figure(figsize=(10, 2.6 * max(1, len(groups))), dpi=110, layout="constrained")
         axes = fig.subplots(len(groups) or 1, 1, sharex=True, squeeze=False)[:, 0]
         for ax, (q, members) in zip(axes, groups.items()):
-            scale, unit = (30.0 / np.pi, "rev/min") if q == "speed" else (1.0, self.unit(members[0]))
+            scale, unit = (RPM_PER_RAD_S, "rev/min") if q == "speed" else (1.0, self.unit(members[0]))
             for n in members:
                 ax.plot(self.time, self[n] * scale, lw=0.9, label=n.split("/")[1])
             ax.set_ylabel(f"{q} [{unit}]")

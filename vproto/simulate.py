@@ -33,7 +33,7 @@ from vproto.machine import MAX_RPM, Governor, Machine
 from vproto.native import KernelPlan
 from vproto.rigid_motion import rigid_motion
 from vproto.simresult import SimResult, label
-from vproto.units import rpm_to_rad_s
+from vproto.units import RPM_PER_RAD_S, rpm_to_rad_s
 
 __all__ = ["SimConfig", "simulate", "Controller", "GasPressure", "ReferenceDamping", "HarmonicExcitation",
            "SpeedGovernor", "MeanSpeedHold", "LoadTorque", "InductionMotor", "default_controllers", "hold_node",
@@ -572,7 +572,7 @@ def _probes(machine: Machine, build, model, qpos: np.ndarray, qvel: np.ndarray,
     if hold is not None:
         add(label("governor", hold[0], "torque"), "N*m", hold[1])
     residual = np.zeros(qpos.shape[0])
-    speed_rpm = (omega[:, idx[gov.at]] / f[idx[gov.at]] if gov is not None else qvel[:, drv]) * 30.0 / math.pi
+    speed_rpm = (omega[:, idx[gov.at]] / f[idx[gov.at]] if gov is not None else qvel[:, drv]) * RPM_PER_RAD_S
     for c in machine.cylinders:
         j = int(model.jnt_qposadr[model.joint(build.cylinder_piston_joint[c.name]).id])
         th = theta[:, idx[c.at]]
@@ -741,7 +741,7 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
                 growth.check(data.qpos, k, times[k], h)
                 bar.update(k)
                 if config.stop_below_rpm is not None and k > 32 and \
-                        abs(float(A[0] @ data.qvel)) * 30 / math.pi < config.stop_below_rpm:
+                        abs(float(A[0] @ data.qvel)) * RPM_PER_RAD_S < config.stop_below_rpm:
                     n_samples = k
                     qpos, qvel, times = qpos[:k + 1], qvel[:k + 1], times[:k + 1]
                     hold_torque = hold_torque[:k + 1]
@@ -912,7 +912,7 @@ def _health(machine, model, data, A, cyl_cols, limit_speed, config, h, t) -> Non
     w = A @ data.qvel
     if np.max(np.abs(w)) > limit_speed:
         raise SimulationError(
-            f"'{machine.name}' diverged at t = {t:.4g} s: a node turns at {np.max(np.abs(w)) * 30 / math.pi:.3g} "
+            f"'{machine.name}' diverged at t = {t:.4g} s: a node turns at {np.max(np.abs(w)) * RPM_PER_RAD_S:.3g} "
             f"rev/min, 20x the driver speed; the governor cannot hold the mean torque (stiffen [governor]) "
             f"or the step {h:.3g} s is unstable (halve --dt)")
     if cyl_cols:

@@ -21,7 +21,7 @@ from vproto.order_analysis import OrderResult, order_analysis, settling_cycles
 from vproto.simresult import SimResult
 from vproto.simulate import SimConfig, simulate
 from vproto.sweep import SweepResult, order_key, sweep
-from vproto.units import RAD2DEG
+from vproto.units import RPM_PER_RAD_S, RAD2DEG
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
@@ -144,7 +144,7 @@ def order_tracking(result: SimResult, machine: Machine, orders: Sequence[float],
         coef, *_ = np.linalg.lstsq(B, np.stack([twist[sel], nose[sel]], 1), rcond=None)
         amp = np.hypot(coef[:len(o)], coef[len(o):2 * len(o)]) * RAD2DEG
         t = result.time[sel]
-        rpm.append((phase[-1] - phase[0]) / (t[-1] - t[0]) * 30 / math.pi)
+        rpm.append((phase[-1] - phase[0]) / (t[-1] - t[0]) * RPM_PER_RAD_S)
         for k, x in zip(pick, orders):
             tw[x].append(amp[k, 0])
             no[x].append(amp[k, 1])
@@ -190,8 +190,8 @@ class RunUp:
         ax.grid(True, alpha=0.3)
         ax.legend(loc="upper left", fontsize=8, ncols=2)
         r = self.result
-        ax2.plot(r.time, r[f"node/{self.tracking['flywheel']}/speed"] * 30 / math.pi, lw=0.8, label="flywheel")
-        ax2.plot(r.time, r["driver/driver/speed"] * 30 / math.pi, lw=1.2, ls="--", color="k", label="driver (set)")
+        ax2.plot(r.time, r[f"node/{self.tracking['flywheel']}/speed"] * RPM_PER_RAD_S, lw=0.8, label="flywheel")
+        ax2.plot(r.time, r["driver/driver/speed"] * RPM_PER_RAD_S, lw=1.2, ls="--", color="k", label="driver (set)")
         ax2.set_xlabel("time [s]")
         ax2.set_ylabel("speed [rev/min]")
         ax2.grid(True, alpha=0.3)
@@ -223,7 +223,7 @@ class Misfire:
 
     def summary(self) -> dict:
         def speed_range(r: SimResult) -> float:
-            w = r[f"node/{self.flywheel}/speed"] * 30 / math.pi
+            w = r[f"node/{self.flywheel}/speed"] * RPM_PER_RAD_S
             n = len(w) // 2
             return float(w[n:].max() - w[n:].min())
 
@@ -242,7 +242,7 @@ class Misfire:
         for run, name, ls in ((self.normal_run, "all cylinders firing", "-"),
                               (self.misfire_run, f"{self.cylinder} misfiring", "-")):
             th = run["driver/driver/angle"]
-            w = run[f"node/{self.flywheel}/speed"] * 30 / math.pi
+            w = run[f"node/{self.flywheel}/speed"] * RPM_PER_RAD_S
             cyc = 4 * math.pi
             sel = th >= th[-1] - 2 * cyc
             ax.plot(np.degrees(th[sel] - th[sel][0]), w[sel], ls, lw=1.2, label=name)

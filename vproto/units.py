@@ -14,9 +14,10 @@ from functools import cache
 from typing import Any
 
 __all__ = ["DIMENSIONS", "LIMITS", "registry", "to_si", "limit_text", "within_limit", "rpm_to_rad_s", "rad_s_to_rpm",
-           "RAD2DEG"]
+           "RAD2DEG", "RPM_PER_RAD_S"]
 
 RAD2DEG = 180.0 / math.pi
+RPM_PER_RAD_S = 30.0 / math.pi  # rev/min per rad/s
 
 # name -> (pint dimensionality string, SI unit shown in messages)
 DIMENSIONS: dict[str, tuple[str, str]] = {

@@ -20,7 +20,6 @@ comes from the model's name.
 from __future__ import annotations
 
 import json
-import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -28,6 +27,7 @@ from typing import Any
 from vproto.airengine import plots
 from vproto.airengine.model import AirEngine
 from vproto.airengine.studies import FACTOR_UNITS, SOURCE
+from vproto.units import RPM_PER_RAD_S
 
 __all__ = ["air_engine_report", "timing_report"]
 
@@ -94,7 +94,7 @@ def air_engine_report(engine: AirEngine, out: Path, *, progress: bool = True, ex
     say = _say(progress)
     st = engine.studies
     kw = {"executor": executor, "workers": workers, "progress": progress, "client": client}
-    rpm_t = st.validation_speed * 30 / math.pi
+    rpm_t = st.validation_speed * RPM_PER_RAD_S
     say(f"{engine.name}: validation point — load adjusted to {rpm_t:.0f} rev/min at "
         f"{st.validation_pressure / 1e6:.3g} MPa")
     adj = adjust_load(engine, st.validation_speed, pressure=st.validation_pressure)

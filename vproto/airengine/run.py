@@ -40,6 +40,7 @@ from vproto.airengine.build import (
 from vproto.airengine.kernel import NOUT, P_NAMES, PROBES, V_NAMES, KernelData
 from vproto.airengine.model import AirEngine
 from vproto.errors import SimulationError
+from vproto.units import RPM_PER_RAD_S
 
 __all__ = ["simulate", "AirEngineResult", "CycleIndicators", "kernel_data", "stiffest_rates", "RK4_LIMIT",
            "steady_speed"]
@@ -153,12 +154,12 @@ class CycleIndicators:
 
     @property
     def mean_speed_rpm(self) -> float:
-        return self.mean_speed * 30.0 / math.pi
+        return self.mean_speed * RPM_PER_RAD_S
 
     @property
     def speed_fluctuation_rpm(self) -> float:
         """Amplitude ``(n_max − n_min)/2`` [rev/min]."""
-        return 0.5 * (self.max_speed - self.min_speed) * 30.0 / math.pi
+        return 0.5 * (self.max_speed - self.min_speed) * RPM_PER_RAD_S
 
 
 @dataclass(frozen=True, eq=False)
@@ -196,7 +197,7 @@ class AirEngineResult:
 
     @property
     def speed_rpm(self) -> np.ndarray:
-        return self.speed * 30.0 / math.pi
+        return self.speed * RPM_PER_RAD_S
 
     @property
     def valve_lift(self) -> dict[str, np.ndarray]:
@@ -372,7 +373,7 @@ def simulate(engine: AirEngine, *, duration: float | None = None, until_steady: 
     show = sys.stderr.isatty() if progress is None else progress
     bar = _Progress(T_end, show and T_end * 0.5 / (h * 1e6) > 2.0, e.name)
     kernel.compile_kernel()
-    w_lim = max_rpm * math.pi / 30.0
+    w_lim = max_rpm / RPM_PER_RAD_S
     tic = time.perf_counter()
     kernel.install(m, d, kd)
     n = 0
@@ -403,7 +404,7 @@ def simulate(engine: AirEngine, *, duration: float | None = None, until_steady: 
             if todo > 0:
                 mujoco.mj_step(m, d, todo)
             steps += every
-            bar.update(d.time, d.qvel[crank] * 30 / math.pi)
+            bar.update(d.time, d.qvel[crank] * RPM_PER_RAD_S)
             k = math.floor(d.qpos[crank] / (2 * math.pi))
             if until_steady and k > last_cycle_k:
                 if last_cycle_t is not None:
@@ -441,8 +442,8 @@ def _health(e: AirEngine, b: AirEngineBuild, d, n: int, w_lim: float) -> None:
                               "timestep or linear_ratio further from 1")
     w = d.qvel[b.dadr("crank")]
     if abs(w) > w_lim:
-        raise SimulationError(f"{where}: runaway crank speed {w * 30 / math.pi:.0f} rev/min (limit "
-                              f"{w_lim * 30 / math.pi:.0f}); cause: the load cannot hold the engine; remedy: a larger "
+        raise SimulationError(f"{where}: runaway crank speed {w * RPM_PER_RAD_S:.0f} rev/min (limit "
+                              f"{w_lim * RPM_PER_RAD_S:.0f}); cause: the load cannot hold the engine; remedy: a larger "
                               "[load] linear or constant, or a lower supply pressure")
     if d.qpos[b.qadr("crank")] < e.start.angle - 2 * math.pi:
         raise SimulationError(f"{where}: the crank turned backwards a whole revolution; cause: the starting torque "
@@ -478,9 +479,9 @@ def steady_speed(engine: AirEngine, guess: float, *, cycles: int = 6, iterations
         ww = np.array([c.mean_speed for c in cyc])
         net = J * float(np.polyfit(tt, ww, 1)[0])
         w_mean = float(np.mean(ww))
-        hist.append({"speed_rpm": w_mean * 30 / math.pi, "net_torque_nm": net})
+        hist.append({"speed_rpm": w_mean * RPM_PER_RAD_S, "net_torque_nm": net})
         if len(hist) >= 2 and hist[-1]["speed_rpm"] != hist[-2]["speed_rpm"]:
-            w0 = hist[-2]["speed_rpm"] * math.pi / 30
+            w0 = hist[-2]["speed_rpm"] / RPM_PER_RAD_S
             n0 = hist[-2]["net_torque_nm"]
             d = (net - n0) / (w_mean - w0)
             if d < 0:

@@ -25,6 +25,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from vproto.airengine.model import AirEngine
+from vproto.units import RPM_PER_RAD_S
 
 __all__ = ["engine_case", "case_engine", "flatten", "adjust_load", "flywheel_study", "timing_study", "preload_study",
            "rise_study", "SOURCE", "TIMING_FACTORS", "fit_power_law", "run_study", "check_studies"]
@@ -218,7 +219,7 @@ def timing_cases(engine: AirEngine, rows: Sequence[dict] | None = None) -> list[
     st = engine.studies
     rows = timing_design(engine) if rows is None else rows
     rise = math.radians(30.0)
-    common = {"load.linear": st.timing_load, "start.torque": 0.0, "start.speed": 1000.0 * math.pi / 30.0,
+    common = {"load.linear": st.timing_load, "start.torque": 0.0, "start.speed": 1000.0 / RPM_PER_RAD_S,
               "intake_valve.rise_angle": rise, "intake_valve.return_angle": rise,
               "exhaust_valve.rise_angle": rise, "exhaust_valve.return_angle": rise}
     return [_case(engine, {**common, **{TIMING_FACTORS[k]: v for k, v in row.items()}}, st.timing_duration)
@@ -264,7 +265,7 @@ def _optimum_changes(engine: AirEngine) -> dict:
     """The source's optimum timing (exhaust advance illegible: 20°) at 1 MPa with the timing load."""
     d = math.radians
     return {"supply.pressure": 1.0e6, "load.linear": engine.studies.timing_load, "start.torque": 0.0,
-            "start.speed": 1000.0 * math.pi / 30.0, "intake_valve.advance": d(5.0), "intake_valve.duration": d(46.0),
+            "start.speed": 1000.0 / RPM_PER_RAD_S, "intake_valve.advance": d(5.0), "intake_valve.duration": d(46.0),
             "exhaust_valve.advance": d(20.0), "exhaust_valve.duration": d(124.0),
             "exhaust_valve.rise_angle": d(30.0), "exhaust_valve.return_angle": d(30.0)}
 
