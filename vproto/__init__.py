@@ -27,7 +27,7 @@ if not (_Path(__file__).parent / "controllers").is_dir() and (
     __path__.append(str(_Path(__file__).parent.parent))  # type: ignore[name-defined]  # noqa: F821
 
 from vproto.assets import example_model
-from vproto.errors import BuildError, ModelError, SimulationError, VprotoError
+from vproto.errors import BuildError, ModelError, SimulationError, UsageError, VprotoError
 from vproto.lumped import LumpedTwin
 from vproto.machine import (
     AnalysisSettings, Cylinder, Damper, Excitation, Gear, Inertia, Machine, Shaft, TunedDamper,
@@ -90,7 +90,7 @@ def modes(machine: Machine, *, engine: str = "lumped") -> ModalResult:
         from vproto.mujoco_modes import mujoco_modes
 
         return mujoco_modes(machine)
-    raise ValueError(f"engine must be 'lumped' or 'mujoco', got {engine!r}")
+    raise UsageError(f"engine must be 'lumped' or 'mujoco', got {engine!r}")
 
 
 def __getattr__(name: str):

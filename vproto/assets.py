@@ -7,6 +7,7 @@ the repository root.
 from __future__ import annotations
 
 from pathlib import Path
+from vproto.errors import MissingFileError
 
 __all__ = ["asset_root", "examples_dir", "mjcf_dir", "meshes_dir", "example_model", "DEFAULT_MODELS"]
 
@@ -40,5 +41,5 @@ def example_model(name: str) -> Path:
     p = examples_dir() / fname
     if not p.is_file():
         available = sorted(x.name for x in examples_dir().glob("*.toml"))
-        raise FileNotFoundError(f"no shipped example {fname!r}; available: {available}")
+        raise MissingFileError(f"no shipped example {fname!r}; available: {available}")
     return p

@@ -73,6 +73,7 @@ from scipy.integrate import solve_ivp
 
 from vproto.pressure import BAR, write_pressure_table
 from vproto.units import RPM_PER_RAD_S
+from vproto.errors import SimulationError, UsageError
 
 __all__ = ["EngineCombustion", "CycleResult", "simulate_cycle", "pressure_trace",
            "write_tables", "summary_table", "main"]
@@ -282,7 +283,7 @@ class CycleResult:
         """Closed-part p [Pa], V [m³], T [K], Qc released [J], Qw lost [J] at θ [rad]."""
         theta = np.asarray(theta, dtype=float)
         if np.any(theta < self.ivc - 1e-12) or np.any(theta > self.evo + 1e-12):
-            raise ValueError("closed_state: θ outside IVC−4π..EVO")
+            raise UsageError("closed_state: θ outside IVC−4π..EVO")
         p, qw = self._eval(theta, 0), self._eval(theta, 1)
         V, _ = self.params.volume(theta)
         return {"p": p, "V": V, "T": p * V / (self.mass * self.params.gas_constant),
@@ -313,7 +314,7 @@ def _integrate(fun, t0: float, t1: float, y0, atol, method: str) -> object:
     sol = solve_ivp(fun, (t0, t1), y0, method=method, rtol=RTOL[method],
                     atol=np.asarray(atol) * RTOL[method], dense_output=True)
     if not sol.success:  # pragma: no cover - a parameter far outside the physical range
-        raise RuntimeError(f"combustion model: integration failed: {sol.message}")
+        raise SimulationError(f"combustion model: integration failed: {sol.message}")
     return sol
 
 
@@ -416,7 +417,7 @@ def simulate_cycle(params: EngineCombustion, rpm: float, *, tol: float = 1e-7,
         The converged cycle (dense solutions and trapped-charge data).
     """
     if not rpm > 0.0:
-        raise ValueError(f"simulate_cycle: rpm must be > 0, got {rpm!r}")
+        raise UsageError(f"simulate_cycle: rpm must be > 0, got {rpm!r}")
     pe = params
     R = pe.gas_constant
     V1, _ = pe.volume(math.radians(pe.ivc_deg))
@@ -432,7 +433,7 @@ def simulate_cycle(params: EngineCombustion, rpm: float, *, tol: float = 1e-7,
             break
         p1, m, fresh = p2, m2, m2 - mb2
     else:
-        raise RuntimeError(f"combustion model: no periodic cycle at {rpm} rev/min after {max_cycles} cycles")
+        raise SimulationError(f"combustion model: no periodic cycle at {rpm} rev/min after {max_cycles} cycles")
     return CycleResult(params=pe, rpm=rpm, closed=closed, open=opened, mass=m, fresh_mass=fresh,
                        q_total=q_total, p_ivc=p1, T_ivc=p1 * V1 / (m * R), iterations=it)
 

@@ -47,7 +47,7 @@ import numpy as np
 
 from vproto import slider_crank
 from vproto.controllers.compressor import chamber_pressure, indicated_work as _chamber_work
-from vproto.errors import ModelError
+from vproto.errors import ArgumentTypeError, ModelError, UsageError
 from vproto.machine import CompressorLoad, Cylinder, Machine
 from vproto.pressure import PressureTable, PressureTables
 from vproto.units import rpm_to_rad_s
@@ -94,7 +94,7 @@ def is_compressor(cyl: Cylinder) -> bool:
 
 def _load(cyl: Cylinder) -> CompressorLoad:
     if cyl.compressor is None:
-        raise ValueError(f"cylinder {cyl.name!r} is not a compressor cylinder (no load = 'compressor')")
+        raise UsageError(f"cylinder {cyl.name!r} is not a compressor cylinder (no load = 'compressor')")
     return cyl.compressor
 
 
@@ -176,7 +176,7 @@ def with_load(machine: Machine, loaded: bool) -> Machine:
     The cylinders' pressure tables are rebuilt from their compressor settings.
     """
     if not isinstance(loaded, bool):
-        raise TypeError(f"loaded: expected True or False, got {loaded!r}")
+        raise ArgumentTypeError(f"loaded: expected True or False, got {loaded!r}")
     if not any(c.compressor is not None for c in machine.cylinders):
         raise ModelError(file=machine.source, element="machine", field="cylinder",
                          allowed="a machine with compressor cylinders (load = 'compressor')",

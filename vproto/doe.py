@@ -75,7 +75,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from vproto.errors import CaseFunctionError, DesignError  # defined there, importable from here
+from vproto.errors import ArgumentTypeError, CaseFunctionError, DesignError  # defined there, importable from here
 from vproto.io import output_folder, write_text_atomic
 
 __all__ = [
@@ -486,12 +486,12 @@ def _jsonable(obj: Any, where: str = "value") -> Any:
         out = {}
         for k, v in obj.items():
             if not isinstance(k, str):
-                raise TypeError(f"{where}: expected string keys, got {k!r}")
+                raise ArgumentTypeError(f"{where}: expected string keys, got {k!r}")
             out[k] = _jsonable(v, f"{where}[{k!r}]")
         return out
     if isinstance(obj, (list, tuple)):
         return [_jsonable(v, f"{where}[{i}]") for i, v in enumerate(obj)]
-    raise TypeError(f"{where}: expected a JSON-able value, got {type(obj).__name__} {obj!r}")
+    raise ArgumentTypeError(f"{where}: expected a JSON-able value, got {type(obj).__name__} {obj!r}")
 
 
 def _canonical(params: Mapping[str, Any]) -> str:
@@ -553,7 +553,7 @@ def _execute_case(fn: Callable[..., Any], params: dict[str, Any]) -> dict[str, A
     try:
         out = fn(**params)
         if not isinstance(out, Mapping):
-            raise TypeError(f"{_fn_name(fn)} must return a JSON-able dict, got {type(out).__name__}")
+            raise ArgumentTypeError(f"{_fn_name(fn)} must return a JSON-able dict, got {type(out).__name__}")
         result = _jsonable(out, "result")
     except Exception:  # noqa: BLE001 - any error of fn is recorded, the sweep goes on
         status, error = "error", traceback.format_exc()

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["VprotoError", "ModelError", "BuildError", "SimulationError", "OutputError"]
+__all__ = ["UsageError", "UnknownNameError", "ArgumentTypeError", "UnitError", "MissingFileError", "VprotoError", "ModelError", "BuildError", "SimulationError", "OutputError"]
 
 
 class VprotoError(Exception):
@@ -88,3 +88,27 @@ class DesignError(VprotoError, ValueError):
 
 class CaseFunctionError(VprotoError, TypeError):
     """The function given to :func:`vproto.doe.run_cases` cannot be sent to worker processes."""
+
+
+class UsageError(VprotoError, ValueError):
+    """A public function was called with an argument outside what it accepts (the message says what)."""
+
+
+class ArgumentTypeError(VprotoError, TypeError):
+    """A public function was called with an argument of the wrong type."""
+
+
+class UnknownNameError(VprotoError, KeyError):
+    """A node, shaft, order or signal name that the result or machine does not have (the message lists them)."""
+
+    def __str__(self) -> str:  # KeyError quotes its message; this one is a sentence
+        return str(self.args[0]) if self.args else ""
+
+
+class UnitError(VprotoError, ValueError):
+    """A value and its unit cannot be read as the kind asked for; the model-file loader adds file, element
+    and field (the message is the 'expected ...' part)."""
+
+
+class MissingFileError(VprotoError, FileNotFoundError):
+    """A shipped file (example, mesh data) that vproto looked for is not there."""

@@ -16,7 +16,7 @@ import numpy as np
 import scipy.linalg
 
 from vproto.harmonic import HarmonicSolver
-from vproto.errors import ModelError
+from vproto.errors import ModelError, UsageError
 from vproto.machine import Machine
 from vproto.modes import ModalResult, modal_analysis
 from vproto import slider_crank
@@ -277,7 +277,7 @@ def _cylinder_inertia(cyl, how: CylinderInertia) -> float:
             return cyl.mean_inertia
         if how == "cycle_mean":
             return slider_crank.cycle_mean_inertia(m, r, l, e)
-        raise ValueError(f"cylinder_inertia must be 'mean', 'cycle_mean' or a crank angle [rad], got {how!r}")
+        raise UsageError(f"cylinder_inertia must be 'mean', 'cycle_mean' or a crank angle [rad], got {how!r}")
     return float(slider_crank.equivalent_inertia(float(how) - cyl.tdc_angle, m, r, l, e))
 
 
@@ -290,7 +290,7 @@ def first_flexible_frequency(machine: Machine) -> float:
     """First flexible undamped natural frequency [Hz] of the lumped twin (``cylinder_inertia="mean"``)."""
     f = LumpedTwin.from_machine(machine).natural_frequencies_hz
     if not len(f):
-        raise ValueError(f"machine {machine.name!r} has no flexible mode")
+        raise UsageError(f"machine {machine.name!r} has no flexible mode")
     return float(f[0])
 
 

@@ -17,7 +17,7 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Optional
 
-from vproto.errors import ModelError
+from vproto.errors import ModelError, UnknownNameError, UsageError
 from vproto.rigid_motion import links, propagate
 from vproto.units import limit_text, within_limit
 
@@ -172,7 +172,7 @@ class Coupling:
     def damping(self) -> float:
         """Equivalent viscous damping [N m s/rad] at the (resolved) reference frequency."""
         if self.reference_frequency is None:
-            raise ValueError(f"coupling {self.name!r}: reference_frequency is not resolved "
+            raise UsageError(f"coupling {self.name!r}: reference_frequency is not resolved "
                              "(use vproto.lumped.with_couplings)")
         return self.damping_at(self.reference_frequency)
 
@@ -616,7 +616,7 @@ class Machine:
         for t in self.tuned_dampers:
             if t.name == node:
                 return t.ring_inertia
-        raise KeyError(node)
+        raise UnknownNameError(node)
 
 
 def _validate_topology(m: Machine) -> None:

@@ -34,7 +34,7 @@ import mujoco
 import numpy as np
 import scipy.linalg
 
-from vproto.errors import BuildError
+from vproto.errors import BuildError, UsageError
 from vproto.lumped import gear_transform
 from vproto.machine import Machine
 from vproto.modes import ModalResult, modal_analysis
@@ -163,7 +163,7 @@ def mujoco_modes(machine: Machine, *, crank_angle: float | None = None,
     train frozen at that crank angle (equals ``cylinder_inertia=<angle>``).
     """
     if crank_angle is None and int(n_angles) < 1:
-        raise ValueError(f"n_angles: expected a positive number of crank angles, got {n_angles!r}")
+        raise UsageError(f"n_angles: expected a positive number of crank angles, got {n_angles!r}")
     build = build_spec(machine)
     model = build.compile()
     if crank_angle is not None:

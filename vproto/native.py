@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from functools import cache
 
 import numpy as np
+from vproto.errors import SimulationError
 
 __all__ = ["KernelPlan", "compile_kernel", "install", "uninstall", "kernel_torques", "user_kernel", "time_offset"]
 
@@ -323,7 +324,7 @@ def time_offset(data) -> int:
                 return 8 * (start + int(hits[0]))
     finally:
         data.time = saved
-    raise RuntimeError("mjData.time not found in the first 2 MB of mjData")
+    raise SimulationError("mjData.time not found in the first 2 MB of mjData")
 
 
 _LOCK = threading.Lock()

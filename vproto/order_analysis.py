@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
-from vproto.errors import ModelError
+from vproto.errors import ModelError, UnknownNameError
 from vproto.machine import Machine
 from vproto.simresult import SimResult
 from vproto.sweep import order_key
@@ -59,7 +59,7 @@ class OrderResult:
         for k, o in enumerate(self.orders):
             if abs(o - order) < 1e-9:
                 return k
-        raise KeyError(f"order {order:g} not analysed; orders are {[order_key(o) for o in self.orders]}")
+        raise UnknownNameError(f"order {order:g} not analysed; orders are {[order_key(o) for o in self.orders]}")
 
     def to_dict(self) -> dict:
         """The JSON contract of ``vproto simulate --json``."""

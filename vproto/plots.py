@@ -21,6 +21,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter
 
 from vproto.units import RAD2DEG
+from vproto.errors import UnknownNameError, UsageError
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.axes import Axes
@@ -211,7 +212,7 @@ def _apply_yscale(ax: "Axes", yscale: str, curves: Sequence[np.ndarray], ref: fl
     the limit and the small orders stay readable.
     """
     if yscale not in ("linear", "log", "auto"):
-        raise ValueError(f"yscale must be 'auto', 'linear' or 'log', got {yscale!r}")
+        raise UsageError(f"yscale must be 'auto', 'linear' or 'log', got {yscale!r}")
     peaks = np.array([float(np.nanmax(c)) for c in curves if np.size(c)] or [1.0])
     peaks = peaks[peaks > 0] if np.any(peaks > 0) else np.array([1.0])
     if yscale == "auto":
@@ -339,13 +340,13 @@ def _quantity(sweep: "SweepResult", quantity: str) -> tuple[np.ndarray, np.ndarr
     if quantity.startswith("shaft:"):
         name = quantity.split(":", 1)[1]
         if name not in sweep.shaft_names:
-            raise KeyError(f"unknown shaft {name!r}; shafts are {list(sweep.shaft_names)}")
+            raise UnknownNameError(f"unknown shaft {name!r}; shafts are {list(sweep.shaft_names)}")
         return sweep.shaft_torque_nm(name), sweep.shaft_torque_total_nm[name], \
             f"vibratory torque in shaft {name}", "vibratory torque [N m]"
     if quantity in sweep.node_names:
         return sweep.amplitude_deg(quantity), sweep.total_deg[quantity], f"motion of {quantity}", \
             "amplitude [deg]"
-    raise ValueError(f"quantity must be one of {sorted(_QUANTITIES)}, 'shaft:<name>' or a node name "
+    raise UsageError(f"quantity must be one of {sorted(_QUANTITIES)}, 'shaft:<name>' or a node name "
                      f"{list(sweep.node_names)}, got {quantity!r}")
 
 
@@ -361,7 +362,7 @@ def plot_comparison(sweeps: Mapping[str, "SweepResult"], *, quantity: str = "twi
     node name.  ``total=True`` adds each variant's synthesised total (black).
     """
     if not sweeps:
-        raise ValueError("plot_comparison needs at least one sweep")
+        raise UsageError("plot_comparison needs at least one sweep")
     fig, ax = _axes(ax)
     items = list(sweeps.items())
     first = items[0][1]
@@ -435,15 +436,15 @@ def plot_campbell(sweep_or_modes: "SweepResult | ModalResult", *,
         freqs = np.asarray(sweep_or_modes.frequencies_hz, float)
         name = getattr(sweep_or_modes, "machine_name", "") or "train"
         if rpm_range is None or orders is None:
-            raise ValueError("plot_campbell of a ModalResult needs rpm_range=(lo, hi) [rev/min] and orders=[...]")
+            raise UsageError("plot_campbell of a ModalResult needs rpm_range=(lo, hi) [rev/min] and orders=[...]")
     lo, hi = float(min(rpm_range)), float(max(rpm_range))
     if not (0 <= lo < hi):
-        raise ValueError(f"rpm_range must be two speeds 0 <= lo < hi [rev/min], got {list(rpm_range)}")
+        raise UsageError(f"rpm_range must be two speeds 0 <= lo < hi [rev/min], got {list(rpm_range)}")
     if not 0 <= margin < 1:
-        raise ValueError(f"margin must be a fraction in [0, 1), got {margin!r}")
+        raise UsageError(f"margin must be a fraction in [0, 1), got {margin!r}")
     orders = sorted(float(o) for o in orders)
     if not orders or min(orders) <= 0:
-        raise ValueError(f"orders must be positive, got {orders}")
+        raise UsageError(f"orders must be positive, got {orders}")
 
     fig, ax = _axes(ax)
     ytop = 1.2 * max(orders) * hi / 60.0  # no crossing in the range can lie above this
@@ -523,11 +524,11 @@ def plot_mode_shapes(modal: "ModalResult", *, n: int = 4, node_order: Sequence[s
     a damper ring beside its hub); the legend gives frequency and damping ratio.
     """
     if n < 1:
-        raise ValueError(f"n must be >= 1, got {n!r}")
+        raise UsageError(f"n must be >= 1, got {n!r}")
     nodes = list(node_order) if node_order is not None else list(modal.node_names)
     unknown = [nd for nd in nodes if nd not in modal.node_names]
     if unknown:
-        raise KeyError(f"unknown nodes {unknown}; nodes are {list(modal.node_names)}")
+        raise UnknownNameError(f"unknown nodes {unknown}; nodes are {list(modal.node_names)}")
     fig, ax = _axes(ax)
     x = np.arange(len(nodes))
     markers = "osD^v<>ph*"

@@ -53,6 +53,7 @@ import numpy as np
 
 from vproto.io import write_atomic
 from vproto.units import RPM_PER_RAD_S
+from vproto.errors import MissingFileError, UsageError
 
 if TYPE_CHECKING:  # pragma: no cover
     import mujoco
@@ -104,7 +105,7 @@ def wxyz_to_xyzw(q) -> np.ndarray:
     """
     q = np.asarray(q, dtype=float)
     if q.shape[-1:] != (4,):
-        raise ValueError(f"wxyz_to_xyzw: expected quaternions with 4 components in the last axis, got shape {q.shape}")
+        raise UsageError(f"wxyz_to_xyzw: expected quaternions with 4 components in the last axis, got shape {q.shape}")
     return np.concatenate([q[..., 1:4], q[..., 0:1]], axis=-1)
 
 
@@ -156,7 +157,7 @@ def _visuals(build: "MujocoBuild") -> list[_Visual]:
         if data is None:
             path = Path(spec.meshdir or ".") / file_name
             if not path.is_file():
-                raise FileNotFoundError(f"mesh {g.meshname!r} of geom {g.name!r}: no STL data in the spec's "
+                raise MissingFileError(f"mesh {g.meshname!r} of geom {g.name!r}: no STL data in the spec's "
                                         f"assets and no file {path}")
             data = path.read_bytes()
         out.append(_Visual(body=g.parent.name, geom=g.name, stl=bytes(data), pos=np.array(g.pos, float),
@@ -180,7 +181,7 @@ def body_poses(model: "mujoco.MjModel", qpos: np.ndarray,
 
     qpos = np.atleast_2d(np.asarray(qpos, dtype=float))
     if qpos.shape[1] != model.nq:
-        raise ValueError(f"qpos: expected {model.nq} columns (model.nq), got shape {qpos.shape}")
+        raise UsageError(f"qpos: expected {model.nq} columns (model.nq), got shape {qpos.shape}")
     ids = [model.body(b).id for b in bodies]
     data = mujoco.MjData(model)
     pos = np.empty((qpos.shape[0], len(ids), 3))
@@ -228,7 +229,7 @@ def _result_qpos(result: "SimResult", build: "MujocoBuild", model: "mujoco.MjMod
     if result.qpos is not None:
         q = np.asarray(result.qpos, dtype=float)
         if q.shape != (result.time.size, model.nq):
-            raise ValueError(f"SimResult.qpos: expected shape ({result.time.size}, {model.nq}) "
+            raise UsageError(f"SimResult.qpos: expected shape ({result.time.size}, {model.nq}) "
                              f"(samples, model.nq), got {q.shape}; pass the build the result was simulated "
                              "on (vproto.simulate builds with build_spec(..., driver=True))")
         return q
@@ -236,7 +237,7 @@ def _result_qpos(result: "SimResult", build: "MujocoBuild", model: "mujoco.MjMod
     labels = [f"node/{n}/angle" for n in names]
     missing = [x for x in labels if x not in result]
     if missing:
-        raise ValueError("SimResult has no qpos and not every node angle, so the mechanism cannot be replayed; "
+        raise UsageError("SimResult has no qpos and not every node angle, so the mechanism cannot be replayed; "
                          f"missing {missing}")
     angles = np.column_stack([result[x] for x in labels])
     return np.array([build.qpos(model, row) for row in angles])
@@ -453,13 +454,13 @@ def record_mode_shapes(modes: "ModalResult", build: "MujocoBuild", path: str | P
     import rerun as rr
 
     if int(n_modes) < 1 or int(cycles) < 1 or int(frames_per_cycle) < 2:
-        raise ValueError(f"record_mode_shapes: need n_modes >= 1, cycles >= 1, frames_per_cycle >= 2; got "
+        raise UsageError(f"record_mode_shapes: need n_modes >= 1, cycles >= 1, frames_per_cycle >= 2; got "
                          f"{n_modes!r}, {cycles!r}, {frames_per_cycle!r}")
     if not (math.isfinite(amplitude_deg) and amplitude_deg > 0):
-        raise ValueError(f"amplitude_deg: expected a positive angle [deg], got {amplitude_deg!r}")
+        raise UsageError(f"amplitude_deg: expected a positive angle [deg], got {amplitude_deg!r}")
     shown = list(modes.modes[: int(n_modes)])
     if not shown:
-        raise ValueError(f"record_mode_shapes: {modes.machine_name or 'the machine'} has no flexible modes to show")
+        raise UsageError(f"record_mode_shapes: {modes.machine_name or 'the machine'} has no flexible modes to show")
     model = build.compile()
     names = list(build.machine.node_names)
     rest = build.rigid_node_angles(crank_angle)

@@ -18,6 +18,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Iterable
 
 import numpy as np
+from vproto.errors import UsageError
 
 if TYPE_CHECKING:  # pragma: no cover
     from vproto.machine import Machine
@@ -87,7 +88,7 @@ def rigid_motion(machine: "Machine") -> np.ndarray:
     """Mean speed of each node (``machine.node_names`` order) per unit speed of the first node."""
     factor, conflict = propagate(machine.node_names, links(machine), (mt.at for mt in machine.mounts))
     if conflict is not None:  # Machine validation refuses such trains; reached only by hand-made objects
-        raise ValueError(f"machine {machine.name!r}: element {conflict[0]!r} closes a loop that cannot turn")
+        raise UsageError(f"machine {machine.name!r}: element {conflict[0]!r} closes a loop that cannot turn")
     return np.array([factor[n] for n in machine.node_names])
 
 

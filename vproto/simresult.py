@@ -23,6 +23,7 @@ import numpy as np
 
 from vproto.io import write_atomic
 from vproto.units import RPM_PER_RAD_S
+from vproto.errors import UnknownNameError, UsageError
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
@@ -48,7 +49,7 @@ class SimResult:
 
     def __post_init__(self) -> None:
         if self.data.shape != (self.time.size, len(self.labels)) or len(self.units) != len(self.labels):
-            raise ValueError(f"SimResult: data {self.data.shape} does not match time ({self.time.size}) "
+            raise UsageError(f"SimResult: data {self.data.shape} does not match time ({self.time.size}) "
                              f"and labels ({len(self.labels)}) / units ({len(self.units)})")
 
     def health(self) -> dict:
@@ -60,7 +61,7 @@ class SimResult:
         try:
             return self.data[:, self.labels.index(name)]
         except ValueError:
-            raise KeyError(f"no signal {name!r}; signals are {list(self.labels)}") from None
+            raise UnknownNameError(f"no signal {name!r}; signals are {list(self.labels)}") from None
 
     def __contains__(self, name: str) -> bool:
         return name in self.labels

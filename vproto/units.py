@@ -12,6 +12,7 @@ import math
 import re
 from functools import cache
 from typing import Any
+from vproto.errors import UnitError
 
 __all__ = ["DIMENSIONS", "LIMITS", "registry", "to_si", "limit_text", "within_limit", "rpm_to_rad_s", "rad_s_to_rpm",
            "RAD2DEG", "RPM_PER_RAD_S"]
@@ -95,7 +96,7 @@ def to_si(value: Any, kind: str) -> float:
     """
     dim, si_unit = DIMENSIONS[kind]
     if isinstance(value, bool):
-        raise ValueError(f"a number in {si_unit} or a string with a unit of {kind}")
+        raise UnitError(f"a number in {si_unit} or a string with a unit of {kind}")
     if isinstance(value, (int, float)):
         try:
             v = float(value)
@@ -103,9 +104,9 @@ def to_si(value: Any, kind: str) -> float:
             v = math.inf
         return _checked(v, kind)
     if not isinstance(value, str):
-        raise ValueError(f"a number in {si_unit} or a string with a unit of {kind}")
+        raise UnitError(f"a number in {si_unit} or a string with a unit of {kind}")
     if len(value) > MAX_TEXT or not _bounded_powers(value):  # pint evaluates integer powers exactly
-        raise ValueError(f"{_article(kind)} {kind} with a unit, such as '{_example(kind)}' (at most {MAX_TEXT} "
+        raise UnitError(f"{_article(kind)} {kind} with a unit, such as '{_example(kind)}' (at most {MAX_TEXT} "
                          "characters, powers with exponents of at most two digits)")
     ureg = registry()
     try:
@@ -117,12 +118,12 @@ def to_si(value: Any, kind: str) -> float:
         else:
             q = ureg.Quantity(value.strip())
     except Exception:  # pint raises many types (PintError, TokenError, AttributeError, ...)
-        raise ValueError(f"{_article(kind)} {kind} with a unit, such as '{_example(kind)}'") from None
+        raise UnitError(f"{_article(kind)} {kind} with a unit, such as '{_example(kind)}'") from None
     if isinstance(q, (int, float)):
         q = ureg.Quantity(float(q), "")
     want = ureg.Quantity(1.0, si_unit if si_unit != "1" else "").dimensionality
     if q.dimensionality != want:
-        raise ValueError(f"{_article(kind)} {kind} [{si_unit}], but {value!r} has dimension "
+        raise UnitError(f"{_article(kind)} {kind} [{si_unit}], but {value!r} has dimension "
                          f"{q.dimensionality or 'dimensionless'}")
     try:
         if kind == "temperature":
@@ -153,9 +154,9 @@ def _bounded_powers(text: str) -> bool:
 
 def _checked(v: float, kind: str) -> float:
     if not math.isfinite(v):
-        raise ValueError(f"a finite {kind} [{DIMENSIONS[kind][1]}]")
+        raise UnitError(f"a finite {kind} [{DIMENSIONS[kind][1]}]")
     if not within_limit(v, kind):
-        raise ValueError(f"{_article(kind)} {kind} {limit_text(kind)} (a larger value is beyond any machine: "
+        raise UnitError(f"{_article(kind)} {kind} {limit_text(kind)} (a larger value is beyond any machine: "
                          f"check the unit)")
     return v
 

@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 from matplotlib.figure import Figure
+from vproto.errors import UsageError
 
 if TYPE_CHECKING:  # pragma: no cover
     from vproto.airengine.run import AirEngineResult
@@ -31,7 +32,7 @@ def _grid(ax):
 def result_figure(r: "AirEngineResult", kind: str = "overview") -> Figure:
     table = {"overview": overview, "pv": pv_diagram, "ptheta": p_theta}
     if kind not in table:
-        raise ValueError(f"plot kind: expected one of {sorted(table)}, got {kind!r}")
+        raise UsageError(f"plot kind: expected one of {sorted(table)}, got {kind!r}")
     return table[kind](r)
 
 

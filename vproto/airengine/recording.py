@@ -44,6 +44,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from vproto.errors import UsageError
 from vproto.rerun_io import (
     SIM_TIMELINE,
     _app_id,
@@ -87,7 +88,7 @@ _VIEWS = ("Crank speed [rev/min]", "Cylinder pressure [MPa]", "Gas temperature [
 def decimate(n: int, max_frames: int) -> np.ndarray:
     """Indices of at most ``max_frames`` evenly spaced samples out of ``n`` (first and last included)."""
     if int(max_frames) < 1:
-        raise ValueError(f"max_frames: expected at least 1 frame, got {max_frames!r}")
+        raise UsageError(f"max_frames: expected at least 1 frame, got {max_frames!r}")
     if n <= 0:
         return np.zeros(0, dtype=np.int64)
     k = min(int(n), int(max_frames))
@@ -202,7 +203,7 @@ def record_run(result: AirEngineResult, path: str | Path, *, max_frames: int = 3
     t = np.asarray(result.t, dtype=float)
     qpos = np.asarray(result.qpos, dtype=float)
     if qpos.shape != (t.size, model.nq):
-        raise ValueError(f"record_run: result.qpos has shape {qpos.shape}, expected ({t.size}, {model.nq}) "
+        raise UsageError(f"record_run: result.qpos has shape {qpos.shape}, expected ({t.size}, {model.nq}) "
                          f"(samples, model.nq of {result.engine.name!r})")
     idx = decimate(t.size, max_frames)
     bodies = [model.body(i).name for i in range(1, model.nbody)]

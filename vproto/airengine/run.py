@@ -39,7 +39,7 @@ from vproto.airengine.build import (
 )
 from vproto.airengine.kernel import NOUT, P_NAMES, PROBES, V_NAMES, KernelData
 from vproto.airengine.model import AirEngine
-from vproto.errors import SimulationError
+from vproto.errors import SimulationError, UnknownNameError
 from vproto.units import RPM_PER_RAD_S
 
 __all__ = ["simulate", "AirEngineResult", "CycleIndicators", "kernel_data", "stiffest_rates", "RK4_LIMIT",
@@ -185,7 +185,7 @@ class AirEngineResult:
             return self.act[:, GAS_STATES.index(name)]
         if name in self.joints:
             return self.qpos[:, self.joints[name][0]]
-        raise KeyError(f"no signal {name!r}; one of {list(PROBES) + list(GAS_STATES) + list(self.joints)}")
+        raise UnknownNameError(f"no signal {name!r}; one of {list(PROBES) + list(GAS_STATES) + list(self.joints)}")
 
     @property
     def theta(self) -> np.ndarray:
