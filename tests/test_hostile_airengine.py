@@ -391,8 +391,8 @@ def test_unreachable_scheduler_is_one_line_after_a_short_wait(capsys, tmp_path):
 # 6. an air-engine file given to the crank-train commands (and the other way round)
 # ---------------------------------------------------------------------------------------------
 
-HINT = ("{f} is an air-engine model file: `vproto run {f}` and `vproto doe {f}` analyse it; modes, sweep, "
-        "simulate and export-mjcf take crank-train and compressor models")
+HINT = ("{f} is an air-engine model file: `vproto run {f}` and `vproto doe {f}` analyse it; modes, sweep and "
+        "simulate take crank-train and compressor models (export-mjcf takes both)")
 
 
 def test_air_engine_hint():
@@ -403,9 +403,8 @@ def test_air_engine_hint():
 
 
 @pytest.mark.parametrize("args", [["modes"], ["sweep", "--rpm", "1000:2000:500"],
-                                  ["simulate", "--rpm", "1000", "--cycles", "2"], ["export-mjcf", "--out", "MJ"]])
+                                  ["simulate", "--rpm", "1000", "--cycles", "2"]])
 def test_crank_train_commands_say_what_an_air_engine_file_is(capsys, tmp_path, args):
-    args = [str(tmp_path / "mj") if a == "MJ" else a for a in args]
     line = cli_error(capsys, args[0], AIR, *args[1:])
     assert line == "vproto: error: " + HINT.format(f=AIR)
 

@@ -132,10 +132,9 @@ def test_duplicate_scenario_names_are_refused(tmp_path, capsys):
     _one_error(code, err, str(path), "[[scenario]] 'start_unloaded'", "field 'name'", "not already used")
 
 
-def test_an_air_engine_file_under_modes_sweep_simulate_export_says_what_it_is(tmp_path, capsys):
+def test_an_air_engine_file_under_modes_sweep_simulate_says_what_it_is(tmp_path, capsys):
     for argv in (["modes", "air_engine"], ["sweep", "air_engine", "--rpm", "300"],
-                 ["simulate", "air_engine", "--rpm", "300", "--cycles", "1"],
-                 ["export-mjcf", "air_engine", "--out", tmp_path / "mj"]):
+                 ["simulate", "air_engine", "--rpm", "300", "--cycles", "1"]):
         code, _, err = _run(argv, capsys)
         _one_error(code, err, "air_engine.toml is an air-engine model file", "`vproto run ", "take crank-train")
 
@@ -330,3 +329,13 @@ def test_python_api_gets_the_same_bounds_as_files():
     with pytest.raises(ModelError, match="reciprocating_mass"):
         Cylinder(name="c", at="x", bore=0.08, throw=0.04, rod_length=0.13, reciprocating_mass=4000.0,
                  tdc_angle=0.0)
+
+
+def test_export_mjcf_takes_every_machine_kind(tmp_path, capsys):
+    import mujoco
+
+    for model in ("i4_crank", "compressor_startup", "air_engine"):
+        out = tmp_path / model
+        code, stdout, err = _run(["export-mjcf", model, "--out", out], capsys)
+        assert code == 0, err
+        assert mujoco.MjModel.from_xml_path(str(out / "scene.xml")).nbody > 5

@@ -302,13 +302,16 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
-    from vproto.mujoco_build import export_mjcf
-
+    import vproto
     from vproto.io import output_folder
 
+    model = vproto.load(args.model)  # any machine kind
     out = output_folder(args.out, "--out")
-    machine = _load(args.model)
-    folder = export_mjcf(machine, out)
+    if isinstance(model, vproto.Machine):
+        from vproto.mujoco_build import export_mjcf
+    else:
+        from vproto.airengine.build import export_mjcf
+    folder = export_mjcf(model, out)
     print(f"MJCF written to {Path(folder).resolve()}")
     return 0
 
