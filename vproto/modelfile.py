@@ -178,6 +178,8 @@ class _Loader:
         name = doc.get("name")
         if not isinstance(name, str) or not name.strip():
             raise self.err("model file", "name", "a non-empty string", name)
+        if not isinstance(doc.get("description", ""), str):
+            raise self.err("model file", "description", "a string", doc["description"])
         tables = {k: self.array(doc, k) for k in SCHEMA}
         inertias = tuple(self.build(Inertia, "inertia", i, t) for i, t in enumerate(tables["inertia"]))
         if not inertias:
@@ -272,7 +274,12 @@ class _Loader:
             if not 0 <= zeta <= 10:
                 raise self.err("[governor]", b, "a damping ratio from 0 to 10", table[b])
             from vproto.governor import tuned_governor
+            from vproto.rigid_motion import rigid_motion
 
+            if not rigid_motion(machine)[machine.node_names.index(machine.flywheel)]:
+                raise self.err("[governor]", a, "a train that turns freely (frequency and damping_ratio tune the "
+                               "rigid train on the governor spring, and [[mount]] springs hold this one): give "
+                               "stiffness and damping, or kp and ki", table[a])
             k, c = tuned_governor(machine, kw[a], kw.get(b, 0.7))
         else:
             k, c = kw.get(a, 0.0), kw.get(b, 0.0)

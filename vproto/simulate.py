@@ -29,7 +29,7 @@ import numpy as np
 
 from vproto import slider_crank
 from vproto.errors import ModelError, SimulationError
-from vproto.machine import MAX_RPM, Governor, Machine
+from vproto.machine import MAX_RPM, MIN_RPM, Governor, Machine
 from vproto.native import KernelPlan
 from vproto.rigid_motion import rigid_motion
 from vproto.simresult import SimResult, label
@@ -75,8 +75,8 @@ class SimConfig:
         def bad(fld: str, allowed: str, given) -> ModelError:
             return ModelError(file=None, element="simulation", field=fld, allowed=allowed, given=given)
 
-        if not (math.isfinite(self.rpm) and 0 <= self.rpm <= MAX_RPM):
-            raise bad("rpm", f"a speed from 0 to {MAX_RPM:g} rev/min", self.rpm)
+        if not (math.isfinite(self.rpm) and (self.rpm == 0 or MIN_RPM <= self.rpm <= MAX_RPM)):
+            raise bad("rpm", f"0 (a start from rest) or a speed from {MIN_RPM:g} to {MAX_RPM:g} rev/min", self.rpm)
         if self.rpm == 0 and (self.start != "rest" or self.cycles is not None):
             raise bad("rpm", "a positive speed, or rpm = 0 with start = 'rest' and a duration", self.rpm)
         if (self.cycles is None) == (self.duration is None):
@@ -640,6 +640,11 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
         every = max(1, steps // config.samples_per_cycle)
         steps = every * math.ceil(steps / every)
         h = cycle_time / steps
+    n_steps = duration / h
+    if not n_steps <= MAX_STEPS:
+        raise ModelError(file=None, element="simulation", field="cycles" if config.cycles is not None else "duration",
+                         allowed=f"a run of at most {MAX_STEPS:.0e} steps (here {n_steps:.3g} steps of {h:.3g} s); "
+                                 "split it or sample less", given=config.cycles or config.duration)
     n_samples = int(math.floor(duration / (h * every) + 1e-9))
     if n_samples * every > MAX_STEPS:
         raise ModelError(file=None, element="simulation", field="cycles" if config.cycles is not None else "duration",

@@ -92,8 +92,8 @@ class Geometry(_Checked):
     """Crank train: bore, stroke, crank ratio r/l, reciprocating mass as the source's Table 1; the rest chosen."""
 
     _element = "[geometry]"
-    bore: float = _f("length", 0.052, hi=1.0)
-    stroke: float = _f("length", 0.050, hi=1.0)
+    bore: float = _f("length", 0.052, 1e-3, 1.0)  # from 1 mm: a smaller one is a unit slip (and underflows)
+    stroke: float = _f("length", 0.050, 1e-3, 1.0)
     crank_ratio: float = _f("ratio", 0.263, hi=0.5)
     clearance_volume: float = _f("volume", 1.2e-5, hi=1.0)
     reciprocating_mass: float = _f("mass", 0.143)
@@ -474,7 +474,8 @@ class _Loader:
     def section(self, table: Any, element: str, cls: type, default: Any) -> Any:
         if not isinstance(table, dict):
             raise self.err("model file", element, "a table", table)
-        known = {f.name: f for f in fields(cls) if not f.name.startswith("_")}
+        known = {f.name: f for f in fields(cls)  # not the internal ones (Studies.timing_levels: kind "str")
+                 if not f.name.startswith("_") and f.metadata.get("kind") != "str"}
         values: dict[str, Any] = {}
         for key, raw in table.items():
             if cls is Studies and key in TIMING_KINDS:
