@@ -235,7 +235,8 @@ def test_speed_ranges_are_checked_before_allocation(capsys, rpm, phrase):
 
 
 @pytest.mark.parametrize("args,phrase", [
-    (["--rpm", "1e300", "--cycles", "1"], "from 0 to 1e+06 rev/min"),
+    (["--rpm", "1e300", "--cycles", "1"], "from 0.001 to 1e+06 rev/min"),
+    (["--rpm", "1e-300", "--cycles", "1"], "0 (a start from rest)"),
     (["--rpm", "3000", "--cycles", "1e9"], "at most 2e+08 steps"),
     (["--rpm", "3000", "--cycles", "2", "--dt", "1e-12"], "from 1e-9 s"),
     (["--rpm", "3000", "--cycles", "-1"], "positive"),
