@@ -581,67 +581,34 @@ def _check_picklable(fn: Callable, executor: str) -> None:
 
 
 class _Progress:
-    """A one-line progress bar on stderr (redrawn in place on a terminal, every ~10 % otherwise)."""
+    """Cases done, failed and resumed, on the one progress bar (:class:`vproto.progress.Progress`)."""
 
     def __init__(self, total: int, enabled: bool, label: str = "cases", stream=None) -> None:
-        self.total, self.enabled, self.label = total, enabled, label
-        self.stream = stream if stream is not None else sys.stderr
-        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        from vproto.progress import Progress
+
+        self.total, self.label = total, label
+        self.bar = Progress(total, label=label, enabled=enabled, delay=0.0, stream=stream)
         self.done = self.failed = self.cached = 0
-        self.t0 = time.perf_counter()
-        self._last_decile = -1
-        self._width = 0
 
     def update(self, res: CaseResult) -> None:
         self.done += 1
         self.failed += not res.ok
         self.cached += res.cached
-        self._draw()
-
-    def _draw(self) -> None:
-        if not self.enabled:
-            return
-        frac = self.done / self.total if self.total else 1.0
-        decile = int(frac * 10)
-        if not self.tty and decile == self._last_decile:
-            return
-        self._last_decile = decile
-        elapsed = time.perf_counter() - self.t0
-        computed = self.done - self.cached
-        eta = ""
-        if 0 < computed and self.done < self.total:
-            eta = f" eta {_hms(elapsed / computed * (self.total - self.done))}"
-        bar = "#" * int(frac * 30)
-        line = (f"[{bar:<30}] {self.done}/{self.total} {self.label}"
-                f" ({self.failed} failed, {self.cached} resumed) {_hms(elapsed)}{eta}")
-        if self.tty:
-            self._width = max(self._width, len(line))
-            self.stream.write("\r" + line.ljust(self._width))  # blank what a longer line left
-        else:
-            self.stream.write(line + "\n")
-        self.stream.flush()
+        self.bar.update(self.done, f"{self.done}/{self.total} {self.label} ({self.failed} failed, {self.cached} "
+                                   "resumed)", resumed=self.cached)
 
     def start(self) -> None:
-        if self.enabled and self.tty:
-            self._draw()
+        if self.bar.tty:
+            self.bar.update(0, f"0/{self.total} {self.label}", force=True)
 
     def close(self, results: Sequence[CaseResult]) -> None:
-        if not self.enabled:
-            return
-        if self.tty:
-            self.stream.write("\n")
+        self.bar.close()
         failed = [r for r in results if not r.ok]
-        if failed:
+        if failed and self.bar.enabled:
             shown = ", ".join(str(r.path or r.id) for r in failed[:5])
             more = f" and {len(failed) - 5} more" if len(failed) > 5 else ""
-            self.stream.write(f"{len(failed)} of {len(results)} {self.label} failed: {shown}{more}\n")
-        self.stream.flush()
-
-
-def _hms(s: float) -> str:
-    s = round(s)
-    return f"{s // 3600:d}:{s // 60 % 60:02d}:{s % 60:02d}" if s >= 3600 else f"{s // 60:02d}:{s % 60:02d}"
-
+            self.bar.stream.write(f"{len(failed)} of {len(results)} {self.label} failed: {shown}{more}\n")
+            self.bar.stream.flush()
 
 def _load_record(path: Path, params: dict[str, Any]) -> CaseResult | None:
     """An earlier successful record of this case, or None (missing, unreadable, failed, other params)."""

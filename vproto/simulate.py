@@ -725,7 +725,9 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
     native.compile_kernel()
     py_hook, nb_kernel = _callbacks(callbacks, machine, A)
     t_wall = _time.perf_counter()
-    bar = _Progress(n_samples, enabled=config.progress)
+    from vproto.progress import Progress
+
+    bar = Progress(n_samples, label="simulating", enabled=config.progress)
     native.install(model, data, kplan, python_hook=py_hook, numba_callback=nb_kernel)
     try:
         for k in range(1, n_samples + 1):
@@ -953,31 +955,3 @@ def _model_hash(build) -> str:
 
     return hashlib.sha256(build.spec.to_xml().encode()).hexdigest()[:16]
 
-
-class _Progress:
-    """A one-line progress bar on stderr, shown once a run has taken more than a second."""
-
-    def __init__(self, total: int, *, enabled: bool) -> None:
-        self.total = max(total, 1)
-        self.enabled = enabled
-        self.t0 = _time.perf_counter()
-        self.shown = False
-        self.last = 0.0
-
-    def update(self, k: int) -> None:
-        if not self.enabled:
-            return
-        now = _time.perf_counter()
-        el = now - self.t0
-        if el < 1.0 or (now - self.last < 0.25 and k < self.total):
-            return
-        self.last = now
-        self.shown = True
-        pct = int(100 * k / self.total)
-        eta = el / max(k, 1) * (self.total - k)
-        print(f"\r  simulating [{'#' * (pct // 4):<25}] {pct:3d} %  {el:5.1f} s elapsed, {eta:5.1f} s left",
-              end="", file=sys.stderr, flush=True)
-
-    def close(self) -> None:
-        if self.shown:
-            print(file=sys.stderr, flush=True)

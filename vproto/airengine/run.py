@@ -312,28 +312,6 @@ def _velocity(b: AirEngineBuild, theta: float, w: float) -> np.ndarray:
     return (qp - qm) / (2 * eps) * w
 
 
-class _Progress:
-    def __init__(self, total: float, enabled: bool, label: str) -> None:
-        self.total, self.enabled, self.label = total, enabled, label
-        self.last = 0.0
-
-    def update(self, t: float, rpm: float) -> None:
-        if not self.enabled:
-            return
-        now = time.perf_counter()
-        if now - self.last < 0.5 and t < self.total:
-            return
-        self.last = now
-        frac = min(1.0, t / self.total)
-        bar = "#" * int(30 * frac)
-        sys.stderr.write(f"\r{self.label} [{bar:<30}] {100 * frac:5.1f}%  t = {t:6.2f} s  n = {rpm:7.1f} rev/min")
-        sys.stderr.flush()
-
-    def close(self) -> None:
-        if self.enabled:
-            sys.stderr.write("\n")
-
-
 def simulate(engine: AirEngine, *, duration: float | None = None, until_steady: bool = False,
              steady_tolerance: float = 2e-3, steady_cycles: int = 4, progress: bool | None = None,
              max_rpm: float = 6000.0) -> AirEngineResult:
@@ -371,7 +349,9 @@ def simulate(engine: AirEngine, *, duration: float | None = None, until_steady: 
     crank = b.dadr("crank")
     pis = b.dadr("piston")
     show = sys.stderr.isatty() if progress is None else progress
-    bar = _Progress(T_end, show and T_end * 0.5 / (h * 1e6) > 2.0, e.name)
+    from vproto.progress import Progress
+
+    bar = Progress(T_end, label=e.name, enabled=show)
     kernel.compile_kernel()
     w_lim = max_rpm / RPM_PER_RAD_S
     tic = time.perf_counter()
@@ -404,7 +384,7 @@ def simulate(engine: AirEngine, *, duration: float | None = None, until_steady: 
             if todo > 0:
                 mujoco.mj_step(m, d, todo)
             steps += every
-            bar.update(d.time, d.qvel[crank] * RPM_PER_RAD_S)
+            bar.update(d.time, f"t = {d.time:6.2f} s  n = {d.qvel[crank] * RPM_PER_RAD_S:7.1f} rev/min")
             k = math.floor(d.qpos[crank] / (2 * math.pi))
             if until_steady and k > last_cycle_k:
                 if last_cycle_t is not None:
