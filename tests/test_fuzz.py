@@ -138,7 +138,9 @@ def check_error(exc: BaseException, folder: Path, model: Path | None = None) -> 
     assert msg and "\n" not in msg and "\r" not in msg, f"not one line: {msg!r}"
     assert exc.file, f"no file named: {msg}"
     assert exc.file.startswith(str(folder)), f"names {exc.file!r}, not a file of the model: {msg}"
-    assert msg.startswith(f"{exc.file}: "), f"does not start with the file: {msg}"
+    if type(exc) is ModelError:  # a ModelFileError tells it in a sentence of its own, naming the file
+        assert msg.startswith(f"{exc.file}: "), f"does not start with the file: {msg}"
+    assert exc.file in msg, f"does not name the file: {msg}"
     assert exc.element and str(exc.element) in msg, f"no element: {msg}"
     if type(exc) is ModelError:
         if exc.field:
@@ -391,7 +393,8 @@ def run_cli_case(cc: CliCase) -> str:
             from vproto.sweep import parse_rpm_range
 
             try:
-                assume(parse_rpm_range(argv[argv.index("--rpm") + 1]).size <= 400)
+                if parse_rpm_range(argv[argv.index("--rpm") + 1]).size > 400:
+                    assume(False)
             except ModelError:
                 pass
         out, err = io.StringIO(), io.StringIO()
@@ -484,6 +487,13 @@ REGRESSIONS = [
     # modelfile._Loader.governor: frequency/damping_ratio on a train held by a [[mount]] (NaN, RuntimeWarning)
     pytest.param("i4_crank", lambda doc: dumps({**doc, "mount": [{"at": "nose", "stiffness": "1e6 N*m/rad"}]})
                  .encode(), id="tuned-governor-on-mounted-train"),
+    # motor.MotorSpec: circuit values were not checked (ValueError from InductionMotorParams)
+    pytest.param("compressor_startup", lambda doc: dumps({**doc, "motor": {
+        "at": "motor", "poles": 16, "frequency": "50 Hz", "voltage": "6 kV", "stator_resistance": "0.1 ohm",
+        "rotor_resistance": "0.1 ohm", "stator_leakage_inductance": "-1 mH", "rotor_leakage_inductance": "1 mH",
+        "magnetizing_inductance": "30 mH"}}).encode(), id="motor-circuit-negative-inductance"),
+    # modelfile: a description that is not a string was accepted silently
+    pytest.param("i4_crank", _set(("description",), 750.0), id="description-not-a-string"),
 ]
 
 
@@ -529,3 +539,9 @@ def test_a_tiny_simulate_speed_is_refused_not_an_overflow():
     """Was an OverflowError: 1e7 cycles at 1e-300 rev/min last longer than a double can count."""
     outcome = run_cli_case(CliCase(["simulate", "{model}", "--rpm", "1e-300", "--cycles", "1e7", "--json"], "example"))
     assert outcome.startswith("vproto: error: ") and "rpm" in outcome, outcome
+
+
+def test_a_tiny_order_is_refused_not_a_math_error():
+    """Was a ValueError (log2(0)): order 1e-300 rounded to harmonic 0 of the cycle and passed."""
+    outcome = run_cli_case(CliCase(["sweep", "{model}", "--rpm", "1000", "--orders", "1e-300", "--json"], "example"))
+    assert outcome.startswith("vproto: error: ") and "multiple of 0.5" in outcome, outcome

@@ -216,7 +216,7 @@ def _check_excited(machine: Machine, order: float, field: str) -> None:
     cycle_deg = math.degrees(machine.cycle_angle)
     exc = sorted({float(x.order) for x in machine.excitations})
     also = f" or an [[excitation]] order ({', '.join(f'{x:g}' for x in exc)})" if exc else ""
-    if abs(j - round(j)) > 1e-9:
+    if abs(j - round(j)) > 1e-9 or round(j) < 1:
         raise ModelError(file=machine.source, element="sweep", field=field,
                          allowed=f"an order of the {cycle_deg:g} deg cycle (a multiple of {base:g}){also}; "
                                  "another order has no excitation", given=order)

@@ -65,6 +65,11 @@ class MotorSpec:
                 need(f, v is not None, f"a value (nameplate data need {', '.join(NAMEPLATE)}, "
                                        f"or give the circuit: {', '.join(CIRCUIT)})", "<missing>")
                 need(f, v > 0, "a positive value", v)
+        else:
+            for f in CIRCUIT:
+                v = self.circuit.get(f)
+                need(f, isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0 and v < float("inf"),
+                     "a positive circuit value (resistance [ohm], inductance [H])", v)
 
     @cached_property
     def params(self):
