@@ -132,9 +132,8 @@ def test_duplicate_scenario_names_are_refused(tmp_path, capsys):
     _one_error(code, err, str(path), "[[scenario]] 'start_unloaded'", "field 'name'", "not already used")
 
 
-def test_an_air_engine_file_under_modes_sweep_simulate_says_what_it_is(tmp_path, capsys):
-    for argv in (["modes", "air_engine"], ["sweep", "air_engine", "--rpm", "300"],
-                 ["simulate", "air_engine", "--rpm", "300", "--cycles", "1"]):
+def test_an_air_engine_file_under_modes_and_sweep_says_what_it_is(tmp_path, capsys):
+    for argv in (["modes", "air_engine"], ["sweep", "air_engine", "--rpm", "300"]):
         code, _, err = _run(argv, capsys)
         _one_error(code, err, "air_engine.toml is an air-engine model file", "`vproto run ", "take crank-train")
 

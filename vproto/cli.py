@@ -224,6 +224,10 @@ def _cmd_doe(args: argparse.Namespace) -> int:
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
+    from vproto.airengine import is_air_engine_file
+
+    if is_air_engine_file(_model_path(args.model)):
+        return _simulate_air_engine(args)
     from vproto.order_analysis import order_analysis, settling_cycles
     from vproto.simulate import SimConfig, simulate
 
@@ -298,6 +302,37 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         print(f"results in {Path(args.out).resolve()}")
     if args.rerun:
         print(f"rerun recording: {Path(args.rerun).resolve()}")
+    return 0
+
+
+def _simulate_air_engine(args: argparse.Namespace) -> int:
+    """The air engine held at ``--rpm`` as on a dynamometer (:mod:`vproto.airengine.dyno`)."""
+    from vproto.airengine.dyno import held_run
+    from vproto.airengine.model import load_air_engine
+    from vproto.errors import OptionError
+    from vproto.io import json_text, output_folder, write_text_atomic
+
+    for option, value in (("--rpm-end", args.rpm_end), ("--ramp-time", args.ramp_time), ("--misfire", args.misfire),
+                          ("--dt", args.dt), ("--integrator", args.integrator), ("--callback", args.callback),
+                          ("--rerun", args.rerun)):
+        if value is not None:
+            raise OptionError(option, "no such option for an air-engine model (its run is held at --rpm; "
+                              "[simulation] of the model file sets the step)", value)
+    folder = output_folder(args.out, "--out") if args.out else None
+    engine = load_air_engine(_model_path(args.model))
+    block, result = held_run(engine, args.rpm, cycles=args.cycles, duration=args.duration, progress=not args.quiet)
+    if folder is not None:
+        result.save(folder / "simulation.npz")
+        write_text_atomic(folder / "held.json", json_text(block, indent=2) + "\n")
+    if args.json:
+        _print_json(block)
+        return 0
+    print(f"{engine.name}: held at {block['mean_rpm']:.2f} rev/min (set {args.rpm:g}) for {block['cycles']} "
+          f"revolutions after {block['discarded_cycles']}: indicated torque {block['indicated_torque_nm']:.4g} N m, "
+          f"output torque {block['output_torque_nm']:.4g} N m, output power {block['output_power_w']:.4g} W, "
+          f"efficiency {100 * block['efficiency']:.1f} %, peak pressure {block['peak_pressure_mpa']:.3f} MPa")
+    if folder is not None:
+        print(f"results in {folder.resolve()}")
     return 0
 
 

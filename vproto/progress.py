@@ -63,7 +63,8 @@ class Progress:
                 return
         self.last, self._decile, self.shown = now, int(frac * 10), True
         computed = done - resumed
-        eta = f", {hms(elapsed / computed * (self.total - done))} left" if 0 < computed and frac < 1.0 else ""
+        eta = (f", {hms(elapsed / computed * (self.total - done))} left"
+               if computed > 0.02 * self.total and frac < 1.0 else "")  # no estimate from a first glimpse
         line = (f"  {self.label} [{'#' * int(30 * frac):<30}] {100 * frac:5.1f} %"
                 f"{'  ' + text if text else ''}  {hms(elapsed)}{eta}")
         if self.tty:

@@ -42,7 +42,7 @@ def air_engine_hint(path, file: str | None = None) -> str | None:
     an ``[air_engine]`` table), else the sentence::
 
         X is an air-engine model file: `vproto run X` and `vproto doe X` analyse it;
-        modes, sweep and simulate take crank-train and compressor models (export-mjcf takes both)
+        modes and sweep take crank-train and compressor models (simulate and export-mjcf take both)
     """
     if isinstance(path, dict):
         doc_is_air = "air_engine" in path
@@ -53,4 +53,4 @@ def air_engine_hint(path, file: str | None = None) -> str | None:
     if not doc_is_air:
         return None
     return (f"{name} is an air-engine model file: `vproto run {name}` and `vproto doe {name}` analyse it; "
-            "modes, sweep and simulate take crank-train and compressor models (export-mjcf takes both)")
+            "modes and sweep take crank-train and compressor models (simulate and export-mjcf take both)")

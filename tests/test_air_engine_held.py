@@ -1,0 +1,63 @@
+"""The air engine held at a mean speed as on a dynamometer (``vproto simulate air_engine --rpm N``)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+import vproto
+from vproto.airengine.dyno import DISCARDED_CYCLES, held_run
+from vproto.cli import main
+
+pytestmark = pytest.mark.mujoco
+
+
+@pytest.fixture(scope="module")
+def held():
+    return held_run(vproto.load("air_engine"), 200.0, cycles=10)
+
+
+def test_the_speed_is_held_and_the_torques_balance(held):
+    """Over whole revolutions the gas's work per radian (indicated torque) goes to the dynamometer
+    (output torque), the friction and the valve train; the speed stays at the set speed."""
+    block, r = held
+    assert block["speed_deviation"] < 2e-4
+    assert_allclose(block["mean_rpm"], 200.0, rtol=2e-4)
+    bounds = r.cycle_bounds()[DISCARDED_CYCLES:]
+    losses = []
+    for i0, i1 in bounds:
+        sl = slice(i0, i1)
+        span = r.t[i1 - 1] - r.t[i0]
+        friction = -np.trapezoid(r.signal("friction_torque")[sl], r.t[sl]) / span
+        cam = np.trapezoid(r.signal("cam_torque")[sl], r.t[sl]) / span
+        losses.append(friction + cam)
+    # each cycle's means are trapezoid sums over the recorded samples (every 0.2 ms, 1500 per revolution)
+    assert_allclose(block["loss_torque_nm"], np.mean(losses), rtol=5e-3)
+    assert 0 < block["output_torque_nm"] < block["indicated_torque_nm"]
+    assert_allclose(block["output_power_w"], block["output_torque_nm"] * 200.0 * np.pi / 30.0, rtol=2e-4)
+
+
+def test_the_cli_prints_the_held_run_as_json(capsys, tmp_path):
+    assert main(["simulate", "air_engine", "--rpm", "200", "--cycles", "10", "--json", "--quiet",
+                 "--out", str(tmp_path / "out")]) == 0
+    block = json.loads(capsys.readouterr().out)
+    for key in ("rpm", "mean_rpm", "indicated_torque_nm", "output_torque_nm", "indicated_power_w", "output_power_w",
+                "efficiency", "cycles"):
+        assert np.isfinite(block[key]), key
+    assert block["cycles"] >= 8
+    assert (tmp_path / "out" / "held.json").is_file() and (tmp_path / "out" / "simulation.npz").is_file()
+
+
+@pytest.mark.validation
+@pytest.mark.parametrize("argv,phrase", [
+    (["--rpm", "200", "--cycles", "1"], "at least 3 revolutions"),
+    (["--rpm", "1e5", "--cycles", "10"], "from 1 to 6000"),
+    (["--rpm", "200", "--cycles", "10", "--dt", "1e-5"], "--dt"),
+])
+def test_bad_held_runs_give_one_line(capsys, argv, phrase):
+    code = main(["simulate", "air_engine", *argv, "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and err[0].startswith("vproto: error: ") and phrase in err[0], err
