@@ -492,6 +492,11 @@ REGRESSIONS = [
         "at": "motor", "poles": 16, "frequency": "50 Hz", "voltage": "6 kV", "stator_resistance": "0.1 ohm",
         "rotor_resistance": "0.1 ohm", "stator_leakage_inductance": "-1 mH", "rotor_leakage_inductance": "1 mH",
         "magnetizing_inductance": "30 mH"}}).encode(), id="motor-circuit-negative-inductance"),
+    # modelfile._Loader.label/value: a newline in a name or prefix broke the one-line error (and the CLI's)
+    pytest.param("i4_crank", _set(("cylinder", 0, "pressure"), "pressure/\U0010e941\n"), id="newline-in-prefix"),
+    pytest.param("i4_crank", lambda doc: (doc["inertia"][0].update(name="a\nb", inertia=-1.0), dumps(doc))[1]
+                 .encode(), id="newline-in-name"),
+    pytest.param("i4_crank", _set(("name",), "two\nlines"), id="newline-in-model-name"),
     # modelfile: a description that is not a string was accepted silently
     pytest.param("i4_crank", _set(("description",), 750.0), id="description-not-a-string"),
 ]

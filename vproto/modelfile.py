@@ -176,8 +176,8 @@ class _Loader:
             if key not in TOP_LEVEL:
                 raise self.err("model file", key, f"one of the keys {sorted(TOP_LEVEL)}", key)
         name = doc.get("name")
-        if not isinstance(name, str) or not name.strip():
-            raise self.err("model file", "name", "a non-empty string", name)
+        if not isinstance(name, str) or not name.strip() or not name.isprintable():
+            raise self.err("model file", "name", "a non-empty string of printable characters", name)
         if not isinstance(doc.get("description", ""), str):
             raise self.err("model file", "description", "a string", doc["description"])
         tables = {k: self.array(doc, k) for k in SCHEMA}
@@ -226,7 +226,8 @@ class _Loader:
 
         if not isinstance(table, dict):
             raise self.err("model file", "motor", "a table [motor]", table)
-        el = f"[motor] at '{table.get('at')}'" if isinstance(table.get("at"), str) else "[motor]"
+        at = table.get("at")
+        el = f"[motor] at '{at}'" if isinstance(at, str) and at.isprintable() else "[motor]"
         kw = self.fields(MOTOR, table, el)
         circuit = {k: kw.pop(k) for k in CIRCUIT if k in kw}
         if circuit and len(circuit) != len(CIRCUIT):
@@ -293,10 +294,10 @@ class _Loader:
 
     def label(self, kind: str, index: int, table: dict) -> str:
         name = table.get("name")
-        if isinstance(name, str):
+        if isinstance(name, str) and name.isprintable():  # a newline in a name would break the one-line error
             return f"[[{kind}]] '{name}'"
         at = table.get("at")
-        tail = f" (at '{at}')" if isinstance(at, str) else ""
+        tail = f" (at '{at}')" if isinstance(at, str) and at.isprintable() else ""
         return f"[[{kind}]] #{index + 1}{tail}"
 
     def fields(self, schema: dict[str, Field], table: dict, element: str) -> dict[str, Any]:
@@ -318,6 +319,9 @@ class _Loader:
         if kind == "str":
             if not isinstance(raw, str) or not raw.strip():
                 raise self.err(element, key, "a non-empty string", raw)
+            if not raw.isprintable():  # names and prefixes end up in messages, file names and plots
+                raise self.err(element, key, "a string of printable characters (no newlines, tabs or other "
+                               "control characters)", raw)
             return raw
         if kind == "bool":
             if not isinstance(raw, bool):
