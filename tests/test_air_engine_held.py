@@ -55,6 +55,7 @@ def test_the_cli_prints_the_held_run_as_json(capsys, tmp_path):
 @pytest.mark.parametrize("argv,phrase", [
     (["--rpm", "200", "--cycles", "1"], "at least 3 revolutions"),
     (["--rpm", "1e5", "--cycles", "10"], "from 1 to 6000"),
+    (["--rpm", "200", "--cycles", "1e9"], "at most 3600 s"),
     (["--rpm", "200", "--cycles", "10", "--dt", "1e-5"], "--dt"),
 ])
 def test_bad_held_runs_give_one_line(capsys, argv, phrase):

@@ -13,7 +13,8 @@ ascending frequencies; finite damping ratios and shapes) and sweep at 1000 and 3
 amplitudes and torques) are finite.  Air-engine files: a ModelError or an engine whose every value is
 finite.  The CLI (``modes``, ``sweep``, ``simulate`` in-process on generated command lines): exit 2 with
 exactly one ``vproto: error: `` line on stderr (argparse usage errors: SystemExit 2), or exit 0 with
-finite JSON.  ``simulate`` never runs: its argument checks run, then the MuJoCo build is stubbed.
+finite JSON.  ``simulate`` never runs: its argument checks run, then the MuJoCo build (crank trains) or
+the run itself (air engine, checked to be finite and at most the model file's 3600 s) is stubbed.
 
 Each example has a budget: at most ``EXAMPLE_SECONDS`` of wall time (hard stop at ``HARD_SECONDS``
 with a traceback of where it hung) and ``EXAMPLE_MB`` of growth of the process's peak RSS.
@@ -261,6 +262,14 @@ class WouldRun(Exception):
     """Raised by the stubbed MuJoCo build: the simulate arguments passed every check."""
 
 
+def _air_engine_run_stub(engine, *, duration=None, **kw):
+    """Stands in for vproto.airengine.run.simulate: what the CLI's checks let through must be a sane run."""
+    d = engine.settings.duration if duration is None else duration
+    assert isinstance(d, float) and math.isfinite(d) and 0 < d <= 3600.0, \
+        f"an air-engine run of {d!r} s got past the checks (the model file allows up to 3600 s)"
+    raise WouldRun("air engine")
+
+
 @dataclass
 class CliCase:
     argv: list[str]  # "{model}" and "{tmp}" are filled in
@@ -400,6 +409,7 @@ def run_cli_case(cc: CliCase) -> str:
         out, err = io.StringIO(), io.StringIO()
         with budget(repr(cc)):
             with mock.patch("vproto.mujoco_build.build_spec", side_effect=WouldRun("stub")), \
+                    mock.patch("vproto.airengine.run.simulate", _air_engine_run_stub), \
                     contextlib.redirect_stdout(out), contextlib.redirect_stderr(err), warnings.catch_warnings():
                 warnings.simplefilter("default")  # as a real process shows them: on stderr, not to pytest
                 warnings.showwarning = _show_on_stderr
@@ -423,7 +433,8 @@ def run_cli_case(cc: CliCase) -> str:
                         (lines[0], str(exc))
             return lines[0]
         assert code == 0, f"exit status {code}, stderr: {stderr!r}"
-        assert all(line.startswith("vproto: warning: ") for line in lines), stderr
+        if "--quiet" in argv or argv[0] != "simulate":  # else a progress bar may be there too
+            assert all(line.startswith("vproto: warning: ") for line in lines), stderr
         if "--json" in argv:
             data = json.loads(out.getvalue(), parse_constant=_no_constants)
             _check_numbers(data)
@@ -550,3 +561,16 @@ def test_a_tiny_order_is_refused_not_a_math_error():
     """Was a ValueError (log2(0)): order 1e-300 rounded to harmonic 0 of the cycle and passed."""
     outcome = run_cli_case(CliCase(["sweep", "{model}", "--rpm", "1000", "--orders", "1e-300", "--json"], "example"))
     assert outcome.startswith("vproto: error: ") and "multiple of 0.5" in outcome, outcome
+
+
+def test_a_nan_air_engine_duration_is_refused():
+    """Was a ValueError deep in the air-engine run: a NaN --duration passed the held run's check."""
+    outcome = run_cli_case(CliCase(["simulate", "{model}", "--rpm", "375", "--duration", "nan", "--json"], "air"))
+    assert outcome.startswith("vproto: error: ") and "duration" in outcome, outcome
+
+
+def test_an_endless_air_engine_run_is_refused():
+    """Was a MemoryError: --cycles 1e7 at 3000 rev/min asked for 2e5 s of records."""
+    outcome = run_cli_case(CliCase(["simulate", "{model}", "--rpm", "3000", "--cycles", "1e7", "--json", "--quiet"],
+                                   "air"))
+    assert outcome.startswith("vproto: error: ") and "at most 3600 s" in outcome, outcome

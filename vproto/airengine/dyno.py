@@ -32,6 +32,7 @@ __all__ = ["held_run", "DYNO_INERTIA_RATIO", "DISCARDED_CYCLES"]
 
 DYNO_INERTIA_RATIO = 1e4
 DISCARDED_CYCLES = 1
+MAX_HELD_SECONDS = 3600.0  # as [simulation] duration
 
 
 def held_run(engine: AirEngine, rpm: float, *, cycles: float | None = None, duration: float | None = None,
@@ -49,6 +50,10 @@ def held_run(engine: AirEngine, rpm: float, *, cycles: float | None = None, dura
         length = cycles * period
     else:
         length = float(duration)
+    if not (math.isfinite(length) and length <= MAX_HELD_SECONDS):
+        raise ModelError(file=None, element="simulation", field="cycles" if cycles is not None else "duration",
+                         allowed=f"a run of at most {MAX_HELD_SECONDS:g} s ({MAX_HELD_SECONDS / period:.0f} revolutions at "
+                                 f"{rpm:g} rev/min)", given=cycles or duration)
     need = (DISCARDED_CYCLES + 2) * period
     if length < need:
         raise ModelError(file=None, element="simulation", field="cycles" if cycles is not None else "duration",
