@@ -339,3 +339,19 @@ def test_export_mjcf_takes_every_machine_kind(tmp_path, capsys):
         code, stdout, err = _run(["export-mjcf", model, "--out", out], capsys)
         assert code == 0, err
         assert mujoco.MjModel.from_xml_path(str(out / "scene.xml")).nbody > 5
+
+
+def test_a_tuned_governor_is_tuned_on_its_own_node(tmp_path, i4_text):
+    """frequency/damping_ratio give the rigid train, referred to the governor's node, that frequency:
+    k = J_at (2π f)²; at the nose of the ungeared I4 J_at is the whole train's inertia too."""
+    from vproto.governor import rigid_inertia
+
+    at_nose = load_machine(_model(tmp_path, i4_text.replace('at = "flywheel"\nfrequency', 'at = "nose"\nfrequency')))
+    assert at_nose.governor.at == "nose"
+    assert_allclose(at_nose.governor.stiffness, rigid_inertia(at_nose, "nose") * (2 * math.pi) ** 2, rtol=1e-12)
+
+
+def test_a_stray_air_engine_key_is_not_an_air_engine(tmp_path, capsys, i4_text):
+    path = _model(tmp_path, "air_engine = 1\n" + i4_text)
+    code, _, err = _run(["modes", path], capsys)
+    _one_error(code, err, str(path), "field 'air_engine'", "one of the keys")

@@ -259,6 +259,8 @@ class _Loader:
         if kind not in ("spring", "pi"):
             raise self.err("[governor]", "type", "'spring' or 'pi'", kind)
         at = kw.pop("at", machine.flywheel)
+        if at not in machine.node_names:
+            raise self.err("[governor]", "at", f"one of the nodes {sorted(machine.node_names)}", at)
         groups = {"spring": ("stiffness", "damping"), "pi": ("ki", "kp"), "tuned": ("frequency", "damping_ratio")}
         given = [g for g, keys in groups.items() if any(k in kw for k in keys)]
         if len(given) != 1:
@@ -277,11 +279,11 @@ class _Loader:
             from vproto.governor import tuned_governor
             from vproto.rigid_motion import rigid_motion
 
-            if not rigid_motion(machine)[machine.node_names.index(machine.flywheel)]:
+            if not rigid_motion(machine)[machine.node_names.index(at)]:
                 raise self.err("[governor]", a, "a train that turns freely (frequency and damping_ratio tune the "
                                "rigid train on the governor spring, and [[mount]] springs hold this one): give "
                                "stiffness and damping, or kp and ki", table[a])
-            k, c = tuned_governor(machine, kw[a], kw.get(b, 0.7))
+            k, c = tuned_governor(machine, kw[a], kw.get(b, 0.7), at)
         else:
             k, c = kw.get(a, 0.0), kw.get(b, 0.0)
         return self.wrap(lambda: Governor(at=at, stiffness=k, damping=c), table)

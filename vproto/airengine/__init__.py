@@ -45,7 +45,7 @@ def air_engine_hint(path, file: str | None = None) -> str | None:
         modes and sweep take crank-train and compressor models (simulate and export-mjcf take both)
     """
     if isinstance(path, dict):
-        doc_is_air = "air_engine" in path
+        doc_is_air = isinstance(path.get("air_engine"), dict)
         name = file if file is not None else "this model"
     else:
         doc_is_air = is_air_engine_file(path)

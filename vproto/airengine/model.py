@@ -392,7 +392,8 @@ def is_air_engine_file(path: str | Path) -> bool:
     from vproto.modelfile import parse_toml, read_text_file
 
     try:
-        return "air_engine" in parse_toml(read_text_file(Path(path), "model file", "a readable TOML file"), str(path))
+        doc = parse_toml(read_text_file(Path(path), "model file", "a readable TOML file"), str(path))
+        return isinstance(doc.get("air_engine"), dict)  # the [air_engine] table, not a stray key
     except ModelError:  # missing, a folder, binary, not TOML: not an air-engine file
         return False
 
