@@ -215,9 +215,10 @@ def _compiled():
             for k in range(I[18]):
                 scratch[k] = 0.0
 
-    @numba.cfunc(types.void(types.voidptr, types.voidptr), nopython=True)
-    def callback(m_, d_):
-        c = carray(voidptr(CTX), (8,), dtype=np.int64)
+    @numba.njit(cache=False, nogil=True)
+    def run():
+        """The kernel on the arrays of the context block; returns what a user callback needs."""
+        c = carray(voidptr(CTX), (CTX_SIZE,), dtype=np.int64)
         qpos = carray(voidptr(c[0]), (c[6],), dtype=np.float64)
         qvel = carray(voidptr(c[1]), (c[7],), dtype=np.float64)
         qfrc = carray(voidptr(c[2]), (c[7],), dtype=np.float64)
@@ -227,6 +228,11 @@ def _compiled():
         act = carray(voidptr(c[8]), (c[9] + 1,), dtype=np.float64)
         scratch = carray(voidptr(c[10]), (8,), dtype=np.float64)
         body(qpos, qvel, qfrc, I, P, tables, act, scratch)
+        return c, qpos, qvel, qfrc, I
+
+    @numba.cfunc(types.void(types.voidptr, types.voidptr), nopython=True)
+    def callback(m_, d_):
+        run()
 
     @numba.cfunc(types.float64(types.voidptr, types.voidptr, types.int32), nopython=True)
     def act_dyn(m_, d_, i):
@@ -235,7 +241,7 @@ def _compiled():
         scratch = carray(voidptr(c[10]), (8,), dtype=np.float64)
         return scratch[i - c[11]]
 
-    return ctx, callback, body, act_dyn
+    return ctx, callback, body, act_dyn, run
 
 
 def _user_torques():
@@ -282,25 +288,15 @@ def user_kernel(fn, n_nodes: int):
     numba, types, voidptr = _numba()
     from numba import carray
 
-    ctx, _, body, _ = _compiled()
+    ctx, _, _, _, run = _compiled()
     apply = _user_torques()
-    CTX = ctx.ctypes.data
     n_work = MAX_USER_NODES
     work = np.zeros(3 * n_work)  # angle, speed, torque per node
     WORK = work.ctypes.data
 
     @numba.cfunc(types.void(types.voidptr, types.voidptr), nopython=True)
     def callback(m_, d_):
-        c = carray(voidptr(CTX), (CTX_SIZE,), dtype=np.int64)
-        qpos = carray(voidptr(c[0]), (c[6],), dtype=np.float64)
-        qvel = carray(voidptr(c[1]), (c[7],), dtype=np.float64)
-        qfrc = carray(voidptr(c[2]), (c[7],), dtype=np.float64)
-        I = carray(voidptr(c[3]), (c[4] & 0xFFFFFFFF,), dtype=np.int64)
-        P = carray(voidptr(c[5]), (c[4] >> 32,), dtype=np.float64)
-        tables = carray(voidptr(I[14]), (I[15],), dtype=np.float64)
-        act = carray(voidptr(c[8]), (c[9] + 1,), dtype=np.float64)
-        scratch = carray(voidptr(c[10]), (8,), dtype=np.float64)
-        body(qpos, qvel, qfrc, I, P, tables, act, scratch)
+        c, qpos, qvel, qfrc, I = run()
         t = carray(voidptr(c[12]), (1,), dtype=np.float64)[0]
         w = carray(voidptr(WORK), (3 * n_work,), dtype=np.float64)
         n = I[1]
@@ -311,7 +307,17 @@ def user_kernel(fn, n_nodes: int):
 
 
 def time_offset(data) -> int:
-    """Byte offset of ``time`` in the ``mjData`` struct, found by writing a sentinel (no header needed)."""
+    """Byte offset of ``time`` in the ``mjData`` struct, found once per process by writing a sentinel."""
+    global _TIME_OFFSET
+    if _TIME_OFFSET is None:
+        _TIME_OFFSET = _find_time_offset(data)
+    return _TIME_OFFSET
+
+
+_TIME_OFFSET: int | None = None
+
+
+def _find_time_offset(data) -> int:
     import ctypes
 
     saved = data.time
@@ -345,7 +351,7 @@ def install(model, data, plan: KernelPlan, *, python_hook=None, numba_callback=N
     """
     import mujoco
 
-    ctx, callback, _, act_dyn = _compiled()
+    ctx, callback, _, act_dyn, _ = _compiled()
     if not _LOCK.acquire(blocking=False):
         from vproto.errors import SimulationError
 
@@ -398,7 +404,7 @@ def uninstall() -> None:
 def kernel_torques(plan: KernelPlan, qpos: np.ndarray, qvel: np.ndarray,
                    act: np.ndarray | None = None) -> np.ndarray:
     """The generalised forces the kernel writes for one state (for tests and probes)."""
-    _, _, body, _ = _compiled()
+    body = _compiled()[2]
     plan.I[14] = plan.tables.ctypes.data
     plan.I[15] = plan.tables.size
     qfrc = np.zeros(qvel.size)

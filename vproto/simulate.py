@@ -646,10 +646,6 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
                          allowed=f"a run of at most {MAX_STEPS:.0e} steps (here {n_steps:.3g} steps of {h:.3g} s); "
                                  "split it or sample less", given=config.cycles or config.duration)
     n_samples = int(math.floor(duration / (h * every) + 1e-9))
-    if n_samples * every > MAX_STEPS:
-        raise ModelError(file=None, element="simulation", field="cycles" if config.cycles is not None else "duration",
-                         allowed=f"a run of at most {MAX_STEPS:.0e} steps (here {n_samples * every:.3g} steps of "
-                                 f"{h:.3g} s); split it or sample less", given=config.cycles or config.duration)
     gov_probe = next((c.governor for c in controllers if isinstance(c, SpeedGovernor)), None)
     step_info = _check_step(machine, h, config.integrator, gov_probe) if config.check_timestep else {}
 
