@@ -34,10 +34,10 @@ def main() -> None:
     args = ap.parse_args()
 
     from vproto.assets import example_model
-    from vproto.callbacks import load_callback
-    from vproto.machine import Excitation
-    from vproto.modelfile import load_machine
-    from vproto.simulate import SimConfig, simulate
+    from vproto.sim.callbacks import load_callback
+    from vproto.model.machine import Excitation
+    from vproto.model.files import load_machine
+    from vproto.sim.runtime import SimConfig, simulate
 
     i4 = load_machine(example_model("i4_crank"))
     declared = replace(i4, excitations=(Excitation(at="nose", order=2.0, amplitude=15.0,

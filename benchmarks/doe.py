@@ -2,7 +2,7 @@
 
 Runs the same cases of the valve-timing study (first rows of the orthogonal array of
 ``examples/air_engine.toml``, shortened runs) with 1 and with 2 local worker processes through
-:func:`vproto.doe.run_cases` (fresh output folders, no resume), and prints JSON::
+:func:`vproto.studies.doe.run_cases` (fresh output folders, no resume), and prints JSON::
 
     {"parallel_efficiency": T1 / (2 T2), "wall_s_per_cycle": ..., ...}
 
@@ -23,8 +23,8 @@ from pathlib import Path
 
 
 def main() -> None:
-    from vproto.airengine.model import load_air_engine
-    from vproto.airengine.studies import run_study, timing_cases
+    from vproto.model.air_engine import load_air_engine
+    from vproto.studies.air_engine import run_study, timing_cases
     from vproto.assets import example_model
 
     ap = argparse.ArgumentParser()

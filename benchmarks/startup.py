@@ -31,9 +31,9 @@ except ImportError:  # a source checkout
 import mujoco
 
 import vproto
-from vproto.mujoco_build import build_spec
-from vproto.scenarios import Scenario, _controllers, _prepared
-from vproto.simulate import SimConfig, simulate
+from vproto.mujoco.build import build_spec
+from vproto.studies.scenarios import Scenario, _controllers, _prepared
+from vproto.sim.runtime import SimConfig, simulate
 
 
 def main(argv=None) -> int:

@@ -30,11 +30,11 @@ except ImportError:  # a source checkout: the repository root is the parent of b
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from vproto.errors import ModelError
-from vproto.excitation import excitation_vectors, excited_orders
-from vproto.lumped import LumpedTwin
-from vproto.machine import Machine
-from vproto.modelfile import load_machine
-from vproto.sweep import parse_rpm_range, sweep
+from vproto.lumped.excitation import excitation_vectors, excited_orders
+from vproto.lumped.twin import LumpedTwin
+from vproto.model.machine import Machine
+from vproto.model.files import load_machine
+from vproto.lumped.sweep import parse_rpm_range, sweep
 from vproto.units import RAD2DEG, rpm_to_rad_s
 
 RPM = "750:6500:250"
@@ -135,8 +135,8 @@ def main(argv: list[str] | None = None) -> int:
     # the same excitation for openTorsion, computed once outside its timing
     loads = [excitation_vectors(machine, r, orders) for r in rpm]
 
-    from vproto.excitation import _cylinder_spectra
-    from vproto.lumped import _cached_twin
+    from vproto.lumped.excitation import _cylinder_spectra
+    from vproto.lumped.twin import _cached_twin
 
     def cold():  # first sweep of a machine: twin, eigenbasis and spectra built from scratch
         _cylinder_spectra.cache_clear()

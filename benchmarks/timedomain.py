@@ -45,12 +45,12 @@ except ImportError:  # a source checkout: the repository root is the parent of b
 
 import mujoco
 
-from vproto import native
+from vproto.sim import kernel as native
 from vproto.assets import example_model
-from vproto.lumped import LumpedTwin
-from vproto.modelfile import load_machine
-from vproto.mujoco_build import build_spec
-from vproto.simulate import SimConfig, _initial_state, _kernel_plan, _Plan, default_controllers, simulate
+from vproto.lumped.twin import LumpedTwin
+from vproto.model.files import load_machine
+from vproto.mujoco.build import build_spec
+from vproto.sim.runtime import SimConfig, _initial_state, _kernel_plan, _Plan, default_controllers, simulate
 from vproto.units import RPM_PER_RAD_S
 
 

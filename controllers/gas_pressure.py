@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from vproto import slider_crank
-from vproto.machine import Cylinder
+from vproto.model import slider_crank
+from vproto.model.machine import Cylinder
 
 from vproto.controllers._jit import njit
 
@@ -47,7 +47,7 @@ def table_pressure(tables, tset, n_spd, n_ang, speeds, rpm, psi):
 
     ``tables`` holds ``n_sets × n_spd × n_ang`` values (set ``tset``); linear in
     angle (periodic over 4π) and in speed between the nearest tables, nearest
-    table outside — the same rule as :meth:`vproto.pressure.PressureTables.at`.
+    table outside — the same rule as :meth:`vproto.model.pressure.PressureTables.at`.
     """
     cycle = 4.0 * np.pi
     x = psi % cycle

@@ -14,8 +14,8 @@ from __future__ import annotations
 from dataclasses import replace
 
 import vproto
-from vproto import studies
-from vproto.report import TD_SPEEDS
+from vproto.studies import crank as studies
+from vproto.output.report import TD_SPEEDS
 
 i4 = vproto.load_machine(vproto.example_model("i4_crank"))
 runs = {"governor": studies.compare_with_sweep(i4, TD_SPEEDS),

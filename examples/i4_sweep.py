@@ -12,8 +12,7 @@ import sys
 from pathlib import Path
 
 import vproto
-from vproto import plots
-
+from vproto.output import plots
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "i4_sweep_out")
 out.mkdir(parents=True, exist_ok=True)
 rpm = vproto.parse_rpm_range("750:6500:250")

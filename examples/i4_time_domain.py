@@ -17,8 +17,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import vproto
-from vproto import studies
-
+from vproto.studies import crank as studies
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "i4_time_domain_out")
 out.mkdir(parents=True, exist_ok=True)
 machine = vproto.load_machine(vproto.example_model("i4_crank"))

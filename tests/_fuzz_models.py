@@ -209,11 +209,10 @@ def nodes(doc: dict) -> list[str]:
 
 def _schema_fields(doc: dict, path: tuple) -> list[str]:
     """Field names the loader knows for the table at ``path`` (so absent optional fields get fuzzed too)."""
-    from vproto import modelfile
-
+    from vproto.model import files as modelfile
     head = path[0] if path else None
     if "air_engine" in doc:
-        from vproto.airengine import model as am
+        from vproto.model import air_engine as am
 
         if not path:
             return sorted(am._TOP)
@@ -343,7 +342,7 @@ def _chain(doc: dict, n: int) -> None:
 def op_many(draw, doc: dict) -> str:
     """Many elements: a long chain of inertias and shafts, or many copies of one element.
 
-    At most 50 more nodes: the damped-mode pairing of vproto.modes is O(n^4) in Python (200 nodes take
+    At most 50 more nodes: the damped-mode pairing of vproto.lumped.modes is O(n^4) in Python (200 nodes take
     2-20 s; see the report of the fuzz campaign), elements that add no node up to 500 copies."""
     n = draw(st.sampled_from([2, 10, 50]))
     kinds = [k for k, v in doc.items() if _is_aot(v)]
@@ -462,8 +461,7 @@ def op_scale(draw, doc: dict) -> str:
 
 def op_section(draw, doc: dict) -> str:
     """A field of [analysis], [governor], [motor] or [[scenario]] (the table added first if missing)."""
-    from vproto import modelfile
-
+    from vproto.model import files as modelfile
     sec = draw(st.sampled_from(["analysis", "governor", "motor", "scenario"]))
     schema = {"analysis": modelfile.ANALYSIS, "governor": modelfile.GOVERNOR, "motor": modelfile.MOTOR,
               "scenario": modelfile.SCENARIO}[sec]

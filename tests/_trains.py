@@ -43,7 +43,7 @@ def geared_train(seed: int, *, gears: int = 1, zeta: float = 0.015, signs: tuple
     base = Machine(name="probe", inertias=tuple(inertias),
                    shafts=tuple(Shaft(name=s[0], between=(s[1], s[2]), stiffness=s[3]) for s in shafts),
                    gears=tuple(gear_list))
-    from vproto.lumped import LumpedTwin
+    from vproto.lumped.twin import LumpedTwin
 
     f1 = float(LumpedTwin.from_machine(base).natural_frequencies_hz[0])
     target = float(rng.uniform(*f1_range))
@@ -57,7 +57,7 @@ def geared_train(seed: int, *, gears: int = 1, zeta: float = 0.015, signs: tuple
                                       phase=float(rng.uniform(0, 2 * math.pi))))
         excitations.append(Excitation(at=last, order=2.0, amplitude=float(rng.uniform(20, 100)),
                                       phase=float(rng.uniform(0, 2 * math.pi))))
-    from vproto.machine import AnalysisSettings
+    from vproto.model.machine import AnalysisSettings
 
     return Machine(name=f"train{seed}", inertias=tuple(inertias),
                    shafts=tuple(Shaft(name=s[0], between=(s[1], s[2]), stiffness=s[3] * scale,
@@ -68,7 +68,7 @@ def geared_train(seed: int, *, gears: int = 1, zeta: float = 0.015, signs: tuple
 
 def resonance_rpm(machine: Machine, order: float) -> float:
     """Speed [rev/min] at which ``order`` meets the first flexible mode."""
-    from vproto.lumped import LumpedTwin
+    from vproto.lumped.twin import LumpedTwin
 
     return 60.0 * float(LumpedTwin.from_machine(machine).natural_frequencies_hz[0]) / order
 
@@ -76,8 +76,8 @@ def resonance_rpm(machine: Machine, order: float) -> float:
 def compare(machine: Machine, rpm: float, *, cycles: int | None = None, **config) -> tuple[np.ndarray, np.ndarray]:
     """(time domain, frequency domain) order amplitudes [rad], both (n_orders, n_nodes)."""
     import vproto
-    from vproto.order_analysis import order_analysis, settling_cycles
-    from vproto.simulate import SimConfig, simulate
+    from vproto.lumped.order_analysis import order_analysis, settling_cycles
+    from vproto.sim.runtime import SimConfig, simulate
 
     n = cycles if cycles is not None else settling_cycles(machine, rpm) + 20
     run = simulate(machine, SimConfig(rpm=rpm, cycles=n, **config))

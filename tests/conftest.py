@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from vproto.assets import example_model
-from vproto.modelfile import load_machine
+from vproto.model.files import load_machine
 
 
 @pytest.fixture(scope="session")

@@ -9,7 +9,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 import vproto
-from vproto.airengine.dyno import DISCARDED_CYCLES, held_run
+from vproto.sim.dyno import DISCARDED_CYCLES, held_run
 from vproto.cli import main
 
 pytestmark = pytest.mark.mujoco

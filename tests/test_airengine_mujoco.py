@@ -1,4 +1,4 @@
-"""The air engine in MuJoCo (``vproto.airengine``) against closed forms and its own balances.
+"""The air engine in MuJoCo (``vproto.mujoco.air_engine``) against closed forms and its own balances.
 
 The physics cores (nozzle, cylinder gas, cam law, valve area) are tested in
 ``test_air_engine_core.py``; here the assembled mechanism with its kernel is:
@@ -27,10 +27,10 @@ import pytest
 from numpy.testing import assert_allclose
 from vproto.controllers import air_engine as core
 
-from vproto.airengine.build import build, initial_qpos
-from vproto.airengine.kernel import PROBES, probe
-from vproto.airengine.model import load_air_engine, loads_air_engine
-from vproto.airengine.run import (
+from vproto.mujoco.air_engine import build, initial_qpos
+from vproto.sim.air_engine_kernel import PROBES, probe
+from vproto.model.air_engine import load_air_engine, loads_air_engine
+from vproto.sim.air_engine import (
     RK4_LIMIT,
     SAFETY,
     check_timestep,
@@ -45,7 +45,7 @@ pytestmark = pytest.mark.mujoco
 
 EPS = np.finfo(float).eps
 RPM = math.pi / 30.0
-# MuJoCo's soft equality constraints (vproto.mujoco_build: solref (5 dt, 1), solimp d = 0.9999): in
+# MuJoCo's soft equality constraints (vproto.mujoco.build: solref (5 dt, 1), solimp d = 0.9999): in
 # constraint space a1 + d (b v + k r) = (1 − d) a0, with k = 1/(d² τ² ζ²), τ = 5 dt, ζ = 1.  A constant
 # unconstrained relative acceleration a0 therefore leaves the violation r = (1 − d) a0 / (d k).
 D_IMP = 0.9999
@@ -117,7 +117,7 @@ def chain_forces(valve, y_follower, y_valve, psi, acc_follower=0.0):
     """Contact forces (cam, pushrod, rocker→valve) of an open valve train at the follower lift
     ``y_follower``, valve lift ``y_valve``, rocker angle ψ and follower acceleration ``acc_follower``
     (the valve's is i times it, the rocker's ÷ a): the springs of the model (valve and follower
-    springs with their preloads, rocker return spring 1 N m/rad, as in vproto.airengine.build)."""
+    springs with their preloads, rocker return spring 1 N m/rad, as in vproto.mujoco.air_engine)."""
     i, a = valve.rocker_ratio, valve.pushrod_arm
     f_valve = valve.spring_preload + valve.spring_stiffness * y_valve + valve.valve_mass * i * acc_follower
     m_rocker = valve.rocker_preload + 1.0 * psi + valve.rocker_inertia * acc_follower / (a * math.cos(psi))

@@ -1,4 +1,4 @@
-"""Rerun recording of an air-engine run (vproto.airengine.recording), read back with rerun's own reader.
+"""Rerun recording of an air-engine run (vproto.output.air_engine_recording), read back with rerun's own reader.
 
 One short run of the shipped example (0.4 s from rest, about 2000 samples)
 is recorded with ``max_frames = 500`` and checked: the file is a complete
@@ -22,13 +22,13 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from vproto.airengine import load_air_engine
+from vproto.model.air_engine import load_air_engine
 from vproto.assets import example_model
 
 rr = pytest.importorskip("rerun")
-from vproto.airengine import recording
-from vproto.airengine.build import VALVE_Y, VALVES, _cam_mesh, build
-from vproto.airengine.run import simulate
+from vproto.output import air_engine_recording as recording
+from vproto.mujoco.air_engine import VALVE_Y, VALVES, _cam_mesh, build
+from vproto.sim.air_engine import simulate
 
 pytestmark = pytest.mark.mujoco
 

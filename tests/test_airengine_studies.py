@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from vproto.airengine.model import AirEngine, load_air_engine, loads_air_engine
-from vproto.airengine.run import simulate
-from vproto.airengine.studies import (
+from vproto.model.air_engine import AirEngine, load_air_engine, loads_air_engine
+from vproto.sim.air_engine import simulate
+from vproto.studies.air_engine import (
     case_engine,
     engine_case,
     fit_power_law,
@@ -92,7 +92,7 @@ def test_doe_local_and_dask_agree_and_resume(engine, tmp_path):
     pytest.importorskip("dask.distributed")
     from dask.distributed import Client, LocalCluster
 
-    from vproto.doe import load_results
+    from vproto.studies.doe import load_results
 
     cases = _short_cases(engine, n=3)
     serial = run_study(cases, tmp_path / "serial", executor="serial", progress=False)
@@ -107,7 +107,7 @@ def test_doe_local_and_dask_agree_and_resume(engine, tmp_path):
     # resume: one record removed, only that case runs again
     victim = recs[0].path
     victim.unlink()
-    from vproto.doe import run_cases
+    from vproto.studies.doe import run_cases
 
     again = run_cases(engine_case, cases, tmp_path / "dask", executor="serial", progress=False)
     assert sum(not r.cached for r in again) == 1
@@ -115,7 +115,7 @@ def test_doe_local_and_dask_agree_and_resume(engine, tmp_path):
 
 
 def test_failing_case_is_reported_with_its_parameters(engine, tmp_path):
-    from vproto.doe import run_cases
+    from vproto.studies.doe import run_cases
 
     cases = _short_cases(engine, n=2)
     cases[1]["engine"]["settings.timestep"] = 5e-4  # beyond the RK4 limit: refused by the run

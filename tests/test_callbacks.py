@@ -18,12 +18,12 @@ import pytest
 from numpy.testing import assert_allclose
 
 from vproto.assets import example_model
-from vproto.callbacks import load_callback, rigid_harmonics
+from vproto.sim.callbacks import load_callback, rigid_harmonics
 from vproto.cli import main
 from vproto.errors import SimulationError
-from vproto.machine import Excitation
-from vproto.modelfile import load_machine
-from vproto.simulate import SimConfig, simulate
+from vproto.model.machine import Excitation
+from vproto.model.files import load_machine
+from vproto.sim.runtime import SimConfig, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 CALLBACKS = ROOT / "examples" / "callbacks.py"

@@ -1,4 +1,4 @@
-"""Single-zone cylinder-pressure model (vproto.combustion) and the shipped tables.
+"""Single-zone cylinder-pressure model (vproto.model.combustion) and the shipped tables.
 
 Tolerances:
 
@@ -26,9 +26,9 @@ import numpy as np
 import pytest
 from scipy.integrate import simpson
 
-from vproto.combustion import (REGENERATE, EngineCombustion, main, pressure_trace,
+from vproto.model.combustion import (REGENERATE, EngineCombustion, main, pressure_trace,
                                simulate_cycle, summary_table, write_tables)
-from vproto.pressure import BAR, load_pressure_tables
+from vproto.model.pressure import BAR, load_pressure_tables
 
 ROOT = Path(__file__).resolve().parents[1]
 TABLES = ROOT / "examples" / "pressure"
@@ -45,7 +45,7 @@ def _closed_samples(res, n: int = 20001) -> dict[str, np.ndarray]:
 
 @pytest.mark.analytic
 def test_volume_is_the_exact_slider_crank():
-    from vproto.slider_crank import dx_dtheta, piston_position
+    from vproto.model.slider_crank import dx_dtheta, piston_position
 
     th = np.linspace(0.0, 4.0 * np.pi, 2001)
     r, l, A = BASE.crank_radius, BASE.rod_length, BASE.piston_area

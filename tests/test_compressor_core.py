@@ -7,8 +7,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from vproto.controllers.compressor import cycle_pressure, indicated_work
-from vproto import slider_crank
-
+from vproto.model import slider_crank
 pytestmark = pytest.mark.analytic
 
 PS, PD, N = 1.0e5, 3.5e5, 1.3

@@ -29,16 +29,17 @@ import pytest
 from numpy.testing import assert_allclose
 
 import vproto
-from vproto import compressor, slider_crank
+from vproto.model import compressor
+from vproto.model import slider_crank
 from vproto.assets import example_model
 from vproto.controllers.compressor import indicated_work as chamber_work
 from vproto.controllers.gas_pressure import pressure_angle
 from vproto.errors import ModelError
-from vproto.lumped import LumpedTwin, assemble_machine, with_viscous_dampers
-from vproto.machine import (
+from vproto.lumped.twin import LumpedTwin, assemble_machine, with_viscous_dampers
+from vproto.model.machine import (
     AnalysisSettings, CompressorLoad, Coupling, Cylinder, Inertia, Load, Machine, Shaft, ViscousDamper,
 )
-from vproto.modelfile import load_machine, loads_machine
+from vproto.model.files import load_machine, loads_machine
 
 EXAMPLE = example_model("compressor_startup")
 
@@ -366,7 +367,7 @@ def test_equivalent_pressure_cycle_work(kw):
     assert_allclose(_table_work(cyl), closed, rtol=1e-4)
     # the same work as the mean gas torque of the cylinder: <T> = −W / 2π
     theta = np.arange(3600) * (2 * math.pi / 3600)
-    from vproto.excitation import cylinder_torque
+    from vproto.lumped.excitation import cylinder_torque
 
     mean = float(np.mean(cylinder_torque(cyl, 375.0, theta, inertia=False)))
     assert_allclose(-2 * math.pi * mean, closed, rtol=1e-4)
@@ -481,7 +482,7 @@ def test_viscous_damper_rigid_modes_and_sweep(example):
     rpm = vproto.parse_rpm_range("30:450:30")
     res = vproto.sweep(m, rpm)
     twin = LumpedTwin.from_machine(m)
-    from vproto.excitation import excitation_vectors
+    from vproto.lumped.excitation import excitation_vectors
 
     F = excitation_vectors(m, rpm, res.orders)
     T = twin.transform
@@ -515,7 +516,7 @@ def test_viscous_damper_free_train_sweep_is_exact():
 def test_viscous_damper_mujoco_ring_is_hinged_to_housing():
     import mujoco
 
-    from vproto.mujoco_build import build_spec
+    from vproto.mujoco.build import build_spec
 
     m = _with_viscous_damper()
     build = build_spec(m)
@@ -546,7 +547,7 @@ def test_mount_and_stator_errors(tmp_path):
     import textwrap
 
     from vproto.errors import ModelError
-    from vproto.modelfile import load_machine
+    from vproto.model.files import load_machine
 
     base = textwrap.dedent("""
         name = "m"

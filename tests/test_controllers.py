@@ -4,8 +4,8 @@
   ``PressureTables.at`` (the sweep's rule: linear in angle, periodic over
   720 deg, linear in speed between tables, nearest table outside) once the
   tables are resampled on the kernel's uniform grid;
-* ``governor_torque`` is the spring-damper / PI law of ``vproto.governor``;
-* ``vproto.native.kernel_torques`` writes, for a small machine, exactly the
+* ``governor_torque`` is the spring-damper / PI law of ``vproto.lumped.governor``;
+* ``vproto.sim.kernel.kernel_torques`` writes, for a small machine, exactly the
   generalised forces the controllers stand for: ``−p·A`` on the piston slide,
   ``c·Ω_ref`` of the reference dampers, ``A cos(n θ_ref + φ)`` and the
   governor torque on the node's hinge and every ancestor hinge (the nested
@@ -25,10 +25,10 @@ import pytest
 from vproto.assets import example_model
 from vproto.controllers.gas_pressure import piston_gas_force, pressure_angle, resample_tables, table_pressure
 from vproto.controllers.governor import governor_torque
-from vproto.excitation import table_weights
-from vproto.modelfile import load_machine
-from vproto.pressure import PressureTable, PressureTables
-from vproto.simulate import TABLE_POINTS
+from vproto.lumped.excitation import table_weights
+from vproto.model.files import load_machine
+from vproto.model.pressure import PressureTable, PressureTables
+from vproto.sim.runtime import TABLE_POINTS
 
 pytestmark = pytest.mark.analytic
 
@@ -147,7 +147,7 @@ def test_governor_torque_formula_and_pi_equivalence():
 def _small_machine(i4):
     """Three nodes in a chain, one slider-crank (with a kinematic offset) on the middle one, an
     absolute damper, two harmonic excitations and a governor at the end node."""
-    from vproto.machine import Cylinder, Damper, Excitation, Governor, Inertia, Machine, Shaft
+    from vproto.model.machine import Cylinder, Damper, Excitation, Governor, Inertia, Machine, Shaft
 
     cyl = i4.cylinders[0]
     return Machine(
@@ -168,10 +168,10 @@ def _small_machine(i4):
 @pytest.mark.mujoco
 @pytest.mark.parametrize("misfire", [(), ("c1",)])
 def test_kernel_torques_are_the_controllers_generalised_forces(i4, misfire):
-    from vproto import slider_crank
-    from vproto.mujoco_build import build_spec
-    from vproto.native import kernel_torques
-    from vproto.simulate import SimConfig, _kernel_plan, _Plan, default_controllers
+    from vproto.model import slider_crank
+    from vproto.mujoco.build import build_spec
+    from vproto.sim.kernel import kernel_torques
+    from vproto.sim.runtime import SimConfig, _kernel_plan, _Plan, default_controllers
 
     m = _small_machine(i4)
     rpm = 2600.0

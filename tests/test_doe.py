@@ -1,4 +1,4 @@
-"""vproto.doe: orthogonal arrays, grey relational analysis, the sweep runner (serial, local pool, Dask)."""
+"""vproto.studies.doe: orthogonal arrays, grey relational analysis, the sweep runner (serial, local pool, Dask)."""
 
 from __future__ import annotations
 
@@ -13,8 +13,8 @@ import _doe_cases as cases_mod
 import numpy as np
 import pytest
 
-from vproto import doe
-from vproto.doe import (
+from vproto.studies import doe
+from vproto.studies.doe import (
     ORTHOGONAL_ARRAYS,
     CaseFunctionError,
     DesignError,

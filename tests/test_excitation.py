@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from vproto.excitation import cylinder_harmonics, cylinder_torque, excitation_vectors, excited_orders
+from vproto.lumped.excitation import cylinder_harmonics, cylinder_torque, excitation_vectors, excited_orders
 
 pytestmark = pytest.mark.analytic
 

@@ -18,9 +18,9 @@ from numpy.testing import assert_allclose
 import vproto
 from vproto.assets import example_model
 from vproto.errors import ModelError
-from vproto.lumped import ACCURACY_LOSS, LumpedTwin
-from vproto.machine import Inertia, Mount, Shaft, ViscousDamper
-from vproto.rigid_motion import rigid_body_mode_count
+from vproto.lumped.twin import ACCURACY_LOSS, LumpedTwin
+from vproto.model.machine import Inertia, Mount, Shaft, ViscousDamper
+from vproto.model.rigid_motion import rigid_body_mode_count
 
 pytestmark = pytest.mark.analytic
 
@@ -71,7 +71,7 @@ def test_beyond_the_accuracy_limit_the_stiff_shaft_is_named(i4, k0):
 def test_rigid_modes_are_counted_from_the_structure(i4):
     assert rigid_body_mode_count(i4) == 1
     ring = ViscousDamper(name="ring", at="throw4", ring_inertia=0.01, damping=5.0)
-    from vproto.lumped import with_viscous_dampers
+    from vproto.lumped.twin import with_viscous_dampers
 
     assert rigid_body_mode_count(with_viscous_dampers(i4, ring)) == 2  # the ring turns freely (no stiffness)
     held = replace(i4, inertias=i4.inertias + (Inertia(name="frame", inertia=1.0),),

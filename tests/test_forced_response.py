@@ -7,7 +7,7 @@ conditioning of these 2 × 2 systems at the chosen speeds is ≲ 1e3, i.e.
 round-off ≲ 1e-13); limits and sampled maxima get a tolerance derived in the
 test from the neglected term.
 
-Conventions (``vproto.sweep``): an ``[[excitation]]`` of amplitude ``A``,
+Conventions (``vproto.lumped.sweep``): an ``[[excitation]]`` of amplitude ``A``,
 phase ``φ`` and order ``n`` is the torque ``A cos(n θ + φ)`` = ``Re(A e^{iφ}
 e^{i n Ω t})``; the response phasor ``X`` means ``θ(t) = Re(X e^{i n Ω t})``;
 a shaft ``between = [a, b]`` carries ``(k + i ω c)(Xa − Xb)``.
@@ -22,9 +22,9 @@ import pytest
 from numpy.testing import assert_allclose
 from scipy.optimize import minimize_scalar
 
-from vproto.machine import Damper, Excitation, Gear, Inertia, Machine, Shaft
-from vproto.modelfile import loads_machine
-from vproto.sweep import sweep
+from vproto.model.machine import Damper, Excitation, Gear, Inertia, Machine, Shaft
+from vproto.model.files import loads_machine
+from vproto.lumped.sweep import sweep
 
 pytestmark = pytest.mark.analytic
 

@@ -51,10 +51,10 @@ from hypothesis import strategies as st
 from hypothesis.errors import UnsatisfiedAssumption
 
 import vproto
-from vproto.airengine.model import load_air_engine
+from vproto.model.air_engine import load_air_engine
 from vproto.cli import main
 from vproto.errors import ModelError
-from vproto.modelfile import load_machine
+from vproto.model.files import load_machine
 
 from _fuzz_models import (
     CRANK, EXAMPLES, Case, air_engine_cases, dumps, example_doc, model_cases, pressure_cases, text_cases,
@@ -263,7 +263,7 @@ class WouldRun(Exception):
 
 
 def _air_engine_run_stub(engine, *, duration=None, **kw):
-    """Stands in for vproto.airengine.run.simulate: what the CLI's checks let through must be a sane run."""
+    """Stands in for vproto.sim.air_engine.simulate: what the CLI's checks let through must be a sane run."""
     d = engine.settings.duration if duration is None else duration
     assert isinstance(d, float) and math.isfinite(d) and 0 < d <= 3600.0, \
         f"an air-engine run of {d!r} s got past the checks (the model file allows up to 3600 s)"
@@ -399,7 +399,7 @@ def run_cli_case(cc: CliCase) -> str:
         model = _model_argument(cc, folder)
         argv = [a.replace("{model}", model).replace("{tmp}", str(folder)) for a in cc.argv]
         if argv[0] == "sweep":  # a valid but long sweep is not what this property is about
-            from vproto.sweep import parse_rpm_range
+            from vproto.lumped.sweep import parse_rpm_range
 
             try:
                 if parse_rpm_range(argv[argv.index("--rpm") + 1]).size > 400:
@@ -408,8 +408,8 @@ def run_cli_case(cc: CliCase) -> str:
                 pass
         out, err = io.StringIO(), io.StringIO()
         with budget(repr(cc)):
-            with mock.patch("vproto.mujoco_build.build_spec", side_effect=WouldRun("stub")), \
-                    mock.patch("vproto.airengine.run.simulate", _air_engine_run_stub), \
+            with mock.patch("vproto.mujoco.build.build_spec", side_effect=WouldRun("stub")), \
+                    mock.patch("vproto.sim.air_engine.simulate", _air_engine_run_stub), \
                     contextlib.redirect_stdout(out), contextlib.redirect_stderr(err), warnings.catch_warnings():
                 warnings.simplefilter("default")  # as a real process shows them: on stderr, not to pytest
                 warnings.showwarning = _show_on_stderr
@@ -481,7 +481,7 @@ REGRESSIONS = [
                  id="int-digits-limit"),
     pytest.param("compressor_startup", _text(lambda b: b"deep" + b".a" * 50000 + b" = 1\n" + b), id="dotted-key"),
     pytest.param("air_engine", _text(lambda b: b"deep" + b'."a"' * 50000 + b" = 1\n" + b), id="air-dotted-key"),
-    # airengine.model.load_air_engine: read as UTF-8 with ModelError, nesting and number limits
+    # model.air_engine.load_air_engine: read as UTF-8 with ModelError, nesting and number limits
     pytest.param("air_engine", _text(lambda b: b.decode().encode("utf-16")), id="air-utf16"),
     pytest.param("air_engine", _text(lambda b: b"# gr\xf6\xdfe\n" + b), id="air-latin1"),
     pytest.param("air_engine", _text(lambda b: bytes(range(256))), id="air-binary"),
@@ -491,9 +491,9 @@ REGRESSIONS = [
     pytest.param("i4_crank", _set(("inertia", 0, "inertia"), 1.2e-303), id="tiny-inertia"),
     pytest.param("i4_crank_damper", _set(("tuned_damper", 0, "ring_inertia"), "3e-300 kg*mm^2"),
                  id="tiny-ring-inertia"),
-    # airengine.model._Loader.section: the internal Studies.timing_levels was taken as a file field (KeyError)
+    # model.air_engine._Loader.section: the internal Studies.timing_levels was taken as a file field (KeyError)
     pytest.param("air_engine", _set(("study", "timing_levels"), 1e16), id="air-internal-field"),
-    # airengine.model.Geometry: a subnormal stroke loaded, its rod length underflowed to 0
+    # model.air_engine.Geometry: a subnormal stroke loaded, its rod length underflowed to 0
     pytest.param("air_engine", _set(("geometry", "stroke"), 5e-324), id="air-subnormal-stroke"),
     # modelfile._Loader.governor: frequency/damping_ratio on a train held by a [[mount]] (NaN, RuntimeWarning)
     pytest.param("i4_crank", lambda doc: dumps({**doc, "mount": [{"at": "nose", "stiffness": "1e6 N*m/rad"}]})
@@ -522,7 +522,7 @@ def test_regressions(example, mutate):
 
 
 def test_an_air_engine_file_that_is_not_text_is_not_an_air_engine_file(tmp_path):
-    from vproto.airengine import is_air_engine_file
+    from vproto.model.air_engine import is_air_engine_file
 
     (tmp_path / "deep.toml").write_text("air_engine" + ".a" * 50000 + " = 1\n")
     (tmp_path / "bin.toml").write_bytes(bytes(range(256)))

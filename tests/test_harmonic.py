@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from vproto.harmonic import HarmonicSolver
+from vproto.lumped.harmonic import HarmonicSolver
 
 pytestmark = pytest.mark.analytic
 

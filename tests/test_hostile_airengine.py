@@ -22,8 +22,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vproto.airengine import air_engine_hint
-from vproto.airengine.model import load_air_engine
+from vproto.model.air_engine import air_engine_hint
+from vproto.model.air_engine import load_air_engine
 from vproto.assets import example_model
 from vproto.cli import main
 from vproto.errors import ModelError, OptionError, VprotoError
@@ -236,7 +236,7 @@ def test_doe_workers_exit_when_the_parent_is_killed_and_the_rerun_resumes(tmp_pa
 
 def test_run_cases_local_workers_have_the_parent_watch(tmp_path):
     """The worker initializer is in place for the local pool (workers report their watcher thread)."""
-    from vproto.doe import run_cases
+    from vproto.studies.doe import run_cases
 
     res = run_cases(_watch_threads, [{"i": 0}, {"i": 1}], tmp_path, executor="local", workers=2, progress=False)
     assert all(r.ok and r.result["watch"] for r in res)
@@ -476,7 +476,7 @@ def test_duplicate_model_names_are_refused(capsys, tmp_path):
 
 
 def test_air_engine_report_stays_under_out_and_a_killed_rerun_is_marked(tmp_path):
-    from vproto.airengine.report import air_engine_report
+    from vproto.output.air_engine_report import air_engine_report
 
     model = cheap_report(tmp_path / "cheap.toml", LONG)
     out = tmp_path / "x" / "y" / "report"
@@ -549,7 +549,7 @@ def test_output_folder_helper(tmp_path):
 
 
 def test_doe_errors_live_in_vproto_errors():
-    import vproto.doe as doe
+    import vproto.studies.doe as doe
     import vproto.errors as errors
 
     assert doe.DesignError is errors.DesignError and doe.CaseFunctionError is errors.CaseFunctionError

@@ -23,7 +23,7 @@ import vproto
 from vproto.cli import main
 from vproto.errors import ModelError, SimulationError
 from vproto.io import json_text
-from vproto.modelfile import load_machine
+from vproto.model.files import load_machine
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 pytestmark = pytest.mark.validation
@@ -322,7 +322,7 @@ def test_every_shipped_example_passes_the_plausibility_bounds():
 
 
 def test_python_api_gets_the_same_bounds_as_files():
-    from vproto.machine import Cylinder, Inertia
+    from vproto.model.machine import Cylinder, Inertia
 
     with pytest.raises(ModelError, match="at most 1e\\+09"):
         Inertia(name="x", inertia=1e300)
@@ -344,7 +344,7 @@ def test_export_mjcf_takes_every_machine_kind(tmp_path, capsys):
 def test_a_tuned_governor_is_tuned_on_its_own_node(tmp_path, i4_text):
     """frequency/damping_ratio give the rigid train, referred to the governor's node, that frequency:
     k = J_at (2π f)²; at the nose of the ungeared I4 J_at is the whole train's inertia too."""
-    from vproto.governor import rigid_inertia
+    from vproto.lumped.governor import rigid_inertia
 
     at_nose = load_machine(_model(tmp_path, i4_text.replace('at = "flywheel"\nfrequency', 'at = "nose"\nfrequency')))
     assert at_nose.governor.at == "nose"

@@ -12,7 +12,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 import vproto
-from vproto.report import run_report
+from vproto.output.report import run_report
 
 ROOT = Path(__file__).resolve().parents[1]
 RPM = vproto.parse_rpm_range("750:6500:250")
@@ -33,7 +33,7 @@ def test_damper_splits_the_first_mode(i4, i4_damper):
     assert_allclose(f[:2], [363.0, 597.0], atol=0.5)
     # the ring is tuned to 0.9 f1 by construction: k = (2π·0.9·f1)²·I_ring
     td = i4_damper.tuned_dampers[0]
-    k = vproto.lumped.tuned_damper_stiffness(i4_damper)[td.name]
+    k = vproto.lumped.twin.tuned_damper_stiffness(i4_damper)[td.name]
     assert_allclose(np.sqrt(k / td.ring_inertia) / (2 * np.pi), 0.9 * f1, rtol=1e-12)
 
 

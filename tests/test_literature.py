@@ -33,9 +33,9 @@ import pytest
 from numpy.testing import assert_allclose
 from scipy.optimize import brentq
 
-from vproto.lumped import LumpedTwin
-from vproto.machine import Gear, Inertia, Machine, Shaft
-from vproto.modelfile import loads_machine
+from vproto.lumped.twin import LumpedTwin
+from vproto.model.machine import Gear, Inertia, Machine, Shaft
+from vproto.model.files import loads_machine
 
 pytestmark = pytest.mark.literature
 

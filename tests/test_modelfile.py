@@ -12,7 +12,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from vproto.errors import ModelError
-from vproto.modelfile import load_machine, loads_machine
+from vproto.model.files import load_machine, loads_machine
 
 pytestmark = pytest.mark.validation
 
@@ -237,7 +237,7 @@ def test_analysis_section_errors(tmp_path):
 
 
 def test_python_api_errors_without_file():
-    from vproto.machine import Inertia
+    from vproto.model.machine import Inertia
 
     with pytest.raises(ModelError, match=re.escape("[[inertia]] 'x': field 'inertia': expected a positive inertia")):
         Inertia(name="x", inertia=-1.0)

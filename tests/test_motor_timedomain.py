@@ -7,8 +7,8 @@ import pytest
 from numpy.testing import assert_allclose
 
 from vproto.controllers import induction_motor as im
-from vproto.machine import Inertia, Machine, Shaft
-from vproto.simulate import InductionMotor, LoadTorque, SimConfig, simulate
+from vproto.model.machine import Inertia, Machine, Shaft
+from vproto.sim.runtime import InductionMotor, LoadTorque, SimConfig, simulate
 
 pytestmark = pytest.mark.mujoco
 
@@ -104,8 +104,8 @@ def test_stator_reaction_on_a_mounted_frame():
     """[motor] stator = "frame" with a [[mount]]: the frame carries −T. In steady running its mean angle is
     −T_load / k_mount (the motor's mean torque equals the load), and the lumped twin has the frame's own
     mode sqrt(k/J) next to the train's."""
-    from vproto.lumped import LumpedTwin
-    from vproto.machine import Mount
+    from vproto.lumped.twin import LumpedTwin
+    from vproto.model.machine import Mount
 
     J1, J2, Jf, kf = 1500.0, 500.0, 4000.0, 4.0e7
     m = Machine(name="framed", inertias=(Inertia(name="motor", inertia=J1), Inertia(name="load", inertia=J2),

@@ -16,12 +16,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from vproto import slider_crank
+from vproto.model import slider_crank
 from vproto.errors import BuildError
-from vproto.lumped import tuned_damper_stiffness
-from vproto.machine import Damper, Gear, Inertia, Machine, Shaft, TunedDamper
-from vproto.meshes import build_meshes, generate_meshes, stl_bytes
-from vproto.mujoco_build import SOLIMP, MujocoBuild, build_spec, constraint_solref, export_mjcf, gear_solref
+from vproto.lumped.twin import tuned_damper_stiffness
+from vproto.model.machine import Damper, Gear, Inertia, Machine, Shaft, TunedDamper
+from vproto.mujoco.meshes import build_meshes, generate_meshes, stl_bytes
+from vproto.mujoco.build import SOLIMP, MujocoBuild, build_spec, constraint_solref, export_mjcf, gear_solref
 
 pytestmark = pytest.mark.mujoco
 

@@ -26,10 +26,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from vproto.lumped import LumpedTwin
-from vproto.machine import Damper, Inertia, Machine, Shaft
-from vproto.mujoco_build import SOLIMP, build_spec, constraint_solref
-from vproto.mujoco_modes import linearize, linearize_build, mujoco_modes
+from vproto.lumped.twin import LumpedTwin
+from vproto.model.machine import Damper, Inertia, Machine, Shaft
+from vproto.mujoco.build import SOLIMP, build_spec, constraint_solref
+from vproto.mujoco.linearise import linearize, linearize_build, mujoco_modes
 
 from test_mujoco_build import eccentric, geared_machine, loop_machine
 

@@ -19,10 +19,10 @@ import pytest
 from matplotlib.figure import Figure
 from numpy.testing import assert_allclose
 
-from vproto import plots
-from vproto.lumped import LumpedTwin
-from vproto.machine import Excitation, Inertia, Machine, Shaft
-from vproto.sweep import parse_rpm_range, sweep
+from vproto.output import plots
+from vproto.lumped.twin import LumpedTwin
+from vproto.model.machine import Excitation, Inertia, Machine, Shaft
+from vproto.lumped.sweep import parse_rpm_range, sweep
 
 RPM = "750:6500:250"
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -284,7 +284,7 @@ def test_no_global_matplotlib_state(res, modal, res_damper):
 
 
 def test_import_does_not_pull_pyplot():
-    code = "import sys, vproto.plots; assert 'matplotlib.pyplot' not in sys.modules, 'pyplot imported'"
+    code = "import sys, vproto.output.plots; assert 'matplotlib.pyplot' not in sys.modules, 'pyplot imported'"
     src = str(Path(__file__).resolve().parents[1])
     env = {"PYTHONPATH": src, "MPLBACKEND": "", "PATH": "/usr/bin:/bin"}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=60)

@@ -1,4 +1,4 @@
-"""Rerun recordings of simulations and mode shapes (vproto.rerun_io), read back with rerun's own reader."""
+"""Rerun recordings of simulations and mode shapes (vproto.output.recording), read back with rerun's own reader."""
 
 from __future__ import annotations
 
@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 
 import vproto
-from vproto.mujoco_build import build_spec
-from vproto.simresult import SimResult
+from vproto.mujoco.build import build_spec
+from vproto.results.sim import SimResult
 
 rr = pytest.importorskip("rerun")
-from vproto import rerun_io  # noqa: E402
-from vproto.rerun_io import wxyz_to_xyzw  # noqa: E402
+from vproto.output import recording as rerun_io # noqa: E402
+from vproto.output.recording import wxyz_to_xyzw  # noqa: E402
 
 pytestmark = pytest.mark.mujoco
 
@@ -387,5 +387,5 @@ def test_mode_recording_arguments(modes, build, tmp_path):
 
 
 def test_import_vproto_does_not_import_rerun():
-    code = "import sys, vproto, vproto.rerun_io; assert 'rerun' not in sys.modules, 'rerun imported'"
+    code = "import sys, vproto, vproto.output.recording; assert 'rerun' not in sys.modules, 'rerun imported'"
     subprocess.run([sys.executable, "-c", code], check=True, cwd=str(__import__("pathlib").Path(__file__).parents[1]))

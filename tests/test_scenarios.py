@@ -9,7 +9,7 @@ import pytest
 
 import vproto
 from vproto.assets import example_model
-from vproto.scenarios import Scenario, run_scenario
+from vproto.studies.scenarios import Scenario, run_scenario
 
 pytestmark = pytest.mark.mujoco
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import mujoco
 import pytest
 
-from vproto.shipped import regenerate
+from vproto.mujoco.shipped import regenerate
 
 pytestmark = pytest.mark.mujoco
 
@@ -19,10 +19,10 @@ def test_shipped_assets_are_up_to_date(tmp_path):
     fresh = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*") if p.is_file())
     shipped = sorted(p.relative_to(ROOT) for sub in ("mjcf", "meshes") for p in (ROOT / sub).rglob("*")
                      if p.is_file())
-    assert fresh == shipped, "regenerate with: python -m vproto.shipped"
+    assert fresh == shipped, "regenerate with: python -m vproto.mujoco.shipped"
     for rel in fresh:
         assert (tmp_path / rel).read_bytes() == (ROOT / rel).read_bytes(), \
-            f"{rel} is stale; regenerate with: python -m vproto.shipped"
+            f"{rel} is stale; regenerate with: python -m vproto.mujoco.shipped"
 
 
 @pytest.mark.parametrize("scene", sorted(str(p.relative_to(ROOT)) for p in (ROOT / "mjcf").glob("*/scene.xml")))

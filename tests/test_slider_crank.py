@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from vproto import slider_crank as sc
-
+from vproto.model import slider_crank as sc
 pytestmark = pytest.mark.analytic
 
 R, L = 0.04, 0.13

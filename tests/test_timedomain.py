@@ -33,14 +33,14 @@ import mujoco
 import numpy as np
 import pytest
 
-from vproto import slider_crank
+from vproto.model import slider_crank
 from vproto.assets import example_model
 from vproto.errors import ModelError, SimulationError
-from vproto.lumped import LumpedTwin
-from vproto.machine import Damper, Excitation, Governor, Inertia, Machine, Shaft
-from vproto.modelfile import load_machine
-from vproto.mujoco_build import build_spec
-from vproto.simulate import SimConfig, simulate
+from vproto.lumped.twin import LumpedTwin
+from vproto.model.machine import Damper, Excitation, Governor, Inertia, Machine, Shaft
+from vproto.model.files import load_machine
+from vproto.mujoco.build import build_spec
+from vproto.sim.runtime import SimConfig, simulate
 
 pytestmark = pytest.mark.mujoco
 
@@ -288,8 +288,8 @@ def test_gas_torque_on_the_crank_from_the_simulated_piston_force(i4, i4_runs):
     residual; measured 2.3e-5).  The force F itself is what the kernel applied (kernel_torques at the
     same state: 4e-15 relative).
     """
-    from vproto.native import kernel_torques
-    from vproto.simulate import _kernel_plan, _Plan, default_controllers
+    from vproto.sim.kernel import kernel_torques
+    from vproto.sim.runtime import _kernel_plan, _Plan, default_controllers
 
     r = i4_runs[3000.0]
     h = r.meta["timestep"]
@@ -413,9 +413,9 @@ def test_steady_state_orders_match_the_sweep(rpm):
       influence (its spring and damper in the linear solution) ± the above: measured max 0.97 %
       at 3000 rev/min, 0.11 % at 2700, 0.33 % at 4000 — within the issue's 3 %.
     """
-    from vproto.governor import tuned_governor
-    from vproto.order_analysis import order_analysis
-    from vproto.sweep import sweep
+    from vproto.lumped.governor import tuned_governor
+    from vproto.lumped.order_analysis import order_analysis
+    from vproto.lumped.sweep import sweep
 
     base = _linear_train(None)
     k, c = tuned_governor(base, 1.0, 0.5, at="d")
@@ -445,8 +445,8 @@ def test_without_a_governor_the_hold_leaves_every_order_phasor_as_the_sweep_has_
     bound.  With the former default governor (a spring and damper at 1 % of the lowest excited
     frequency) node 'a' at order 2 was 12 % off, where its rigid-body and elastic parts nearly
     cancel (|X| = 6.7e-5 rad).  Measured ≤ 3e-5 of the largest phasor."""
-    from vproto.order_analysis import order_analysis
-    from vproto.sweep import sweep
+    from vproto.lumped.order_analysis import order_analysis
+    from vproto.lumped.sweep import sweep
 
     rpm = 3000.0
     m = _linear_train(None)
@@ -499,7 +499,7 @@ def test_speed_ramp_follows_the_driver(i4):
     """
     from scipy.integrate import solve_ivp
 
-    from vproto.excitation import cylinder_torque
+    from vproto.lumped.excitation import cylinder_torque
 
     r0, r1, T = 2000.0, 3000.0, 0.2
     r = simulate(i4, SimConfig(rpm=r0, rpm_end=r1, ramp_time=T, duration=0.6))

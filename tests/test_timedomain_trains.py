@@ -1,13 +1,13 @@
 """The MuJoCo time domain on trains other than the I4: gears of either sign, light damping, resonance.
 
 Every order amplitude at every node of a steady-state run must equal the
-lumped twin's forced response (``vproto.sweep``): the trains here are linear
+lumped twin's forced response (``vproto.lumped.sweep``): the trains here are linear
 (no slider-cranks), so the only differences are the integrator's and the gear
 constraints' errors.  Their laws, at the default step (h ≤ 8e-5 s, RK4):
 
 * RK4 phase error of a mode ``(ωh)⁴/120`` (1e-7 at 60 Hz);
 * gear-equality compliance ``(2π f tc)²/6`` with ``tc = h``
-  (:func:`vproto.simulate.expected_gear_error`, 1.3e-4 at 60 Hz);
+  (:func:`vproto.sim.runtime.expected_gear_error`, 1.3e-4 at 60 Hz);
 * near a resonance the response amplifies a frequency error ε by
   ``|d ln H / d ln ω_n| ≈ 2r²(1 − r²)/((1 − r²)² + (2ζr)²)``: 17 at r = 0.95,
   ζ = 1.5 %, and ``1/(2ζ²)``-like at the peak.
@@ -16,7 +16,7 @@ The acceptance tolerance is 0.5 % (the bound above, 17 × 1.3e-4 ≈ 2e-3 at
 r = 0.95, is below it); the errors measured when these tests were written are
 2e-8 … 5e-5 and are in each docstring (before: 20–800x off with shafts beyond
 a gear, 1–15 % from the default governor, 0.27 % from the gears' solref).  The
-mean-speed hold (:class:`vproto.simulate.MeanSpeedHold`) adds nothing at any
+mean-speed hold (:class:`vproto.sim.runtime.MeanSpeedHold`) adds nothing at any
 order: that is what these tests prove, with gears on both sides of which
 shafts carry inertias.
 """
@@ -36,10 +36,10 @@ from numpy.testing import assert_allclose
 import vproto
 from vproto import Excitation, Gear, Inertia, Machine, Shaft
 from vproto.errors import ModelError
-from vproto.governor import HOLD_RADIUS, hold_gains, hold_loop_radius, hold_settling_cycles
-from vproto.lumped import LumpedTwin
-from vproto.machine import AnalysisSettings, Mount
-from vproto.rigid_motion import rigid_motion
+from vproto.lumped.governor import HOLD_RADIUS, hold_gains, hold_loop_radius, hold_settling_cycles
+from vproto.lumped.twin import LumpedTwin
+from vproto.model.machine import AnalysisSettings, Mount
+from vproto.model.rigid_motion import rigid_motion
 
 from _trains import compare, geared_train, resonance_rpm
 
@@ -132,8 +132,8 @@ def test_hold_torque_is_constant_over_each_cycle_and_holds_the_mean_speed():
     """The I4 without its [governor]: the hold's torque is one value per working cycle, starts at the
     train's mean torque and ends where the crank's cycle-mean speed equals the request (1e-4)."""
     from vproto.assets import example_model
-    from vproto.order_analysis import order_analysis
-    from vproto.simulate import SimConfig, mean_torques, simulate
+    from vproto.lumped.order_analysis import order_analysis
+    from vproto.sim.runtime import SimConfig, mean_torques, simulate
 
     i4 = replace(vproto.load_machine(example_model("i4_crank")), governor=None)
     r = simulate(i4, SimConfig(rpm=3000.0, cycles=16))
@@ -320,9 +320,9 @@ def test_cli_warns_on_stderr_and_in_json_when_too_few_cycles_settle(tmp_path):
 def test_a_mean_speed_off_the_request_is_reported():
     """A weak [governor] against a large load: the crank's measured mean speed falls short of the
     request and the order analysis says so (the driver's angle would have read the request)."""
-    from vproto.machine import Governor, Load
-    from vproto.order_analysis import order_analysis
-    from vproto.simulate import SimConfig, simulate
+    from vproto.model.machine import Governor, Load
+    from vproto.lumped.order_analysis import order_analysis
+    from vproto.sim.runtime import SimConfig, simulate
 
     m = replace(_motor_gear_compressor(), governor=Governor(at="motor", stiffness=0.0, damping=2e4),
                 loads=(Load(at="turb", constant=3e4),))

@@ -7,58 +7,54 @@ Typical use::
     modes = vproto.modes(machine)                  # ModalResult
     result = vproto.sweep(machine, vproto.parse_rpm_range("750:6500:250"))
     result.plot().savefig("sweep.png")
-
-    from vproto.simulate import simulate        # time domain on the MuJoCo model
-    run = simulate(machine, vproto.SimConfig(rpm=3000, cycles=12))
+    run = vproto.simulate(machine, vproto.SimConfig(rpm=3000, cycles=12))   # MuJoCo time domain
     orders = vproto.order_analysis(run, machine)
+    vproto.run(["i4_crank"], "report")             # the full report of `vproto run`
 
-SI units and radians everywhere inside; see the README for conventions.
+The package is layered along the data flow (see the README's Architecture section):
+``model`` (descriptions and files) → ``lumped`` (the analytic twin) | ``mujoco`` (the
+multibody build) → ``sim`` (the runtime) → ``results`` → ``studies`` → ``output`` (plots, rerun,
+reports).  SI units and radians everywhere inside.
 """
 
 from __future__ import annotations
 
 from pathlib import Path as _Path
-
-# In a source checkout the top-level ``controllers/`` folder is the
-# ``vproto.controllers`` subpackage (the wheel installs it there).
-if not (_Path(__file__).parent / "controllers").is_dir() and (
-    _Path(__file__).parent.parent / "controllers" / "__init__.py"
-).is_file():
-    __path__.append(str(_Path(__file__).parent.parent))  # type: ignore[name-defined]  # noqa: F821
+from typing import TYPE_CHECKING
 
 from vproto.assets import example_model
 from vproto.errors import BuildError, ModelError, SimulationError, UsageError, VprotoError
-from vproto.lumped import LumpedTwin
-from vproto.machine import (
+from vproto.lumped.modes import ModalResult
+from vproto.lumped.order_analysis import OrderResult, order_analysis
+from vproto.lumped.sweep import SweepResult, parse_rpm_range, sweep
+from vproto.lumped.twin import LumpedTwin
+from vproto.model.files import load_machine, loads_machine
+from vproto.model.machine import (
     AnalysisSettings, Cylinder, Damper, Excitation, Gear, Inertia, Machine, Shaft, TunedDamper,
 )
-from vproto.modelfile import load_machine, loads_machine
-from vproto.order_analysis import OrderResult, order_analysis
-from vproto.simresult import SimResult
-from vproto.modes import ModalResult
-from vproto.sweep import SweepResult, parse_rpm_range, sweep
+from vproto.results.sim import SimResult
+
+if TYPE_CHECKING:
+    from vproto.sim.runtime import SimConfig
 
 __version__ = "0.1.0"
 
 __all__ = [
     "AnalysisSettings", "BuildError", "Cylinder", "Damper", "Excitation", "Gear", "Inertia",
-    "LumpedTwin", "Machine", "ModalResult", "ModelError", "OrderResult", "Shaft", "SimResult", "SimulationError",
-    "SweepResult", "order_analysis", "SimConfig",
-    "TunedDamper", "VprotoError", "example_model", "load_machine", "loads_machine", "modes",
-    "parse_rpm_range", "sweep", "load",
+    "LumpedTwin", "Machine", "ModalResult", "ModelError", "OrderResult", "Shaft", "SimConfig", "SimResult",
+    "SimulationError", "SweepResult", "TunedDamper", "VprotoError", "example_model", "load", "load_machine",
+    "loads_machine", "modes", "order_analysis", "parse_rpm_range", "run", "simulate", "sweep",
 ]
 
 
 def load(model: str | _Path):
     """A model file or the name of a shipped example (``"i4_crank"``), of any machine kind: a
     :class:`Machine` (crank trains, motor-driven compressors) or an
-    :class:`~vproto.airengine.model.AirEngine`.  Imports none of MuJoCo, numba, matplotlib, rerun."""
-    from vproto.airengine import is_air_engine_file
+    :class:`~vproto.model.air_engine.AirEngine`.  Imports none of MuJoCo, numba, matplotlib, rerun."""
+    from vproto.model.air_engine import is_air_engine_file, load_air_engine
 
     path = _model_path(str(model))
     if is_air_engine_file(path):
-        from vproto.airengine.model import load_air_engine
-
         return load_air_engine(path)
     return load_machine(path)
 
@@ -87,15 +83,32 @@ def modes(machine: Machine, *, engine: str = "lumped") -> ModalResult:
     if engine == "lumped":
         return LumpedTwin.from_machine(machine).modes()
     if engine == "mujoco":
-        from vproto.mujoco_modes import mujoco_modes
+        from vproto.mujoco.linearise import mujoco_modes
 
         return mujoco_modes(machine)
     raise UsageError(f"engine must be 'lumped' or 'mujoco', got {engine!r}")
 
 
+def simulate(machine: Machine, config: "SimConfig", *, controllers=None, probes=None, callbacks=()) -> SimResult:
+    """A MuJoCo time-domain run of ``machine`` (see :func:`vproto.sim.runtime.simulate`): ``controllers``
+    default to the machine's own, ``probes`` are glob patterns of the signals to keep, ``callbacks``
+    are user torque functions ``f(t, angle, speed) -> {node: torque}``."""
+    from vproto.sim.runtime import simulate as _simulate
+
+    return _simulate(machine, config, controllers=controllers, probes=probes, callbacks=callbacks)
+
+
+def run(models=None, out: str | _Path = "report", *, progress: bool = True) -> _Path:
+    """The report of ``vproto run``: modes, sweeps, time domain, scenarios and studies of each model,
+    written under ``out``; returns the folder."""
+    from vproto.output.report import run_report
+
+    return run_report(models, _Path(out), progress=progress)
+
+
 def __getattr__(name: str):
     if name == "SimConfig":  # lazily: keeps `import vproto` free of MuJoCo
-        from vproto.simulate import SimConfig
+        from vproto.sim.runtime import SimConfig
 
         return SimConfig
     raise AttributeError(f"module 'vproto' has no attribute {name!r}")

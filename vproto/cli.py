@@ -59,7 +59,7 @@ def _print_json(obj) -> None:
 
 
 def _load(text: str):
-    from vproto.modelfile import load_machine
+    from vproto.model.files import load_machine
 
     return load_machine(_model_path(text))
 
@@ -100,7 +100,7 @@ def _cmd_modes(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from vproto.sweep import order_key, parse_rpm_range, sweep
+    from vproto.lumped.sweep import order_key, parse_rpm_range, sweep
 
     csv = _output_file(args.csv, "--csv")
     machine = _load(args.model)
@@ -130,10 +130,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from vproto.airengine import is_air_engine_file
+    from vproto.model.air_engine import is_air_engine_file
     from vproto.errors import OptionError
     from vproto.io import output_folder
-    from vproto.report import run_report
+    from vproto.output.report import run_report
 
     # every argument is checked before any work
     if args.workers is not None and args.workers < 1:
@@ -159,9 +159,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _run_air_engine(path: Path, args: argparse.Namespace) -> int:
-    from vproto.airengine.model import load_air_engine
-    from vproto.airengine.report import air_engine_report
-    from vproto.airengine.studies import check_studies
+    from vproto.model.air_engine import load_air_engine
+    from vproto.output.air_engine_report import air_engine_report
+    from vproto.studies.air_engine import check_studies
     from vproto.io import output_folder
 
     engine = load_air_engine(path)
@@ -177,10 +177,10 @@ def _run_air_engine(path: Path, args: argparse.Namespace) -> int:
 
 
 def _cmd_doe(args: argparse.Namespace) -> int:
-    from vproto.airengine.model import load_air_engine
-    from vproto.airengine.report import timing_report
-    from vproto.airengine.studies import check_studies
-    from vproto.doe import SCHEDULER_TIMEOUT, connect_scheduler
+    from vproto.model.air_engine import load_air_engine
+    from vproto.output.air_engine_report import timing_report
+    from vproto.studies.air_engine import check_studies
+    from vproto.studies.doe import SCHEDULER_TIMEOUT, connect_scheduler
     from vproto.errors import OptionError
     from vproto.io import output_folder
 
@@ -224,12 +224,12 @@ def _cmd_doe(args: argparse.Namespace) -> int:
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    from vproto.airengine import is_air_engine_file
+    from vproto.model.air_engine import is_air_engine_file
 
     if is_air_engine_file(_model_path(args.model)):
         return _simulate_air_engine(args)
-    from vproto.order_analysis import order_analysis, settling_cycles
-    from vproto.simulate import SimConfig, simulate
+    from vproto.lumped.order_analysis import order_analysis, settling_cycles
+    from vproto.sim.runtime import SimConfig, simulate
 
     rerun = _output_file(args.rerun, "--rerun")
     from vproto.io import output_folder
@@ -245,7 +245,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     if args.rpm_end is not None or args.ramp_time is not None:
         kw.update(rpm_end=args.rpm_end, ramp_time=args.ramp_time)
     config = SimConfig(**kw)
-    from vproto.callbacks import load_callback
+    from vproto.sim.callbacks import load_callback
 
     callbacks = [load_callback(spec) for spec in args.callback or ()]
     result = simulate(machine, config, callbacks=callbacks)
@@ -276,8 +276,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         if orders is not None:
             write_text_atomic(folder / "orders.json", json_text(out, indent=2) + "\n")
     if args.rerun:
-        from vproto.mujoco_build import build_spec
-        from vproto.rerun_io import record_simulation
+        from vproto.mujoco.build import build_spec
+        from vproto.output.recording import record_simulation
 
         build = build_spec(machine, timestep=meta["timestep"], integrator=meta["integrator"], driver=True)
         record_simulation(result, build, rerun)
@@ -306,9 +306,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _simulate_air_engine(args: argparse.Namespace) -> int:
-    """The air engine held at ``--rpm`` as on a dynamometer (:mod:`vproto.airengine.dyno`)."""
-    from vproto.airengine.dyno import held_run
-    from vproto.airengine.model import load_air_engine
+    """The air engine held at ``--rpm`` as on a dynamometer (:mod:`vproto.sim.dyno`)."""
+    from vproto.sim.dyno import held_run
+    from vproto.model.air_engine import load_air_engine
     from vproto.errors import OptionError
     from vproto.io import json_text, output_folder, write_text_atomic
 
@@ -343,9 +343,9 @@ def _cmd_export(args: argparse.Namespace) -> int:
     model = vproto.load(args.model)  # any machine kind
     out = output_folder(args.out, "--out")
     if isinstance(model, vproto.Machine):
-        from vproto.mujoco_build import export_mjcf
+        from vproto.mujoco.build import export_mjcf
     else:
-        from vproto.airengine.build import export_mjcf
+        from vproto.mujoco.air_engine import export_mjcf
     folder = export_mjcf(model, out)
     print(f"MJCF written to {Path(folder).resolve()}")
     return 0

@@ -83,11 +83,11 @@ class OutputError(VprotoError, OSError):
 
 
 class DesignError(VprotoError, ValueError):
-    """A design, a response matrix or a list of cases is invalid (:mod:`vproto.doe`); the message says what and why."""
+    """A design, a response matrix or a list of cases is invalid (:mod:`vproto.studies.doe`); the message says what and why."""
 
 
 class CaseFunctionError(VprotoError, TypeError):
-    """The function given to :func:`vproto.doe.run_cases` cannot be sent to worker processes."""
+    """The function given to :func:`vproto.studies.doe.run_cases` cannot be sent to worker processes."""
 
 
 class UsageError(VprotoError, ValueError):

@@ -1,0 +1,370 @@
+"""The analytic lumped twin: inertia, stiffness and damping matrices.
+
+Built from a :class:`~vproto.model.machine.Machine`: one coordinate per node (the
+node's absolute angle), rigid gears eliminated by the constraint
+transformation ``θ = T q``, the mean slider-crank inertia added at each throw.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property, lru_cache
+from typing import Union
+
+import numpy as np
+import scipy.linalg
+
+from vproto.lumped.harmonic import HarmonicSolver
+from vproto.errors import ModelError, UsageError
+from vproto.model.machine import Machine
+from vproto.lumped.modes import ModalResult, modal_analysis
+from vproto.model import slider_crank
+__all__ = ["LumpedTwin", "CylinderInertia", "gear_transform", "tuned_damper_stiffness", "first_flexible_frequency",
+           "assemble_machine", "with_couplings", "with_viscous_dampers"]
+
+ACCURACY_LOSS = 1e-6  # largest relative error of the lowest flexible frequency accepted from eigh
+
+CylinderInertia = Union[str, float]  # "mean" | "cycle_mean" | a crank angle [rad]
+
+
+def gear_transform(machine: Machine) -> tuple[np.ndarray, tuple[str, ...]]:
+    """Constraint transformation for rigid gears.
+
+    Returns ``T`` (n_nodes × n_independent) with ``θ = T q`` and the names of
+    the independent coordinates (each the first-listed node of its geared
+    group, in node order).
+    """
+    names = machine.node_names
+    index = {n: i for i, n in enumerate(names)}
+    factor: dict[str, tuple[str, float]] = {}
+    adj: dict[str, list[tuple[str, float]]] = {n: [] for n in names}
+    for g in machine.gears:
+        a, b = g.between
+        adj[a].append((b, g.ratio))
+        adj[b].append((a, 1.0 / g.ratio))
+    for n in names:
+        if n in factor:
+            continue
+        factor[n] = (n, 1.0)
+        stack = [n]
+        while stack:
+            u = stack.pop()
+            root, fu = factor[u]
+            for v, ratio in adj[u]:
+                fv = fu * ratio
+                if v in factor:
+                    continue  # consistency of gear loops is checked by Machine validation
+                factor[v] = (root, fv)
+                stack.append(v)
+    roots = [n for n in names if factor[n][0] == n]
+    col = {r: j for j, r in enumerate(roots)}
+    T = np.zeros((len(names), len(roots)))
+    for n, (root, f) in factor.items():
+        T[index[n], col[root]] = f
+    return T, tuple(roots)
+
+
+def tuned_damper_stiffness(machine: Machine) -> dict[str, float]:
+    """Rubber stiffness [N m/rad] of each tuned damper (explicit or from the tuning ratio)."""
+    out: dict[str, float] = {}
+    f1 = None
+    for td in machine.tuned_dampers:
+        if td.stiffness is not None:
+            out[td.name] = td.stiffness
+            continue
+        if f1 is None:
+            f1 = float(LumpedTwin.from_machine(machine.without_tuned_dampers()).modes().frequencies_hz[0])
+        out[td.name] = (2.0 * math.pi * td.tuning_ratio * f1) ** 2 * td.ring_inertia
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class LumpedTwin:
+    """Linear torsional model of a machine (full node space plus gear reduction).
+
+    Attributes are SI: ``J`` [kg m²] (vector), ``K`` [N m/rad], ``C`` [N m s/rad]
+    (viscous elements incl. the tuned dampers' viscous equivalent), ``K_loss``
+    (the hysteretic part ``k/M`` of the rubber, used instead of its viscous
+    equivalent in the frequency domain), ``C_hyst_free`` = C without the rubber.
+    """
+
+    machine: Machine
+    node_names: tuple[str, ...]
+    J: np.ndarray
+    K: np.ndarray
+    C: np.ndarray
+    C_no_rubber: np.ndarray
+    K_loss: np.ndarray
+    transform: np.ndarray
+    coordinates: tuple[str, ...]
+
+    @classmethod
+    def from_machine(cls, machine: Machine, *, cylinder_inertia: CylinderInertia = "mean") -> "LumpedTwin":
+        names = machine.node_names
+        idx = {n: i for i, n in enumerate(names)}
+        n = len(names)
+        J = np.array([machine.inertia_of(x) for x in names], dtype=float)
+        K = np.zeros((n, n))
+        C = np.zeros((n, n))
+        for cyl in machine.cylinders:
+            J[idx[cyl.at]] += _cylinder_inertia(cyl, cylinder_inertia)
+            C[idx[cyl.at], idx[cyl.at]] += cyl.damping
+
+        def couple(M: np.ndarray, a: str, b: str, v: float) -> None:
+            i, j = idx[a], idx[b]
+            M[i, i] += v
+            M[j, j] += v
+            M[i, j] -= v
+            M[j, i] -= v
+
+        for s in machine.shafts:
+            couple(K, *s.between, s.stiffness)
+            couple(C, *s.between, s.damping)
+        for d in machine.dampers:
+            C[idx[d.at], idx[d.at]] += d.damping
+        for mt in machine.mounts:
+            K[idx[mt.at], idx[mt.at]] += mt.stiffness
+            C[idx[mt.at], idx[mt.at]] += mt.damping
+        for ld in machine.loads:  # the linear part of a [[load]] is an absolute damper; the rest is ignored
+            C[idx[ld.at], idx[ld.at]] += ld.linear
+        C_no_rubber = C.copy()
+        K_loss = np.zeros((n, n))
+        if machine.tuned_dampers:
+            ks = tuned_damper_stiffness(machine)
+            for td in machine.tuned_dampers:
+                k = ks[td.name]
+                wd = math.sqrt(k / td.ring_inertia)
+                couple(K, td.at, td.name, k)
+                couple(K_loss, td.at, td.name, k / td.dynamic_magnifier)
+                couple(C, td.at, td.name, k / (td.dynamic_magnifier * wd))
+        T, coords = gear_transform(machine)
+        return cls(machine=machine, node_names=names, J=J, K=K, C=C, C_no_rubber=C_no_rubber,
+                   K_loss=K_loss, transform=T, coordinates=coords)
+
+    # reduced matrices (gear constraints eliminated)
+    @cached_property
+    def Jr(self) -> np.ndarray:
+        return self.transform.T @ np.diag(self.J) @ self.transform
+
+    @cached_property
+    def Kr(self) -> np.ndarray:
+        return self.transform.T @ self.K @ self.transform
+
+    @cached_property
+    def Cr(self) -> np.ndarray:
+        return self.transform.T @ self.C @ self.transform
+
+    @classmethod
+    def cached(cls, machine: Machine) -> "LumpedTwin":
+        """The default twin of ``machine``, built once per machine (machines are immutable)."""
+        return _cached_twin(machine)
+
+    @cached_property
+    def natural_frequencies_hz(self) -> np.ndarray:
+        """Flexible undamped natural frequencies [Hz], ascending (no shapes, no damping)."""
+        w2 = scipy.linalg.eigh(self.Kr, self.Jr, eigvals_only=True)
+        return np.sqrt(w2[w2 > 1e-9 * max(float(np.max(np.abs(w2))), 1e-300)]) / (2 * math.pi)
+
+    @cached_property
+    def harmonic_solver(self) -> HarmonicSolver:
+        """Receptance of the reduced train with the rubber as complex stiffness."""
+        T = self.transform
+        Kc, Cr = T.T @ (self.K + 1j * self.K_loss) @ T, T.T @ self.C_no_rubber @ T
+        return HarmonicSolver.build(Kc, Cr, self.Jr, rigid_mode=self._free_mode(Kc, Cr))
+
+    def _free_mode(self, Kc: np.ndarray, Cr: np.ndarray) -> np.ndarray | None:
+        """The free rigid-body mode (``K u = C u = 0``): the structural rigid-body motion
+        (:func:`vproto.model.rigid_motion.rigid_motion`), or, when ``K`` has more than one zero mode, the
+        null space of ``K`` and ``C`` together.
+
+        A viscous-damper ring coupled by damping only gives ``K`` a second zero
+        mode; the solver's own detection (first eigenvector of ``K``) would then
+        pick an arbitrary vector of the null space.  The free mode is the null
+        space of ``K`` and ``C`` together; ``None`` (let the solver decide) when
+        ``K`` has at most one zero mode or there is no free mode.
+        """
+        if not any(v.stiffness == 0.0 for v in self.machine.viscous_dampers):
+            # the rigid-body motion from the structure (exact, whatever the stiffness ratios)
+            from vproto.model.rigid_motion import rigid_body_mode_count, rigid_motion
+
+            if rigid_body_mode_count(self.machine) != 1:
+                return None
+            u = rigid_motion(self.machine)
+            return u[[self.node_names.index(c) for c in self.coordinates]]
+        n = Kc.shape[0]
+        scale_k = max(float(np.abs(Kc).max()), 1e-300)
+        scale_c = max(float(np.abs(Cr).max()), 1e-300)
+        D = np.diag(1.0 / np.sqrt(np.diag(self.Jr)))  # mass-scaled coordinates
+        stacked = np.vstack([D @ Kc.real @ D / scale_k, D @ Kc.imag @ D / scale_k, D @ Cr @ D / scale_c])
+        null = scipy.linalg.null_space(stacked, rcond=1e-10)
+        if null.shape[1] != 1 or n < 2:
+            return None
+        return D @ null[:, 0]
+
+    @cached_property
+    def shaft_operator(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(S, k, c): shaft twists ``S θ`` and the shafts' stiffness and damping."""
+        idx = {n: i for i, n in enumerate(self.node_names)}
+        shafts = self.machine.shafts
+        S = np.zeros((len(shafts), len(self.node_names)))
+        for j, s in enumerate(shafts):
+            S[j, idx[s.between[0]]] = 1.0
+            S[j, idx[s.between[1]]] = -1.0
+        return S, np.array([s.stiffness for s in shafts]), np.array([s.damping for s in shafts])
+
+    def modes(self) -> ModalResult:
+        """Undamped and damped modes (tuned-damper rubber as its viscous equivalent).
+
+        The rigid-body modes are counted from the structure; a train whose
+        stiffest element is so much stiffer than the rest that the lowest
+        flexible frequency would lose more than 1e-6 of its value in double
+        precision is refused, naming that element.
+        """
+        from vproto.model.rigid_motion import rigid_body_mode_count
+
+        result = modal_analysis(self.Jr, self.Kr, self.Cr, self.transform, self.node_names,
+                                engine="lumped", machine_name=self.machine.name,
+                                rigid_modes=rigid_body_mode_count(self.machine))
+        self._check_conditioning(result)
+        return result
+
+    def _check_conditioning(self, result: ModalResult) -> None:
+        f = result.frequencies_hz
+        if not len(f):
+            return
+        w2 = (2 * math.pi * f) ** 2
+        # eigh's absolute error on ω² is about eps·max ω², so ω_low loses eps·max/min (half of it in f)
+        loss = 0.5 * np.finfo(float).eps * float(w2[-1]) / max(float(w2[0]), 1e-300)
+        if loss <= ACCURACY_LOSS and np.all(np.isfinite(f)) and f[0] > 0:
+            return
+        mc = self.machine
+        why = (f"its {f[-1]:.4g} Hz mode is {f[-1] / f[0]:.3g} times the lowest ({f[0]:.4g} Hz), so the lowest "
+               f"would lose {loss:.1e} of its value (limit {ACCURACY_LOSS:g})")
+        ks = np.array([s.stiffness for s in mc.shafts if s.stiffness > 0])
+        Js = np.array([mc.inertia_of(n) for n in mc.node_names])
+        stiff = max((s for s in mc.shafts if s.stiffness > 0), key=lambda s: s.stiffness)
+        light = mc.node_names[int(np.argmin(Js))]
+        if stiff.stiffness / np.median(ks) >= np.median(Js) / Js.min():
+            raise ModelError(file=mc.source, element=f"[[shaft]] '{stiff.name}'", field="stiffness",
+                             allowed=(f"a stiffness that keeps the modes accurate: {why}; it is "
+                                      f"{stiff.stiffness / np.median(ks):.3g} times the median shaft: join its two "
+                                      "nodes into one inertia if it is meant to be rigid"), given=stiff.stiffness)
+        el = "tuned_damper" if light in {t.name for t in mc.tuned_dampers} else "inertia"
+        raise ModelError(file=mc.source, element=f"[[{el}]] '{light}'",
+                         field="ring_inertia" if el == "tuned_damper" else "inertia",
+                         allowed=(f"an inertia that keeps the modes accurate: {why}; it is "
+                                  f"{np.median(Js) / Js.min():.3g} times smaller than the median node: add it to a "
+                                  "neighbour if it is meant to be rigid"), given=float(Js.min()))
+
+    def dynamic_stiffness(self, omega: float) -> np.ndarray:
+        """Reduced ``K(1 + i·loss) − ω² J + i ω C`` at excitation frequency ω [rad/s]."""
+        T = self.transform
+        Z = self.K + 1j * self.K_loss - omega**2 * np.diag(self.J) + 1j * omega * self.C_no_rubber
+        return T.T @ Z @ T
+
+    def max_frequency_hz(self) -> float:
+        """Highest natural frequency [Hz] (for time-step checks)."""
+        f = self.modes().frequencies_hz
+        return float(f[-1]) if len(f) else 0.0
+
+
+def _cylinder_inertia(cyl, how: CylinderInertia) -> float:
+    r, l, e, m = cyl.throw, cyl.rod_length, cyl.eccentricity, cyl.reciprocating_mass
+    if isinstance(how, str):
+        if how == "mean":
+            return cyl.mean_inertia
+        if how == "cycle_mean":
+            return slider_crank.cycle_mean_inertia(m, r, l, e)
+        raise UsageError(f"cylinder_inertia must be 'mean', 'cycle_mean' or a crank angle [rad], got {how!r}")
+    return float(slider_crank.equivalent_inertia(float(how) - cyl.tdc_angle, m, r, l, e))
+
+
+@lru_cache(maxsize=64)
+def _cached_twin(machine: Machine) -> LumpedTwin:
+    return LumpedTwin.from_machine(machine)
+
+
+def first_flexible_frequency(machine: Machine) -> float:
+    """First flexible undamped natural frequency [Hz] of the lumped twin (``cylinder_inertia="mean"``)."""
+    f = LumpedTwin.from_machine(machine).natural_frequencies_hz
+    if not len(f):
+        raise UsageError(f"machine {machine.name!r} has no flexible mode")
+    return float(f[0])
+
+
+def assemble_machine(*, couplings=(), viscous_dampers=(), **kwargs) -> Machine:
+    """A :class:`Machine` from its keyword arguments plus coupling and viscous-damper records.
+
+    ``kwargs`` are :class:`Machine` fields (``name``, ``inertias``, ``shafts``, ...).
+    Each :class:`~vproto.model.machine.ViscousDamper` adds its ring inertia and its
+    fluid shaft (:meth:`~vproto.model.machine.ViscousDamper.elements`); each
+    :class:`~vproto.model.machine.Coupling` adds the shaft of the same name with its
+    stiffness, allowable torque and the equivalent viscous damping
+    ``c = ψ k / (2π ω_ref)``.  A coupling without ``reference_frequency`` is
+    damped at the train's first flexible natural frequency: the lumped twin
+    (``cylinder_inertia="mean"``) of the whole machine with every coupling
+    undamped (undamped frequencies do not depend on damping anyway; viscous
+    damper rings without stiffness are zero-frequency modes, not counted).
+    The records in the result carry the frequency used.  Shaft order: the
+    given shafts, the damper fluids, the couplings.
+    """
+    from dataclasses import replace
+
+    from vproto.model.machine import Shaft
+
+    inertias = tuple(kwargs.pop("inertias", ()))
+    shafts = tuple(kwargs.pop("shafts", ()))
+    vds = tuple(viscous_dampers)
+    expanded = tuple(kwargs.pop("_expanded_viscous_dampers", ()))  # records whose elements are already in
+    used = {i.name for i in inertias} | {t.name for t in kwargs.get("tuned_dampers", ())}
+    for v in vds:
+        if v.name in used:
+            raise ModelError(file=kwargs.get("source"), element=f"[[viscous_damper]] '{v.name}'", field="name",
+                             allowed="a new node name for the ring (not already used by a node)", given=v.name)
+        used.add(v.name)
+        ring, fluid = v.elements()
+        inertias += (ring,)
+        shafts += (fluid,)
+    common = dict(inertias=inertias, viscous_dampers=expanded + vds, **kwargs)
+    if couplings:  # check with the records first, so that errors in a coupling name the [[coupling]]
+        probe = tuple(replace(c, reference_frequency=1.0) for c in couplings)
+        try:
+            Machine(shafts=shafts + tuple(c.shaft() for c in probe), couplings=probe, **common)
+        except ModelError as exc:
+            if exc.element.startswith("[[coupling]]"):
+                raise
+    undamped = tuple(Shaft(name=c.name, between=tuple(c.between), stiffness=c.stiffness, damping=0.0,
+                           allowable_torque=c.allowable_torque) for c in couplings)
+    m0 = Machine(shafts=shafts + undamped, **common)
+    if not couplings:
+        return m0
+    f1 = None
+    resolved = []
+    for c in couplings:
+        if c.reference_frequency is None:
+            if f1 is None:
+                f1 = first_flexible_frequency(m0)
+            c = replace(c, reference_frequency=f1)
+        resolved.append(c)
+    return replace(m0, shafts=shafts + tuple(c.shaft() for c in resolved), couplings=tuple(resolved))
+
+
+def with_couplings(machine: Machine, *couplings) -> Machine:
+    """``machine`` plus highly flexible couplings (see :func:`assemble_machine` for the damping)."""
+    return _extend(machine, couplings=couplings)
+
+
+def with_viscous_dampers(machine: Machine, *dampers) -> Machine:
+    """``machine`` plus viscous (Houdaille) dampers: ring inertias, fluid shafts and records."""
+    return _extend(machine, viscous_dampers=dampers)
+
+
+def _extend(machine: Machine, *, couplings=(), viscous_dampers=()) -> Machine:
+    import dataclasses
+
+    kw = {f.name: getattr(machine, f.name) for f in dataclasses.fields(machine)}
+    kw["_expanded_viscous_dampers"] = kw.pop("viscous_dampers")
+    existing = kw.pop("couplings")
+    out = assemble_machine(couplings=couplings, viscous_dampers=viscous_dampers, **kw)
+    return dataclasses.replace(out, couplings=existing + out.couplings) if existing else out

@@ -1,0 +1,541 @@
+"""The air engine's frozen description and its TOML model file.
+
+One frozen dataclass per model-file table; every field carries its unit kind
+(:data:`vproto.units.DIMENSIONS`) and its allowed range in the dataclass
+field metadata, so the loader, the checks and the error messages come from
+one place.  Values are SI and radians inside; the file may give strings with
+units (``"52 mm"``, ``"0.24 MPa"``, ``"30 deg"``).
+
+Model file layout (see ``examples/air_engine.toml`` for every field with its
+documentation)::
+
+    [air_engine]          name, description
+    [geometry]            bore, stroke, crank_ratio, clearance_volume, masses, inertias
+    [gas]                 k, R, wall temperature, heat-transfer coefficient
+    [supply] [exhaust]    reservoir pressure and temperature behind each valve
+    [valve.intake] [valve.exhaust]   cam timing, valve and valve-train parts
+    [load] [friction] [start] [simulation]
+    [study]               levels of the studies (validation point, flywheel, timing DOE, preload, rise)
+
+``[air_engine]``, ``[geometry]``, ``[supply]``, ``[exhaust]``, ``[valve.intake]`` and
+``[valve.exhaust]`` are required (they describe the engine); the other tables
+default to air, no load, the example's friction, start, simulation and study
+settings.  Besides each field's range the loader refuses contradictions: a
+supply pressure not above the exhaust pressure, a valve whose lash eats its
+lift (``rocker_ratio * cam_lift <= lash``), a duration shorter than the rise
+angle or an event longer than a revolution, a stem as wide as the port, a
+record interval shorter than the time step, fewer than two flywheel inertias.
+
+Timing convention (the source's): ``advance`` is the crank angle before the
+reference dead centre (TDC for the intake, BDC for the exhaust) at which the
+valve starts to open; ``duration`` runs from that opening to the *start of
+closing*, so the whole event lasts ``duration + return_angle`` and the valve
+is fully open for ``duration − rise_angle`` (this is how the source's intake
+duration of 46° fits its rise and return angles of about 30°).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+from vproto.controllers.air_engine import CamTiming
+from vproto.errors import ModelError, ModelFileError
+from vproto.units import to_si
+
+__all__ = [
+    "AirEngine", "Geometry", "Gas", "Reservoir", "Valve", "LoadLaw", "Friction", "Start", "Settings", "Studies",
+    "load_air_engine", "loads_air_engine", "is_air_engine_file", "air_engine_hint", "DEFAULT_TIMING_LEVELS",
+]
+
+INF = math.inf
+
+
+def _f(kind: str, default: Any, lo: float = 0.0, hi: float = INF, *, open_lo: bool = True, doc: str = "") -> Any:
+    """A model-file field: unit kind, default, allowed range (lo exclusive if ``open_lo``)."""
+    return field(default=default, metadata={"kind": kind, "lo": lo, "hi": hi, "open_lo": open_lo, "doc": doc})
+
+
+class _Checked:
+    """Range checks of every numeric field from its metadata; errors name the element and field."""
+
+    _element = "table"
+
+    def __post_init__(self) -> None:
+        for f in fields(self):  # type: ignore[arg-type]
+            md = f.metadata
+            if "kind" not in md or md["kind"] in ("str", "list"):
+                continue
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ModelError(file=None, element=self._element, field=f.name,
+                                 allowed=f"a finite number [{_si(md['kind'])}]", given=v)
+            lo, hi = md["lo"], md["hi"]
+            bad_lo = v <= lo if md["open_lo"] else v < lo
+            if bad_lo or v > hi:
+                lo_txt = (">" if md["open_lo"] else ">=") + f" {lo:g}"
+                hi_txt = "" if hi == INF else f" and <= {hi:g}"
+                raise ModelError(file=None, element=self._element, field=f.name,
+                                 allowed=f"{lo_txt}{hi_txt} [{_si(md['kind'])}]", given=v)
+
+
+def _si(kind: str) -> str:
+    from vproto.units import DIMENSIONS
+
+    return DIMENSIONS[kind][1] if kind in DIMENSIONS else kind
+
+
+@dataclass(frozen=True)
+class Geometry(_Checked):
+    """Crank train: bore, stroke, crank ratio r/l, reciprocating mass as the source's Table 1; the rest chosen."""
+
+    _element = "[geometry]"
+    bore: float = _f("length", 0.052, 1e-3, 1.0)  # from 1 mm: a smaller one is a unit slip (and underflows)
+    stroke: float = _f("length", 0.050, 1e-3, 1.0)
+    crank_ratio: float = _f("ratio", 0.263, hi=0.5)
+    clearance_volume: float = _f("volume", 1.2e-5, hi=1.0)
+    reciprocating_mass: float = _f("mass", 0.143)
+    rod_mass: float = _f("mass", 0.09)
+    rod_com: float = _f("ratio", 0.3, 0.0, 1.0, open_lo=False, doc="rod centre of mass from the big end / l")
+    crank_inertia: float = _f("inertia", 2.0e-3, doc="crankshaft with its timing gear, without the flywheel")
+    flywheel_inertia: float = _f("inertia", 0.10)
+    camshaft_inertia: float = _f("inertia", 2.0e-5)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        share = self.rod_mass * self.rod_com
+        if share >= self.reciprocating_mass:
+            raise ModelError(file=None, element=self._element, field="rod_mass",
+                             allowed=f"rod_mass * rod_com < reciprocating_mass ({self.reciprocating_mass:g} kg)",
+                             given=self.rod_mass)
+
+    @property
+    def crank_radius(self) -> float:
+        return 0.5 * self.stroke
+
+    @property
+    def rod_length(self) -> float:
+        return self.crank_radius / self.crank_ratio
+
+    @property
+    def piston_area(self) -> float:
+        return 0.25 * math.pi * self.bore**2
+
+    @property
+    def swept_volume(self) -> float:
+        return self.piston_area * self.stroke
+
+    @property
+    def piston_mass(self) -> float:
+        """Piston body mass: the reciprocating mass less the rod's share at the small end."""
+        return self.reciprocating_mass - self.rod_mass * self.rod_com
+
+    @property
+    def crank_train_inertia(self) -> float:
+        """Rotating inertia on the crank (crank + flywheel + camshaft through the 1:1 gears + rod's big-end share)."""
+        r = self.crank_radius
+        return (self.crank_inertia + self.flywheel_inertia + self.camshaft_inertia
+                + self.rod_mass * (1.0 - self.rod_com) * r * r)
+
+
+@dataclass(frozen=True)
+class Gas(_Checked):
+    _element = "[gas]"
+    k: float = _f("ratio", 1.4, 1.0, 2.0)
+    R: float = _f("specific_gas_constant", 287.0)
+    wall_temperature: float = _f("temperature", 293.15)
+    heat_transfer_coefficient: float = _f("heat_transfer_coefficient", 30.0, open_lo=False)
+
+
+@dataclass(frozen=True)
+class Reservoir(_Checked):
+    _element = "[supply]"
+    pressure: float = _f("pressure", 0.24e6)
+    temperature: float = _f("temperature", 293.15)
+
+
+@dataclass(frozen=True)
+class Valve(_Checked):
+    """One cam-driven balanced valve and its train: cam → follower/pushrod → rocker → valve (+ spring, seat)."""
+
+    _element = "[valve]"
+    advance: float = _f("angle", 0.0, -math.pi, math.pi, open_lo=False)
+    duration: float = _f("angle", math.radians(60.0), hi=2 * math.pi)
+    rise_angle: float = _f("angle", math.radians(30.0), hi=math.pi)
+    return_angle: float = _f("angle", math.radians(30.0), hi=math.pi)
+    cam_lift: float = _f("length", 0.002, hi=0.05)
+    rocker_ratio: float = _f("ratio", 1.5, hi=10.0)
+    pushrod_arm: float = _f("length", 0.020, hi=0.5)
+    base_radius: float = _f("length", 0.012, hi=0.2)
+    diameter: float = _f("length", 0.016, hi=0.5)
+    seat_angle: float = _f("angle", math.radians(45.0), 0.0, math.radians(89.0), open_lo=False)
+    port_diameter: float = _f("length", 0.016, hi=0.5)
+    stem_diameter: float = _f("length", 0.005, 0.0, open_lo=False, hi=0.5)
+    discharge_coefficient: float = _f("ratio", 0.8, hi=1.0)
+    lash: float = _f("length", 1.0e-4, 0.0, 0.01, open_lo=False)
+    spring_stiffness: float = _f("linear_stiffness", 1.5e4)
+    spring_preload: float = _f("force", 60.0, 0.0, open_lo=False)
+    valve_mass: float = _f("mass", 0.025)
+    follower_mass: float = _f("mass", 0.030)
+    follower_spring_stiffness: float = _f("linear_stiffness", 2.0e3)
+    follower_preload: float = _f("force", 10.0, 0.0, open_lo=False)
+    rocker_inertia: float = _f("inertia", 1.5e-5)
+    rocker_preload: float = _f("torque", 0.1, 0.0, open_lo=False, doc="rocker return spring: pushrod side down")
+    contact_stiffness: float = _f("linear_stiffness", 5.0e6)
+    contact_damping_ratio: float = _f("ratio", 0.3, 0.0, 2.0, open_lo=False)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.duration < self.rise_angle:
+            raise ModelError(file=None, element=self._element, field="duration",
+                             allowed=f">= rise_angle ({math.degrees(self.rise_angle):g} deg) [rad]",
+                             given=self.duration)
+        if self.duration + self.return_angle > 2 * math.pi:
+            raise ModelError(file=None, element=self._element, field="duration",
+                             allowed="duration + return_angle <= 2π [rad]", given=self.duration)
+        if self.stem_diameter >= self.port_diameter:
+            raise ModelError(file=None, element=self._element, field="stem_diameter",
+                             allowed=f"< port_diameter ({self.port_diameter:g} m)", given=self.stem_diameter)
+
+    def timing(self, reference: float) -> CamTiming:
+        """The follower's lift law (rocker ratio 1: the rocker is a body) as a :class:`CamTiming`."""
+        return CamTiming(self.rise_angle, self.return_angle, self.duration + self.return_angle, self.advance,
+                         self.cam_lift, 1.0, reference)
+
+    @property
+    def valve_arm(self) -> float:
+        return self.rocker_ratio * self.pushrod_arm
+
+    @property
+    def max_valve_lift(self) -> float:
+        return max(0.0, self.rocker_ratio * self.cam_lift - self.lash)
+
+    @property
+    def port_area(self) -> float:
+        return 0.25 * math.pi * (self.port_diameter**2 - self.stem_diameter**2)
+
+
+@dataclass(frozen=True)
+class LoadLaw(_Checked):
+    """Load torque on the crank ``M(ω) = constant + linear ω + quadratic ω |ω|`` (opposing rotation)."""
+
+    _element = "[load]"
+    constant: float = _f("torque", 0.0, 0.0, open_lo=False)
+    linear: float = _f("damping", 0.0, 0.0, open_lo=False)
+    quadratic: float = _f("quadratic_damping", 0.0, 0.0, open_lo=False)
+
+
+@dataclass(frozen=True)
+class Friction(_Checked):
+    """Friction torque ``M_f = constant · tanh(ω/smoothing_speed) + viscous · ω``."""
+
+    _element = "[friction]"
+    constant: float = _f("torque", 0.05, 0.0, open_lo=False)
+    viscous: float = _f("damping", 2.0e-4, 0.0, open_lo=False)
+    smoothing_speed: float = _f("speed", 1.0)
+
+
+@dataclass(frozen=True)
+class Start(_Checked):
+    """Start from rest: a starting torque ``torque`` on the crank for ``duration`` from crank angle ``angle``."""
+
+    _element = "[start]"
+    torque: float = _f("torque", 3.0, 0.0, open_lo=False)
+    duration: float = _f("time", 0.3, 0.0, open_lo=False)
+    angle: float = _f("angle", math.radians(10.0), -2 * math.pi, 2 * math.pi, open_lo=False)
+    speed: float = _f("speed", 0.0, -1e4, 1e4, open_lo=False)
+
+
+@dataclass(frozen=True)
+class Settings(_Checked):
+    _element = "[simulation]"
+    timestep: float = _f("time", 2.0e-5, hi=1e-3)
+    duration: float = _f("time", 8.0, hi=3600.0)
+    record_interval: float = _f("time", 2.0e-4, hi=1.0)
+    linear_ratio: float = _f("ratio", 0.98, 0.5, 1.0, doc="nozzle law linearised above this pressure ratio")
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.record_interval < self.timestep * (1.0 - 1e-9):
+            raise ModelError(file=None, element=self._element, field="record_interval",
+                             allowed=f">= timestep ({self.timestep:g} s) [s]", given=self.record_interval)
+
+
+DEFAULT_TIMING_LEVELS: dict[str, tuple[float, ...]] = {
+    "supply_pressure": (0.6e6, 0.7e6, 0.8e6, 0.9e6, 1.0e6),
+    "intake_advance": tuple(math.radians(d) for d in (-5, 0, 5, 10, 15)),
+    "intake_duration": tuple(math.radians(d) for d in (30, 38, 46, 54, 62)),
+    "exhaust_advance": tuple(math.radians(d) for d in (0, 10, 20, 30, 40)),
+    "exhaust_duration": tuple(math.radians(d) for d in (100, 112, 124, 136, 148)),
+}
+TIMING_KINDS = {"supply_pressure": "pressure", "intake_advance": "angle", "intake_duration": "angle",
+                "exhaust_advance": "angle", "exhaust_duration": "angle"}
+
+
+@dataclass(frozen=True)
+class Studies(_Checked):
+    """Levels of the studies of ``vproto run`` / ``vproto doe`` (lists in the file)."""
+
+    _element = "[study]"
+    validation_pressure: float = _f("pressure", 0.24e6)
+    validation_speed: float = _f("speed", 200.0 * math.pi / 30.0)
+    flywheel_inertias: tuple[float, ...] = field(default=(0.05, 0.10, 0.15, 0.20, 0.25),
+                                                 metadata={"kind": "list", "of": "inertia"})
+    timing_levels: tuple[tuple[str, tuple[float, ...]], ...] = field(
+        default=tuple(DEFAULT_TIMING_LEVELS.items()), metadata={"kind": "str"})
+    flywheel_duration: float = _f("time", 16.0, hi=3600.0, doc="simulated time of each flywheel start-up")
+    timing_load: float = _f("damping", 0.075, doc="load damping of the timing study (1 kW at ~1100 rev/min)")
+    timing_duration: float = _f("time", 3.0, hi=600.0)
+    expected_power: float = _f("power", 1000.0, doc="expected ideal power D*_1 of the grey relational analysis")
+    weights: tuple[float, float, float] = field(default=(0.31, 0.53, 0.16), metadata={"kind": "list", "of": "ratio"})
+    preloads: tuple[float, ...] = field(default=(30.0, 60.0, 90.0, 120.0, 150.0),
+                                        metadata={"kind": "list", "of": "force"})
+    rise_angles: tuple[float, ...] = field(default=tuple(math.radians(d) for d in (15, 20, 25, 30, 35, 40, 45)),
+                                           metadata={"kind": "list", "of": "angle"})
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if len(set(self.flywheel_inertias)) < 2:
+            raise ModelError(file=None, element=self._element, field="flywheel_inertias",
+                             allowed="at least two distinct inertias (the fluctuation's power law is fitted to them)",
+                             given=list(self.flywheel_inertias))
+
+    @property
+    def levels(self) -> dict[str, tuple[float, ...]]:
+        return dict(self.timing_levels)
+
+
+@dataclass(frozen=True)
+class AirEngine:
+    """A single-cylinder compressed-air engine with cam-driven balanced valves (frozen; SI units)."""
+
+    name: str = "air_engine"
+    description: str = ""
+    geometry: Geometry = Geometry()
+    gas: Gas = Gas()
+    supply: Reservoir = Reservoir()
+    exhaust: Reservoir = Reservoir(pressure=101325.0)
+    intake_valve: Valve = Valve()
+    exhaust_valve: Valve = Valve(advance=math.radians(20.0), duration=math.radians(150.0))
+    load: LoadLaw = LoadLaw()
+    friction: Friction = Friction()
+    start: Start = Start()
+    settings: Settings = Settings()
+    studies: Studies = Studies()
+    source: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.supply.pressure <= self.exhaust.pressure:
+            raise ModelError(file=self.source, element="[supply]", field="pressure",
+                             allowed=f"a pressure above the [exhaust] pressure ({self.exhaust.pressure:g} Pa): "
+                                     "the engine runs on the difference [Pa]", given=self.supply.pressure)
+
+    @property
+    def intake_timing(self) -> CamTiming:
+        return self.intake_valve.timing(0.0)
+
+    @property
+    def exhaust_timing(self) -> CamTiming:
+        return self.exhaust_valve.timing(math.pi)
+
+    @property
+    def atmosphere(self) -> float:
+        """Ambient pressure [Pa]: the exhaust reservoir's (crankcase side of the piston too)."""
+        return self.exhaust.pressure
+
+    def replace(self, **changes: Any) -> AirEngine:
+        """A copy with dotted-path changes: ``engine.replace(**{"supply.pressure": 1e6, "load.linear": 0.07})``."""
+        parts: dict[str, dict[str, Any]] = {}
+        top: dict[str, Any] = {}
+        for key, value in changes.items():
+            if "." in key:
+                sec, name = key.split(".", 1)
+                parts.setdefault(sec, {})[name] = value
+            else:
+                top[key] = value
+        for sec, kw in parts.items():
+            if not hasattr(self, sec):
+                raise ModelError(file=self.source, element="AirEngine.replace", field=sec,
+                                 allowed=f"one of {[f.name for f in fields(self)]}", given=sec)
+            try:
+                top[sec] = replace(getattr(self, sec), **kw)
+            except ModelError as exc:  # name the table: [valve.exhaust], not the class's [valve]
+                raise ModelError(file=self.source, element=TABLE_OF.get(sec, exc.element), field=exc.field,
+                                 allowed=exc.allowed, given=exc.given) from None
+            except TypeError as exc:  # an unknown field
+                raise ModelError(file=self.source, element=TABLE_OF.get(sec, sec), field=None,
+                                 allowed=f"fields of {TABLE_OF.get(sec, sec)}", given=f"<{exc}>") from None
+        return replace(self, **top)
+
+
+# ---------------------------------------------------------------------------------------------
+# model file
+# ---------------------------------------------------------------------------------------------
+
+_SECTIONS: dict[str, tuple[str, type]] = {
+    "geometry": ("geometry", Geometry), "gas": ("gas", Gas), "supply": ("supply", Reservoir),
+    "exhaust": ("exhaust", Reservoir), "load": ("load", LoadLaw), "friction": ("friction", Friction),
+    "start": ("start", Start), "simulation": ("settings", Settings), "study": ("studies", Studies),
+}
+_TOP = {"air_engine", "valve", *_SECTIONS}
+#: engine attribute -> its table in the model file
+TABLE_OF = {attr: f"[{sec}]" for sec, (attr, _) in _SECTIONS.items()} | {
+    "intake_valve": "[valve.intake]", "exhaust_valve": "[valve.exhaust]"}
+#: tables an air-engine model file must have: the defaults of the others (air, no load, ...) are generic,
+#: these describe the engine
+REQUIRED_TABLES = ("geometry", "supply", "exhaust", "valve.intake", "valve.exhaust")
+
+
+def is_air_engine_file(path: str | Path) -> bool:
+    from vproto.model.files import parse_toml, read_text_file
+
+    try:
+        doc = parse_toml(read_text_file(Path(path), "model file", "a readable TOML file"), str(path))
+        return isinstance(doc.get("air_engine"), dict)  # the [air_engine] table, not a stray key
+    except ModelError:  # missing, a folder, binary, not TOML: not an air-engine file
+        return False
+
+
+def load_air_engine(path: str | Path) -> AirEngine:
+    from vproto.model.files import read_text_file  # UTF-8 (or a ModelError: missing, a folder, binary, too large)
+
+    path = Path(path)
+    return loads_air_engine(read_text_file(path, "model file", "a readable TOML file"), file=str(path))
+
+
+def loads_air_engine(text: str, *, file: str | None = None) -> AirEngine:
+    from vproto.model.files import parse_toml  # syntax, nesting and size errors as ModelError
+
+    return _Loader(file).engine(parse_toml(text, file))
+
+
+class _Loader:
+    def __init__(self, file: str | None) -> None:
+        self.file = file
+
+    def err(self, element: str, fld: str | None, allowed: str, given: Any) -> ModelError:
+        return ModelError(file=self.file, element=element, field=fld, allowed=allowed, given=given)
+
+    def engine(self, doc: dict) -> AirEngine:
+        head = doc.get("air_engine")
+        if not isinstance(head, dict):
+            what = ("a crank-train or compressor model file? those go to vproto modes, sweep, simulate, run"
+                    if "name" in doc or "inertia" in doc else "no [air_engine] table")
+            raise self.err("model file", "air_engine", "an air-engine model file: a table [air_engine] with a "
+                           "name (see examples/air_engine.toml)", f"<{what}>" if head is None else head)
+        for key in doc:
+            if key not in _TOP:
+                raise self.err("model file", key, f"one of the tables {sorted(_TOP)}", key)
+        for key in head:
+            if key not in ("name", "description"):
+                raise self.err("[air_engine]", key, "one of the fields ['description', 'name']", key)
+        name = head.get("name", "air_engine")
+        if not isinstance(name, str) or not name.strip():
+            raise self.err("[air_engine]", "name", "a non-empty string", name)
+        kw: dict[str, Any] = {"name": name, "description": str(head.get("description", "")), "source": self.file}
+        defaults = AirEngine()
+        for sec, (attr, cls) in _SECTIONS.items():
+            if sec in doc:
+                kw[attr] = self.section(doc[sec], f"[{sec}]", cls, getattr(defaults, attr))
+        valves = doc.get("valve", {})
+        if not isinstance(valves, dict):
+            raise self.err("model file", "valve", "tables [valve.intake] and [valve.exhaust]", valves)
+        for key, table in valves.items():
+            if key not in ("intake", "exhaust"):
+                raise self.err("[valve]", key, "'intake' or 'exhaust'", key)
+            attr = f"{key}_valve"
+            kw[attr] = self.section(table, f"[valve.{key}]", Valve, getattr(defaults, attr))
+        self.required(doc)
+        for key in ("intake", "exhaust"):
+            v = kw[f"{key}_valve"]
+            if v.max_valve_lift <= 0.0:
+                raise self.err(f"[valve.{key}]", "lash",
+                               f"a lash below the lift at the valve, rocker_ratio * cam_lift = "
+                               f"{v.rocker_ratio * v.cam_lift * 1e3:g} mm (the valve would never open) [m]",
+                               valves[key].get("lash", v.lash))
+        try:
+            return AirEngine(**kw)
+        except ModelError as exc:  # cross-table checks (supply above exhaust): the value as the file gives it
+            table = doc.get(exc.element.strip("[]"))
+            given = table.get(exc.field, exc.given) if isinstance(table, dict) else exc.given
+            raise self.err(exc.element, exc.field, exc.allowed, given) from None
+
+    def required(self, doc: dict) -> None:
+        for name in REQUIRED_TABLES:
+            sec, _, sub = name.partition(".")
+            if sec not in doc or (sub and sub not in doc[sec]):
+                need = ", ".join(f"[{t}]" for t in REQUIRED_TABLES)
+                raise ModelFileError(
+                    f"{self.file or '<text>'}: required table [{name}] is missing (an air-engine model file "
+                    f"needs {need}; see examples/air_engine.toml)",
+                    file=self.file, element=f"[{name}]", allowed="a table", given=None)
+
+    def section(self, table: Any, element: str, cls: type, default: Any) -> Any:
+        if not isinstance(table, dict):
+            raise self.err("model file", element, "a table", table)
+        known = {f.name: f for f in fields(cls)  # not the internal ones (Studies.timing_levels: kind "str")
+                 if not f.name.startswith("_") and f.metadata.get("kind") != "str"}
+        values: dict[str, Any] = {}
+        for key, raw in table.items():
+            if cls is Studies and key in TIMING_KINDS:
+                values.setdefault("timing_levels", dict(default.levels))[key] = self.levels(raw, element, key)
+                continue
+            if key not in known:
+                allowed = sorted(known) + (sorted(TIMING_KINDS) if cls is Studies else [])
+                raise self.err(element, key, f"one of the fields {allowed}", key)
+            md = known[key].metadata
+            if md.get("kind") == "list":
+                values[key] = self.numbers(raw, element, key, md["of"])
+            else:
+                values[key] = self.number(raw, element, key, md["kind"])
+        if "timing_levels" in values:
+            values["timing_levels"] = tuple(values["timing_levels"].items())
+        if cls is Studies and "weights" in values and (len(values["weights"]) != 3
+                                                       or abs(sum(values["weights"]) - 1.0) > 1e-9):
+            raise self.err(element, "weights", "three weights (power, efficiency, mean temperature) summing to 1",
+                           list(values["weights"]))
+        try:
+            return replace(default, **values)
+        except ModelError as exc:
+            raise self.err(element, exc.field, exc.allowed, table.get(exc.field, exc.given)) from None
+
+    def number(self, raw: Any, element: str, key: str, kind: str) -> float:
+        try:
+            return to_si(raw, kind)
+        except ValueError as exc:
+            raise self.err(element, key, str(exc), raw) from None
+
+    def numbers(self, raw: Any, element: str, key: str, kind: str) -> tuple[float, ...]:
+        if not isinstance(raw, list) or not raw:
+            raise self.err(element, key, f"a non-empty list of values of {kind}", raw)
+        return tuple(self.number(v, element, key, kind) for v in raw)
+
+    def levels(self, raw: Any, element: str, key: str) -> tuple[float, ...]:
+        vals = self.numbers(raw, element, key, TIMING_KINDS[key])
+        if len(vals) < 2 or len(set(vals)) != len(vals):
+            raise self.err(element, key, "at least two distinct levels", raw)
+        return vals
+
+
+def air_engine_hint(path, file: str | None = None) -> str | None:
+    """For commands that take crank-train and compressor models: what to say when given an air engine.
+
+    ``path`` is a model file, or its parsed TOML table (then ``file`` names it
+    in the message).  Returns ``None`` unless it describes an air engine (has
+    an ``[air_engine]`` table), else the sentence::
+
+        X is an air-engine model file: `vproto run X` and `vproto doe X` analyse it;
+        modes and sweep take crank-train and compressor models (simulate and export-mjcf take both)
+    """
+    if isinstance(path, dict):
+        doc_is_air = isinstance(path.get("air_engine"), dict)
+        name = file if file is not None else "this model"
+    else:
+        doc_is_air = is_air_engine_file(path)
+        name = file if file is not None else str(path)
+    if not doc_is_air:
+        return None
+    return (f"{name} is an air-engine model file: `vproto run {name}` and `vproto doe {name}` analyse it; "
+            "modes and sweep take crank-train and compressor models (simulate and export-mjcf take both)")

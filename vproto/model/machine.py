@@ -1,0 +1,810 @@
+"""The machine description: frozen, typed, SI inside.
+
+A :class:`Machine` is what a model file (:mod:`vproto.model.files`) or a Python
+script produces and what every engine (lumped twin, MuJoCo build) consumes.
+All angles are radians, all speeds rad/s, every other quantity SI.
+
+Sign convention (one for everything): every node turns about the same
+positive axis; a positive torque accelerates a node in the positive sense; a
+shaft ``between = [a, b]`` carries the torque ``k (θa − θb) + c (θ̇a − θ̇b)``
+(positive when ``a`` leads ``b``); a gear ``between = [a, b]`` imposes
+``θb = ratio · θa``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Optional
+
+from vproto.errors import ModelError, UnknownNameError, UsageError
+from vproto.model.rigid_motion import links, propagate
+from vproto.units import limit_text, within_limit
+
+if TYPE_CHECKING:  # pragma: no cover
+    from vproto.model.motor import MotorSpec
+    from vproto.model.pressure import PressureTables
+    from vproto.studies.scenarios import Scenario
+
+
+def _need(element: str, field: str, ok: bool, allowed: str, given: object) -> None:
+    if not ok:
+        raise ModelError(file=None, element=element, field=field, allowed=allowed, given=given)
+
+
+def _pos(element: str, field: str, v: float, what: str, unit: str) -> None:
+    _need(element, field, isinstance(v, (int, float)) and within_limit(v, unit) and v > 0,
+          f"a positive {what} [{unit}], {limit_text(unit)}", v)
+
+
+def _nonneg(element: str, field: str, v: float, what: str, unit: str) -> None:
+    _need(element, field, isinstance(v, (int, float)) and within_limit(v, unit) and v >= 0,
+          f"a {what} >= 0 [{unit}], {limit_text(unit)}", v)
+
+# Plausibility bounds and sizes (see the README's "Limits" section)
+MIN_GEAR_RATIO = 1e-3  # |speed ratio| of one gear stage from 1/1000 to 1000
+MAX_ORDER = 200.0  # highest order of an [[excitation]], --orders or [analysis] max_order
+MAX_PHASE = 4 * math.pi  # |tdc_angle|, |phase| <= 720 deg
+MAX_BORE = 2.0  # [m] bore and throw; rods up to 4x
+RECIPROCATING_DENSITY = 7850.0 * math.pi / 4 * 8  # [kg/m^3 of bore^3]: steel cylinder, bore diameter, 8 bores long
+MAX_HARMONICS_POINTS = 2 ** 18  # samples per cycle of the harmonic analysis
+MAX_RPM = 1e6  # [rev/min]
+MIN_RPM = 1e-3  # [rev/min] slowest speed of a sweep (the rigid-body response grows as 1/speed²)
+MAX_SPEEDS = 20_000  # speeds of one sweep (about 25 s of sweep on two cores)
+MIN_INERTIA = 1e-20  # [kg m^2]: below, stiffness / inertia overflows the eigensolver (a unit slip anyway)
+
+
+def _inertia(element: str, field: str, v: float, what: str) -> None:
+    _pos(element, field, v, what, "kg*m^2")
+    _need(element, field, v >= MIN_INERTIA, f"{'an' if what[0] in 'aeiou' else 'a'} {what} >= {MIN_INERTIA:g} "
+          "kg*m^2 (check the unit)", v)
+
+
+__all__ = [
+    "Inertia",
+    "Shaft",
+    "DamperShaft",
+    "Coupling",
+    "ViscousDamper",
+    "Load",
+    "CompressorLoad",
+    "Damper",
+    "Gear",
+    "Excitation",
+    "Cylinder",
+    "TunedDamper",
+    "Governor",
+    "AnalysisSettings",
+    "Machine",
+]
+
+
+@dataclass(frozen=True, kw_only=True)
+class Inertia:
+    """A lumped rotating inertia (a node of the train)."""
+
+    name: str
+    inertia: float  # [kg m^2], > 0
+
+    def __post_init__(self) -> None:
+        _inertia(f"[[inertia]] '{self.name}'", "inertia", self.inertia, "inertia")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Shaft:
+    """Massless torsional spring with relative viscous damping between two nodes."""
+
+    name: str
+    between: tuple[str, str]
+    stiffness: float  # [N m/rad], > 0
+    damping: float = 0.0  # [N m s/rad], >= 0 (relative: acts on θ̇a − θ̇b)
+    allowable_torque: Optional[float] = None  # [N m], > 0: peak torque allowed (normal transients)
+
+    def __post_init__(self) -> None:
+        el = f"[[shaft]] '{self.name}'"
+        _pos(el, "stiffness", self.stiffness, "torsional stiffness", "N*m/rad")
+        _nonneg(el, "damping", self.damping, "relative damping", "N*m*s/rad")
+        if self.allowable_torque is not None:
+            _pos(el, "allowable_torque", self.allowable_torque, "allowable torque", "N*m")
+
+
+@dataclass(frozen=True, kw_only=True)
+class DamperShaft(Shaft):
+    """The fluid of a :class:`ViscousDamper` as a shaft between housing and ring.
+
+    Unlike a plain :class:`Shaft` its stiffness may be 0 (a ring coupled by
+    damping only); it is made by :meth:`ViscousDamper.elements`, not listed in
+    model files (``[[viscous_damper]]`` creates it, named ``<ring>_fluid``).
+    """
+
+    def __post_init__(self) -> None:
+        el = f"[[viscous_damper]] '{self.between[1]}'"
+        _nonneg(el, "stiffness", self.stiffness, "stiffness", "N*m/rad")
+        _pos(el, "damping", self.damping, "viscous damping", "N*m*s/rad")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Coupling:
+    """Highly flexible coupling between two nodes (the record; the element itself is a :class:`Shaft`).
+
+    Catalogue data: ``stiffness`` (dynamic torsional stiffness), ``relative_damping``
+    ψ (damping energy per cycle / elastic energy at the amplitude) and the
+    allowable torques: ``allowable_torque`` T_Kmax (normal transients: start-up,
+    passing through resonance) and optional ``allowable_fault_torque`` T_Kmax2
+    (short circuit and other faults; >= T_Kmax).  In every engine the coupling
+    is the shaft of the same name with that stiffness and the equivalent viscous
+    damping ``c = ψ k / (2π ω_ref)``, ``ω_ref = 2π · reference_frequency``
+    (a viscous damper dissipates ``π c ω A²`` per cycle of amplitude A, the
+    spring's peak energy is ``k A²/2``: equal to ψ times it exactly at ω_ref).
+    ``reference_frequency`` [Hz] ``None`` means the train's first flexible
+    natural frequency (undamped, lumped twin); :func:`vproto.lumped.twin.with_couplings`
+    and the model-file loader resolve it, so in a :class:`Machine` it is set.
+    """
+
+    name: str
+    between: tuple[str, str]
+    stiffness: float  # [N m/rad]
+    relative_damping: float  # ψ, >= 0
+    allowable_torque: float  # T_Kmax [N m]
+    allowable_fault_torque: Optional[float] = None  # T_Kmax2 [N m]
+    reference_frequency: Optional[float] = None  # [Hz]
+
+    def __post_init__(self) -> None:
+        el = f"[[coupling]] '{self.name}'"
+        _pos(el, "stiffness", self.stiffness, "torsional stiffness", "N*m/rad")
+        _nonneg(el, "relative_damping", self.relative_damping,
+                "relative damping psi (damping energy per cycle / elastic energy)", "1")
+        _pos(el, "allowable_torque", self.allowable_torque, "allowable torque T_Kmax", "N*m")
+        if self.allowable_fault_torque is not None:
+            _pos(el, "allowable_fault_torque", self.allowable_fault_torque, "allowable fault torque T_Kmax2",
+                 "N*m")
+            _need(el, "allowable_fault_torque", self.allowable_fault_torque >= self.allowable_torque,
+                  f"a fault torque T_Kmax2 >= allowable_torque T_Kmax = {self.allowable_torque:.6g} N*m",
+                  self.allowable_fault_torque)
+        if self.reference_frequency is not None:
+            _pos(el, "reference_frequency", self.reference_frequency, "reference frequency", "Hz")
+
+    def damping_at(self, reference_frequency: float) -> float:
+        """Equivalent viscous damping ``ψ k / (2π ω_ref)`` [N m s/rad] at ``reference_frequency`` [Hz]."""
+        return self.relative_damping * self.stiffness / (2.0 * math.pi * 2.0 * math.pi * reference_frequency)
+
+    @property
+    def damping(self) -> float:
+        """Equivalent viscous damping [N m s/rad] at the (resolved) reference frequency."""
+        if self.reference_frequency is None:
+            raise UsageError(f"coupling {self.name!r}: reference_frequency is not resolved "
+                             "(use vproto.lumped.twin.with_couplings)")
+        return self.damping_at(self.reference_frequency)
+
+    def shaft(self, reference_frequency: float | None = None) -> Shaft:
+        """The coupling as a shaft (damping at ``reference_frequency`` [Hz], default the record's own)."""
+        f = self.reference_frequency if reference_frequency is None else reference_frequency
+        c = 0.0 if f is None else self.damping_at(f)
+        return Shaft(name=self.name, between=self.between, stiffness=self.stiffness, damping=c,
+                     allowable_torque=self.allowable_torque)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ViscousDamper:
+    """Houdaille damper: a ring (node ``name``) in a housing (the existing node ``at``).
+
+    The ring is coupled to the housing by viscous ``damping`` (and optional
+    ``stiffness``, default 0).  In every engine the ring is an :class:`Inertia`
+    ``name`` and the fluid a :class:`DamperShaft` ``<name>_fluid`` between
+    ``at`` and the ring (MuJoCo: the ring is a child body of the housing,
+    hinged with that joint damping and stiffness).  With ``stiffness = 0`` the
+    undamped modal analysis has one more zero-frequency mode (the ring turning
+    against the housing), counted in ``rigid_body_modes``.
+    """
+
+    name: str  # the ring node
+    at: str  # the housing node (an existing inertia)
+    ring_inertia: float  # [kg m^2]
+    damping: float  # [N m s/rad]
+    stiffness: float = 0.0  # [N m/rad]
+
+    def __post_init__(self) -> None:
+        el = f"[[viscous_damper]] '{self.name}'"
+        _inertia(el, "ring_inertia", self.ring_inertia, "ring inertia")
+        _pos(el, "damping", self.damping, "viscous damping", "N*m*s/rad")
+        _nonneg(el, "stiffness", self.stiffness, "stiffness", "N*m/rad")
+
+    @property
+    def shaft_name(self) -> str:
+        return f"{self.name}_fluid"
+
+    def elements(self) -> tuple[Inertia, DamperShaft]:
+        """The ring node and the fluid shaft (housing → ring) that represent the damper."""
+        return (Inertia(name=self.name, inertia=self.ring_inertia),
+                DamperShaft(name=self.shaft_name, between=(self.at, self.name), stiffness=self.stiffness,
+                            damping=self.damping))
+
+
+@dataclass(frozen=True, kw_only=True)
+class Mount:
+    """Torsional spring and damper from node ``at`` to the ground (foundation), e.g. the
+    flexibly mounted frame that carries a motor's stator reaction.  A node held only by
+    mounts may stand apart from the train: it is a train of its own, grounded."""
+
+    at: str
+    stiffness: float  # [N m/rad], > 0
+    damping: float = 0.0  # [N m s/rad], >= 0
+
+    def __post_init__(self) -> None:
+        el = f"[[mount]] at '{self.at}'"
+        _pos(el, "stiffness", self.stiffness, "mount stiffness", "N*m/rad")
+        _nonneg(el, "damping", self.damping, "mount damping", "N*m*s/rad")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Load:
+    """Speed-dependent load / friction torque on node ``at`` (time domain).
+
+    ``T = −sign(ω) (constant + linear |ω| + quadratic ω²)`` with ω the node's
+    absolute speed: opposing rotation, 0 at standstill.  The lumped twin (modes,
+    sweep) keeps only ``linear`` as an absolute damper to ground (the sweep is
+    linear and ignores the constant and quadratic parts, whose linearisation
+    about the mean speed Ω would add ``2·quadratic·Ω`` of damping); the MuJoCo
+    model does not contain it (the time-domain kernel applies the torque).
+    """
+
+    at: str
+    constant: float = 0.0  # [N m]
+    linear: float = 0.0  # [N m s/rad]
+    quadratic: float = 0.0  # [N m s^2/rad^2]
+
+    def __post_init__(self) -> None:
+        el = f"[[load]] at '{self.at}'"
+        _nonneg(el, "constant", self.constant, "friction torque", "N*m")
+        _nonneg(el, "linear", self.linear, "linear coefficient", "N*m*s/rad")
+        _nonneg(el, "quadratic", self.quadratic, "quadratic coefficient", "N*m*s^2/rad^2")
+        _need(el, "constant", self.constant > 0 or self.linear > 0 or self.quadratic > 0,
+              "at least one of 'constant', 'linear', 'quadratic' > 0", "all zero")
+
+    def torque(self, omega: float) -> float:
+        """Load torque [N m] on the node at absolute speed ``omega`` [rad/s]."""
+        if omega == 0.0:
+            return 0.0
+        w = abs(omega)
+        return -math.copysign(self.constant + self.linear * w + self.quadratic * w * w, omega)
+
+
+@dataclass(frozen=True, kw_only=True)
+class CompressorLoad:
+    """Compressor cylinder settings (``load = "compressor"`` of a ``[[cylinder]]``).
+
+    Ideal check-valve indicator diagram per chamber
+    (:mod:`vproto.controllers.compressor`): suction and discharge pressures
+    (absolute), polytropic exponent, clearance volume as a fraction of each
+    chamber's swept volume; double-acting cylinders have a crank-end chamber of
+    area ``A − π d_rod²/4``.  ``unloaded``: suction valves held open, both
+    chambers at suction pressure.  See :mod:`vproto.model.compressor`.
+    """
+
+    suction_pressure: float  # [Pa]
+    discharge_pressure: float  # [Pa]
+    polytropic_exponent: float = 1.3
+    clearance: float = 0.1  # fraction of swept volume
+    double_acting: bool = True
+    piston_rod_diameter: float = 0.0  # [m]
+    unloaded: bool = False
+
+    def __post_init__(self) -> None:
+        el = "[[cylinder]] compressor"
+        _pos(el, "suction_pressure", self.suction_pressure, "absolute suction pressure", "Pa")
+        _pos(el, "discharge_pressure", self.discharge_pressure, "absolute discharge pressure", "Pa")
+        _need(el, "discharge_pressure", self.discharge_pressure > self.suction_pressure,
+              f"a discharge pressure above the suction pressure {self.suction_pressure:.6g} Pa "
+              "(pressure_ratio > 1)", self.discharge_pressure)
+        n = self.polytropic_exponent
+        _need(el, "polytropic_exponent", isinstance(n, (int, float)) and math.isfinite(n) and 1.0 < n <= 1.67,
+              "a polytropic exponent 1 < n <= 1.67", n)
+        c = self.clearance
+        _need(el, "clearance", isinstance(c, (int, float)) and math.isfinite(c) and 0.0 < c < 1.0,
+              "a clearance volume fraction 0 < clearance < 1 (of the swept volume)", c)
+        _need(el, "double_acting", isinstance(self.double_acting, bool), "true or false", self.double_acting)
+        _need(el, "unloaded", isinstance(self.unloaded, bool), "true or false", self.unloaded)
+        _nonneg(el, "piston_rod_diameter", self.piston_rod_diameter, "piston rod diameter", "m")
+        # the re-expanding clearance gas must reach suction pressure before the bottom dead centre
+        ratio = self.discharge_pressure / self.suction_pressure
+        _need(el, "clearance", c * (ratio ** (1.0 / n) - 1.0) < 1.0,
+              f"a clearance whose re-expansion ends before the dead centre: clearance < "
+              f"1/(ratio^(1/n) - 1) = {1.0 / (ratio ** (1.0 / n) - 1.0):.4g} at pressure ratio {ratio:.4g}", c)
+
+    @property
+    def pressure_ratio(self) -> float:
+        return self.discharge_pressure / self.suction_pressure
+
+
+@dataclass(frozen=True, kw_only=True)
+class Damper:
+    """Absolute viscous damper from a node to a reference turning at the mean speed."""
+
+    at: str
+    damping: float  # [N m s/rad], >= 0
+
+    def __post_init__(self) -> None:
+        _nonneg(f"[[damper]] at '{self.at}'", "damping", self.damping, "damping", "N*m*s/rad")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Gear:
+    """Rigid gear mesh: ``θb = ratio · θa`` (ratio = speed of b / speed of a)."""
+
+    between: tuple[str, str]
+    ratio: float  # non-zero; negative for an external mesh if the user wants the sense reversed
+
+    def __post_init__(self) -> None:
+        ok = isinstance(self.ratio, (int, float)) and math.isfinite(self.ratio) and self.ratio != 0
+        _need(f"[[gear]] '{self.name}'", "ratio",
+              ok and MIN_GEAR_RATIO <= abs(self.ratio) <= 1.0 / MIN_GEAR_RATIO,
+              f"a non-zero speed ratio (speed of b / speed of a) with {MIN_GEAR_RATIO:g} <= |ratio| <= "
+              f"{1.0 / MIN_GEAR_RATIO:g}", self.ratio)
+
+    @property
+    def name(self) -> str:
+        return f"gear {self.between[0]}-{self.between[1]}"
+
+
+@dataclass(frozen=True, kw_only=True)
+class Excitation:
+    """Harmonic torque ``amplitude · cos(order · θ + phase)`` at a node (θ: crank angle)."""
+
+    at: str
+    order: float  # per crank revolution, > 0
+    amplitude: float  # [N m]
+    phase: float = 0.0  # [rad]
+
+    def __post_init__(self) -> None:
+        el = f"[[excitation]] at '{self.at}' order {self.order:g}" if isinstance(self.order, (int, float)) \
+            else f"[[excitation]] at '{self.at}'"
+        _pos(el, "order", self.order, "order (per crank revolution)", "1")
+        _need(el, "order", self.order <= MAX_ORDER, f"an order <= {MAX_ORDER:g}", self.order)
+        _need(el, "amplitude", isinstance(self.amplitude, (int, float)) and within_limit(self.amplitude, "N*m"),
+              f"a torque amplitude [N*m] {limit_text('N*m')}", self.amplitude)
+        _need(el, "phase", isinstance(self.phase, (int, float)) and math.isfinite(self.phase)
+              and abs(self.phase) <= MAX_PHASE, f"a phase within ±{math.degrees(MAX_PHASE):g} deg", self.phase)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Cylinder:
+    """One slider-crank unit acting on the throw node ``at``.
+
+    ``tdc_angle`` is the crank angle of this cylinder's firing TDC; the
+    cylinder's local crank angle is ``θ − tdc_angle``.  The kinematic offset
+    is ``offset + pin_offset`` (crank axis to the line of the piston pin).
+    """
+
+    name: str
+    at: str
+    bore: float  # [m]
+    throw: float  # crank radius r [m]
+    rod_length: float  # l [m], > throw + |e|
+    reciprocating_mass: float  # [kg]
+    tdc_angle: float  # [rad]
+    offset: float = 0.0  # [m]
+    pin_offset: float = 0.0  # [m]
+    damping: float = 0.0  # cylinder damping to the mean-speed reference [N m s/rad]
+    pressure: Optional["PressureTables"] = None
+    motored_pressure: Optional["PressureTables"] = None  # trace of a misfiring cylinder (time domain)
+    compressor: Optional[CompressorLoad] = None  # compressor cylinder: `pressure` is always built from it
+
+    def __post_init__(self) -> None:
+        el = f"[[cylinder]] '{self.name}'"
+        _pos(el, "bore", self.bore, "bore", "m")
+        _pos(el, "throw", self.throw, "crank throw (radius)", "m")
+        _pos(el, "rod_length", self.rod_length, "rod length", "m")
+        _nonneg(el, "reciprocating_mass", self.reciprocating_mass, "reciprocating mass", "kg")
+        _nonneg(el, "damping", self.damping, "cylinder damping", "N*m*s/rad")
+        # plausibility: a slip of the unit (km for mm, t for kg) is refused, every real engine passes
+        _need(el, "bore", self.bore <= MAX_BORE, f"a bore <= {MAX_BORE:g} m (the largest engines have about "
+              "1 m; check the unit)", self.bore)
+        _need(el, "throw", self.throw <= MAX_BORE, f"a crank throw <= {MAX_BORE:g} m (check the unit)", self.throw)
+        _need(el, "rod_length", self.rod_length <= 4 * MAX_BORE, f"a rod length <= {4 * MAX_BORE:g} m "
+              "(check the unit)", self.rod_length)
+        m_max = RECIPROCATING_DENSITY * self.bore ** 3
+        _need(el, "reciprocating_mass", self.reciprocating_mass <= m_max,
+              f"a reciprocating mass <= {m_max:.4g} kg for a {self.bore * 1e3:.4g} mm bore (a solid steel "
+              "cylinder of the bore's diameter, 8 bores long; check the unit)", self.reciprocating_mass)
+        _need(el, "tdc_angle", isinstance(self.tdc_angle, (int, float)) and math.isfinite(self.tdc_angle)
+              and abs(self.tdc_angle) <= MAX_PHASE, f"an angle within ±{math.degrees(MAX_PHASE):g} deg "
+              "(one 720 deg cycle either way)", self.tdc_angle)
+        for name in ("offset", "pin_offset"):
+            v = getattr(self, name)
+            _need(el, name, isinstance(v, (int, float)) and math.isfinite(v) and abs(v) <= MAX_BORE,
+                  f"an offset within ±{MAX_BORE:g} m", v)
+        e = abs(self.offset + self.pin_offset)
+        _need(el, "rod_length", self.rod_length > self.throw + e,
+              f"a rod longer than throw + |offset + pin_offset| = {self.throw + e:.6g} m",
+              self.rod_length)
+        if self.compressor is not None:
+            _need(el, "compressor", isinstance(self.compressor, CompressorLoad),
+                  "a vproto.model.machine.CompressorLoad", self.compressor)
+            _need(el, "piston_rod_diameter", self.compressor.piston_rod_diameter < self.bore,
+                  f"a piston rod thinner than the bore {self.bore:.6g} m", self.compressor.piston_rod_diameter)
+            _need(el, "motored_pressure", self.motored_pressure is None,
+                  "no motored_pressure on a compressor cylinder (load = 'compressor')", "<given>")
+            # the pressure of a compressor cylinder is always derived (equivalent-pressure table of its
+            # indicator diagram), so that dataclasses.replace of any field cannot leave a stale table
+            from vproto.model.compressor import compressor_tables
+
+            object.__setattr__(self, "pressure", compressor_tables(self))
+
+    @property
+    def piston_area(self) -> float:
+        return math.pi * self.bore**2 / 4.0
+
+    @property
+    def eccentricity(self) -> float:
+        """Kinematic offset e = offset + pin_offset [m]."""
+        return self.offset + self.pin_offset
+
+    @property
+    def mean_inertia(self) -> float:
+        """Classical mean reciprocating inertia ``Mrec r² / 2`` [kg m^2]."""
+        return self.reciprocating_mass * self.throw**2 / 2.0
+
+
+@dataclass(frozen=True, kw_only=True)
+class TunedDamper:
+    """Tuned rubber damper: a ring inertia on node ``at`` through a rubber element.
+
+    Give either ``tuning_ratio`` (ring frequency / first flexible mode of the
+    train without any tuned damper) or ``stiffness``.  The rubber's loss factor
+    is ``1 / dynamic_magnifier``: complex stiffness ``k (1 + i/M)`` in the
+    frequency domain, equivalent viscous ``c = k / (M ω_d)`` (ω_d the ring's
+    tuned frequency ``sqrt(k / I_ring)``) in the time domain and damped modes.
+    """
+
+    name: str  # the ring node's name
+    at: str
+    ring_inertia: float  # [kg m^2]
+    dynamic_magnifier: float  # M > 0
+    tuning_ratio: Optional[float] = None
+    stiffness: Optional[float] = None  # [N m/rad]
+
+    def __post_init__(self) -> None:
+        el = f"[[tuned_damper]] '{self.name}'"
+        _inertia(el, "ring_inertia", self.ring_inertia, "ring inertia")
+        _pos(el, "dynamic_magnifier", self.dynamic_magnifier, "dynamic magnifier (1/loss factor)", "1")
+        _need(el, "tuning_ratio", (self.tuning_ratio is None) != (self.stiffness is None),
+              "exactly one of 'tuning_ratio' and 'stiffness'",
+              "both" if self.tuning_ratio is not None else "neither")
+        if self.tuning_ratio is not None:
+            _pos(el, "tuning_ratio", self.tuning_ratio, "tuning ratio", "1")
+        else:
+            _pos(el, "stiffness", self.stiffness, "rubber stiffness", "N*m/rad")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Governor:
+    """Mean-speed governor at node ``at`` for the time domain.
+
+    A torsional spring and damper to a driver turning at the reference speed:
+    ``T = stiffness (θ_ref − θ) + damping (Ω_ref − ω)``.  This is also the PI
+    speed governor ``T = kp (Ω_ref − ω) + ki ∫(Ω_ref − ω) dt`` with
+    ``kp = damping`` and ``ki = stiffness``.
+    """
+
+    at: str
+    stiffness: float  # [N m/rad] (PI: ki)
+    damping: float  # [N m s/rad] (PI: kp)
+
+    def __post_init__(self) -> None:
+        el = f"[governor] at '{self.at}'"
+        _nonneg(el, "stiffness", self.stiffness, "governor stiffness (ki)", "N*m/rad")
+        _nonneg(el, "damping", self.damping, "governor damping (kp)", "N*m*s/rad")
+        _need(el, "stiffness", self.stiffness > 0 or self.damping > 0,
+              "a governor with stiffness (ki) or damping (kp) > 0", "both zero")
+
+
+@dataclass(frozen=True, kw_only=True)
+class AnalysisSettings:
+    """Report and analysis settings (``[analysis]`` table of the model file)."""
+
+    max_order: float = 12.0  # highest cylinder order analysed by default
+    harmonics_points: int = 720  # samples per 720 deg cycle for the harmonic analysis
+    nose: Optional[str] = None  # node whose motion is checked against the limit (default: first inertia)
+    flywheel: Optional[str] = None  # node for the speed variation (default: the largest inertia)
+    twist: Optional[tuple[str, str]] = None  # crank twist = θa − θb (default: nose, flywheel)
+    nose_limit: float = math.radians(0.15)  # [rad] per order
+    strokes: int = 4  # 4-stroke: cycle of 720 deg, half orders; 2-stroke: 360 deg
+    sweep_rpm: tuple[float, float, float] = (750.0, 6500.0, 250.0)  # start, stop (included), step [rev/min]
+    time_domain: bool = False  # `vproto run` adds the time-domain studies (comparison, run-up, misfire, rerun)
+
+    def __post_init__(self) -> None:
+        el = "[analysis]"
+        _need(el, "strokes", self.strokes in (2, 4), "2 or 4", self.strokes)
+        lowest = 2.0 / self.strokes  # the cycle's fundamental: 0.5 (4-stroke) or 1 (2-stroke)
+        _need(el, "max_order", isinstance(self.max_order, (int, float)) and math.isfinite(self.max_order)
+              and lowest <= self.max_order <= MAX_ORDER,
+              f"a highest order from {lowest:g} (the {self.strokes}-stroke cycle's lowest) to {MAX_ORDER:g}",
+              self.max_order)
+        need_points = max(64, int(math.ceil(4 * self.max_order * self.strokes / 2)))
+        _need(el, "harmonics_points", isinstance(self.harmonics_points, int)
+              and need_points <= self.harmonics_points <= MAX_HARMONICS_POINTS,
+              f"an integer from {need_points} (4 samples per period of max_order {self.max_order:g}) to "
+              f"{MAX_HARMONICS_POINTS}", self.harmonics_points)
+        _pos(el, "nose_limit", self.nose_limit, "amplitude limit", "rad")
+        a, b, c = self.sweep_rpm
+        _need(el, "sweep_rpm", all(math.isfinite(x) for x in (a, b, c)) and MIN_RPM <= a <= b <= MAX_RPM and c > 0,
+              f"[start, stop, step] in rev/min with {MIN_RPM:g} <= start <= stop <= {MAX_RPM:g} and step > 0",
+              list(self.sweep_rpm))
+        n = (b - a) / c + 1 if c > 0 else math.inf
+        _need(el, "sweep_rpm", n <= MAX_SPEEDS, f"at most {MAX_SPEEDS} speeds ((stop - start) / step + 1)",
+              list(self.sweep_rpm))
+        if self.twist is not None:
+            _need(el, "twist", len(self.twist) == 2 and self.twist[0] != self.twist[1],
+                  "two different node names", list(self.twist))
+
+
+@dataclass(frozen=True, kw_only=True)
+class Machine:
+    """A drive train: nodes, elements, excitations and settings."""
+
+    name: str
+    inertias: tuple[Inertia, ...]
+    shafts: tuple[Shaft, ...] = ()
+    dampers: tuple[Damper, ...] = ()
+    gears: tuple[Gear, ...] = ()
+    excitations: tuple[Excitation, ...] = ()
+    cylinders: tuple[Cylinder, ...] = ()
+    tuned_dampers: tuple[TunedDamper, ...] = ()
+    analysis: AnalysisSettings = field(default_factory=AnalysisSettings)
+    governor: Optional[Governor] = None
+    motor: Optional["MotorSpec"] = None  # [motor]: induction motor for start-up / shut-down scenarios
+    scenarios: tuple["Scenario", ...] = ()  # [[scenario]]: runs of the motor-driven train
+    source: Optional[str] = None  # the model file it came from, if any
+    # records of elements that are represented by shafts and inertias above (see each class)
+    couplings: tuple[Coupling, ...] = ()  # each is also the Shaft of the same name
+    viscous_dampers: tuple[ViscousDamper, ...] = ()  # each is also an Inertia (ring) and a DamperShaft
+    loads: tuple[Load, ...] = ()  # time-domain load torques (lumped twin: `linear` as absolute damper)
+    mounts: tuple[Mount, ...] = ()  # springs to ground (a motor frame)
+
+    def __post_init__(self) -> None:
+        try:
+            _validate_topology(self)
+        except ModelError as exc:
+            if exc.file is None and self.source is not None:
+                raise ModelError(file=self.source, element=exc.element, field=exc.field,
+                                 allowed=exc.allowed, given=exc.given) from None
+            raise
+
+    @property
+    def node_names(self) -> tuple[str, ...]:
+        """All nodes: the inertias in file order, then the tuned-damper rings."""
+        return tuple(i.name for i in self.inertias) + tuple(t.name for t in self.tuned_dampers)
+
+    @property
+    def train_order(self) -> tuple[str, ...]:
+        """Nodes in the order to draw them along the train: each tuned-damper ring
+        next to its hub, on the outside when the hub is the first node."""
+        order = [i.name for i in self.inertias]
+        for t in self.tuned_dampers:
+            k = order.index(t.at)
+            order.insert(k if k == 0 else k + 1, t.name)
+        return tuple(order)
+
+    @property
+    def nose(self) -> str:
+        return self.analysis.nose or self.inertias[0].name
+
+    @property
+    def flywheel(self) -> str:
+        if self.analysis.flywheel:
+            return self.analysis.flywheel
+        return max(self.inertias, key=lambda i: i.inertia).name
+
+    @property
+    def twist_nodes(self) -> tuple[str, str]:
+        return self.analysis.twist or (self.nose, self.flywheel)
+
+    @property
+    def cycle_angle(self) -> float:
+        """Length of the working cycle [rad]: 4π for 4-stroke, 2π for 2-stroke."""
+        return 2.0 * math.pi * self.analysis.strokes / 2.0
+
+    def without_tuned_dampers(self) -> "Machine":
+        from dataclasses import replace
+
+        return replace(self, tuned_dampers=())
+
+    def inertia_of(self, node: str) -> float:
+        for i in self.inertias:
+            if i.name == node:
+                return i.inertia
+        for t in self.tuned_dampers:
+            if t.name == node:
+                return t.ring_inertia
+        raise UnknownNameError(node)
+
+
+def _validate_topology(m: Machine) -> None:
+    """Cross-element checks: names, references, connectivity, gear loops."""
+    _need("machine", "name", isinstance(m.name, str) and m.name.strip() != "", "a non-empty name", m.name)
+    _need("machine", "inertia", len(m.inertias) > 0, "at least one [[inertia]]", "none")
+    seen: dict[str, str] = {}
+    for kind, items in (("inertia", m.inertias), ("tuned_damper", m.tuned_dampers)):
+        for it in items:
+            _need(f"[[{kind}]] '{it.name}'", "name", isinstance(it.name, str) and it.name.strip() != "",
+                  "a non-empty node name", it.name)
+            _need(f"[[{kind}]] '{it.name}'", "name", it.name not in seen,
+                  f"a node name not already used by a [[{seen.get(it.name)}]]", it.name)
+            seen[it.name] = kind
+    nodes = set(seen)
+    known = f"one of the nodes {sorted(nodes)}"
+
+    def ref(el: str, fld: str, name: str) -> None:
+        _need(el, fld, name in nodes, known, name)
+
+    shaft_names: set[str] = set()
+    coupling_names = {c.name for c in m.couplings}
+    for s in m.shafts:
+        el, fields = f"[[shaft]] '{s.name}'", ("between", "between")
+        if isinstance(s, DamperShaft):  # name the element the user wrote
+            el, fields = f"[[viscous_damper]] '{s.between[1]}'", ("at", "name")
+        elif s.name in coupling_names:
+            el = f"[[coupling]] '{s.name}'"
+        _need(el, "name", s.name not in shaft_names, "a shaft name not already used", s.name)
+        shaft_names.add(s.name)
+        _need(el, "between", len(s.between) == 2 and s.between[0] != s.between[1],
+              "two different node names", list(s.between))
+        for n, fld in zip(s.between, fields):
+            ref(el, fld, n)
+    for g in m.gears:
+        el = f"[[gear]] '{g.name}'"
+        _need(el, "between", len(g.between) == 2 and g.between[0] != g.between[1],
+              "two different node names", list(g.between))
+        for n in g.between:
+            ref(el, "between", n)
+    for d in m.dampers:
+        ref(f"[[damper]] at '{d.at}'", "at", d.at)
+    for x in m.excitations:
+        ref(f"[[excitation]] at '{x.at}'", "at", x.at)
+    cyl_names: set[str] = set()
+    for c in m.cylinders:
+        el = f"[[cylinder]] '{c.name}'"
+        _need(el, "name", c.name not in cyl_names, "a cylinder name not already used", c.name)
+        cyl_names.add(c.name)
+        ref(el, "at", c.at)
+        _need(el, "at", seen.get(c.at) != "tuned_damper", "an [[inertia]] node (a crank throw)", c.at)
+    for t in m.tuned_dampers:
+        ref(f"[[tuned_damper]] '{t.name}'", "at", t.at)
+    _validate_records(m, seen, ref)
+    if m.governor is not None:
+        ref("[governor]", "at", m.governor.at)
+    if m.motor is not None:
+        ref(f"[motor] at '{m.motor.at}'", "at", m.motor.at)
+        if m.motor.stator is not None:
+            ref(f"[motor] at '{m.motor.at}'", "stator", m.motor.stator)
+            _need(f"[motor] at '{m.motor.at}'", "stator", m.motor.stator != m.motor.at,
+                  "a frame node other than the rotor", m.motor.stator)
+    if m.scenarios and m.motor is None:
+        _need("[[scenario]]", "motor", False, "a [motor] table: scenarios switch the motor", "none")
+    seen_scenarios: set[str] = set()
+    for sc in m.scenarios:  # each names its result files: one name, one run
+        _need(f"[[scenario]] '{sc.name}'", "name", sc.name not in seen_scenarios,
+              "a scenario name not already used", sc.name)
+        seen_scenarios.add(sc.name)
+    a = m.analysis
+    for fld, n in (("nose", a.nose), ("flywheel", a.flywheel)):
+        if n is not None:
+            ref("[analysis]", fld, n)
+    if a.twist is not None:
+        _need("[analysis]", "twist", len(a.twist) == 2, "two node names", list(a.twist))
+        for n in a.twist:
+            ref("[analysis]", "twist", n)
+
+    # connectivity over shafts, gears and tuned dampers; gear-loop consistency
+    adj: dict[str, list[tuple[str, float | None]]] = {n: [] for n in nodes}
+    for s in m.shafts:
+        adj[s.between[0]].append((s.between[1], None))
+        adj[s.between[1]].append((s.between[0], None))
+    for t in m.tuned_dampers:
+        adj[t.at].append((t.name, None))
+        adj[t.name].append((t.at, None))
+    for g in m.gears:
+        adj[g.between[0]].append((g.between[1], g.ratio))
+        adj[g.between[1]].append((g.between[0], 1.0 / g.ratio))
+    first = m.node_names[0]
+    reach = {first}
+    stack = [first]
+    while stack:
+        u = stack.pop()
+        for v, _ in adj[u]:
+            if v not in reach:
+                reach.add(v)
+                stack.append(v)
+    for mt in m.mounts:
+        ref(f"[[mount]] at '{mt.at}'", "at", mt.at)
+    grounded = {mt.at for mt in m.mounts}
+    missing = [n for n in m.node_names if n not in reach]
+    # nodes apart from the train are allowed when their group is held by a mount (a motor frame)
+    rest = set(missing)
+    while rest:
+        seed = next(iter(rest))
+        group, stack = {seed}, [seed]
+        while stack:
+            u = stack.pop()
+            for v, _ in adj[u]:
+                if v not in group:
+                    group.add(v)
+                    stack.append(v)
+        rest -= group
+        if group & grounded:
+            missing = [n for n in missing if n not in group]
+    _need("machine", "shaft", not missing,
+          f"one connected train (every node joined to '{first}' by shafts, gears or dampers)",
+          f"<not connected: {', '.join(missing)}>")
+    _, conflict = propagate(m.node_names, links(m))
+    if conflict is not None:
+        el, needed = conflict
+        if isinstance(el, Gear):
+            _need(f"[[gear]] '{el.name}'", "ratio", False,
+                  f"a ratio consistent with the shafts and gears of its loop ({needed:.6g}): with any other "
+                  "the train cannot turn", el.ratio)
+        _need(f"[[shaft]] '{el.name}'", "between", False,
+              "a shaft that closes no loop through gears whose ratios multiply to other than 1 "
+              "(the train could not turn)", list(el.between))
+
+
+def _validate_records(m: Machine, seen: dict[str, str], ref) -> None:
+    """Couplings, viscous dampers, loads and compressor cylinders against the elements that represent them."""
+    shafts = {s.name: s for s in m.shafts}
+    names: set[str] = set()
+    for c in m.couplings:
+        el = f"[[coupling]] '{c.name}'"
+        _need(el, "name", c.name not in names, "a coupling name not already used", c.name)
+        names.add(c.name)
+        _need(el, "between", len(c.between) == 2 and c.between[0] != c.between[1],
+              "two different node names", list(c.between))
+        for n in c.between:
+            ref(el, "between", n)
+        s = shafts.get(c.name)
+        _need(el, "name", s is not None and not isinstance(s, DamperShaft),
+              "a coupling with its shaft of the same name in Machine.shafts (use vproto.lumped.twin.with_couplings)",
+              c.name)
+        _need(el, "between", tuple(s.between) == tuple(c.between), f"the between of its shaft {list(s.between)}",
+              list(c.between))
+        _need(el, "stiffness", s.stiffness == c.stiffness, f"the stiffness of its shaft ({s.stiffness:.6g} N*m/rad)",
+              c.stiffness)
+        _need(el, "allowable_torque", s.allowable_torque == c.allowable_torque,
+              f"the allowable torque of its shaft ({s.allowable_torque!r} N*m)", c.allowable_torque)
+        _need(el, "reference_frequency", c.reference_frequency is not None,
+              "a resolved reference frequency [Hz] (vproto.lumped.twin.with_couplings resolves the default)", None)
+        want = c.damping
+        _need(el, "relative_damping", abs(s.damping - want) <= 1e-12 * max(want, 1e-300) or s.damping == want,
+              f"its shaft damping to be psi k / (2 pi w_ref) = {want:.9g} N*m*s/rad", s.damping)
+    rings: set[str] = set()
+    for v in m.viscous_dampers:
+        el = f"[[viscous_damper]] '{v.name}'"
+        ref(el, "at", v.at)
+        _need(el, "at", seen.get(v.at) == "inertia" and v.at not in rings and v.at != v.name,
+              "an [[inertia]] node (the damper housing)", v.at)
+        _need(el, "name", v.name in seen and v.name not in rings,
+              "the ring node as an Inertia of the machine (use ViscousDamper.elements())", v.name)
+        rings.add(v.name)
+        _need(el, "ring_inertia", m.inertia_of(v.name) == v.ring_inertia,
+              f"the inertia of its ring node ({m.inertia_of(v.name):.6g} kg*m^2)", v.ring_inertia)
+        s = shafts.get(v.shaft_name)
+        _need(el, "name", isinstance(s, DamperShaft) and tuple(s.between) == (v.at, v.name)
+              and s.stiffness == v.stiffness and s.damping == v.damping,
+              f"its fluid DamperShaft '{v.shaft_name}' between ['{v.at}', '{v.name}'] with the same stiffness "
+              "and damping (use ViscousDamper.elements())", v.name)
+        others = [x.name for x in m.shafts if v.name in x.between and x.name != v.shaft_name]
+        others += [g.name for g in m.gears if v.name in g.between]
+        others += [c.name for c in m.cylinders if c.at == v.name]
+        others += [t.name for t in m.tuned_dampers if t.at == v.name]
+        _need(el, "name", not others, "a ring joined only to its housing (by the damper fluid)",
+              f"<ring '{v.name}' also on {', '.join(others)}>")
+    for s in m.shafts:
+        if isinstance(s, DamperShaft):
+            _need(f"[[shaft]] '{s.name}'", "name", any(v.shaft_name == s.name for v in m.viscous_dampers),
+                  "a DamperShaft that belongs to a ViscousDamper of the machine", s.name)
+    for ld in m.loads:
+        ref(f"[[load]] at '{ld.at}'", "at", ld.at)
+    comp = [c for c in m.cylinders if c.compressor is not None]
+    if comp:
+        _need("[analysis]", "strokes", m.analysis.strokes == 2,
+              f"2 for a machine with compressor cylinders ('{comp[0].name}' has load = 'compressor': "
+              "a 360 deg cycle, integer orders)", m.analysis.strokes)

@@ -1,0 +1,154 @@
+"""Cylinder pressure tables: ``PREFIX.<rpm>`` files, one per engine speed.
+
+Each file has two whitespace-separated columns: crank angle [deg] over a
+720 deg cycle with 0 = firing TDC, and cylinder pressure [bar].  Lines that
+are empty or start with ``#`` are skipped.  Between table speeds the pressure
+is interpolated linearly, pointwise in angle; outside the table speeds the
+nearest table is used.  Within a table, angles are interpolated linearly and
+periodically over the cycle.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+
+from vproto.errors import ModelError
+
+__all__ = ["PressureTable", "PressureTables", "load_pressure_tables", "write_pressure_table"]
+
+BAR = 1.0e5
+MAX_PRESSURE_BAR = 3000.0  # highest peak cylinder pressure accepted (large diesels fire at about 250 bar)
+CYCLE = 4.0 * math.pi
+
+
+@dataclass(frozen=True, eq=False)
+class PressureTable:
+    """One speed's pressure trace, SI: angle [rad] in [0, 4π), pressure [Pa]."""
+
+    rpm: float
+    angle: np.ndarray
+    pressure: np.ndarray
+    source: str | None = None
+
+    def at(self, angle: np.ndarray | float) -> np.ndarray:
+        """Pressure [Pa] at crank angles [rad] (any value; wrapped to the cycle)."""
+        a = np.mod(np.asarray(angle, dtype=float), CYCLE)
+        return np.interp(a, self.angle, self.pressure, period=CYCLE)
+
+
+@dataclass(frozen=True, eq=False)
+class PressureTables:
+    """The set of tables of one cylinder, sorted by speed."""
+
+    prefix: str
+    tables: tuple[PressureTable, ...]
+
+    @cached_property
+    def speeds_rpm(self) -> tuple[float, ...]:
+        return tuple(t.rpm for t in self.tables)
+
+    def at(self, rpm: float, angle: np.ndarray | float) -> np.ndarray:
+        """Pressure [Pa] at engine speed ``rpm`` and crank angles ``angle`` [rad]."""
+        speeds = self.speeds_rpm
+        if rpm <= speeds[0]:
+            return self.tables[0].at(angle)
+        if rpm >= speeds[-1]:
+            return self.tables[-1].at(angle)
+        j = int(np.searchsorted(speeds, rpm, side="right"))
+        lo, hi = self.tables[j - 1], self.tables[j]
+        w = (rpm - lo.rpm) / (hi.rpm - lo.rpm)
+        return (1.0 - w) * lo.at(angle) + w * hi.at(angle)
+
+
+def _table_error(path: Path, line: int | None, allowed: str, given: object) -> ModelError:
+    where = f"line {line}" if line is not None else "table"
+    return ModelError(file=str(path), element=f"pressure table ({where})", field=None,
+                      allowed=allowed, given=given)
+
+
+def read_pressure_table(path: Path, rpm: float) -> PressureTable:
+    """Read and check one table file."""
+    from vproto.model.files import read_text_file
+
+    text = read_text_file(path, "pressure table", "a readable two-column text file")
+    angles: list[float] = []
+    bars: list[float] = []
+    for no, raw in enumerate(text.splitlines(), start=1):
+        line = raw.split("#", 1)[0].strip()
+        if not line:
+            continue
+        cols = line.replace(",", " ").split()
+        if len(cols) != 2:
+            raise _table_error(path, no, "two columns: angle [deg] and pressure [bar]", raw.strip())
+        try:
+            a, p = float(cols[0]), float(cols[1])
+        except ValueError:
+            raise _table_error(path, no, "two numbers: angle [deg] and pressure [bar]", raw.strip()) from None
+        if not (math.isfinite(a) and math.isfinite(p)):
+            raise _table_error(path, no, "finite numbers", raw.strip())
+        if p < 0.0:
+            raise _table_error(path, no, "an absolute pressure >= 0 bar", raw.strip())
+        if angles and a <= angles[-1]:
+            raise _table_error(path, no, f"strictly increasing angles (previous {angles[-1]:g} deg)", raw.strip())
+        if p > MAX_PRESSURE_BAR:
+            hint = " (the values look like Pa: the table is in bar)" if 1e4 < p <= 1e9 else ""
+            raise _table_error(path, no, f"pressures up to {MAX_PRESSURE_BAR:g} bar{hint}", raw.strip())
+        angles.append(a)
+        bars.append(p)
+    if len(angles) < 8:
+        raise _table_error(path, None, "at least 8 points covering the 720 deg cycle", f"{len(angles)} points")
+    a = np.asarray(angles)
+    span = a[-1] - a[0]
+    steps = np.diff(a)
+    gap = 720.0 - span  # from the last point round to the first of the next cycle
+    if a[0] < -720.0 or a[-1] > 1440.0 or span > 720.0 + 1e-9 or gap > max(2.0 * float(np.median(steps)), 1.0):
+        raise _table_error(path, None, "angles covering the whole 720 deg cycle (e.g. 0..719 or -360..359; the gap "
+                           f"from the last angle round to the first at most twice the median step, "
+                           f"{max(2.0 * float(np.median(steps)), 1.0):g} deg here)", f"{a[0]:g}..{a[-1]:g} deg")
+
+    rad = np.mod(np.radians(a), CYCLE)
+    order = np.argsort(rad, kind="stable")
+    rad, p = rad[order], np.asarray(bars)[order] * BAR
+    keep = np.concatenate([[True], np.diff(rad) > 1e-12])  # 0 and 720 deg are one point
+    return PressureTable(rpm=rpm, angle=rad[keep], pressure=p[keep], source=str(path))
+
+
+_SUFFIX = re.compile(r"^(?P<rpm>\d+(?:\.\d+)?)$")
+
+
+def load_pressure_tables(prefix: str, directory: Path, *, model_file: str | None,
+                         element: str, field: str = "pressure") -> PressureTables:
+    """Find and read every ``PREFIX.<rpm>`` file in ``directory``."""
+    base = Path(prefix)
+    folder = (directory / base.parent) if not base.is_absolute() else base.parent
+    stem = base.name
+    tables: list[PressureTable] = []
+    if folder.is_dir():
+        for path in sorted(folder.iterdir()):
+            if not path.name.startswith(stem + "."):
+                continue
+            m = _SUFFIX.match(path.name[len(stem) + 1:])
+            if m and path.is_file():
+                tables.append(read_pressure_table(path, float(m.group("rpm"))))
+    if not tables:
+        raise ModelError(file=model_file, element=element, field=field,
+                         allowed=f"a prefix with files '{stem}.<rpm>' in {folder}",
+                         given=prefix)
+    tables.sort(key=lambda t: t.rpm)
+    return PressureTables(prefix=prefix, tables=tuple(tables))
+
+
+def write_pressure_table(path: Path, angle_deg: np.ndarray, pressure_bar: np.ndarray,
+                         header: str = "") -> None:
+    """Write one table (atomically) in the two-column format."""
+    lines = [f"# {h}" for h in header.splitlines()] if header else []
+    lines += [f"{a:8.2f} {p:12.5f}" for a, p in zip(angle_deg, pressure_bar)]
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text("\n".join(lines) + "\n")
+    tmp.replace(path)

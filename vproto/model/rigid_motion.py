@@ -1,0 +1,105 @@
+"""The rigid-body motion of a train: the mean speed of every node per unit speed of the crank.
+
+A train that turns as a whole (no twist in any shaft, every gear meshing)
+moves along one vector ``u`` of node speeds: ``u[first node] = 1``, a shaft
+or damper element passes the speed on unchanged, a gear ``between = [a, b]``
+multiplies it by its ratio (``u_b = ratio · u_a``, with its sign), and a node
+group held to ground by a ``[[mount]]`` does not turn (``u = 0``).  ``u`` is
+the null vector of the stiffness in the gear-reduced coordinates of the lumped
+twin; it is computed here from the element graph, exactly and with its sign,
+once, for everything that needs it (initial speeds of the time domain,
+reference speeds of absolute dampers, the mean-speed hold, the order
+analysis).  A loop of shafts and gears whose ratios multiply to anything but
+1 cannot turn at all; :func:`propagate` reports it.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Iterable
+
+import numpy as np
+from vproto.errors import UsageError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from vproto.model.machine import Machine
+
+__all__ = ["rigid_motion", "rigid_body_mode_count", "propagate", "links", "RATIO_TOLERANCE"]
+
+RATIO_TOLERANCE = 1e-9  # relative mismatch of two paths' speed factors that counts as a contradiction
+
+
+def _join(nodes: list[str], links: Iterable[tuple[str, str, float, object]]) -> tuple[dict, tuple | None]:
+    """Weighted union-find over ``links`` ``(a, b, ratio, element)``: each node's group root and factor
+    (``u_node = factor · u_root``), and the first contradicting link as ``(element, ratio it would
+    need)`` or ``None``.  Links of ratio 1 (shafts) are joined first, so a contradiction names a gear
+    of the loop whenever the loop has one."""
+    parent = {n: n for n in nodes}
+    to_parent = {n: 1.0 for n in nodes}  # u_n = to_parent[n] · u_parent[n]
+
+    def find(n: str) -> tuple[str, float]:
+        f = 1.0
+        while parent[n] != n:
+            f *= to_parent[n]
+            n = parent[n]
+        return n, f
+
+    conflict = None
+    for a, b, r, el in sorted(links, key=lambda link: link[2] != 1.0):
+        ra, fa = find(a)  # u_a = fa · u_ra
+        rb, fb = find(b)
+        if ra == rb:
+            if conflict is None and abs(fb - r * fa) > RATIO_TOLERANCE * max(abs(fb), abs(r * fa)):
+                conflict = (el, fb / fa)
+            continue
+        parent[rb] = ra  # u_b = r u_a: u_rb = u_b / fb = r fa / fb · u_ra
+        to_parent[rb] = r * fa / fb
+    return {n: find(n) for n in nodes}, conflict
+
+
+def propagate(nodes: Iterable[str], links: Iterable[tuple[str, str, float, object]],
+              grounded: Iterable[str] = ()) -> tuple[dict[str, float], tuple | None]:
+    """Speed factors along ``links`` ``(a, b, ratio, element)`` (``u_b = ratio · u_a``).
+
+    Each connected group has factor 1 at its first node in ``nodes`` order
+    (0 throughout when it holds a ``grounded`` node).  Returns the factors and
+    ``None``, or, for a loop that cannot turn, ``(element, ratio it would
+    need)`` (see :func:`_join`).
+    """
+    nodes = list(nodes)
+    roots, conflict = _join(nodes, links)
+    held = {roots[n][0] for n in grounded if n in roots}
+    first: dict[str, float] = {}  # per group: the factor of its first node
+    for n in nodes:
+        first.setdefault(roots[n][0], roots[n][1])
+    factor = {n: 0.0 if root in held else f / first[root] for n, (root, f) in roots.items()}
+    return factor, conflict
+
+
+def links(machine: "Machine") -> list[tuple[str, str, float, object]]:
+    """The speed-passing elements of a machine: shafts (incl. couplings and damper fluids) and tuned
+    dampers with factor 1, gears with their ratio."""
+    out: list[tuple[str, str, float, object]] = [(s.between[0], s.between[1], 1.0, s) for s in machine.shafts]
+    out += [(t.at, t.name, 1.0, t) for t in machine.tuned_dampers]
+    out += [(g.between[0], g.between[1], float(g.ratio), g) for g in machine.gears]
+    return out
+
+
+def rigid_motion(machine: "Machine") -> np.ndarray:
+    """Mean speed of each node (``machine.node_names`` order) per unit speed of the first node."""
+    factor, conflict = propagate(machine.node_names, links(machine), (mt.at for mt in machine.mounts))
+    if conflict is not None:  # Machine validation refuses such trains; reached only by hand-made objects
+        raise UsageError(f"machine {machine.name!r}: element {conflict[0]!r} closes a loop that cannot turn")
+    return np.array([factor[n] for n in machine.node_names])
+
+
+def rigid_body_mode_count(machine: "Machine") -> int:
+    """Zero-frequency modes of the lumped twin, from the structure: the node groups joined by
+    stiffness (shafts with k > 0, tuned-damper rubbers, gears) that no ``[[mount]]`` spring holds.
+
+    A viscous-damper ring coupled by damping only is a group of its own (it turns freely against
+    its housing in the undamped analysis).
+    """
+    stiff = [link for link in links(machine) if getattr(link[3], "stiffness", 1.0) != 0.0]
+    roots, _ = _join(list(machine.node_names), stiff)
+    held = {roots[mt.at][0] for mt in machine.mounts if mt.stiffness > 0}
+    return len({root for root, _ in roots.values()} - held)

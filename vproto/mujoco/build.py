@@ -1,0 +1,980 @@
+"""Build a MuJoCo model (``MjSpec``) of a :class:`~vproto.model.machine.Machine`.
+
+Topology (world x is the shaft axis of every shaft line; angles in radians):
+
+* **nodes** (inertias and tuned-damper rings) are real bodies; the node's
+  inertia sits on the body (explicit inertial at the joint, ``diaginertia =
+  (J, Jt, Jt)``, ``Jt`` of the equivalent steel disk of :mod:`vproto.mujoco.meshes`).
+* **shafts** form a spanning forest of the shaft graph: one tree per
+  connected component, its root hinged to the world, every other node hinged
+  to its parent (the hinge coordinate is the shaft twist, hinge stiffness and
+  damping are the shaft's).  Shafts that close a loop become fixed tendons
+  over the absolute angles with tendon stiffness and damping.
+* the **absolute angle** of a non-root node is a fixed tendon ``<node>/angle``
+  with coefficient 1 on the node's hinge and on every ancestor hinge.
+* **rigid gears** ``θb = ratio·θa`` are equality constraints on absolute
+  angles: a joint equality when both nodes are roots (the root of a tree is
+  its first gear node, in node order, so this is the usual case), a tendon
+  equality between the two ``angle`` tendons otherwise.
+* **absolute dampers** (``Damper`` and cylinder damping) act on the node's
+  absolute speed: joint damping of a root hinge, else tendon damping of the
+  node's ``angle`` tendon.  The mean-speed reference of these dampers is a
+  constant torque ``c·Ω`` that the simulator adds; the model damps to rest.
+* **couplings** and **viscous dampers** (``Machine.couplings``,
+  ``Machine.viscous_dampers``) are already shafts and inertias of the machine:
+  a coupling is the shaft of its name (stiffness k, damping ``ψ k / (2π ω_ref)``);
+  a viscous damper's ring is an inertia node, a child body of its housing
+  (its only shaft is the damper fluid), hinged with the fluid's joint damping
+  and stiffness (0 by default).  ``[[load]]`` torques are not in the model
+  (the time-domain kernel applies them).
+* **tuned dampers**: the ring is a child body of its hub, hinged with the
+  rubber stiffness ``k`` (explicit, or ``(2π·TR·f1)²·I_ring`` with ``f1`` from
+  :func:`vproto.lumped.twin.tuned_damper_stiffness`) and the viscous equivalent
+  ``c = k / (M ω_d)``, ``ω_d = sqrt(k / I_ring)``.
+* **cylinders** are real slider-cranks: a crank pin on the throw body at
+  radius ``throw`` (on the cylinder axis when the throw's absolute angle is
+  ``tdc_angle``), a connecting-rod body hinged at the pin, a piston body on a
+  slide joint along +z (the cylinder axis), the loop closed by a ``connect``
+  equality between the rod's small end and the piston pin.  The cylinder's
+  lateral axis is world −y (the direction the crank pin moves at TDC), so the
+  piston line lies at ``y = −e``; the piston slide coordinate *is* the pin
+  position ``x(θc) = r cos θc + sqrt(l² − (r sin θc − e)²)``, θc = θ − tdc.
+  The rotating rod mass is in the throw inertia; the reciprocating mass is
+  split between the piston body (99 %) and a point mass at the rod's small end
+  (1 %, :data:`ROD_MASS_FRACTION`), so together they move exactly like the
+  piston pin and the rod adds no inertia of its own beyond a negligible
+  ``1e-9·m l²``.
+* gravity is off (torsional model); visual meshes are massless, contact-free
+  geoms (class ``visual``, group 2).
+
+Equality constraints use ``solimp = (0.9999, 0.9999, 0.001, 0.5, 2)`` and
+``solref = (2·dt, 1)`` (Euler / implicit / implicitfast) or ``(5·dt, 1)``
+(RK4), the settings measured in the project notes.
+
+At ``qpos0`` every node angle is 0 and the slider-cranks are closed exactly
+(rod angle and piston position computed from the exact formula), so a fresh
+``MjData`` starts without constraint violation.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import mujoco
+import numpy as np
+
+from vproto.errors import BuildError
+from vproto.lumped.twin import tuned_damper_stiffness
+from vproto.model.machine import Cylinder, Machine
+from vproto.mujoco import meshes as _meshes
+from vproto.model import slider_crank
+__all__ = [
+    "SOLIMP",
+    "ROD_MASS_FRACTION",
+    "MujocoBuild",
+    "build_spec",
+    "constraint_solref",
+    "gear_solref",
+    "export_mjcf",
+]
+
+SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
+ROD_MASS_FRACTION = 0.01  # share of the reciprocating mass put at the rod's small end
+MIN_BODY_MASS = 1e-4  # [kg] floor of the rod-end and piston masses (MuJoCo needs positive inertia)
+MIN_ROD_INERTIA = 1e-13  # [kg m^2] floor of the rod's own inertia about its small end
+_ROD_OWN_INERTIA = 1e-9  # rod inertia about its small end, relative to m_rod·l²
+
+_INTEGRATORS = {
+    "euler": mujoco.mjtIntegrator.mjINT_EULER,
+    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+    "rk4": mujoco.mjtIntegrator.mjINT_RK4,
+}
+
+_COLORS = {
+    "throw": (0.62, 0.64, 0.68, 1.0),
+    "disk": (0.55, 0.57, 0.60, 1.0),
+    "flywheel": (0.45, 0.47, 0.50, 1.0),
+    "pulley": (0.30, 0.32, 0.36, 1.0),
+    "gear": (0.72, 0.60, 0.30, 1.0),
+    "ring": (0.12, 0.12, 0.12, 1.0),
+    "rod": (0.35, 0.45, 0.60, 1.0),
+    "piston": (0.80, 0.80, 0.82, 1.0),
+}
+
+
+def gear_solref(timestep: float, integrator: str) -> tuple[float, float]:
+    """``solref`` of the rigid-gear equalities: with RK4 ``(dt, 1)`` (MuJoCo's ``refsafe`` clamp
+    tc >= 2·dt off), else ``(2·dt, 1)``.
+
+    A joint equality is a stiff critically damped spring whose compliance
+    grows like ``tc²``: on geared trains near resonance the order amplitudes
+    came out 0.27 % low with ``tc = 5·dt`` and 0.05 % with ``2·dt``, 0.01 % with
+    ``dt`` (dt = 8e-5 s, RK4; ``tests/test_timedomain_trains.py``).  The
+    constraint's own eigenvalue is then ``−1/tc`` (``λh = −1``), inside the
+    stability region of RK4 (−2.78); ``tc = dt/4`` diverges.  The Euler-type
+    integrators, which treat the constraint force semi-implicitly, diverge at
+    ``tc = dt`` on a train with two pinions and keep ``2·dt``.
+    """
+    return ((1.0 if integrator.lower() == "rk4" else 2.0) * float(timestep), 1.0)
+
+
+def constraint_solref(timestep: float, integrator: str) -> tuple[float, float]:
+    """``solref`` of the equality constraints: ``(2·dt, 1)``, or ``(5·dt, 1)`` for RK4 (notes §3: crank acceleration error 4e-5)."""
+    return ((5.0 if integrator.lower() == "rk4" else 2.0) * timestep, 1.0)
+
+
+@dataclass(frozen=True)
+class MujocoBuild:
+    """An ``MjSpec`` of a machine plus the names of what was built for each element.
+
+    All mappings are keyed by the machine's element names.  ``node_tendon``
+    lists only the nodes that needed an absolute-angle tendon; ``shaft_element``
+    maps a shaft to ``("joint", name)`` (tree shaft: the child's hinge) or
+    ``("tendon", name)`` (loop-closing shaft).
+    """
+
+    machine: Machine
+    spec: mujoco.MjSpec
+    timestep: float
+    integrator: str
+    node_body: Mapping[str, str]
+    node_joint: Mapping[str, str]
+    node_parent: Mapping[str, str | None]  # parent node in the shaft forest (None: hinged to world)
+    node_tendon: Mapping[str, str]
+    shaft_element: Mapping[str, tuple[str, str]]
+    gear_equality: Mapping[str, str]  # Gear.name -> equality name
+    tuned_damper_joint: Mapping[str, str]
+    tuned_damper_stiffness: Mapping[str, float]  # [N m/rad]
+    tuned_damper_damping: Mapping[str, float]  # [N m s/rad]
+    cylinder_rod_body: Mapping[str, str]
+    cylinder_rod_joint: Mapping[str, str]
+    cylinder_piston_body: Mapping[str, str]
+    cylinder_piston_joint: Mapping[str, str]
+    cylinder_equality: Mapping[str, str]
+    mesh_files: Mapping[str, str]  # mesh name -> STL file name (in the spec's assets)
+    driver_joint: str | None = None  # the constant-speed driver's hinge (time-domain builds only)
+
+    def compile(self) -> mujoco.MjModel:
+        """Compile the spec; MuJoCo's compile errors come back as :class:`BuildError`."""
+        try:
+            return self.spec.compile()
+        except ValueError as err:
+            raise BuildError(f"machine {self.machine.name!r}: MuJoCo could not compile the model: {err}") from err
+
+    def ancestors(self, node: str) -> list[str]:
+        """The node and its ancestors in the shaft forest (node first)."""
+        out = [node]
+        while (p := self.node_parent[out[-1]]) is not None:
+            out.append(p)
+        return out
+
+    def node_map(self, model: mujoco.MjModel) -> np.ndarray:
+        """``A`` (n_nodes × nv) with absolute node angles ``θ = A @ qpos[dofs]`` and speeds ``θ̇ = A @ qvel``.
+
+        Row of a node: 1 on its hinge and every ancestor hinge (all joints are
+        hinges or slides, so qpos and qvel share the dof indexing).
+        """
+        names = self.machine.node_names
+        A = np.zeros((len(names), model.nv))
+        for i, n in enumerate(names):
+            for a in self.ancestors(n):
+                A[i, model.jnt_dofadr[model.joint(self.node_joint[a]).id]] = 1.0
+        return A
+
+    def rigid_node_angles(self, crank_angle: float) -> dict[str, float]:
+        """Absolute node angles of the rigid train turned by ``crank_angle`` [rad].
+
+        The first node turns by ``crank_angle``; every other node by its rigid-body
+        factor (:func:`vproto.model.rigid_motion.rigid_motion`: gear ratios with their
+        signs through shafts and gears, 0 for a mounted frame).
+        """
+        from vproto.model.rigid_motion import rigid_motion
+
+        angles = rigid_motion(self.machine) * float(crank_angle)
+        return dict(zip(self.machine.node_names, map(float, angles)))
+
+    def qpos(self, model: mujoco.MjModel, node_angles: Mapping[str, float] | Sequence[float]) -> np.ndarray:
+        """``qpos`` with the given absolute node angles [rad] and every slider-crank closed exactly.
+
+        ``node_angles`` is a mapping by node name or a sequence in
+        ``machine.node_names`` order.  Rod angles and piston positions follow
+        from the throws' angles (exact slider-crank), so the ``connect``
+        constraints are satisfied to rounding.  Gear constraints hold only if
+        the given angles satisfy them (see :meth:`rigid_node_angles`).
+        """
+        names = self.machine.node_names
+        if not isinstance(node_angles, Mapping):
+            node_angles = dict(zip(names, node_angles, strict=True))
+        q = model.qpos0.copy()
+        for node in names:
+            parent = self.node_parent[node]
+            rel = node_angles[node] - (node_angles[parent] if parent is not None else 0.0)
+            q[model.jnt_qposadr[model.joint(self.node_joint[node]).id]] = rel
+        for cyl in self.machine.cylinders:
+            rod, piston, _ = _rod_and_piston(cyl, node_angles[cyl.at])
+            q[model.jnt_qposadr[model.joint(self.cylinder_rod_joint[cyl.name]).id]] = rod
+            q[model.jnt_qposadr[model.joint(self.cylinder_piston_joint[cyl.name]).id]] = piston
+        return q
+
+    def qvel(self, model: mujoco.MjModel, node_angles: Mapping[str, float] | Sequence[float],
+             node_speeds: Mapping[str, float] | Sequence[float]) -> np.ndarray:
+        """``qvel`` with the given absolute node speeds [rad/s] at the given node angles [rad].
+
+        Rod and piston speeds follow from the exact slider-crank
+        (``ẋ = dx/dθ · θ̇``), so the velocity-level loop constraints hold.
+        """
+        names = self.machine.node_names
+        if not isinstance(node_angles, Mapping):
+            node_angles = dict(zip(names, node_angles, strict=True))
+        if not isinstance(node_speeds, Mapping):
+            node_speeds = dict(zip(names, node_speeds, strict=True))
+        v = np.zeros(model.nv)
+        for node in names:
+            parent = self.node_parent[node]
+            rel = node_speeds[node] - (node_speeds[parent] if parent is not None else 0.0)
+            v[model.jnt_dofadr[model.joint(self.node_joint[node]).id]] = rel
+        for cyl in self.machine.cylinders:
+            r, l, e = cyl.throw, cyl.rod_length, cyl.eccentricity
+            tc = node_angles[cyl.at] - cyl.tdc_angle
+            w = node_speeds[cyl.at]
+            s = math.sqrt(l * l - (r * math.sin(tc) - e) ** 2)
+            v[model.jnt_dofadr[model.joint(self.cylinder_rod_joint[cyl.name]).id]] = (-r * math.cos(tc) / s - 1.0) * w
+            v[model.jnt_dofadr[model.joint(self.cylinder_piston_joint[cyl.name]).id]] = float(
+                slider_crank.dx_dtheta(tc, r, l, e)) * w
+        return v
+
+
+def _rod_and_piston(cyl: Cylinder, theta: float) -> tuple[float, float, float]:
+    """Slider-crank closure at throw angle θ [rad].
+
+    Returns the rod hinge angle (rod relative to the crank arm, wrapped to
+    (−π, π]), the piston pin position x [m] and the rod's absolute angle α
+    about x (rod direction ``R_x(α)·ẑ``, in (−π/2, π/2)).
+    """
+    r, l, e = cyl.throw, cyl.rod_length, cyl.eccentricity
+    tc = theta - cyl.tdc_angle
+    u = r * math.sin(tc) - e
+    s = math.sqrt(l * l - u * u)
+    rod_world = math.atan2(-u, s)
+    return math.remainder(rod_world - tc, 2.0 * math.pi), float(slider_crank.piston_position(tc, r, l, e)), rod_world
+
+
+def _quat_x(angle: float) -> list[float]:
+    return [math.cos(angle / 2.0), math.sin(angle / 2.0), 0.0, 0.0]
+
+
+def _finite_pos(x: float) -> bool:
+    return isinstance(x, (int, float)) and math.isfinite(x) and x > 0
+
+
+# ---------------------------------------------------------------- topology
+
+@dataclass(frozen=True)
+class _Edge:
+    name: str
+    a: str
+    b: str
+    stiffness: float
+    damping: float
+    info: str
+    kind: str = "shaft"  # or "tuned_damper" (a = hub, b = ring)
+
+
+def _forest(machine: Machine, edges: list[_Edge]) -> tuple[dict[str, str | None], dict[str, _Edge], list[_Edge], list[list[str]]]:
+    """Spanning forest: parent map, tree edge of each child, loop edges, preorder node lists per tree."""
+    names = machine.node_names
+    adj: dict[str, list[tuple[str, _Edge]]] = {n: [] for n in names}
+    for e in edges:
+        adj[e.a].append((e.b, e))
+        adj[e.b].append((e.a, e))
+    gear_nodes = {n for g in machine.gears for n in g.between}
+    # components (in node order)
+    comp_of: dict[str, int] = {}
+    comps: list[list[str]] = []
+    for n in names:
+        if n in comp_of:
+            continue
+        comp, stack = [], [n]
+        comp_of[n] = len(comps)
+        while stack:
+            u = stack.pop()
+            comp.append(u)
+            for v, _ in adj[u]:
+                if v not in comp_of:
+                    comp_of[v] = len(comps)
+                    stack.append(v)
+        comps.append(sorted(comp, key=names.index))
+    parent: dict[str, str | None] = {}
+    tree_edge: dict[str, _Edge] = {}
+    used: set[int] = set()
+    trees: list[list[str]] = []
+    for comp in comps:
+        root = next((n for n in comp if n in gear_nodes), comp[0])
+        parent[root] = None
+        queue = [root]
+        while queue:  # breadth first: shortest paths keep the tendons short
+            u = queue.pop(0)
+            for v, e in adj[u]:
+                if v not in parent:
+                    parent[v] = u
+                    tree_edge[v] = e
+                    used.add(id(e))
+                    queue.append(v)
+        # preorder (depth first) for the layout along x
+        children: dict[str, list[str]] = {n: [] for n in comp}
+        for n in comp:
+            if parent[n] is not None:
+                children[parent[n]].append(n)
+        order, stack = [], [root]
+        while stack:
+            u = stack.pop()
+            order.append(u)
+            stack.extend(reversed(children[u]))
+        trees.append(order)
+    loops = [e for e in edges if id(e) not in used]
+    return parent, tree_edge, loops, trees
+
+
+# ---------------------------------------------------------------- build
+
+def _layout(machine: Machine, parent: Mapping[str, str | None], tree_edge: Mapping[str, _Edge],
+            trees: list[list[str]]) -> dict[str, np.ndarray]:
+    """World positions of the nodes at qpos0: shaft lines side by side in y, nodes along x in preorder."""
+
+    def radius(n: str) -> float:
+        r = _meshes.node_size(machine, n).radius
+        for c in machine.cylinders:
+            if c.at == n:
+                r = max(r, c.throw + 0.5 * c.bore)
+        return r
+
+    pos: dict[str, np.ndarray] = {}
+    y = 0.0
+    prev_extent = None
+    for order in trees:
+        extent = max(radius(n) for n in order) * 1.3
+        if prev_extent is not None:
+            y += prev_extent + extent
+        prev_extent = extent
+        x, last_w = 0.0, None
+        for n in order:
+            if parent[n] is not None and tree_edge[n].kind == "tuned_damper" and tree_edge[n].b == n:
+                pos[n] = pos[parent[n]].copy()  # ring concentric with its hub
+                continue
+            w = _meshes.node_width(machine, n)
+            if last_w is not None:
+                x += (last_w + w) / 2.0 + 0.02
+            pos[n] = np.array([x, y, 0.0])
+            last_w = w
+    return pos
+
+
+
+def build_spec(
+    machine: Machine,
+    *,
+    timestep: float = 2e-5,
+    integrator: str = "implicitfast",
+    meshdir: str | Path | None = None,
+    driver: bool = False,
+    motor_states: tuple[str, int] | None = None,
+) -> MujocoBuild:
+    """Build the ``MjSpec`` of ``machine`` (see the module docstring for the topology).
+
+    Parameters
+    ----------
+    machine : the frozen machine description (SI, radians; validated on construction).
+    timestep : integration step [s]; it also sets the constraints' ``solref``.
+    integrator : ``"implicitfast"`` (default), ``"Euler"``, ``"implicit"`` or ``"RK4"``.
+    meshdir : folder for the visual meshes.  ``None`` keeps the STL data in
+        the spec's in-memory assets; a path writes the STL files there (via
+        :func:`vproto.mujoco.meshes.generate_meshes`) and points the spec at it.
+    driver : add the constant-speed driver of the time domain: a body hinged to
+        the world (unit inertia, nothing attached) whose angle and speed are the
+        mean-speed reference θ_ref, Ω_ref of governors, reference dampers and
+        harmonic excitations; integrated exactly at constant speed.
+    motor_states : ``(node, n)``: add ``n`` user-dynamics actuators (zero gain) on the
+        node's hinge whose activations are the induction motor's flux linkages,
+        integrated by MuJoCo with the mechanism (``mjcb_act_dyn``, :mod:`vproto.sim.kernel`).
+    """
+    key = str(integrator).lower()
+    if key not in _INTEGRATORS:
+        allowed = "'implicitfast', 'Euler', 'implicit' or 'RK4' ('discrete' adds numerical damping)"
+        raise BuildError(f"machine {machine.name!r}: integrator: expected {allowed}, got {integrator!r}")
+    if not _finite_pos(timestep):
+        raise BuildError(f"machine {machine.name!r}: timestep: expected a positive time step [s], got {timestep!r}")
+    try:
+        return _build(machine, float(timestep), key, meshdir, driver, motor_states)
+    except BuildError:
+        raise
+    except ValueError as err:  # MjSpec rejects an element (e.g. a repeated name)
+        raise BuildError(f"machine {machine.name!r}: MuJoCo could not compile the model: {err}") from err
+
+
+def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | None,
+           driver: bool = False, motor_states: tuple[str, int] | None = None) -> MujocoBuild:
+    spec = mujoco.MjSpec()
+    spec.modelname = machine.name
+    spec.compiler.degree = False
+    spec.option.timestep = float(timestep)
+    spec.option.integrator = _INTEGRATORS[key]
+    spec.option.gravity = [0.0, 0.0, 0.0]
+    solref = list(constraint_solref(timestep, key))
+    if machine.gears and key == "rk4":  # gears use a time constant below MuJoCo's 2·dt floor (see gear_solref)
+        spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_REFSAFE)
+    visual = spec.add_default("visual", spec.default)
+    visual.geom.type = mujoco.mjtGeom.mjGEOM_MESH
+    visual.geom.contype = 0
+    visual.geom.conaffinity = 0
+    visual.geom.group = 2
+    visual.geom.density = 0.0
+
+    # meshes
+    mesh_objs = _meshes.build_meshes(machine)
+    mesh_files = {name: _meshes.mesh_file_name(name) for name in mesh_objs}
+    if len(set(mesh_files.values())) != len(mesh_files):
+        raise BuildError(f"machine {machine.name!r}: element names give clashing mesh file names; "
+                         "use names that differ in letters, digits, '_', '.', '-'")
+    if meshdir is None:
+        spec.assets = {mesh_files[n]: _meshes.stl_bytes(m) for n, m in mesh_objs.items()}
+    else:
+        _meshes.generate_meshes(machine, meshdir)
+        spec.meshdir = str(meshdir)
+    for name in mesh_objs:
+        spec.add_mesh(name=name, file=mesh_files[name])
+
+    # elements of the shaft graph
+    k_td = tuned_damper_stiffness(machine) if machine.tuned_dampers else {}
+    c_td: dict[str, float] = {}
+    edges: list[_Edge] = []
+    couplings = {c.name: c for c in machine.couplings}
+    fluids = {v.shaft_name: v for v in machine.viscous_dampers}
+    for s in machine.shafts:
+        info = f"shaft {s.name!r} between {s.between[0]!r} and {s.between[1]!r}"
+        if s.name in couplings:
+            c = couplings[s.name]
+            info = (f"coupling {s.name!r} between {s.between[0]!r} and {s.between[1]!r}: relative damping "
+                    f"psi = {c.relative_damping:g} as c = psi k / (2 pi w_ref) at {c.reference_frequency:.6g} Hz")
+        elif s.name in fluids:
+            v = fluids[s.name]
+            info = (f"viscous damper {v.name!r}: ring in housing {v.at!r}, fluid damping {v.damping:g} N*m*s/rad, "
+                    f"stiffness {v.stiffness:g} N*m/rad")
+        edges.append(_Edge(s.name, s.between[0], s.between[1], s.stiffness, s.damping, info))
+    for t in machine.tuned_dampers:
+        k = k_td[t.name]
+        c_td[t.name] = k / (t.dynamic_magnifier * math.sqrt(k / t.ring_inertia))
+        how = f"stiffness {k:.6g} N*m/rad" + ("" if t.stiffness is not None else
+                                              f" from tuning ratio {t.tuning_ratio:g}")
+        edges.append(_Edge(t.name, t.at, t.name, k, c_td[t.name],
+                           f"tuned damper {t.name!r} rubber on {t.at!r}: {how}, "
+                           f"damping k/(M*w_d) with M = {t.dynamic_magnifier:g}", kind="tuned_damper"))
+    parent, tree_edge, loops, trees = _forest(machine, edges)
+
+    # absolute damping per node
+    abs_damping: dict[str, float] = {}
+    abs_sources: dict[str, list[str]] = {}
+    for d in machine.dampers:
+        abs_damping[d.at] = abs_damping.get(d.at, 0.0) + d.damping
+        abs_sources.setdefault(d.at, []).append(f"damper at {d.at!r} ({d.damping:g} N*m*s/rad)")
+    abs_stiffness: dict[str, float] = {}
+    for mt in machine.mounts:
+        abs_stiffness[mt.at] = abs_stiffness.get(mt.at, 0.0) + mt.stiffness
+        if mt.damping:
+            abs_damping[mt.at] = abs_damping.get(mt.at, 0.0) + mt.damping
+            abs_sources.setdefault(mt.at, []).append(f"mount at {mt.at!r} ({mt.damping:g} N*m*s/rad)")
+    for c in machine.cylinders:
+        if c.damping:
+            abs_damping[c.at] = abs_damping.get(c.at, 0.0) + c.damping
+            abs_sources.setdefault(c.at, []).append(f"cylinder {c.name!r} damping ({c.damping:g} N*m*s/rad)")
+
+    kinds = _meshes.node_kinds(machine)
+    offsets = _meshes.cylinder_offsets(machine)
+    ring_nodes = {t.name for t in machine.tuned_dampers}
+    pos = _layout(machine, parent, tree_edge, trees)
+
+    node_body: dict[str, str] = {}
+    node_joint: dict[str, str] = {}
+    bodies: dict[str, mujoco.MjsBody] = {}
+    shaft_element: dict[str, tuple[str, str]] = {}
+    td_joint: dict[str, str] = {}
+    for order in trees:
+        for n in order:
+            p = parent[n]
+            host = spec.worldbody if p is None else bodies[p]
+            rel = pos[n] - (pos[p] if p is not None else 0.0)
+            size = _meshes.node_size(machine, n)
+            what = f"tuned damper {n!r} ring" if n in ring_nodes else f"inertia {n!r}"
+            J = machine.inertia_of(n)
+            body = host.add_body(name=n, pos=rel.tolist(), info=f"{what}: {J:.6g} kg*m^2 about the shaft axis x")
+            body.explicitinertial = True
+            body.mass = size.mass
+            body.ipos = [0.0, 0.0, 0.0]
+            body.iquat = [1.0, 0.0, 0.0, 0.0]
+            body.inertia = [J, size.transverse_inertia, size.transverse_inertia]
+            bodies[n] = body
+            node_body[n] = n
+            jname = f"{n}/hinge"
+            joint = body.add_joint(name=jname, type=mujoco.mjtJoint.mjJNT_HINGE, axis=[1.0, 0.0, 0.0])
+            if p is None:
+                joint.info = f"node {n!r}: absolute angle (root of its shaft line, hinged to the world)"
+                if n in abs_damping:
+                    joint.damping[0] = abs_damping[n]
+                    joint.info += "; damping: " + ", ".join(abs_sources[n])
+                if n in abs_stiffness:
+                    joint.stiffness[0] = abs_stiffness[n]
+                    joint.info += f"; mounted to ground, stiffness {abs_stiffness[n]:g} N*m/rad"
+            else:
+                e = tree_edge[n]
+                joint.stiffness[0] = e.stiffness
+                joint.damping[0] = e.damping
+                joint.info = f"{e.info}: twist of {n!r} relative to {p!r}"
+                if e.kind == "tuned_damper":
+                    td_joint[e.name] = jname
+                else:
+                    shaft_element[e.name] = ("joint", jname)
+            node_joint[n] = jname
+            body.add_geom(default=visual, name=f"{n}/visual", meshname=f"{n}_{kinds[n]}",
+                          rgba=list(_COLORS[kinds[n]]), info=f"visual of {what}")
+
+    def path(n: str) -> list[str]:
+        out = [n]
+        while parent[out[-1]] is not None:
+            out.append(parent[out[-1]])
+        return out
+
+    def absolute(n: str) -> dict[str, float]:
+        return {node_joint[a]: 1.0 for a in path(n)}
+
+    node_tendon: dict[str, str] = {}
+
+    def angle_tendon(n: str, info: str) -> str:
+        if n not in node_tendon:
+            t = spec.add_tendon(name=f"{n}/angle", info=f"absolute angle of node {n!r}: {info}")
+            for j, coef in absolute(n).items():
+                t.wrap_joint(j, coef)
+            node_tendon[n] = t.name
+        return node_tendon[n]
+
+    for n, c in abs_damping.items():
+        if parent[n] is not None:
+            name = angle_tendon(n, "damping " + ", ".join(abs_sources[n]))
+            spec.tendon(name).damping[0] = c
+    for n, k in abs_stiffness.items():
+        if parent[n] is not None:
+            name = angle_tendon(n, f"mounted to ground, stiffness {k:g} N*m/rad")
+            spec.tendon(name).stiffness[0] = k
+
+    for e in loops:
+        coefs = absolute(e.a)
+        for j, v in absolute(e.b).items():
+            coefs[j] = coefs.get(j, 0.0) - v
+        t = spec.add_tendon(name=f"{e.name}/twist", info=f"{e.info}: closes a loop, twist = angle({e.a}) - angle({e.b})")
+        for j, coef in coefs.items():
+            if coef:
+                t.wrap_joint(j, coef)
+        t.stiffness[0] = e.stiffness
+        t.damping[0] = e.damping
+        if e.kind == "tuned_damper":
+            td_joint[e.name] = t.name
+        else:
+            shaft_element[e.name] = ("tendon", t.name)
+
+    gear_equality: dict[str, str] = {}
+    for g in machine.gears:
+        a, b = g.between
+        name = f"{a}-{b}/gear"
+        info = f"{g.name}: angle({b}) = {g.ratio:g} * angle({a})"
+        if parent[a] is None and parent[b] is None:
+            eq = spec.add_equality(name=name, type=mujoco.mjtEq.mjEQ_JOINT, name1=node_joint[b],
+                                   name2=node_joint[a], solref=list(gear_solref(timestep, key)), solimp=list(SOLIMP),
+                                   info=info)
+        else:
+            ta = angle_tendon(a, f"for {g.name}")
+            tb = angle_tendon(b, f"for {g.name}")
+            eq = spec.add_equality(name=name, type=mujoco.mjtEq.mjEQ_TENDON, name1=tb, name2=ta,
+                                   solref=list(gear_solref(timestep, key)), solimp=list(SOLIMP), info=info)
+        eq.data[:5] = [0.0, g.ratio, 0.0, 0.0, 0.0]  # polycoef: b − b0 = ratio·(a − a0); rest stays default
+        gear_equality[g.name] = name
+
+    rod_body: dict[str, str] = {}
+    rod_joint: dict[str, str] = {}
+    piston_body: dict[str, str] = {}
+    piston_joint: dict[str, str] = {}
+    cyl_eq: dict[str, str] = {}
+    for c in machine.cylinders:
+        names = _add_cylinder(spec, visual, c, bodies[c.at], pos[c.at], offsets[c.name], solref)
+        rod_body[c.name], rod_joint[c.name], piston_body[c.name], piston_joint[c.name], cyl_eq[c.name] = names
+
+    driver_joint = None
+    if driver:
+        body = spec.worldbody.add_body(name="driver", pos=[-0.25, 0.0, 0.0],
+                                       info="constant-speed driver: the mean-speed reference of the time domain")
+        body.explicitinertial = True
+        body.mass = 1.0
+        body.ipos = [0.0, 0.0, 0.0]
+        body.iquat = [1.0, 0.0, 0.0, 0.0]
+        body.inertia = [1.0, 1.0, 1.0]
+        driver_joint = body.add_joint(name="driver/hinge", type=mujoco.mjtJoint.mjJNT_HINGE,
+                                      axis=[1.0, 0.0, 0.0]).name
+    if motor_states is not None:
+        node, n = motor_states
+        for k in range(n):
+            act = spec.add_actuator(name=f"motor/flux{k}", target=node_joint[node],
+                                    trntype=mujoco.mjtTrn.mjTRN_JOINT, dyntype=mujoco.mjtDyn.mjDYN_USER,
+                                    gaintype=mujoco.mjtGain.mjGAIN_FIXED, biastype=mujoco.mjtBias.mjBIAS_NONE,
+                                    info=f"induction motor on {node!r}: flux linkage state {k} (no force)")
+            act.gainprm[0] = 0.0
+            act.actdim = 1
+
+    return MujocoBuild(
+        machine=machine, spec=spec, timestep=float(timestep), integrator=key,
+        node_body=node_body, node_joint=node_joint, node_parent=parent, node_tendon=node_tendon,
+        shaft_element=shaft_element, gear_equality=gear_equality, tuned_damper_joint=td_joint,
+        tuned_damper_stiffness=dict(k_td), tuned_damper_damping=c_td,
+        cylinder_rod_body=rod_body, cylinder_rod_joint=rod_joint, cylinder_piston_body=piston_body,
+        cylinder_piston_joint=piston_joint, cylinder_equality=cyl_eq, mesh_files=mesh_files,
+        driver_joint=driver_joint,
+    )
+
+
+def _add_cylinder(spec: mujoco.MjSpec, visual: mujoco.MjsDefault, c: Cylinder, throw: mujoco.MjsBody,
+                  throw_pos: np.ndarray, dx: float, solref: list[float]) -> tuple[str, str, str, str, str]:
+    """Crank pin, rod, piston and loop closure of one cylinder; returns rod body/joint, piston body/joint, loop."""
+    r, l, e, B = c.throw, c.rod_length, c.eccentricity, c.bore
+    pin = _meshes.crank_pin_local(c, dx)
+    throw.add_site(name=f"{c.name}/crank_pin", pos=pin.tolist(),
+                   info=f"cylinder {c.name!r}: crank pin at radius {r:g} m, on the cylinder axis at "
+                        f"crank angle tdc = {c.tdc_angle:g} rad")
+    psi0, x0, alpha0 = _rod_and_piston(c, 0.0)  # at qpos0 the throw frame is the world frame
+    m_rod = max(ROD_MASS_FRACTION * c.reciprocating_mass, MIN_BODY_MASS)
+    rod = throw.add_body(name=f"{c.name}/rod", pos=pin.tolist(), quat=_quat_x(alpha0),
+                         info=f"cylinder {c.name!r}: connecting rod, length {l:g} m; its point mass "
+                              f"{m_rod:.4g} kg at the small end is {ROD_MASS_FRACTION:.0%} of the "
+                              "reciprocating mass (rotating rod mass is in the throw inertia)")
+    rod.explicitinertial = True
+    rod.mass = m_rod
+    rod.ipos = [0.0, 0.0, l]
+    rod.iquat = [1.0, 0.0, 0.0, 0.0]
+    rod.inertia = [max(_ROD_OWN_INERTIA * m_rod * l * l, MIN_ROD_INERTIA)] * 3
+    rj = rod.add_joint(name=f"{c.name}/rod_hinge", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[1.0, 0.0, 0.0],
+                       ref=psi0, info=f"cylinder {c.name!r}: rod angle relative to the crank arm [rad]")
+    rod.add_site(name=f"{c.name}/small_end", pos=[0.0, 0.0, l], info=f"cylinder {c.name!r}: rod small end")
+    rod.add_geom(default=visual, name=f"{c.name}/rod_visual", meshname=f"{c.name}_rod",
+                 rgba=list(_COLORS["rod"]), info=f"visual of cylinder {c.name!r} rod")
+    m_p = max(c.reciprocating_mass - m_rod, MIN_BODY_MASS)
+    R, H = 0.49 * B, 0.75 * B
+    piston = spec.worldbody.add_body(
+        name=f"{c.name}/piston", pos=(throw_pos + np.array([dx, -e, x0])).tolist(),
+        info=f"cylinder {c.name!r}: piston, {m_p:.4g} kg = {1 - ROD_MASS_FRACTION:.0%} of the reciprocating "
+             f"mass {c.reciprocating_mass:g} kg; bore {B:g} m; line offset e = {e:g} m")
+    piston.explicitinertial = True
+    piston.mass = m_p
+    piston.ipos = [0.0, 0.0, 0.0]
+    piston.iquat = [1.0, 0.0, 0.0, 0.0]
+    piston.inertia = [m_p * (3 * R * R + H * H) / 12.0] * 2 + [m_p * R * R / 2.0]
+    pj = piston.add_joint(name=f"{c.name}/slide", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0.0, 0.0, 1.0],
+                          ref=x0, info=f"cylinder {c.name!r}: piston pin position x along the cylinder axis "
+                                       "from the crank axis [m]")
+    piston.add_site(name=f"{c.name}/piston_pin", pos=[0.0, 0.0, 0.0], info=f"cylinder {c.name!r}: piston pin")
+    piston.add_geom(default=visual, name=f"{c.name}/piston_visual", meshname=f"{c.name}_piston",
+                    rgba=list(_COLORS["piston"]), info=f"visual of cylinder {c.name!r} piston")
+    eq = spec.add_equality(name=f"{c.name}/loop", type=mujoco.mjtEq.mjEQ_CONNECT, objtype=mujoco.mjtObj.mjOBJ_SITE,
+                           name1=f"{c.name}/small_end", name2=f"{c.name}/piston_pin", solref=solref,
+                           solimp=list(SOLIMP), info=f"cylinder {c.name!r}: slider-crank loop closure")
+    return rod.name, rj.name, piston.name, pj.name, eq.name
+
+
+# ---------------------------------------------------------------- export
+
+def _num(values) -> str:
+    """Shortest round-trip text of one float or a vector (``to_xml`` keeps only 6 digits)."""
+    arr = np.atleast_1d(np.asarray(values, dtype=float))
+    return " ".join(str(int(v)) if v == int(v) and abs(v) < 1e15 else repr(float(v)) for v in arr)
+
+
+def _trim(values) -> np.ndarray:
+    """A polynomial coefficient array without its trailing zeros (at least one entry)."""
+    arr = np.asarray(values, dtype=float)
+    n = len(arr)
+    while n > 1 and arr[n - 1] == 0.0:
+        n -= 1
+    return arr[:n]
+
+
+def _full_precision(xml: str, spec: mujoco.MjSpec) -> str:
+    """Rewrite the numbers that matter to full double precision, taking them from the spec.
+
+    MuJoCo 4.0's XML writer prints 6 significant digits, which would move the
+    slider-crank geometry, the joint references and derived stiffnesses by up
+    to 5e-7 relative; a reloaded model would then not match the original.
+    """
+    import xml.etree.ElementTree as ET
+
+    root = ET.fromstring(xml)
+    opt = root.find("option")
+    if opt is not None:
+        opt.set("timestep", _num(spec.option.timestep))
+
+    def set_if(el, key: str, value, default) -> None:
+        if key in el.attrib or not np.array_equal(np.asarray(value, float), np.asarray(default, float)):
+            el.set(key, _num(value))
+
+    def walk(el) -> None:
+        for child in el:
+            tag, name = child.tag, child.get("name")
+            if tag == "body" and name:
+                b = spec.body(name)
+                set_if(child, "pos", b.pos, [0, 0, 0])
+                set_if(child, "quat", b.quat, [1, 0, 0, 0])
+                inertial = child.find("inertial")
+                if inertial is not None and b.explicitinertial:
+                    inertial.set("pos", _num(b.ipos))
+                    set_if(inertial, "quat", b.iquat, [1, 0, 0, 0])
+                    inertial.set("mass", _num(b.mass))
+                    inertial.set("diaginertia", _num(b.inertia))
+                walk(child)
+            elif tag == "joint" and name:
+                j = spec.joint(name)
+                set_if(child, "pos", j.pos, [0, 0, 0])
+                set_if(child, "axis", j.axis, [0, 0, 1])
+                set_if(child, "ref", j.ref, 0.0)
+                set_if(child, "stiffness", _trim(j.stiffness), [0.0])
+                set_if(child, "damping", _trim(j.damping), [0.0])
+            elif tag == "site" and name:
+                set_if(child, "pos", spec.site(name).pos, [0, 0, 0])
+
+    wb = root.find("worldbody")
+    if wb is not None:
+        walk(wb)
+    for t_el in root.iter("fixed"):
+        t = spec.tendon(t_el.get("name"))
+        set_if(t_el, "stiffness", _trim(t.stiffness), [0.0])
+        set_if(t_el, "damping", _trim(t.damping), [0.0])
+    eq_root = root.find("equality")
+    for e_el in (eq_root if eq_root is not None else []):
+        e = spec.equality(e_el.get("name"))
+        if e is None:
+            continue
+        e_el.set("solref", _num(e.solref))
+        e_el.set("solimp", _num(e.solimp))
+        if e_el.tag in ("joint", "tendon"):
+            e_el.set("polycoef", _num(e.data[:5]))
+    ET.indent(root, space="  ")
+    return ET.tostring(root, encoding="unicode") + "\n"
+
+
+def _xml_comment(text: str) -> str:
+    return "<!-- " + text.replace("--", "- -") + " -->"
+
+
+def _annotate(xml: str, spec: mujoco.MjSpec) -> str:
+    """Put each element's ``info`` (its machine element) as a comment above it; ``to_xml`` drops ``info``."""
+    tagged: list[tuple[str, str, str]] = []
+    for b in spec.bodies:
+        if b.name and b.name != "world" and b.info:
+            tagged.append(("body", b.name, b.info))
+    for j in spec.joints:
+        if j.info:
+            tagged.append(("joint", j.name, j.info))
+    for t in spec.tendons:
+        if t.info:
+            tagged.append(("fixed", t.name, t.info))
+    for e in spec.equalities:
+        if e.info:
+            tag = {mujoco.mjtEq.mjEQ_CONNECT: "connect", mujoco.mjtEq.mjEQ_JOINT: "joint",
+                   mujoco.mjtEq.mjEQ_TENDON: "tendon"}.get(e.type)
+            if tag:
+                tagged.append((tag, e.name, e.info))
+    lines = xml.splitlines()
+    for tag, name, info in tagged:
+        pattern = re.compile(rf'^(\s*)<{tag} name="{re.escape(name)}"[ />]')
+        for i, line in enumerate(lines):
+            m = pattern.match(line)
+            if m:
+                lines.insert(i, m.group(1) + _xml_comment(info))
+                break
+    return "\n".join(lines) + "\n"
+
+
+_SCENE = """<mujoco model="{name} scene">
+  <!-- Scene for {name}.xml: light, floor, camera framing. Generated by vproto. -->
+  <include file="{name}.xml"/>
+
+  <statistic center="{cx:.4g} {cy:.4g} {cz:.4g}" extent="{extent:.4g}"/>
+
+  <visual>
+    <headlight diffuse="0.6 0.6 0.6" ambient="0.3 0.3 0.3" specular="0 0 0"/>
+    <global azimuth="120" elevation="-20"/>
+  </visual>
+
+  <asset>
+    <texture type="skybox" builtin="gradient" rgb1="0.3 0.5 0.7" rgb2="0 0 0" width="512" height="3072"/>
+    <texture type="2d" name="groundplane" builtin="checker" mark="edge" rgb1="0.2 0.3 0.4" rgb2="0.1 0.2 0.3"
+      markrgb="0.8 0.8 0.8" width="300" height="300"/>
+    <material name="groundplane" texture="groundplane" texuniform="true" texrepeat="5 5" reflectance="0.2"/>
+  </asset>
+
+  <worldbody>
+    <light pos="{cx:.4g} {cy:.4g} {lz:.4g}" dir="0 0 -1" directional="true"/>
+    <geom name="floor" pos="0 0 {fz:.4g}" size="0 0 0.05" type="plane" material="groundplane"/>
+  </worldbody>
+</mujoco>
+"""
+
+
+def _readme(build: MujocoBuild, model: mujoco.MjModel) -> str:
+    mc = build.machine
+    src = f"`{Path(mc.source).name}`" if mc.source else "a Python `Machine` (no model file)"
+    solref = constraint_solref(build.timestep, build.integrator)
+    out = [
+        f"# {mc.name} (MuJoCo model generated by vproto)",
+        "",
+        f"Source description: {src}. Generated by `vproto.mujoco.build.export_mjcf` with MuJoCo "
+        f"{mujoco.__version__}; do not edit by hand, regenerate from the description.",
+        "",
+        f"- `{mc.name}.xml`: the model; `scene.xml`: includes it and adds a light and a floor;",
+        f"  `{build.spec.meshdir}/`: visual meshes (STL, massless, no contacts, geom class `visual`, group 2).",
+        "- Units SI, angles in radians (`<compiler angle=\"radian\"/>`); world x is the shaft axis,",
+        "  cylinders point along +z, gravity is off (torsional model).",
+        "",
+        "## Derivation",
+        "",
+        "1. Every node (inertia, tuned-damper ring) is a body with its inertia on the body: explicit",
+        "   `<inertial>` at the joint axis, `diaginertia = (J, Jt, Jt)`; `Jt` and the body mass are those of",
+        "   a steel disk of thickness R/2 with polar inertia J (they do not enter the torsional motion).",
+        "2. Shafts form a spanning forest of the shaft graph; each tree's root is hinged to the world (its",
+        "   first gear node, else its first node), every other node is hinged to its parent: the hinge",
+        "   coordinate is the shaft twist, hinge stiffness/damping are the shaft's.",
+        "   Shafts closing a loop are fixed tendons `<shaft>/twist` over the absolute angles.",
+        "3. The absolute angle of a non-root node is the fixed tendon `<node>/angle` (coefficient 1 on the",
+        "   node's hinge and every ancestor hinge). Rigid gears `angle(b) = ratio * angle(a)` are joint",
+        "   equalities between root hinges, else tendon equalities between `angle` tendons.",
+        "4. Absolute dampers (`Damper`, cylinder damping) are joint damping on a root hinge or tendon damping",
+        "   on the node's `angle` tendon. Their mean-speed reference (a constant torque c*Omega) is added by",
+        "   the simulator, not by the model.",
+        "5. Tuned damper: ring body hinged to its hub with the rubber stiffness k and the viscous",
+        "   equivalent c = k / (M w_d), w_d = sqrt(k / I_ring).",
+        "6. Cylinders: crank pin on the throw body at radius r, on the cylinder axis (+z) when the throw's",
+        "   absolute angle equals the cylinder's TDC angle; connecting-rod body hinged at the pin (joint",
+        "   coordinate: rod angle relative to the crank arm); piston body on a slide along +z at y = -e",
+        "   (the cylinder's lateral axis is -y); slide coordinate = piston pin position",
+        "   x = r cos(tc) + sqrt(l^2 - (r sin(tc) - e)^2), tc = theta - tdc. `connect` closes each loop.",
+        f"   The reciprocating mass is split {1 - ROD_MASS_FRACTION:.0%} piston body / "
+        f"{ROD_MASS_FRACTION:.0%} point mass at the rod small end",
+        "   (which moves with the piston pin); the rotating rod mass is part of the throw inertia. The rod's",
+        f"   own inertia is a negligible {_ROD_OWN_INERTIA:g} * m_rod * l^2 (MuJoCo needs it positive).",
+        "7. qpos0 is the configuration with all node angles 0 with every loop closed exactly (joint `ref`).",
+        "   Comments above the elements of the model file name the machine element each comes from.",
+        f"8. Equality constraints: solref = ({solref[0]:.3g}, {solref[1]:g}) (= {solref[0] / build.timestep:g} dt), "
+        f"solimp = {SOLIMP}; timestep {build.timestep:g} s, integrator {build.integrator}."
+        + (f" Gear equalities: solref = ({gear_solref(build.timestep, build.integrator)[0]:.3g}, 1)"
+           + (" (= 1 dt, MuJoCo's refsafe clamp disabled)" if build.integrator == "rk4" else "")
+           + " so that a rigid gear adds no measurable compliance." if mc.gears else ""),
+        "",
+        "## Nodes",
+        "",
+        "| body | joint | parent | J [kg m^2] | hinge stiffness [N m/rad] | hinge damping [N m s/rad] |",
+        "|---|---|---|---|---|---|",
+    ]
+    for n in mc.node_names:
+        j = model.joint(build.node_joint[n])
+        out.append(f"| `{n}` | `{j.name}` | {build.node_parent[n] or 'world'} | {mc.inertia_of(n):.6g} | "
+                   f"{float(model.jnt_stiffness[j.id]):.6g} | {float(model.dof_damping[model.jnt_dofadr[j.id]]):.6g} |")
+    if model.ntendon:
+        out += ["", "## Fixed tendons", "", "| tendon | stiffness [N m/rad] | damping [N m s/rad] | joints (coef) |",
+                "|---|---|---|---|"]
+        for i in range(model.ntendon):
+            t = model.tendon(i)
+            adr, num = int(model.tendon_adr[i]), int(model.tendon_num[i])
+            wraps = ", ".join(f"{model.joint(int(model.wrap_objid[k])).name} ({model.wrap_prm[k]:g})"
+                              for k in range(adr, adr + num))
+            out.append(f"| `{t.name}` | {float(model.tendon_stiffness[i]):.6g} | {float(model.tendon_damping[i]):.6g} | {wraps} |")
+    if mc.gears:
+        out += ["", "## Gears", "", "| equality | constraint |", "|---|---|"]
+        for g in mc.gears:
+            out.append(f"| `{build.gear_equality[g.name]}` | angle({g.between[1]}) = {g.ratio:g} * angle({g.between[0]}) |")
+    if mc.tuned_dampers:
+        out += ["", "## Tuned dampers", "", "| ring | hub | I_ring [kg m^2] | k [N m/rad] | c [N m s/rad] | source of k |",
+                "|---|---|---|---|---|---|"]
+        for t in mc.tuned_dampers:
+            k = build.tuned_damper_stiffness[t.name]
+            how = "explicit stiffness" if t.stiffness is not None else (
+                f"(2 pi TR f1)^2 I_ring, TR = {t.tuning_ratio:g}, f1 = "
+                f"{math.sqrt(k / t.ring_inertia) / (2 * math.pi * t.tuning_ratio):.6g} Hz (first mode without "
+                "tuned dampers, lumped twin)")
+            out.append(f"| `{t.name}` | `{t.at}` | {t.ring_inertia:.6g} | {build.tuned_damper_stiffness[t.name]:.6g} | "
+                       f"{build.tuned_damper_damping[t.name]:.6g} | {how} |")
+    if mc.cylinders:
+        out += ["", "## Cylinders", "", "| cylinder | throw node | bore [m] | r [m] | l [m] | e [m] | tdc [rad] | "
+                "Mrec [kg] | rod body | piston joint | loop |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+        for c in mc.cylinders:
+            out.append(f"| `{c.name}` | `{c.at}` | {c.bore:g} | {c.throw:g} | {c.rod_length:g} | {c.eccentricity:g} | "
+                       f"{c.tdc_angle:.6g} | {c.reciprocating_mass:g} | `{build.cylinder_rod_body[c.name]}` | "
+                       f"`{build.cylinder_piston_joint[c.name]}` | `{build.cylinder_equality[c.name]}` |")
+    out += ["", "## Loading", "", "```python", "import mujoco",
+            "model = mujoco.MjModel.from_xml_path(\"scene.xml\")", "```", ""]
+    return "\n".join(out)
+
+
+def export_mjcf(
+    machine: Machine,
+    folder: str | Path,
+    *,
+    timestep: float = 2e-5,
+    integrator: str = "implicitfast",
+    meshdir: str | Path | None = None,
+) -> Path:
+    """Write a menagerie-style model folder; returns the path of ``scene.xml``.
+
+    Contents: ``<machine>.xml`` (the model, element provenance as comments),
+    ``scene.xml`` (includes the model, adds a light and a floor), ``README.md``
+    (derivation and parameter sources) and the visual meshes (STL): in
+    ``assets/`` (a self-contained folder), or in ``meshdir`` if given (the
+    shipped ``mjcf/<machine>/`` folders refer to ``meshes/<machine>/`` so that
+    each mesh has one copy).  It loads with ``mujoco.MjModel.from_xml_path(scene.xml)``.
+    """
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    build = build_spec(machine, timestep=timestep, integrator=integrator)
+    model = build.compile()
+    assets = folder / "assets" if meshdir is None else Path(meshdir)
+    assets.mkdir(parents=True, exist_ok=True)
+    for file_name, data in build.spec.assets.items():
+        (assets / file_name).write_bytes(data)
+    # the STL data stays in the spec's assets, so to_xml can recompile
+    build.spec.meshdir = "assets" if meshdir is None else os.path.relpath(assets.resolve(), folder.resolve())
+    from vproto.io import safe_name
+
+    stem = safe_name(machine.name)
+    xml = _annotate(_full_precision(build.spec.to_xml(), build.spec), build.spec)
+    source = Path(machine.source).name if machine.source else "a Python Machine"
+    header = _xml_comment(f"{machine.name}: generated by vproto from {source}; see README.md for the derivation")
+    xml = xml.replace("\n", "\n" + header + "\n", 1) if xml.startswith("<mujoco") else xml
+    (folder / f"{stem}.xml").write_text(xml)
+    lo, hi = _bounds(model)
+    center = (lo + hi) / 2.0
+    extent = float(np.max(hi - lo)) or 1.0
+    (folder / "scene.xml").write_text(_SCENE.format(name=stem, cx=center[0], cy=center[1], cz=center[2],
+                                                    extent=extent, lz=hi[2] + extent, fz=lo[2] - 0.05 * extent))
+    (folder / "README.md").write_text(_readme(build, model))
+    return folder / "scene.xml"
+
+
+def _bounds(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
+    """Axis-aligned bounds of the visual geoms at qpos0 [m]."""
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    for g in range(model.ngeom):
+        r = float(model.geom_rbound[g])
+        lo = np.minimum(lo, data.geom_xpos[g] - r)
+        hi = np.maximum(hi, data.geom_xpos[g] + r)
+    if not np.all(np.isfinite(lo)):
+        lo, hi = np.zeros(3), np.ones(3)
+    return lo, hi

@@ -1,0 +1,554 @@
+"""Matplotlib figures of sweep and modal results, in the style torsional engineers expect.
+
+Every function returns a :class:`matplotlib.figure.Figure` built with the
+object API (no pyplot state, no ``show()``, no rcParams changes), so it works
+headless: ``fig.savefig("nose.png")``.  The plots follow the VALDYN 1-D
+crankshaft tutorial: per-order curves as thin coloured lines, the synthesised
+total as a thick black line, the nose limit as a red dashed line.
+
+Examples
+--------
+>>> from vproto.output.plots import plot_nose_motion  # doctest: +SKIP
+>>> plot_nose_motion(result).savefig("nose.png")  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Mapping, Sequence
+
+import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter
+
+from vproto.units import RAD2DEG
+from vproto.errors import UnknownNameError, UsageError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.axes import Axes
+
+    from vproto.lumped.modes import ModalResult
+    from vproto.lumped.sweep import SweepResult
+
+__all__ = [
+    "main_orders",
+    "plot_nose_motion",
+    "plot_twist",
+    "plot_flywheel_speed",
+    "plot_shaft_torque",
+    "plot_campbell",
+    "critical_speeds",
+    "plot_mode_shapes",
+    "plot_sweep",
+    "plot_comparison",
+]
+
+FIGSIZE = (9.0, 5.5)
+DPI = 120
+RPM_LABEL = "engine speed [rev/min]"
+TOTAL_STYLE = {"color": "black", "lw": 2.6, "zorder": 5}
+LIMIT_STYLE = {"color": "red", "ls": "--", "lw": 1.6, "zorder": 6}
+# order colours: no black (the total) and no red (the limit, the natural frequencies)
+_PALETTE = ("tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:brown",
+            "tab:cyan", "tab:pink", "tab:olive", "#1a237e", "#00695c")
+_VARIANT_STYLES = ("-", "--", ":", "-.")
+_MINOR_LS = (0, (6, 1.5, 1.5, 1.5))  # dash-dot: orders that are not multiples of the firing order
+_TITLE_SIZE = 12
+_LABEL_SIZE = 11
+
+
+# ----------------------------------------------------------------- helpers
+def _fmt_order(o: float) -> str:
+    return f"{o:g}"
+
+
+def _new_figure(figsize=FIGSIZE) -> Figure:
+    return Figure(figsize=figsize, dpi=DPI, layout="constrained")
+
+
+def _axes(ax: "Axes | None", figsize=FIGSIZE) -> "tuple[Figure, Axes]":
+    if ax is not None:
+        return ax.figure, ax
+    fig = _new_figure(figsize)
+    return fig, fig.add_subplot()
+
+
+def _style_axes(ax: "Axes", title: str, ylabel: str, xlabel: str = RPM_LABEL) -> None:
+    ax.set_title(title, fontsize=_TITLE_SIZE)
+    ax.set_xlabel(xlabel, fontsize=_LABEL_SIZE)
+    ax.set_ylabel(ylabel, fontsize=_LABEL_SIZE)
+    ax.grid(True, which="major", alpha=0.45)
+    ax.grid(True, which="minor", alpha=0.15)
+    ax.minorticks_on()
+
+
+def _legend(ax: "Axes", *, outside: bool = True, **kw):
+    """Legend outside the axes on the right (never over the curves), or ``best`` inside."""
+    if outside:
+        return ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0,
+                         fontsize=9, frameon=False, **kw)
+    return ax.legend(loc="best", fontsize=8, framealpha=0.85, **kw)
+
+
+def _is_multiple(o: float, base: float) -> bool:
+    q = o / base
+    return abs(q - round(q)) < 1e-6
+
+
+def _firing_order(sweep: "SweepResult") -> float:
+    """The order that drives the rigid-body roll: largest flywheel angle over the sweep.
+
+    For an inline engine this is the firing order (2 for an I4, 3 for an I6);
+    its multiples are the *major* orders.
+    """
+    peaks = sweep.amplitude_deg(sweep.flywheel).max(axis=0)
+    return float(sweep.orders[int(np.argmax(peaks))])
+
+
+def main_orders(sweep: "SweepResult", values: np.ndarray, *, max_lines: int = 8, frac: float = 0.05,
+                limit: float | None = None, n_major: int = 4) -> list[float]:
+    """Orders worth a line: the major orders plus the strongest others, ascending.
+
+    ``values`` is ``(n_rpm, n_orders)`` (e.g. ``sweep.amplitude_deg(node)``).
+    The first ``n_major`` multiples of the firing order (:func:`_firing_order`;
+    2, 4, 6, 8 for an I4) are always kept if they respond at all; other orders
+    are added by peak value when they exceed ``frac`` of the largest peak or
+    half of ``limit``, up to ``max_lines`` lines.
+    """
+    peaks = np.asarray(values).max(axis=0)
+    orders = list(sweep.orders)
+    if not orders:
+        return []
+    top = float(peaks.max())
+    if top <= 0.0:
+        return []
+    base = _firing_order(sweep)
+    major = [o for o in orders if _is_multiple(o, base)][:n_major]
+    major = [o for o in major if peaks[orders.index(o)] > 1e-3 * top]
+    thresh = frac * top
+    if limit is not None:
+        thresh = min(thresh, 0.5 * limit)
+    ranked = sorted((o for o in orders if o not in major and peaks[orders.index(o)] >= thresh),
+                    key=lambda o: -peaks[orders.index(o)])
+    chosen = sorted(major, key=lambda o: -peaks[orders.index(o)])[:max_lines]
+    chosen += ranked[: max(0, max_lines - len(chosen))]
+    return sorted(chosen)
+
+
+def _major_orders(sweep: "SweepResult") -> list[float]:
+    try:
+        base = _firing_order(sweep)
+    except (KeyError, ValueError):  # pragma: no cover - no flywheel response
+        return []
+    return [o for o in sweep.orders if _is_multiple(o, base)]
+
+
+def _order_colours(sweep: "SweepResult", shown: Sequence[float]) -> dict[float, str]:
+    """Stable colour per order across the plots of one sweep.
+
+    The first four major orders take blue, green, orange, purple (2, 4, 6, 8 for
+    an I4); the other orders cycle through the remaining colours.  Within one
+    plot a colour is never used twice while the palette lasts (major orders win).
+    """
+    major = _major_orders(sweep)
+    rest = [o for o in sweep.orders if o not in major]
+    canon = {o: _PALETTE[i] for i, o in enumerate(major[:4])}
+    others = _PALETTE[4:]
+    canon.update({o: others[i % len(others)] for i, o in enumerate(major[4:] + rest)})
+    prio = sorted(shown, key=lambda o: (o not in major, o))
+    out: dict[float, str] = {}
+    used: set[str] = set()
+    for o in prio:
+        c = canon.get(o, _PALETTE[0])
+        if c in used and len(used) < len(_PALETTE):
+            c = next(p for p in _PALETTE[4:] + _PALETTE[:4] if p not in used)
+        used.add(c)
+        out[o] = c
+    return out
+
+
+def _order_style(sweep: "SweepResult", shown: Sequence[float]) -> dict[float, dict]:
+    """Line style per order: major orders solid, the others dash-dotted and thinner."""
+    colours = _order_colours(sweep, shown)
+    major = set(_major_orders(sweep))
+    return {o: {"color": colours[o], "ls": "-" if o in major else _MINOR_LS, "lw": 1.6 if o in major else 1.2}
+            for o in shown}
+
+
+def _resolve_orders(sweep: "SweepResult", orders, values, limit=None) -> list[float]:
+    if orders is None:
+        return main_orders(sweep, values, limit=limit)
+    out = []
+    for o in orders:
+        sweep._order(float(o))  # KeyError with the list of orders if absent
+        out.append(float(o))
+    return out
+
+
+def _order_lines(ax: "Axes", sweep: "SweepResult", values: np.ndarray, orders: Sequence[float]) -> None:
+    styles = _order_style(sweep, orders)
+    for o in orders:
+        ax.plot(sweep.rpm, values[:, sweep._order(o)], marker="o", ms=2.8, label=f"order {_fmt_order(o)}",
+                gid=f"order {_fmt_order(o)}", **styles[o])
+
+
+def _total_line(ax: "Axes", sweep: "SweepResult", total: np.ndarray) -> None:
+    ax.plot(sweep.rpm, total, label="total", gid="total", **TOTAL_STYLE)
+
+
+def _finish_rpm_axis(ax: "Axes", rpm: np.ndarray) -> None:
+    lo, hi = float(np.min(rpm)), float(np.max(rpm))
+    pad = 0.02 * (hi - lo) if hi > lo else 0.05 * hi
+    ax.set_xlim(lo - pad, hi + pad)
+
+
+_LOG_SPREAD = 8.0  # "auto" goes logarithmic when the largest curve peaks this far above the median one
+
+
+def _apply_yscale(ax: "Axes", yscale: str, curves: Sequence[np.ndarray], ref: float | None = None) -> str:
+    """Set the y scale: ``linear`` from 0, ``log`` over three decades, ``auto`` picks one.
+
+    ``auto`` chooses log when one curve dwarfs the others or the reference
+    (a 2nd-order nose roll of several degrees next to a 0.15 deg limit), so
+    the limit and the small orders stay readable.
+    """
+    if yscale not in ("linear", "log", "auto"):
+        raise UsageError(f"yscale must be 'auto', 'linear' or 'log', got {yscale!r}")
+    peaks = np.array([float(np.nanmax(c)) for c in curves if np.size(c)] or [1.0])
+    peaks = peaks[peaks > 0] if np.any(peaks > 0) else np.array([1.0])
+    if yscale == "auto":
+        dwarfs = peaks.max() > _LOG_SPREAD * float(np.median(peaks))
+        over_limit = ref is not None and peaks.max() > 20.0 * ref  # the limit line would sit on the axis
+        yscale = "log" if dwarfs or over_limit else "linear"
+    if yscale == "log":
+        top = float(peaks.max()) if ref is None else max(float(peaks.max()), ref)
+        ax.set_yscale("log")
+        bottom = top * 1e-3 if ref is None else min(top * 1e-3, ref / 30.0)  # keep room below the limit
+        ax.set_ylim(bottom, top * 2.0)
+        ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))  # 0.1, not 10^-1
+        ax.set_ylabel(ax.get_ylabel() + ", log scale", fontsize=_LABEL_SIZE)
+    else:
+        ax.set_ylim(bottom=0.0)
+    return yscale
+
+
+# ----------------------------------------------------------------- sweep plots
+def plot_nose_motion(sweep: "SweepResult", *, orders: Sequence[float] | None = None,
+                     ax: "Axes | None" = None, yscale: str = "auto", legend: str = "outside") -> Figure:
+    """Crank nose amplitude [deg] per order and synthesised total vs engine speed.
+
+    ``orders`` default to :func:`main_orders`; the red dashed line is the
+    per-order limit ``sweep.nose_limit``.  ``yscale``: ``"auto"`` (log when
+    one order dwarfs the others, so the limit stays readable), ``"linear"``
+    or ``"log"``.  ``legend``: ``"outside"`` (right of the axes) or ``"best"``.
+    """
+    fig, ax = _axes(ax)
+    amp = sweep.amplitude_deg(sweep.nose)
+    lim = float(sweep.nose_limit) * RAD2DEG
+    shown = _resolve_orders(sweep, orders, amp, limit=lim)
+    total = sweep.total_deg[sweep.nose]
+    _order_lines(ax, sweep, amp, shown)
+    _total_line(ax, sweep, total)
+    ax.axhline(lim, label=f"limit {lim:g} deg", gid="limit", **LIMIT_STYLE)
+    _style_axes(ax, f"{sweep.machine_name}: crank nose motion ({sweep.nose})", "amplitude [deg]")
+    _finish_rpm_axis(ax, sweep.rpm)
+    _apply_yscale(ax, yscale, [amp[:, sweep._order(o)] for o in shown] + [total], ref=lim)
+    _legend(ax, outside=legend == "outside")
+    return fig
+
+
+def plot_twist(sweep: "SweepResult", *, orders: Sequence[float] | None = None, ax: "Axes | None" = None,
+               yscale: str = "auto", legend: str = "outside") -> Figure:
+    """Crankshaft twist ``θa − θb`` (``sweep.twist_nodes``) [deg] per order and total vs speed."""
+    fig, ax = _axes(ax)
+    tw = sweep.twist_deg()
+    shown = _resolve_orders(sweep, orders, tw)
+    _order_lines(ax, sweep, tw, shown)
+    _total_line(ax, sweep, sweep.twist_total_deg)
+    a, b = sweep.twist_nodes
+    _style_axes(ax, f"{sweep.machine_name}: crankshaft twist {a} \u2212 {b}", "twist amplitude [deg]")
+    _finish_rpm_axis(ax, sweep.rpm)
+    _apply_yscale(ax, yscale, [tw[:, sweep._order(o)] for o in shown] + [sweep.twist_total_deg])
+    _legend(ax, outside=legend == "outside")
+    return fig
+
+
+def plot_flywheel_speed(sweep: "SweepResult", *, orders: Sequence[float] | None = None,
+                        ax: "Axes | None" = None, legend: str = "outside") -> Figure:
+    """Flywheel speed variation amplitude [rev/min] (half peak-to-peak) per main order and total."""
+    fig, ax = _axes(ax)
+    sp = sweep.flywheel_speed_rpm()
+    # the flywheel sees few orders: at most four lines by default
+    shown = main_orders(sweep, sp, max_lines=4) if orders is None else _resolve_orders(sweep, orders, sp)
+    _order_lines(ax, sweep, sp, shown)
+    _total_line(ax, sweep, sweep.flywheel_speed_total_rpm)
+    _style_axes(ax, f"{sweep.machine_name}: flywheel speed variation ({sweep.flywheel})",
+                "speed variation [rev/min]")
+    _finish_rpm_axis(ax, sweep.rpm)
+    ax.set_ylim(bottom=0.0)
+    _legend(ax, outside=legend == "outside")
+    return fig
+
+
+def plot_shaft_torque(sweep: "SweepResult", *, ax: "Axes | None" = None, legend: str = "outside") -> Figure:
+    """Total vibratory torque [N m] (half peak-to-peak, all orders) in every shaft vs speed."""
+    fig, ax = _axes(ax)
+    for k, (name, tot) in enumerate(sweep.shaft_torque_total_nm.items()):
+        ax.plot(sweep.rpm, tot, color=_PALETTE[k % len(_PALETTE)], lw=1.6, marker="o", ms=2.8,
+                label=name, gid=f"shaft {name}")
+    _style_axes(ax, f"{sweep.machine_name}: vibratory shaft torque, total", "vibratory torque [N m]")
+    _finish_rpm_axis(ax, sweep.rpm)
+    ax.set_ylim(bottom=0.0)
+    _legend(ax, outside=legend == "outside", title="shaft")
+    return fig
+
+
+def plot_sweep(sweep: "SweepResult") -> Figure:
+    """2 x 2 summary: nose motion, crank twist, flywheel speed, shaft vibratory torque."""
+    fig = _new_figure((14.0, 9.0))
+    axs = fig.subplots(2, 2)
+    plot_nose_motion(sweep, ax=axs[0, 0])
+    plot_twist(sweep, ax=axs[0, 1])
+    plot_flywheel_speed(sweep, ax=axs[1, 0])
+    plot_shaft_torque(sweep, ax=axs[1, 1])
+    for ax in axs.flat:  # the figure title names the machine once
+        ax.set_title(ax.get_title().split(": ", 1)[-1], fontsize=_TITLE_SIZE)
+    fig.suptitle(f"{sweep.machine_name}: order-response sweep "
+                 f"{sweep.rpm.min():g}\u2013{sweep.rpm.max():g} rev/min", fontsize=13)
+    return fig
+
+
+# ----------------------------------------------------------------- comparison
+_QUANTITIES = {
+    "nose": ("crank nose motion", "amplitude [deg]"),
+    "twist": ("crankshaft twist", "twist amplitude [deg]"),
+    "flywheel_speed": ("flywheel speed variation", "speed variation [rev/min]"),
+}
+
+
+def _quantity(sweep: "SweepResult", quantity: str) -> tuple[np.ndarray, np.ndarray, str, str]:
+    """(per-order values, total, title, ylabel) of a quantity name."""
+    if quantity == "nose":
+        return sweep.amplitude_deg(sweep.nose), sweep.total_deg[sweep.nose], \
+            f"crank nose motion ({sweep.nose})", "amplitude [deg]"
+    if quantity == "twist":
+        a, b = sweep.twist_nodes
+        return sweep.twist_deg(), sweep.twist_total_deg, f"crankshaft twist {a} \u2212 {b}", \
+            "twist amplitude [deg]"
+    if quantity == "flywheel_speed":
+        return sweep.flywheel_speed_rpm(), sweep.flywheel_speed_total_rpm, \
+            f"flywheel speed variation ({sweep.flywheel})", "speed variation [rev/min]"
+    if quantity.startswith("shaft:"):
+        name = quantity.split(":", 1)[1]
+        if name not in sweep.shaft_names:
+            raise UnknownNameError(f"unknown shaft {name!r}; shafts are {list(sweep.shaft_names)}")
+        return sweep.shaft_torque_nm(name), sweep.shaft_torque_total_nm[name], \
+            f"vibratory torque in shaft {name}", "vibratory torque [N m]"
+    if quantity in sweep.node_names:
+        return sweep.amplitude_deg(quantity), sweep.total_deg[quantity], f"motion of {quantity}", \
+            "amplitude [deg]"
+    raise UsageError(f"quantity must be one of {sorted(_QUANTITIES)}, 'shaft:<name>' or a node name "
+                     f"{list(sweep.node_names)}, got {quantity!r}")
+
+
+def plot_comparison(sweeps: Mapping[str, "SweepResult"], *, quantity: str = "twist",
+                    orders: Sequence[float] = (6, 8), total: bool = False, ax: "Axes | None" = None,
+                    yscale: str = "auto") -> Figure:
+    """Overlay variants (e.g. without / with damper) of one quantity for the given orders.
+
+    ``sweeps`` maps a legend label to a result, e.g. ``{"no damper": a, "with damper": b}``.
+    Colour = order, line style = variant (first solid with filled markers,
+    second dashed with open markers, ...).  ``quantity``: ``"nose"`` (with the
+    limit line), ``"twist"``, ``"flywheel_speed"``, ``"shaft:<name>"`` or a
+    node name.  ``total=True`` adds each variant's synthesised total (black).
+    """
+    if not sweeps:
+        raise UsageError("plot_comparison needs at least one sweep")
+    fig, ax = _axes(ax)
+    items = list(sweeps.items())
+    first = items[0][1]
+    orders = [float(o) for o in orders]
+    colours = _order_colours(first, orders)
+    data = [(label, sw, *_quantity(sw, quantity)) for label, sw in items]
+    curves = []
+    for o in orders:  # legend grouped by order: "order 6, no damper", "order 6, with damper", ...
+        for v, (label, sw, vals, _tot, _title, _ylabel) in enumerate(data):
+            y = vals[:, sw._order(o)]
+            curves.append(y)
+            ax.plot(sw.rpm, y, color=colours[o], ls=_VARIANT_STYLES[v % len(_VARIANT_STYLES)], lw=1.8,
+                    marker="os^D"[v % 4], ms=3.5, mfc="white" if v else colours[o],
+                    label=f"order {_fmt_order(o)}, {label}", gid=f"order {_fmt_order(o)}|{label}")
+    if total:
+        for v, (label, sw, _vals, tot, _title, _ylabel) in enumerate(data):
+            curves.append(tot)
+            ax.plot(sw.rpm, tot, ls=_VARIANT_STYLES[v % len(_VARIANT_STYLES)], label=f"total, {label}",
+                    gid=f"total|{label}", **TOTAL_STYLE)
+    lim = None
+    if quantity == "nose":
+        lim = float(first.nose_limit) * RAD2DEG
+        ax.axhline(lim, label=f"limit {lim:g} deg", gid="limit", **LIMIT_STYLE)
+    names = " vs ".join(label if label == sw.machine_name else f"{label} ({sw.machine_name})"
+                        for label, sw in items)
+    _style_axes(ax, f"{data[0][4]}: {names}", data[0][5])
+    _finish_rpm_axis(ax, np.concatenate([np.asarray(sw.rpm) for _, sw in items]))
+    _apply_yscale(ax, yscale, curves, ref=lim)
+    _legend(ax, outside=True)
+    return fig
+
+
+# ----------------------------------------------------------------- Campbell
+def critical_speeds(freqs_hz: Sequence[float], orders: Sequence[float],
+                    rpm_range: Sequence[float]) -> list[tuple[int, float, float]]:
+    """``(mode index from 1, order, rpm)`` of every crossing ``rpm = 60 f / n`` inside ``rpm_range``."""
+    lo, hi = float(min(rpm_range)), float(max(rpm_range))
+    out = []
+    for k, f in enumerate(freqs_hz):
+        for o in orders:
+            rc = 60.0 * float(f) / float(o)
+            if lo <= rc <= hi:
+                out.append((k + 1, float(o), rc))
+    return out
+
+
+def plot_campbell(sweep_or_modes: "SweepResult | ModalResult", *,
+                  rpm_range: Sequence[float] | None = None, orders: Sequence[float] | None = None,
+                  margin: float = 0.10, ax: "Axes | None" = None) -> Figure:
+    """Campbell (interference) diagram: natural frequencies, order lines, ±margin bands.
+
+    Natural frequencies are horizontal red lines with a shaded ``±margin``
+    band; order ``n`` is the line ``f = n · rpm / 60`` (integer orders solid,
+    half orders dashed), labelled at its end.  Every crossing (critical speed
+    ``60 f / n``) inside ``rpm_range`` (the shaded operating range) is marked
+    and annotated with its speed.  With a :class:`~vproto.lumped.sweep.SweepResult`
+    ``rpm_range`` defaults to its speeds and ``orders`` to its main nose
+    orders; with a :class:`~vproto.lumped.modes.ModalResult` both are required.
+    """
+    from vproto.lumped.sweep import SweepResult
+
+    if isinstance(sweep_or_modes, SweepResult):
+        sw = sweep_or_modes
+        freqs = np.asarray(sw.natural_frequencies_hz, float)
+        name = sw.machine_name
+        if rpm_range is None:
+            rpm_range = (float(sw.rpm.min()), float(sw.rpm.max()))
+        if orders is None:
+            orders = main_orders(sw, sw.amplitude_deg(sw.nose), limit=sw.nose_limit * RAD2DEG)
+    else:
+        freqs = np.asarray(sweep_or_modes.frequencies_hz, float)
+        name = getattr(sweep_or_modes, "machine_name", "") or "train"
+        if rpm_range is None or orders is None:
+            raise UsageError("plot_campbell of a ModalResult needs rpm_range=(lo, hi) [rev/min] and orders=[...]")
+    lo, hi = float(min(rpm_range)), float(max(rpm_range))
+    if not (0 <= lo < hi):
+        raise UsageError(f"rpm_range must be two speeds 0 <= lo < hi [rev/min], got {list(rpm_range)}")
+    if not 0 <= margin < 1:
+        raise UsageError(f"margin must be a fraction in [0, 1), got {margin!r}")
+    orders = sorted(float(o) for o in orders)
+    if not orders or min(orders) <= 0:
+        raise UsageError(f"orders must be positive, got {orders}")
+
+    fig, ax = _axes(ax)
+    ytop = 1.2 * max(orders) * hi / 60.0  # no crossing in the range can lie above this
+    if freqs.size:
+        ytop = max(ytop, 1.15 * freqs[0] * (1 + margin))
+    xpad = 0.02 * hi
+
+    # operating range, natural frequencies and margin bands
+    ax.axvspan(lo, hi, color="0.5", alpha=0.07, lw=0, zorder=0, label="speed range", gid="speed range")
+    band_label = f"\u00b1{margin * 100:g} % margin"
+    above = []
+    for k, f in enumerate(freqs):
+        if f * (1 - margin) > ytop:
+            above.append(f"f{k + 1} {f:.0f} Hz")
+            continue
+        ax.axhspan(f * (1 - margin), f * (1 + margin), color="tab:red", alpha=0.10, lw=0,
+                   label=band_label if k == 0 else None, gid=f"band f{k + 1}")
+        ax.axhline(f, color="tab:red", lw=1.5, gid=f"f{k + 1}")
+        if f < ytop:
+            ax.text(xpad, f, f"f{k + 1} {f:.0f} Hz", color="darkred", fontsize=10, va="bottom", ha="left",
+                    fontweight="bold", clip_on=True)
+    if above:
+        ax.text(0.99, 0.99, "above the chart: " + ", ".join(above[:3]) + (" ..." if len(above) > 3 else ""),
+                transform=ax.transAxes, ha="right", va="top", fontsize=8.5, color="darkred",
+                bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "none", "alpha": 0.85})
+
+    # order lines, labelled where they leave the chart
+    if isinstance(sweep_or_modes, SweepResult) and all(o in sweep_or_modes.orders for o in orders):
+        colours = _order_colours(sweep_or_modes, orders)  # same colour per order as the sweep plots
+    else:
+        colours = {o: _PALETTE[i % len(_PALETTE)] for i, o in enumerate(orders)}
+    r = np.array([0.0, hi])
+    for o in orders:
+        half = not _is_multiple(o, 1.0)
+        ax.plot(r, o * r / 60.0, color=colours[o], lw=1.1 if half else 1.5, ls="--" if half else "-",
+                gid=f"order {_fmt_order(o)}", label=f"order {_fmt_order(o)}")
+        f_end = o * hi / 60.0
+        if f_end <= ytop:
+            ax.text(hi + 0.005 * hi, f_end, _fmt_order(o), color=colours[o], fontsize=9.5, va="center",
+                    ha="left", fontweight="bold", clip_on=False)
+        else:  # leaves through the top edge
+            ax.text(60.0 * ytop / o, ytop, _fmt_order(o), color=colours[o], fontsize=9.5, va="bottom",
+                    ha="center", fontweight="bold", clip_on=False)
+
+    # critical speeds: markers, speeds written beside them (vertical when crowded)
+    crit = critical_speeds(freqs, orders, (lo, hi))
+    for k in {c[0] for c in crit}:
+        rcs = sorted(c[2] for c in crit if c[0] == k)
+        f = freqs[k - 1]
+        crowded = len(rcs) > 1 and float(np.min(np.diff(rcs))) < 0.07 * hi
+        for rc in rcs:
+            ax.annotate(f"{rc:.0f}", (rc, f), xytext=(0, -8) if crowded else (4, -5),
+                        textcoords="offset points", fontsize=8 if crowded else 8.5,
+                        rotation=90 if crowded else 0, ha="center" if crowded else "left", va="top",
+                        bbox={"boxstyle": "round,pad=0.12", "fc": "white", "ec": "none", "alpha": 0.8},
+                        zorder=7)
+    ax.plot([c[2] for c in crit], [freqs[c[0] - 1] for c in crit], ls="none", marker="o", ms=7, mfc="white",
+            mec="black", mew=1.6, zorder=6, label="critical speed [rev/min]", gid="critical speeds")
+
+    ax.set_xlim(0.0, hi + xpad)
+    ax.set_ylim(0.0, ytop)
+    _style_axes(ax, f"{name}: Campbell diagram ({lo:g}\u2013{hi:g} rev/min)", "frequency [Hz]")
+    # legend: band, range and critical-speed marker only (the orders are labelled on their lines)
+    handles, labels = ax.get_legend_handles_labels()
+    keep = [(h, lab) for h, lab in zip(handles, labels) if not lab.startswith("order ")]
+    ax.legend(*zip(*keep), loc="upper center", bbox_to_anchor=(0.5, -0.11), ncol=len(keep), fontsize=9,
+              frameon=False)
+    return fig
+
+
+# ----------------------------------------------------------------- mode shapes
+def plot_mode_shapes(modal: "ModalResult", *, n: int = 4, node_order: Sequence[str] | None = None,
+                     ax: "Axes | None" = None) -> Figure:
+    """Shapes of the first ``n`` flexible modes along the train, largest |value| = 1.
+
+    Nodes are on x in ``modal.node_names`` order (or ``node_order``, e.g. to put
+    a damper ring beside its hub); the legend gives frequency and damping ratio.
+    """
+    if n < 1:
+        raise UsageError(f"n must be >= 1, got {n!r}")
+    nodes = list(node_order) if node_order is not None else list(modal.node_names)
+    unknown = [nd for nd in nodes if nd not in modal.node_names]
+    if unknown:
+        raise UnknownNameError(f"unknown nodes {unknown}; nodes are {list(modal.node_names)}")
+    fig, ax = _axes(ax)
+    x = np.arange(len(nodes))
+    markers = "osD^v<>ph*"
+    for k, mode in enumerate(modal.modes[:n]):
+        y = [mode.shape[nd] for nd in nodes]
+        ax.plot(x, y, color=_PALETTE[k % len(_PALETTE)], lw=1.8, marker=markers[k % len(markers)],
+                ms=max(4.0, 8.0 - 1.0 * k), zorder=5 - 0.1 * k,
+                label=f"mode {k + 1}: {mode.frequency_hz:.0f} Hz, \u03b6 {100 * mode.damping_ratio:.1f} %",
+                gid=f"mode {k + 1}")
+    ax.axhline(0.0, color="black", lw=0.8)
+    ax.set_xticks(x)
+    crowded = len(nodes) > 12 or sum(len(nd) + 2 for nd in nodes) > 90
+    ax.set_xticklabels(nodes, rotation=35 if crowded else 0, ha="right" if crowded else "center",
+                       rotation_mode="anchor")
+    ax.set_xlim(-0.3, len(nodes) - 0.7)
+    ax.set_ylim(-1.12, 1.12)
+    name = getattr(modal, "machine_name", "") or "train"
+    _style_axes(ax, f"{name}: torsional mode shapes ({modal.engine} model)", "relative amplitude [-]",
+                xlabel="node")
+    ax.minorticks_off()
+    ax.grid(True, alpha=0.45)
+    _legend(ax, outside=True)
+    return fig

@@ -1,0 +1,257 @@
+"""The main job (``vproto run``): modes, sweep, plots and ``summary.json``.
+
+For each model: lumped and MuJoCo modes, the order-response sweep over the
+model's ``[analysis] sweep_rpm``, PNG plots, JSON/CSV results; with several
+models a comparison of their crank twist; everything summarised in
+``summary.json`` at the top of the report folder.  Files are written
+atomically; each model's files go to ``out/<safe_name(model name)>/``
+(:func:`vproto.io.safe_name`: never outside ``out``).  ``manifest.json`` is
+rewritten first as ``"complete": false`` and last as ``"complete": true``
+with the model files' hashes and every file of the run
+(:class:`vproto.io.ReportManifest`), so a folder of an interrupted run is
+never mistaken for a finished report.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import sys
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from vproto.io import (
+    ReportManifest, file_sha256, json_text, output_folder, safe_name, write_atomic, write_text_atomic,
+)
+from vproto.lumped.twin import LumpedTwin
+from vproto.model.machine import Machine
+from vproto.model.files import load_machine
+from vproto.lumped.sweep import SweepResult, order_key, parse_rpm_range, sweep
+from vproto.units import RAD2DEG
+
+__all__ = ["run_report", "model_summary"]
+
+
+def _save(fig, path: Path) -> None:
+    write_atomic(path, lambda p: fig.savefig(p, format="png", dpi=120))
+    fig.clear()
+
+
+def _max_with_rpm(values: np.ndarray, rpm: np.ndarray) -> dict:
+    i = int(np.argmax(values))
+    return {"value": float(values[i]), "at_rpm": float(rpm[i])}
+
+
+def model_summary(machine: Machine, modes, result: SweepResult, mujoco_modes=None) -> dict:
+    """The per-model block of ``summary.json``."""
+    over = result.nose_exceedances()
+    out = {
+        "model": machine.name,
+        "file": machine.source,
+        "first_mode_hz": float(modes.frequencies_hz[0]) if len(modes.modes) else None,
+        "frequencies_hz": [float(f) for f in modes.frequencies_hz],
+        "damping_ratios": [float(z) for z in modes.damping_ratios],
+        "rigid_body_modes": modes.rigid_body_modes,
+        "sweep_rpm": [float(result.rpm[0]), float(result.rpm[-1]), len(result.rpm)],
+        "orders": [order_key(o) for o in result.orders],
+        "nose": result.nose,
+        "nose_limit_deg": result.nose_limit * RAD2DEG,
+        "orders_above_nose_limit": [e["order"] for e in over],
+        "nose_exceedances": over,
+        "max_nose_total_deg": _max_with_rpm(result.total_deg[result.nose], result.rpm),
+        "twist": list(result.twist_nodes),
+        "max_twist_deg": {order_key(o): _max_with_rpm(result.twist_deg(o), result.rpm) for o in result.orders},
+        "max_twist_total_deg": _max_with_rpm(result.twist_total_deg, result.rpm),
+        "max_flywheel_speed_variation_rpm": _max_with_rpm(result.flywheel_speed_total_rpm, result.rpm),
+        "max_shaft_torque_total_nm": {s: _max_with_rpm(v, result.rpm)
+                                      for s, v in result.shaft_torque_total_nm.items()},
+    }
+    if mujoco_modes is not None:
+        out["mujoco_frequencies_hz"] = [float(f) for f in mujoco_modes.frequencies_hz]
+    return out
+
+
+def _compare(base: dict, variant: dict, orders=("4", "6", "8")) -> dict:
+    red = {}
+    for o in orders:
+        if o in base["max_twist_deg"] and o in variant["max_twist_deg"]:
+            b = base["max_twist_deg"][o]["value"]
+            v = variant["max_twist_deg"][o]["value"]
+            red[o] = {"baseline_deg": b, "variant_deg": v, "ratio": v / b if b else None}
+    return {"baseline": base["model"], "variant": variant["model"], "max_twist_by_order": red}
+
+
+def run_report(models: Sequence[str | Path] | None, out: Path, *, progress: bool = True) -> Path:
+    """Run the main job for ``models`` (default: the shipped I4 with and without damper)."""
+    from vproto.output import plots
+    from vproto.assets import DEFAULT_MODELS, example_model
+
+    paths = [Path(m) for m in models] if models else [example_model(n) for n in DEFAULT_MODELS]
+    machines = [load_machine(p) for p in paths]  # validate every input before any work
+    seen: dict[str, Path] = {}
+    for p, m in zip(paths, machines):
+        if m.name in seen:
+            from vproto.errors import ModelError
+
+            raise ModelError(file=str(p), element="model file", field="name",
+                             allowed=f"a name no other model of this run has ({seen[m.name]} is named so too): "
+                                     "each model gets a folder and a block of summary.json by its name",
+                             given=m.name)
+        seen[m.name] = p
+    out = output_folder(out, option="out")
+    manifest = ReportManifest(out, command="vproto run", inputs={"models": [
+        {"name": m.name, "file": str(p), "sha256": file_sha256(p), "folder": safe_name(m.name)}
+        for p, m in zip(paths, machines)]}).start()
+
+    def say(msg: str) -> None:
+        if progress:
+            print(msg, file=sys.stderr, flush=True)
+
+    summaries: list[dict] = []
+    sweeps: dict[str, SweepResult] = {}
+    for k, machine in enumerate(machines, start=1):
+        tag = f"[{k}/{len(machines)}] {machine.name}"
+        folder = out / safe_name(machine.name)
+        folder.mkdir(parents=True, exist_ok=True)
+        say(f"{tag}: modes (lumped twin)")
+        twin = LumpedTwin.from_machine(machine)
+        modes = twin.modes()
+        say(f"{tag}: modes (MuJoCo linearisation)")
+        from vproto.mujoco.linearise import mujoco_modes
+
+        mj = mujoco_modes(machine)
+        a, b, c = machine.analysis.sweep_rpm
+        rpm = parse_rpm_range(f"{a}:{b}:{c}")
+        say(f"{tag}: order-response sweep, {len(rpm)} speeds")
+        result = sweep(machine, rpm, twin=twin)
+        sweeps[machine.name] = result
+        say(f"{tag}: plots and tables -> {folder}")
+        modes.to_json(folder / "modes.json")
+        mj.to_json(folder / "modes_mujoco.json")
+        result.to_json(folder / "sweep.json")
+        result.to_csv(folder / "sweep.csv")
+        _save(plots.plot_nose_motion(result), folder / "nose_motion.png")
+        _save(plots.plot_twist(result), folder / "crank_twist.png")
+        _save(plots.plot_flywheel_speed(result), folder / "flywheel_speed.png")
+        _save(plots.plot_campbell(result, rpm_range=(float(rpm[0]), float(rpm[-1])),
+                                  orders=[o for o in result.orders if float(o).is_integer()]),
+              folder / "campbell.png")
+        _save(plots.plot_mode_shapes(modes, n=min(4, len(modes.modes)), node_order=list(machine.train_order)),
+              folder / "mode_shapes.png")
+        _save(plots.plot_sweep(result), folder / "sweep_summary.png")
+        block = model_summary(machine, modes, result, mj)
+        block["folder"] = folder.name
+        if getattr(machine, "motor", None) is not None and getattr(machine, "scenarios", ()):
+            say(f"{tag}: motor scenarios -> {folder / 'scenarios'}")
+            block["scenarios"] = scenario_report(machine, folder / "scenarios", say=say)
+        if machine.analysis.time_domain:
+            say(f"{tag}: time-domain studies (MuJoCo, real slider-cranks) -> {folder / 'time_domain'}")
+            block["time_domain"] = time_domain_report(machine, modes, folder / "time_domain", say=say)
+        summaries.append(block)
+
+    summary: dict = {
+        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "vproto_version": _version(),
+        "models": {s["model"]: s for s in summaries},
+    }
+    if len(summaries) >= 2:
+        _save(plots.plot_comparison(sweeps, quantity="twist", orders=(4, 6, 8)), out / "comparison_twist.png")
+        _save(plots.plot_comparison(sweeps, quantity="nose", orders=(4, 6, 8)), out / "comparison_nose.png")
+        summary["comparison"] = [_compare(summaries[0], s) for s in summaries[1:]]
+        summary["comparison_plots"] = ["comparison_twist.png", "comparison_nose.png"]
+    write_text_atomic(out / "summary.json", json_text(summary, indent=2) + "\n")
+    manifest.finish()
+    return out
+
+
+TD_SPEEDS = (1500.0, 2500.0, 3750.0, 5000.0, 6000.0)
+
+
+def scenario_report(machine: Machine, folder: Path, *, say=lambda msg: None) -> dict:
+    """Every ``[[scenario]]`` of a motor-driven machine: torque histories, peaks against allowables,
+    start-up time, a spectrogram of the coupling torque and what share of it is line frequency."""
+    from vproto.studies.scenarios import run_scenario
+
+    folder.mkdir(parents=True, exist_ok=True)
+    out: dict = {"scenarios": []}
+    coupling = machine.couplings[0].name if machine.couplings else None
+    for sc in machine.scenarios:
+        say(f"    {sc.name}: {sc.kind}, {'loaded' if sc.loaded else 'unloaded'}, {sc.duration:g} s")
+        res = run_scenario(machine, sc)
+        block = res.summary()
+        base = safe_name(sc.name)
+        _save(res.plot(), folder / f"{base}_torques.png")
+        block["plots"] = [f"scenarios/{base}_torques.png"]
+        if coupling is not None:
+            spec = safe_name(f"{sc.name}_{coupling}_spectrogram")
+            _save(res.spectrogram(coupling), folder / f"{spec}.png")
+            block["plots"].append(f"scenarios/{spec}.png")
+            block["coupling_torque_content"] = res.band_energy(coupling)
+        res.result.save(folder / f"{base}.npz")
+        if sc.kind == "start" and not any(b.get("recording") for b in out["scenarios"]):
+            from vproto.mujoco.build import build_spec
+            from vproto.output.recording import record_simulation
+            from vproto.studies.scenarios import _prepared
+
+            meta = res.result.meta  # the motor's flux states are activations, not positions: same qpos
+            build = build_spec(_prepared(machine, sc), timestep=meta["timestep"], integrator=meta["integrator"],
+                               driver=True)
+            record_simulation(res.result, build, folder / f"{base}.rrd")
+            block["recording"] = f"scenarios/{base}.rrd"
+        out["scenarios"].append(block)
+    rows = ["| scenario | shaft | peak [kN m] | at [s] | allowable [kN m] | result |", "|---|---|---:|---:|---:|---|"]
+    for b in out["scenarios"]:
+        for s, p in b["peaks"].items():
+            allow = "" if p["allowable_nm"] is None else f"{p['allowable_nm'] / 1e3:.1f}"
+            verdict = "" if p["pass"] is None else ("pass" if p["pass"] else "FAIL")
+            rows.append(f"| {b['scenario']} | {s} | {p['peak_nm'] / 1e3:.1f} | {p['at_s']:.3f} | {allow} | {verdict} |")
+    write_text_atomic(folder / "peak_torques.md", "\n".join(rows) + "\n")
+    out["peak_table"] = "scenarios/peak_torques.md"
+    return out
+
+
+def time_domain_report(machine: Machine, modes, folder: Path, *, say=lambda msg: None) -> dict:
+    """Time vs frequency domain at several speeds, a run-up through the first-mode resonances,
+    a single-cylinder misfire, rerun recordings of a steady run and of the mode shapes."""
+    from vproto.studies import crank as studies
+    from vproto.mujoco.build import build_spec
+    from vproto.output.recording import record_mode_shapes, record_simulation
+    from vproto.sim.runtime import SimConfig, simulate
+
+    folder.mkdir(parents=True, exist_ok=True)
+    out: dict = {}
+    say("    steady state at " + ", ".join(f"{r:.0f}" for r in TD_SPEEDS) + " rev/min vs the sweep")
+    cmp = studies.compare_with_sweep(machine, TD_SPEEDS)
+    _save(cmp.plot(), folder / "time_vs_frequency.png")
+    write_text_atomic(folder / "time_vs_frequency.md", cmp.markdown() + "\n")
+    out["time_vs_frequency"] = {"table": cmp.table(), "cycles_used": list(cmp.cycles),
+                                "plot": "time_domain/time_vs_frequency.png"}
+    f1 = float(modes.frequencies_hz[0])
+    start = round(0.75 * 60 * f1 / 8 / 250) * 250  # below the order-8 crossing
+    end = round(1.08 * 60 * f1 / 4 / 250) * 250  # above the order-4 crossing
+    say(f"    run-up {start:.0f} -> {end:.0f} rev/min through orders 8, 6, 4 x {f1:.0f} Hz")
+    ru = studies.run_up(machine, start, end, ramp_time=2.5)
+    _save(ru.plot(), folder / "run_up.png")
+    out["run_up"] = {"rpm": [start, end], "ramp_time_s": 2.5, "peaks": ru.peaks(), "plot": "time_domain/run_up.png"}
+    cyl = machine.cylinders[1].name if len(machine.cylinders) > 1 else machine.cylinders[0].name
+    if all(c.motored_pressure is not None for c in machine.cylinders if c.name == cyl):
+        say(f"    misfire of {cyl} at 3000 rev/min")
+        mf = studies.misfire(machine, 3000.0, cyl)
+        _save(mf.plot(), folder / "misfire.png")
+        out["misfire"] = {**mf.summary(), "plot": "time_domain/misfire.png"}
+    say("    rerun recordings (steady run at 3000 rev/min, mode shapes)")
+    run = simulate(machine, SimConfig(rpm=3000.0, cycles=4))
+    build = build_spec(machine, timestep=run.meta["timestep"], integrator=run.meta["integrator"], driver=True)
+    record_simulation(run, build, folder / "simulation_3000rpm.rrd")
+    record_mode_shapes(modes, build_spec(machine), folder / "mode_shapes.rrd")
+    out["recordings"] = ["time_domain/simulation_3000rpm.rrd", "time_domain/mode_shapes.rrd"]
+    out["simulation"] = {k: run.meta[k] for k in ("timestep", "integrator", "real_time_factor",
+                                                   "expected_first_mode_error")}
+    return out
+
+
+def _version() -> str:
+    from vproto import __version__
+
+    return __version__

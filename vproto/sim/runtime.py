@@ -1,0 +1,952 @@
+"""Time-domain simulation of a machine on its MuJoCo model.
+
+``simulate(machine, config)`` builds the real-body MuJoCo model (with a
+constant-speed driver as the mean-speed reference), installs the compiled
+control kernel (:mod:`vproto.sim.kernel`) that runs the built-in controllers at
+every evaluation of the dynamics, integrates, and returns a
+:class:`~vproto.results.sim.SimResult` of probes computed from the sampled
+MuJoCo state.
+
+Integrator and step (see README, "Time domain"): RK4 by default.  Its phase
+error on a mode of angular frequency ω is ``−(ωh)⁴/120`` and it treats the
+damping without the first-order ``ζωh/2`` frequency shift of Euler-type
+schemes, so the I4's 496 Hz mode comes out within 1e-4 at h = 8e-5 s; the
+stability limit is ``ω_max h < 2.78`` (the stiffest mode of the lumped twin).
+At constant speed the step is shortened so that a working cycle is a whole
+number of steps and samples (order analysis without leakage).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time as _time
+import warnings
+from dataclasses import dataclass, field, replace
+from typing import Callable, Protocol, Sequence
+
+import numpy as np
+
+from vproto.model import slider_crank
+from vproto.errors import ModelError, SimulationError
+from vproto.model.machine import MAX_RPM, MIN_RPM, Governor, Machine
+from vproto.sim.kernel import KernelPlan
+from vproto.model.rigid_motion import rigid_motion
+from vproto.results.sim import SimResult, label
+from vproto.units import RPM_PER_RAD_S, rpm_to_rad_s
+
+__all__ = ["SimConfig", "simulate", "Controller", "GasPressure", "ReferenceDamping", "HarmonicExcitation",
+           "SpeedGovernor", "MeanSpeedHold", "LoadTorque", "InductionMotor", "default_controllers", "hold_node",
+           "mean_torques", "expected_frequency_error", "expected_gear_error", "TABLE_POINTS"]
+
+TABLE_POINTS = 2880  # 0.25 deg grid: exact for tables given every 1, 0.5 or 0.25 deg
+MAX_STEPS = 200_000_000  # longest run: about 6 h at 100 µs per step, 25 GB of samples at the densest sampling
+MAX_SAMPLE_BYTES = 4 * 2**30
+RK4_STABILITY = 2.78  # |λ h| limit of RK4 on the imaginary axis
+
+
+@dataclass(frozen=True, kw_only=True)
+class SimConfig:
+    """How to run: speed, length, step, integrator, sampling.
+
+    ``rpm`` is the driver's (mean) speed at the start; with ``rpm_end`` and
+    ``ramp_time`` the driver ramps linearly to ``rpm_end`` over ``ramp_time``
+    seconds (a run-up or run-down) and holds it.  Give ``cycles`` (working
+    cycles at ``rpm``) or ``duration`` [s].
+    """
+
+    rpm: float
+    cycles: float | None = None
+    duration: float | None = None
+    timestep: float = 8e-5  # the largest step [s]; shortened to fit whole cycles
+    integrator: str = "RK4"
+    samples_per_cycle: int = 240
+    sample_rate: float | None = None  # [Hz] for runs timed in seconds (ramps, start from rest); default 2 kHz
+    rpm_end: float | None = None
+    ramp_time: float | None = None
+    misfire: tuple[str, ...] = ()
+    start: str = "periodic"  # "periodic": linear steady state; "rigid": all nodes at speed, no twist; "rest"
+    stop_below_rpm: float | None = None  # end the run early once the first node turns slower [rev/min]
+    check_timestep: bool = True
+    max_residual: float = 5e-4  # largest loop-closure violation [m] before the run is stopped
+    progress: bool = False
+
+    def __post_init__(self) -> None:
+        def bad(fld: str, allowed: str, given) -> ModelError:
+            return ModelError(file=None, element="simulation", field=fld, allowed=allowed, given=given)
+
+        if not (math.isfinite(self.rpm) and (self.rpm == 0 or MIN_RPM <= self.rpm <= MAX_RPM)):
+            raise bad("rpm", f"0 (a start from rest) or a speed from {MIN_RPM:g} to {MAX_RPM:g} rev/min", self.rpm)
+        if self.rpm == 0 and (self.start != "rest" or self.cycles is not None):
+            raise bad("rpm", "a positive speed, or rpm = 0 with start = 'rest' and a duration", self.rpm)
+        if (self.cycles is None) == (self.duration is None):
+            raise bad("cycles", "exactly one of cycles and duration", "both" if self.cycles else "neither")
+        length = self.cycles if self.cycles is not None else self.duration
+        if not (math.isfinite(length) and length > 0):
+            raise bad("cycles" if self.cycles is not None else "duration", "a positive value", length)
+        if not (math.isfinite(self.timestep) and 1e-9 <= self.timestep < 1e-2):
+            raise bad("timestep", "a step from 1e-9 s to 0.01 s", self.timestep)
+        if self.integrator not in ("RK4", "implicitfast", "Euler", "implicit"):
+            raise bad("integrator", "'RK4', 'implicitfast', 'Euler' or 'implicit'", self.integrator)
+        if (self.rpm_end is None) != (self.ramp_time is None):
+            raise bad("rpm_end", "rpm_end together with ramp_time", "only one of them")
+        if self.ramp_time is not None and not (math.isfinite(self.ramp_time) and 0 < self.ramp_time <= 1e6):
+            raise bad("ramp_time", "a ramp time from 0 to 1e6 s", self.ramp_time)
+        if self.rpm_end is not None and not (math.isfinite(self.rpm_end) and 0 < self.rpm_end <= MAX_RPM):
+            raise bad("rpm_end", f"an end speed from 0 to {MAX_RPM:g} rev/min", self.rpm_end)
+        if self.start not in ("periodic", "rigid", "rest"):
+            raise bad("start", "'periodic', 'rigid' or 'rest'", self.start)
+        if self.samples_per_cycle < 24:
+            raise bad("samples_per_cycle", "at least 24", self.samples_per_cycle)
+
+
+# ---------------------------------------------------------------- controllers
+
+@dataclass
+class _Plan:
+    """Collects what the controllers contribute to the kernel."""
+
+    machine: Machine
+    build: object
+    model: object
+    rpm: float
+    node_index: dict
+    governor: Governor | None = None
+    ref_damping: list = field(default_factory=list)  # (node, c)
+    excitations: list = field(default_factory=list)  # (node, amplitude, order, phase)
+    cylinders: list = field(default_factory=list)  # (cylinder, tables or None)
+    loads: list = field(default_factory=list)  # (node, constant, linear, quadratic)
+    motor: "InductionMotor | None" = None
+    hold: "MeanSpeedHold | None" = None
+
+
+class Controller(Protocol):
+    """A controller adds its physics to the compiled kernel.
+
+    Each built-in controller is a thin adapter: it reads the machine
+    description and hands the parameters of its pure core (a numba function
+    in :mod:`vproto.controllers`) to the kernel plan.
+    """
+
+    def contribute(self, plan: _Plan) -> None: ...
+
+
+@dataclass(frozen=True)
+class GasPressure:
+    """Gas force on each piston from its pressure tables at the current crank angle and speed;
+    cylinders named in ``misfire`` use their motored trace."""
+
+    misfire: tuple[str, ...] = ()
+
+    def contribute(self, plan: _Plan) -> None:
+        names = {c.name for c in plan.machine.cylinders}
+        for n in self.misfire:
+            if n not in names:
+                raise ModelError(file=plan.machine.source, element="simulation", field="misfire",
+                                 allowed=f"a cylinder name, one of {sorted(names)}", given=n)
+        for c in plan.machine.cylinders:
+            tables = c.pressure
+            if c.name in self.misfire:
+                if c.motored_pressure is None:
+                    raise ModelError(file=plan.machine.source, element=f"[[cylinder]] '{c.name}'",
+                                     field="motored_pressure",
+                                     allowed="motored pressure tables to simulate a misfire", given="<missing>")
+                tables = c.motored_pressure
+            plan.cylinders.append((c, tables))
+
+
+@dataclass(frozen=True)
+class ReferenceDamping:
+    """Cylinder damping and ``[[damper]]``s relative to a reference turning at the mean speed.
+
+    The MuJoCo model damps the absolute speed (``−cω``, integrated with the
+    passive forces); this adds ``c Ω_ref`` so the net torque is ``−c (ω − Ω_ref)``.
+    """
+
+    def contribute(self, plan: _Plan) -> None:
+        for d in plan.machine.dampers:
+            plan.ref_damping.append((d.at, d.damping))
+        for c in plan.machine.cylinders:
+            if c.damping:
+                plan.ref_damping.append((c.at, c.damping))
+
+
+@dataclass(frozen=True)
+class HarmonicExcitation:
+    """``[[excitation]]`` torques ``A cos(n θ_ref + φ)``, θ_ref the driver (mean) crank angle."""
+
+    def contribute(self, plan: _Plan) -> None:
+        for x in plan.machine.excitations:
+            plan.excitations.append((x.at, x.amplitude, x.order, x.phase))
+
+
+@dataclass(frozen=True)
+class SpeedGovernor:
+    """Holds the mean speed: spring and damper from a node to the driver (= PI on speed)."""
+
+    governor: Governor
+
+    def contribute(self, plan: _Plan) -> None:
+        plan.governor = self.governor
+
+
+@dataclass(frozen=True)
+class MeanSpeedHold:
+    """The default mean-speed control of constant-speed runs: a torque on node ``at``, constant over
+    each working cycle and updated at its end from the crank's cycle-mean speed and angle errors
+    (:func:`vproto.lumped.governor.hold_gains`), starting from the train's mean torque at the requested speed.
+
+    A torque that is constant over whole cycles has no content at any order of
+    the cycle, so at the steady state the order response is the free train's
+    (the lumped twin's forced response), unlike a spring-and-damper governor,
+    which adds stiffness and damping to the rigid-body motion at every order.
+    """
+
+    at: str
+
+    def contribute(self, plan: _Plan) -> None:
+        plan.hold = self
+
+
+def hold_node(machine: Machine) -> str:
+    """Where the hold's torque acts: the flywheel (the load of an engine), unless it does not turn."""
+    u = rigid_motion(machine)
+    fw = machine.flywheel
+    if u[machine.node_names.index(fw)] != 0.0:
+        return fw
+    return machine.node_names[0]
+
+
+@dataclass(frozen=True)
+class LoadTorque:
+    """Friction and speed-dependent load ``−sign(ω)(c0 + c1|ω| + c2 ω²)`` on a node."""
+
+    at: str
+    constant: float = 0.0  # [N m]
+    linear: float = 0.0  # [N m s/rad]
+    quadratic: float = 0.0  # [N m s²/rad²]
+
+    def contribute(self, plan: _Plan) -> None:
+        plan.loads.append((self.at, self.constant, self.linear, self.quadratic))
+
+
+@dataclass(frozen=True)
+class InductionMotor:
+    """Induction motor air-gap torque on node ``at`` (reaction on the grounded stator).
+
+    ``kloss=False``: the dq machine (stator and rotor flux linkages integrated
+    by MuJoCo as actuator activations, with the switching transient); ``True``:
+    the steady Kloss torque–slip curve.  ``events``: ``(time [s], what)`` with
+    ``what`` in ``"on"`` (direct-on-line at voltage angle ``alpha``), ``"off"``
+    (supply cut: stator current zero) or ``"short"`` (terminal short circuit).
+    """
+
+    at: str
+    params: object  # vproto.controllers.induction_motor.InductionMotorParams
+    kloss: bool = False
+    stator: str | None = None  # node of a mounted frame carrying the reaction −T (None: the ground)
+    events: tuple = ((0.0, "on"),)
+    alpha: float = 0.0  # voltage phase angle at switch-on [rad]
+    initial_slip: float | None = None  # start with the steady fluxes at this slip (None: zero fluxes)
+
+    def contribute(self, plan: _Plan) -> None:
+        plan.motor = self
+
+
+def default_controllers(machine: Machine, config: SimConfig) -> list:
+    """Gas pressure, reference damping, harmonic excitation, loads and the mean-speed control.
+
+    Mean speed: the model's ``[governor]`` if it has one; else, at constant
+    speed, the cycle-mean hold (:class:`MeanSpeedHold`, which leaves every
+    order amplitude alone), and for a ramp the soft default governor
+    (:func:`vproto.lumped.governor.default_governor`) that follows the driver.
+    """
+    from vproto.lumped.excitation import excited_orders
+    from vproto.lumped.governor import default_governor
+
+    loads = [LoadTorque(at=ld.at, constant=ld.constant, linear=ld.linear, quadratic=ld.quadratic)
+             for ld in machine.loads]
+    common = [GasPressure(misfire=tuple(config.misfire)), ReferenceDamping(), HarmonicExcitation(), *loads]
+    if machine.governor is not None:
+        return common + [SpeedGovernor(machine.governor)]
+    if config.rpm_end is None and config.rpm > 0:
+        return common + [MeanSpeedHold(at=hold_node(machine))]
+    orders = excited_orders(machine) or (1.0,)
+    gov = default_governor(machine, min(config.rpm, config.rpm_end or config.rpm), min(orders))
+    return common + [SpeedGovernor(gov)]
+
+
+def _kernel_plan(plan: _Plan, ramp_accel: float, ramp_end: float) -> KernelPlan:
+    model, build = plan.model, plan.build
+    A = build.node_map(model)
+    names = plan.machine.node_names
+    ptr = [0]
+    dofs: list[int] = []
+    for i in range(len(names)):
+        nz = np.flatnonzero(A[i])
+        dofs.extend(int(j) for j in nz)
+        ptr.append(len(dofs))
+    sets: list = []
+    cyl_rows = []
+    for c, tables in plan.cylinders:
+        if tables is None:
+            tset = -1
+        else:
+            if all(t is not tables for t in sets):
+                sets.append(tables)
+            tset = next(k for k, t in enumerate(sets) if t is tables)
+        dof = int(model.jnt_dofadr[model.joint(build.cylinder_piston_joint[c.name]).id])
+        cyl_rows.append((plan.node_index[c.at], dof, tset))
+    speeds = np.unique(np.concatenate([np.array(t.speeds_rpm, float) for t in sets])) if sets else np.zeros(1)
+    if sets:
+        from vproto.controllers.gas_pressure import resample_tables
+        from vproto.lumped.excitation import table_weights
+
+        data = []
+        for t in sets:
+            sp, grid = resample_tables(t, TABLE_POINTS)
+            data.append(table_weights(sp, speeds) @ grid)  # exact: piecewise linear in speed
+        tables = np.ascontiguousarray(np.stack(data).ravel())
+    else:
+        tables = np.zeros(1)
+    f = rigid_motion(plan.machine)
+    ref = [(plan.node_index[n], c * f[plan.node_index[n]]) for n, c in plan.ref_damping]
+    exc = [(plan.node_index[n], a, o, p) for n, a, o, p in plan.excitations]
+    gov = plan.governor
+    driver_dof = int(model.jnt_dofadr[model.joint(build.driver_joint).id])
+    from vproto.sim.kernel import HEADER, MOTOR_KLOSS, MOTOR_OFF
+
+    I = [model.nv, len(names), len(cyl_rows), len(ref), len(exc),
+         plan.node_index[gov.at] if gov else -1, driver_dof, 0, 0, 0, 0, 0, TABLE_POINTS, speeds.size, 0, 0,
+         -1, 0, 0, len(plan.loads), 0, 0, MOTOR_OFF, -1,
+         plan.node_index[plan.hold.at] if plan.hold is not None else -1]
+    assert len(I) == HEADER
+    I[7] = HEADER
+    I.extend(ptr)
+    I[8] = len(I)
+    I.extend(dofs)
+    I[9] = len(I)
+    for row in cyl_rows:
+        I.extend(row)
+    I[10] = len(I)
+    I.extend(n for n, _ in ref)
+    I[11] = len(I)
+    I.extend(n for n, *_ in exc)
+    I[20] = len(I)
+    I.extend(plan.node_index[n] for n, *_ in plan.loads)
+    fg = f[plan.node_index[gov.at]] if gov else 1.0
+    P = [ramp_accel, ramp_end, gov.stiffness if gov else 0.0, gov.damping if gov else 0.0, fg, 0.0, 0.0, 0.0]
+    P.extend(c for _, c in ref)
+    for _, a, o, p in exc:
+        P.extend((a, o, p))
+    P.extend(speeds.tolist())
+    for c, _ in plan.cylinders:
+        P.extend((c.tdc_angle + slider_crank.tdc_angle_offset(c.throw, c.rod_length, c.eccentricity),
+                  c.piston_area))
+    for _, c0, c1, c2 in plan.loads:
+        P.extend((c0, c1, c2))
+    if plan.motor is not None:
+        m = plan.motor
+        I[16] = plan.node_index[m.at]
+        I[21] = len(P)
+        if m.kloss:
+            from vproto.controllers.induction_motor import breakdown
+
+            tb, sb = breakdown(m.params)
+            P.extend((tb, sb, m.params.synchronous_speed))
+            I[18] = 0
+        else:
+            from vproto.controllers.induction_motor import n_flux, pack
+
+            P.extend(pack(m.params).tolist())
+            I[18] = n_flux(m.params)
+        I[22] = MOTOR_KLOSS if m.kloss else MOTOR_OFF
+        if m.stator is not None:
+            I[23] = plan.node_index[m.stator]
+    return KernelPlan(I=np.array(I, dtype=np.int64), P=np.array(P, dtype=float), tables=tables)
+
+
+# ---------------------------------------------------------------- checks
+
+def expected_frequency_error(f_hz: float, h: float, integrator: str, zeta: float = 0.0) -> float:
+    """Bound on the relative frequency error of a mode integrated with step h (notes §1).
+
+    RK4: ``(ωh)⁴/120`` (the error is negative).  Euler-type: ``(ωh)²/24 + ζωh/2``
+    — the damping term's sign depends on whether damping is implicit
+    (negative) or explicit (positive), so this is a bound on the magnitude.
+    """
+    wh = 2 * math.pi * f_hz * h
+    if integrator == "RK4":
+        return wh**4 / 120.0
+    return wh**2 / 24.0 + zeta * wh / 2.0
+
+
+def _check_step(machine: Machine, h: float, integrator: str, gov: Governor | None) -> dict:
+    from vproto.lumped.twin import LumpedTwin
+
+    modes = LumpedTwin.cached(machine).modes()
+    f = modes.frequencies_hz
+    if not len(f):
+        return {"first_mode_hz": None, "max_mode_hz": None, "expected_first_mode_error": 0.0}
+    w_max = 2 * math.pi * float(f[-1])
+    limit = RK4_STABILITY if integrator == "RK4" else 2.0
+    if w_max * h > 0.9 * limit:
+        h_ok = 0.8 * limit / w_max
+        raise SimulationError(
+            f"time step {h:.3g} s is too large for the stiffest mode of '{machine.name}' ({f[-1]:.0f} Hz): "
+            f"{integrator} is stable only for ω_max·h < {limit:g} (here {w_max * h:.2f}); "
+            f"use a step of at most {h_ok:.2g} s (--dt {h_ok:.2g})")
+    _check_governor(machine, h, integrator, gov, float(f[0]), limit)
+    err = expected_frequency_error(float(f[0]), h, integrator, float(modes.damping_ratios[0]))
+    if err > 1e-3:
+        warnings.warn(f"time step {h:.3g} s with {integrator}: expected error of the first mode "
+                      f"({f[0]:.1f} Hz) {100 * err:.2g} % (> 0.1 %); a smaller step or RK4 reduces it",
+                      stacklevel=3)
+    info = {"first_mode_hz": float(f[0]), "max_mode_hz": float(f[-1]), "expected_first_mode_error": err}
+    if machine.gears:
+        from vproto.mujoco.build import gear_solref
+
+        tc = gear_solref(h, integrator)[0]
+        gear_err = expected_gear_error(float(f[0]), tc)
+        info["expected_gear_error"] = gear_err
+        if gear_err > 1e-3:
+            warnings.warn(f"time step {h:.3g} s with {integrator}: the gear constraints' time constant {tc:.3g} s is "
+                          f"not far below the first mode's period ({1 / f[0]:.3g} s): expected error of the geared "
+                          f"response {100 * gear_err:.2g} % (> 0.1 %); halve --dt (and use RK4)", stacklevel=3)
+    return info
+
+
+def _check_governor(machine: Machine, h: float, integrator: str, gov: Governor | None, f1: float,
+                    limit: float) -> None:
+    """A governor is a mean-speed control: its rigid-train mode must lie far below the first flexible mode.
+    A stiff or heavily damped one is refused here, naming it, instead of diverging with 'halve --dt'."""
+    if gov is None or not (gov.stiffness > 0 or gov.damping > 0):
+        return
+    from vproto.lumped.governor import rigid_inertia
+
+    J = rigid_inertia(machine, gov.at)
+    lam = np.roots([J, gov.damping, gov.stiffness])  # rigid train on the governor: J s² + c s + k = 0
+    f_g = float(np.max(np.abs(lam))) / (2 * math.pi)
+    if f_g > 0.5 * f1:
+        where = f"{machine.source}: " if machine.source else ""
+        raise SimulationError(
+            f"{where}'{machine.name}': [governor] at '{gov.at}' (stiffness {gov.stiffness:.3g} N m/rad, damping "
+            f"{gov.damping:.3g} N m s/rad) gives the rigid train a mode of {f_g:.4g} Hz, not far below the first "
+            f"flexible mode ({f1:.4g} Hz): it would clamp the train instead of holding its mean speed; give the "
+            f"governor a frequency of at most {0.1 * f1:.3g} Hz (e.g. frequency = '1 Hz', damping_ratio = 0.5)")
+
+
+def expected_gear_error(f_hz: float, tc: float) -> float:
+    """Relative error of the response near a mode of ``f_hz`` from the compliance of a gear equality
+    with time constant ``tc`` [s]: ``(2π f tc)²/6``, measured on random geared trains near resonance
+    (0.27 % at tc = 4e-4 s, 0.012 % at 8e-5 s for a 56 Hz mode; ``tests/test_timedomain_trains.py``)."""
+    return (2 * math.pi * f_hz * tc) ** 2 / 6.0
+
+
+# ---------------------------------------------------------------- initial state
+
+def _as_run(machine: Machine, plan: _Plan) -> Machine:
+    """The machine with each cylinder's pressure as the controllers apply it (misfires motored)."""
+    tables = {c.name: t for c, t in plan.cylinders}
+    if all(tables.get(c.name, c.pressure) is c.pressure for c in machine.cylinders):
+        return machine
+    return replace(machine, cylinders=tuple(replace(c, pressure=tables.get(c.name, c.pressure))
+                                            for c in machine.cylinders))
+
+
+def mean_torques(machine: Machine, rpm: float) -> np.ndarray:
+    """Cycle-mean torque on each node at constant speed ``rpm`` [N m]: the cylinders' mean gas torque
+    (the inertia torque of the reciprocating masses has zero mean) and the ``[[load]]`` torques at the
+    nodes' rigid-body speeds."""
+    names = machine.node_names
+    mean = np.zeros(len(names))
+    if machine.cylinders:
+        from vproto.lumped.excitation import cylinder_torque
+
+        n = machine.analysis.harmonics_points
+        theta = np.arange(n) * (machine.cycle_angle / n)
+        for c in machine.cylinders:
+            mean[names.index(c.at)] += float(np.mean(cylinder_torque(c, rpm, theta)))
+    u = rigid_motion(machine)
+    for ld in machine.loads:
+        w = rpm_to_rad_s(rpm) * u[names.index(ld.at)]
+        if w:  # a load opposes the motion; a node that does not turn (a mounted frame) takes none
+            mean[names.index(ld.at)] -= math.copysign(ld.constant + ld.linear * abs(w) + ld.quadratic * w * w, w)
+    return mean
+
+
+def _initial_state(machine: Machine, rpm: float, gov: Governor | None, how: str,
+                   balance_at: str | None = None, stator_at: str | None = None,
+                   extra_mean: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Node angles and speeds at t = 0 (θ_ref = 0, Ω_ref = Ω).
+
+    ``periodic``: the linear periodic steady state at ``rpm`` (the sweep's
+    phasors of every excited order) plus the static twist under the mean
+    torque (:func:`mean_torques`) held by the governor's spring, or — with
+    ``balance_at`` (the mean-speed hold's node, or a motor) — balanced by the
+    torque on that node that cancels it on the rigid train (and its reaction on
+    the motor's ``stator_at`` frame); the static twist then leaves the crank
+    (the first node) at angle 0.  So only what the linear twin leaves out has
+    to settle.
+    """
+    from vproto.lumped.excitation import excited_orders
+    from vproto.lumped.twin import LumpedTwin
+    from vproto.lumped.sweep import sweep
+
+    twin = LumpedTwin.cached(machine)
+    n = len(twin.node_names)
+    omega = rpm_to_rad_s(rpm)
+    T = twin.transform
+    u = rigid_motion(machine)
+    angles = np.zeros(n)
+    speeds = omega * u  # geared nodes turn at their ratio
+    if how in ("rigid", "rest"):
+        return angles, speeds
+    orders = excited_orders(machine)
+    if orders:
+        res = sweep(machine, [rpm], twin=twin)
+        X = res.response[0]  # (n_orders, n_nodes)
+        w = omega * np.asarray(res.orders)
+        angles = angles + X.real.sum(axis=0)
+        speeds = speeds + (1j * w[:, None] * X).real.sum(axis=0)
+    mean = mean_torques(machine, rpm)
+    if extra_mean is not None:
+        mean = mean + extra_mean
+    if not np.any(mean):
+        return angles, speeds
+    K = twin.K.copy()
+    if balance_at is not None:
+        b = twin.node_names.index(balance_at)
+        torque = -float(u @ mean) / u[b]
+        mean[b] += torque
+        if stator_at is not None:
+            mean[twin.node_names.index(stator_at)] -= torque
+        # least squares: a node held by damping only (a viscous-damper ring) takes no static twist
+        static = T @ np.linalg.lstsq(T.T @ K @ T, T.T @ mean, rcond=None)[0]
+        static -= u * static[0]
+    elif gov is not None and gov.stiffness > 0:
+        g = twin.node_names.index(gov.at)
+        K[g, g] += gov.stiffness
+        static = T @ np.linalg.lstsq(T.T @ K @ T, T.T @ mean, rcond=None)[0]
+    else:
+        return angles, speeds
+    return angles + static, speeds
+
+
+# ---------------------------------------------------------------- probes
+
+def _probes(machine: Machine, build, model, qpos: np.ndarray, qvel: np.ndarray,
+            gov: Governor | None, cyl_tables: dict,
+            hold: tuple[str, np.ndarray] | None = None) -> tuple[np.ndarray, list[str], list[str]]:
+    A = build.node_map(model)
+    theta = qpos[:, :model.nv] @ A.T  # hinges and slides: qpos index = dof index (no free/ball joints)
+    omega = qvel @ A.T
+    cols: list[np.ndarray] = []
+    labels: list[str] = []
+    units: list[str] = []
+
+    def add(lbl: str, unit: str, values: np.ndarray) -> None:
+        labels.append(lbl)
+        units.append(unit)
+        cols.append(np.asarray(values, float))
+
+    names = machine.node_names
+    for i, n in enumerate(names):
+        add(label("node", n, "angle"), "rad", theta[:, i])
+    for i, n in enumerate(names):
+        add(label("node", n, "speed"), "rad/s", omega[:, i])
+    idx = {n: i for i, n in enumerate(names)}
+    for s in machine.shafts:
+        a, b = idx[s.between[0]], idx[s.between[1]]
+        tw = theta[:, a] - theta[:, b]
+        add(label("shaft", s.name, "twist"), "rad", tw)
+        add(label("shaft", s.name, "torque"), "N*m", s.stiffness * tw + s.damping * (omega[:, a] - omega[:, b]))
+    drv = int(model.jnt_dofadr[model.joint(build.driver_joint).id])
+    add(label("driver", "driver", "angle"), "rad", qpos[:, drv])
+    add(label("driver", "driver", "speed"), "rad/s", qvel[:, drv])
+    f = rigid_motion(machine)
+    if gov is not None:
+        g = idx[gov.at]
+        add(label("governor", gov.at, "torque"), "N*m",
+            gov.stiffness * (f[g] * qpos[:, drv] - theta[:, g]) + gov.damping * (f[g] * qvel[:, drv] - omega[:, g]))
+    if hold is not None:
+        add(label("governor", hold[0], "torque"), "N*m", hold[1])
+    residual = np.zeros(qpos.shape[0])
+    speed_rpm = (omega[:, idx[gov.at]] / f[idx[gov.at]] if gov is not None else qvel[:, drv]) * RPM_PER_RAD_S
+    for c in machine.cylinders:
+        j = int(model.jnt_qposadr[model.joint(build.cylinder_piston_joint[c.name]).id])
+        th = theta[:, idx[c.at]]
+        tc = th - c.tdc_angle
+        x = qpos[:, j]
+        residual = np.maximum(residual, np.abs(x - slider_crank.piston_position(tc, c.throw, c.rod_length,
+                                                                                 c.eccentricity)))
+        tables = cyl_tables.get(c.name)
+        if tables is not None:
+            from vproto.lumped.excitation import table_weights
+
+            psi = tc - slider_crank.tdc_angle_offset(c.throw, c.rod_length, c.eccentricity)
+            W = table_weights(tables.speeds_rpm, speed_rpm)  # (n, n_tables)
+            P = np.stack([t.at(psi) for t in tables.tables], axis=1)
+            p = np.sum(W * P, axis=1)
+        else:
+            p = np.zeros_like(x)
+        add(label("cylinder", c.name, "pressure"), "Pa", p)
+        add(label("cylinder", c.name, "piston_force"), "N", p * c.piston_area)
+        add(label("cylinder", c.name, "piston_position"), "m", x)
+    if machine.cylinders:
+        add("constraint/loop/residual", "m", residual)
+    if machine.gears:  # largest violation of θb = ratio·θa (the absolute angles start at 0)
+        gear_res = np.max(np.abs(np.stack([theta[:, idx[g.between[1]]] - g.ratio * theta[:, idx[g.between[0]]]
+                                           for g in machine.gears], axis=1)), axis=1)
+        add("constraint/gear/residual", "rad", gear_res)
+    return np.stack(cols, axis=1), labels, units
+
+
+# ---------------------------------------------------------------- the loop
+
+def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | None = None,
+             probes: Sequence[str] | None = None, callbacks: Sequence[Callable] = ()) -> SimResult:
+    """Run ``machine`` in the time domain; returns the sampled probes (see :mod:`vproto.results.sim`).
+
+    ``controllers`` default to :func:`default_controllers`; ``probes`` are glob
+    patterns of the signals to keep (default: all), e.g. ``["node/*/speed",
+    "shaft/*/torque"]``.  The driver's angle and speed are always kept (they
+    are the crank-angle reference of the order analysis).  ``callbacks`` are
+    user torque functions, plain Python ``f(t, angle, speed) -> {node: torque}``
+    or numba ``f(t, angle, speed, torque)`` (see :mod:`vproto.sim.callbacks`), called
+    at every evaluation of the dynamics after the built-in controllers.
+    """
+    import mujoco
+
+    from vproto.sim import kernel as native
+    from vproto.mujoco.build import build_spec
+
+    controllers = list(controllers) if controllers is not None else default_controllers(machine, config)
+    motor = next((c for c in controllers if isinstance(c, InductionMotor)), None)
+    omega0 = rpm_to_rad_s(config.rpm)
+    cycle_time = machine.cycle_angle / omega0 if omega0 > 0 else None
+    timed = config.rpm_end is not None or motor is not None or cycle_time is None
+    ramp = config.rpm_end is not None
+    if config.cycles is not None:
+        duration = config.cycles * cycle_time
+    else:
+        duration = float(config.duration)
+    if timed:  # sampled in time
+        h = config.timestep
+        rate = config.sample_rate or (config.samples_per_cycle / cycle_time if cycle_time else 2000.0)
+        every = max(1, int(round(1.0 / (rate * h))))
+    else:  # whole steps per cycle, a whole number of them per sample
+        steps = math.ceil(cycle_time / config.timestep - 1e-9)
+        every = max(1, steps // config.samples_per_cycle)
+        steps = every * math.ceil(steps / every)
+        h = cycle_time / steps
+    n_steps = duration / h
+    if not n_steps <= MAX_STEPS:
+        raise ModelError(file=None, element="simulation", field="cycles" if config.cycles is not None else "duration",
+                         allowed=f"a run of at most {MAX_STEPS:.0e} steps (here {n_steps:.3g} steps of {h:.3g} s); "
+                                 "split it or sample less", given=config.cycles or config.duration)
+    n_samples = int(math.floor(duration / (h * every) + 1e-9))
+    gov_probe = next((c.governor for c in controllers if isinstance(c, SpeedGovernor)), None)
+    step_info = _check_step(machine, h, config.integrator, gov_probe) if config.check_timestep else {}
+
+    n_act = 0
+    if motor is not None and not motor.kloss:
+        from vproto.controllers.induction_motor import n_flux
+
+        n_act = n_flux(motor.params)
+    build = build_spec(machine, timestep=h, integrator=config.integrator, driver=True,
+                       motor_states=(motor.at, n_act) if n_act else None)
+    model = build.compile()
+    data = mujoco.MjData(model)
+    plan = _Plan(machine=machine, build=build, model=model, rpm=config.rpm,
+                 node_index={n: i for i, n in enumerate(machine.node_names)})
+    for c in controllers:
+        c.contribute(plan)
+    accel = 0.0
+    end = 0.0
+    if ramp:
+        w1 = rpm_to_rad_s(config.rpm_end)
+        accel = (w1 - omega0) / config.ramp_time
+        end = w1
+    kplan = _kernel_plan(plan, accel, end)
+
+    if plan.hold is not None and timed:
+        raise ModelError(file=machine.source, element="simulation", field="controllers",
+                         allowed="MeanSpeedHold only in constant-speed runs (no ramp, motor or start from rest)",
+                         given="MeanSpeedHold")
+    balance = motor.at if motor is not None and plan.governor is None else None
+    if plan.hold is not None:
+        balance = plan.hold.at
+    as_run = _as_run(machine, plan)
+    cb_mean = None
+    if callbacks and config.start == "periodic" and cycle_time:  # the callbacks' harmonics on the rigid motion
+        from vproto.sim.callbacks import rigid_harmonics
+
+        cb_exc, cb_mean = rigid_harmonics(callbacks, as_run, config.rpm)
+        as_run = replace(as_run, excitations=as_run.excitations + cb_exc)
+    angles, speeds = _initial_state(as_run, config.rpm, plan.governor, config.start, balance,
+                                    motor.stator if motor is not None else None, cb_mean)
+    data.qpos[:] = build.qpos(model, angles)
+    data.qvel[:] = build.qvel(model, angles, speeds)
+    drv = int(model.jnt_dofadr[model.joint(build.driver_joint).id])
+    data.qpos[drv] = 0.0
+    data.qvel[drv] = omega0
+    events = _motor_events(motor, kplan, data, speeds, plan, h * every) if motor is not None else []
+    mujoco.mj_forward(model, data)
+
+    stored = (n_samples + 1) * (model.nq + model.nv + 4) * 8
+    if stored > MAX_SAMPLE_BYTES:
+        raise ModelError(file=None, element="simulation", field="cycles" if config.cycles is not None else "duration",
+                         allowed=f"a run whose samples fit in {MAX_SAMPLE_BYTES / 2**30:.0f} GiB (here "
+                                 f"{stored / 2**30:.3g} GiB for {n_samples} samples); fewer cycles or fewer "
+                                 "samples per cycle", given=config.cycles or config.duration)
+    qpos = np.empty((n_samples + 1, model.nq))
+    qvel = np.empty((n_samples + 1, model.nv))
+    times = np.empty(n_samples + 1)
+    qpos[0], qvel[0], times[0] = data.qpos, data.qvel, data.time
+    sync = motor.params.synchronous_speed_rpm if motor is not None else 0.0
+    limit_speed = 20.0 * rpm_to_rad_s(max(config.rpm, config.rpm_end or 0.0, sync, 100.0))
+    cyl_cols = [(int(model.jnt_qposadr[model.joint(build.cylinder_piston_joint[c.name]).id]), c)
+                for c in machine.cylinders]
+    A = build.node_map(model)
+    spc = int(round(cycle_time / (h * every))) if cycle_time else 0  # samples per cycle (whole when not timed)
+    hold = _HoldLoop(as_run, plan.hold.at, config.rpm, cycle_time, spc, A[0], drv, cb_mean) \
+        if plan.hold is not None else None
+    hold_torque = np.zeros(n_samples + 1)
+    if hold is not None:
+        kplan.set_hold_torque(hold.torque)
+        hold_torque[0] = hold.torque
+    growth = _Growth(machine, A, samples_per_cycle=max(1, spc) if cycle_time else 0,
+                     enabled=motor is None and config.start != "rest")
+    native.compile_kernel()
+    py_hook, nb_kernel = _callbacks(callbacks, machine, A)
+    t_wall = _time.perf_counter()
+    from vproto.progress import Progress
+
+    bar = Progress(n_samples, label="simulating", enabled=config.progress)
+    native.install(model, data, kplan, python_hook=py_hook, numba_callback=nb_kernel)
+    try:
+        for k in range(1, n_samples + 1):
+            while events and events[0][0] <= k - 1:
+                events.pop(0)[1]()
+            mujoco.mj_step(model, data, nstep=every)
+            if py_hook is not None:
+                py_hook.check()
+            qpos[k] = data.qpos
+            qvel[k] = data.qvel
+            times[k] = data.time
+            if hold is not None:
+                hold_torque[k] = hold.torque
+                if k % spc == 0:
+                    kplan.set_hold_torque(hold.update(qpos[k - spc:k + 1]))
+            if k % 32 == 0 or k == n_samples:
+                _health(machine, model, data, A, cyl_cols, limit_speed, config, h, times[k])
+                growth.check(data.qpos, k, times[k], h)
+                bar.update(k)
+                if config.stop_below_rpm is not None and k > 32 and \
+                        abs(float(A[0] @ data.qvel)) * RPM_PER_RAD_S < config.stop_below_rpm:
+                    n_samples = k
+                    qpos, qvel, times = qpos[:k + 1], qvel[:k + 1], times[:k + 1]
+                    hold_torque = hold_torque[:k + 1]
+                    break
+    finally:
+        native.uninstall()
+        bar.close()
+    wall = _time.perf_counter() - t_wall
+    cyl_tables = {c.name: t for c, t in plan.cylinders}
+    values, labels, units = _probes(machine, build, model, qpos, qvel, plan.governor, cyl_tables,
+                                    (plan.hold.at, hold_torque) if hold is not None else None)
+    health = {f"{kind}_residual_{unit}": float(np.max(values[:, labels.index(f"constraint/{kind}/residual")]))
+              for kind, unit in (("loop", "m"), ("gear", "rad")) if f"constraint/{kind}/residual" in labels}
+    if probes is not None:
+        from fnmatch import fnmatchcase
+
+        keep = [k for k, lbl in enumerate(labels)
+                if lbl.startswith("driver/") or any(fnmatchcase(lbl, p) for p in probes)]
+        unknown = [p for p in probes if not any(fnmatchcase(lbl, p) for lbl in labels)]
+        if unknown:
+            raise ModelError(file=machine.source, element="simulation", field="probes",
+                             allowed=f"patterns matching the signals {labels}", given=unknown)
+        values, labels, units = values[:, keep], [labels[k] for k in keep], [units[k] for k in keep]
+    meta = {
+        "machine": machine.name, "source": machine.source, "rpm": config.rpm, "rpm_end": config.rpm_end,
+        "ramp_time": config.ramp_time, "timestep": h, "sample_every": every, "integrator": config.integrator,
+        "cycle_time": cycle_time, "samples_per_cycle": None if timed else int(round(cycle_time / (h * every))),
+        "motor": None if motor is None else {"at": motor.at, "kloss": motor.kloss, "events": list(motor.events)},
+        "cycle_angle": machine.cycle_angle, "misfire": list(config.misfire), "start": config.start,
+        "governor": None if plan.governor is None else {"at": plan.governor.at, "stiffness": plan.governor.stiffness,
+                                                        "damping": plan.governor.damping},
+        "mean_speed_hold": None if hold is None else {"at": plan.hold.at, "kp": hold.kp, "ki": hold.ki,
+                                                      "feed_forward": hold.feed_forward},
+        "node_factors": rigid_motion(machine).tolist(), "wall_time_s": wall, "steps": n_samples * every, "real_time_factor": (n_samples * every * h) / wall,
+        "versions": _versions(), "model_hash": _model_hash(build), "health": health,
+        **step_info,
+    }
+    return SimResult(time=times, data=values, labels=tuple(labels), units=tuple(units), meta=meta, qpos=qpos)
+
+
+def _callbacks(callbacks: Sequence[Callable], machine: Machine, A: np.ndarray):
+    """(Python hook or None, compiled numba kernel or None) of the user's torque callbacks."""
+    from vproto.sim.callbacks import PythonHook, chain_numba, is_numba
+
+    fns = list(callbacks)
+    for f in fns:
+        if not callable(f):
+            raise ModelError(file=None, element="simulation", field="callbacks",
+                             allowed="callables f(t, angle, speed) -> {node: torque} or numba f(t, angle, speed, "
+                                     "torque)", given=repr(f))
+    numba_fns = [f for f in fns if is_numba(f)]
+    python_fns = [f for f in fns if not is_numba(f)]
+    hook = PythonHook(python_fns, machine.node_names, A) if python_fns else None
+    kernel = None
+    if numba_fns:
+        from vproto.sim import kernel as native
+        kernel = native.user_kernel(chain_numba(numba_fns), len(machine.node_names))
+    return hook, kernel
+
+
+def _motor_events(motor: InductionMotor, kplan: KernelPlan, data, speeds: np.ndarray, plan: _Plan,
+                  sample_dt: float) -> list:
+    """Initial fluxes and the switching events as (sample index, action), applied at sample boundaries."""
+    from vproto.sim.kernel import MOTOR_KLOSS, MOTOR_OPEN, MOTOR_SHORT, MOTOR_SUPPLY
+
+    if motor.kloss:
+        def switch(mode):
+            return lambda: kplan.set_motor_mode(MOTOR_KLOSS if mode == "on" else 0)
+    else:
+        from vproto.controllers.induction_motor import cut_supply, pack, steady_fluxes, supply_voltage_dq
+
+        p = pack(motor.params)
+        vd, vq = supply_voltage_dq(p, motor.alpha)
+        nf = int(kplan.I[18])
+        if motor.initial_slip is not None:
+            w = (1.0 - motor.initial_slip) * motor.params.synchronous_speed
+            data.act[:nf] = steady_fluxes(motor.params, w, vd, vq)
+
+        def switch(mode):
+            def apply():
+                if mode == "on":
+                    kplan.set_motor_mode(MOTOR_SUPPLY, vd, vq)
+                elif mode == "short":
+                    kplan.set_motor_mode(MOTOR_SHORT)
+                else:
+                    data.act[:nf] = cut_supply(p, np.array(data.act[:nf]))
+                    kplan.set_motor_mode(MOTOR_OPEN)
+            return apply
+    out = []
+    for t, what in sorted(motor.events):
+        if what not in ("on", "off", "short"):
+            raise ModelError(file=plan.machine.source, element="motor", field="events",
+                             allowed="(time, 'on' | 'off' | 'short')", given=what)
+        out.append((int(round(t / sample_dt)), switch(what)))
+    if motor.initial_slip is not None and not any(w == "on" for _, w in motor.events):
+        out.insert(0, (0, switch("on")))
+    return out
+
+
+class _HoldLoop:
+    """The update of :class:`MeanSpeedHold` at the end of each cycle (gains: :func:`vproto.lumped.governor.hold_gains`)."""
+
+    def __init__(self, machine: Machine, at: str, rpm: float, cycle_time: float, samples_per_cycle: int,
+                 crank_row: np.ndarray, driver_dof: int, extra_mean: np.ndarray | None = None) -> None:
+        from vproto.lumped.governor import hold_gains
+        from vproto.lumped.twin import LumpedTwin
+
+        twin = LumpedTwin.cached(machine)
+        u = rigid_motion(machine)
+        self.kp, self.ki = hold_gains(float(twin.J @ u**2), float(u @ twin.C @ u), cycle_time)
+        self.u_at = float(u[machine.node_names.index(at)])
+        mean = mean_torques(machine, rpm) + (0.0 if extra_mean is None else extra_mean)
+        self.feed_forward = -float(u @ mean) / self.u_at
+        self.torque = self.feed_forward
+        self.T, self.S = cycle_time, samples_per_cycle
+        self.crank, self.drv, self.nv = crank_row, driver_dof, crank_row.size
+
+    def update(self, qpos: np.ndarray) -> float:
+        """New torque from the samples of the cycle just ended (``S + 1`` rows of ``qpos``)."""
+        y = qpos[:, :self.nv] @ self.crank - qpos[:, self.drv]  # crank angle minus the reference
+        a_bar = (0.5 * (y[0] + y[-1]) + float(np.sum(y[1:-1]))) / self.S  # cycle-mean angle error
+        v_bar = (y[-1] - y[0]) / self.T  # cycle-mean speed error
+        self.torque = self.feed_forward - (self.kp * v_bar + self.ki * a_bar) / self.u_at
+        return self.torque
+
+
+class _Growth:
+    """Detects exponential growth of the elastic energy ``Σ k θ²/2`` of the shafts (a numerical
+    instability): checked every 32 samples; after two cycles, energy above 1e4 × the largest value
+    seen in the first two stops the run."""
+
+    def __init__(self, machine: Machine, A: np.ndarray, samples_per_cycle: int, enabled: bool = True) -> None:
+        self.enabled = enabled and samples_per_cycle > 0
+        idx = {n: i for i, n in enumerate(machine.node_names)}
+        self.S = np.array([A[idx[s.between[0]]] - A[idx[s.between[1]]] for s in machine.shafts]).reshape(-1, A.shape[1])
+        self.k = np.array([s.stiffness for s in machine.shafts])
+        self.nv = A.shape[1]
+        self.first = 2 * samples_per_cycle
+        self.base = 0.0
+        self.peak = 0.0
+        self.name = machine.name
+
+    def check(self, qpos: np.ndarray, k: int, t: float, h: float) -> None:
+        if not self.enabled or not self.k.size:
+            return
+        tw = self.S @ qpos[:self.nv]
+        e = 0.5 * float(self.k @ (tw * tw))
+        if k <= self.first:
+            self.base = max(self.base, e)
+            return
+        self.peak = max(self.peak, e)
+        if self.base > 0 and self.peak > 1e4 * self.base:
+            raise SimulationError(
+                f"'{self.name}': the shafts' elastic energy grew {self.peak / self.base:.3g}x above its first-cycle "
+                f"value by t = {t:.4g} s: a numerical instability (step {h:.3g} s against the stiffest mode) "
+                f"or an unstable controller; halve --dt or check the governor and damper settings")
+
+
+def _health(machine, model, data, A, cyl_cols, limit_speed, config, h, t) -> None:
+    """Stop a run that diverged or whose slider-crank loops came apart, saying why and what to do."""
+    import mujoco
+
+    if not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
+        raise SimulationError(
+            f"'{machine.name}' diverged at t = {t:.4g} s (NaN in the state): the step {h:.3g} s is too large for "
+            f"the stiffest dynamics or a force is unbounded; halve --dt, or check the excitation amplitudes")
+    w = A @ data.qvel
+    if np.max(np.abs(w)) > limit_speed:
+        raise SimulationError(
+            f"'{machine.name}' diverged at t = {t:.4g} s: a node turns at {np.max(np.abs(w)) * RPM_PER_RAD_S:.3g} "
+            f"rev/min, 20x the driver speed; the governor cannot hold the mean torque (stiffen [governor]) "
+            f"or the step {h:.3g} s is unstable (halve --dt)")
+    if cyl_cols:
+        theta = A @ data.qpos[:model.nv]
+        idx = {n: i for i, n in enumerate(machine.node_names)}
+        worst = 0.0
+        for j, c in cyl_cols:
+            x = slider_crank.piston_position(theta[idx[c.at]] - c.tdc_angle, c.throw, c.rod_length, c.eccentricity)
+            worst = max(worst, abs(float(data.qpos[j] - x)))
+        if worst > config.max_residual:
+            raise SimulationError(
+                f"'{machine.name}': the slider-crank loop opened by {worst * 1e3:.3g} mm at t = {t:.4g} s "
+                f"(limit {config.max_residual * 1e3:.3g} mm): the connect constraint cannot follow at step "
+                f"{h:.3g} s; halve --dt (the constraint time constant is 5·dt with RK4)")
+    if np.any(data.warning.number):
+        names = [mujoco.mjtWarning(i).name for i, n in enumerate(data.warning.number) if n]
+        raise SimulationError(f"'{machine.name}': MuJoCo warned {names} at t = {t:.4g} s; "
+                              f"the model or step is ill-conditioned: halve --dt")
+
+
+def _versions() -> dict:
+    import mujoco
+    import numba
+
+    from vproto import __version__
+
+    return {"vproto": __version__, "mujoco": mujoco.__version__, "numpy": np.__version__,
+            "numba": numba.__version__, "python": sys.version.split()[0]}
+
+
+def _model_hash(build) -> str:
+    import hashlib
+
+    return hashlib.sha256(build.spec.to_xml().encode()).hexdigest()[:16]
+

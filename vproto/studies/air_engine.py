@@ -1,0 +1,375 @@
+"""Studies of the air engine: validation point, flywheel, valve timing (OA + GRA), preload and rise angle.
+
+Every study is a list of *cases*: changes to the engine (dotted field names,
+``{"supply.pressure": 1e6, "intake_valve.advance": 0.087}``) run by the one
+case function :func:`engine_case` through :func:`vproto.studies.doe.run_cases`, so
+each study runs serially, on the local cores or on a Dask cluster with the
+same code, writes one JSON record per finished case and resumes where it was
+interrupted.  A case carries the whole engine description (:func:`flatten`), so
+its id changes with any value it depends on.
+
+Source comparisons (seed ``003_...``): validation 0.24 MPa at about
+200 rev/min → mean torque 2.11 N m (its basic model), about 2 N m measured,
+2.35 N m ideal average torque of its virtual prototype; flywheel: speed
+fluctuation inversely proportional to the inertia, slower start; timing
+optimum at 1 MPa: intake advance 5°, intake duration 46°, exhaust duration
+124° (exhaust advance illegible) → 1.31 kW, 51.1 %, 234 K.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from vproto.model.air_engine import AirEngine
+from vproto.units import RPM_PER_RAD_S
+
+__all__ = ["engine_case", "case_engine", "flatten", "adjust_load", "flywheel_study", "timing_study", "preload_study",
+           "rise_study", "SOURCE", "TIMING_FACTORS", "fit_power_law", "run_study", "check_studies"]
+
+SOURCE = {
+    "validation_mean_torque_nm_basic_model": 2.11,
+    "validation_mean_torque_nm_measured": 2.0,
+    "validation_mean_torque_nm_virtual_prototype": 2.35,
+    "timing_optimum": {"supply_pressure_mpa": 1.0, "intake_advance_deg": 5.0, "intake_duration_deg": 46.0,
+                       "exhaust_advance_deg": None, "exhaust_duration_deg": 124.0},
+    "timing_optimum_indicators": {"ideal_power_w": 1310.0, "efficiency": 0.511, "mean_gas_temperature_k": 234.0},
+}
+# factor name of the study -> dotted engine field
+TIMING_FACTORS = {"supply_pressure": "supply.pressure", "intake_advance": "intake_valve.advance",
+                  "intake_duration": "intake_valve.duration", "exhaust_advance": "exhaust_valve.advance",
+                  "exhaust_duration": "exhaust_valve.duration"}
+FACTOR_UNITS = {"supply_pressure": ("MPa", 1e-6), "intake_advance": ("deg", 180 / math.pi),
+                "intake_duration": ("deg", 180 / math.pi), "exhaust_advance": ("deg", 180 / math.pi),
+                "exhaust_duration": ("deg", 180 / math.pi)}
+
+
+_RUN_SECTIONS = ("geometry", "gas", "supply", "exhaust", "intake_valve", "exhaust_valve", "load", "friction",
+                 "start", "settings")
+
+
+def flatten(engine: AirEngine) -> dict[str, Any]:
+    """Everything a run depends on as ``{"section.field": value}`` (JSON-able; the studies' levels left out)."""
+    from dataclasses import fields
+
+    out: dict[str, Any] = {"name": engine.name}
+    for sec in _RUN_SECTIONS:
+        obj = getattr(engine, sec)
+        for f in fields(obj):
+            if not f.name.startswith("_"):
+                out[f"{sec}.{f.name}"] = getattr(obj, f.name)
+    return out
+
+
+def case_engine(engine: Mapping[str, Any]) -> AirEngine:
+    """The engine of a case from its flat description (:func:`flatten`)."""
+    flat = dict(engine)
+    name = flat.pop("name", "air_engine")
+    return AirEngine(name=name).replace(**flat)
+
+
+def engine_case(engine: dict, duration: float, until_steady: bool = True, curves: bool = False) -> dict:
+    """Run one case and return its steady indicators (and the per-cycle curves if ``curves``).
+
+    Top-level and JSON in / JSON out, for :func:`vproto.studies.doe.run_cases`.
+    """
+    from vproto.sim.air_engine import simulate, steady_speed
+
+    e = case_engine(engine)
+    found = None
+    if until_steady and e.start.torque == 0.0 and e.start.speed > 0.0:  # a steady-state case: start there
+        w, found = steady_speed(e, e.start.speed)
+        e = e.replace(**{"start.speed": w})
+    r = simulate(e, duration=duration, until_steady=until_steady, progress=False)
+    s = r.steady()
+    out = r.summary()
+    out.update({
+        "load_linear": e.load.linear, "peak_push_force_in_n": _peak_last(r, "push_force_in"),
+        "peak_cam_force_in_n": _peak_last(r, "cam_force_in"), "peak_seat_force_in_n": _peak_last(r, "seat_force_in"),
+        "simulated_s": float(r.t[-1]), "steps": r.steps, "wall_s": r.wall_time, "mass_balance_kg": s.mass_change,
+        "exhaust_mass_per_cycle_g": s.exhaust_mass * 1e3,
+    })
+    if found is not None:
+        out["steady_speed_search"] = found
+    if curves:
+        cyc = r.cycles()
+        out["cycle_end_s"] = [c.start + c.period for c in cyc]
+        out["cycle_speed_rpm"] = [c.mean_speed_rpm for c in cyc]
+    return out
+
+
+def _peak_last(r, name: str, n: int = 3) -> float:
+    b = r.cycle_bounds()[-n:]
+    if not b:
+        return float(np.max(r.signal(name)))
+    return float(np.max(r.signal(name)[b[0][0]: b[-1][1]]))
+
+
+def _case(engine: AirEngine, changes: Mapping[str, float], duration: float, until_steady: bool = True,
+          curves: bool = False) -> dict:
+    return {"engine": {**flatten(engine), **dict(changes)}, "duration": float(duration),
+            "until_steady": bool(until_steady), "curves": bool(curves)}
+
+
+def run_study(cases: Sequence[dict], out_dir, *, executor: str = "local", workers: int | None = None,
+              client: Any = None, progress: bool = True) -> list[dict]:
+    """Run the cases (resumable, per-case records in ``out_dir``); failed cases are reported, others kept."""
+    from vproto.studies.doe import run_cases
+    from vproto.errors import SimulationError
+
+    res = run_cases(engine_case, cases, out_dir, executor=executor, workers=workers, client=client,
+                    progress=progress)
+    bad = [r for r in res if not r.ok]
+    if bad:
+        first = bad[0]
+        msg = (first.error or "").strip().splitlines()
+        raise SimulationError(f"{len(bad)} of {len(res)} cases failed (records in {out_dir}); first: "
+                              f"{first.path}: {msg[-1] if msg else 'unknown error'}")
+    return [r.result for r in res]
+
+
+# ---------------------------------------------------------------------------------------------
+# validation point: load adjusted to the target speed
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class LoadAdjustment:
+    engine: AirEngine
+    iterations: list[dict]
+
+
+def adjust_load(engine: AirEngine, speed: float, *, pressure: float | None = None, tolerance: float = 0.01,
+                max_iter: int = 6, duration: float = 6.0) -> LoadAdjustment:
+    """Load damping ``[load] linear`` that makes the engine run at ``speed`` [rad/s] (mean over a cycle).
+
+    At steady state the mean load torque is ``c ω̄`` (linear load): with the net torque the engine
+    delivers at ``ω̄_n``, ``c_{n+1} = c_n ω̄_n / ω_target`` (fixed point; the engine's torque varies
+    slowly with speed, so it converges in a few runs).  Each run starts spinning at the target speed.
+    """
+    from vproto.sim.air_engine import simulate
+
+    e = engine if pressure is None else engine.replace(**{"supply.pressure": pressure})
+    e = e.replace(**{"start.speed": speed, "start.torque": 0.0})
+    c = e.load.linear if e.load.linear > 0 else 0.08
+    its = []
+    for _ in range(max_iter):
+        e = e.replace(**{"load.linear": c})
+        r = simulate(e, duration=duration, until_steady=True, steady_tolerance=1e-3, progress=False)
+        s = r.steady()
+        its.append({"load_linear": c, "mean_speed_rpm": s.mean_speed_rpm, "mean_torque_nm": s.mean_torque})
+        if abs(s.mean_speed / speed - 1.0) < tolerance:
+            break
+        c = c * s.mean_speed / speed
+    return LoadAdjustment(engine=e, iterations=its)
+
+
+# ---------------------------------------------------------------------------------------------
+# studies
+# ---------------------------------------------------------------------------------------------
+
+
+def fit_power_law(x: Sequence[float], y: Sequence[float]) -> dict:
+    """Least-squares fit ``y = a x^b`` in log–log: exponent b, log a, and R²."""
+    lx, ly = np.log(np.asarray(x, float)), np.log(np.asarray(y, float))
+    b, la = np.polyfit(lx, ly, 1)
+    res = ly - (la + b * lx)
+    r2 = 1.0 - float(res @ res) / float(((ly - ly.mean()) ** 2).sum())
+    return {"exponent": float(b), "log_a": float(la), "r2": r2}
+
+
+def flywheel_cases(engine: AirEngine, duration: float | None = None) -> list[dict]:
+    """Start from rest with each flywheel inertia of ``[study]`` (the engine's load and start torque),
+    for ``[study] flywheel_duration`` (16 s by default) unless ``duration`` is given."""
+    duration = engine.studies.flywheel_duration if duration is None else duration
+    return [_case(engine, {"geometry.flywheel_inertia": I, "load.linear": engine.load.linear,
+                           "start.speed": 0.0, "start.torque": engine.start.torque},
+                  duration, until_steady=False, curves=True)
+            for I in engine.studies.flywheel_inertias]
+
+
+def flywheel_study(engine: AirEngine, out_dir, **kw) -> dict:
+    res = run_study(flywheel_cases(engine), out_dir, **kw)
+    rows = [{"flywheel_inertia": I, **{k: r[k] for k in ("startup_time_s", "speed_fluctuation_rpm", "mean_speed_rpm",
+                                                         "mean_torque_nm", "ideal_power_w")},
+             "cycle_end_s": r["cycle_end_s"], "cycle_speed_rpm": r["cycle_speed_rpm"]}
+            for I, r in zip(engine.studies.flywheel_inertias, res)]
+    fit = fit_power_law([r["flywheel_inertia"] for r in rows], [r["speed_fluctuation_rpm"] for r in rows])
+    return {"rows": rows, "fit": fit}
+
+
+def timing_design(engine: AirEngine) -> list[dict]:
+    """The orthogonal-array rows over the five timing factors of ``[study]`` (factor name -> SI value)."""
+    from vproto.studies.doe import design
+    from vproto.errors import DesignError, ModelError
+
+    levels = engine.studies.levels
+    try:
+        return design(levels)
+    except DesignError as exc:
+        raise ModelError(file=engine.source, element="[study]", field=", ".join(levels),
+                         allowed=f"level counts that fit a standard orthogonal array ({exc})",
+                         given={k: len(v) for k, v in levels.items()}) from None
+
+
+def timing_cases(engine: AirEngine, rows: Sequence[dict] | None = None) -> list[dict]:
+    st = engine.studies
+    rows = timing_design(engine) if rows is None else rows
+    rise = math.radians(30.0)
+    common = {"load.linear": st.timing_load, "start.torque": 0.0, "start.speed": 1000.0 / RPM_PER_RAD_S,
+              "intake_valve.rise_angle": rise, "intake_valve.return_angle": rise,
+              "exhaust_valve.rise_angle": rise, "exhaust_valve.return_angle": rise}
+    return [_case(engine, {**common, **{TIMING_FACTORS[k]: v for k, v in row.items()}}, st.timing_duration)
+            for row in rows]
+
+
+def timing_study(engine: AirEngine, out_dir, **kw) -> dict:
+    """Orthogonal array over the timing factors, grey relational analysis (weights of ``[study]``)."""
+    from vproto.studies.doe import best_levels, grey_relational, main_effects
+
+    rows = timing_design(engine)
+    res = run_study(timing_cases(engine, rows), out_dir, **kw)
+    D = np.array([[r["ideal_power_w"], r["efficiency"], r["mean_gas_temperature_k"]] for r in res])
+    # the source's variant: deviation from the expected indicators D* (design power; the best efficiency
+    # and the warmest mean gas temperature of the array) and the projection on the weight vector
+    expected = [engine.studies.expected_power, float(D[:, 1].max()), float(D[:, 2].max())]
+    gra = grey_relational(D, larger_is_better=[True, True, True], weights=engine.studies.weights,
+                          reference=expected, projection=True)
+    best = int(gra.ranking[0])
+    effects = main_effects(rows, gra.grades)
+    levels = best_levels(rows, gra.grades)
+    return {"rows": rows, "results": res, "grades": gra.grades.tolist(), "ranking": gra.ranking.tolist(),
+            "best_run": best, "best_levels": levels, "effects": effects, "responses": D.tolist(),
+            "expected": expected}
+
+
+def preload_cases(engine: AirEngine, rise_deg: float = 15.0) -> list[dict]:
+    """At the timing-study operating point (1 MPa, source optimum timing), intake rise = return = 15°."""
+    base = _optimum_changes(engine)
+    r = math.radians(rise_deg)
+    return [_case(engine, {**base, "intake_valve.rise_angle": r, "intake_valve.return_angle": r,
+                           "intake_valve.spring_preload": f}, engine.studies.timing_duration)
+            for f in engine.studies.preloads]
+
+
+def rise_cases(engine: AirEngine) -> list[dict]:
+    base = _optimum_changes(engine)
+    return [_case(engine, {**base, "intake_valve.rise_angle": a, "intake_valve.return_angle": a},
+                  engine.studies.timing_duration) for a in engine.studies.rise_angles]
+
+
+def _optimum_changes(engine: AirEngine) -> dict:
+    """The source's optimum timing (exhaust advance illegible: 20°) at 1 MPa with the timing load."""
+    d = math.radians
+    return {"supply.pressure": 1.0e6, "load.linear": engine.studies.timing_load, "start.torque": 0.0,
+            "start.speed": 1000.0 / RPM_PER_RAD_S, "intake_valve.advance": d(5.0), "intake_valve.duration": d(46.0),
+            "exhaust_valve.advance": d(20.0), "exhaust_valve.duration": d(124.0),
+            "exhaust_valve.rise_angle": d(30.0), "exhaust_valve.return_angle": d(30.0)}
+
+
+def preload_study(engine: AirEngine, out_dir, **kw) -> list[dict]:
+    res = run_study(preload_cases(engine), out_dir, **kw)
+    return [{"spring_preload_n": f, "rise_deg": 15.0, "peak_push_force_n": r["peak_push_force_in_n"],
+             "peak_cam_force_n": r["peak_cam_force_in_n"], "peak_seat_force_n": r["peak_seat_force_in_n"],
+             "efficiency": r["efficiency"], "mean_speed_rpm": r["mean_speed_rpm"]}
+            for f, r in zip(engine.studies.preloads, res)]
+
+
+def rise_study(engine: AirEngine, out_dir, **kw) -> list[dict]:
+    res = run_study(rise_cases(engine), out_dir, **kw)
+    return [{"rise_deg": math.degrees(a), "efficiency": r["efficiency"], "ideal_power_w": r["ideal_power_w"],
+             "peak_push_force_n": r["peak_push_force_in_n"], "mean_speed_rpm": r["mean_speed_rpm"]}
+            for a, r in zip(engine.studies.rise_angles, res)]
+
+
+# ---------------------------------------------------------------------------------------------
+# the whole design checked before the first case runs
+# ---------------------------------------------------------------------------------------------
+
+#: [study] field -> (the engine field each of its levels sets, display unit, SI -> display factor)
+STUDY_FIELDS: dict[str, tuple[str, str, float]] = {
+    "validation_pressure": ("supply.pressure", "MPa", 1e-6),
+    "flywheel_inertias": ("geometry.flywheel_inertia", "kg*m^2", 1.0),
+    "preloads": ("intake_valve.spring_preload", "N", 1.0),
+    "rise_angles": ("intake_valve.rise_angle", "deg", 180 / math.pi),
+    **{k: (TIMING_FACTORS[k], *FACTOR_UNITS[k]) for k in TIMING_FACTORS},
+}
+
+
+def _study_runs(engine: AirEngine, timing: bool, others: bool) -> list[tuple[str, int, int, dict, dict]]:
+    """The cases the studies will run: ``(study, run, runs, {[study] field: level}, case)``;
+    ``others``: validation point, flywheel, preload, rise (``vproto run``); ``timing``: the DOE."""
+    st = engine.studies
+    runs: list[tuple[str, int, int, dict, dict]] = []
+    if others:
+        c = engine.load.linear if engine.load.linear > 0 else 0.08
+        validation = _case(engine, {"supply.pressure": st.validation_pressure, "start.speed": st.validation_speed,
+                                    "start.torque": 0.0, "load.linear": c}, 1.0)
+        runs.append(("validation point", 1, 1, {"validation_pressure": st.validation_pressure}, validation))
+        groups = [("flywheel study", "flywheel_inertias", st.flywheel_inertias, flywheel_cases(engine)),
+                  ("spring-preload study", "preloads", st.preloads, preload_cases(engine)),
+                  ("rise-angle study", "rise_angles", st.rise_angles, rise_cases(engine))]
+        for label, name, values, cases in groups:
+            runs += [(label, i + 1, len(cases), {name: v}, case) for i, (v, case) in enumerate(zip(values, cases))]
+    if timing:
+        rows = timing_design(engine)
+        runs += [("valve-timing study", i + 1, len(rows), dict(row), case)
+                 for i, (row, case) in enumerate(zip(rows, timing_cases(engine, rows)))]
+    return runs
+
+
+def _show(name: str, value: float) -> str:
+    unit, scale = STUDY_FIELDS[name][1:]
+    return f"{value * scale:.6g} {unit}"
+
+
+def check_studies(engine: AirEngine, *, timing: bool = True, others: bool = True) -> int:
+    """Build every case of the studies before any runs: each must be a valid engine the integrator can run.
+
+    ``others``: the validation point, flywheel, preload and rise studies of
+    ``vproto run``; ``timing``: the valve-timing study (``vproto doe``, and
+    ``vproto run`` without ``--no-doe``).  A level that makes a case invalid
+    raises :class:`~vproto.errors.ModelError` naming the file, the ``[study]``
+    field, the level, the allowed range and the run it belongs to; returns the
+    number of cases checked.  No simulation is run (milliseconds).
+    """
+    from dataclasses import fields as dc_fields
+
+    from vproto.model.air_engine import TABLE_OF
+    from vproto.sim.air_engine import check_timestep
+    from vproto.errors import ModelError, SimulationError
+
+    check_timestep(engine, engine.settings.timestep)  # the start-up run of the engine itself
+    runs = _study_runs(engine, timing, others)
+    attr_of = {table: attr for attr, table in TABLE_OF.items()}
+    for label, i, n, levels, case in runs:
+        where = f"{label} run {i} of {n}: " + ", ".join(f"{k} {_show(k, v)}" for k, v in levels.items())
+        try:
+            e = case_engine(case["engine"])
+        except ModelError as exc:
+            target = f"{attr_of.get(exc.element, exc.element)}.{exc.field}"
+            name = next((k for k in levels if STUDY_FIELDS[k][0] == target), None)
+            if name is None:  # a cross-field check (duration >= rise_angle): the level of the same table
+                sec = target.split(".")[0]
+                name = next((k for k in levels if STUDY_FIELDS[k][0].split(".")[0] == sec), next(iter(levels)))
+            value = levels[name]
+            allowed = exc.allowed
+            if STUDY_FIELDS[name][0] == target:  # its range, in the level's unit
+                sec, fld = target.split(".")
+                md = next(f.metadata for f in dc_fields(getattr(AirEngine(), sec)) if f.name == fld)
+                lo, hi, scale, unit = md["lo"], md["hi"], STUDY_FIELDS[name][2], STUDY_FIELDS[name][1]
+                bad_lo = value <= lo if md["open_lo"] else value < lo
+                if bad_lo or value > hi:
+                    allowed = (">" if md["open_lo"] else ">=") + f" {lo * scale:g}" + (
+                        "" if hi == math.inf else f" and <= {hi * scale:g}") + f" {unit}"
+            raise ModelError(file=engine.source, element="[study]", field=name,
+                             allowed=f"levels for which {exc.element} '{exc.field}' is valid: {allowed} "
+                                     f"({where})", given=_show(name, value)) from None
+        try:
+            check_timestep(e, e.settings.timestep)
+        except SimulationError as exc:
+            raise SimulationError(f"{engine.source or engine.name}: [study] ({where}): {exc}") from None
+    return len(runs)
