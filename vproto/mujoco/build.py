@@ -384,6 +384,7 @@ def build_spec(
     meshdir: str | Path | None = None,
     driver: bool = False,
     motor_states: tuple[str, int] | None = None,
+    formulation: str = "relative",
 ) -> MujocoBuild:
     """Build the ``MjSpec`` of ``machine`` (see the module docstring for the topology).
 
@@ -402,6 +403,14 @@ def build_spec(
     motor_states : ``(node, n)``: add ``n`` user-dynamics actuators (zero gain) on the
         node's hinge whose activations are the induction motor's flux linkages,
         integrated by MuJoCo with the mechanism (``mjcb_act_dyn``, :mod:`vproto.sim.kernel`).
+    formulation : ``"relative"``: every non-root node hinged to its parent (the hinge
+        coordinate is the shaft twist); ``"absolute"``: every node hinged to the world
+        (its hinge coordinate is its absolute angle) and every shaft a fixed tendon
+        ``angle(a) - angle(b)`` with the shaft's stiffness and damping, so the joint-space
+        inertia stays diagonal in the nodes and a step costs O(n) instead of O(n³)
+        (``benchmarks/formulation.py``).  Use it with RK4: with Euler the tendon damping is
+        explicit and with implicit/implicitfast only its diagonal is implicit, which changes
+        the integrators' frequency error laws (``../shared/notes``, MuJoCo measurements).
     """
     key = str(integrator).lower()
     if key not in _INTEGRATORS:
@@ -409,8 +418,11 @@ def build_spec(
         raise BuildError(f"machine {machine.name!r}: integrator: expected {allowed}, got {integrator!r}")
     if not _finite_pos(timestep):
         raise BuildError(f"machine {machine.name!r}: timestep: expected a positive time step [s], got {timestep!r}")
+    if formulation not in ("relative", "absolute"):
+        raise BuildError(f"machine {machine.name!r}: formulation: expected 'relative' or 'absolute', "
+                         f"got {formulation!r}")
     try:
-        return _build(machine, float(timestep), key, meshdir, driver, motor_states)
+        return _build(machine, float(timestep), key, meshdir, driver, motor_states, formulation == "absolute")
     except BuildError:
         raise
     except ValueError as err:  # MjSpec rejects an element (e.g. a repeated name)
@@ -418,7 +430,8 @@ def build_spec(
 
 
 def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | None,
-           driver: bool = False, motor_states: tuple[str, int] | None = None) -> MujocoBuild:
+           driver: bool = False, motor_states: tuple[str, int] | None = None,
+           absolute_angles: bool = False) -> MujocoBuild:
     spec = mujoco.MjSpec()
     spec.modelname = machine.name
     spec.compiler.degree = False
@@ -475,6 +488,10 @@ def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | No
                            f"tuned damper {t.name!r} rubber on {t.at!r}: {how}, "
                            f"damping k/(M*w_d) with M = {t.dynamic_magnifier:g}", kind="tuned_damper"))
     parent, tree_edge, loops, trees = _forest(machine, edges)
+    pos = _layout(machine, parent, tree_edge, trees)
+    if absolute_angles:  # every node its own root; every shaft closes a "loop" as a tendon
+        parent = {n: None for n in parent}
+        loops = edges
 
     # absolute damping per node
     abs_damping: dict[str, float] = {}
@@ -496,7 +513,6 @@ def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | No
     kinds = _meshes.node_kinds(machine)
     offsets = _meshes.cylinder_offsets(machine)
     ring_nodes = {t.name for t in machine.tuned_dampers}
-    pos = _layout(machine, parent, tree_edge, trees)
 
     node_body: dict[str, str] = {}
     node_joint: dict[str, str] = {}
@@ -574,7 +590,8 @@ def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | No
         coefs = absolute(e.a)
         for j, v in absolute(e.b).items():
             coefs[j] = coefs.get(j, 0.0) - v
-        t = spec.add_tendon(name=f"{e.name}/twist", info=f"{e.info}: closes a loop, twist = angle({e.a}) - angle({e.b})")
+        why = "shaft as a tendon between absolute angles" if absolute_angles else "closes a loop"
+        t = spec.add_tendon(name=f"{e.name}/twist", info=f"{e.info}: {why}, twist = angle({e.a}) - angle({e.b})")
         for j, coef in coefs.items():
             if coef:
                 t.wrap_joint(j, coef)
