@@ -50,7 +50,7 @@ from vproto.assets import example_model
 from vproto.lumped.twin import LumpedTwin
 from vproto.model.files import load_machine
 from vproto.mujoco.build import build_spec
-from vproto.sim.runtime import SimConfig, _initial_state, _kernel_plan, _Plan, default_controllers, simulate
+from vproto.sim.runtime import SimConfig, SpeedGovernor, default_controllers, initial_state, kernel_plan, simulate
 from vproto.units import RPM_PER_RAD_S
 
 
@@ -59,12 +59,10 @@ def stepping_overhead(machine, config: SimConfig, h: float, steps: int, repeats:
     build = build_spec(machine, timestep=h, integrator=config.integrator, driver=True)
     model = build.compile()
     data = mujoco.MjData(model)
-    plan = _Plan(machine=machine, build=build, model=model, rpm=config.rpm,
-                 node_index={n: i for i, n in enumerate(machine.node_names)})
-    for c in default_controllers(machine, config):
-        c.contribute(plan)
-    kplan = _kernel_plan(plan, 0.0, 0.0)
-    angles, speeds = _initial_state(machine, config.rpm, plan.governor, config.start)
+    controllers = default_controllers(machine, config)
+    kplan = kernel_plan(machine, build, model, controllers)
+    gov = next((c.governor for c in controllers if isinstance(c, SpeedGovernor)), None)
+    angles, speeds = initial_state(machine, config.rpm, gov, config.start)
     q0 = build.qpos(model, angles)
     v0 = build.qvel(model, angles, speeds)
     drv = int(model.jnt_dofadr[model.joint(build.driver_joint).id])

@@ -1,44 +1,19 @@
 """Gas pressure on a piston from the cylinder's pressure tables.
 
-Pure core shared by the order-response sweep and the time-domain adapter:
-the force on the piston at the cylinder's local crank angle and engine speed,
-interpolated as the tables prescribe (linear in speed between the nearest
-tables, pointwise in angle; nearest table outside).
+Pure core of the time-domain kernel: the pressure at a table angle and
+engine speed from tables resampled on a uniform angle grid, interpolated as
+the tables prescribe (linear in speed between the nearest tables, pointwise in
+angle; nearest table outside).  The description side (a cylinder's table angle,
+its gas force, the resampling) is in :mod:`vproto.model.pressure`.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from vproto.model import slider_crank
-from vproto.model.machine import Cylinder
-
 from vproto.controllers._jit import njit
 
-__all__ = ["pressure_angle", "piston_gas_force"]
-
-
-def pressure_angle(cyl: Cylinder, theta) -> np.ndarray:
-    """Pressure-table angle ψ [rad] (0 = geometric firing TDC) at crank angle θ [rad]."""
-    tc = np.asarray(theta, dtype=float) - cyl.tdc_angle
-    return tc - slider_crank.tdc_angle_offset(cyl.throw, cyl.rod_length, cyl.eccentricity)
-
-
-def piston_gas_force(cyl: Cylinder, theta, rpm: float) -> np.ndarray:
-    """Gas force [N] pushing the piston towards the crank: ``p(ψ, rpm) · A``."""
-    if cyl.pressure is None:
-        return np.zeros_like(np.asarray(theta, dtype=float))
-    return cyl.pressure.at(rpm, pressure_angle(cyl, theta)) * cyl.piston_area
-
-
-def resample_tables(tables, n_angles: int) -> tuple[np.ndarray, np.ndarray]:
-    """Tables on a uniform angle grid (n_angles over 720 deg): (speeds [rev/min], p [Pa] (n_speeds, n_angles)).
-
-    Linear interpolation of linear interpolants on a grid that contains the
-    table's own 1-deg points (``n_angles`` a multiple of 720) is exact.
-    """
-    grid = np.arange(n_angles) * (4 * np.pi / n_angles)
-    return np.array(tables.speeds_rpm, float), np.stack([t.at(grid) for t in tables.tables])
+__all__ = ["table_pressure"]
 
 
 @njit

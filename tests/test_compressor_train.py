@@ -33,7 +33,7 @@ from vproto.model import compressor
 from vproto.model import slider_crank
 from vproto.assets import example_model
 from vproto.controllers.compressor import indicated_work as chamber_work
-from vproto.controllers.gas_pressure import pressure_angle
+from vproto.model.pressure import pressure_angle
 from vproto.errors import ModelError
 from vproto.lumped.twin import LumpedTwin, assemble_machine, with_viscous_dampers
 from vproto.model.machine import (
@@ -214,9 +214,9 @@ BAD_CYL = [
     ('discharge_pressure = "40 bar"', "pressure_ratio = 0.9",
      ("[[cylinder]] 'c1'", "field 'pressure_ratio'", "pressure ratio > 1", "0.9")),
     ('discharge_pressure = "40 bar"', 'discharge_pressure = "40 bar"\npolytropic_exponent = 0.9',
-     ("[[cylinder]] 'c1'", "field 'polytropic_exponent'", "1 < n <= 1.67", "0.9")),
+     ("[[cylinder]] 'c1'", "field 'polytropic_exponent'", "> 1 and <= 1.67", "0.9")),
     ('discharge_pressure = "40 bar"', 'discharge_pressure = "40 bar"\nclearance = 1.5',
-     ("[[cylinder]] 'c1'", "field 'clearance'", "0 < clearance < 1", "1.5")),
+     ("[[cylinder]] 'c1'", "field 'clearance'", "clearance volume fraction > 0 and < 1", "1.5")),
     ('discharge_pressure = "40 bar"', 'discharge_pressure = "400 bar"\nclearance = 0.5',
      ("[[cylinder]] 'c1'", "field 'clearance'", "re-expansion ends before the dead centre", "0.5")),
     ('piston_rod_diameter = "90 mm"', 'piston_rod_diameter = "400 mm"',

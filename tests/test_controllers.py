@@ -23,7 +23,8 @@ import numpy as np
 import pytest
 
 from vproto.assets import example_model
-from vproto.controllers.gas_pressure import piston_gas_force, pressure_angle, resample_tables, table_pressure
+from vproto.controllers.gas_pressure import table_pressure
+from vproto.model.pressure import piston_gas_force, pressure_angle, resample_tables
 from vproto.controllers.governor import governor_torque
 from vproto.lumped.excitation import table_weights
 from vproto.model.files import load_machine
@@ -171,17 +172,15 @@ def test_kernel_torques_are_the_controllers_generalised_forces(i4, misfire):
     from vproto.model import slider_crank
     from vproto.mujoco.build import build_spec
     from vproto.sim.kernel import kernel_torques
-    from vproto.sim.runtime import SimConfig, _kernel_plan, _Plan, default_controllers
+    from vproto.sim.runtime import SimConfig, default_controllers, kernel_plan
 
     m = _small_machine(i4)
     rpm = 2600.0
     build = build_spec(m, timestep=1e-4, integrator="RK4", driver=True)
     model = build.compile()
-    plan = _Plan(machine=m, build=build, model=model, rpm=rpm, node_index={n: i for i, n in enumerate(m.node_names)})
-    for c in default_controllers(m, SimConfig(rpm=rpm, cycles=1, misfire=misfire)):
-        c.contribute(plan)
     accel, w_end = 150.0, rpm * math.pi / 30 * 1.5
-    kplan = _kernel_plan(plan, accel, w_end)
+    kplan = kernel_plan(m, build, model, default_controllers(m, SimConfig(rpm=rpm, cycles=1, misfire=misfire)),
+                        ramp_accel=accel, ramp_end=w_end)
 
     def dof(joint: str) -> int:
         return int(model.jnt_dofadr[model.joint(joint).id])

@@ -289,7 +289,7 @@ def test_gas_torque_on_the_crank_from_the_simulated_piston_force(i4, i4_runs):
     same state: 4e-15 relative).
     """
     from vproto.sim.kernel import kernel_torques
-    from vproto.sim.runtime import _kernel_plan, _Plan, default_controllers
+    from vproto.sim.runtime import default_controllers, kernel_plan
 
     r = i4_runs[3000.0]
     h = r.meta["timestep"]
@@ -297,10 +297,7 @@ def test_gas_torque_on_the_crank_from_the_simulated_piston_force(i4, i4_runs):
     model = b.compile()
     data = mujoco.MjData(model)
     cfg = SimConfig(rpm=3000.0, cycles=1)
-    plan = _Plan(machine=i4, build=b, model=model, rpm=3000.0, node_index={n: i for i, n in enumerate(i4.node_names)})
-    for c in default_controllers(i4, cfg):
-        c.contribute(plan)
-    kplan = _kernel_plan(plan, 0.0, 0.0)
+    kplan = kernel_plan(i4, b, model, default_controllers(i4, cfg))
     drv = int(model.jnt_dofadr[model.joint(b.driver_joint).id])
     hinge = {n: int(model.jnt_dofadr[model.joint(b.node_joint[n]).id]) for n in i4.node_names}
     children = {n: [c for c in i4.node_names if b.node_parent[c] == n] for n in i4.node_names}

@@ -31,7 +31,7 @@ __all__ = ["cylinder_torque", "TorqueHarmonics", "cylinder_harmonics", "excited_
 def cylinder_torque(cyl: Cylinder, rpm: float, theta: np.ndarray, *, gas: bool = True,
                     inertia: bool = True) -> np.ndarray:
     """Torque [N m] of one cylinder on its throw at crank angles ``theta`` [rad]."""
-    from vproto.controllers.gas_pressure import piston_gas_force
+    from vproto.model.pressure import piston_gas_force
 
     r, l, e = cyl.throw, cyl.rod_length, cyl.eccentricity
     tc = np.asarray(theta, dtype=float) - cyl.tdc_angle
@@ -119,7 +119,7 @@ def _cylinder_spectra(cyl: Cylinder, points: int, cycle: float) -> tuple[np.ndar
     Both are linear in what varies with speed (Ω² and the pressure, itself
     linear in the table weights), so a sweep is exact with each computed once.
     """
-    from vproto.controllers.gas_pressure import pressure_angle
+    from vproto.model.pressure import pressure_angle
 
     theta = np.arange(points) * (cycle / points)
     r, l, e = cyl.throw, cyl.rod_length, cyl.eccentricity

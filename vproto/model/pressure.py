@@ -15,12 +15,17 @@ import re
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from vproto.errors import ModelError
 
-__all__ = ["PressureTable", "PressureTables", "load_pressure_tables", "write_pressure_table"]
+if TYPE_CHECKING:
+    from vproto.model.machine import Cylinder
+
+__all__ = ["PressureTable", "PressureTables", "load_pressure_tables", "write_pressure_table",
+           "pressure_angle", "piston_gas_force", "resample_tables"]
 
 BAR = 1.0e5
 MAX_PRESSURE_BAR = 3000.0  # highest peak cylinder pressure accepted (large diesels fire at about 250 bar)
@@ -152,3 +157,30 @@ def write_pressure_table(path: Path, angle_deg: np.ndarray, pressure_bar: np.nda
     tmp = path.with_suffix(path.suffix + ".tmp")
     tmp.write_text("\n".join(lines) + "\n")
     tmp.replace(path)
+
+
+# --- a cylinder's gas force from its tables (used by the sweep's excitation and the kernel)
+
+def pressure_angle(cyl: "Cylinder", theta) -> np.ndarray:
+    """Pressure-table angle ψ [rad] (0 = geometric firing TDC) at crank angle θ [rad]."""
+    tc = np.asarray(theta, dtype=float) - cyl.tdc_angle
+    from vproto.model import slider_crank
+
+    return tc - slider_crank.tdc_angle_offset(cyl.throw, cyl.rod_length, cyl.eccentricity)
+
+
+def piston_gas_force(cyl: "Cylinder", theta, rpm: float) -> np.ndarray:
+    """Gas force [N] pushing the piston towards the crank: ``p(ψ, rpm) · A``."""
+    if cyl.pressure is None:
+        return np.zeros_like(np.asarray(theta, dtype=float))
+    return cyl.pressure.at(rpm, pressure_angle(cyl, theta)) * cyl.piston_area
+
+
+def resample_tables(tables, n_angles: int) -> tuple[np.ndarray, np.ndarray]:
+    """Tables on a uniform angle grid (n_angles over 720 deg): (speeds [rev/min], p [Pa] (n_speeds, n_angles)).
+
+    Linear interpolation of linear interpolants on a grid that contains the
+    table's own 1-deg points (``n_angles`` a multiple of 720) is exact.
+    """
+    grid = np.arange(n_angles) * (4 * np.pi / n_angles)
+    return np.array(tables.speeds_rpm, float), np.stack([t.at(grid) for t in tables.tables])

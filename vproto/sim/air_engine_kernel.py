@@ -69,8 +69,7 @@ def _contact(pen, rate, k, c):
 
 @cache
 def _compiled():
-    import numba
-    from numba import carray, types
+    from numba import carray
 
     from vproto.controllers.air_engine import (
         cam_lift_core,
@@ -78,9 +77,9 @@ def _compiled():
         valve_area,
         wall_area,
     )
-    from vproto.sim.kernel import _numba
+    from vproto.sim import mjcb
 
-    _, _, voidptr = _numba()
+    numba, types, voidptr = mjcb.numba_tools()
     contact = numba.njit(cache=False, nogil=True)(_contact)
     ctx = np.zeros(12, dtype=np.int64)
     CTX = ctx.ctypes.data
@@ -194,20 +193,13 @@ def compile_kernel() -> None:
     _compiled()
 
 
-_KEEP: list = []
-
-
 def install(model, data, kd: KernelData) -> None:
-    """Register the kernel for ``model``/``data`` (one simulation per process at a time)."""
-    import mujoco
+    """Register the kernel for ``model``/``data`` (through :func:`vproto.sim.mjcb.register`: one
+    simulation per process at a time)."""
+    from vproto.sim import mjcb
 
-    from vproto.sim import kernel as native
     ctx, callback, act_dyn, _ = _compiled()
-    if not native._LOCK.acquire(blocking=False):
-        from vproto.errors import SimulationError
-
-        raise SimulationError("another vproto simulation is running in this process; MuJoCo's control "
-                              "callback is process-global: run simulations one after another or in processes")
+    mjcb.register(callback.ctypes, act_dyn.ctypes, keep=(data, kd))
     ctx[0] = data.qpos.ctypes.data
     ctx[1] = data.qvel.ctypes.data
     ctx[2] = data.qfrc_applied.ctypes.data
@@ -219,22 +211,14 @@ def install(model, data, kd: KernelData) -> None:
     ctx[8] = kd.P.size
     ctx[9] = kd.scratch.ctypes.data
     ctx[10] = kd.out.ctypes.data
-    _KEEP[:] = [data, kd]
-    mujoco.set_mjcb_control(callback.ctypes)
-    mujoco.set_mjcb_act_dyn(act_dyn.ctypes)
 
 
 def uninstall() -> None:
-    import mujoco
+    from vproto.sim import mjcb
 
-    from vproto.sim import kernel as native
-    mujoco.set_mjcb_control(None)
-    mujoco.set_mjcb_act_dyn(None)
     ctx, *_ = _compiled()
+    mjcb.unregister()
     ctx[:] = 0
-    _KEEP.clear()
-    if native._LOCK.locked():
-        native._LOCK.release()
 
 
 def probe(kd: KernelData, qpos: np.ndarray, qvel: np.ndarray, act: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -2,233 +2,151 @@
 
 MuJoCo calls ``mjcb_control`` at every evaluation of the dynamics (four
 times per RK4 step); a Python callable there costs as much as the step
-itself, so the built-in controllers run in one compiled kernel.  Its physics
-lives in the controllers' cores (:mod:`vproto.controllers`), which are plain
-numba functions, callable and tested from Python.
+itself, so the built-in controllers run in one compiled kernel.  Its force
+laws are the element kinds of :mod:`vproto.sim.elements` (one module each,
+with its typed parameter record); their physics lives in the controllers'
+cores (:mod:`vproto.controllers`), plain numba functions, callable and tested
+from Python.
 
 The kernel is compiled once per process.  It finds the arrays of the current
-run through a small context block (``_Context``): the addresses of ``qpos``,
-``qvel``, ``qfrc_applied`` and of the run's parameter arrays.
+run through a context block of int64 (:data:`CTX_SIZE`), filled by
+:func:`install`:
+
+=====  ==================================================================
+0, 1   ``qpos`` address, ``nq``
+2, 3   ``qvel`` address, ``nv``
+4      ``qfrc_applied`` address (``nv``)
+5, 6   activations ``act``: address, size
+7, 8   their derivatives ``dact`` (:attr:`KernelPlan.dact`): address, size
+9, 10  the node → dof map (:attr:`KernelPlan.nodes`): address, size
+11     the driver's dof (the mean-speed reference)
+12     address of ``mjData.time``
+13     number of nodes
+16+4k  kind ``k`` of :data:`~vproto.sim.elements.KINDS`: records address, count, data address, size
+=====  ==================================================================
 """
 
 from __future__ import annotations
 
-import threading
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cache
 
 import numpy as np
+
 from vproto.errors import SimulationError
+from vproto.sim import mjcb
+from vproto.sim.elements import KINDS
 
 __all__ = ["KernelPlan", "compile_kernel", "install", "uninstall", "kernel_torques", "user_kernel", "time_offset"]
 
-CTX_SIZE = 16  # context block: 0-11 arrays of the run (see install), 12 address of mjData.time
-# layout of the integer parameter block: a header of HEADER ints (see _kernel_plan), then CSR lists
-HEADER = 25
-# motor modes (I[22])
-MOTOR_OFF, MOTOR_SUPPLY, MOTOR_SHORT, MOTOR_OPEN, MOTOR_KLOSS = 0, 1, 2, 3, 4
+KINDS_AT = 16  # first context slot of the kinds
+CTX_SIZE = KINDS_AT + 4 * len(KINDS)
 
 
 @dataclass(frozen=True, eq=False)
 class KernelPlan:
-    """Everything the kernel needs, as flat arrays (built by ``vproto.sim.runtime._kernel_plan``).
+    """Everything the kernel needs for one run (:meth:`from_description`).
 
-    Integer block ``I`` (header then CSR lists), float block ``P``.
+    ``records[kind]``: the kind's parameter records (a numpy structured array of the kind's
+    ``DTYPE``, see :mod:`vproto.sim.elements`); ``data[kind]``: its bulk float data (tables);
+    ``nodes``: node → dof map (CSR in one int64 array, see :class:`~vproto.sim.elements.State`);
+    ``driver``: the driver's dof; ``dact``: the activation derivatives the kernel leaves for
+    ``mjcb_act_dyn``.  The kernel reads the records in place: :meth:`set` changes a field during a run.
     """
 
-    I: np.ndarray  # int64
-    P: np.ndarray  # float64
-    tables: np.ndarray  # float64, pressure tables (n_sets*n_speeds*n_angles), uniform in angle
-    scratch: np.ndarray = field(default_factory=lambda: np.zeros(8))  # motor flux derivatives for act_dyn
+    nodes: np.ndarray
+    driver: int
+    records: dict
+    data: dict
+    dact: np.ndarray
+
+    @classmethod
+    def from_description(cls, d) -> "KernelPlan":
+        """The plan of a :class:`~vproto.sim.elements.RunDescription`: each kind fills its records."""
+        A = d.build.node_map(d.model)
+        n = A.shape[0]
+        ptr, dofs = [n + 1], []
+        for i in range(n):
+            dofs.extend(int(j) for j in np.flatnonzero(A[i]))
+            ptr.append(n + 1 + len(dofs))
+        records, data = {}, {}
+        for kind in KINDS:
+            recs, x = kind.records(d)
+            records[kind.NAME] = np.ascontiguousarray(recs, dtype=kind.DTYPE)
+            data[kind.NAME] = np.ascontiguousarray(x, dtype=np.float64)
+        return cls(nodes=np.array(ptr + dofs, dtype=np.int64), driver=d.driver_dof, records=records, data=data,
+                   dact=np.zeros(max(8, d.model.na)))
+
+    def set(self, kind: str, **fields) -> None:
+        """Set fields of every record of ``kind`` (takes effect at the next evaluation of the dynamics)."""
+        recs = self.records[kind]
+        for name, value in fields.items():
+            recs[name] = value
 
     def set_hold_torque(self, torque: float) -> None:
-        """The mean-speed hold's torque on its node [N m] (takes effect at the next evaluation)."""
-        self.P[7] = torque
+        """The mean-speed hold's torque on its node [N m]."""
+        self.set("hold", torque=torque)
 
     def set_motor_mode(self, mode: int, v_d: float = 0.0, v_q: float = 0.0) -> None:
-        """Switch the motor's supply (takes effect at the next evaluation of the dynamics)."""
-        self.I[22] = mode
-        self.P[5] = v_d
-        self.P[6] = v_q
+        """Switch the motor's supply (:mod:`vproto.sim.elements.motor` modes; voltages [V peak])."""
+        self.set("motor", mode=mode, v_d=v_d, v_q=v_q)
 
 
-def _numba():
-    import numba
+def _forces():
+    """One numba function ``forces(c, s)`` calling each kind's ``apply`` on its records at its context
+    slots, in the order of :data:`KINDS`: generated source, one line per kind.
 
-    from vproto.controllers._jit import _register
+    The adapters, ``forces`` and ``body`` are inlined into ``run`` (numba ``inline="always"``): one
+    function to type and lower instead of one per kind keeps the compile time near that of a single
+    hand-written kernel."""
+    numba, _, voidptr = mjcb.numba_tools()
+    from numba import carray
 
-    _register()  # the controller cores (LazyJit) are numba dispatchers to numba code
-    from numba import types
-    from numba.core import cgutils
-    from numba.extending import intrinsic
-
-    @intrinsic
-    def voidptr(typingctx, src):
-        sig = types.voidptr(src)
-
-        def codegen(cgctx, builder, sig, args):
-            return builder.inttoptr(args[0], cgutils.voidptr_t)
-
-        return sig, codegen
-
-    return numba, types, voidptr
+    env = {"carray": carray, "voidptr": voidptr, "f8": np.float64}
+    src = ["def forces(c, s):"]
+    for k, kind in enumerate(KINDS):
+        at = KINDS_AT + 4 * k
+        env[f"apply{k}"] = numba.njit(cache=False, nogil=True, inline="always")(kind.apply.py_func)
+        env[f"dtype{k}"] = kind.DTYPE
+        src.append(f"    apply{k}(carray(voidptr(c[{at}]), (c[{at + 1}],), dtype=dtype{k}), "
+                   f"carray(voidptr(c[{at + 2}]), (c[{at + 3}],), dtype=f8), s)  # {kind.NAME}")
+    exec("\n".join(src), env)
+    return numba.njit(cache=False, nogil=True, inline="always")(env["forces"])
 
 
 @cache
 def _compiled():
     """Compile the kernel (once per process) and allocate its context block."""
-    numba, types, voidptr = _numba()
+    numba, types, voidptr = mjcb.numba_tools()
     from numba import carray
 
-    from vproto.controllers.gas_pressure import table_pressure
-    from vproto.controllers.governor import governor_torque
-    from vproto.controllers.induction_motor import (
-        electromagnetic_torque, flux_derivatives, open_circuit_derivatives,
-    )
-    from vproto.controllers.load import load_torque
+    from vproto.sim.elements import State
 
     ctx = np.zeros(CTX_SIZE, dtype=np.int64)
     CTX = ctx.ctypes.data
 
-    @numba.njit(cache=False, nogil=True)
-    def body(qpos, qvel, qfrc, I, P, tables, act, scratch):
-        nv = I[0]
-        # I[1]: number of nodes (the CSR below has I[1] + 1 entries)
-        n_cyl = I[2]
-        n_ref = I[3]
-        n_exc = I[4]
-        gov_node = I[5]
-        drv = I[6]
-        ptr = I[7]  # node CSR start (n_nodes + 1 entries) in I
-        idx = I[8]  # node CSR dof list in I
-        cyl = I[9]  # per cylinder: throw node, piston dof, table set  (3 ints) in I
-        refn = I[10]  # per reference damper: node (1 int)
-        excn = I[11]  # per excitation: node (1 int)
-        n_ang = I[12]
-        n_spd = I[13]
-        for k in range(nv):
+    forces = _forces()
+
+    @numba.njit(cache=False, nogil=True, inline="always")
+    def body(c):
+        """Every kind's force law on the arrays of context block ``c``; returns the state."""
+        qpos = carray(voidptr(c[0]), (c[1],), dtype=np.float64)
+        qvel = carray(voidptr(c[2]), (c[3],), dtype=np.float64)
+        qfrc = carray(voidptr(c[4]), (c[3],), dtype=np.float64)
+        act = carray(voidptr(c[5]), (c[6],), dtype=np.float64)
+        dact = carray(voidptr(c[7]), (c[8],), dtype=np.float64)
+        nodes = carray(voidptr(c[9]), (c[10],), dtype=np.int64)
+        for k in range(qfrc.size):
             qfrc[k] = 0.0
-        th_ref = qpos[drv]
-        w_ref = qvel[drv]
-        # ramp of the driver: P[0] = angular acceleration [rad/s²] until P[1] = end speed
-        if P[0] > 0.0 and w_ref < P[1]:
-            qfrc[drv] += P[0]
-        elif P[0] < 0.0 and w_ref > P[1]:
-            qfrc[drv] += P[0]
-        # governor on node gov_node: P[2] = k, P[3] = c
-        if gov_node >= 0:
-            th = 0.0
-            w = 0.0
-            for j in range(I[ptr + gov_node], I[ptr + gov_node + 1]):
-                th += qpos[I[idx + j]]
-                w += qvel[I[idx + j]]
-            t = governor_torque(P[2], P[3], P[4] * th_ref, P[4] * w_ref, th, w)
-            for j in range(I[ptr + gov_node], I[ptr + gov_node + 1]):
-                qfrc[I[idx + j]] += t
-        # mean-speed hold on node I[24]: a torque P[7], held constant by the simulator over each cycle
-        hold = I[24]
-        if hold >= 0:
-            for j in range(I[ptr + hold], I[ptr + hold + 1]):
-                qfrc[I[idx + j]] += P[7]
-        # reference dampers: the model damps absolute speed (−cω); adding cΩ_ref makes it −c(ω − Ω_ref)
-        base = 8
-        for r in range(n_ref):
-            node = I[refn + r]
-            t = P[base + r] * w_ref
-            for j in range(I[ptr + node], I[ptr + node + 1]):
-                qfrc[I[idx + j]] += t
-        base += n_ref
-        # harmonic excitations A cos(n θ_ref + φ)
-        for e in range(n_exc):
-            node = I[excn + e]
-            t = P[base + 3 * e] * np.cos(P[base + 3 * e + 1] * th_ref + P[base + 3 * e + 2])
-            for j in range(I[ptr + node], I[ptr + node + 1]):
-                qfrc[I[idx + j]] += t
-        base += 3 * n_exc
-        # gas force on the pistons: p(ψ, speed)·A towards the crank
-        if gov_node >= 0:  # the governed node's speed, referred to the crank
-            speed_rpm = 0.0
-            for j in range(I[ptr + gov_node], I[ptr + gov_node + 1]):
-                speed_rpm += qvel[I[idx + j]]
-            speed_rpm *= 30.0 / np.pi / P[4]
-        else:  # no governor: the driver's (mean) speed
-            speed_rpm = w_ref * 30.0 / np.pi
-        speeds = P[base: base + n_spd]
-        base += n_spd
-        for c in range(n_cyl):
-            node = I[cyl + 3 * c]
-            dof = I[cyl + 3 * c + 1]
-            tset = I[cyl + 3 * c + 2]
-            if tset < 0:
-                continue
-            th = 0.0
-            for j in range(I[ptr + node], I[ptr + node + 1]):
-                th += qpos[I[idx + j]]
-            psi = th - P[base + 2 * c]  # tdc angle + geometric TDC offset
-            p = table_pressure(tables, tset, n_spd, n_ang, speeds, speed_rpm, psi)
-            qfrc[dof] -= p * P[base + 2 * c + 1]
-        base += 2 * n_cyl
-        # speed-dependent loads and friction: P[base + 3 l .. +2] = constant, linear, quadratic
-        n_load = I[19]
-        loadn = I[20]
-        for q in range(n_load):
-            node = I[loadn + q]
-            w = 0.0
-            for j in range(I[ptr + node], I[ptr + node + 1]):
-                w += qvel[I[idx + j]]
-            t = load_torque(P[base + 3 * q], P[base + 3 * q + 1], P[base + 3 * q + 2], w)
-            for j in range(I[ptr + node], I[ptr + node + 1]):
-                qfrc[I[idx + j]] += t
-        base += 3 * n_load
-        # induction motor on node I[16]: flux states in act[I[17]: I[17] + I[18]], parameters at P[I[21]:]
-        mode = I[22]
-        motor = I[16]
-        if motor >= 0 and mode != 0:
-            w = 0.0
-            for j in range(I[ptr + motor], I[ptr + motor + 1]):
-                w += qvel[I[idx + j]]
-            pm = P[I[21]:]
-            t = 0.0
-            if mode == 4:  # Kloss: P[I[21]] = breakdown torque, +1 breakdown slip, +2 synchronous speed
-                sl = 1.0 - w / pm[2]
-                if abs(sl) > 1e-12:
-                    t = 2.0 * pm[0] / (sl / pm[1] + pm[1] / sl)
-            else:
-                nf = I[18]
-                psi = act[I[17]: I[17] + nf]
-                if mode == 3:
-                    d = open_circuit_derivatives(pm, psi, w)
-                else:
-                    vd = P[5] if mode == 1 else 0.0
-                    vq = P[6] if mode == 1 else 0.0
-                    d = flux_derivatives(pm, psi, w, vd, vq)
-                    t = electromagnetic_torque(pm, psi)
-                for k in range(nf):
-                    scratch[k] = d[k]
-            for j in range(I[ptr + motor], I[ptr + motor + 1]):
-                qfrc[I[idx + j]] += t
-            stator = I[23]  # the stator reaction −T on a mounted frame (else the ground takes it)
-            if stator >= 0:
-                for j in range(I[ptr + stator], I[ptr + stator + 1]):
-                    qfrc[I[idx + j]] -= t
-        elif motor >= 0:
-            for k in range(I[18]):
-                scratch[k] = 0.0
+        s = State(nodes, qpos, qvel, qfrc, act, dact, qpos[c[11]], qvel[c[11]])
+        forces(c, s)
+        return s
 
     @numba.njit(cache=False, nogil=True)
     def run():
-        """The kernel on the arrays of the context block; returns what a user callback needs."""
+        """The kernel on the installed context block; returns it and the state (for a user callback)."""
         c = carray(voidptr(CTX), (CTX_SIZE,), dtype=np.int64)
-        qpos = carray(voidptr(c[0]), (c[6],), dtype=np.float64)
-        qvel = carray(voidptr(c[1]), (c[7],), dtype=np.float64)
-        qfrc = carray(voidptr(c[2]), (c[7],), dtype=np.float64)
-        I = carray(voidptr(c[3]), (c[4] & 0xFFFFFFFF,), dtype=np.int64)
-        P = carray(voidptr(c[5]), (c[4] >> 32,), dtype=np.float64)
-        tables = carray(voidptr(I[14]), (I[15],), dtype=np.float64)
-        act = carray(voidptr(c[8]), (c[9] + 1,), dtype=np.float64)
-        scratch = carray(voidptr(c[10]), (8,), dtype=np.float64)
-        body(qpos, qvel, qfrc, I, P, tables, act, scratch)
-        return c, qpos, qvel, qfrc, I
+        return c, body(c)
 
     @numba.cfunc(types.void(types.voidptr, types.voidptr), nopython=True)
     def callback(m_, d_):
@@ -236,36 +154,50 @@ def _compiled():
 
     @numba.cfunc(types.float64(types.voidptr, types.voidptr, types.int32), nopython=True)
     def act_dyn(m_, d_, i):
-        """d(act_i)/dt: the motor flux derivatives the control kernel left in the scratch block."""
-        c = carray(voidptr(CTX), (12,), dtype=np.int64)
-        scratch = carray(voidptr(c[10]), (8,), dtype=np.float64)
-        return scratch[i - c[11]]
+        """d(act_i)/dt: what the kernel left in ``dact`` (the motor's flux derivatives)."""
+        c = carray(voidptr(CTX), (CTX_SIZE,), dtype=np.int64)
+        return carray(voidptr(c[7]), (c[8],), dtype=np.float64)[i]
 
     return ctx, callback, body, act_dyn, run
 
 
+def _fill(c: np.ndarray, plan: KernelPlan, qpos, qvel, qfrc, act, time_address: int = 0) -> None:
+    """Write the context block ``c`` for these arrays (the caller keeps them alive while it is used)."""
+    c[:] = 0
+    c[0:2] = qpos.ctypes.data, qpos.size
+    c[2:4] = qvel.ctypes.data, qvel.size
+    c[4] = qfrc.ctypes.data
+    c[5:7] = act.ctypes.data, act.size
+    c[7:9] = plan.dact.ctypes.data, plan.dact.size
+    c[9:11] = plan.nodes.ctypes.data, plan.nodes.size
+    c[11] = plan.driver
+    c[12] = time_address
+    c[13] = plan.nodes[0] - 1  # the CSR's first entry is the position of the first dof: n_nodes + 1
+    for k, kind in enumerate(KINDS):
+        recs, data = plan.records[kind.NAME], plan.data[kind.NAME]
+        c[KINDS_AT + 4 * k: KINDS_AT + 4 * k + 4] = recs.ctypes.data, recs.size, data.ctypes.data, data.size
+
+
 def _user_torques():
     """numba function adding a user's torques ``f(t, angle, speed, torque)`` (by node index) to qfrc."""
-    numba, _, _ = _numba()
+    numba, _, _ = mjcb.numba_tools()
 
     @numba.njit(cache=False, nogil=True)
-    def apply(fn, t, qpos, qvel, qfrc, I, angle, speed, torque):
-        n_nodes = I[1]
-        ptr = I[7]
-        idx = I[8]
+    def apply(fn, t, s, n_nodes, angle, speed, torque):
+        nodes = s.nodes
         for n in range(n_nodes):
             th = 0.0
             w = 0.0
-            for j in range(I[ptr + n], I[ptr + n + 1]):
-                th += qpos[I[idx + j]]
-                w += qvel[I[idx + j]]
+            for j in range(nodes[n], nodes[n + 1]):
+                th += s.qpos[nodes[j]]
+                w += s.qvel[nodes[j]]
             angle[n] = th
             speed[n] = w
             torque[n] = 0.0
         fn(t, angle, speed, torque)
         for n in range(n_nodes):
-            for j in range(I[ptr + n], I[ptr + n + 1]):
-                qfrc[I[idx + j]] += torque[n]
+            for j in range(nodes[n], nodes[n + 1]):
+                s.qfrc[nodes[j]] += torque[n]
 
     return apply
 
@@ -279,13 +211,11 @@ def user_kernel(fn, n_nodes: int):
     torque)`` (arrays by node index; ``fn`` adds torques [N m] into ``torque``), compiled into one ``cfunc``
     (once per function and process: a second or two).  Returns the ``cfunc``."""
     if n_nodes > MAX_USER_NODES:
-        from vproto.errors import SimulationError
-
         raise SimulationError(f"numba callbacks serve trains of up to {MAX_USER_NODES} nodes, this one has {n_nodes}")
     key = id(fn)
     if key in _USER and _USER[key][0] is fn:
         return _USER[key][1]
-    numba, types, voidptr = _numba()
+    numba, types, voidptr = mjcb.numba_tools()
     from numba import carray
 
     ctx, _, _, _, run = _compiled()
@@ -296,11 +226,11 @@ def user_kernel(fn, n_nodes: int):
 
     @numba.cfunc(types.void(types.voidptr, types.voidptr), nopython=True)
     def callback(m_, d_):
-        c, qpos, qvel, qfrc, I = run()
+        c, s = run()
         t = carray(voidptr(c[12]), (1,), dtype=np.float64)[0]
         w = carray(voidptr(WORK), (3 * n_work,), dtype=np.float64)
-        n = I[1]
-        apply(fn, t, qpos, qvel, qfrc, I, w[:n], w[n_work:n_work + n], w[2 * n_work:2 * n_work + n])
+        n = c[13]
+        apply(fn, t, s, n, w[:n], w[n_work:n_work + n], w[2 * n_work:2 * n_work + n])
 
     _USER[key] = (fn, callback, work)
     return callback
@@ -333,82 +263,48 @@ def _find_time_offset(data) -> int:
     raise SimulationError("mjData.time not found in the first 2 MB of mjData")
 
 
-_LOCK = threading.Lock()
-_KEEP: list = []  # arrays the installed kernel points at, kept alive while it runs
-
-
 def compile_kernel() -> None:
-    """Compile the kernel now (a second or two, once per process) rather than in the first step."""
+    """Compile the kernel now (a few seconds, once per process) rather than in the first step."""
     _compiled()
 
 
 def install(model, data, plan: KernelPlan, *, python_hook=None, numba_callback=None) -> None:
-    """Point the kernel at ``data`` and ``plan`` and register it as MuJoCo's control callback.
+    """Point the kernel at ``data`` and ``plan`` and register it as MuJoCo's control callback
+    (through :func:`vproto.sim.mjcb.register`: one run per process at a time).
 
     ``python_hook(data)``, if given, runs after the kernel at every evaluation of the dynamics (a
     Python control callback: the kernel is then called through ctypes).  ``numba_callback`` is a
     ``cfunc`` from :func:`user_kernel`, registered instead of the plain kernel.
     """
-    import mujoco
-
     ctx, callback, _, act_dyn, _ = _compiled()
-    if not _LOCK.acquire(blocking=False):
-        from vproto.errors import SimulationError
-
-        raise SimulationError("another vproto simulation is running in this process; MuJoCo's control "
-                              "callback is process-global: run simulations one after another or in processes")
-    plan.I[14] = plan.tables.ctypes.data
-    plan.I[15] = plan.tables.size
-    ctx[0] = data.qpos.ctypes.data
-    ctx[1] = data.qvel.ctypes.data
-    ctx[2] = data.qfrc_applied.ctypes.data
-    ctx[3] = plan.I.ctypes.data
-    ctx[4] = plan.I.size | (plan.P.size << 32)
-    ctx[5] = plan.P.ctypes.data
-    ctx[6] = model.nq
-    ctx[7] = model.nv
-    act = data.act if model.na else np.zeros(1)
-    ctx[8] = act.ctypes.data
-    ctx[9] = model.na
-    ctx[10] = plan.scratch.ctypes.data
-    ctx[11] = 0  # first motor actuator id
-    ctx[12] = data._address + time_offset(data)
-    _KEEP[:] = [act, plan, data]
-    if python_hook is not None:
-        kernel = (numba_callback or callback).ctypes
-
+    kernel = (numba_callback or callback).ctypes
+    if python_hook is None:
+        control = kernel
+    else:
         def control(m, d):
             kernel(None, None)
             python_hook(d)
 
-        _KEEP.append(control)
-        mujoco.set_mjcb_control(control)
-    else:
-        mujoco.set_mjcb_control((numba_callback or callback).ctypes)
-    if model.na:
-        mujoco.set_mjcb_act_dyn(act_dyn.ctypes)
+    act = data.act if model.na else np.zeros(1)
+    time_address = data._address + time_offset(data)
+    mjcb.register(control, act_dyn.ctypes if model.na else None, keep=(data, act, plan))
+    _fill(ctx, plan, data.qpos, data.qvel, data.qfrc_applied, act, time_address)
 
 
 def uninstall() -> None:
-    import mujoco
-
-    mujoco.set_mjcb_control(None)
-    mujoco.set_mjcb_act_dyn(None)
     ctx, *_ = _compiled()
+    mjcb.unregister()
     ctx[:] = 0
-    _KEEP.clear()
-    if _LOCK.locked():
-        _LOCK.release()
 
 
 def kernel_torques(plan: KernelPlan, qpos: np.ndarray, qvel: np.ndarray,
                    act: np.ndarray | None = None) -> np.ndarray:
     """The generalised forces the kernel writes for one state (for tests and probes)."""
     body = _compiled()[2]
-    plan.I[14] = plan.tables.ctypes.data
-    plan.I[15] = plan.tables.size
+    c = np.zeros(CTX_SIZE, dtype=np.int64)
     qfrc = np.zeros(qvel.size)
     a = np.zeros(1) if act is None else np.ascontiguousarray(act, float)
-    body(np.ascontiguousarray(qpos, float), np.ascontiguousarray(qvel, float), qfrc, plan.I, plan.P, plan.tables,
-         a, plan.scratch)
+    qpos, qvel = np.ascontiguousarray(qpos, float), np.ascontiguousarray(qvel, float)
+    _fill(c, plan, qpos, qvel, qfrc, a)
+    body(c)
     return qfrc

@@ -3,7 +3,9 @@
 ``simulate(machine, config)`` builds the real-body MuJoCo model (with a
 constant-speed driver as the mean-speed reference), installs the compiled
 control kernel (:mod:`vproto.sim.kernel`) that runs the built-in controllers at
-every evaluation of the dynamics, integrates, and returns a
+every evaluation of the dynamics (each controller declares an element of one
+kind of :mod:`vproto.sim.elements`; :func:`kernel_plan` turns them into the
+kinds' parameter records), integrates, and returns a
 :class:`~vproto.results.sim.SimResult` of probes computed from the sampled
 MuJoCo state.
 
@@ -22,7 +24,7 @@ import math
 import sys
 import time as _time
 import warnings
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Callable, Protocol, Sequence
 
 import numpy as np
@@ -30,6 +32,14 @@ import numpy as np
 from vproto.model import slider_crank
 from vproto.errors import ModelError, SimulationError
 from vproto.model.machine import MAX_RPM, MIN_RPM, Governor, Machine
+from vproto.sim.elements import CONTROLLERS, RunDescription
+from vproto.sim.elements.cylinder import TABLE_POINTS, GasPressure, run_tables
+from vproto.sim.elements.excitation import HarmonicExcitation
+from vproto.sim.elements.governor import SpeedGovernor
+from vproto.sim.elements.hold import MeanSpeedHold
+from vproto.sim.elements.load import LoadTorque
+from vproto.sim.elements.motor import InductionMotor
+from vproto.sim.elements.reference_damping import ReferenceDamping
 from vproto.sim.kernel import KernelPlan
 from vproto.model.rigid_motion import rigid_motion
 from vproto.results.sim import SimResult, label
@@ -37,9 +47,9 @@ from vproto.units import RPM_PER_RAD_S, rpm_to_rad_s
 
 __all__ = ["SimConfig", "simulate", "Controller", "GasPressure", "ReferenceDamping", "HarmonicExcitation",
            "SpeedGovernor", "MeanSpeedHold", "LoadTorque", "InductionMotor", "default_controllers", "hold_node",
-           "mean_torques", "expected_frequency_error", "expected_gear_error", "TABLE_POINTS"]
+           "mean_torques", "expected_frequency_error", "expected_gear_error", "TABLE_POINTS", "kernel_plan",
+           "initial_state"]
 
-TABLE_POINTS = 2880  # 0.25 deg grid: exact for tables given every 1, 0.5 or 0.25 deg
 MAX_STEPS = 200_000_000  # longest run: about 6 h at 100 µs per step, 25 GB of samples at the densest sampling
 MAX_SAMPLE_BYTES = 4 * 2**30
 RK4_STABILITY = 2.78  # |λ h| limit of RK4 on the imaginary axis
@@ -102,110 +112,15 @@ class SimConfig:
 
 # ---------------------------------------------------------------- controllers
 
-@dataclass
-class _Plan:
-    """Collects what the controllers contribute to the kernel."""
-
-    machine: Machine
-    build: object
-    model: object
-    rpm: float
-    node_index: dict
-    governor: Governor | None = None
-    ref_damping: list = field(default_factory=list)  # (node, c)
-    excitations: list = field(default_factory=list)  # (node, amplitude, order, phase)
-    cylinders: list = field(default_factory=list)  # (cylinder, tables or None)
-    loads: list = field(default_factory=list)  # (node, constant, linear, quadratic)
-    motor: "InductionMotor | None" = None
-    hold: "MeanSpeedHold | None" = None
-
-
 class Controller(Protocol):
-    """A controller adds its physics to the compiled kernel.
+    """A controller declares an element of the compiled kernel.
 
-    Each built-in controller is a thin adapter: it reads the machine
-    description and hands the parameters of its pure core (a numba function
-    in :mod:`vproto.controllers`) to the kernel plan.
+    Each built-in controller is the declaration of one element kind of
+    :mod:`vproto.sim.elements` (its module fills the kind's typed parameter
+    records from the controllers of the run and holds the force law adapter
+    that calls the pure core in :mod:`vproto.controllers`); the classes are
+    listed in :data:`vproto.sim.elements.CONTROLLERS`.
     """
-
-    def contribute(self, plan: _Plan) -> None: ...
-
-
-@dataclass(frozen=True)
-class GasPressure:
-    """Gas force on each piston from its pressure tables at the current crank angle and speed;
-    cylinders named in ``misfire`` use their motored trace."""
-
-    misfire: tuple[str, ...] = ()
-
-    def contribute(self, plan: _Plan) -> None:
-        names = {c.name for c in plan.machine.cylinders}
-        for n in self.misfire:
-            if n not in names:
-                raise ModelError(file=plan.machine.source, element="simulation", field="misfire",
-                                 allowed=f"a cylinder name, one of {sorted(names)}", given=n)
-        for c in plan.machine.cylinders:
-            tables = c.pressure
-            if c.name in self.misfire:
-                if c.motored_pressure is None:
-                    raise ModelError(file=plan.machine.source, element=f"[[cylinder]] '{c.name}'",
-                                     field="motored_pressure",
-                                     allowed="motored pressure tables to simulate a misfire", given="<missing>")
-                tables = c.motored_pressure
-            plan.cylinders.append((c, tables))
-
-
-@dataclass(frozen=True)
-class ReferenceDamping:
-    """Cylinder damping and ``[[damper]]``s relative to a reference turning at the mean speed.
-
-    The MuJoCo model damps the absolute speed (``−cω``, integrated with the
-    passive forces); this adds ``c Ω_ref`` so the net torque is ``−c (ω − Ω_ref)``.
-    """
-
-    def contribute(self, plan: _Plan) -> None:
-        for d in plan.machine.dampers:
-            plan.ref_damping.append((d.at, d.damping))
-        for c in plan.machine.cylinders:
-            if c.damping:
-                plan.ref_damping.append((c.at, c.damping))
-
-
-@dataclass(frozen=True)
-class HarmonicExcitation:
-    """``[[excitation]]`` torques ``A cos(n θ_ref + φ)``, θ_ref the driver (mean) crank angle."""
-
-    def contribute(self, plan: _Plan) -> None:
-        for x in plan.machine.excitations:
-            plan.excitations.append((x.at, x.amplitude, x.order, x.phase))
-
-
-@dataclass(frozen=True)
-class SpeedGovernor:
-    """Holds the mean speed: spring and damper from a node to the driver (= PI on speed)."""
-
-    governor: Governor
-
-    def contribute(self, plan: _Plan) -> None:
-        plan.governor = self.governor
-
-
-@dataclass(frozen=True)
-class MeanSpeedHold:
-    """The default mean-speed control of constant-speed runs: a torque on node ``at``, constant over
-    each working cycle and updated at its end from the crank's cycle-mean speed and angle errors
-    (:func:`vproto.lumped.governor.hold_gains`), starting from the train's mean torque at the requested speed.
-
-    A torque that is constant over whole cycles has no content at any order of
-    the cycle, so at the steady state the order response is the free train's
-    (the lumped twin's forced response), unlike a spring-and-damper governor,
-    which adds stiffness and damping to the rigid-body motion at every order.
-    """
-
-    at: str
-
-    def contribute(self, plan: _Plan) -> None:
-        plan.hold = self
 
 
 def hold_node(machine: Machine) -> str:
@@ -215,42 +130,6 @@ def hold_node(machine: Machine) -> str:
     if u[machine.node_names.index(fw)] != 0.0:
         return fw
     return machine.node_names[0]
-
-
-@dataclass(frozen=True)
-class LoadTorque:
-    """Friction and speed-dependent load ``−sign(ω)(c0 + c1|ω| + c2 ω²)`` on a node."""
-
-    at: str
-    constant: float = 0.0  # [N m]
-    linear: float = 0.0  # [N m s/rad]
-    quadratic: float = 0.0  # [N m s²/rad²]
-
-    def contribute(self, plan: _Plan) -> None:
-        plan.loads.append((self.at, self.constant, self.linear, self.quadratic))
-
-
-@dataclass(frozen=True)
-class InductionMotor:
-    """Induction motor air-gap torque on node ``at`` (reaction on the grounded stator).
-
-    ``kloss=False``: the dq machine (stator and rotor flux linkages integrated
-    by MuJoCo as actuator activations, with the switching transient); ``True``:
-    the steady Kloss torque–slip curve.  ``events``: ``(time [s], what)`` with
-    ``what`` in ``"on"`` (direct-on-line at voltage angle ``alpha``), ``"off"``
-    (supply cut: stator current zero) or ``"short"`` (terminal short circuit).
-    """
-
-    at: str
-    params: object  # vproto.controllers.induction_motor.InductionMotorParams
-    kloss: bool = False
-    stator: str | None = None  # node of a mounted frame carrying the reaction −T (None: the ground)
-    events: tuple = ((0.0, "on"),)
-    alpha: float = 0.0  # voltage phase angle at switch-on [rad]
-    initial_slip: float | None = None  # start with the steady fluxes at this slip (None: zero fluxes)
-
-    def contribute(self, plan: _Plan) -> None:
-        plan.motor = self
 
 
 def default_controllers(machine: Machine, config: SimConfig) -> list:
@@ -276,94 +155,27 @@ def default_controllers(machine: Machine, config: SimConfig) -> list:
     return common + [SpeedGovernor(gov)]
 
 
-def _kernel_plan(plan: _Plan, ramp_accel: float, ramp_end: float) -> KernelPlan:
-    model, build = plan.model, plan.build
-    A = build.node_map(model)
-    names = plan.machine.node_names
-    ptr = [0]
-    dofs: list[int] = []
-    for i in range(len(names)):
-        nz = np.flatnonzero(A[i])
-        dofs.extend(int(j) for j in nz)
-        ptr.append(len(dofs))
-    sets: list = []
-    cyl_rows = []
-    for c, tables in plan.cylinders:
-        if tables is None:
-            tset = -1
-        else:
-            if all(t is not tables for t in sets):
-                sets.append(tables)
-            tset = next(k for k, t in enumerate(sets) if t is tables)
-        dof = int(model.jnt_dofadr[model.joint(build.cylinder_piston_joint[c.name]).id])
-        cyl_rows.append((plan.node_index[c.at], dof, tset))
-    speeds = np.unique(np.concatenate([np.array(t.speeds_rpm, float) for t in sets])) if sets else np.zeros(1)
-    if sets:
-        from vproto.controllers.gas_pressure import resample_tables
-        from vproto.lumped.excitation import table_weights
+def kernel_plan(machine: Machine, build, model, controllers: Sequence, *, ramp_accel: float = 0.0,
+                ramp_end: float = 0.0) -> KernelPlan:
+    """The compiled kernel's parameters for ``machine`` on its MuJoCo ``build`` (compiled ``model``)
+    with ``controllers`` and a driver ramp (angular acceleration [rad/s²] up to ``ramp_end`` [rad/s])."""
+    controllers = tuple(controllers)
+    for c in controllers:
+        if not isinstance(c, CONTROLLERS):
+            raise ModelError(file=machine.source, element="simulation", field="controllers",
+                             allowed=f"controllers of the kernel's element kinds "
+                                     f"({', '.join(k.__name__ for k in CONTROLLERS)})", given=repr(c))
+    for cls in (SpeedGovernor, MeanSpeedHold, InductionMotor):
+        if len([c for c in controllers if isinstance(c, cls)]) > 1:
+            raise ModelError(file=machine.source, element="simulation", field="controllers",
+                             allowed=f"at most one {cls.__name__}", given=f"{sum(isinstance(c, cls) for c in controllers)}")
+    return KernelPlan.from_description(RunDescription(machine=machine, build=build, model=model,
+                                                      controllers=controllers, ramp_accel=ramp_accel,
+                                                      ramp_end=ramp_end))
 
-        data = []
-        for t in sets:
-            sp, grid = resample_tables(t, TABLE_POINTS)
-            data.append(table_weights(sp, speeds) @ grid)  # exact: piecewise linear in speed
-        tables = np.ascontiguousarray(np.stack(data).ravel())
-    else:
-        tables = np.zeros(1)
-    f = rigid_motion(plan.machine)
-    ref = [(plan.node_index[n], c * f[plan.node_index[n]]) for n, c in plan.ref_damping]
-    exc = [(plan.node_index[n], a, o, p) for n, a, o, p in plan.excitations]
-    gov = plan.governor
-    driver_dof = int(model.jnt_dofadr[model.joint(build.driver_joint).id])
-    from vproto.sim.kernel import HEADER, MOTOR_KLOSS, MOTOR_OFF
 
-    I = [model.nv, len(names), len(cyl_rows), len(ref), len(exc),
-         plan.node_index[gov.at] if gov else -1, driver_dof, 0, 0, 0, 0, 0, TABLE_POINTS, speeds.size, 0, 0,
-         -1, 0, 0, len(plan.loads), 0, 0, MOTOR_OFF, -1,
-         plan.node_index[plan.hold.at] if plan.hold is not None else -1]
-    assert len(I) == HEADER
-    I[7] = HEADER
-    I.extend(ptr)
-    I[8] = len(I)
-    I.extend(dofs)
-    I[9] = len(I)
-    for row in cyl_rows:
-        I.extend(row)
-    I[10] = len(I)
-    I.extend(n for n, _ in ref)
-    I[11] = len(I)
-    I.extend(n for n, *_ in exc)
-    I[20] = len(I)
-    I.extend(plan.node_index[n] for n, *_ in plan.loads)
-    fg = f[plan.node_index[gov.at]] if gov else 1.0
-    P = [ramp_accel, ramp_end, gov.stiffness if gov else 0.0, gov.damping if gov else 0.0, fg, 0.0, 0.0, 0.0]
-    P.extend(c for _, c in ref)
-    for _, a, o, p in exc:
-        P.extend((a, o, p))
-    P.extend(speeds.tolist())
-    for c, _ in plan.cylinders:
-        P.extend((c.tdc_angle + slider_crank.tdc_angle_offset(c.throw, c.rod_length, c.eccentricity),
-                  c.piston_area))
-    for _, c0, c1, c2 in plan.loads:
-        P.extend((c0, c1, c2))
-    if plan.motor is not None:
-        m = plan.motor
-        I[16] = plan.node_index[m.at]
-        I[21] = len(P)
-        if m.kloss:
-            from vproto.controllers.induction_motor import breakdown
-
-            tb, sb = breakdown(m.params)
-            P.extend((tb, sb, m.params.synchronous_speed))
-            I[18] = 0
-        else:
-            from vproto.controllers.induction_motor import n_flux, pack
-
-            P.extend(pack(m.params).tolist())
-            I[18] = n_flux(m.params)
-        I[22] = MOTOR_KLOSS if m.kloss else MOTOR_OFF
-        if m.stator is not None:
-            I[23] = plan.node_index[m.stator]
-    return KernelPlan(I=np.array(I, dtype=np.int64), P=np.array(P, dtype=float), tables=tables)
+def _one(controllers: Sequence, cls: type):
+    return next((c for c in controllers if isinstance(c, cls)), None)
 
 
 # ---------------------------------------------------------------- checks
@@ -445,9 +257,9 @@ def expected_gear_error(f_hz: float, tc: float) -> float:
 
 # ---------------------------------------------------------------- initial state
 
-def _as_run(machine: Machine, plan: _Plan) -> Machine:
+def _as_run(machine: Machine, controllers: Sequence) -> Machine:
     """The machine with each cylinder's pressure as the controllers apply it (misfires motored)."""
-    tables = {c.name: t for c, t in plan.cylinders}
+    tables = {c.name: t for c, t in run_tables(machine, controllers)}
     if all(tables.get(c.name, c.pressure) is c.pressure for c in machine.cylinders):
         return machine
     return replace(machine, cylinders=tuple(replace(c, pressure=tables.get(c.name, c.pressure))
@@ -475,7 +287,7 @@ def mean_torques(machine: Machine, rpm: float) -> np.ndarray:
     return mean
 
 
-def _initial_state(machine: Machine, rpm: float, gov: Governor | None, how: str,
+def initial_state(machine: Machine, rpm: float, gov: Governor | None, how: str,
                    balance_at: str | None = None, stator_at: str | None = None,
                    extra_mean: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Node angles and speeds at t = 0 (θ_ref = 0, Ω_ref = Ω).
@@ -658,40 +470,39 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
                        motor_states=(motor.at, n_act) if n_act else None)
     model = build.compile()
     data = mujoco.MjData(model)
-    plan = _Plan(machine=machine, build=build, model=model, rpm=config.rpm,
-                 node_index={n: i for i, n in enumerate(machine.node_names)})
-    for c in controllers:
-        c.contribute(plan)
     accel = 0.0
     end = 0.0
     if ramp:
         w1 = rpm_to_rad_s(config.rpm_end)
         accel = (w1 - omega0) / config.ramp_time
         end = w1
-    kplan = _kernel_plan(plan, accel, end)
+    kplan = kernel_plan(machine, build, model, controllers, ramp_accel=accel, ramp_end=end)
+    governor = _one(controllers, SpeedGovernor)
+    governor = governor.governor if governor is not None else None
+    held = _one(controllers, MeanSpeedHold)
 
-    if plan.hold is not None and timed:
+    if held is not None and timed:
         raise ModelError(file=machine.source, element="simulation", field="controllers",
                          allowed="MeanSpeedHold only in constant-speed runs (no ramp, motor or start from rest)",
                          given="MeanSpeedHold")
-    balance = motor.at if motor is not None and plan.governor is None else None
-    if plan.hold is not None:
-        balance = plan.hold.at
-    as_run = _as_run(machine, plan)
+    balance = motor.at if motor is not None and governor is None else None
+    if held is not None:
+        balance = held.at
+    as_run = _as_run(machine, controllers)
     cb_mean = None
     if callbacks and config.start == "periodic" and cycle_time:  # the callbacks' harmonics on the rigid motion
         from vproto.sim.callbacks import rigid_harmonics
 
         cb_exc, cb_mean = rigid_harmonics(callbacks, as_run, config.rpm)
         as_run = replace(as_run, excitations=as_run.excitations + cb_exc)
-    angles, speeds = _initial_state(as_run, config.rpm, plan.governor, config.start, balance,
+    angles, speeds = initial_state(as_run, config.rpm, governor, config.start, balance,
                                     motor.stator if motor is not None else None, cb_mean)
     data.qpos[:] = build.qpos(model, angles)
     data.qvel[:] = build.qvel(model, angles, speeds)
     drv = int(model.jnt_dofadr[model.joint(build.driver_joint).id])
     data.qpos[drv] = 0.0
     data.qvel[drv] = omega0
-    events = _motor_events(motor, kplan, data, speeds, plan, h * every) if motor is not None else []
+    events = _motor_events(motor, kplan, data, machine, h * every) if motor is not None else []
     mujoco.mj_forward(model, data)
 
     stored = (n_samples + 1) * (model.nq + model.nv + 4) * 8
@@ -710,8 +521,8 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
                 for c in machine.cylinders]
     A = build.node_map(model)
     spc = int(round(cycle_time / (h * every))) if cycle_time else 0  # samples per cycle (whole when not timed)
-    hold = _HoldLoop(as_run, plan.hold.at, config.rpm, cycle_time, spc, A[0], drv, cb_mean) \
-        if plan.hold is not None else None
+    hold = _HoldLoop(as_run, held.at, config.rpm, cycle_time, spc, A[0], drv, cb_mean) \
+        if held is not None else None
     hold_torque = np.zeros(n_samples + 1)
     if hold is not None:
         kplan.set_hold_torque(hold.torque)
@@ -753,9 +564,9 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
         native.uninstall()
         bar.close()
     wall = _time.perf_counter() - t_wall
-    cyl_tables = {c.name: t for c, t in plan.cylinders}
-    values, labels, units = _probes(machine, build, model, qpos, qvel, plan.governor, cyl_tables,
-                                    (plan.hold.at, hold_torque) if hold is not None else None)
+    cyl_tables = {c.name: t for c, t in run_tables(machine, controllers)}
+    values, labels, units = _probes(machine, build, model, qpos, qvel, governor, cyl_tables,
+                                    (held.at, hold_torque) if hold is not None else None)
     health = {f"{kind}_residual_{unit}": float(np.max(values[:, labels.index(f"constraint/{kind}/residual")]))
               for kind, unit in (("loop", "m"), ("gear", "rad")) if f"constraint/{kind}/residual" in labels}
     if probes is not None:
@@ -774,9 +585,9 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
         "cycle_time": cycle_time, "samples_per_cycle": None if timed else int(round(cycle_time / (h * every))),
         "motor": None if motor is None else {"at": motor.at, "kloss": motor.kloss, "events": list(motor.events)},
         "cycle_angle": machine.cycle_angle, "misfire": list(config.misfire), "start": config.start,
-        "governor": None if plan.governor is None else {"at": plan.governor.at, "stiffness": plan.governor.stiffness,
-                                                        "damping": plan.governor.damping},
-        "mean_speed_hold": None if hold is None else {"at": plan.hold.at, "kp": hold.kp, "ki": hold.ki,
+        "governor": None if governor is None else {"at": governor.at, "stiffness": governor.stiffness,
+                                                   "damping": governor.damping},
+        "mean_speed_hold": None if hold is None else {"at": held.at, "kp": hold.kp, "ki": hold.ki,
                                                       "feed_forward": hold.feed_forward},
         "node_factors": rigid_motion(machine).tolist(), "wall_time_s": wall, "steps": n_samples * every, "real_time_factor": (n_samples * every * h) / wall,
         "versions": _versions(), "model_hash": _model_hash(build), "health": health,
@@ -805,20 +616,20 @@ def _callbacks(callbacks: Sequence[Callable], machine: Machine, A: np.ndarray):
     return hook, kernel
 
 
-def _motor_events(motor: InductionMotor, kplan: KernelPlan, data, speeds: np.ndarray, plan: _Plan,
+def _motor_events(motor: InductionMotor, kplan: KernelPlan, data, machine: Machine,
                   sample_dt: float) -> list:
     """Initial fluxes and the switching events as (sample index, action), applied at sample boundaries."""
-    from vproto.sim.kernel import MOTOR_KLOSS, MOTOR_OPEN, MOTOR_SHORT, MOTOR_SUPPLY
+    from vproto.sim.elements.motor import KLOSS, OFF, OPEN, SHORT, SUPPLY
 
     if motor.kloss:
         def switch(mode):
-            return lambda: kplan.set_motor_mode(MOTOR_KLOSS if mode == "on" else 0)
+            return lambda: kplan.set_motor_mode(KLOSS if mode == "on" else OFF)
     else:
         from vproto.controllers.induction_motor import cut_supply, pack, steady_fluxes, supply_voltage_dq
 
         p = pack(motor.params)
         vd, vq = supply_voltage_dq(p, motor.alpha)
-        nf = int(kplan.I[18])
+        nf = int(kplan.records["motor"]["n_flux"][0])
         if motor.initial_slip is not None:
             w = (1.0 - motor.initial_slip) * motor.params.synchronous_speed
             data.act[:nf] = steady_fluxes(motor.params, w, vd, vq)
@@ -826,17 +637,17 @@ def _motor_events(motor: InductionMotor, kplan: KernelPlan, data, speeds: np.nda
         def switch(mode):
             def apply():
                 if mode == "on":
-                    kplan.set_motor_mode(MOTOR_SUPPLY, vd, vq)
+                    kplan.set_motor_mode(SUPPLY, vd, vq)
                 elif mode == "short":
-                    kplan.set_motor_mode(MOTOR_SHORT)
+                    kplan.set_motor_mode(SHORT)
                 else:
                     data.act[:nf] = cut_supply(p, np.array(data.act[:nf]))
-                    kplan.set_motor_mode(MOTOR_OPEN)
+                    kplan.set_motor_mode(OPEN)
             return apply
     out = []
     for t, what in sorted(motor.events):
         if what not in ("on", "off", "short"):
-            raise ModelError(file=plan.machine.source, element="motor", field="events",
+            raise ModelError(file=machine.source, element="motor", field="events",
                              allowed="(time, 'on' | 'off' | 'short')", given=what)
         out.append((int(round(t / sample_dt)), switch(what)))
     if motor.initial_slip is not None and not any(w == "on" for _, w in motor.events):
