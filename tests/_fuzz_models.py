@@ -11,7 +11,7 @@ import os
 import re
 import shutil
 import tomllib
-from dataclasses import dataclass, field, fields as dc_fields
+from dataclasses import dataclass, fields as dc_fields
 from functools import cache
 from pathlib import Path
 from typing import Any, Callable

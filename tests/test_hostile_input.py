@@ -114,7 +114,7 @@ def test_absurd_elements_are_refused(tmp_path, capsys, i4_text, extra, element, 
 
 @pytest.mark.parametrize("old,new,field,phrase", [
     ('duration = "4 s"', 'duration = "590 s"\ntimestep = "1e-7 s"', "duration", "at most 2e+07 steps"),
-    ('duration = "4 s"', 'duration = "1e6 s"', "duration", "to 600 s"),
+    ('duration = "4 s"', 'duration = "1e6 s"', "duration", "<= 600 s"),
 ])
 def test_scenario_sizes_are_checked_at_load(tmp_path, capsys, old, new, field, phrase):
     path = tmp_path / "c.toml"
@@ -132,10 +132,10 @@ def test_duplicate_scenario_names_are_refused(tmp_path, capsys):
     _one_error(code, err, str(path), "[[scenario]] 'start_unloaded'", "field 'name'", "not already used")
 
 
-def test_an_air_engine_file_under_modes_and_sweep_says_what_it_is(tmp_path, capsys):
-    for argv in (["modes", "air_engine"], ["sweep", "air_engine", "--rpm", "300"]):
-        code, _, err = _run(argv, capsys)
-        _one_error(code, err, "air_engine.toml is an air-engine model file", "`vproto run ", "take crank-train")
+def test_an_air_engine_file_under_sweep_says_what_it_is(tmp_path, capsys):
+    code, _, err = _run(["sweep", "air_engine", "--rpm", "300"], capsys)
+    _one_error(code, err, "air_engine.toml is an air-engine model file", "`vproto run ", "takes crank-train")
+    assert _run(["modes", "air_engine"], capsys)[0] == 0  # modes takes it: the lumped twin at an operating point
 
 
 # ------------------------------------------------------------------ pressure tables

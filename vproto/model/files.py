@@ -10,91 +10,62 @@ from __future__ import annotations
 
 import re
 import tomllib
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, Callable
 
 from vproto.errors import ModelError
+from vproto.model import fields
+from vproto.model.fields import Spec, keys, made, read
 from vproto.model.machine import (
-    AnalysisSettings, CompressorLoad, Coupling, Cylinder, Damper, Excitation, Gear, Inertia, Load, Machine, Shaft,
-    TunedDamper, ViscousDamper,
+    AnalysisSettings, CompressorLoad, Coupling, Cylinder, Damper, Excitation, Gear, Governor, Inertia, Load, Machine,
+    Mount, Shaft, TunedDamper, ViscousDamper,
 )
+from vproto.model.motor import CIRCUIT_FIELDS, MotorSpec
 from vproto.model.pressure import load_pressure_tables
-from vproto.units import to_si
+from vproto.model.scenario import Scenario
 
-__all__ = ["load_machine", "loads_machine", "SCHEMA", "COMPRESSOR_FIELDS"]
+__all__ = ["load_machine", "loads_machine", "SCHEMA", "COMPRESSOR_FIELDS", "TABLES", "field_tables"]
 
-
-@dataclass(frozen=True)
-class Field:
-    kind: str  # a unit kind of vproto.units, or "str", "nodes2", "int"
-    required: bool = True
-    default: Any = None
-
-
-_STR = Field("str")
-SCHEMA: dict[str, dict[str, Field]] = {
-    "inertia": {"name": _STR, "inertia": Field("inertia")},
-    "shaft": {"name": _STR, "between": Field("nodes2"), "stiffness": Field("stiffness"),
-              "damping": Field("damping", False, 0.0), "allowable_torque": Field("torque", False)},
-    "coupling": {"name": _STR, "between": Field("nodes2"), "stiffness": Field("stiffness"),
-                 "relative_damping": Field("ratio"), "reference_frequency": Field("frequency", False),
-                 "allowable_torque": Field("torque"), "allowable_fault_torque": Field("torque", False)},
-    "viscous_damper": {"name": _STR, "at": _STR, "ring_inertia": Field("inertia"), "damping": Field("damping"),
-                       "stiffness": Field("stiffness", False, 0.0)},
-    "mount": {"at": _STR, "stiffness": Field("stiffness"), "damping": Field("damping", False, 0.0)},
-    "load": {"at": _STR, "constant": Field("torque", False, 0.0), "linear": Field("damping", False, 0.0),
-             "quadratic": Field("quadratic_damping", False, 0.0)},
-    "damper": {"at": _STR, "damping": Field("damping")},
-    "gear": {"between": Field("nodes2"), "ratio": Field("ratio")},
-    "excitation": {"at": _STR, "order": Field("ratio"), "amplitude": Field("torque"),
-                   "phase": Field("angle", False, 0.0)},
-    "cylinder": {"name": Field("str", False), "at": _STR, "bore": Field("length"),
-                 "throw": Field("length"), "rod_length": Field("length"),
-                 "reciprocating_mass": Field("mass"), "tdc_angle": Field("angle"),
-                 "offset": Field("length", False, 0.0), "pin_offset": Field("length", False, 0.0),
-                 "damping": Field("damping", False, 0.0), "pressure": Field("str", False),
-                 "motored_pressure": Field("str", False),
-                 # load = "compressor": the pressure table is built from the indicator diagram
-                 "load": Field("str", False), "suction_pressure": Field("pressure", False),
-                 "discharge_pressure": Field("pressure", False), "pressure_ratio": Field("ratio", False),
-                 "polytropic_exponent": Field("ratio", False), "clearance": Field("ratio", False),
-                 "double_acting": Field("bool", False), "piston_rod_diameter": Field("length", False),
-                 "unloaded": Field("bool", False)},
-    "tuned_damper": {"name": Field("str", False), "at": _STR, "ring_inertia": Field("inertia"),
-                     "tuning_ratio": Field("ratio", False), "stiffness": Field("stiffness", False),
-                     "dynamic_magnifier": Field("ratio")},
+# Keys of tables that the loader resolves into their record's fields (the fields themselves are declared
+# on the records, vproto.model.machine).
+_OPTIONAL = {k: replace(s, required=False) for k, s in fields.specs(CompressorLoad).items()}
+CYLINDER_EXTRA: dict[str, Spec] = {
+    "load": Spec("str", choices=("compressor",), hint="the only cylinder load besides pressure tables",
+                 doc='"compressor": the pressure table is built from the indicator diagram'),
+    **_OPTIONAL,
+    "pressure_ratio": Spec("ratio", 1.0, open_lo=True, what="pressure ratio", hint="discharge / suction",
+                           doc="instead of discharge_pressure"),
 }
-ANALYSIS: dict[str, Field] = {
-    "max_order": Field("ratio", False), "harmonics_points": Field("int", False),
-    "nose": Field("str", False), "flywheel": Field("str", False), "twist": Field("nodes2", False),
-    "nose_limit": Field("angle", False), "strokes": Field("int", False),
-    "sweep_rpm": Field("rpm3", False), "time_domain": Field("bool", False),
+GOVERNOR_EXTRA: dict[str, Spec] = {
+    "type": Spec("str", choices=("spring", "pi"), doc="spring: stiffness and damping; pi: kp and ki"),
+    "ki": Spec("stiffness", 0.0, doc="PI integral gain (= stiffness)"),
+    "kp": Spec("damping", 0.0, doc="PI proportional gain (= damping)"),
+    "frequency": Spec("frequency", 0.0, open_lo=True, what="governor frequency",
+                      doc="or: the rigid train on the governor spring tuned to this frequency"),
+    "damping_ratio": Spec("ratio", 0.0, 10.0, what="damping ratio", doc="with frequency; default 0.7"),
 }
-GOVERNOR: dict[str, Field] = {
-    "at": Field("str", False), "type": Field("str", False),
-    "stiffness": Field("stiffness", False), "damping": Field("damping", False),
-    "ki": Field("stiffness", False), "kp": Field("damping", False),
-    "frequency": Field("frequency", False), "damping_ratio": Field("ratio", False),
+#: model-file table -> (its record class, keys the loader resolves); [[kind]] arrays first
+TABLES: dict[str, tuple[type, dict[str, Spec]]] = {
+    "inertia": (Inertia, {}), "shaft": (Shaft, {}), "coupling": (Coupling, {}),
+    "viscous_damper": (ViscousDamper, {}), "mount": (Mount, {}), "load": (Load, {}), "damper": (Damper, {}),
+    "gear": (Gear, {}), "excitation": (Excitation, {}), "cylinder": (Cylinder, CYLINDER_EXTRA),
+    "tuned_damper": (TunedDamper, {}), "scenario": (Scenario, {}),
+    "analysis": (AnalysisSettings, {}), "governor": (Governor, GOVERNOR_EXTRA), "motor": (MotorSpec, CIRCUIT_FIELDS),
 }
-MOTOR: dict[str, Field] = {
-    "at": _STR, "stator": Field("str", False), "model": Field("str", False), "poles": Field("int"), "frequency": Field("frequency"),
-    "voltage": Field("voltage"), "rated_power": Field("power", False), "rated_speed": Field("speed", False),
-    "breakdown_torque_ratio": Field("ratio", False), "locked_rotor_torque_ratio": Field("ratio", False),
-    "starting_current_ratio": Field("ratio", False), "efficiency": Field("ratio", False),
-    "power_factor": Field("ratio", False), "rotor": Field("str", False),
-    "stator_resistance": Field("resistance", False), "rotor_resistance": Field("resistance", False),
-    "stator_leakage_inductance": Field("inductance", False), "rotor_leakage_inductance": Field("inductance", False),
-    "magnetizing_inductance": Field("inductance", False),
-}
-SCENARIO: dict[str, Field] = {
-    "name": _STR, "kind": Field("str", False), "loaded": Field("bool", False), "duration": Field("time", False),
-    "event_time": Field("time", False), "coupling_stiffness": Field("stiffness", False),
-    "timestep": Field("time", False),
-}
+_ARRAYS = ("inertia", "shaft", "coupling", "viscous_damper", "mount", "load", "damper", "gear", "excitation",
+           "cylinder", "tuned_damper")
+#: the keys of every [[kind]] array of elements
+SCHEMA: dict[str, dict[str, Spec]] = {k: keys(*TABLES[k]) for k in _ARRAYS}
+ANALYSIS, GOVERNOR, MOTOR, SCENARIO = (keys(*TABLES[k]) for k in ("analysis", "governor", "motor", "scenario"))
 TOP_LEVEL = {"name", "description", "analysis", "governor", "motor", "scenario", *SCHEMA}
-COMPRESSOR_FIELDS = ("suction_pressure", "discharge_pressure", "pressure_ratio", "polytropic_exponent", "clearance",
-                     "double_acting", "piston_rod_diameter", "unloaded")
+COMPRESSOR_FIELDS = (*_OPTIONAL, "pressure_ratio")
+
+
+def field_tables() -> str:
+    """The README's tables of the crank-train and compressor model files (from the declarations)."""
+    head = {k: f"`[{k}]`" if k in ("analysis", "governor", "motor") else f"`[[{k}]]`" for k in TABLES}
+    return "\n\n".join(f"{head[k]}\n\n{fields.markdown_table(*TABLES[k])}" for k in TABLES)
 
 
 def load_machine(path: str | Path) -> Machine:
@@ -180,25 +151,10 @@ class _Loader:
             raise self.err("model file", "name", "a non-empty string of printable characters", name)
         if not isinstance(doc.get("description", ""), str):
             raise self.err("model file", "description", "a string", doc["description"])
-        tables = {k: self.array(doc, k) for k in SCHEMA}
-        inertias = tuple(self.build(Inertia, "inertia", i, t) for i, t in enumerate(tables["inertia"]))
+        built = {k: tuple(self.build(k, i, t) for i, t in enumerate(self.array(doc, k))) for k in SCHEMA}
+        inertias, cyls = built["inertia"], built["cylinder"]
         if not inertias:
             raise self.err("model file", "inertia", "at least one [[inertia]] table", "none")
-        shafts = tuple(self.build(Shaft, "shaft", i, t) for i, t in enumerate(tables["shaft"]))
-        dampers = tuple(self.build(Damper, "damper", i, t) for i, t in enumerate(tables["damper"]))
-        gears = tuple(self.build(Gear, "gear", i, t) for i, t in enumerate(tables["gear"]))
-        excit = tuple(self.build(Excitation, "excitation", i, t) for i, t in enumerate(tables["excitation"]))
-        cyls = tuple(self.build(Cylinder, "cylinder", i, t, self.cylinder_extra)
-                     for i, t in enumerate(tables["cylinder"]))
-        tds = tuple(self.build(TunedDamper, "tuned_damper", i, t, self.damper_extra)
-                    for i, t in enumerate(tables["tuned_damper"]))
-        couplings = tuple(self.build(Coupling, "coupling", i, t) for i, t in enumerate(tables["coupling"]))
-        vds = tuple(self.build(ViscousDamper, "viscous_damper", i, t)
-                    for i, t in enumerate(tables["viscous_damper"]))
-        loads = tuple(self.build(Load, "load", i, t) for i, t in enumerate(tables["load"]))
-        from vproto.model.machine import Mount
-
-        mounts = tuple(self.build(Mount, "mount", i, t) for i, t in enumerate(tables["mount"]))
         raw_analysis = doc.get("analysis", {})
         analysis = self.analysis(raw_analysis)
         if any(c.compressor is not None for c in cyls) and isinstance(raw_analysis, dict) \
@@ -207,9 +163,10 @@ class _Loader:
         from vproto.lumped.twin import assemble_machine
 
         machine = self.wrap(lambda: assemble_machine(
-            name=name, inertias=inertias, shafts=shafts, dampers=dampers, gears=gears,
-            excitations=excit, cylinders=cyls, tuned_dampers=tds, analysis=analysis, source=self.file,
-            loads=loads, mounts=mounts, couplings=couplings, viscous_dampers=vds,
+            name=name, inertias=inertias, shafts=built["shaft"], dampers=built["damper"], gears=built["gear"],
+            excitations=built["excitation"], cylinders=cyls, tuned_dampers=built["tuned_damper"], analysis=analysis,
+            source=self.file, loads=built["load"], mounts=built["mount"], couplings=built["coupling"],
+            viscous_dampers=built["viscous_damper"],
         ), {})
         if "governor" in doc:
             gov = self.governor(doc["governor"], machine)
@@ -222,42 +179,33 @@ class _Loader:
 
     def motor(self, table: Any):
         """``[motor]``: nameplate data (fitted to an equivalent circuit) or the circuit itself."""
-        from vproto.model.motor import CIRCUIT, MotorSpec
+        from vproto.model.motor import CIRCUIT
 
         if not isinstance(table, dict):
             raise self.err("model file", "motor", "a table [motor]", table)
         at = table.get("at")
         el = f"[motor] at '{at}'" if isinstance(at, str) and at.isprintable() else "[motor]"
-        kw = self.fields(MOTOR, table, el)
+        kw = self.read("motor", table, el)
         circuit = {k: kw.pop(k) for k in CIRCUIT if k in kw}
         if circuit and len(circuit) != len(CIRCUIT):
             missing = [k for k in CIRCUIT if k not in circuit]
             raise self.err(el, missing[0], f"all of the circuit fields {list(CIRCUIT)}", "<missing>")
         spec = self.wrap(lambda: MotorSpec(circuit=circuit or None, source=self.file, **kw), table)
-        try:
-            spec.params  # fit now: a bad nameplate is a model-file error
-        except ModelError:
-            raise
+        spec.params  # fit now: a bad nameplate is a model-file error
         return spec
 
     def scenario(self, index: int, table: dict):
-        from vproto.studies.scenarios import Scenario
-
         el = self.label("scenario", index, table)
-        kw = self.fields(SCENARIO, table, el)
+        kw = self.read("scenario", table, el)
         return self.wrap(lambda: Scenario(**kw), table)
 
     def governor(self, table: Any, machine: Machine):
         """``[governor]``: spring/damper (stiffness, damping), PI (kp, ki), or (frequency, damping_ratio)
         of the rigid train on the governor spring."""
-        from vproto.model.machine import Governor
-
         if not isinstance(table, dict):
             raise self.err("model file", "governor", "a table [governor]", table)
-        kw = self.fields(GOVERNOR, table, "[governor]")
-        kind = kw.pop("type", "spring")
-        if kind not in ("spring", "pi"):
-            raise self.err("[governor]", "type", "'spring' or 'pi'", kind)
+        kw = self.read("governor", table, "[governor]")
+        kw.pop("type", None)  # the keys given say which kind (checked above: "spring" or "pi")
         at = kw.pop("at", machine.flywheel)
         if at not in machine.node_names:
             raise self.err("[governor]", "at", f"one of the nodes {sorted(machine.node_names)}", at)
@@ -271,11 +219,6 @@ class _Loader:
         if g == "tuned":
             if a not in kw:
                 raise self.err("[governor]", a, "a governor frequency, e.g. '2 Hz'", "<missing>")
-            if not kw[a] > 0:
-                raise self.err("[governor]", a, "a positive governor frequency [Hz], e.g. '2 Hz'", table[a])
-            zeta = kw.get(b, 0.7)
-            if not 0 <= zeta <= 10:
-                raise self.err("[governor]", b, "a damping ratio from 0 to 10", table[b])
             from vproto.lumped.governor import tuned_governor
             from vproto.model.rigid_motion import rigid_motion
 
@@ -302,74 +245,22 @@ class _Loader:
         tail = f" (at '{at}')" if isinstance(at, str) and at.isprintable() else ""
         return f"[[{kind}]] #{index + 1}{tail}"
 
-    def fields(self, schema: dict[str, Field], table: dict, element: str) -> dict[str, Any]:
-        for key in table:
-            if key not in schema:
-                raise self.err(element, key, f"one of the fields {sorted(schema)}", key)
-        out: dict[str, Any] = {}
-        for key, f in schema.items():
-            if key not in table:
-                if f.required:
-                    raise self.err(element, key, f"a value (required field '{key}' is missing)", "<missing>")
-                if f.default is not None:
-                    out[key] = f.default
-                continue
-            out[key] = self.value(element, key, f.kind, table[key])
-        return out
+    def read(self, kind: str, table: dict, element: str) -> dict[str, Any]:
+        cls, extra = TABLES[kind]
+        return read(cls, table, element, file=self.file, extra=extra)
 
-    def value(self, element: str, key: str, kind: str, raw: Any) -> Any:
-        if kind == "str":
-            if not isinstance(raw, str) or not raw.strip():
-                raise self.err(element, key, "a non-empty string", raw)
-            if not raw.isprintable():  # names and prefixes end up in messages, file names and plots
-                raise self.err(element, key, "a string of printable characters (no newlines, tabs or other "
-                               "control characters)", raw)
-            return raw
-        if kind == "bool":
-            if not isinstance(raw, bool):
-                raise self.err(element, key, "true or false", raw)
-            return raw
-        if kind == "int":
-            if isinstance(raw, bool) or not isinstance(raw, int):
-                raise self.err(element, key, "an integer", raw)
-            return raw
-        if kind == "nodes2":
-            if not (isinstance(raw, list) and len(raw) == 2 and all(isinstance(x, str) for x in raw)):
-                raise self.err(element, key, 'two node names, e.g. ["a", "b"]', raw)
-            return tuple(raw)
-        if kind == "rpm3":
-            if not (isinstance(raw, list) and len(raw) == 3
-                    and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in raw)):
-                raise self.err(element, key, "[start, stop, step] in rev/min, e.g. [750, 6500, 250]", raw)
-            return tuple(float(x) for x in raw)
-        if kind == "quadratic_damping":  # N*m*s^2/rad^2 has the dimension of an inertia
-            try:
-                return to_si(raw, "inertia")
-            except ValueError:
-                raise self.err(element, key, "a quadratic coefficient [N*m*s^2/rad^2], a number or a string "
-                               "with a unit such as '0.2 N*m*s^2'", raw) from None
-        try:
-            return to_si(raw, kind)
-        except ValueError as exc:
-            raise self.err(element, key, str(exc), raw) from None
-
-    def build(self, cls: type, kind: str, index: int, table: dict,
-              extra: Callable[[dict, dict, str, int], None] | None = None):
+    def build(self, kind: str, index: int, table: dict):
         element = self.label(kind, index, table)
-        kw = self.fields(SCHEMA[kind], table, element)
-        if extra is not None:
-            extra(kw, table, element, index)
-        return self.wrap(lambda: cls(**kw), table)
+        kw = self.read(kind, table, element)
+        if kind == "cylinder":
+            self.cylinder_extra(kw, table, element, index)
+        elif kind == "tuned_damper":
+            kw.setdefault("name", f"{kw['at']}_damper_ring")
+        return self.wrap(lambda: TABLES[kind][0](**kw), table)
 
     def wrap(self, make: Callable[[], Any], table: dict):
         """Construct, re-raising element checks with this file and the value as written."""
-        try:
-            return make()
-        except ModelError as exc:
-            numeric = isinstance(exc.given, (int, float)) and not isinstance(exc.given, bool)
-            given = table.get(exc.field, exc.given) if (exc.field and numeric) else exc.given
-            raise ModelError(file=self.file, element=exc.element, field=exc.field,
-                             allowed=exc.allowed, given=given) from None
+        return made(make, table, self.file)
 
     def cylinder_extra(self, kw: dict, table: dict, element: str, index: int) -> None:
         kw.setdefault("name", f"cyl{index + 1}")
@@ -379,8 +270,6 @@ class _Loader:
             if comp:
                 raise self.err(element, next(iter(comp)), "this field only with load = \"compressor\"",
                                table[next(iter(comp))])
-        elif load != "compressor":
-            raise self.err(element, "load", "\"compressor\" (the only cylinder load besides pressure tables)", load)
         else:
             kw["compressor"] = self.compressor(comp, table, element)
             for key in ("pressure", "motored_pressure"):
@@ -402,23 +291,14 @@ class _Loader:
                            "exactly one of 'discharge_pressure' and 'pressure_ratio' with load = \"compressor\"",
                            "both" if "pressure_ratio" in kw else "neither")
         if "pressure_ratio" in kw:
-            ratio = kw.pop("pressure_ratio")
-            if not ratio > 1.0:
-                raise self.err(element, "pressure_ratio", "a pressure ratio > 1 (discharge / suction)",
-                               table["pressure_ratio"])
-            kw["discharge_pressure"] = ratio * kw["suction_pressure"]
+            kw["discharge_pressure"] = kw.pop("pressure_ratio") * kw["suction_pressure"]
         try:
-            return CompressorLoad(**kw)
-        except ModelError as exc:  # name the cylinder, show the value as written
-            numeric = isinstance(exc.given, (int, float)) and not isinstance(exc.given, bool)
-            given = table.get(exc.field, exc.given) if (exc.field and numeric) else exc.given
-            raise self.err(element, exc.field, exc.allowed, given) from None
-
-    def damper_extra(self, kw: dict, table: dict, element: str, index: int) -> None:
-        kw.setdefault("name", f"{kw['at']}_damper_ring")
+            return made(lambda: CompressorLoad(**kw), table, self.file)
+        except ModelError as exc:  # name the cylinder
+            raise self.err(element, exc.field, exc.allowed, exc.given) from None
 
     def analysis(self, table: Any) -> AnalysisSettings:
         if not isinstance(table, dict):
             raise self.err("model file", "analysis", "a table [analysis]", table)
-        kw = self.fields(ANALYSIS, table, "[analysis]")
+        kw = self.read("analysis", table, "[analysis]")
         return self.wrap(lambda: AnalysisSettings(**kw), table)

@@ -18,28 +18,20 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Optional
 
 from vproto.errors import ModelError, UnknownNameError, UsageError
+from vproto.model.fields import check, spec
 from vproto.model.rigid_motion import links, propagate
-from vproto.units import limit_text, within_limit
 
 if TYPE_CHECKING:  # pragma: no cover
     from vproto.model.motor import MotorSpec
     from vproto.model.pressure import PressureTables
-    from vproto.studies.scenarios import Scenario
+    from vproto.model.scenario import Scenario
 
 
 def _need(element: str, field: str, ok: bool, allowed: str, given: object) -> None:
+    """A relation between fields (each field's own range is its declaration's, see :mod:`vproto.model.fields`)."""
     if not ok:
         raise ModelError(file=None, element=element, field=field, allowed=allowed, given=given)
 
-
-def _pos(element: str, field: str, v: float, what: str, unit: str) -> None:
-    _need(element, field, isinstance(v, (int, float)) and within_limit(v, unit) and v > 0,
-          f"a positive {what} [{unit}], {limit_text(unit)}", v)
-
-
-def _nonneg(element: str, field: str, v: float, what: str, unit: str) -> None:
-    _need(element, field, isinstance(v, (int, float)) and within_limit(v, unit) and v >= 0,
-          f"a {what} >= 0 [{unit}], {limit_text(unit)}", v)
 
 # Plausibility bounds and sizes (see the README's "Limits" section)
 MIN_GEAR_RATIO = 1e-3  # |speed ratio| of one gear stage from 1/1000 to 1000
@@ -54,10 +46,11 @@ MAX_SPEEDS = 20_000  # speeds of one sweep (about 25 s of sweep on two cores)
 MIN_INERTIA = 1e-20  # [kg m^2]: below, stiffness / inertia overflows the eigensolver (a unit slip anyway)
 
 
-def _inertia(element: str, field: str, v: float, what: str) -> None:
-    _pos(element, field, v, what, "kg*m^2")
-    _need(element, field, v >= MIN_INERTIA, f"{'an' if what[0] in 'aeiou' else 'a'} {what} >= {MIN_INERTIA:g} "
-          "kg*m^2 (check the unit)", v)
+def _inertia(doc: str):
+    return spec("inertia", lo=MIN_INERTIA, hint="check the unit", doc=doc)
+
+
+_BETWEEN = "[a, b]: the two nodes it joins"
 
 
 __all__ = [
@@ -83,29 +76,26 @@ __all__ = [
 class Inertia:
     """A lumped rotating inertia (a node of the train)."""
 
-    name: str
-    inertia: float  # [kg m^2], > 0
+    name: str = spec("str", doc="node name")
+    inertia: float = _inertia("polar moment of inertia")
 
     def __post_init__(self) -> None:
-        _inertia(f"[[inertia]] '{self.name}'", "inertia", self.inertia, "inertia")
+        check(self, f"[[inertia]] '{self.name}'")
 
 
 @dataclass(frozen=True, kw_only=True)
 class Shaft:
     """Massless torsional spring with relative viscous damping between two nodes."""
 
-    name: str
-    between: tuple[str, str]
-    stiffness: float  # [N m/rad], > 0
-    damping: float = 0.0  # [N m s/rad], >= 0 (relative: acts on θ̇a − θ̇b)
-    allowable_torque: Optional[float] = None  # [N m], > 0: peak torque allowed (normal transients)
+    name: str = spec("str", doc="shaft name")
+    between: tuple[str, str] = spec("nodes", doc=_BETWEEN + "; torque k (θa − θb) + c (θ̇a − θ̇b)")
+    stiffness: float = spec("stiffness", positive=True, what="torsional stiffness")
+    damping: float = spec("damping", 0.0, lo=0.0, what="relative damping", doc="relative viscous damping")
+    allowable_torque: Optional[float] = spec("torque", None, positive=True,
+                                             doc="peak torque allowed in normal transients")
 
     def __post_init__(self) -> None:
-        el = f"[[shaft]] '{self.name}'"
-        _pos(el, "stiffness", self.stiffness, "torsional stiffness", "N*m/rad")
-        _nonneg(el, "damping", self.damping, "relative damping", "N*m*s/rad")
-        if self.allowable_torque is not None:
-            _pos(el, "allowable_torque", self.allowable_torque, "allowable torque", "N*m")
+        check(self, f"[[shaft]] '{self.name}'")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -117,10 +107,11 @@ class DamperShaft(Shaft):
     model files (``[[viscous_damper]]`` creates it, named ``<ring>_fluid``).
     """
 
+    stiffness: float = spec("stiffness", lo=0.0)
+    damping: float = spec("damping", positive=True, what="viscous damping")
+
     def __post_init__(self) -> None:
-        el = f"[[viscous_damper]] '{self.between[1]}'"
-        _nonneg(el, "stiffness", self.stiffness, "stiffness", "N*m/rad")
-        _pos(el, "damping", self.damping, "viscous damping", "N*m*s/rad")
+        check(self, f"[[viscous_damper]] '{self.between[1]}'")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -141,28 +132,27 @@ class Coupling:
     and the model-file loader resolve it, so in a :class:`Machine` it is set.
     """
 
-    name: str
-    between: tuple[str, str]
-    stiffness: float  # [N m/rad]
-    relative_damping: float  # ψ, >= 0
-    allowable_torque: float  # T_Kmax [N m]
-    allowable_fault_torque: Optional[float] = None  # T_Kmax2 [N m]
-    reference_frequency: Optional[float] = None  # [Hz]
+    name: str = spec("str", doc="coupling (and shaft) name")
+    between: tuple[str, str] = spec("nodes", doc=_BETWEEN)
+    stiffness: float = spec("stiffness", positive=True, what="torsional stiffness",
+                            doc="dynamic torsional stiffness")
+    relative_damping: float = spec("ratio", lo=0.0, what="relative damping psi",
+                                   doc="psi: damping energy per cycle / elastic energy")
+    allowable_torque: float = spec("torque", positive=True, what="allowable torque T_Kmax",
+                                   doc="T_Kmax: normal transients (start-up, resonance passing)")
+    allowable_fault_torque: Optional[float] = spec("torque", None, positive=True,
+                                                   what="allowable fault torque T_Kmax2",
+                                                   doc="T_Kmax2 (short circuit), >= T_Kmax")
+    reference_frequency: Optional[float] = spec("frequency", None, positive=True,
+                                                doc="where c = psi k / (2 pi w_ref) holds (default: first mode)")
 
     def __post_init__(self) -> None:
         el = f"[[coupling]] '{self.name}'"
-        _pos(el, "stiffness", self.stiffness, "torsional stiffness", "N*m/rad")
-        _nonneg(el, "relative_damping", self.relative_damping,
-                "relative damping psi (damping energy per cycle / elastic energy)", "1")
-        _pos(el, "allowable_torque", self.allowable_torque, "allowable torque T_Kmax", "N*m")
+        check(self, el)
         if self.allowable_fault_torque is not None:
-            _pos(el, "allowable_fault_torque", self.allowable_fault_torque, "allowable fault torque T_Kmax2",
-                 "N*m")
             _need(el, "allowable_fault_torque", self.allowable_fault_torque >= self.allowable_torque,
                   f"a fault torque T_Kmax2 >= allowable_torque T_Kmax = {self.allowable_torque:.6g} N*m",
                   self.allowable_fault_torque)
-        if self.reference_frequency is not None:
-            _pos(el, "reference_frequency", self.reference_frequency, "reference frequency", "Hz")
 
     def damping_at(self, reference_frequency: float) -> float:
         """Equivalent viscous damping ``ψ k / (2π ω_ref)`` [N m s/rad] at ``reference_frequency`` [Hz]."""
@@ -197,17 +187,14 @@ class ViscousDamper:
     against the housing), counted in ``rigid_body_modes``.
     """
 
-    name: str  # the ring node
-    at: str  # the housing node (an existing inertia)
-    ring_inertia: float  # [kg m^2]
-    damping: float  # [N m s/rad]
-    stiffness: float = 0.0  # [N m/rad]
+    name: str = spec("str", doc="the ring node (adds a node)")
+    at: str = spec("str", doc="the housing: an existing [[inertia]]")
+    ring_inertia: float = _inertia("inertia of the ring")
+    damping: float = spec("damping", positive=True, what="viscous damping", doc="ring to housing")
+    stiffness: float = spec("stiffness", 0.0, lo=0.0, doc="ring to housing")
 
     def __post_init__(self) -> None:
-        el = f"[[viscous_damper]] '{self.name}'"
-        _inertia(el, "ring_inertia", self.ring_inertia, "ring inertia")
-        _pos(el, "damping", self.damping, "viscous damping", "N*m*s/rad")
-        _nonneg(el, "stiffness", self.stiffness, "stiffness", "N*m/rad")
+        check(self, f"[[viscous_damper]] '{self.name}'")
 
     @property
     def shaft_name(self) -> str:
@@ -226,14 +213,12 @@ class Mount:
     flexibly mounted frame that carries a motor's stator reaction.  A node held only by
     mounts may stand apart from the train: it is a train of its own, grounded."""
 
-    at: str
-    stiffness: float  # [N m/rad], > 0
-    damping: float = 0.0  # [N m s/rad], >= 0
+    at: str = spec("str", doc="the node held")
+    stiffness: float = spec("stiffness", positive=True, what="mount stiffness", doc="to the ground")
+    damping: float = spec("damping", 0.0, lo=0.0, what="mount damping", doc="to the ground")
 
     def __post_init__(self) -> None:
-        el = f"[[mount]] at '{self.at}'"
-        _pos(el, "stiffness", self.stiffness, "mount stiffness", "N*m/rad")
-        _nonneg(el, "damping", self.damping, "mount damping", "N*m*s/rad")
+        check(self, f"[[mount]] at '{self.at}'")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -248,16 +233,15 @@ class Load:
     model does not contain it (the time-domain kernel applies the torque).
     """
 
-    at: str
-    constant: float = 0.0  # [N m]
-    linear: float = 0.0  # [N m s/rad]
-    quadratic: float = 0.0  # [N m s^2/rad^2]
+    at: str = spec("str", doc="the node loaded")
+    constant: float = spec("torque", 0.0, lo=0.0, what="friction torque",
+                           doc="T = -sign(w) (constant + linear |w| + quadratic w^2)")
+    linear: float = spec("damping", 0.0, lo=0.0, what="linear coefficient")
+    quadratic: float = spec("quadratic_damping", 0.0, lo=0.0, what="quadratic coefficient")
 
     def __post_init__(self) -> None:
         el = f"[[load]] at '{self.at}'"
-        _nonneg(el, "constant", self.constant, "friction torque", "N*m")
-        _nonneg(el, "linear", self.linear, "linear coefficient", "N*m*s/rad")
-        _nonneg(el, "quadratic", self.quadratic, "quadratic coefficient", "N*m*s^2/rad^2")
+        check(self, el)
         _need(el, "constant", self.constant > 0 or self.linear > 0 or self.quadratic > 0,
               "at least one of 'constant', 'linear', 'quadratic' > 0", "all zero")
 
@@ -281,30 +265,24 @@ class CompressorLoad:
     chambers at suction pressure.  See :mod:`vproto.model.compressor`.
     """
 
-    suction_pressure: float  # [Pa]
-    discharge_pressure: float  # [Pa]
-    polytropic_exponent: float = 1.3
-    clearance: float = 0.1  # fraction of swept volume
-    double_acting: bool = True
-    piston_rod_diameter: float = 0.0  # [m]
-    unloaded: bool = False
+    suction_pressure: float = spec("pressure", positive=True, what="absolute suction pressure",
+                                   doc='absolute; with load = "compressor"')
+    discharge_pressure: float = spec("pressure", positive=True, what="absolute discharge pressure",
+                                     doc="absolute (or: pressure_ratio)")
+    polytropic_exponent: float = spec("ratio", 1.3, lo=1.0, open_lo=True, hi=1.67)
+    clearance: float = spec("ratio", 0.1, lo=0.0, open_lo=True, hi=1.0, open_hi=True,
+                            what="clearance volume fraction", doc="fraction of each chamber's swept volume")
+    double_acting: bool = spec("bool", True, doc="false: the crank end is open")
+    piston_rod_diameter: float = spec("length", 0.0, lo=0.0, doc="for the crank-end area")
+    unloaded: bool = spec("bool", False, doc="true: suction valves held open (both chambers at suction)")
 
     def __post_init__(self) -> None:
         el = "[[cylinder]] compressor"
-        _pos(el, "suction_pressure", self.suction_pressure, "absolute suction pressure", "Pa")
-        _pos(el, "discharge_pressure", self.discharge_pressure, "absolute discharge pressure", "Pa")
+        check(self, el)
         _need(el, "discharge_pressure", self.discharge_pressure > self.suction_pressure,
               f"a discharge pressure above the suction pressure {self.suction_pressure:.6g} Pa "
               "(pressure_ratio > 1)", self.discharge_pressure)
-        n = self.polytropic_exponent
-        _need(el, "polytropic_exponent", isinstance(n, (int, float)) and math.isfinite(n) and 1.0 < n <= 1.67,
-              "a polytropic exponent 1 < n <= 1.67", n)
-        c = self.clearance
-        _need(el, "clearance", isinstance(c, (int, float)) and math.isfinite(c) and 0.0 < c < 1.0,
-              "a clearance volume fraction 0 < clearance < 1 (of the swept volume)", c)
-        _need(el, "double_acting", isinstance(self.double_acting, bool), "true or false", self.double_acting)
-        _need(el, "unloaded", isinstance(self.unloaded, bool), "true or false", self.unloaded)
-        _nonneg(el, "piston_rod_diameter", self.piston_rod_diameter, "piston rod diameter", "m")
+        n, c = self.polytropic_exponent, self.clearance
         # the re-expanding clearance gas must reach suction pressure before the bottom dead centre
         ratio = self.discharge_pressure / self.suction_pressure
         _need(el, "clearance", c * (ratio ** (1.0 / n) - 1.0) < 1.0,
@@ -320,26 +298,24 @@ class CompressorLoad:
 class Damper:
     """Absolute viscous damper from a node to a reference turning at the mean speed."""
 
-    at: str
-    damping: float  # [N m s/rad], >= 0
+    at: str = spec("str", doc="the node damped")
+    damping: float = spec("damping", lo=0.0, doc="to a reference turning at the mean speed")
 
     def __post_init__(self) -> None:
-        _nonneg(f"[[damper]] at '{self.at}'", "damping", self.damping, "damping", "N*m*s/rad")
+        check(self, f"[[damper]] at '{self.at}'")
 
 
 @dataclass(frozen=True, kw_only=True)
 class Gear:
     """Rigid gear mesh: ``θb = ratio · θa`` (ratio = speed of b / speed of a)."""
 
-    between: tuple[str, str]
-    ratio: float  # non-zero; negative for an external mesh if the user wants the sense reversed
+    between: tuple[str, str] = spec("nodes", doc=_BETWEEN)
+    ratio: float = spec("ratio", lo=MIN_GEAR_RATIO, hi=1.0 / MIN_GEAR_RATIO, magnitude=True,
+                        what="non-zero speed ratio (speed of b / speed of a)",
+                        doc="speed of b / speed of a (negative: the sense reversed)")
 
     def __post_init__(self) -> None:
-        ok = isinstance(self.ratio, (int, float)) and math.isfinite(self.ratio) and self.ratio != 0
-        _need(f"[[gear]] '{self.name}'", "ratio",
-              ok and MIN_GEAR_RATIO <= abs(self.ratio) <= 1.0 / MIN_GEAR_RATIO,
-              f"a non-zero speed ratio (speed of b / speed of a) with {MIN_GEAR_RATIO:g} <= |ratio| <= "
-              f"{1.0 / MIN_GEAR_RATIO:g}", self.ratio)
+        check(self, f"[[gear]] '{self.name}'")
 
     @property
     def name(self) -> str:
@@ -350,20 +326,15 @@ class Gear:
 class Excitation:
     """Harmonic torque ``amplitude · cos(order · θ + phase)`` at a node (θ: crank angle)."""
 
-    at: str
-    order: float  # per crank revolution, > 0
-    amplitude: float  # [N m]
-    phase: float = 0.0  # [rad]
+    at: str = spec("str", doc="the node excited")
+    order: float = spec("ratio", positive=True, hi=MAX_ORDER, what="order (per crank revolution)")
+    amplitude: float = spec("torque", what="torque amplitude",
+                            doc="amplitude·cos(order·θ + phase), θ the crank angle")
+    phase: float = spec("angle", 0.0, hi=MAX_PHASE, lo=0.0, magnitude=True)
 
     def __post_init__(self) -> None:
-        el = f"[[excitation]] at '{self.at}' order {self.order:g}" if isinstance(self.order, (int, float)) \
-            else f"[[excitation]] at '{self.at}'"
-        _pos(el, "order", self.order, "order (per crank revolution)", "1")
-        _need(el, "order", self.order <= MAX_ORDER, f"an order <= {MAX_ORDER:g}", self.order)
-        _need(el, "amplitude", isinstance(self.amplitude, (int, float)) and within_limit(self.amplitude, "N*m"),
-              f"a torque amplitude [N*m] {limit_text('N*m')}", self.amplitude)
-        _need(el, "phase", isinstance(self.phase, (int, float)) and math.isfinite(self.phase)
-              and abs(self.phase) <= MAX_PHASE, f"a phase within ±{math.degrees(MAX_PHASE):g} deg", self.phase)
+        check(self, f"[[excitation]] at '{self.at}' order {self.order:g}" if isinstance(self.order, (int, float))
+              else f"[[excitation]] at '{self.at}'")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -375,44 +346,33 @@ class Cylinder:
     is ``offset + pin_offset`` (crank axis to the line of the piston pin).
     """
 
-    name: str
-    at: str
-    bore: float  # [m]
-    throw: float  # crank radius r [m]
-    rod_length: float  # l [m], > throw + |e|
-    reciprocating_mass: float  # [kg]
-    tdc_angle: float  # [rad]
-    offset: float = 0.0  # [m]
-    pin_offset: float = 0.0  # [m]
-    damping: float = 0.0  # cylinder damping to the mean-speed reference [N m s/rad]
-    pressure: Optional["PressureTables"] = None
-    motored_pressure: Optional["PressureTables"] = None  # trace of a misfiring cylinder (time domain)
+    # plausibility bounds: a slip of the unit (km for mm, t for kg) is refused, every real engine passes
+    name: str = spec("str", doc="default cyl1, cyl2, ...", required=False)
+    at: str = spec("str", doc="the throw node")
+    bore: float = spec("length", positive=True, hi=MAX_BORE, hint="check the unit")
+    throw: float = spec("length", positive=True, hi=MAX_BORE, what="crank throw (radius)", hint="check the unit")
+    rod_length: float = spec("length", positive=True, hi=4 * MAX_BORE, hint="check the unit",
+                             doc="> throw + |offset + pin_offset|")
+    reciprocating_mass: float = spec("mass", lo=0.0, doc="piston + ~1/3 rod")
+    tdc_angle: float = spec("angle", lo=0.0, hi=MAX_PHASE, magnitude=True,
+                            doc="crank angle of this cylinder's firing TDC")
+    offset: float = spec("length", 0.0, lo=0.0, hi=MAX_BORE, magnitude=True,
+                         doc="cylinder offset; the kinematic offset is offset + pin_offset")
+    pin_offset: float = spec("length", 0.0, lo=0.0, hi=MAX_BORE, magnitude=True)
+    damping: float = spec("damping", 0.0, lo=0.0, what="cylinder damping",
+                          doc="at this throw, to the mean-speed reference (as [[damper]])")
+    pressure: Optional["PressureTables"] = spec("prefix", None, doc="tables PREFIX.<rpm> beside the model file")
+    motored_pressure: Optional["PressureTables"] = spec("prefix", None,
+                                                        doc="tables of a misfiring cylinder (time domain)")
     compressor: Optional[CompressorLoad] = None  # compressor cylinder: `pressure` is always built from it
 
     def __post_init__(self) -> None:
         el = f"[[cylinder]] '{self.name}'"
-        _pos(el, "bore", self.bore, "bore", "m")
-        _pos(el, "throw", self.throw, "crank throw (radius)", "m")
-        _pos(el, "rod_length", self.rod_length, "rod length", "m")
-        _nonneg(el, "reciprocating_mass", self.reciprocating_mass, "reciprocating mass", "kg")
-        _nonneg(el, "damping", self.damping, "cylinder damping", "N*m*s/rad")
-        # plausibility: a slip of the unit (km for mm, t for kg) is refused, every real engine passes
-        _need(el, "bore", self.bore <= MAX_BORE, f"a bore <= {MAX_BORE:g} m (the largest engines have about "
-              "1 m; check the unit)", self.bore)
-        _need(el, "throw", self.throw <= MAX_BORE, f"a crank throw <= {MAX_BORE:g} m (check the unit)", self.throw)
-        _need(el, "rod_length", self.rod_length <= 4 * MAX_BORE, f"a rod length <= {4 * MAX_BORE:g} m "
-              "(check the unit)", self.rod_length)
+        check(self, el)
         m_max = RECIPROCATING_DENSITY * self.bore ** 3
         _need(el, "reciprocating_mass", self.reciprocating_mass <= m_max,
               f"a reciprocating mass <= {m_max:.4g} kg for a {self.bore * 1e3:.4g} mm bore (a solid steel "
               "cylinder of the bore's diameter, 8 bores long; check the unit)", self.reciprocating_mass)
-        _need(el, "tdc_angle", isinstance(self.tdc_angle, (int, float)) and math.isfinite(self.tdc_angle)
-              and abs(self.tdc_angle) <= MAX_PHASE, f"an angle within ±{math.degrees(MAX_PHASE):g} deg "
-              "(one 720 deg cycle either way)", self.tdc_angle)
-        for name in ("offset", "pin_offset"):
-            v = getattr(self, name)
-            _need(el, name, isinstance(v, (int, float)) and math.isfinite(v) and abs(v) <= MAX_BORE,
-                  f"an offset within ±{MAX_BORE:g} m", v)
         e = abs(self.offset + self.pin_offset)
         _need(el, "rod_length", self.rod_length > self.throw + e,
               f"a rod longer than throw + |offset + pin_offset| = {self.throw + e:.6g} m",
@@ -456,24 +416,21 @@ class TunedDamper:
     tuned frequency ``sqrt(k / I_ring)``) in the time domain and damped modes.
     """
 
-    name: str  # the ring node's name
-    at: str
-    ring_inertia: float  # [kg m^2]
-    dynamic_magnifier: float  # M > 0
-    tuning_ratio: Optional[float] = None
-    stiffness: Optional[float] = None  # [N m/rad]
+    name: str = spec("str", doc="the ring node (adds a node); default <at>_damper_ring", required=False)
+    at: str = spec("str", doc="the hub node")
+    ring_inertia: float = _inertia("inertia of the ring")
+    dynamic_magnifier: float = spec("ratio", positive=True, what="dynamic magnifier (1/loss factor)",
+                                    doc="M: the rubber's loss factor is 1/M")
+    tuning_ratio: Optional[float] = spec("ratio", None, positive=True,
+                                         doc="ring frequency / first flexible mode without dampers (or: stiffness)")
+    stiffness: Optional[float] = spec("stiffness", None, positive=True, what="rubber stiffness")
 
     def __post_init__(self) -> None:
         el = f"[[tuned_damper]] '{self.name}'"
-        _inertia(el, "ring_inertia", self.ring_inertia, "ring inertia")
-        _pos(el, "dynamic_magnifier", self.dynamic_magnifier, "dynamic magnifier (1/loss factor)", "1")
         _need(el, "tuning_ratio", (self.tuning_ratio is None) != (self.stiffness is None),
               "exactly one of 'tuning_ratio' and 'stiffness'",
               "both" if self.tuning_ratio is not None else "neither")
-        if self.tuning_ratio is not None:
-            _pos(el, "tuning_ratio", self.tuning_ratio, "tuning ratio", "1")
-        else:
-            _pos(el, "stiffness", self.stiffness, "rubber stiffness", "N*m/rad")
+        check(self, el)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -486,14 +443,15 @@ class Governor:
     ``kp = damping`` and ``ki = stiffness``.
     """
 
-    at: str
-    stiffness: float  # [N m/rad] (PI: ki)
-    damping: float  # [N m s/rad] (PI: kp)
+    at: str = spec("str", doc="the governed node (default: the flywheel)", required=False)
+    stiffness: float = spec("stiffness", lo=0.0, what="governor stiffness (ki)", required=False,
+                            doc="spring to the driver (with damping)")
+    damping: float = spec("damping", lo=0.0, what="governor damping (kp)", required=False,
+                          doc="damper to the driver turning at the reference speed")
 
     def __post_init__(self) -> None:
         el = f"[governor] at '{self.at}'"
-        _nonneg(el, "stiffness", self.stiffness, "governor stiffness (ki)", "N*m/rad")
-        _nonneg(el, "damping", self.damping, "governor damping (kp)", "N*m*s/rad")
+        check(self, el)
         _need(el, "stiffness", self.stiffness > 0 or self.damping > 0,
               "a governor with stiffness (ki) or damping (kp) > 0", "both zero")
 
@@ -502,19 +460,23 @@ class Governor:
 class AnalysisSettings:
     """Report and analysis settings (``[analysis]`` table of the model file)."""
 
-    max_order: float = 12.0  # highest cylinder order analysed by default
-    harmonics_points: int = 720  # samples per 720 deg cycle for the harmonic analysis
-    nose: Optional[str] = None  # node whose motion is checked against the limit (default: first inertia)
-    flywheel: Optional[str] = None  # node for the speed variation (default: the largest inertia)
-    twist: Optional[tuple[str, str]] = None  # crank twist = θa − θb (default: nose, flywheel)
-    nose_limit: float = math.radians(0.15)  # [rad] per order
-    strokes: int = 4  # 4-stroke: cycle of 720 deg, half orders; 2-stroke: 360 deg
-    sweep_rpm: tuple[float, float, float] = (750.0, 6500.0, 250.0)  # start, stop (included), step [rev/min]
-    time_domain: bool = False  # `vproto run` adds the time-domain studies (comparison, run-up, misfire, rerun)
+    max_order: float = spec("ratio", 12.0, lo=0.5, hi=MAX_ORDER, what="highest order",
+                            doc="cylinder orders analysed by default: 0.5, 1, ... (2-stroke: from 1)")
+    harmonics_points: int = spec("int", 720, lo=64, hi=MAX_HARMONICS_POINTS,
+                                 doc="samples per cycle of the cylinder-torque harmonic analysis "
+                                     "(at least 4 per period of max_order)")
+    nose: Optional[str] = spec("str", None, doc="node checked against nose_limit (default: first inertia)")
+    flywheel: Optional[str] = spec("str", None, doc="node for the speed variation (default: largest inertia)")
+    twist: Optional[tuple[str, str]] = spec("nodes", None, doc="crank twist = θa − θb (default: nose, flywheel)")
+    nose_limit: float = spec("angle", math.radians(0.15), positive=True, what="amplitude limit", doc="per order")
+    strokes: int = spec("int", 4, choices=(2, 4), doc="4: 720 deg cycle, half orders; 2: 360 deg")
+    sweep_rpm: tuple[float, float, float] = spec("rpm3", (750.0, 6500.0, 250.0),
+                                                 doc="speeds of `vproto run` [rev/min], stop included")
+    time_domain: bool = spec("bool", False, doc="`vproto run` adds the time-domain studies")
 
     def __post_init__(self) -> None:
         el = "[analysis]"
-        _need(el, "strokes", self.strokes in (2, 4), "2 or 4", self.strokes)
+        check(self, el)
         lowest = 2.0 / self.strokes  # the cycle's fundamental: 0.5 (4-stroke) or 1 (2-stroke)
         _need(el, "max_order", isinstance(self.max_order, (int, float)) and math.isfinite(self.max_order)
               and lowest <= self.max_order <= MAX_ORDER,
@@ -525,7 +487,6 @@ class AnalysisSettings:
               and need_points <= self.harmonics_points <= MAX_HARMONICS_POINTS,
               f"an integer from {need_points} (4 samples per period of max_order {self.max_order:g}) to "
               f"{MAX_HARMONICS_POINTS}", self.harmonics_points)
-        _pos(el, "nose_limit", self.nose_limit, "amplitude limit", "rad")
         a, b, c = self.sweep_rpm
         _need(el, "sweep_rpm", all(math.isfinite(x) for x in (a, b, c)) and MIN_RPM <= a <= b <= MAX_RPM and c > 0,
               f"[start, stop, step] in rev/min with {MIN_RPM:g} <= start <= stop <= {MAX_RPM:g} and step > 0",

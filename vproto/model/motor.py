@@ -14,34 +14,46 @@ from functools import cached_property
 from typing import Optional
 
 from vproto.errors import ModelError
+from vproto.model.fields import Spec, check, check_value, spec
 
-__all__ = ["MotorSpec", "NAMEPLATE", "CIRCUIT"]
+__all__ = ["MotorSpec", "NAMEPLATE", "CIRCUIT", "CIRCUIT_FIELDS"]
 
 NAMEPLATE = ("rated_power", "rated_speed", "poles", "frequency", "voltage", "breakdown_torque_ratio",
              "locked_rotor_torque_ratio", "starting_current_ratio")
-CIRCUIT = ("stator_resistance", "rotor_resistance", "stator_leakage_inductance", "rotor_leakage_inductance",
-           "magnetizing_inductance")
+_CIRCUIT = "circuit value"
+#: the equivalent circuit (``MotorSpec.circuit``; in the file, keys of [motor] beside the nameplate)
+CIRCUIT_FIELDS = {
+    "stator_resistance": Spec("resistance", 0.0, open_lo=True, what=_CIRCUIT, doc="Rs (the circuit: all five)"),
+    "rotor_resistance": Spec("resistance", 0.0, open_lo=True, what=_CIRCUIT, doc="Rr"),
+    "stator_leakage_inductance": Spec("inductance", 0.0, open_lo=True, what=_CIRCUIT, doc="Lls"),
+    "rotor_leakage_inductance": Spec("inductance", 0.0, open_lo=True, what=_CIRCUIT, doc="Llr"),
+    "magnetizing_inductance": Spec("inductance", 0.0, open_lo=True, what=_CIRCUIT, doc="Lm"),
+}
+CIRCUIT = tuple(CIRCUIT_FIELDS)
+_NP = "nameplate (or give the circuit)"
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
 class MotorSpec:
     """Motor on node ``at``; SI (rated_speed in rad/s, frequency in Hz, voltage RMS line-to-line)."""
 
-    at: str
-    stator: Optional[str] = None  # node carrying the stator reaction (a mounted frame); None: the ground
-    model: str = "dq"
-    poles: int = 4
-    frequency: float = 50.0
-    voltage: float = 400.0
-    rated_power: Optional[float] = None
-    rated_speed: Optional[float] = None
-    breakdown_torque_ratio: Optional[float] = None
-    locked_rotor_torque_ratio: Optional[float] = None
-    starting_current_ratio: Optional[float] = None
-    efficiency: Optional[float] = None
-    power_factor: Optional[float] = None
-    rotor: str = "double"
-    circuit: Optional[dict] = field(default=None)  # Rs, Rr, Lls, Llr, Lm [ohm, H]
+    at: str = spec("str", doc="the rotor's node")
+    stator: Optional[str] = spec("str", None, doc="node carrying the stator reaction (a mounted frame); "
+                                                  "default: the ground")
+    model: str = spec("str", "dq", choices=("dq", "kloss"), doc="dq: flux linkages; kloss: steady torque-slip")
+    poles: int = spec("int", 4, lo=2, required=True, doc="even")
+    frequency: float = spec("frequency", 50.0, positive=True, what="line frequency", required=True)
+    voltage: float = spec("voltage", 400.0, positive=True, what="line voltage", required=True,
+                          doc="RMS line to line")
+    rated_power: Optional[float] = spec("power", None, positive=True, doc=_NP)
+    rated_speed: Optional[float] = spec("speed", None, positive=True, doc=_NP)
+    breakdown_torque_ratio: Optional[float] = spec("ratio", None, positive=True, doc=_NP + ", / rated torque")
+    locked_rotor_torque_ratio: Optional[float] = spec("ratio", None, positive=True, doc=_NP + ", / rated torque")
+    starting_current_ratio: Optional[float] = spec("ratio", None, positive=True, doc=_NP + ", / rated current")
+    efficiency: Optional[float] = spec("ratio", None, positive=True, hi=1.0, doc="optional nameplate data")
+    power_factor: Optional[float] = spec("ratio", None, positive=True, hi=1.0, doc="optional nameplate data")
+    rotor: str = spec("str", "double", choices=("single", "double"), what="cage", doc="cage of the fit")
+    circuit: Optional[dict] = field(default=None)  # CIRCUIT_FIELDS -> value [ohm, H]
     source: Optional[str] = None
 
     def __post_init__(self) -> None:
@@ -51,25 +63,18 @@ class MotorSpec:
             if not ok:
                 raise ModelError(file=self.source, element=el, field=fld, allowed=allowed, given=given)
 
-        need("model", self.model in ("dq", "kloss"), "'dq' or 'kloss'", self.model)
-        need("poles", isinstance(self.poles, int) and self.poles >= 2 and self.poles % 2 == 0,
-             "an even number of poles >= 2", self.poles)
-        need("frequency", self.frequency > 0, "a positive line frequency [Hz]", self.frequency)
-        need("voltage", self.voltage > 0, "a positive line voltage [V]", self.voltage)
-        need("rotor", self.rotor in ("single", "double"), "'single' or 'double' cage", self.rotor)
+        try:
+            check(self, el)
+            need("poles", self.poles % 2 == 0, "an even number of poles >= 2", self.poles)
+            for f, s in CIRCUIT_FIELDS.items() if self.circuit is not None else ():
+                check_value(s, f, self.circuit.get(f), el)
+        except ModelError as exc:
+            raise ModelError(file=self.source, element=el, field=exc.field, allowed=exc.allowed,
+                             given=exc.given) from None
         if self.circuit is None:
             for f in NAMEPLATE:
-                if f in ("poles", "frequency", "voltage"):
-                    continue
-                v = getattr(self, f)
-                need(f, v is not None, f"a value (nameplate data need {', '.join(NAMEPLATE)}, "
-                                       f"or give the circuit: {', '.join(CIRCUIT)})", "<missing>")
-                need(f, v > 0, "a positive value", v)
-        else:
-            for f in CIRCUIT:
-                v = self.circuit.get(f)
-                need(f, isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0 and v < float("inf"),
-                     "a positive circuit value (resistance [ohm], inductance [H])", v)
+                need(f, getattr(self, f) is not None, f"a value (nameplate data need {', '.join(NAMEPLATE)}, "
+                                                      f"or give the circuit: {', '.join(CIRCUIT)})", "<missing>")
 
     @cached_property
     def params(self):

@@ -1,0 +1,142 @@
+"""Fields declared once (vproto.model.fields): the loader, the checks, the errors and the README tables
+all come from each record's declarations, so they cannot drift apart."""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import pytest
+
+from vproto.assets import example_model
+from vproto.errors import ModelError
+from vproto.model import air_engine, fields, files
+from vproto.model.air_engine import AirEngine, loads_air_engine
+from vproto.model.fields import BEGIN, END, PLAIN, Spec, check_value, specs
+from vproto.model.files import loads_machine
+from vproto.model.machine import Inertia, Shaft
+from vproto.units import DIMENSIONS
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+AIR = example_model("air_engine").read_text()
+_AIR = {table: type(getattr(AirEngine(), attr)) for attr, table in air_engine.TABLE_OF.items()}
+
+
+def test_the_readme_tables_are_the_generated_ones():
+    text = README.read_text()
+    for name, body in fields.readme_blocks().items():
+        head = BEGIN.format(name)
+        assert head in text, f"README lacks the block {head}"
+        a = text.index(head) + len(head)
+        written = text[a:text.index(END, a)].strip("\n")
+        assert written == body, f"README block '{name}' is stale: run `python -m vproto.model.fields README.md`"
+
+
+def _all_tables():
+    for name, (cls, extra) in files.TABLES.items():
+        yield name, fields.keys(cls, extra)
+    for attr, table in air_engine.TABLE_OF.items():
+        cls = _AIR[table]
+        yield f"air_engine {table}", fields.keys(cls, air_engine.TIMING_FIELDS if cls is air_engine.Studies else None)
+
+
+@pytest.mark.parametrize("name,decl", list(_all_tables()), ids=[n for n, _ in _all_tables()])
+def test_every_key_has_a_known_kind_and_a_consistent_range(name, decl):
+    assert decl, name
+    for key, s in decl.items():
+        assert isinstance(s, Spec), (name, key)
+        assert s.kind in DIMENSIONS or s.kind in PLAIN, (name, key, s.kind)
+        assert s.kind != "list" or s.of in DIMENSIONS, (name, key)
+        assert s.lo <= s.hi, (name, key)
+        if not s.required and s.default is not None and s.default is not fields.REQUIRED and not s.choices \
+                and s.kind in DIMENSIONS:
+            check_value(s, key, s.default, name)  # a default inside its own range
+        assert s.allowed(key) and "\n" not in s.allowed(key)
+
+
+def _set(text: str, table: str, key: str, value: str) -> str:
+    """``text`` with ``key = value`` in ``[table]`` (replaced, or added after the header)."""
+    lines, sec, done = text.splitlines(), "", False
+    for i, line in enumerate(lines):
+        if line.startswith("["):
+            sec = line.split("]")[0] + "]"
+        elif sec == table and re.match(rf"{re.escape(key)}\s*=", line):
+            lines[i], done = f"{key} = {value}", True
+    if not done:
+        i = lines.index(next(x for x in lines if x.startswith(table)))
+        lines.insert(i + 1, f"{key} = {value}")
+    return "\n".join(lines) + "\n"
+
+
+def _outside(s: Spec) -> float:
+    if math.isfinite(s.hi):
+        return 2 * s.hi + 1
+    return s.lo if s.open_lo else s.lo - max(1.0, abs(s.lo))
+
+
+AIR_CASES = [(table, cls, key) for table, cls in _AIR.items() if table != "[valve.intake]"
+             for key, s in specs(cls).items() if s.in_file and s.kind in DIMENSIONS]
+
+
+@pytest.mark.parametrize("table,cls,key", AIR_CASES, ids=[f"{t}{k}" for t, _, k in AIR_CASES])
+def test_each_air_engine_range_is_the_declared_one(table, cls, key):
+    """A value just outside a field's declared range is refused by the loader, naming the table, the
+    field and the declared range, and so is the same value through the Python API."""
+    s = specs(cls)[key]
+    bad = _outside(s)
+    with pytest.raises(ModelError) as info:
+        loads_air_engine(_set(AIR, table, key, repr(bad)), file="e.toml")
+    exc = info.value
+    assert (exc.file, exc.element, exc.field) == ("e.toml", table, key), str(exc)
+    assert exc.allowed.startswith(s.allowed(key)), (exc.allowed, s.allowed(key))
+    assert exc.given == bad
+    attr = {v: k for k, v in air_engine.TABLE_OF.items()}[table]
+    with pytest.raises(ModelError) as info:
+        AirEngine().replace(**{f"{attr}.{key}": bad})
+    assert (info.value.field, info.value.allowed) == (key, exc.allowed)
+
+
+GOOD = """
+name = "two"
+[[inertia]]
+name = "a"
+inertia = 1.0
+[[inertia]]
+name = "b"
+inertia = 2.0
+[[shaft]]
+name = "s"
+between = ["a", "b"]
+stiffness = "3e5 N*m/rad"
+"""
+
+
+def test_file_and_python_give_one_message():
+    with pytest.raises(ModelError) as in_file:
+        loads_machine(GOOD.replace('"3e5 N*m/rad"', '"-3 N*m/rad"'), file="m.toml")
+    with pytest.raises(ModelError) as in_python:
+        Shaft(name="s", between=("a", "b"), stiffness=-3.0)
+    assert in_file.value.allowed == in_python.value.allowed == specs(Shaft)["stiffness"].allowed("stiffness")
+    assert str(in_file.value) == ("m.toml: [[shaft]] 's': field 'stiffness': expected a positive torsional "
+                                  "stiffness [N*m/rad], got '-3 N*m/rad'")
+    assert in_python.value.file is None
+
+
+def test_allowed_texts():
+    inertia = specs(Inertia)["inertia"]
+    assert inertia.allowed("inertia") == "a positive inertia >= 1e-20 kg*m^2 (check the unit)"
+    assert Spec("length", 0.0, 2.0, open_lo=True).allowed("bore") == "a bore > 0 and <= 2 m"
+    assert Spec("angle", 0.0, 4 * math.pi, magnitude=True).allowed("phase") == "a phase within ±720 deg"
+    assert Spec("ratio", 0.0, 10.0).allowed("damping_ratio") == "a damping ratio from 0 to 10"
+    assert Spec("str", choices=("dq", "kloss")).allowed("model") == '"dq" or "kloss"'
+    with pytest.raises(ModelError, match=r"at most 1e\+09 kg\*m\^2 in magnitude"):
+        Inertia(name="x", inertia=1e300)
+
+
+def test_unknown_and_missing_keys_name_the_declared_ones():
+    with pytest.raises(ModelError) as info:
+        loads_machine(GOOD + "colour = 1\n")
+    assert info.value.allowed == f"one of the fields {sorted(files.SCHEMA['shaft'])}"
+    with pytest.raises(ModelError, match="required field 'between' is missing"):
+        loads_machine(GOOD.replace('between = ["a", "b"]\n', ""))
