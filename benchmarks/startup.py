@@ -32,7 +32,7 @@ import mujoco
 
 import vproto
 from vproto.mujoco.build import build_spec
-from vproto.studies.scenarios import Scenario, _controllers, _prepared
+from vproto.studies.scenarios import Scenario, scenario_controllers, prepared_machine
 from vproto.sim.runtime import SimConfig, simulate
 
 
@@ -43,9 +43,9 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     machine = vproto.load_machine(vproto.example_model("compressor_startup"))
     sc = Scenario(name="bench", kind="start", loaded=True, duration=args.duration)
-    m = _prepared(machine, sc)
+    m = prepared_machine(machine, sc)
     cfg = SimConfig(rpm=0.0, duration=sc.duration, start="rest", timestep=sc.timestep)
-    ctrl = _controllers(m, sc, None)
+    ctrl = scenario_controllers(m, sc, None)
     simulate(m, cfg, controllers=ctrl)  # warm-up: numba compile, caches
 
     build = build_spec(m, timestep=sc.timestep, integrator="RK4", driver=True)

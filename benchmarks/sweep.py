@@ -135,12 +135,10 @@ def main(argv: list[str] | None = None) -> int:
     # the same excitation for openTorsion, computed once outside its timing
     loads = [excitation_vectors(machine, r, orders) for r in rpm]
 
-    from vproto.lumped.excitation import _cylinder_spectra
-    from vproto.lumped.twin import _cached_twin
+    from vproto.lumped.sweep import clear_caches
 
     def cold():  # first sweep of a machine: twin, eigenbasis and spectra built from scratch
-        _cylinder_spectra.cache_clear()
-        _cached_twin.cache_clear()
+        clear_caches()
         return sweep(machine, rpm)
 
     fns = {

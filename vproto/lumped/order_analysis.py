@@ -11,96 +11,17 @@ up what is left of the slow governor mode), so an order-n component
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Sequence
+from typing import Sequence
 
 import numpy as np
 
-from vproto.errors import ModelError, UnknownNameError
+from vproto.errors import ModelError
 from vproto.model.machine import Machine
+from vproto.results.orders import SPEED_TOLERANCE, OrderResult  # the result class lives in the results layer
 from vproto.results.sim import SimResult
-from vproto.lumped.sweep import order_key
-from vproto.units import RPM_PER_RAD_S, RAD2DEG
-
-if TYPE_CHECKING:  # pragma: no cover
-    from matplotlib.figure import Figure
+from vproto.units import RPM_PER_RAD_S
 
 __all__ = ["OrderResult", "order_analysis", "settling_cycles", "SPEED_TOLERANCE"]
-
-SPEED_TOLERANCE = 1e-3  # a measured mean speed further than this from the request is reported
-
-
-@dataclass(frozen=True, eq=False)
-class OrderResult:
-    """Order phasors of one steady-state run (``Re(X e^{i n θ_ref})``)."""
-
-    machine_name: str
-    rpm: float  # mean speed of the crank (the first node) over the window, measured [rev/min]
-    orders: tuple[float, ...]
-    node_names: tuple[str, ...]
-    shaft_names: tuple[str, ...]
-    response: np.ndarray  # (n_orders, n_nodes) [rad]
-    shaft_torque: np.ndarray  # (n_orders, n_shafts) [N m]
-    cycles: int  # whole cycles analysed
-    discarded_cycles: int  # start-up cycles left out
-    window: tuple[float, float]  # [s]
-    requested_rpm: float = float("nan")  # the driver's (reference) speed [rev/min]
-    warnings: tuple[str, ...] = ()
-
-    def amplitude_deg(self, node: str, order: float | None = None) -> np.ndarray | float:
-        a = np.abs(self.response[:, self.node_names.index(node)]) * RAD2DEG
-        return a if order is None else float(a[self._k(order)])
-
-    def shaft_torque_nm(self, shaft: str, order: float | None = None) -> np.ndarray | float:
-        a = np.abs(self.shaft_torque[:, self.shaft_names.index(shaft)])
-        return a if order is None else float(a[self._k(order)])
-
-    def _k(self, order: float) -> int:
-        for k, o in enumerate(self.orders):
-            if abs(o - order) < 1e-9:
-                return k
-        raise UnknownNameError(f"order {order:g} not analysed; orders are {[order_key(o) for o in self.orders]}")
-
-    def to_dict(self) -> dict:
-        """The JSON contract of ``vproto simulate --json``."""
-        amp = np.abs(self.response) * RAD2DEG
-        tq = np.abs(self.shaft_torque)
-        return {
-            "rpm": self.requested_rpm,
-            "mean_rpm": self.rpm,
-            "amplitude_deg": {n: {order_key(o): float(amp[k, i]) for k, o in enumerate(self.orders)}
-                              for i, n in enumerate(self.node_names)},
-            "shaft_torque_nm": {s: {order_key(o): float(tq[k, i]) for k, o in enumerate(self.orders)}
-                                for i, s in enumerate(self.shaft_names)},
-            "cycles_used": self.cycles,
-            "cycles_discarded": self.discarded_cycles,
-            "window_s": list(self.window),
-            "warnings": list(self.warnings),
-        }
-
-    def to_json(self, path=None) -> str:
-        from vproto.io import json_text, write_text_atomic
-
-        text = json_text(self.to_dict(), indent=2)
-        if path is not None:
-            write_text_atomic(path, text + "\n")
-        return text
-
-    def plot(self, node: str | None = None) -> "Figure":
-        """Bar chart of the order amplitudes of a node."""
-        from matplotlib.figure import Figure
-
-        node = node or self.node_names[0]
-        fig = Figure(figsize=(9, 4.5), dpi=110, layout="constrained")
-        ax = fig.subplots()
-        ax.bar([order_key(o) for o in self.orders], self.amplitude_deg(node), color="tab:blue")
-        ax.set_xlabel("order [per revolution]")
-        ax.set_ylabel(f"{node} amplitude [deg]")
-        ax.set_title(f"{self.machine_name}: order amplitudes at {self.rpm:.0f} rev/min "
-                     f"({self.cycles} cycles after {self.discarded_cycles})")
-        ax.grid(True, axis="y", alpha=0.3)
-        return fig
-
 
 def settling_cycles(machine: Machine, rpm: float, *, decay: float = 0.01) -> int:
     """Whole cycles for the slowest transient of a constant-speed run to decay to ``decay``.
@@ -182,4 +103,5 @@ def order_analysis(result: SimResult, machine: Machine, *, orders: Sequence[floa
         node_names=tuple(nodes), shaft_names=tuple(s.name for s in machine.shafts),
         response=X[:, :len(nodes)], shaft_torque=X[:, len(nodes):], cycles=n, discarded_cycles=total - n,
         window=(float(result.time[sl][0]), float(result.time[sl][-1])), requested_rpm=rpm, warnings=tuple(notes),
+        meta={"model": machine.name, "run": {k: meta[k] for k in ("timestep", "integrator") if k in meta}},
     )

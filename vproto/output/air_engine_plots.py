@@ -8,19 +8,21 @@ from typing import TYPE_CHECKING, Sequence
 import numpy as np
 from matplotlib.figure import Figure
 from vproto.errors import UsageError
+from vproto.output.figures import DPI as FIGURE_DPI, new_figure
 
 if TYPE_CHECKING:  # pragma: no cover
-    from vproto.sim.air_engine import AirEngineResult
+    from vproto.results.air_engine import AirEngineResult
+    from vproto.results.study import StudyResult
 
-__all__ = ["result_figure", "overview", "pv_diagram", "p_theta", "flywheel_figure", "timing_figure",
+__all__ = ["result_figure", "study_figure", "overview", "pv_diagram", "p_theta", "flywheel_figure", "timing_figure",
            "impact_figure", "rise_figure", "compare_runs"]
 
-DPI = 100
+DPI = FIGURE_DPI  # the one resolution of every figure (vproto.output.figures)
 DEG = 180.0 / math.pi
 
 
 def _fig(rows=1, cols=1, size=(9.0, 5.5)):
-    fig = Figure(figsize=size, dpi=DPI, layout="constrained")
+    fig = new_figure(size)
     axs = fig.subplots(rows, cols, squeeze=False)
     return fig, axs
 
@@ -135,6 +137,28 @@ def p_theta(r: "AirEngineResult") -> Figure:
         x.set_xlim(0, 360)
         x.set_xticks(range(0, 361, 45))
     return fig
+
+
+def study_figure(study: "StudyResult") -> Figure:
+    """The figure of an air-engine study: flywheel (start-ups, fluctuation fit), timing (main effects),
+    preload (impact force), rise (efficiency and impact force against the rise angle)."""
+    kind = study.study
+    if kind == "flywheel":
+        return flywheel_figure(study.rows, study["fit"])
+    if kind == "preload":
+        return impact_figure(study.rows)
+    if kind == "rise":
+        return rise_figure(study.rows)
+    if kind == "timing":
+        units = study["factor_units"]
+        names = list(units)
+        eff = {}
+        for name in names:
+            means = study["effects"].means[name]
+            lv = sorted(means)
+            eff[name] = ([v * units[name][1] for v in lv], [means[v] for v in lv])
+        return timing_figure(eff, names, [units[n][0] for n in names])
+    raise UsageError(f"study kind: expected one of ['flywheel', 'preload', 'rise', 'timing'], got {kind!r}")
 
 
 def flywheel_figure(rows: Sequence[dict], fit: dict) -> Figure:

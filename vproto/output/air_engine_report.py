@@ -24,18 +24,12 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from vproto.output import air_engine_plots as plots
+from vproto.output.figures import save_figure
 from vproto.model.air_engine import AirEngine
 from vproto.studies.air_engine import FACTOR_UNITS, SOURCE
 from vproto.units import RPM_PER_RAD_S
 
 __all__ = ["air_engine_report", "timing_report"]
-
-
-def _save(fig, path: Path) -> None:
-    from vproto.io import write_atomic
-
-    write_atomic(path, lambda p: fig.savefig(p, format="png", dpi=110))
 
 
 def _say(progress: bool):
@@ -104,9 +98,9 @@ def air_engine_report(engine: AirEngine, out: Path, *, progress: bool = True, ex
     r = simulate(eng, progress=progress)
     s = r.steady()
     r.save(out / "startup.npz")
-    _save(r.plot("overview"), out / "startup.png")
-    _save(r.plot("pv"), out / "pv.png")
-    _save(r.plot("ptheta"), out / "ptheta.png")
+    save_figure(r.plot("overview"), out / "startup.png")
+    save_figure(r.plot("pv"), out / "pv.png")
+    save_figure(r.plot("ptheta"), out / "ptheta.png")
     record_run(r, out / "startup.rrd")
     summary: dict[str, Any] = {"model": engine.name, "source_file": engine.source, **r.summary()}
     summary["validation"] = {
@@ -117,17 +111,17 @@ def air_engine_report(engine: AirEngine, out: Path, *, progress: bool = True, ex
     }
     say(f"{engine.name}: flywheel study, {len(st.flywheel_inertias)} start-ups")
     fw = flywheel_study(eng, out / "cases" / "flywheel", **kw)
-    _save(plots.flywheel_figure(fw["rows"], fw["fit"]), out / "flywheel.png")
+    save_figure(fw.plot(), out / "flywheel.png")
     summary["flywheel"] = {"rows": [{k: v for k, v in row.items() if not k.startswith("cycle_")}
                                     for row in fw["rows"]], "fluctuation_fit": fw["fit"]}
     say(f"{engine.name}: spring preload study (rise/return 15 deg, 1 MPa)")
     pre = preload_study(engine, out / "cases" / "preload", **kw)
-    _save(plots.impact_figure(pre), out / "impact.png")
+    save_figure(pre.plot(), out / "impact.png")
     say(f"{engine.name}: rise-angle study")
     rise = rise_study(engine, out / "cases" / "rise", **kw)
-    _save(plots.rise_figure(rise), out / "rise.png")
-    summary["preload"] = pre
-    summary["rise"] = rise
+    save_figure(rise.plot(), out / "rise.png")
+    summary["preload"] = list(pre.rows)
+    summary["rise"] = list(rise.rows)
     manifest.use(_records(flywheel_cases(eng), out / "cases" / "flywheel")
                  + _records(preload_cases(engine), out / "cases" / "preload")
                  + _records(rise_cases(engine), out / "cases" / "rise"))
@@ -168,13 +162,7 @@ def _timing_block(engine: AirEngine, out: Path, manifest, *, executor: str = "lo
     say(f"{engine.name}: valve-timing study, orthogonal array over {n} factors")
     t = timing_study(engine, Path(out) / "cases" / "timing", executor=executor, workers=workers, client=client,
                      progress=progress)
-    names = list(engine.studies.levels)
-    eff = {}
-    for name in names:
-        means = t["effects"].means[name]
-        lv = sorted(means)
-        eff[name] = ([v * FACTOR_UNITS[name][1] for v in lv], [means[v] for v in lv])
-    _save(plots.timing_figure(eff, names, [FACTOR_UNITS[n][0] for n in names]), Path(out) / "timing.png")
+    save_figure(t.plot(), Path(out) / "timing.png")
     best = t["results"][t["best_run"]]
 
     def conv(row):

@@ -20,6 +20,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter
 
+from vproto.output.figures import DPI as FIGURE_DPI, new_figure
 from vproto.units import RAD2DEG
 from vproto.errors import UnknownNameError, UsageError
 
@@ -43,7 +44,7 @@ __all__ = [
 ]
 
 FIGSIZE = (9.0, 5.5)
-DPI = 120
+DPI = FIGURE_DPI  # the one resolution of every figure (vproto.output.figures)
 RPM_LABEL = "engine speed [rev/min]"
 TOTAL_STYLE = {"color": "black", "lw": 2.6, "zorder": 5}
 LIMIT_STYLE = {"color": "red", "ls": "--", "lw": 1.6, "zorder": 6}
@@ -62,7 +63,7 @@ def _fmt_order(o: float) -> str:
 
 
 def _new_figure(figsize=FIGSIZE) -> Figure:
-    return Figure(figsize=figsize, dpi=DPI, layout="constrained")
+    return new_figure(figsize)
 
 
 def _axes(ax: "Axes | None", figsize=FIGSIZE) -> "tuple[Figure, Axes]":

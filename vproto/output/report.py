@@ -22,20 +22,16 @@ from typing import Sequence
 import numpy as np
 
 from vproto.io import (
-    ReportManifest, file_sha256, json_text, output_folder, safe_name, write_atomic, write_text_atomic,
+    ReportManifest, file_sha256, json_text, output_folder, safe_name, write_text_atomic,
 )
 from vproto.lumped.twin import LumpedTwin
+from vproto.output.figures import save_figure
 from vproto.model.machine import Machine
 from vproto.model.files import load_machine
 from vproto.lumped.sweep import SweepResult, order_key, parse_rpm_range, sweep
 from vproto.units import RAD2DEG
 
 __all__ = ["run_report", "model_summary"]
-
-
-def _save(fig, path: Path) -> None:
-    write_atomic(path, lambda p: fig.savefig(p, format="png", dpi=120))
-    fig.clear()
 
 
 def _max_with_rpm(values: np.ndarray, rpm: np.ndarray) -> dict:
@@ -131,15 +127,15 @@ def run_report(models: Sequence[str | Path] | None, out: Path, *, progress: bool
         mj.to_json(folder / "modes_mujoco.json")
         result.to_json(folder / "sweep.json")
         result.to_csv(folder / "sweep.csv")
-        _save(plots.plot_nose_motion(result), folder / "nose_motion.png")
-        _save(plots.plot_twist(result), folder / "crank_twist.png")
-        _save(plots.plot_flywheel_speed(result), folder / "flywheel_speed.png")
-        _save(plots.plot_campbell(result, rpm_range=(float(rpm[0]), float(rpm[-1])),
+        save_figure(plots.plot_nose_motion(result), folder / "nose_motion.png")
+        save_figure(plots.plot_twist(result), folder / "crank_twist.png")
+        save_figure(plots.plot_flywheel_speed(result), folder / "flywheel_speed.png")
+        save_figure(plots.plot_campbell(result, rpm_range=(float(rpm[0]), float(rpm[-1])),
                                   orders=[o for o in result.orders if float(o).is_integer()]),
               folder / "campbell.png")
-        _save(plots.plot_mode_shapes(modes, n=min(4, len(modes.modes)), node_order=list(machine.train_order)),
+        save_figure(plots.plot_mode_shapes(modes, n=min(4, len(modes.modes)), node_order=list(machine.train_order)),
               folder / "mode_shapes.png")
-        _save(plots.plot_sweep(result), folder / "sweep_summary.png")
+        save_figure(plots.plot_sweep(result), folder / "sweep_summary.png")
         block = model_summary(machine, modes, result, mj)
         block["folder"] = folder.name
         if getattr(machine, "motor", None) is not None and getattr(machine, "scenarios", ()):
@@ -156,8 +152,8 @@ def run_report(models: Sequence[str | Path] | None, out: Path, *, progress: bool
         "models": {s["model"]: s for s in summaries},
     }
     if len(summaries) >= 2:
-        _save(plots.plot_comparison(sweeps, quantity="twist", orders=(4, 6, 8)), out / "comparison_twist.png")
-        _save(plots.plot_comparison(sweeps, quantity="nose", orders=(4, 6, 8)), out / "comparison_nose.png")
+        save_figure(plots.plot_comparison(sweeps, quantity="twist", orders=(4, 6, 8)), out / "comparison_twist.png")
+        save_figure(plots.plot_comparison(sweeps, quantity="nose", orders=(4, 6, 8)), out / "comparison_nose.png")
         summary["comparison"] = [_compare(summaries[0], s) for s in summaries[1:]]
         summary["comparison_plots"] = ["comparison_twist.png", "comparison_nose.png"]
     write_text_atomic(out / "summary.json", json_text(summary, indent=2) + "\n")
@@ -181,21 +177,21 @@ def scenario_report(machine: Machine, folder: Path, *, say=lambda msg: None) -> 
         res = run_scenario(machine, sc)
         block = res.summary()
         base = safe_name(sc.name)
-        _save(res.plot(), folder / f"{base}_torques.png")
+        save_figure(res.plot(), folder / f"{base}_torques.png")
         block["plots"] = [f"scenarios/{base}_torques.png"]
         if coupling is not None:
             spec = safe_name(f"{sc.name}_{coupling}_spectrogram")
-            _save(res.spectrogram(coupling), folder / f"{spec}.png")
+            save_figure(res.spectrogram(coupling), folder / f"{spec}.png")
             block["plots"].append(f"scenarios/{spec}.png")
             block["coupling_torque_content"] = res.band_energy(coupling)
         res.result.save(folder / f"{base}.npz")
         if sc.kind == "start" and not any(b.get("recording") for b in out["scenarios"]):
             from vproto.mujoco.build import build_spec
             from vproto.output.recording import record_simulation
-            from vproto.studies.scenarios import _prepared
+            from vproto.studies.scenarios import prepared_machine
 
             meta = res.result.meta  # the motor's flux states are activations, not positions: same qpos
-            build = build_spec(_prepared(machine, sc), timestep=meta["timestep"], integrator=meta["integrator"],
+            build = build_spec(prepared_machine(machine, sc), timestep=meta["timestep"], integrator=meta["integrator"],
                                driver=True)
             record_simulation(res.result, build, folder / f"{base}.rrd")
             block["recording"] = f"scenarios/{base}.rrd"
@@ -223,7 +219,7 @@ def time_domain_report(machine: Machine, modes, folder: Path, *, say=lambda msg:
     out: dict = {}
     say("    steady state at " + ", ".join(f"{r:.0f}" for r in TD_SPEEDS) + " rev/min vs the sweep")
     cmp = studies.compare_with_sweep(machine, TD_SPEEDS)
-    _save(cmp.plot(), folder / "time_vs_frequency.png")
+    save_figure(cmp.plot(), folder / "time_vs_frequency.png")
     write_text_atomic(folder / "time_vs_frequency.md", cmp.markdown() + "\n")
     out["time_vs_frequency"] = {"table": cmp.table(), "cycles_used": list(cmp.cycles),
                                 "plot": "time_domain/time_vs_frequency.png"}
@@ -232,13 +228,13 @@ def time_domain_report(machine: Machine, modes, folder: Path, *, say=lambda msg:
     end = round(1.08 * 60 * f1 / 4 / 250) * 250  # above the order-4 crossing
     say(f"    run-up {start:.0f} -> {end:.0f} rev/min through orders 8, 6, 4 x {f1:.0f} Hz")
     ru = studies.run_up(machine, start, end, ramp_time=2.5)
-    _save(ru.plot(), folder / "run_up.png")
+    save_figure(ru.plot(), folder / "run_up.png")
     out["run_up"] = {"rpm": [start, end], "ramp_time_s": 2.5, "peaks": ru.peaks(), "plot": "time_domain/run_up.png"}
     cyl = machine.cylinders[1].name if len(machine.cylinders) > 1 else machine.cylinders[0].name
     if all(c.motored_pressure is not None for c in machine.cylinders if c.name == cyl):
         say(f"    misfire of {cyl} at 3000 rev/min")
         mf = studies.misfire(machine, 3000.0, cyl)
-        _save(mf.plot(), folder / "misfire.png")
+        save_figure(mf.plot(), folder / "misfire.png")
         out["misfire"] = {**mf.summary(), "plot": "time_domain/misfire.png"}
     say("    rerun recordings (steady run at 3000 rev/min, mode shapes)")
     run = simulate(machine, SimConfig(rpm=3000.0, cycles=4))

@@ -17,13 +17,13 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Iterable, Sequence
+from typing import TYPE_CHECKING, ClassVar, Iterable, Sequence
 
 import numpy as np
 
 from vproto.io import write_atomic
-from vproto.units import RPM_PER_RAD_S
 from vproto.errors import UnknownNameError, UsageError
+from vproto.results.base import Result, json_ready
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
@@ -37,8 +37,11 @@ def label(kind: str, element: str, quantity: str) -> str:
 
 
 @dataclass(frozen=True, eq=False)
-class SimResult:
-    """Sampled signals of one simulation run."""
+class SimResult(Result):
+    """Sampled signals of one simulation run (the result protocol: :class:`vproto.results.base.Result`)."""
+
+    KIND: ClassVar[str] = "sim"
+    PLOT: ClassVar[str] = "vproto.output.time_plots:plot_time_history"
 
     time: np.ndarray  # (n,) [s]
     data: np.ndarray  # (n, m), time first
@@ -51,6 +54,7 @@ class SimResult:
         if self.data.shape != (self.time.size, len(self.labels)) or len(self.units) != len(self.labels):
             raise UsageError(f"SimResult: data {self.data.shape} does not match time ({self.time.size}) "
                              f"and labels ({len(self.labels)}) / units ({len(self.units)})")
+        self._stamp()
 
     def health(self) -> dict:
         """Largest constraint residuals of the run: ``loop_residual_m`` (slider-crank loops) and
@@ -82,23 +86,18 @@ class SimResult:
         return SimResult(self.time[keep], self.data[keep], self.labels, self.units, dict(self.meta),
                          None if self.qpos is None else self.qpos[keep])
 
-    # ----- persistence
-    def save(self, path: str | Path) -> Path:
-        """Write an ``.npz`` (atomically) that :meth:`load` reads back exactly."""
-        def writer(p: Path) -> None:
-            extra = {} if self.qpos is None else {"qpos": self.qpos}
-            with open(p, "wb") as fh:
-                np.savez_compressed(fh, time=self.time, data=self.data,
-                                    labels=np.array(self.labels), units=np.array(self.units),
-                                    meta=np.array(json.dumps(self.meta, default=str)), **extra)
-        return write_atomic(path, writer)
-
+    # ----- persistence (Result.save / Result.load: arrays time, data, qpos; labels, units, meta in the header)
     @classmethod
-    def load(cls, path: str | Path) -> "SimResult":
-        with np.load(path, allow_pickle=False) as z:
-            return cls(time=z["time"], data=z["data"], labels=tuple(str(x) for x in z["labels"]),
-                       units=tuple(str(x) for x in z["units"]), meta=json.loads(str(z["meta"])),
-                       qpos=z["qpos"] if "qpos" in z.files else None)
+    def _load_legacy(cls, path, z) -> "SimResult":
+        """A file of vproto before the result protocol (entries time, data, labels, units, meta, qpos)."""
+        return cls(time=z["time"], data=z["data"], labels=tuple(str(x) for x in z["labels"]),
+                   units=tuple(str(x) for x in z["units"]), meta=json.loads(str(z["meta"])),
+                   qpos=z["qpos"] if "qpos" in z.files else None)
+
+    def to_dict(self) -> dict:
+        """Time-first signals as JSON: ``time``, ``signals`` {label: values}, ``units`` {label: unit}, ``meta``."""
+        return {"time": self.time.tolist(), "signals": {n: self.data[:, j].tolist() for j, n in enumerate(self.labels)},
+                "units": dict(zip(self.labels, self.units)), "meta": json_ready(self.meta)}
 
     def to_csv(self, path: str | Path | None = None, signals: Sequence[str] | None = None) -> str:
         names = list(signals or self.labels)
@@ -111,23 +110,6 @@ class SimResult:
         return text
 
     def plot(self, signals: Iterable[str] | None = None) -> "Figure":
-        """One axis per quantity type (shared time axis)."""
-        from matplotlib.figure import Figure
+        """One axis per quantity type (shared time axis): :func:`vproto.output.time_plots.plot_time_history`."""
+        return Result.plot(self, signals)
 
-        names = list(signals) if signals is not None else (
-            self.select("node/*/speed") + self.select("shaft/*/torque"))
-        groups: dict[str, list[str]] = {}
-        for n in names:
-            groups.setdefault(n.rsplit("/", 1)[-1], []).append(n)
-        fig = Figure(figsize=(10, 2.6 * max(1, len(groups))), dpi=110, layout="constrained")
-        axes = fig.subplots(len(groups) or 1, 1, sharex=True, squeeze=False)[:, 0]
-        for ax, (q, members) in zip(axes, groups.items()):
-            scale, unit = (RPM_PER_RAD_S, "rev/min") if q == "speed" else (1.0, self.unit(members[0]))
-            for n in members:
-                ax.plot(self.time, self[n] * scale, lw=0.9, label=n.split("/")[1])
-            ax.set_ylabel(f"{q} [{unit}]")
-            ax.grid(True, alpha=0.3)
-            ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
-        axes[-1].set_xlabel("time [s]")
-        fig.suptitle(str(self.meta.get("machine", "")))
-        return fig

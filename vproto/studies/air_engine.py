@@ -25,6 +25,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from vproto.model.air_engine import AirEngine
+from vproto.results.study import StudyResult
 from vproto.units import RPM_PER_RAD_S
 
 __all__ = ["engine_case", "case_engine", "flatten", "adjust_load", "flywheel_study", "timing_study", "preload_study",
@@ -191,14 +192,14 @@ def flywheel_cases(engine: AirEngine, duration: float | None = None) -> list[dic
             for I in engine.studies.flywheel_inertias]
 
 
-def flywheel_study(engine: AirEngine, out_dir, **kw) -> dict:
+def flywheel_study(engine: AirEngine, out_dir, **kw) -> StudyResult:
     res = run_study(flywheel_cases(engine), out_dir, **kw)
     rows = [{"flywheel_inertia": I, **{k: r[k] for k in ("startup_time_s", "speed_fluctuation_rpm", "mean_speed_rpm",
                                                          "mean_torque_nm", "ideal_power_w")},
              "cycle_end_s": r["cycle_end_s"], "cycle_speed_rpm": r["cycle_speed_rpm"]}
             for I, r in zip(engine.studies.flywheel_inertias, res)]
     fit = fit_power_law([r["flywheel_inertia"] for r in rows], [r["speed_fluctuation_rpm"] for r in rows])
-    return {"rows": rows, "fit": fit}
+    return StudyResult(study="flywheel", rows=rows, data={"fit": fit}, meta={"model": engine.name})
 
 
 def timing_design(engine: AirEngine) -> list[dict]:
@@ -226,7 +227,7 @@ def timing_cases(engine: AirEngine, rows: Sequence[dict] | None = None) -> list[
             for row in rows]
 
 
-def timing_study(engine: AirEngine, out_dir, **kw) -> dict:
+def timing_study(engine: AirEngine, out_dir, **kw) -> StudyResult:
     """Orthogonal array over the timing factors, grey relational analysis (weights of ``[study]``)."""
     from vproto.studies.doe import best_levels, grey_relational, main_effects
 
@@ -241,9 +242,10 @@ def timing_study(engine: AirEngine, out_dir, **kw) -> dict:
     best = int(gra.ranking[0])
     effects = main_effects(rows, gra.grades)
     levels = best_levels(rows, gra.grades)
-    return {"rows": rows, "results": res, "grades": gra.grades.tolist(), "ranking": gra.ranking.tolist(),
-            "best_run": best, "best_levels": levels, "effects": effects, "responses": D.tolist(),
-            "expected": expected}
+    return StudyResult(study="timing", rows=rows, data={
+        "results": res, "grades": gra.grades.tolist(), "ranking": gra.ranking.tolist(), "best_run": best,
+        "best_levels": levels, "effects": effects, "responses": D.tolist(), "expected": expected,
+        "factor_units": {k: list(FACTOR_UNITS[k]) for k in rows[0]} if rows else {}}, meta={"model": engine.name})
 
 
 def preload_cases(engine: AirEngine, rise_deg: float = 15.0) -> list[dict]:
@@ -270,19 +272,19 @@ def _optimum_changes(engine: AirEngine) -> dict:
             "exhaust_valve.rise_angle": d(30.0), "exhaust_valve.return_angle": d(30.0)}
 
 
-def preload_study(engine: AirEngine, out_dir, **kw) -> list[dict]:
+def preload_study(engine: AirEngine, out_dir, **kw) -> StudyResult:
     res = run_study(preload_cases(engine), out_dir, **kw)
-    return [{"spring_preload_n": f, "rise_deg": 15.0, "peak_push_force_n": r["peak_push_force_in_n"],
+    return StudyResult(study="preload", meta={"model": engine.name}, rows=[{"spring_preload_n": f, "rise_deg": 15.0, "peak_push_force_n": r["peak_push_force_in_n"],
              "peak_cam_force_n": r["peak_cam_force_in_n"], "peak_seat_force_n": r["peak_seat_force_in_n"],
              "efficiency": r["efficiency"], "mean_speed_rpm": r["mean_speed_rpm"]}
-            for f, r in zip(engine.studies.preloads, res)]
+            for f, r in zip(engine.studies.preloads, res)])
 
 
-def rise_study(engine: AirEngine, out_dir, **kw) -> list[dict]:
+def rise_study(engine: AirEngine, out_dir, **kw) -> StudyResult:
     res = run_study(rise_cases(engine), out_dir, **kw)
-    return [{"rise_deg": math.degrees(a), "efficiency": r["efficiency"], "ideal_power_w": r["ideal_power_w"],
+    return StudyResult(study="rise", meta={"model": engine.name}, rows=[{"rise_deg": math.degrees(a), "efficiency": r["efficiency"], "ideal_power_w": r["ideal_power_w"],
              "peak_push_force_n": r["peak_push_force_in_n"], "mean_speed_rpm": r["mean_speed_rpm"]}
-            for a, r in zip(engine.studies.rise_angles, res)]
+            for a, r in zip(engine.studies.rise_angles, res)])
 
 
 # ---------------------------------------------------------------------------------------------

@@ -1,0 +1,203 @@
+"""Figures of time-domain results: signal histories, order amplitudes, motor scenarios, crank studies.
+
+Each function takes a result object (:mod:`vproto.results`) and returns a
+:class:`matplotlib.figure.Figure` (:func:`vproto.output.figures.new_figure`:
+headless, one resolution); the results' ``plot()`` methods hand off here.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Iterable
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from vproto.output.figures import new_figure
+from vproto.units import RPM_PER_RAD_S
+
+if TYPE_CHECKING:  # pragma: no cover
+    from vproto.results.crank import Comparison, Misfire, RunUp
+    from vproto.results.orders import OrderResult
+    from vproto.results.scenario import ScenarioResult
+    from vproto.results.sim import SimResult
+
+__all__ = ["plot_time_history", "plot_order_amplitudes", "plot_scenario", "plot_spectrogram",
+           "plot_time_vs_sweep", "plot_run_up", "plot_misfire", "ORDER_COLORS"]
+
+ORDER_COLORS = {2: "tab:blue", 4: "tab:green", 6: "tab:orange", 8: "tab:purple", 0.5: "tab:red", 1: "tab:brown"}
+
+
+def _order_key(o: float) -> str:
+    from vproto.results.sweep import order_key
+
+    return order_key(o)
+
+
+def plot_time_history(result: "SimResult", signals: Iterable[str] | None = None) -> Figure:
+    """One axis per quantity type (shared time axis); speeds in rev/min.
+
+    ``signals``: labels to draw (default: every node speed and shaft torque).
+    """
+    names = list(signals) if signals is not None else (
+        result.select("node/*/speed") + result.select("shaft/*/torque"))
+    groups: dict[str, list[str]] = {}
+    for n in names:
+        groups.setdefault(n.rsplit("/", 1)[-1], []).append(n)
+    fig = new_figure((10, 2.6 * max(1, len(groups))))
+    axes = fig.subplots(len(groups) or 1, 1, sharex=True, squeeze=False)[:, 0]
+    for ax, (q, members) in zip(axes, groups.items()):
+        scale, unit = (RPM_PER_RAD_S, "rev/min") if q == "speed" else (1.0, result.unit(members[0]))
+        for n in members:
+            parts = n.split("/")
+            ax.plot(result.time, result[n] * scale, lw=0.9, label=parts[1] if len(parts) > 1 else n)
+        ax.set_ylabel(f"{q} [{unit}]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle(str(result.meta.get("machine", "")))
+    return fig
+
+
+def plot_order_amplitudes(result: "OrderResult", node: str | None = None) -> Figure:
+    """Bar chart of the order amplitudes of ``node`` (default: the first node)."""
+    node = node or result.node_names[0]
+    fig = new_figure((9, 4.5))
+    ax = fig.subplots()
+    ax.bar([_order_key(o) for o in result.orders], result.amplitude_deg(node), color="tab:blue")
+    ax.set_xlabel("order [per revolution]")
+    ax.set_ylabel(f"{node} amplitude [deg]")
+    ax.set_title(f"{result.machine_name}: order amplitudes at {result.rpm:.0f} rev/min "
+                 f"({result.cycles} cycles after {result.discarded_cycles})")
+    ax.grid(True, axis="y", alpha=0.3)
+    return fig
+
+
+def plot_scenario(res: "ScenarioResult", kind: str = "torques", shaft: str | None = None) -> Figure:
+    """``kind="torques"``: shaft torques (allowables dashed) and motor speed against time;
+    ``kind="spectrogram"``: :func:`plot_spectrogram` of ``shaft``."""
+    if kind == "spectrogram":
+        return plot_spectrogram(res, shaft if shaft is not None else next(iter(res.peaks)))
+    if kind != "torques":
+        from vproto.errors import UsageError
+
+        raise UsageError(f"plot kind: expected one of ['spectrogram', 'torques'], got {kind!r}")
+    r = res.result
+    fig = new_figure((11, 7.5))
+    ax, ax2 = fig.subplots(2, 1, sharex=True, height_ratios=[2, 1])
+    for s in res.peaks:
+        ax.plot(r.time, r[f"shaft/{s}/torque"] / 1e3, lw=0.8, label=s)
+        allow = res.peaks[s]["allowable_nm"]
+        if allow:
+            ax.axhline(allow / 1e3, ls="--", lw=0.8, color="red")
+            ax.axhline(-allow / 1e3, ls="--", lw=0.8, color="red")
+    ax.set_ylabel("shaft torque [kN m]")
+    ax.set_title(f"{res.machine_name}: {res.scenario.name} (dashed: allowables)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper right", fontsize=8, ncols=2)
+    ax2.plot(r.time, r[f"node/{res.motor}/speed"] * RPM_PER_RAD_S, color="k", lw=1.0)
+    ax2.set_xlabel("time [s]")
+    ax2.set_ylabel("motor speed [rev/min]")
+    ax2.grid(True, alpha=0.3)
+    return fig
+
+
+def plot_spectrogram(res: "ScenarioResult", shaft: str) -> Figure:
+    """Spectrogram of a shaft torque, with line frequency and the first natural frequency marked."""
+    from scipy.signal import spectrogram
+
+    r = res.result
+    x = r[f"shaft/{shaft}/torque"]
+    fs = 1.0 / float(np.median(np.diff(r.time)))
+    nper = int(min(len(x) // 8, 2 ** int(math.log2(fs * 0.25))))
+    f, t, S = spectrogram(x - np.mean(x), fs=fs, nperseg=max(nper, 64), noverlap=max(nper, 64) * 3 // 4)
+    fig = new_figure((11, 5))
+    ax = fig.subplots()
+    top = min(f[-1], 4 * max(res.line_frequency, res.natural_frequency_hz))
+    sel = f <= top
+    m = ax.pcolormesh(t, f[sel], 10 * np.log10(S[sel] + 1e-30 * S.max()), shading="auto", cmap="viridis",
+                      vmin=10 * np.log10(S.max()) - 60)
+    ax.axhline(res.line_frequency, color="w", ls="--", lw=1, label=f"line {res.line_frequency:g} Hz")
+    ax.axhline(res.natural_frequency_hz, color="orange", ls=":", lw=1.5,
+               label=f"train f1 {res.natural_frequency_hz:.1f} Hz")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("frequency [Hz]")
+    ax.set_title(f"{res.machine_name}: {res.scenario.name}, torque in '{shaft}' (power spectral density)")
+    ax.legend(loc="upper right", fontsize=8)
+    fig.colorbar(m, ax=ax, label="PSD [dB re (N m)²/Hz]")
+    return fig
+
+
+def plot_time_vs_sweep(c: "Comparison") -> Figure:
+    """Time-domain order amplitudes (markers) on the sweep's curves: crank twist and nose."""
+    fig = new_figure((11, 5.2))
+    axes = fig.subplots(1, 2)
+    for ax, (what, td, fd_fun) in zip(axes, [
+        ("crank twist", c.td_twist, lambda o: c.sweep.twist_deg(o)),
+        (f"nose '{c.nose}'", c.td_nose, lambda o: c.sweep.amplitude_deg(c.nose, o)),
+    ]):
+        for k, o in enumerate(c.orders):
+            col = ORDER_COLORS.get(o, None)
+            ax.plot(c.sweep.rpm, fd_fun(o), color=col, lw=1.6, label=f"order {_order_key(o)}, sweep (lumped)")
+            ax.plot(c.rpm, td[:, k], "o", color=col, ms=7, mfc="white", mew=2,
+                    label=f"order {_order_key(o)}, time domain (MuJoCo)")
+        ax.set_xlabel("engine speed [rev/min]")
+        ax.set_ylabel(f"{what} amplitude [deg]")
+        ax.grid(True, alpha=0.3)
+        ax.set_title(what)
+    axes[1].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    fig.suptitle(f"{c.machine_name}: time domain (real slider-cranks) vs frequency domain (mean inertia)")
+    return fig
+
+
+def plot_run_up(ru: "RunUp") -> Figure:
+    """Tracked order amplitudes of a run-up against the steady-state sweep, and the speeds."""
+    fig = new_figure((11, 7.5))
+    ax, ax2 = fig.subplots(2, 1, sharex=False, height_ratios=[2.2, 1])
+    for o in ru.orders:
+        col = ORDER_COLORS.get(o, None)
+        ax.plot(ru.tracking["rpm"], ru.tracking["twist_deg"][o], color=col, lw=1.8,
+                label=f"order {_order_key(o)}, run-up ({ru.ramp_rate_rpm_s:.0f} rev/min/s)")
+        ax.plot(ru.sweep.rpm, ru.sweep.twist_deg(o), color=col, lw=1.0, ls="--",
+                label=f"order {_order_key(o)}, steady state (sweep)")
+    ax.set_xlabel("engine speed [rev/min]")
+    ax.set_ylabel("crank twist amplitude [deg]")
+    ax.set_title(f"{ru.machine_name}: order tracking through the first-mode resonances")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper left", fontsize=8, ncols=2)
+    r = ru.result
+    ax2.plot(r.time, r[f"node/{ru.tracking['flywheel']}/speed"] * RPM_PER_RAD_S, lw=0.8, label="flywheel")
+    ax2.plot(r.time, r["driver/driver/speed"] * RPM_PER_RAD_S, lw=1.2, ls="--", color="k", label="driver (set)")
+    ax2.set_xlabel("time [s]")
+    ax2.set_ylabel("speed [rev/min]")
+    ax2.grid(True, alpha=0.3)
+    ax2.legend(loc="upper left", fontsize=8)
+    return fig
+
+
+def plot_misfire(mf: "Misfire") -> Figure:
+    """Flywheel speed over the last two cycles and the order amplitudes, normal against misfiring."""
+    fig = new_figure((11, 7.5))
+    ax, ax2 = fig.subplots(2, 1)
+    for run, name in ((mf.normal_run, "all cylinders firing"), (mf.misfire_run, f"{mf.cylinder} misfiring")):
+        th = run["driver/driver/angle"]
+        w = run[f"node/{mf.flywheel}/speed"] * RPM_PER_RAD_S
+        cyc = 4 * math.pi
+        sel = th >= th[-1] - 2 * cyc
+        ax.plot(np.degrees(th[sel] - th[sel][0]), w[sel], "-", lw=1.2, label=name)
+    ax.set_xlabel("crank angle over the last two cycles [deg]")
+    ax.set_ylabel(f"{mf.flywheel} speed [rev/min]")
+    ax.set_title(f"{mf.machine_name}: single-cylinder misfire at {mf.rpm:.0f} rev/min")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper right", fontsize=8)
+    o = np.asarray(mf.normal.orders)
+    n = mf.normal.node_names[0]
+    wdt = 0.2
+    ax2.bar(o - wdt / 2, mf.normal.amplitude_deg(n), wdt, label="all firing")
+    ax2.bar(o + wdt / 2, mf.misfiring.amplitude_deg(n), wdt, label=f"{mf.cylinder} misfiring")
+    ax2.set_xlabel("order [per revolution]")
+    ax2.set_ylabel(f"{n} amplitude [deg]")
+    ax2.set_yscale("log")
+    ax2.grid(True, axis="y", alpha=0.3)
+    ax2.legend(fontsize=8)
+    return fig

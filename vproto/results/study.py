@@ -1,0 +1,59 @@
+"""Results of the air engine's studies (flywheel, valve timing, spring preload, rise angle)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, ClassVar, Iterator
+
+from vproto.errors import UnknownNameError
+from vproto.results.base import Result, json_ready
+
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.figure import Figure
+
+__all__ = ["StudyResult", "STUDIES"]
+
+STUDIES = ("flywheel", "timing", "preload", "rise")
+
+
+@dataclass(frozen=True, eq=False)
+class StudyResult(Result):
+    """One study: a row per case (``rows``) and what the study derives from them (``data``: the
+    flywheel's power-law ``fit``; the timing study's ``grades``, ``ranking``, ``effects``…).
+
+    Read as before the protocol: ``study["rows"]``, ``study["fit"]`` (a key of ``data``),
+    ``study[0]`` (a row), ``for row in study``, ``len(study)``.
+    """
+
+    KIND: ClassVar[str] = "study"
+    PLOT: ClassVar[str] = "vproto.output.air_engine_plots:study_figure"
+
+    study: str  # one of STUDIES
+    rows: list
+    data: dict = field(default_factory=dict)
+    meta: dict = field(default_factory=dict)
+
+    def __getitem__(self, key: Any) -> Any:
+        if isinstance(key, str):
+            if key == "rows":
+                return self.rows
+            try:
+                return self.data[key]
+            except KeyError:
+                raise UnknownNameError(f"the {self.study} study has no {key!r}; it has "
+                                       f"{['rows', *self.data]}") from None
+        return self.rows[key]
+
+    def __iter__(self) -> Iterator[dict]:
+        return iter(self.rows)
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def to_dict(self) -> dict:
+        """``{"study", "rows", **data}`` (non-finite numbers as ``None``)."""
+        return json_ready({"study": self.study, "rows": self.rows, **self.data})
+
+    def plot(self) -> "Figure":
+        """The study's figure (:func:`vproto.output.air_engine_plots.study_figure`)."""
+        return Result.plot(self)

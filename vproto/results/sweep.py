@@ -1,0 +1,211 @@
+"""Order-response sweep results: per speed, order and node the complex response (``vproto sweep``)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import TYPE_CHECKING, ClassVar
+
+import numpy as np
+
+from vproto.errors import UnknownNameError
+from vproto.results.base import Result
+from vproto.units import RAD2DEG, RPM_PER_RAD_S, rpm_to_rad_s
+
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.figure import Figure
+
+__all__ = ["SweepResult", "order_key"]
+
+
+def order_key(order: float) -> str:
+    """Decimal string of an order for JSON keys: ``0.5``, ``2``, ``10.5``."""
+    return f"{float(order):.10g}"
+
+
+def _half_peak_to_peak(spectrum: np.ndarray, cycle_index: np.ndarray, n_samples: int) -> np.ndarray:
+    """Half peak-to-peak over the cycle of ``Σ Re(X_j e^{i j φ})`` (last axis: orders)."""
+    shape = spectrum.shape[:-1]
+    rows = spectrum.reshape(-1, spectrum.shape[-1])
+    out = np.empty(rows.shape[0])
+    block = max(1, 2**22 // n_samples)  # bounded memory (about 64 MB of waves) for any sweep size
+    for i in range(0, rows.shape[0], block):
+        full = np.zeros((min(block, rows.shape[0] - i), n_samples // 2 + 1), dtype=complex)
+        np.add.at(full, (slice(None), cycle_index), rows[i:i + block])  # duplicates summed (orders given twice)
+        wave = np.fft.irfft(full * (n_samples / 2.0), n=n_samples, axis=-1)
+        out[i:i + block] = 0.5 * (wave.max(axis=-1) - wave.min(axis=-1))
+    return out.reshape(shape)
+
+
+@dataclass(frozen=True, eq=False)
+class SweepResult(Result):
+    """Per speed, order and node the complex response; shaft torques; totals.
+
+    Arrays are speed-first: ``response[i_rpm, i_order, i_node]`` [rad],
+    ``shaft_torque[i_rpm, i_order, i_shaft]`` [N m] (phasors, ``Re(X e^{inΩt})``).
+    """
+
+    KIND: ClassVar[str] = "sweep"
+    PLOT: ClassVar[str] = "vproto.output.plots:plot_sweep"
+
+    machine_name: str
+    rpm: np.ndarray
+    orders: tuple[float, ...]
+    node_names: tuple[str, ...]
+    shaft_names: tuple[str, ...]
+    response: np.ndarray
+    shaft_torque: np.ndarray
+    cycle_angle: float
+    nose: str
+    flywheel: str
+    twist_nodes: tuple[str, str]
+    nose_limit: float  # [rad]
+    natural_frequencies_hz: tuple[float, ...] = ()
+    meta: dict = field(default_factory=dict)
+
+    # ----- indexing helpers
+    def _node(self, name: str) -> int:
+        try:
+            return self.node_names.index(name)
+        except ValueError:
+            raise UnknownNameError(f"unknown node {name!r}; nodes are {list(self.node_names)}") from None
+
+    def _order(self, order: float) -> int:
+        for k, o in enumerate(self.orders):
+            if abs(o - order) < 1e-9:
+                return k
+        raise UnknownNameError(f"order {order:g} not in the sweep; orders are {[order_key(o) for o in self.orders]}")
+
+    @cached_property
+    def _cycle_index(self) -> np.ndarray:
+        return np.rint(np.asarray(self.orders) * self.cycle_angle / (2 * math.pi)).astype(int)
+
+    @cached_property
+    def _n_samples(self) -> int:
+        jmax = int(self._cycle_index.max()) if len(self.orders) else 1
+        return int(max(8192, 2 ** math.ceil(math.log2(64 * jmax))))
+
+    def _total(self, spectrum: np.ndarray) -> np.ndarray:
+        """spectrum (..., n_orders) -> half peak-to-peak (...)"""
+        return _half_peak_to_peak(spectrum, self._cycle_index, self._n_samples)
+
+    # ----- quantities
+    def amplitude_deg(self, node: str, order: float | None = None) -> np.ndarray:
+        """Amplitude [deg] of ``node``: (n_rpm, n_orders), or (n_rpm,) for one order."""
+        a = np.abs(self.response[:, :, self._node(node)]) * RAD2DEG
+        return a if order is None else a[:, self._order(order)]
+
+    @cached_property
+    def total_deg(self) -> dict[str, np.ndarray]:
+        """Synthesised half peak-to-peak angle [deg] per node, per speed."""
+        tot = self._total(np.moveaxis(self.response, 1, -1)) * RAD2DEG  # (n_rpm, n_nodes)
+        return {n: tot[:, i] for i, n in enumerate(self.node_names)}
+
+    @cached_property
+    def twist(self) -> np.ndarray:
+        """Crank twist phasors θa − θb (n_rpm, n_orders) [rad] for ``twist_nodes``."""
+        a, b = self.twist_nodes
+        return self.response[:, :, self._node(a)] - self.response[:, :, self._node(b)]
+
+    def twist_deg(self, order: float | None = None) -> np.ndarray:
+        a = np.abs(self.twist) * RAD2DEG
+        return a if order is None else a[:, self._order(order)]
+
+    @cached_property
+    def twist_total_deg(self) -> np.ndarray:
+        return self._total(self.twist) * RAD2DEG
+
+    @cached_property
+    def _speed_phasor(self) -> np.ndarray:
+        """Flywheel speed variation phasors (n_rpm, n_orders) [rad/s]."""
+        w = rpm_to_rad_s(self.rpm)[:, None] * np.asarray(self.orders)[None, :]
+        return 1j * w * self.response[:, :, self._node(self.flywheel)]
+
+    def flywheel_speed_rpm(self, order: float | None = None) -> np.ndarray:
+        """Flywheel speed variation amplitude [rev/min] per order."""
+        a = np.abs(self._speed_phasor) * RPM_PER_RAD_S
+        return a if order is None else a[:, self._order(order)]
+
+    @cached_property
+    def flywheel_speed_total_rpm(self) -> np.ndarray:
+        return self._total(self._speed_phasor) * RPM_PER_RAD_S
+
+    def shaft_torque_nm(self, shaft: str, order: float | None = None) -> np.ndarray:
+        """Vibratory torque amplitude [N m] in ``shaft``."""
+        a = np.abs(self.shaft_torque[:, :, self.shaft_names.index(shaft)])
+        return a if order is None else a[:, self._order(order)]
+
+    @cached_property
+    def shaft_torque_total_nm(self) -> dict[str, np.ndarray]:
+        tot = self._total(np.moveaxis(self.shaft_torque, 1, -1))
+        return {s: tot[:, i] for i, s in enumerate(self.shaft_names)}
+
+    def nose_exceedances(self) -> list[dict]:
+        """Orders whose nose amplitude exceeds the limit anywhere in the sweep."""
+        a = self.amplitude_deg(self.nose)
+        lim = self.nose_limit * RAD2DEG
+        out = []
+        for k, o in enumerate(self.orders):
+            i = int(np.argmax(a[:, k]))
+            if a[i, k] > lim:
+                over = self.rpm[a[:, k] > lim]
+                out.append({"order": order_key(o), "max_deg": float(a[i, k]), "at_rpm": float(self.rpm[i]),
+                            "rpm_range": [float(over.min()), float(over.max())]})
+        return out
+
+    # ----- export
+    def to_dict(self) -> dict:
+        """The JSON contract of ``vproto sweep --json``."""
+        amp = np.abs(self.response) * RAD2DEG
+        tq = np.abs(self.shaft_torque)
+        return {
+            "rpm": [float(r) for r in self.rpm],
+            "orders": [order_key(o) for o in self.orders],
+            "amplitude_deg": {n: {order_key(o): amp[:, k, i].tolist() for k, o in enumerate(self.orders)}
+                              for i, n in enumerate(self.node_names)},
+            "total_deg": {n: v.tolist() for n, v in self.total_deg.items()},
+            "shaft_torque_nm": {s: {order_key(o): tq[:, k, i].tolist() for k, o in enumerate(self.orders)}
+                                for i, s in enumerate(self.shaft_names)},
+            "shaft_torque_total_nm": {s: v.tolist() for s, v in self.shaft_torque_total_nm.items()},
+            "twist_deg": {order_key(o): self.twist_deg()[:, k].tolist() for k, o in enumerate(self.orders)},
+            "twist_total_deg": self.twist_total_deg.tolist(),
+            "flywheel_speed_rpm": {order_key(o): self.flywheel_speed_rpm()[:, k].tolist()
+                                   for k, o in enumerate(self.orders)},
+            "flywheel_speed_total_rpm": self.flywheel_speed_total_rpm.tolist(),
+        }
+
+    def to_json(self, path=None, *, indent: int | None = None) -> str:
+        """:meth:`to_dict` as compact JSON text (written atomically to ``path``)."""
+        return Result.to_json(self, path, indent=indent)
+
+    def to_csv(self, path=None) -> str:
+        """Long-format CSV: rpm, order, quantity, element, value (amplitudes in deg, torques in N m)."""
+        buf = io.StringIO()
+        w = csv.writer(buf)
+        w.writerow(["rpm", "order", "quantity", "element", "value", "unit"])
+        amp = np.abs(self.response) * RAD2DEG
+        tq = np.abs(self.shaft_torque)
+        for i, r in enumerate(self.rpm):
+            for k, o in enumerate(self.orders):
+                for j, n in enumerate(self.node_names):
+                    w.writerow([f"{r:g}", order_key(o), "amplitude", n, f"{amp[i, k, j]:.9g}", "deg"])
+                for j, s in enumerate(self.shaft_names):
+                    w.writerow([f"{r:g}", order_key(o), "shaft_torque", s, f"{tq[i, k, j]:.9g}", "N*m"])
+            for n, v in self.total_deg.items():
+                w.writerow([f"{r:g}", "total", "amplitude", n, f"{v[i]:.9g}", "deg"])
+            for s, v in self.shaft_torque_total_nm.items():
+                w.writerow([f"{r:g}", "total", "shaft_torque", s, f"{v[i]:.9g}", "N*m"])
+        text = buf.getvalue()
+        if path is not None:
+            from vproto.io import write_text_atomic
+
+            write_text_atomic(path, text)
+        return text
+
+    def plot(self) -> "Figure":
+        """Nose motion, crank twist and flywheel speed variation against speed
+        (:func:`vproto.output.plots.plot_sweep`)."""
+        return Result.plot(self)
