@@ -22,26 +22,41 @@ from __future__ import annotations
 from pathlib import Path as _Path
 from typing import TYPE_CHECKING
 
-from vproto.assets import example_model
 from vproto.errors import BuildError, ModelError, SimulationError, UsageError, VprotoError
-from vproto.lumped.modes import ModalResult
-from vproto.lumped.order_analysis import OrderResult, order_analysis
-from vproto.lumped.sweep import SweepResult, parse_rpm_range, sweep
-from vproto.lumped.twin import LumpedTwin
-from vproto.model.files import load_machine, loads_machine
-from vproto.model.machine import (
-    AnalysisSettings, Cylinder, Damper, Excitation, Gear, Inertia, Machine, Shaft, TunedDamper,
-)
-from vproto.results.sim import SimResult
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # the names below are imported on first use (PEP 562), so that importing one
+    # layer of the package does not import all of them
+    from vproto.assets import example_model
+    from vproto.results.base import Result, load_result
+    from vproto.results.modal import ModalResult
+    from vproto.lumped.order_analysis import OrderResult, order_analysis
+    from vproto.lumped.sweep import SweepResult, parse_rpm_range, sweep
+    from vproto.lumped.twin import LumpedTwin
+    from vproto.model.files import load_machine, loads_machine
+    from vproto.model.machine import (
+        AnalysisSettings, Cylinder, Damper, Excitation, Gear, Inertia, Machine, Shaft, TunedDamper,
+    )
+    from vproto.results.sim import SimResult
     from vproto.sim.runtime import SimConfig
+
+_LAZY = {
+    "example_model": "vproto.assets",
+    "ModalResult": "vproto.results.modal", "Result": "vproto.results.base", "load_result": "vproto.results.base",
+    "OrderResult": "vproto.lumped.order_analysis", "order_analysis": "vproto.lumped.order_analysis",
+    "SweepResult": "vproto.lumped.sweep", "parse_rpm_range": "vproto.lumped.sweep", "sweep": "vproto.lumped.sweep",
+    "LumpedTwin": "vproto.lumped.twin",
+    "load_machine": "vproto.model.files", "loads_machine": "vproto.model.files",
+    **{n: "vproto.model.machine" for n in ("AnalysisSettings", "Cylinder", "Damper", "Excitation", "Gear",
+                                           "Inertia", "Machine", "Shaft", "TunedDamper")},
+    "SimResult": "vproto.results.sim",
+    "SimConfig": "vproto.sim.runtime",
+}
 
 __version__ = "0.1.0"
 
 __all__ = [
     "AnalysisSettings", "BuildError", "Cylinder", "Damper", "Excitation", "Gear", "Inertia",
-    "LumpedTwin", "Machine", "ModalResult", "ModelError", "OrderResult", "Shaft", "SimConfig", "SimResult",
+    "LumpedTwin", "Machine", "ModalResult", "Result", "load_result", "ModelError", "OrderResult", "Shaft", "SimConfig", "SimResult",
     "SimulationError", "SweepResult", "TunedDamper", "VprotoError", "example_model", "load", "load_machine",
     "loads_machine", "modes", "order_analysis", "parse_rpm_range", "run", "simulate", "sweep",
 ]
@@ -52,6 +67,8 @@ def load(model: str | _Path):
     :class:`Machine` (crank trains, motor-driven compressors) or an
     :class:`~vproto.model.air_engine.AirEngine`.  Imports none of MuJoCo, numba, matplotlib, rerun."""
     from vproto.model.air_engine import is_air_engine_file, load_air_engine
+
+    from vproto.model.files import load_machine
 
     path = _model_path(str(model))
     if is_air_engine_file(path):
@@ -66,7 +83,7 @@ def _model_path(text: str) -> _Path:
     p = _Path(text)
     if p.exists() or p.suffix == ".toml" or "/" in text:
         return p
-    from vproto.assets import examples_dir
+    from vproto.assets import example_model, examples_dir
 
     try:
         return example_model(text)
@@ -78,8 +95,26 @@ def _model_path(text: str) -> _Path:
                                   + (f" (did you mean '{close[0]}'?)" if close else "")), given=text) from None
 
 
-def modes(machine: Machine, *, engine: str = "lumped") -> ModalResult:
-    """Natural frequencies, damping ratios and shapes, from the lumped twin or the MuJoCo model."""
+def modes(machine: Machine, *, engine: str = "lumped", crank_angle: float | None = None,
+          rpm: float | None = None) -> ModalResult:
+    """Natural frequencies, damping ratios and shapes, from the lumped twin or the MuJoCo model.
+
+    An :class:`~vproto.model.air_engine.AirEngine` gets its lumped twin at an operating point
+    (:func:`vproto.lumped.air_engine.air_engine_twin`): ``crank_angle`` [rad] (default: both valves
+    seated), ``rpm`` for the crank's damping (default the ``[study] validation_speed``)."""
+    from vproto.lumped.twin import LumpedTwin
+    from vproto.model.air_engine import AirEngine
+
+    if isinstance(machine, AirEngine):
+        if engine != "lumped":
+            raise UsageError(f"engine must be 'lumped' for an air engine (its modes come from the lumped twin at an "
+                             f"operating point), got {engine!r}")
+        from vproto.lumped.air_engine import air_engine_modes
+
+        return air_engine_modes(machine, crank_angle=crank_angle, rpm=rpm)
+    if crank_angle is not None or rpm is not None:
+        raise UsageError("crank_angle and rpm set the operating point of an air engine's modes; a crank train's "
+                         "modes take neither")
     if engine == "lumped":
         return LumpedTwin.from_machine(machine).modes()
     if engine == "mujoco":
@@ -107,8 +142,15 @@ def run(models=None, out: str | _Path = "report", *, progress: bool = True) -> _
 
 
 def __getattr__(name: str):
-    if name == "SimConfig":  # lazily: keeps `import vproto` free of MuJoCo
-        from vproto.sim.runtime import SimConfig
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'vproto' has no attribute {name!r}")
+    import importlib
 
-        return SimConfig
-    raise AttributeError(f"module 'vproto' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))

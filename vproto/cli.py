@@ -1,6 +1,6 @@
 """The ``vproto`` command line.
 
-    vproto modes MODEL [--engine lumped|mujoco] [--json]
+    vproto modes MODEL [--engine lumped|mujoco] [--json] [--rpm N] [--crank-angle DEG]
     vproto sweep MODEL --rpm START:STOP:STEP [--orders 2 4 6] [--json] [--csv FILE]
     vproto run [MODEL ...] [--out DIR]
     vproto export-mjcf MODEL --out DIR
@@ -82,7 +82,16 @@ def _orders(values: Sequence[str] | None) -> list[float] | None:
 
 def _cmd_modes(args: argparse.Namespace) -> int:
     import vproto
+    from vproto.errors import OptionError
+    from vproto.model.air_engine import is_air_engine_file
 
+    path = _model_path(args.model)
+    if is_air_engine_file(path):
+        return _air_engine_modes(path, args)
+    for option, value in (("--rpm", args.rpm), ("--crank-angle", args.crank_angle)):
+        if value is not None:
+            raise OptionError(option, "an air-engine model with it (it sets the operating point of its lumped "
+                              "twin); a crank train's modes take none", value)
     machine = _load(args.model)
     result = vproto.modes(machine, engine=args.engine)
     if args.json:
@@ -90,13 +99,50 @@ def _cmd_modes(args: argparse.Namespace) -> int:
         return 0
     print(f"{machine.name}: natural frequencies ({result.engine} engine), "
           f"{result.rigid_body_modes} rigid-body mode(s)")
+    _print_modes(result)
+    return 0
+
+
+def _air_engine_modes(path: Path, args: argparse.Namespace) -> int:
+    """The air engine's lumped twin at an operating point (:mod:`vproto.lumped.air_engine`)."""
+    import math
+
+    from vproto.errors import OptionError
+    from vproto.lumped.air_engine import air_engine_twin
+    from vproto.model.air_engine import load_air_engine
+    from vproto.units import RPM_PER_RAD_S
+
+    if args.engine != "lumped":
+        raise OptionError("--engine", "lumped for an air-engine model (its modes come from the lumped twin at an "
+                          "operating point; tests/test_air_engine_modes.py compares it with the MuJoCo model)",
+                          args.engine)
+    if args.rpm is not None and not (math.isfinite(args.rpm) and 0.0 <= args.rpm <= 6000.0):
+        raise OptionError("--rpm", "a speed from 0 to 6000 rev/min (it sets the crank's load and friction damping)",
+                          args.rpm)
+    if args.crank_angle is not None and not (math.isfinite(args.crank_angle) and abs(args.crank_angle) <= 3600.0):
+        raise OptionError("--crank-angle", "a crank angle [deg] from TDC, within ±3600", args.crank_angle)
+    engine = load_air_engine(path)
+    twin = air_engine_twin(engine, crank_angle=None if args.crank_angle is None else math.radians(args.crank_angle),
+                           rpm=args.rpm)
+    result = twin.modes()
+    if args.json:
+        _print_json(result.to_dict())
+        return 0
+    closed = [c for c, f in twin.contact_forces.items() if f > 0.0]
+    print(f"{engine.name}: natural frequencies (lumped twin), {result.rigid_body_modes} rigid-body mode(s) (the "
+          f"crank train), at crank angle {math.degrees(twin.crank_angle):.1f} deg, "
+          f"{twin.speed * RPM_PER_RAD_S:.0f} rev/min; contacts closed: {', '.join(closed)}")
+    _print_modes(result)
+    return 0
+
+
+def _print_modes(result) -> None:
     nodes = list(result.node_names)
     widths = [max(7, len(n)) for n in nodes]
     print(f"{'mode':>4} {'f [Hz]':>10} {'zeta [%]':>9}  " + " ".join(f"{n:>{w}}" for n, w in zip(nodes, widths)))
     for k, m in enumerate(result.modes, start=1):
         shape = " ".join(f"{m.shape[n]:>+{w}.3f}" for n, w in zip(nodes, widths))
         print(f"{k:>4} {m.frequency_hz:>10.2f} {100 * m.damping_ratio:>9.3f}  {shape}")
-    return 0
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
@@ -269,10 +315,10 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     out["health"] = result.health()
     if folder is not None:
         result.save(folder / "simulation.npz")
-        from vproto.io import json_text, write_atomic, write_text_atomic
+        from vproto.io import json_text, write_text_atomic
+        from vproto.output.figures import save_figure
 
-        fig = result.plot()
-        write_atomic(folder / "time_history.png", lambda p: fig.savefig(p, format="png", dpi=110))
+        save_figure(result.plot(), folder / "time_history.png")
         if orders is not None:
             write_text_atomic(folder / "orders.json", json_text(out, indent=2) + "\n")
     if args.rerun:
@@ -359,6 +405,10 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("model", help="model file (.toml) or shipped example name")
     m.add_argument("--engine", choices=("lumped", "mujoco"), default="lumped")
     m.add_argument("--json", action="store_true", help="print JSON to stdout")
+    m.add_argument("--rpm", type=float, help="air engine: speed for the crank's damping (default [study] "
+                   "validation_speed)")
+    m.add_argument("--crank-angle", type=float, help="air engine: crank angle of the operating point [deg from "
+                   "TDC] (default: both valves seated)")
     m.set_defaults(func=_cmd_modes)
 
     s = sub.add_parser("sweep", help="order-response speed sweep (frequency domain)")

@@ -1,10 +1,10 @@
 """The air engine's frozen description and its TOML model file.
 
-One frozen dataclass per model-file table; every field carries its unit kind
-(:data:`vproto.units.DIMENSIONS`) and its allowed range in the dataclass
-field metadata, so the loader, the checks and the error messages come from
-one place.  Values are SI and radians inside; the file may give strings with
-units (``"52 mm"``, ``"0.24 MPa"``, ``"30 deg"``).
+One frozen dataclass per model-file table; every field is declared with its unit kind
+(:data:`vproto.units.DIMENSIONS`), allowed range and documentation (:func:`vproto.model.fields.spec`),
+so the loader, the checks, the error messages and the README tables come from one place.  Values
+are SI and radians inside; the file may give strings with units (``"52 mm"``, ``"0.24 MPa"``,
+``"30 deg"``).
 
 Model file layout (see ``examples/air_engine.toml`` for every field with its
 documentation)::
@@ -37,54 +37,43 @@ duration of 46° fits its rise and return angles of about 30°).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
 from vproto.controllers.air_engine import CamTiming
 from vproto.errors import ModelError, ModelFileError
-from vproto.units import to_si
+from vproto.model import fields as _fields
+from vproto.model.fields import Spec, check, spec
 
 __all__ = [
     "AirEngine", "Geometry", "Gas", "Reservoir", "Valve", "LoadLaw", "Friction", "Start", "Settings", "Studies",
     "load_air_engine", "loads_air_engine", "is_air_engine_file", "air_engine_hint", "DEFAULT_TIMING_LEVELS",
+    "SPRING_DAMPING_RATIO", "ROCKER_SPRING_STIFFNESS", "ROD_GYRATION",
 ]
 
 INF = math.inf
 
+# Choices of the mechanism as built (vproto.mujoco.air_engine) that the model file does not set; here so
+# that the build and the lumped twin (vproto.lumped.air_engine) share them.
+SPRING_DAMPING_RATIO = 0.05  # internal damping of the valve and follower springs (on the joints)
+ROCKER_SPRING_STIFFNESS = 1.0  # N m/rad; its preload torque comes from [valve.*] rocker_preload
+ROD_GYRATION = 0.3  # the rod's radius of gyration about its centre of mass, fraction of its length
+
 
 def _f(kind: str, default: Any, lo: float = 0.0, hi: float = INF, *, open_lo: bool = True, doc: str = "") -> Any:
-    """A model-file field: unit kind, default, allowed range (lo exclusive if ``open_lo``)."""
-    return field(default=default, metadata={"kind": kind, "lo": lo, "hi": hi, "open_lo": open_lo, "doc": doc})
+    """:func:`~vproto.model.fields.spec` with the air engine's usual range: positive (``lo`` exclusive
+    if ``open_lo``)."""
+    return spec(kind, default, lo=lo, hi=hi, open_lo=open_lo, doc=doc)
 
 
 class _Checked:
-    """Range checks of every numeric field from its metadata; errors name the element and field."""
+    """Checks every declared field on construction; errors name the table ``_element``."""
 
     _element = "table"
 
     def __post_init__(self) -> None:
-        for f in fields(self):  # type: ignore[arg-type]
-            md = f.metadata
-            if "kind" not in md or md["kind"] in ("str", "list"):
-                continue
-            v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ModelError(file=None, element=self._element, field=f.name,
-                                 allowed=f"a finite number [{_si(md['kind'])}]", given=v)
-            lo, hi = md["lo"], md["hi"]
-            bad_lo = v <= lo if md["open_lo"] else v < lo
-            if bad_lo or v > hi:
-                lo_txt = (">" if md["open_lo"] else ">=") + f" {lo:g}"
-                hi_txt = "" if hi == INF else f" and <= {hi:g}"
-                raise ModelError(file=None, element=self._element, field=f.name,
-                                 allowed=f"{lo_txt}{hi_txt} [{_si(md['kind'])}]", given=v)
-
-
-def _si(kind: str) -> str:
-    from vproto.units import DIMENSIONS
-
-    return DIMENSIONS[kind][1] if kind in DIMENSIONS else kind
+        check(self, self._element)
 
 
 @dataclass(frozen=True)
@@ -92,11 +81,12 @@ class Geometry(_Checked):
     """Crank train: bore, stroke, crank ratio r/l, reciprocating mass as the source's Table 1; the rest chosen."""
 
     _element = "[geometry]"
-    bore: float = _f("length", 0.052, 1e-3, 1.0)  # from 1 mm: a smaller one is a unit slip (and underflows)
-    stroke: float = _f("length", 0.050, 1e-3, 1.0)
-    crank_ratio: float = _f("ratio", 0.263, hi=0.5)
-    clearance_volume: float = _f("volume", 1.2e-5, hi=1.0)
-    reciprocating_mass: float = _f("mass", 0.143)
+    # from 1 mm: a smaller bore is a unit slip (and underflows)
+    bore: float = _f("length", 0.052, 1e-3, 1.0, doc="cylinder bore")
+    stroke: float = _f("length", 0.050, 1e-3, 1.0, doc="piston stroke (2 × crank radius)")
+    crank_ratio: float = _f("ratio", 0.263, hi=0.5, doc="crank radius / rod length r/l")
+    clearance_volume: float = _f("volume", 1.2e-5, hi=1.0, doc="cylinder volume at TDC")
+    reciprocating_mass: float = _f("mass", 0.143, doc="piston body + the rod's share rod_com · rod_mass")
     rod_mass: float = _f("mass", 0.09)
     rod_com: float = _f("ratio", 0.3, 0.0, 1.0, open_lo=False, doc="rod centre of mass from the big end / l")
     crank_inertia: float = _f("inertia", 2.0e-3, doc="crankshaft with its timing gear, without the flywheel")
@@ -143,16 +133,16 @@ class Geometry(_Checked):
 @dataclass(frozen=True)
 class Gas(_Checked):
     _element = "[gas]"
-    k: float = _f("ratio", 1.4, 1.0, 2.0)
-    R: float = _f("specific_gas_constant", 287.0)
-    wall_temperature: float = _f("temperature", 293.15)
-    heat_transfer_coefficient: float = _f("heat_transfer_coefficient", 30.0, open_lo=False)
+    k: float = _f("ratio", 1.4, 1.0, 2.0, doc="ratio of specific heats")
+    R: float = _f("specific_gas_constant", 287.0, doc="specific gas constant")
+    wall_temperature: float = _f("temperature", 293.15, doc="constant cylinder wall temperature")
+    heat_transfer_coefficient: float = _f("heat_transfer_coefficient", 30.0, open_lo=False, doc="gas to wall")
 
 
 @dataclass(frozen=True)
 class Reservoir(_Checked):
     _element = "[supply]"
-    pressure: float = _f("pressure", 0.24e6)
+    pressure: float = _f("pressure", 0.24e6, doc="absolute, of the reservoir behind the valve")
     temperature: float = _f("temperature", 293.15)
 
 
@@ -161,20 +151,23 @@ class Valve(_Checked):
     """One cam-driven balanced valve and its train: cam → follower/pushrod → rocker → valve (+ spring, seat)."""
 
     _element = "[valve]"
-    advance: float = _f("angle", 0.0, -math.pi, math.pi, open_lo=False)
-    duration: float = _f("angle", math.radians(60.0), hi=2 * math.pi)
+    advance: float = _f("angle", 0.0, -math.pi, math.pi, open_lo=False,
+                        doc="crank angle before TDC (intake) / BDC (exhaust) at which the valve starts to open")
+    duration: float = _f("angle", math.radians(60.0), hi=2 * math.pi,
+                         doc="from opening to the start of closing (>= rise_angle)")
     rise_angle: float = _f("angle", math.radians(30.0), hi=math.pi)
     return_angle: float = _f("angle", math.radians(30.0), hi=math.pi)
-    cam_lift: float = _f("length", 0.002, hi=0.05)
-    rocker_ratio: float = _f("ratio", 1.5, hi=10.0)
+    cam_lift: float = _f("length", 0.002, hi=0.05, doc="follower lift; valve lift = rocker_ratio · cam_lift − lash")
+    rocker_ratio: float = _f("ratio", 1.5, hi=10.0, doc="valve arm / pushrod arm")
     pushrod_arm: float = _f("length", 0.020, hi=0.5)
     base_radius: float = _f("length", 0.012, hi=0.2)
-    diameter: float = _f("length", 0.016, hi=0.5)
-    seat_angle: float = _f("angle", math.radians(45.0), 0.0, math.radians(89.0), open_lo=False)
+    diameter: float = _f("length", 0.016, hi=0.5, doc="balanced-valve diameter")
+    seat_angle: float = _f("angle", math.radians(45.0), 0.0, math.radians(89.0), open_lo=False,
+                           doc="valve contact angle")
     port_diameter: float = _f("length", 0.016, hi=0.5)
-    stem_diameter: float = _f("length", 0.005, 0.0, open_lo=False, hi=0.5)
+    stem_diameter: float = _f("length", 0.005, 0.0, open_lo=False, hi=0.5, doc="< port_diameter")
     discharge_coefficient: float = _f("ratio", 0.8, hi=1.0)
-    lash: float = _f("length", 1.0e-4, 0.0, 0.01, open_lo=False)
+    lash: float = _f("length", 1.0e-4, 0.0, 0.01, open_lo=False, doc="< rocker_ratio · cam_lift")
     spring_stiffness: float = _f("linear_stiffness", 1.5e4)
     spring_preload: float = _f("force", 60.0, 0.0, open_lo=False)
     valve_mass: float = _f("mass", 0.025)
@@ -183,7 +176,8 @@ class Valve(_Checked):
     follower_preload: float = _f("force", 10.0, 0.0, open_lo=False)
     rocker_inertia: float = _f("inertia", 1.5e-5)
     rocker_preload: float = _f("torque", 0.1, 0.0, open_lo=False, doc="rocker return spring: pushrod side down")
-    contact_stiffness: float = _f("linear_stiffness", 5.0e6)
+    contact_stiffness: float = _f("linear_stiffness", 5.0e6,
+                                  doc="penalty stiffness of the cam, pushrod, rocker and seat contacts")
     contact_damping_ratio: float = _f("ratio", 0.3, 0.0, 2.0, open_lo=False)
 
     def __post_init__(self) -> None:
@@ -216,13 +210,24 @@ class Valve(_Checked):
     def port_area(self) -> float:
         return 0.25 * math.pi * (self.port_diameter**2 - self.stem_diameter**2)
 
+    def contact_damping(self) -> dict[str, float]:
+        """Damping coefficients [N s/m] of the four valve-train contacts (the kernel's and the lumped
+        twin's): ``2 ζ sqrt(k m)`` with ``m`` the mass the contact sets into motion — the follower
+        (cam), the follower and the rocker reduced to its pushrod end in series (pushrod), the valve
+        and the rocker reduced to its valve end in series (rocker on valve), the valve (seat)."""
+        k, z = self.contact_stiffness, self.contact_damping_ratio
+        m_push = 1.0 / (1.0 / self.follower_mass + self.pushrod_arm**2 / self.rocker_inertia)
+        m_valve = 1.0 / (1.0 / self.valve_mass + self.valve_arm**2 / self.rocker_inertia)
+        return {name: 2.0 * z * math.sqrt(k * m) for name, m in (
+            ("cam", self.follower_mass), ("push", m_push), ("valve", m_valve), ("seat", self.valve_mass))}
+
 
 @dataclass(frozen=True)
 class LoadLaw(_Checked):
     """Load torque on the crank ``M(ω) = constant + linear ω + quadratic ω |ω|`` (opposing rotation)."""
 
     _element = "[load]"
-    constant: float = _f("torque", 0.0, 0.0, open_lo=False)
+    constant: float = _f("torque", 0.0, 0.0, open_lo=False, doc="M(ω) = constant + linear ω + quadratic ω|ω|")
     linear: float = _f("damping", 0.0, 0.0, open_lo=False)
     quadratic: float = _f("quadratic_damping", 0.0, 0.0, open_lo=False)
 
@@ -234,7 +239,7 @@ class Friction(_Checked):
     _element = "[friction]"
     constant: float = _f("torque", 0.05, 0.0, open_lo=False)
     viscous: float = _f("damping", 2.0e-4, 0.0, open_lo=False)
-    smoothing_speed: float = _f("speed", 1.0)
+    smoothing_speed: float = _f("speed", 1.0, doc="M_f = constant · tanh(ω/smoothing_speed) + viscous · ω")
 
 
 @dataclass(frozen=True)
@@ -242,18 +247,19 @@ class Start(_Checked):
     """Start from rest: a starting torque ``torque`` on the crank for ``duration`` from crank angle ``angle``."""
 
     _element = "[start]"
-    torque: float = _f("torque", 3.0, 0.0, open_lo=False)
+    torque: float = _f("torque", 3.0, 0.0, open_lo=False, doc="starting torque on the crank, for duration")
     duration: float = _f("time", 0.3, 0.0, open_lo=False)
-    angle: float = _f("angle", math.radians(10.0), -2 * math.pi, 2 * math.pi, open_lo=False)
+    angle: float = _f("angle", math.radians(10.0), -2 * math.pi, 2 * math.pi, open_lo=False,
+                      doc="crank angle at rest (after TDC)")
     speed: float = _f("speed", 0.0, -1e4, 1e4, open_lo=False)
 
 
 @dataclass(frozen=True)
 class Settings(_Checked):
     _element = "[simulation]"
-    timestep: float = _f("time", 2.0e-5, hi=1e-3)
+    timestep: float = _f("time", 2.0e-5, hi=1e-3, doc="RK4 step")
     duration: float = _f("time", 8.0, hi=3600.0)
-    record_interval: float = _f("time", 2.0e-4, hi=1.0)
+    record_interval: float = _f("time", 2.0e-4, hi=1.0, doc=">= timestep")
     linear_ratio: float = _f("ratio", 0.98, 0.5, 1.0, doc="nozzle law linearised above this pressure ratio")
 
     def __post_init__(self) -> None:
@@ -272,6 +278,9 @@ DEFAULT_TIMING_LEVELS: dict[str, tuple[float, ...]] = {
 }
 TIMING_KINDS = {"supply_pressure": "pressure", "intake_advance": "angle", "intake_duration": "angle",
                 "exhaust_advance": "angle", "exhaust_duration": "angle"}
+#: keys of [study] beside the fields of Studies: the levels of the valve-timing study (Studies.timing_levels)
+TIMING_FIELDS = {k: Spec("list", of=kind, doc="valve-timing study levels (at least two, distinct)")
+                 for k, kind in TIMING_KINDS.items()}
 
 
 @dataclass(frozen=True)
@@ -279,21 +288,23 @@ class Studies(_Checked):
     """Levels of the studies of ``vproto run`` / ``vproto doe`` (lists in the file)."""
 
     _element = "[study]"
-    validation_pressure: float = _f("pressure", 0.24e6)
-    validation_speed: float = _f("speed", 200.0 * math.pi / 30.0)
-    flywheel_inertias: tuple[float, ...] = field(default=(0.05, 0.10, 0.15, 0.20, 0.25),
-                                                 metadata={"kind": "list", "of": "inertia"})
-    timing_levels: tuple[tuple[str, tuple[float, ...]], ...] = field(
-        default=tuple(DEFAULT_TIMING_LEVELS.items()), metadata={"kind": "str"})
+    validation_pressure: float = _f("pressure", 0.24e6, doc="supply pressure of the validation run")
+    validation_speed: float = _f("speed", 200.0 * math.pi / 30.0,
+                                 doc="mean speed the validation run's load is adjusted to")
+    flywheel_inertias: tuple[float, ...] = spec("list", (0.05, 0.10, 0.15, 0.20, 0.25), of="inertia",
+                                                doc="flywheel study: at least two")
+    timing_levels: tuple[tuple[str, tuple[float, ...]], ...] = spec(  # in the file: the keys of TIMING_FIELDS
+        "list", tuple(DEFAULT_TIMING_LEVELS.items()), in_file=False)
     flywheel_duration: float = _f("time", 16.0, hi=3600.0, doc="simulated time of each flywheel start-up")
     timing_load: float = _f("damping", 0.075, doc="load damping of the timing study (1 kW at ~1100 rev/min)")
-    timing_duration: float = _f("time", 3.0, hi=600.0)
+    timing_duration: float = _f("time", 3.0, hi=600.0, doc="simulated time of each valve-timing case")
     expected_power: float = _f("power", 1000.0, doc="expected ideal power D*_1 of the grey relational analysis")
-    weights: tuple[float, float, float] = field(default=(0.31, 0.53, 0.16), metadata={"kind": "list", "of": "ratio"})
-    preloads: tuple[float, ...] = field(default=(30.0, 60.0, 90.0, 120.0, 150.0),
-                                        metadata={"kind": "list", "of": "force"})
-    rise_angles: tuple[float, ...] = field(default=tuple(math.radians(d) for d in (15, 20, 25, 30, 35, 40, 45)),
-                                           metadata={"kind": "list", "of": "angle"})
+    weights: tuple[float, float, float] = spec("list", (0.31, 0.53, 0.16), of="ratio",
+                                               doc="power, efficiency, mean gas temperature; sum 1")
+    preloads: tuple[float, ...] = spec("list", (30.0, 60.0, 90.0, 120.0, 150.0), of="force",
+                                       doc="valve-spring preloads of the preload study")
+    rise_angles: tuple[float, ...] = spec("list", tuple(math.radians(d) for d in (15, 20, 25, 30, 35, 40, 45)),
+                                          of="angle", doc="rise (and return) angles of the rise study")
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -388,6 +399,21 @@ TABLE_OF = {attr: f"[{sec}]" for sec, (attr, _) in _SECTIONS.items()} | {
 REQUIRED_TABLES = ("geometry", "supply", "exhaust", "valve.intake", "valve.exhaust")
 
 
+def field_tables() -> str:
+    """The README's tables of the air-engine model file (from the declarations; defaults of the
+    engine's tables, ``intake / exhaust`` where the two valves differ)."""
+    e, out = AirEngine(), []
+    for sec, (attr, cls) in _SECTIONS.items():
+        out.append(f"`[{sec}]`\n\n" + _fields.markdown_table(cls, TIMING_FIELDS if cls is Studies else None,
+                                                              defaults=getattr(e, attr)))
+        if sec == "exhaust":
+            a, b = e.intake_valve, e.exhaust_valve
+            both = {k: f"{_fields.shown(s, getattr(a, k))} / {_fields.shown(s, getattr(b, k))}"
+                    for k, s in _fields.specs(Valve).items() if getattr(a, k) != getattr(b, k)}
+            out.append("`[valve.intake]`, `[valve.exhaust]`\n\n" + _fields.markdown_table(Valve, defaults=both))
+    return "\n\n".join(out)
+
+
 def is_air_engine_file(path: str | Path) -> bool:
     from vproto.model.files import parse_toml, read_text_file
 
@@ -475,23 +501,11 @@ class _Loader:
     def section(self, table: Any, element: str, cls: type, default: Any) -> Any:
         if not isinstance(table, dict):
             raise self.err("model file", element, "a table", table)
-        known = {f.name: f for f in fields(cls)  # not the internal ones (Studies.timing_levels: kind "str")
-                 if not f.name.startswith("_") and f.metadata.get("kind") != "str"}
-        values: dict[str, Any] = {}
-        for key, raw in table.items():
-            if cls is Studies and key in TIMING_KINDS:
-                values.setdefault("timing_levels", dict(default.levels))[key] = self.levels(raw, element, key)
-                continue
-            if key not in known:
-                allowed = sorted(known) + (sorted(TIMING_KINDS) if cls is Studies else [])
-                raise self.err(element, key, f"one of the fields {allowed}", key)
-            md = known[key].metadata
-            if md.get("kind") == "list":
-                values[key] = self.numbers(raw, element, key, md["of"])
-            else:
-                values[key] = self.number(raw, element, key, md["kind"])
-        if "timing_levels" in values:
-            values["timing_levels"] = tuple(values["timing_levels"].items())
+        extra = TIMING_FIELDS if cls is Studies else None
+        values = _fields.read(cls, table, element, file=self.file, extra=extra)
+        levels = {k: self.levels(values.pop(k), element, k, table[k]) for k in TIMING_FIELDS if k in values}
+        if levels:
+            values["timing_levels"] = tuple((dict(default.levels) | levels).items())
         if cls is Studies and "weights" in values and (len(values["weights"]) != 3
                                                        or abs(sum(values["weights"]) - 1.0) > 1e-9):
             raise self.err(element, "weights", "three weights (power, efficiency, mean temperature) summing to 1",
@@ -501,19 +515,7 @@ class _Loader:
         except ModelError as exc:
             raise self.err(element, exc.field, exc.allowed, table.get(exc.field, exc.given)) from None
 
-    def number(self, raw: Any, element: str, key: str, kind: str) -> float:
-        try:
-            return to_si(raw, kind)
-        except ValueError as exc:
-            raise self.err(element, key, str(exc), raw) from None
-
-    def numbers(self, raw: Any, element: str, key: str, kind: str) -> tuple[float, ...]:
-        if not isinstance(raw, list) or not raw:
-            raise self.err(element, key, f"a non-empty list of values of {kind}", raw)
-        return tuple(self.number(v, element, key, kind) for v in raw)
-
-    def levels(self, raw: Any, element: str, key: str) -> tuple[float, ...]:
-        vals = self.numbers(raw, element, key, TIMING_KINDS[key])
+    def levels(self, vals: tuple[float, ...], element: str, key: str, raw: Any) -> tuple[float, ...]:
         if len(vals) < 2 or len(set(vals)) != len(vals):
             raise self.err(element, key, "at least two distinct levels", raw)
         return vals
@@ -527,7 +529,7 @@ def air_engine_hint(path, file: str | None = None) -> str | None:
     an ``[air_engine]`` table), else the sentence::
 
         X is an air-engine model file: `vproto run X` and `vproto doe X` analyse it;
-        modes and sweep take crank-train and compressor models (simulate and export-mjcf take both)
+        sweep takes crank-train and compressor models (modes, simulate and export-mjcf take both)
     """
     if isinstance(path, dict):
         doc_is_air = isinstance(path.get("air_engine"), dict)
@@ -538,4 +540,4 @@ def air_engine_hint(path, file: str | None = None) -> str | None:
     if not doc_is_air:
         return None
     return (f"{name} is an air-engine model file: `vproto run {name}` and `vproto doe {name}` analyse it; "
-            "modes and sweep take crank-train and compressor models (simulate and export-mjcf take both)")
+            "sweep takes crank-train and compressor models (modes, simulate and export-mjcf take both)")

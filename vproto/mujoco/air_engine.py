@@ -41,16 +41,14 @@ from pathlib import Path
 
 import numpy as np
 
-from vproto.model.air_engine import AirEngine, Valve
+from vproto.model.air_engine import ROCKER_SPRING_STIFFNESS, ROD_GYRATION, SPRING_DAMPING_RATIO, AirEngine, Valve
 
-__all__ = ["AirEngineBuild", "build", "export_mjcf", "GAS_STATES", "VALVES", "initial_qpos"]
+__all__ = ["AirEngineBuild", "build", "export_mjcf", "GAS_STATES", "VALVES", "initial_qpos", "cam_mesh"]
 
 GAS_STATES = ("mass", "temperature", "intake_mass", "exhaust_mass", "work", "temperature_angle")
 VALVES = ("intake", "exhaust")
 VALVE_Y = {"intake": -0.012, "exhaust": 0.012}
 VALVE_X = 0.010  # valve axes beside the cylinder axis
-SPRING_DAMPING_RATIO = 0.05  # internal damping of the valve and follower springs (on the joints)
-ROCKER_SPRING_STIFFNESS = 1.0  # N m/rad; its preload torque comes from [valve.*] rocker_preload
 _COLORS = {
     "crank": (0.55, 0.57, 0.62, 1.0), "flywheel": (0.35, 0.37, 0.42, 1.0), "rod": (0.75, 0.55, 0.25, 1.0),
     "piston": (0.8, 0.8, 0.85, 1.0), "cam": (0.9, 0.7, 0.1, 1.0), "follower": (0.3, 0.6, 0.9, 1.0),
@@ -93,7 +91,7 @@ def _cam_radius_profile(valve: Valve, reference: float, n: int = 180) -> np.ndar
     return np.column_stack([rad * np.sin(th), rad * np.cos(th)])
 
 
-def _cam_mesh(valve: Valve, reference: float, width: float = 0.008) -> tuple[np.ndarray, np.ndarray]:
+def cam_mesh(valve: Valve, reference: float, width: float = 0.008) -> tuple[np.ndarray, np.ndarray]:
     """Prism of the (star-shaped) cam outline along y: vertices and outward triangles."""
     xz = _cam_radius_profile(valve, reference)
     n = len(xz)
@@ -182,7 +180,7 @@ def build(engine: AirEngine, timestep: float | None = None) -> AirEngineBuild:
     m_rod = g.rod_mass
     c = g.rod_com * l
     rod = crank.add_body(name="rod", pos=[0.0, 0.0, r], info=f"connecting rod, length {l:.5g} m")
-    kg = 0.3 * l  # radius of gyration about the rod's centre of mass
+    kg = ROD_GYRATION * l  # radius of gyration about the rod's centre of mass
     inertial(rod, m_rod, [m_rod * kg * kg, m_rod * kg * kg, 1e-6], ipos=(0.0, 0.0, c))
     rod.add_joint(name="rod", type=mujoco.mjtJoint.mjJNT_HINGE, axis=Y, info="rod angle relative to the crank arm")
     rod.add_site(name="rod/small_end", pos=[0.0, 0.0, l])
@@ -214,7 +212,7 @@ def build(engine: AirEngine, timestep: float | None = None) -> AirEngineBuild:
         valve: Valve = getattr(engine, f"{v}_valve")
         y = VALVE_Y[v]
         a, b = valve.pushrod_arm, valve.valve_arm
-        verts, faces = _cam_mesh(valve, ref)
+        verts, faces = cam_mesh(valve, ref)
         spec.add_mesh(name=f"{v}_cam", uservert=verts.ravel().tolist(), userface=faces.ravel().tolist())
         cam.add_geom(name=f"{v}/cam", type=G.mjGEOM_MESH, meshname=f"{v}_cam", pos=[0.0, y, 0.0], rgba=list(_COLORS["cam"]),
                      contype=0, conaffinity=0, group=1, mass=0.0)
@@ -300,7 +298,7 @@ Loop closure: `slider_crank` connect equality. Solver settings: RK4, timestep {b
 equality solref (5 dt, 1), solimp (0.9999, 0.9999, 0.001, 0.5, 2).
 
 Not in the XML: the cam, pushrod, rocker and seat contacts and the cylinder gas. vproto computes them in its
-compiled control callback (`vproto/airengine/kernel.py`); the six `gas/*` actuators (zero gain, user
+compiled control callback (`vproto/sim/air_engine_kernel.py`); the six `gas/*` actuators (zero gain, user
 dynamics) carry the gas state as activations. Open with `python -m mujoco.viewer --mjcf scene.xml`.
 """
     write_text_atomic(folder / "README.md", readme)

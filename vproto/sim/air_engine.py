@@ -26,7 +26,6 @@ from __future__ import annotations
 import math
 import sys
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -39,7 +38,8 @@ from vproto.mujoco.air_engine import (
 )
 from vproto.sim.air_engine_kernel import NOUT, P_NAMES, PROBES, V_NAMES, KernelData
 from vproto.model.air_engine import AirEngine
-from vproto.errors import SimulationError, UnknownNameError
+from vproto.errors import SimulationError
+from vproto.results.air_engine import AirEngineResult, CycleIndicators  # the result classes live in the results layer
 from vproto.units import RPM_PER_RAD_S
 
 __all__ = ["simulate", "AirEngineResult", "CycleIndicators", "kernel_data", "stiffest_rates", "RK4_LIMIT",
@@ -47,10 +47,6 @@ __all__ = ["simulate", "AirEngineResult", "CycleIndicators", "kernel_data", "sti
 
 RK4_LIMIT = 2.785  # |λ h| on the imaginary axis; 2.785 also bounds the negative real axis
 SAFETY = 0.8
-
-
-def _contact_damping(zeta: float, k: float, mass: float) -> float:
-    return 2.0 * zeta * math.sqrt(k * mass)
 
 
 def kernel_data(b: AirEngineBuild) -> KernelData:
@@ -76,16 +72,12 @@ def kernel_data(b: AirEngineBuild) -> KernelData:
         t = valve.timing(0.0 if v == "intake" else math.pi)
         a, bb = valve.pushrod_arm, valve.valve_arm
         k = valve.contact_stiffness
-        z = valve.contact_damping_ratio
-        m_rocker_push = valve.rocker_inertia / (a * a)
-        m_rocker_valve = valve.rocker_inertia / (bb * bb)
+        cd = valve.contact_damping()
         vv = {
             "rise": t.rise_angle, "ret": t.return_angle, "whole": t.duration, "advance": t.advance,
             "lift": t.lift, "ratio1": 1.0, "reference": t.reference, "a": a, "b": bb, "lash": valve.lash,
-            "k_contact": k, "c_cam": _contact_damping(z, k, valve.follower_mass),
-            "c_push": _contact_damping(z, k, 1.0 / (1.0 / valve.follower_mass + 1.0 / m_rocker_push)),
-            "c_valve": _contact_damping(z, k, 1.0 / (1.0 / valve.valve_mass + 1.0 / m_rocker_valve)),
-            "c_seat": _contact_damping(z, k, valve.valve_mass), "diameter": valve.diameter,
+            "k_contact": k, "c_cam": cd["cam"], "c_push": cd["push"], "c_valve": cd["valve"],
+            "c_seat": cd["seat"], "diameter": valve.diameter,
             "seat_angle": valve.seat_angle, "port_area": valve.port_area, "cd": valve.discharge_coefficient,
         }
         P += [vv[n] for n in V_NAMES]
@@ -130,180 +122,6 @@ def check_timestep(engine: AirEngine, h: float) -> None:
             f"{engine.source or engine.name}: [simulation] timestep {h:g} s is beyond RK4's stability limit for "
             f"the stiffest rate, {name} ({lam:.4g} 1/s: λh = {lam * h:.3g} > {SAFETY * RK4_LIMIT:.3g}); "
             f"remedy: timestep <= {h_ok:.3g} s, or {what}")
-
-
-@dataclass(frozen=True)
-class CycleIndicators:
-    """One TDC-to-TDC cycle."""
-
-    start: float  # s
-    period: float  # s
-    mean_speed: float  # rad/s
-    min_speed: float
-    max_speed: float
-    work: float  # J, ∮ p dV
-    ideal_power: float  # W
-    mean_torque: float  # N m, indicated: ∮ p dV / 2π
-    load_torque: float  # N m, mean load (output) torque
-    intake_mass: float  # kg, net
-    exhaust_mass: float  # kg, net
-    mass_change: float  # kg, gas in the cylinder at the end minus at the start
-    efficiency: float
-    mean_gas_temperature: float  # K, over crank angle
-    peak_pressure: float  # Pa
-
-    @property
-    def mean_speed_rpm(self) -> float:
-        return self.mean_speed * RPM_PER_RAD_S
-
-    @property
-    def speed_fluctuation_rpm(self) -> float:
-        """Amplitude ``(n_max − n_min)/2`` [rev/min]."""
-        return 0.5 * (self.max_speed - self.min_speed) * RPM_PER_RAD_S
-
-
-@dataclass(frozen=True, eq=False)
-class AirEngineResult:
-    """Recorded run: time series (SI), per-cycle indicators, and the engine it ran."""
-
-    engine: AirEngine
-    t: np.ndarray
-    qpos: np.ndarray  # (n, nq)
-    qvel: np.ndarray
-    act: np.ndarray  # (n, 6) gas states, GAS_STATES
-    probes: np.ndarray  # (n, NOUT) PROBES
-    joints: dict
-    wall_time: float
-    steps: int
-    meta: dict = field(default_factory=dict)
-
-    # --- signals -----------------------------------------------------------------------------
-    def signal(self, name: str) -> np.ndarray:
-        if name in PROBES:
-            return self.probes[:, PROBES.index(name)]
-        if name in GAS_STATES:
-            return self.act[:, GAS_STATES.index(name)]
-        if name in self.joints:
-            return self.qpos[:, self.joints[name][0]]
-        raise UnknownNameError(f"no signal {name!r}; one of {list(PROBES) + list(GAS_STATES) + list(self.joints)}")
-
-    @property
-    def theta(self) -> np.ndarray:
-        return self.signal("crank")
-
-    @property
-    def speed(self) -> np.ndarray:
-        return self.qvel[:, self.joints["crank"][1]]
-
-    @property
-    def speed_rpm(self) -> np.ndarray:
-        return self.speed * RPM_PER_RAD_S
-
-    @property
-    def valve_lift(self) -> dict[str, np.ndarray]:
-        return {"intake": self.signal("lift_in"), "exhaust": self.signal("lift_ex")}
-
-    # --- cycles ------------------------------------------------------------------------------
-    def cycle_bounds(self) -> list[tuple[int, int]]:
-        """Sample index pairs (i0, i1) of complete TDC-to-TDC cycles (forward rotation)."""
-        k = np.floor(self.theta / (2 * math.pi))
-        up = np.nonzero(np.diff(k) > 0)[0] + 1  # first sample past each TDC
-        return [(int(a), int(b)) for a, b in zip(up[:-1], up[1:])]
-
-    def _at(self, y: np.ndarray, i: int, target: float) -> float:
-        """``y`` interpolated linearly at the crank angle ``target`` between samples i−1 and i."""
-        th = self.theta
-        f = (target - th[i - 1]) / (th[i] - th[i - 1])
-        return float(y[i - 1] + f * (y[i] - y[i - 1]))
-
-    def cycles(self) -> list[CycleIndicators]:
-        e = self.engine
-        R = e.gas.R
-        out = []
-        w = self.speed
-        p = self.signal("pressure")
-        load = -self.signal("load_torque")
-        for i0, i1 in self.cycle_bounds():
-            th0 = 2 * math.pi * math.floor(self.theta[i0] / (2 * math.pi))
-            th1 = th0 + 2 * math.pi
-            at = lambda y, i, th: self._at(y, i, th)  # noqa: E731
-            t0, t1 = at(self.t, i0, th0), at(self.t, i1, th1)
-            d = {name: at(self.act[:, j], i1, th1) - at(self.act[:, j], i0, th0)
-                 for j, name in enumerate(GAS_STATES)}
-            m0 = at(self.act[:, 0], i0, th0)
-            m1 = at(self.act[:, 0], i1, th1)
-            tau = t1 - t0
-            work = d["work"]
-            exergy = d["intake_mass"] * R * e.supply.temperature * math.log(e.supply.pressure / e.atmosphere)
-            sl = slice(i0, i1)
-            out.append(CycleIndicators(
-                start=t0, period=tau, mean_speed=2 * math.pi / tau, min_speed=float(w[sl].min()),
-                max_speed=float(w[sl].max()), work=work, ideal_power=work / tau, mean_torque=work / (2 * math.pi),
-                load_torque=float(np.trapezoid(load[sl], self.t[sl]) / (self.t[i1 - 1] - self.t[i0]))
-                if i1 - i0 > 2 else float("nan"),
-                intake_mass=d["intake_mass"], exhaust_mass=d["exhaust_mass"], mass_change=m1 - m0,
-                efficiency=work / exergy if exergy > 0 else float("nan"),
-                mean_gas_temperature=d["temperature_angle"] / (2 * math.pi), peak_pressure=float(p[sl].max())))
-        return out
-
-    def steady(self, n: int = 3) -> CycleIndicators:
-        """Mean of the last ``n`` complete cycles (indicators averaged, extremes over all of them)."""
-        cyc = self.cycles()
-        if not cyc:
-            raise SimulationError(f"{self.engine.name}: the run completed no cycle (t = {self.t[-1]:.3g} s, crank at "
-                                  f"{math.degrees(self.theta[-1]):.0f} deg); remedy: a longer duration or a larger "
-                                  "starting torque")
-        last = cyc[-n:]
-        mean = {f: float(np.mean([getattr(c, f) for c in last])) for f in CycleIndicators.__dataclass_fields__}
-        mean["min_speed"] = min(c.min_speed for c in last)
-        mean["max_speed"] = max(c.max_speed for c in last)
-        mean["start"] = last[0].start
-        mean["period"] = float(np.sum([c.period for c in last]) / len(last))
-        mean["mean_speed"] = 2 * math.pi / mean["period"]
-        mean["peak_pressure"] = max(c.peak_pressure for c in last)
-        return CycleIndicators(**mean)
-
-    def startup_time(self, fraction: float = 0.9) -> float:
-        """First time [s] the revolution-averaged speed reaches ``fraction`` of the steady mean speed."""
-        cyc = self.cycles()
-        if len(cyc) < 2:
-            return float("nan")
-        target = fraction * self.steady().mean_speed
-        for c in cyc:
-            if c.mean_speed >= target:
-                return c.start + c.period
-        return float("nan")
-
-    def last_cycle(self) -> slice:
-        i0, i1 = self.cycle_bounds()[-1]
-        return slice(i0 - 1, i1 + 1)
-
-    def summary(self) -> dict:
-        s = self.steady()
-        return {
-            "mean_torque_nm": s.mean_torque, "load_torque_nm": s.load_torque, "mean_speed_rpm": s.mean_speed_rpm,
-            "ideal_power_w": s.ideal_power, "efficiency": s.efficiency, "mean_gas_temperature_k": s.mean_gas_temperature,
-            "peak_pressure_mpa": s.peak_pressure / 1e6, "speed_fluctuation_rpm": s.speed_fluctuation_rpm,
-            "intake_mass_per_cycle_g": s.intake_mass * 1e3, "startup_time_s": self.startup_time(),
-            "cycles": len(self.cycles()), "wall_s_per_cycle": self.wall_time / max(1, len(self.cycles())),
-        }
-
-    # --- output -----------------------------------------------------------------------------
-    def save(self, path) -> None:
-        from vproto.io import write_atomic
-
-        def w(p):
-            with open(p, "wb") as fh:
-                np.savez_compressed(fh, t=self.t, qpos=self.qpos, qvel=self.qvel, act=self.act, probes=self.probes,
-                                    probe_names=np.array(PROBES), gas_states=np.array(GAS_STATES),
-                                    joint_names=np.array(list(self.joints)))
-        write_atomic(path, w)
-
-    def plot(self, kind: str = "overview"):
-        """Figures: ``overview`` (speed, pressure, torque, valve lift), ``pv``, ``ptheta``."""
-        from vproto.output import air_engine_plots as plots
-
-        return plots.result_figure(self, kind)
 
 
 def _velocity(b: AirEngineBuild, theta: float, w: float) -> np.ndarray:
@@ -405,8 +223,10 @@ def simulate(engine: AirEngine, *, duration: float | None = None, until_steady: 
     del pis
     meta = {"timestep": h, "integrator": "RK4", "record_every": every,
             "stiffest": max(stiffest_rates(e).items(), key=lambda kv: kv[1])}
+    meta["model"] = e.name
     return AirEngineResult(engine=e, t=t[:n].copy(), qpos=Q[:n].copy(), qvel=W[:n].copy(), act=A[:n].copy(),
-                           probes=PR[:n].copy(), joints=b.joints, wall_time=wall, steps=steps, meta=meta)
+                           probes=PR[:n].copy(), joints=b.joints, wall_time=wall, steps=steps, meta=meta,
+                           probe_names=tuple(PROBES), gas_states=tuple(GAS_STATES))
 
 
 def _health(e: AirEngine, b: AirEngineBuild, d, n: int, w_lim: float) -> None:
