@@ -27,7 +27,7 @@ from vproto.assets import example_model
 
 rr = pytest.importorskip("rerun")
 from vproto.output import air_engine_recording as recording
-from vproto.mujoco.air_engine import VALVE_Y, VALVES, _cam_mesh, build
+from vproto.mujoco.air_engine import VALVE_Y, VALVES, cam_mesh, build
 from vproto.sim.air_engine import simulate
 
 pytestmark = pytest.mark.mujoco
@@ -191,7 +191,7 @@ def test_cam_meshes_are_the_built_cam_prisms(chunks, engine):
     for v, ref in zip(VALVES, (0.0, math.pi)):
         pos, quat, verts = visual(chunks, "camshaft", f"{v}/cam")
         body_frame = rotate(quat, verts) + pos
-        built_verts, _ = _cam_mesh(getattr(engine, f"{v}_valve"), ref)
+        built_verts, _ = cam_mesh(getattr(engine, f"{v}_valve"), ref)
         expected = built_verts + [0.0, VALVE_Y[v], 0.0]
         d, _ = cKDTree(expected).query(body_frame)
         assert d.max() < 1e-6

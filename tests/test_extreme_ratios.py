@@ -11,7 +11,6 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
@@ -19,7 +18,7 @@ import vproto
 from vproto.assets import example_model
 from vproto.errors import ModelError
 from vproto.lumped.twin import ACCURACY_LOSS, LumpedTwin
-from vproto.model.machine import Inertia, Mount, Shaft, ViscousDamper
+from vproto.model.machine import Inertia, Mount, ViscousDamper
 from vproto.model.rigid_motion import rigid_body_mode_count
 
 pytestmark = pytest.mark.analytic

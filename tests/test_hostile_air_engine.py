@@ -391,8 +391,8 @@ def test_unreachable_scheduler_is_one_line_after_a_short_wait(capsys, tmp_path):
 # 6. an air-engine file given to the crank-train commands (and the other way round)
 # ---------------------------------------------------------------------------------------------
 
-HINT = ("{f} is an air-engine model file: `vproto run {f}` and `vproto doe {f}` analyse it; modes and sweep "
-        "take crank-train and compressor models (simulate and export-mjcf take both)")
+HINT = ("{f} is an air-engine model file: `vproto run {f}` and `vproto doe {f}` analyse it; sweep takes "
+        "crank-train and compressor models (modes, simulate and export-mjcf take both)")
 
 
 def test_air_engine_hint():
@@ -402,10 +402,11 @@ def test_air_engine_hint():
     assert air_engine_hint({"name": "x"}, "x.toml") is None
 
 
-@pytest.mark.parametrize("args", [["modes"], ["sweep", "--rpm", "1000:2000:500"]])
+@pytest.mark.parametrize("args", [["sweep", "--rpm", "1000:2000:500"]])
 def test_crank_train_commands_say_what_an_air_engine_file_is(capsys, tmp_path, args):
     line = cli_error(capsys, args[0], AIR, *args[1:])
     assert line == "vproto: error: " + HINT.format(f=AIR)
+    # `vproto modes` takes the air engine: its lumped twin at an operating point (tests/test_air_engine_modes.py)
 
 
 def test_doe_given_a_crank_train_says_what_it_takes(capsys, tmp_path):
