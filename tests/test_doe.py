@@ -421,3 +421,23 @@ def test_progress_bar_on_stderr(tmp_path, capsys):
 
 def test_module_exports():
     assert set(doe.__all__) <= set(dir(doe))
+
+
+@pytest.mark.distributed
+def test_a_failing_dask_shutdown_loses_no_result(tmp_path, monkeypatch):
+    """Dask's LocalCluster.close can raise while a nanny restarts a worker (seen on a loaded
+    machine: ``AssertionError: can only join a started process``); the cases are recorded by then,
+    so the study returns them all and warns."""
+    distributed = pytest.importorskip("dask.distributed")
+    real_close = distributed.LocalCluster.close
+
+    def close(self, *args, **kwargs):
+        real_close(self, *args, **kwargs)
+        raise AssertionError("can only join a started process")
+
+    monkeypatch.setattr(distributed.LocalCluster, "close", close)
+    with pytest.warns(RuntimeWarning, match="closing the local Dask LocalCluster failed .* results are complete"):
+        res = run_cases(cases_mod.fails_on, [{"x": x, "bad": 99} for x in range(3)], tmp_path, executor="dask",
+                        workers=2, progress=False)
+    assert [r.status for r in res] == ["ok", "ok", "ok"]
+    assert all((tmp_path / f"{r.id}.json").is_file() for r in res)

@@ -862,8 +862,23 @@ def _run_dask(fn, pending, unique, workers, client, finish, lost) -> None:
         raise
     finally:
         if own_client is not None:
-            own_client.close()
-            cluster.close()
+            _close_own_cluster(own_client, cluster)
+
+
+def _close_own_cluster(client: Any, cluster: Any) -> None:
+    """Shut down the local cluster this run started.  Every case is recorded by now, so a failure
+    inside Dask's shutdown (a nanny restarting a worker that a case killed just then raises
+    ``AssertionError: can only join a started process`` from ``LocalCluster.close``) must not
+    fail the study; it is reported as a warning."""
+    import warnings
+
+    for what in (client, cluster):
+        try:
+            what.close()
+        except Exception as exc:  # noqa: BLE001 - Dask internals; the results are safe on disk
+            warnings.warn(f"vproto: closing the local Dask {type(what).__name__} failed after every case was "
+                          f"recorded ({type(exc).__name__}: {exc}); the results are complete", RuntimeWarning,
+                          stacklevel=2)
 
 
 SCHEDULER_TIMEOUT = 5.0  #: seconds :func:`connect_scheduler` waits for a Dask scheduler to answer
