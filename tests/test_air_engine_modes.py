@@ -216,7 +216,7 @@ def _mujoco_state(engine, twin):
 
     b = build(engine)
     kd = kernel_data(b)
-    kd.set("piston_area", 0.0)
+    kd.set("cylinder", area=0.0)
     q0 = initial_qpos(b, twin.crank_angle)  # crank, rod, piston, camshaft with the loop closed exactly
     for name in twin.coordinates[1:]:
         q0[b.qadr(name)] = twin.qpos[name]

@@ -13,10 +13,11 @@ with ``m_in`` the net intake mass of the cycle, mean gas temperature
 ``∫T dθ / 2π``, and the mass balance ``m_in − m_out`` against the change of
 the cylinder's gas mass.
 
-Health checks after every recorded chunk stop a run with a
-:class:`~vproto.errors.SimulationError` naming the cause and a remedy: NaN or
-non-physical gas state, runaway speed, an open slider-crank loop, the crank
-turning backwards past one revolution.  Before a run, the time step is
+The stepping is the one step loop of every run (:func:`vproto.sim.loop.step_loop`);
+its health check (:class:`vproto.sim.loop.Health`) after every recorded chunk stops a
+run with a :class:`~vproto.errors.SimulationError` naming the cause and a remedy: NaN or
+non-physical gas state, the crank turning backwards past one revolution, runaway
+speed, an open slider-crank loop or slipped timing gears (every 50 samples).  Before a run, the time step is
 checked against the stiffest contact of the valve train and the gas filling
 rate (RK4's stability limit 2.78/ω).
 """
@@ -36,7 +37,7 @@ from vproto.mujoco.air_engine import (
     build,
     initial_qpos,
 )
-from vproto.sim.air_engine_kernel import NOUT, P_NAMES, PROBES, V_NAMES, KernelData
+from vproto.sim.air_engine_kernel import NOUT, PROBES, KernelData
 from vproto.model.air_engine import AirEngine
 from vproto.errors import SimulationError
 from vproto.results.air_engine import AirEngineResult, CycleIndicators  # the result classes live in the results layer
@@ -50,38 +51,12 @@ SAFETY = 0.8
 
 
 def kernel_data(b: AirEngineBuild) -> KernelData:
-    """The kernel's flat parameter arrays for a build."""
-    e = b.engine
-    g = e.geometry
-    names = ["crank", "piston", "camshaft"] + [f"{v}/{p}" for v in VALVES for p in ("follower", "rocker", "valve")]
-    I = np.array([b.model.nv] + [b.dadr(n) for n in names], dtype=np.int64)
-    for n in names:
+    """The kernel's parameter records for a build (one record array per kind of
+    :data:`vproto.sim.air_engine_kernel.KINDS`)."""
+    for n in ["crank", "piston", "camshaft"] + [f"{v}/{p}" for v in VALVES for p in ("follower", "rocker", "valve")]:
         if b.qadr(n) != b.dadr(n):  # pragma: no cover - no free/ball joints in this model
             raise SimulationError(f"joint {n!r}: qpos and dof addresses differ; the kernel assumes 1-dof joints")
-    vals = {
-        "piston_area": g.piston_area, "clearance": g.clearance_volume, "p_atm": e.atmosphere, "k": e.gas.k,
-        "R": e.gas.R, "T_wall": e.gas.wall_temperature, "h_wall": e.gas.heat_transfer_coefficient, "bore": g.bore,
-        "p_supply": e.supply.pressure, "T_supply": e.supply.temperature, "p_exhaust": e.exhaust.pressure,
-        "T_exhaust": e.exhaust.temperature, "r_lin": e.settings.linear_ratio, "load_c0": e.load.constant,
-        "load_c1": e.load.linear, "load_c2": e.load.quadratic, "fric_c0": e.friction.constant,
-        "fric_c1": e.friction.viscous, "w_smooth": e.friction.smoothing_speed, "start_torque": 0.0,
-    }
-    P = [vals[n] for n in P_NAMES]
-    for v in VALVES:
-        valve = getattr(e, f"{v}_valve")
-        t = valve.timing(0.0 if v == "intake" else math.pi)
-        a, bb = valve.pushrod_arm, valve.valve_arm
-        k = valve.contact_stiffness
-        cd = valve.contact_damping()
-        vv = {
-            "rise": t.rise_angle, "ret": t.return_angle, "whole": t.duration, "advance": t.advance,
-            "lift": t.lift, "ratio1": 1.0, "reference": t.reference, "a": a, "b": bb, "lash": valve.lash,
-            "k_contact": k, "c_cam": cd["cam"], "c_push": cd["push"], "c_valve": cd["valve"],
-            "c_seat": cd["seat"], "diameter": valve.diameter,
-            "seat_angle": valve.seat_angle, "port_area": valve.port_area, "cd": valve.discharge_coefficient,
-        }
-        P += [vv[n] for n in V_NAMES]
-    return KernelData(I=I, P=np.array(P, dtype=np.float64), scratch=np.zeros(6), out=np.zeros(NOUT))
+    return KernelData.from_build(b)
 
 
 def stiffest_rates(engine: AirEngine) -> dict[str, float]:
@@ -141,7 +116,9 @@ def simulate(engine: AirEngine, *, duration: float | None = None, until_steady: 
     """
     import mujoco
 
+    from vproto.progress import Progress
     from vproto.sim import air_engine_kernel as kernel
+    from vproto.sim.loop import Health, equality_residual, step_loop
 
     e = engine
     h = e.settings.timestep
@@ -156,7 +133,9 @@ def simulate(engine: AirEngine, *, duration: float | None = None, until_steady: 
     V0 = e.geometry.clearance_volume + e.geometry.piston_area * d.qpos[b.qadr("piston")]
     d.act[:] = [e.atmosphere * V0 / (e.gas.R * e.gas.wall_temperature), e.gas.wall_temperature, 0, 0, 0, 0]
     start_on = e.start.torque > 0 and e.start.duration > 0
-    kd.set("start_torque", e.start.torque if start_on else 0.0)
+    kd.set("starter", torque=e.start.torque if start_on else 0.0)
+    # the starting torque goes off at its step, not at a record boundary
+    events = [(int(round(e.start.duration / h)), lambda: kd.set("starter", torque=0.0))] if start_on else []
     every = max(1, int(round(e.settings.record_interval / h)))
     n_rec = int(math.ceil(T_end / (every * h) - 1e-9)) + 1  # "20 us" reads as 1.9999999999999998e-05
     t = np.empty(n_rec)
@@ -165,94 +144,67 @@ def simulate(engine: AirEngine, *, duration: float | None = None, until_steady: 
     A = np.empty((n_rec, 6))
     PR = np.empty((n_rec, NOUT))
     crank = b.dadr("crank")
-    pis = b.dadr("piston")
-    show = sys.stderr.isatty() if progress is None else progress
-    from vproto.progress import Progress
 
+    def record(n: int) -> None:
+        t[n], Q[n], W[n], A[n] = d.time, d.qpos, d.qvel, d.act
+        PR[n] = kernel.probe(kd, d.qpos, d.qvel, d.act)[2]
+
+    cyc_speeds: list[float] = []
+    last = [math.floor(d.qpos[crank] / (2 * math.pi)), None]  # revolution and time of the last TDC
+
+    def steady(n: int) -> bool:
+        """Stop once the cycle-mean speed settled (the sample just taken closes the cycle)."""
+        k = math.floor(d.qpos[crank] / (2 * math.pi))
+        if not (until_steady and k > last[0]):
+            return False
+        if last[1] is not None:
+            cyc_speeds.append(2 * math.pi * (k - last[0]) / (d.time - last[1]))
+        last[:] = k, d.time
+        if len(cyc_speeds) > steady_cycles:
+            sp = np.array(cyc_speeds[-steady_cycles - 1:])
+            return bool(np.max(np.abs(np.diff(sp))) < steady_tolerance * sp[-1] and d.time > e.start.duration)
+        return False
+
+    health = Health(name=e.source or e.name, timestep=h, wording="air_engine", finite_act=True,
+                    stiffest_rate=max(stiffest_rates(e).values()), speed_rows=np.eye(m.nv)[[crank]],
+                    speed_limit=max_rpm / RPM_PER_RAD_S, loop_residual=equality_residual(m, ["slider_crank"]),
+                    gear_residual=equality_residual(m, ["timing_gears"]), constraint_every=50,
+                    state_checks=(_gas_state, _backwards(e, b)))
+    show = sys.stderr.isatty() if progress is None else progress
     bar = Progress(T_end, label=e.name, enabled=show)
     kernel.compile_kernel()
-    w_lim = max_rpm / RPM_PER_RAD_S
     tic = time.perf_counter()
-    kernel.install(m, d, kd)
-    n = 0
-    steps = 0
-    cyc_speeds: list[float] = []
-    last_cycle_k = math.floor(d.qpos[crank] / (2 * math.pi))
-    last_cycle_t = None
-    try:
-        while True:
-            t[n] = d.time
-            Q[n] = d.qpos
-            W[n] = d.qvel
-            A[n] = d.act
-            PR[n] = kernel.probe(kd, d.qpos, d.qvel, d.act)[2]
-            _health(e, b, d, n, w_lim)
-            n += 1
-            if n >= n_rec:
-                break
-            todo = every
-            if start_on:  # switch the starting torque off at its step, not at a record boundary
-                k_off = int(round((e.start.duration - d.time) / h))
-                if k_off <= every:
-                    if k_off > 0:
-                        mujoco.mj_step(m, d, k_off)
-                        todo -= k_off
-                    kd.set("start_torque", 0.0)
-                    start_on = False
-            if todo > 0:
-                mujoco.mj_step(m, d, todo)
-            steps += every
-            bar.update(d.time, f"t = {d.time:6.2f} s  n = {d.qvel[crank] * RPM_PER_RAD_S:7.1f} rev/min")
-            k = math.floor(d.qpos[crank] / (2 * math.pi))
-            if until_steady and k > last_cycle_k:
-                if last_cycle_t is not None:
-                    cyc_speeds.append(2 * math.pi * (k - last_cycle_k) / (d.time - last_cycle_t))
-                last_cycle_k, last_cycle_t = k, d.time
-                if len(cyc_speeds) > steady_cycles:
-                    s = np.array(cyc_speeds[-steady_cycles - 1:])
-                    if np.max(np.abs(np.diff(s))) < steady_tolerance * s[-1] and d.time > e.start.duration:
-                        # one more sample after this TDC so the cycle closes in the record
-                        t[n], Q[n], W[n], A[n] = d.time, d.qpos, d.qvel, d.act
-                        PR[n] = kernel.probe(kd, d.qpos, d.qvel, d.act)[2]
-                        n += 1
-                        break
-    finally:
-        kernel.uninstall()
-        bar.close()
+    n = step_loop(m, d, samples=n_rec - 1, every=every, record=record, install=lambda: kernel.install(m, d, kd),
+                  uninstall=kernel.uninstall, events=events, health=health, check_every=1, stop=steady, bar=bar,
+                  status=lambda n: (d.time, f"t = {d.time:6.2f} s  n = {d.qvel[crank] * RPM_PER_RAD_S:7.1f} rev/min"),
+                  check_first=True)
     wall = time.perf_counter() - tic
-    del pis
     meta = {"timestep": h, "integrator": "RK4", "record_every": every,
             "stiffest": max(stiffest_rates(e).items(), key=lambda kv: kv[1])}
     meta["model"] = e.name
     return AirEngineResult(engine=e, t=t[:n].copy(), qpos=Q[:n].copy(), qvel=W[:n].copy(), act=A[:n].copy(),
-                           probes=PR[:n].copy(), joints=b.joints, wall_time=wall, steps=steps, meta=meta,
+                           probes=PR[:n].copy(), joints=b.joints, wall_time=wall, steps=(n - 1) * every, meta=meta,
                            probe_names=tuple(PROBES), gas_states=tuple(GAS_STATES))
 
 
-def _health(e: AirEngine, b: AirEngineBuild, d, n: int, w_lim: float) -> None:
-    where = f"{e.source or e.name}: t = {d.time:.4g} s"
-    if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel)) and np.all(np.isfinite(d.act))):
-        raise SimulationError(f"{where}: the state became NaN/inf; cause: an unstable step — the time step "
-                              f"{e.settings.timestep:g} s against the stiffest rate {max(stiffest_rates(e).values()):.4g} 1/s; "
-                              "remedy: a smaller [simulation] timestep")
+def _gas_state(d, where: str) -> None:
     m, T = d.act[0], d.act[1]
     if m <= 0.0 or not 20.0 < T < 3000.0:
         raise SimulationError(f"{where}: non-physical cylinder gas (m = {m:.3g} kg, T = {T:.4g} K); cause: the gas "
                               "filling or emptying is faster than the step resolves; remedy: a smaller [simulation] "
                               "timestep or linear_ratio further from 1")
-    w = d.qvel[b.dadr("crank")]
-    if abs(w) > w_lim:
-        raise SimulationError(f"{where}: runaway crank speed {w * RPM_PER_RAD_S:.0f} rev/min (limit "
-                              f"{w_lim * RPM_PER_RAD_S:.0f}); cause: the load cannot hold the engine; remedy: a larger "
-                              "[load] linear or constant, or a lower supply pressure")
-    if d.qpos[b.qadr("crank")] < e.start.angle - 2 * math.pi:
-        raise SimulationError(f"{where}: the crank turned backwards a whole revolution; cause: the starting torque "
-                              "cannot overcome the gas and load torque at the start angle; remedy: a larger [start] "
-                              "torque or another start angle")
-    if d.nefc and n % 50 == 0:
-        viol = float(np.max(np.abs(d.efc_pos[:3]))) if d.nefc >= 3 else 0.0
-        if viol > 5e-4:
-            raise SimulationError(f"{where}: slider-crank loop open by {viol * 1e3:.3g} mm; remedy: a smaller timestep")
+
+
+def _backwards(e: AirEngine, b: AirEngineBuild):
+    crank = b.qadr("crank")
+
+    def check(d, where: str) -> None:
+        if d.qpos[crank] < e.start.angle - 2 * math.pi:
+            raise SimulationError(f"{where}: the crank turned backwards a whole revolution; cause: the starting "
+                                  "torque cannot overcome the gas and load torque at the start angle; remedy: a "
+                                  "larger [start] torque or another start angle")
+
+    return check
 
 
 def steady_speed(engine: AirEngine, guess: float, *, cycles: int = 6, iterations: int = 4,

@@ -1,191 +1,179 @@
 """The air engine's compiled control callback (numba ``cfunc`` for ``mjcb_control`` and ``mjcb_act_dyn``).
 
-At every evaluation of the dynamics (four per RK4 step) the kernel reads the
-joint coordinates and the gas activations and writes ``qfrc_applied``:
+At every evaluation of the dynamics (four per RK4 step) the kernel reads the joint coordinates and
+the gas activations and writes ``qfrc_applied``.  Its force laws are the air engine's element kinds,
+one module each in :mod:`vproto.sim.elements` with its typed parameter record (a numpy structured
+dtype read by field name in numba), run in the order of :data:`KINDS`:
 
-* cylinder gas (:func:`vproto.controllers.air_engine.cylinder_derivatives`):
-  volume and its rate from the *simulated* piston travel, valve areas from the
-  *simulated* valve lifts, gas force ``(p − p_atm) A`` on the piston; the six
-  activation derivatives (gas mass, temperature, intake mass, exhaust mass,
-  ``p dV/dt``, ``T ω``) are left in a scratch block that ``act_dyn`` returns;
-* valve-train contacts, unilateral penalty springs with damping
-  ``F = max(0, k δ + c δ̇)`` for ``δ > 0``, applied to both sides through the
-  gap's gradient (``Q = −F ∂δ/∂q``): cam on follower ``δ = S(θ_cam) − y_f``
-  (the reaction ``F S'`` loads the camshaft), pushrod on rocker
-  ``δ = y_f − a sin ψ``, rocker on valve ``δ = b sin ψ − lash − y_v``, valve on
-  its seat ``δ = −y_v``;
-* crank: load ``−(M0 tanh(ω/ω_s) + c1 ω + c2 ω|ω|)``, friction
-  ``−(Mf tanh(ω/ω_s) + c_f ω)`` and the starting torque.
+* :mod:`~vproto.sim.elements.air_engine_valve_train`: the valve-train contacts (cam on follower,
+  pushrod on rocker, rocker on valve, valve on its seat) and the valves' flow areas;
+* :mod:`~vproto.sim.elements.air_engine_cylinder`: the cylinder gas (volume from the *simulated*
+  piston travel, the valves' areas from the *simulated* lifts), its force on the piston and the
+  six activation derivatives that ``act_dyn`` returns;
+* :mod:`~vproto.sim.elements.air_engine_crank`: the load and friction torques on the crank;
+* :mod:`~vproto.sim.elements.air_engine_starter`: the starting torque (switched off in place).
 
-``out`` receives the probes of the evaluation (layout :data:`PROBES`).
+Each kind ``apply(recs, data, s)`` sees an :data:`AirEngineState` ``s`` (``qpos``, ``qvel``,
+``qfrc``, ``act``, ``dact`` and ``out``, one record of :data:`PROBE_DTYPE` receiving the probes of
+the evaluation, field names :data:`PROBES`).  The kernel is compiled once per process; it finds the
+arrays of the run through a context block of int64 filled by :func:`install`:
+
+=====  ==================================================================
+0, 1   ``qpos`` address, size
+2, 3   ``qvel`` address, size
+4      ``qfrc_applied`` address
+5, 6   activations ``act``: address, size
+7, 8   their derivatives ``dact`` (:attr:`KernelData.dact`): address, size
+9      the probe record ``out`` (:attr:`KernelData.out`): address
+16+4k  kind ``k`` of :data:`KINDS`: records address, count, data address, size
+=====  ==================================================================
 """
 
 from __future__ import annotations
 
+from collections import namedtuple
 from dataclasses import dataclass
 from functools import cache
 
 import numpy as np
 
-__all__ = ["PROBES", "KernelData", "install", "uninstall", "probe", "P_INDEX"]
+from vproto.sim.elements import (
+    air_engine_crank, air_engine_cylinder, air_engine_starter, air_engine_valve_train,
+)
 
-# float parameter block P: scalars, then one block of VB floats per valve
-P_NAMES = ("piston_area", "clearance", "p_atm", "k", "R", "T_wall", "h_wall", "bore", "p_supply", "T_supply",
-           "p_exhaust", "T_exhaust", "r_lin", "load_c0", "load_c1", "load_c2", "fric_c0", "fric_c1", "w_smooth",
-           "start_torque")
-P_INDEX = {n: i for i, n in enumerate(P_NAMES)}
-P0 = len(P_NAMES)
-V_NAMES = ("rise", "ret", "whole", "advance", "lift", "ratio1", "reference", "a", "b", "lash", "k_contact",
-           "c_cam", "c_push", "c_valve", "c_seat", "diameter", "seat_angle", "port_area", "cd")
-V_INDEX = {n: i for i, n in enumerate(V_NAMES)}
-VB = len(V_NAMES)
+__all__ = ["PROBES", "PROBE_DTYPE", "KINDS", "KernelData", "AirEngineState", "install", "uninstall", "probe",
+           "compile_kernel"]
+
+KINDS = (air_engine_valve_train, air_engine_cylinder, air_engine_crank, air_engine_starter)
 PROBES = ("pressure", "volume", "dvdt", "flow_in", "flow_out", "area_in", "area_out", "gas_force",
           "cam_force_in", "cam_force_ex", "push_force_in", "push_force_ex", "valve_force_in", "valve_force_ex",
           "seat_force_in", "seat_force_ex", "cam_torque", "load_torque", "friction_torque", "start_torque",
           "lift_in", "lift_ex", "cam_lift_in", "cam_lift_ex")
+PROBE_DTYPE = np.dtype([(n, np.float64) for n in PROBES])
 NOUT = len(PROBES)
-NSTATE = 6
+NSTATE = 6  # gas activations
+KINDS_AT = 16
+CTX_SIZE = KINDS_AT + 4 * len(KINDS)
+
+AirEngineState = namedtuple("AirEngineState", "qpos qvel qfrc act dact out")
+AirEngineState.__doc__ = """What an air-engine force law sees at one evaluation of the dynamics:
+``qpos``, ``qvel``, ``qfrc`` (``qfrc_applied``, zeroed before the first kind), the activations
+``act`` and their derivatives ``dact``, ``out`` (one record of :data:`PROBE_DTYPE`)."""
 
 
 @dataclass(frozen=True, eq=False)
 class KernelData:
-    """Flat arrays of one run: dof indices ``I`` [crank, piston, cam, (follower, rocker, valve) × 2], ``P``."""
+    """Everything the kernel needs for one run (:meth:`from_build`).
 
-    I: np.ndarray
-    P: np.ndarray
-    scratch: np.ndarray
+    ``records[kind]``: the kind's parameter records (structured array of the kind's ``DTYPE``);
+    ``data[kind]``: its bulk float data (none of the air engine's kinds has any); ``dact``: the
+    activation derivatives the kernel leaves for ``mjcb_act_dyn``; ``out``: the probe record of the
+    last evaluation.  The kernel reads the records in place: :meth:`set` changes a field during a run.
+    """
+
+    records: dict
+    data: dict
+    dact: np.ndarray
     out: np.ndarray
+    context: np.ndarray  # the kinds' slots of a context block (their records' addresses), for probe()
 
-    def set(self, name: str, value: float) -> None:
-        self.P[P_INDEX[name]] = value
+    @classmethod
+    def from_build(cls, b) -> "KernelData":
+        """The records of an :class:`~vproto.mujoco.air_engine.AirEngineBuild`: each kind fills its own."""
+        records, data = {}, {}
+        for kind in KINDS:
+            recs, x = kind.records(b)
+            records[kind.NAME] = np.ascontiguousarray(recs, dtype=kind.DTYPE)
+            data[kind.NAME] = np.ascontiguousarray(x, dtype=np.float64)
+        kd = cls(records=records, data=data, dact=np.zeros(NSTATE), out=np.zeros(1, PROBE_DTYPE),
+                 context=np.zeros(CTX_SIZE, dtype=np.int64))
+        _fill_kinds(kd.context, kd)
+        return kd
+
+    def set(self, kind: str, **fields) -> None:
+        """Set fields of every record of ``kind`` (takes effect at the next evaluation of the dynamics),
+        e.g. ``set("starter", torque=0.0)``."""
+        recs = self.records[kind]
+        for name, value in fields.items():
+            recs[name] = value
+
+    def probes(self) -> np.ndarray:
+        """The probes of the last evaluation as floats in the order of :data:`PROBES` (a view)."""
+        return self.out.view(np.float64)
 
 
-def _contact(pen, rate, k, c):
-    if pen <= 0.0:
-        return 0.0
-    f = k * pen + c * rate
-    return f if f > 0.0 else 0.0
+def _forces(numba, voidptr):
+    """``forces(c, s)``: each kind's ``apply`` on its records at its context slots, in the order of
+    :data:`KINDS` (generated source, one line per kind; everything inlined into the kernel)."""
+    from numba import carray
+
+    env = {"carray": carray, "voidptr": voidptr, "f8": np.float64}
+    src = ["def forces(c, s):"]
+    for k, kind in enumerate(KINDS):
+        at = KINDS_AT + 4 * k
+        env[f"apply{k}"] = numba.njit(cache=False, nogil=True, inline="always")(kind.apply.py_func)
+        env[f"dtype{k}"] = kind.DTYPE
+        src.append(f"    apply{k}(carray(voidptr(c[{at}]), (c[{at + 1}],), dtype=dtype{k}), "
+                   f"carray(voidptr(c[{at + 2}]), (c[{at + 3}],), dtype=f8), s)  # {kind.NAME}")
+    exec("\n".join(src), env)
+    return numba.njit(cache=False, nogil=True, inline="always")(env["forces"])
 
 
 @cache
 def _compiled():
     from numba import carray
 
-    from vproto.controllers.air_engine import (
-        cam_lift_core,
-        cylinder_derivatives,
-        valve_area,
-        wall_area,
-    )
     from vproto.sim import mjcb
 
     numba, types, voidptr = mjcb.numba_tools()
-    contact = numba.njit(cache=False, nogil=True)(_contact)
-    ctx = np.zeros(12, dtype=np.int64)
+    ctx = np.zeros(CTX_SIZE, dtype=np.int64)
     CTX = ctx.ctypes.data
+    forces = _forces(numba, voidptr)
 
     @numba.njit(cache=False, nogil=True)
-    def body(qpos, qvel, act, qfrc, I, P, scratch, out):
-        nv = I[0]
-        for k in range(nv):
+    def at_state(c, qpos, qvel, qfrc, act, dact, out):
+        """Every kind's force law on these arrays, the records at the kinds' slots of context block
+        ``c``; ``out`` the probes as NOUT floats (viewed as the probe record)."""
+        for k in range(qfrc.size):
             qfrc[k] = 0.0
-        crank = I[1]
-        pist = I[2]
-        cam = I[3]
-        w = qvel[crank]
-        area = P[0]
-        V = P[1] + area * qpos[pist]
-        dV = area * qvel[pist]
-        thc = -qpos[cam]
-        wc = -qvel[cam]
-        areas = np.zeros(2)
-        cam_torque = 0.0
-        for j in range(2):
-            b0 = P0 + j * VB
-            fo = I[4 + 3 * j]
-            ro = I[5 + 3 * j]
-            va = I[6 + 3 * j]
-            s, ds, _ = cam_lift_core(thc, P[b0], P[b0 + 1], P[b0 + 2], P[b0 + 3], P[b0 + 4], P[b0 + 5], P[b0 + 6])
-            kc = P[b0 + 10]
-            a = P[b0 + 7]
-            b = P[b0 + 8]
-            # cam on follower
-            f1 = contact(s - qpos[fo], ds * wc - qvel[fo], kc, P[b0 + 11])
-            qfrc[fo] += f1
-            qfrc[cam] += f1 * ds
-            cam_torque += f1 * ds
-            # pushrod on rocker
-            sp = np.sin(qpos[ro])
-            cp = np.cos(qpos[ro])
-            f2 = contact(qpos[fo] - a * sp, qvel[fo] - a * cp * qvel[ro], kc, P[b0 + 12])
-            qfrc[fo] -= f2
-            qfrc[ro] += f2 * a * cp
-            # rocker on valve (with the lash)
-            f3 = contact(b * sp - P[b0 + 9] - qpos[va], b * cp * qvel[ro] - qvel[va], kc, P[b0 + 13])
-            qfrc[ro] -= f3 * b * cp
-            qfrc[va] += f3
-            # valve on its seat
-            f4 = contact(-qpos[va], -qvel[va], kc, P[b0 + 14])
-            qfrc[va] += f4
-            lift = qpos[va] if qpos[va] > 0.0 else 0.0
-            areas[j] = P[b0 + 18] * valve_area(lift, P[b0 + 15], P[b0 + 16], P[b0 + 17])
-            out[8 + j] = f1
-            out[10 + j] = f2
-            out[12 + j] = f3
-            out[14 + j] = f4
-            out[20 + j] = lift
-            out[22 + j] = s
-        m = act[0]
-        T = act[1]
-        dm, dT, p, gin, gout = cylinder_derivatives(
-            m, T, V, dV, areas[0], areas[1], (P[8], P[9]), (P[10], P[11]),
-            (P[5], P[6], wall_area(V, P[7])), (P[3], P[4]), P[12])
-        fg = (p - P[2]) * area
-        qfrc[pist] += fg
-        scratch[0] = dm
-        scratch[1] = dT
-        scratch[2] = gin
-        scratch[3] = gout
-        scratch[4] = p * dV
-        scratch[5] = T * w
-        th = np.tanh(w / P[18])
-        m_load = -(P[13] * th + P[14] * w + P[15] * w * abs(w))
-        m_fric = -(P[16] * th + P[17] * w)
-        qfrc[crank] += m_load + m_fric + P[19]
-        out[0] = p
-        out[1] = V
-        out[2] = dV
-        out[3] = gin
-        out[4] = gout
-        out[5] = areas[0]
-        out[6] = areas[1]
-        out[7] = fg
-        out[16] = cam_torque
-        out[17] = m_load
-        out[18] = m_fric
-        out[19] = P[19]
+        rec = carray(voidptr(out.ctypes.data), (1,), dtype=PROBE_DTYPE)
+        forces(c, AirEngineState(qpos, qvel, qfrc, act, dact, rec))
+
+    @numba.njit(cache=False, nogil=True)
+    def body(c):
+        """The kernel on the arrays of context block ``c`` (the installed run)."""
+        at_state(c, carray(voidptr(c[0]), (c[1],), dtype=np.float64), carray(voidptr(c[2]), (c[3],), dtype=np.float64),
+                 carray(voidptr(c[4]), (c[3],), dtype=np.float64), carray(voidptr(c[5]), (c[6],), dtype=np.float64),
+                 carray(voidptr(c[7]), (c[8],), dtype=np.float64), carray(voidptr(c[9]), (NOUT,), dtype=np.float64))
 
     @numba.cfunc(types.void(types.voidptr, types.voidptr), nopython=True)
     def callback(m_, d_):
-        c = carray(voidptr(CTX), (12,), dtype=np.int64)
-        nv = c[6]
-        qpos = carray(voidptr(c[0]), (nv,), dtype=np.float64)
-        qvel = carray(voidptr(c[1]), (nv,), dtype=np.float64)
-        qfrc = carray(voidptr(c[2]), (nv,), dtype=np.float64)
-        act = carray(voidptr(c[3]), (NSTATE,), dtype=np.float64)
-        I = carray(voidptr(c[4]), (c[7],), dtype=np.int64)
-        P = carray(voidptr(c[5]), (c[8],), dtype=np.float64)
-        scratch = carray(voidptr(c[9]), (NSTATE,), dtype=np.float64)
-        out = carray(voidptr(c[10]), (NOUT,), dtype=np.float64)
-        body(qpos, qvel, act, qfrc, I, P, scratch, out)
+        body(carray(voidptr(CTX), (CTX_SIZE,), dtype=np.int64))
 
     @numba.cfunc(types.float64(types.voidptr, types.voidptr, types.int32), nopython=True)
     def act_dyn(m_, d_, i):
-        c = carray(voidptr(CTX), (12,), dtype=np.int64)
-        scratch = carray(voidptr(c[9]), (NSTATE,), dtype=np.float64)
-        return scratch[i]
+        c = carray(voidptr(CTX), (CTX_SIZE,), dtype=np.int64)
+        return carray(voidptr(c[7]), (c[8],), dtype=np.float64)[i]
 
-    return ctx, callback, act_dyn, body
+    return ctx, callback, act_dyn, at_state
+
+
+def _fill(c: np.ndarray, kd: KernelData, qpos, qvel, qfrc, act, dact, out) -> None:
+    """Write the context block ``c`` for these arrays (the caller keeps them alive while it is used)."""
+    c[:] = 0
+    c[0:2] = qpos.ctypes.data, qpos.size
+    c[2:4] = qvel.ctypes.data, qvel.size
+    c[4] = qfrc.ctypes.data
+    c[5:7] = act.ctypes.data, act.size
+    c[7:9] = dact.ctypes.data, dact.size
+    c[9] = out.ctypes.data
+    _fill_kinds(c, kd)
+
+
+def _fill_kinds(c: np.ndarray, kd: KernelData) -> None:
+    for k, kind in enumerate(KINDS):
+        recs, data = kd.records[kind.NAME], kd.data[kind.NAME]
+        c[KINDS_AT + 4 * k: KINDS_AT + 4 * k + 4] = recs.ctypes.data, recs.size, data.ctypes.data, data.size
 
 
 def compile_kernel() -> None:
@@ -200,17 +188,7 @@ def install(model, data, kd: KernelData) -> None:
 
     ctx, callback, act_dyn, _ = _compiled()
     mjcb.register(callback.ctypes, act_dyn.ctypes, keep=(data, kd))
-    ctx[0] = data.qpos.ctypes.data
-    ctx[1] = data.qvel.ctypes.data
-    ctx[2] = data.qfrc_applied.ctypes.data
-    ctx[3] = data.act.ctypes.data
-    ctx[4] = kd.I.ctypes.data
-    ctx[5] = kd.P.ctypes.data
-    ctx[6] = model.nv
-    ctx[7] = kd.I.size
-    ctx[8] = kd.P.size
-    ctx[9] = kd.scratch.ctypes.data
-    ctx[10] = kd.out.ctypes.data
+    _fill(ctx, kd, data.qpos, data.qvel, data.qfrc_applied, data.act, kd.dact, kd.out)
 
 
 def uninstall() -> None:
@@ -222,11 +200,12 @@ def uninstall() -> None:
 
 
 def probe(kd: KernelData, qpos: np.ndarray, qvel: np.ndarray, act: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Evaluate the kernel at one state: ``(qfrc, activation derivatives, probes)`` (no MuJoCo involved)."""
-    *_, body = _compiled()
+    """Evaluate the kernel at one state: ``(qfrc, activation derivatives, probes)`` (no MuJoCo involved;
+    the probes as floats in the order of :data:`PROBES`)."""
+    *_, at_state = _compiled()
     qfrc = np.zeros(qvel.size)
-    scratch = np.zeros(NSTATE)
+    dact = np.zeros(NSTATE)
     out = np.zeros(NOUT)
-    body(np.ascontiguousarray(qpos, float), np.ascontiguousarray(qvel, float), np.ascontiguousarray(act, float),
-         qfrc, kd.I, kd.P, scratch, out)
-    return qfrc, scratch, out
+    at_state(kd.context, np.ascontiguousarray(qpos, float), np.ascontiguousarray(qvel, float), qfrc,
+             np.ascontiguousarray(act, float), dact, out)
+    return qfrc, dact, out

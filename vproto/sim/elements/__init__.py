@@ -20,6 +20,12 @@ the Python side changes during a run (the hold torque, the motor's supply) is a 
 written in place (:meth:`vproto.sim.kernel.KernelPlan.set`).
 
 Importing this package imports neither numba nor MuJoCo: the adapters are compiled when the kernel is.
+
+The air engine's kinds (``air_engine_valve_train``, ``air_engine_cylinder``, ``air_engine_crank``,
+``air_engine_starter``) are modules of the same form, run by the air engine's own kernel
+(:mod:`vproto.sim.air_engine_kernel`, in the order of its ``KINDS``); their ``records(b)`` read the
+air engine's MuJoCo build (:class:`~vproto.mujoco.air_engine.AirEngineBuild`) and their state is
+:data:`~vproto.sim.air_engine_kernel.AirEngineState` (with the probe record ``out``).
 """
 
 from __future__ import annotations

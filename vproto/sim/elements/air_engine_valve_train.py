@@ -1,0 +1,138 @@
+"""Air engine: the valve train's contacts and the valves' flow areas (one record per valve).
+
+Unilateral penalty springs with damping ``F = max(0, k δ + c δ̇)`` for ``δ > 0``, applied to both
+sides through the gap's gradient (``Q = −F ∂δ/∂q``): cam on follower ``δ = S(θ_cam) − y_f`` (the
+reaction ``F S'`` loads the camshaft), pushrod on rocker ``δ = y_f − a sin ψ``, rocker on valve
+``δ = b sin ψ − lash − y_v``, valve on its seat ``δ = −y_v``.  The valve's effective flow area
+``c_d A(lift)`` goes to the probes (``area_in``, ``area_out``), where the cylinder's gas
+(:mod:`vproto.sim.elements.air_engine_cylinder`, after this kind) reads it.
+
+Cores: :func:`vproto.controllers.air_engine.cam_lift_core` (the 3-4-5 lift law, crank-angle
+timing) and :func:`~vproto.controllers.air_engine.valve_area` (curtain area, capped by the port).
+
+Record (one per valve, intake first):
+
+===========  =======  ==============================================================
+side         int64    0 intake (probes ``*_in``), 1 exhaust (``*_ex``, ``area_out``)
+cam          int64    camshaft dof (turning at −θ: the cam angle is ``−q_cam``)
+follower     int64    follower slide dof
+rocker       int64    rocker hinge dof
+valve        int64    valve slide dof
+rise         float64  cam rise angle θ_o [rad]
+ret          float64  cam return angle θ_c [rad]
+whole        float64  event duration λ [rad]
+advance      float64  advance θ_a [rad]
+lift         float64  cam (follower) lift H [m]
+ratio        float64  lift ratio of the law (1: the rocker is a joint of its own)
+reference    float64  reference dead centre [rad] (0 intake, π exhaust)
+a            float64  rocker's pushrod arm [m]
+b            float64  rocker's valve arm [m]
+lash         float64  valve lash [m]
+k_contact    float64  contact stiffness [N/m]
+c_cam        float64  damping of cam on follower [N s/m]
+c_push       float64  damping of pushrod on rocker [N s/m]
+c_valve      float64  damping of rocker on valve [N s/m]
+c_seat       float64  damping of the valve on its seat [N s/m]
+diameter     float64  valve diameter [m]
+seat_angle   float64  seat angle [rad]
+port_area    float64  port throat area [m²] (the area's cap)
+cd           float64  discharge coefficient
+===========  =======  ==============================================================
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from vproto.controllers._jit import njit
+from vproto.controllers.air_engine import cam_lift_core, valve_area
+from vproto.sim.elements import NO_DATA, table
+
+NAME = "valve_train"
+DTYPE = np.dtype([("side", np.int64), ("cam", np.int64), ("follower", np.int64), ("rocker", np.int64),
+                  ("valve", np.int64)] + [(n, np.float64) for n in (
+                      "rise", "ret", "whole", "advance", "lift", "ratio", "reference", "a", "b", "lash", "k_contact",
+                      "c_cam", "c_push", "c_valve", "c_seat", "diameter", "seat_angle", "port_area", "cd")])
+VALVES = ("intake", "exhaust")
+
+
+def records(b):
+    """The records of an :class:`~vproto.mujoco.air_engine.AirEngineBuild`."""
+    e = b.engine
+    rows = []
+    for side, v in enumerate(VALVES):
+        valve = getattr(e, f"{v}_valve")
+        t = valve.timing(0.0 if v == "intake" else math.pi)
+        cd = valve.contact_damping()
+        rows.append((side, b.dadr("camshaft"), b.dadr(f"{v}/follower"), b.dadr(f"{v}/rocker"), b.dadr(f"{v}/valve"),
+                     t.rise_angle, t.return_angle, t.duration, t.advance, t.lift, 1.0, t.reference,
+                     valve.pushrod_arm, valve.valve_arm, valve.lash, valve.contact_stiffness,
+                     cd["cam"], cd["push"], cd["valve"], cd["seat"], valve.diameter, valve.seat_angle,
+                     valve.port_area, valve.discharge_coefficient))
+    return table(DTYPE, rows), NO_DATA
+
+
+@njit
+def contact(pen, rate, k, c):
+    """Force [N] of a unilateral penalty contact at penetration ``pen`` [m] closing at ``rate`` [m/s]."""
+    if pen <= 0.0:
+        return 0.0
+    f = k * pen + c * rate
+    return f if f > 0.0 else 0.0
+
+
+@njit
+def apply(recs, data, s):
+    o = s.out[0]
+    o.cam_torque = 0.0
+    for r in recs:
+        qpos = s.qpos
+        qvel = s.qvel
+        qfrc = s.qfrc
+        fo = r.follower
+        ro = r.rocker
+        va = r.valve
+        thc = -qpos[r.cam]
+        wc = -qvel[r.cam]
+        sl, ds, _ = cam_lift_core(thc, r.rise, r.ret, r.whole, r.advance, r.lift, r.ratio, r.reference)
+        kc = r.k_contact
+        a = r.a
+        b = r.b
+        # cam on follower
+        f1 = contact(sl - qpos[fo], ds * wc - qvel[fo], kc, r.c_cam)
+        qfrc[fo] += f1
+        qfrc[r.cam] += f1 * ds
+        o.cam_torque += f1 * ds
+        # pushrod on rocker
+        sp = np.sin(qpos[ro])
+        cp = np.cos(qpos[ro])
+        f2 = contact(qpos[fo] - a * sp, qvel[fo] - a * cp * qvel[ro], kc, r.c_push)
+        qfrc[fo] -= f2
+        qfrc[ro] += f2 * a * cp
+        # rocker on valve (with the lash)
+        f3 = contact(b * sp - r.lash - qpos[va], b * cp * qvel[ro] - qvel[va], kc, r.c_valve)
+        qfrc[ro] -= f3 * b * cp
+        qfrc[va] += f3
+        # valve on its seat
+        f4 = contact(-qpos[va], -qvel[va], kc, r.c_seat)
+        qfrc[va] += f4
+        lift = qpos[va] if qpos[va] > 0.0 else 0.0
+        area = r.cd * valve_area(lift, r.diameter, r.seat_angle, r.port_area)
+        if r.side == 0:
+            o.area_in = area
+            o.cam_force_in = f1
+            o.push_force_in = f2
+            o.valve_force_in = f3
+            o.seat_force_in = f4
+            o.lift_in = lift
+            o.cam_lift_in = sl
+        else:
+            o.area_out = area
+            o.cam_force_ex = f1
+            o.push_force_ex = f2
+            o.valve_force_ex = f3
+            o.seat_force_ex = f4
+            o.lift_ex = lift
+            o.cam_lift_ex = sl
