@@ -9,7 +9,13 @@ Both are built by ``vproto.mujoco.build.build_spec(..., formulation=...)`` with 
 RK4, from the same perturbed state; the kernel is not installed (this measures MuJoCo's step).
 Cases: the shipped I4 examples and shaft lines of n nodes with one rigid gear in the middle.
 Prints one JSON line: per case the nodes, microseconds per step of each formulation (median of
-``--repeats`` alternating runs) and ``absolute_over_relative``.
+``--repeats`` alternating runs) and ``absolute_over_relative``, and the seconds of one
+linearisation of each (``linearize_relative_s``, ``linearize_absolute_s``: build without
+meshes, compile, ``vproto.mujoco.linearise.linearize_build``; the eigen-solution not included).
+
+The default formulation (``build_spec(..., formulation="auto")``) follows from these numbers:
+absolute with RK4, relative with the Euler-type integrators, whose damping the tendons change
+(``vproto.mujoco.build.resolve_formulation``).
 """
 
 from __future__ import annotations
@@ -31,6 +37,7 @@ import numpy as np
 
 import vproto
 from vproto.mujoco.build import build_spec
+from vproto.mujoco.linearise import linearize_build
 
 
 def shaft_line(n: int) -> vproto.Machine:
@@ -54,6 +61,13 @@ def step_us(machine: vproto.Machine, formulation: str, steps: int) -> float:
     return (time.perf_counter() - t0) / steps * 1e6
 
 
+def linearize_s(machine: vproto.Machine, formulation: str) -> float:
+    t0 = time.perf_counter()
+    build = build_spec(machine, formulation=formulation, visuals=False)
+    linearize_build(build, build.compile())
+    return time.perf_counter() - t0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
@@ -68,8 +82,10 @@ def main(argv=None) -> int:
             for f in runs:  # alternate, so that load on the machine affects both alike
                 runs[f].append(step_us(m, f, steps))
         rel, ab = statistics.median(runs["relative"]), statistics.median(runs["absolute"])
+        lin = {f: min(linearize_s(m, f) for _ in range(2)) for f in runs}
         out.append({"case": m.name, "nodes": n, "relative_us": round(rel, 2), "absolute_us": round(ab, 2),
-                    "absolute_over_relative": round(ab / rel, 3)})
+                    "absolute_over_relative": round(ab / rel, 3),
+                    "linearize_relative_s": round(lin["relative"], 4), "linearize_absolute_s": round(lin["absolute"], 4)})
     print(json.dumps({"cases": out}))
     return 0
 

@@ -101,8 +101,13 @@ def test_the_cli_runs_a_callback_like_a_declared_excitation(tmp_path, capsys):
     ref = json.loads(capsys.readouterr().out)
     assert main(["simulate", "i4_crank", *args, "--callback", f"{CALLBACKS}:alternator_ripple"]) == 0
     got = json.loads(capsys.readouterr().out)
+    # the two runs differ by rounding only: the kernel's cos(2 θ_ref + φ) against the callback's cos(2 Ω t + φ)
+    # perturbs each step at ulp(θ) of the absolute angles (250 rad after 20 cycles: 3e-14 rad), which
+    # accumulates over the 10⁴ steps to ~1e-12 rad (measured 0.8e-12 relative, 3.6e-12 absolute formulation,
+    # whose shaft twists are differences of absolute angles); the README allows 1e-11 rad
     for node, amps in ref["amplitude_deg"].items():
-        assert_allclose([got["amplitude_deg"][node][k] for k in amps], list(amps.values()), rtol=1e-8, atol=1e-12)
+        assert_allclose([got["amplitude_deg"][node][k] for k in amps], list(amps.values()), rtol=0,
+                        atol=math.degrees(1e-11))
 
 
 @pytest.mark.validation

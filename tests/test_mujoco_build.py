@@ -104,7 +104,7 @@ def test_nodes_are_bodies_with_inertia_on_the_body(i4_damper):
 
 
 def test_shafts_form_nested_hinges_with_shaft_stiffness(i4):
-    b = build_spec(i4)
+    b = build_spec(i4, formulation="relative")
     m = b.compile()
     assert b.node_parent["nose"] is None
     assert m.body(b.node_body["nose"]).parentid[0] == 0  # root hinged to the world
@@ -120,7 +120,7 @@ def test_shafts_form_nested_hinges_with_shaft_stiffness(i4):
 
 def test_loop_shafts_are_tendons_over_absolute_angles():
     mc = loop_machine()
-    b = build_spec(mc)
+    b = build_spec(mc, formulation="relative")
     m = b.compile()
     assert b.node_parent == {"a": None, "b": "a", "c": "a", "d": "c"}
     assert b.shaft_element["bc"] == ("tendon", "bc/twist")
@@ -134,7 +134,7 @@ def test_loop_shafts_are_tendons_over_absolute_angles():
 
 def test_gears_use_joint_equality_between_roots_else_tendon_equality():
     mc = geared_machine()
-    b = build_spec(mc, timestep=1e-5)
+    b = build_spec(mc, timestep=1e-5, formulation="relative")
     m = b.compile()
     roots = {n for n, p in b.node_parent.items() if p is None}
     assert roots == {"bull", "pinion1", "wheel", "pinion2"}  # first gear node of each shaft line
@@ -159,7 +159,7 @@ def test_gears_use_joint_equality_between_roots_else_tendon_equality():
 
 def test_absolute_dampers_on_root_joint_or_angle_tendon():
     mc = geared_machine()
-    b = build_spec(mc)
+    b = build_spec(mc, formulation="relative")
     m = b.compile()
     assert m.dof_damping[m.jnt_dofadr[m.joint("bull/hinge").id]] == 1.0  # root: joint damping
     assert m.tendon_damping[m.tendon("comp1/angle").id] == 2.0
@@ -170,7 +170,7 @@ def test_absolute_dampers_on_root_joint_or_angle_tendon():
 
 
 def test_cylinder_damping_on_throw_absolute_speed(i4):
-    b = build_spec(i4)
+    b = build_spec(i4, formulation="relative")
     m = b.compile()
     for c in i4.cylinders:
         t = m.tendon(b.node_tendon[c.at])
@@ -179,7 +179,7 @@ def test_cylinder_damping_on_throw_absolute_speed(i4):
 
 
 def test_tuned_damper_ring_is_child_of_hub(i4_damper):
-    b = build_spec(i4_damper)
+    b = build_spec(i4_damper, formulation="relative")
     m = b.compile()
     (td,) = i4_damper.tuned_dampers
     assert b.node_parent[td.name] == td.at
@@ -194,7 +194,7 @@ def test_tuned_damper_ring_is_child_of_hub(i4_damper):
 def test_explicit_tuned_damper_stiffness_is_used(i4):
     mc = replace(i4, tuned_dampers=(TunedDamper(name="ring", at="nose", ring_inertia=3e-3, dynamic_magnifier=3.5,
                                                 stiffness=2.0e4),))
-    b = build_spec(mc)
+    b = build_spec(mc, formulation="relative")
     m = b.compile()
     assert m.jnt_stiffness[m.joint(b.tuned_damper_joint["ring"]).id] == 2.0e4
 

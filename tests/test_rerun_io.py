@@ -32,9 +32,9 @@ def machine():
     return vproto.load_machine(vproto.example_model("i4_crank"))
 
 
-@pytest.fixture(scope="module")
-def build(machine):
-    return build_spec(machine, integrator="implicitfast", timestep=2e-5)
+@pytest.fixture(scope="module", params=["relative", "absolute"])
+def build(machine, request):
+    return build_spec(machine, integrator="implicitfast", timestep=2e-5, formulation=request.param)
 
 
 @pytest.fixture(scope="module")
@@ -50,23 +50,24 @@ def result(machine, build, model):
     angles = {n: 0.0 for n in machine.node_names}
     data.qpos[:] = build.qpos(model, angles)
     data.qvel[:] = build.qvel(model, angles, {n: w for n in machine.node_names})
-    A = build.node_map(model)
-    shafts = [s for s in machine.shafts if build.shaft_element[s.name][0] == "joint"]
-    hinge = {s.name: model.jnt_qposadr[model.joint(build.shaft_element[s.name][1]).id] for s in shafts}
+    A = build.node_map(model)  # absolute node angles from the joint coordinates of either formulation
+    idx = {n: i for i, n in enumerate(machine.node_names)}
+    shafts = list(machine.shafts)
     times, rows, qs = [], [], []
     for i in range(STEPS + 1):
         if i % EVERY == 0:
             times.append(data.time)
             qs.append(data.qpos.copy())
-            angle = A @ data.qpos  # hinge coordinates are relative angles along the tree
-            torque = [s.stiffness * data.qpos[hinge[s.name]] for s in shafts]
+            angle = A @ data.qpos
+            torque = [s.stiffness * (angle[idx[s.between[0]]] - angle[idx[s.between[1]]]) for s in shafts]
             rows.append(np.concatenate([angle, A @ data.qvel, torque, [1e5, 2e-9]]))
         mujoco.mj_step(model, data)
     names = machine.node_names
     labels = tuple([f"node/{n}/angle" for n in names] + [f"node/{n}/speed" for n in names]
                    + [f"shaft/{s.name}/torque" for s in shafts] + ["cylinder/cyl1/pressure", "constraint/residual"])
     units = tuple(["rad"] * len(names) + ["rad/s"] * len(names) + ["N*m"] * len(shafts) + ["Pa", "m"])
-    return SimResult(np.array(times), np.array(rows), labels, units, {"machine": machine.name}, np.array(qs))
+    return SimResult(np.array(times), np.array(rows), labels, units,
+                     {"machine": machine.name, "formulation": build.formulation}, np.array(qs))
 
 
 @pytest.fixture(scope="module")
@@ -297,6 +298,21 @@ def test_replay_without_qpos_uses_the_node_angles(result, build, model, tmp_path
     data.qpos[:] = result.qpos[-1]
     mujoco.mj_kinematics(model, data)
     np.testing.assert_allclose(trans[-1, 0], data.xpos[model.body("cyl3/piston").id], atol=1e-5)
+
+
+def test_a_run_replayed_on_the_other_formulation_has_the_same_poses(result, build, machine, tmp_path):
+    """The joint coordinates belong to the run's formulation: the recording of another build replays
+    the node angles (slider-cranks closed exactly), so the bodies sit where the run put them."""
+    other = build_spec(machine, integrator="implicitfast", timestep=2e-5,
+                       formulation="absolute" if build.formulation == "relative" else "relative")
+    a = rerun_io.record_simulation(result, build, tmp_path / "own.rrd", blueprint=False)
+    b = rerun_io.record_simulation(result, other, tmp_path / "other.rrd", blueprint=False)
+    for body in ("throw2", "cyl3/piston", "cyl1/rod"):
+        for comp in ("Transform3D:translation", "Transform3D:quaternion"):
+            ta, va = column(a, body_entity("world", body), comp)
+            tb, vb = column(b, body_entity("world", body), comp)
+            np.testing.assert_array_equal(ta, tb)
+            np.testing.assert_allclose(va, vb, rtol=0, atol=1e-5)  # the loop's soft closure in the run: µm
 
 
 def test_bad_qpos_leaves_no_file(result, build, tmp_path):

@@ -288,6 +288,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         kw["timestep"] = args.dt
     if args.integrator is not None:
         kw["integrator"] = args.integrator
+    if args.formulation is not None:
+        kw["formulation"] = args.formulation
     if args.rpm_end is not None or args.ramp_time is not None:
         kw.update(rpm_end=args.rpm_end, ramp_time=args.ramp_time)
     config = SimConfig(**kw)
@@ -325,7 +327,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         from vproto.mujoco.build import build_spec
         from vproto.output.recording import record_simulation
 
-        build = build_spec(machine, timestep=meta["timestep"], integrator=meta["integrator"], driver=True)
+        build = build_spec(machine, timestep=meta["timestep"], integrator=meta["integrator"], driver=True,
+                           formulation=meta["formulation"])
         record_simulation(result, build, rerun)
     if args.json:
         for w in warnings_:
@@ -360,7 +363,7 @@ def _simulate_air_engine(args: argparse.Namespace) -> int:
 
     for option, value in (("--rpm-end", args.rpm_end), ("--ramp-time", args.ramp_time), ("--misfire", args.misfire),
                           ("--dt", args.dt), ("--integrator", args.integrator), ("--callback", args.callback),
-                          ("--rerun", args.rerun)):
+                          ("--rerun", args.rerun), ("--formulation", args.formulation)):
         if value is not None:
             raise OptionError(option, "no such option for an air-engine model (its run is held at --rpm; "
                               "[simulation] of the model file sets the step)", value)
@@ -448,6 +451,10 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--misfire", nargs="+", help="cylinders that misfire (their motored pressure trace)")
     t.add_argument("--dt", type=float, help="largest time step [s] (default 8e-5 with RK4)")
     t.add_argument("--integrator", choices=("RK4", "implicitfast", "Euler", "implicit"))
+    t.add_argument("--formulation", choices=("auto", "relative", "absolute"),
+                   help="MuJoCo coordinates: absolute node angles with shafts as tendons (O(n) per step), or "
+                        "nested twist hinges; default auto: absolute with RK4, relative with the Euler-type "
+                        "integrators (README, Time domain)")
     t.add_argument("--callback", action="append", metavar="FILE.py:NAME",
                    help="a torque callback f(t, angle, speed) -> {node: torque} (or numba f(t, angle, speed, "
                         "torque)) from a Python file, called at every evaluation of the dynamics; repeatable")

@@ -51,6 +51,22 @@ Equality constraints use ``solimp = (0.9999, 0.9999, 0.001, 0.5, 2)`` and
 ``solref = (2·dt, 1)`` (Euler / implicit / implicitfast) or ``(5·dt, 1)``
 (RK4), the settings measured in the project notes.
 
+**Formulations** (``build_spec(..., formulation=...)``): the topology above is
+``"relative"`` (nested bodies, hinge coordinates are shaft twists).
+``"absolute"`` hinges every node to the world (its hinge coordinate is its
+absolute angle) and makes every shaft and tuned-damper rubber a fixed tendon
+``<shaft>/twist = angle(a) − angle(b)`` with the element's stiffness and damping;
+gears are then joint equalities and absolute dampers joint damping.  The
+joint-space inertia stays diagonal in the nodes, so a step costs O(n) instead
+of the nested chain's O(n³) (``benchmarks/formulation.py``).  ``"auto"`` (the
+default, :func:`resolve_formulation`) is absolute with RK4 and relative with the
+Euler-type integrators: under Euler the tendon damping is explicit and under
+implicit/implicitfast only its diagonal is implicit, which changes their
+frequency error laws (project notes, MuJoCo measurements), while RK4 integrates
+both formulations alike (to 2e-10, ``tests/test_formulation.py``).
+Consumers read the formulation through :meth:`MujocoBuild.node_map`,
+:meth:`MujocoBuild.qpos`/:meth:`MujocoBuild.qvel` and ``shaft_element``.
+
 At ``qpos0`` every node angle is 0 and the slider-cranks are closed exactly
 (rod angle and piston position computed from the exact formula), so a fresh
 ``MjData`` starts without constraint violation.
@@ -78,6 +94,8 @@ __all__ = [
     "ROD_MASS_FRACTION",
     "MujocoBuild",
     "build_spec",
+    "FORMULATIONS",
+    "resolve_formulation",
     "constraint_solref",
     "gear_solref",
     "export_mjcf",
@@ -108,6 +126,27 @@ _COLORS = {
 }
 
 
+FORMULATIONS = ("auto", "relative", "absolute")
+
+
+def resolve_formulation(formulation: str, integrator: str) -> str:
+    """``"relative"`` or ``"absolute"``: ``"auto"`` is absolute with RK4, relative otherwise.
+
+    Why (``benchmarks/formulation.py``, RK4 µs per step relative → absolute: I4 50.6 → 43.8, 100-node
+    line 566 → 87, 400 nodes 6175 → 239): the absolute formulation is faster at every size measured
+    and RK4 integrates both alike; under Euler its tendon damping is explicit (the frequency error
+    becomes ``(ωh)²/24 + ζωh/2`` instead of ``− ζωh/2``) and under implicit/implicitfast only the
+    diagonal of the cross-tree tendon damping is implicit (an extra error of order ``h·c/J``), so those
+    integrators keep the nested build whose joint damping is fully implicit.
+    """
+    f = str(formulation).lower()
+    if f not in FORMULATIONS:
+        raise BuildError(f"formulation: expected 'auto', 'relative' or 'absolute', got {formulation!r}")
+    if f == "auto":
+        return "absolute" if str(integrator).lower() == "rk4" else "relative"
+    return f
+
+
 def gear_solref(timestep: float, integrator: str) -> tuple[float, float]:
     """``solref`` of the rigid-gear equalities: with RK4 ``(dt, 1)`` (MuJoCo's ``refsafe`` clamp
     tc >= 2·dt off), else ``(2·dt, 1)``.
@@ -136,7 +175,10 @@ class MujocoBuild:
     All mappings are keyed by the machine's element names.  ``node_tendon``
     lists only the nodes that needed an absolute-angle tendon; ``shaft_element``
     maps a shaft to ``("joint", name)`` (tree shaft: the child's hinge) or
-    ``("tendon", name)`` (loop-closing shaft).
+    ``("tendon", name)`` (loop-closing shaft, or every shaft of the absolute
+    formulation).  ``formulation`` is the resolved one (``"relative"`` or
+    ``"absolute"``); consumers need not know it: :meth:`node_map`, :meth:`qpos`
+    and :meth:`qvel` translate between node angles and joint coordinates.
     """
 
     machine: Machine
@@ -159,6 +201,7 @@ class MujocoBuild:
     cylinder_equality: Mapping[str, str]
     mesh_files: Mapping[str, str]  # mesh name -> STL file name (in the spec's assets)
     driver_joint: str | None = None  # the constant-speed driver's hinge (time-domain builds only)
+    formulation: str = "relative"  # "relative" (nested twist hinges) or "absolute" (every node on the world)
 
     def compile(self) -> mujoco.MjModel:
         """Compile the spec; MuJoCo's compile errors come back as :class:`BuildError`."""
@@ -384,7 +427,8 @@ def build_spec(
     meshdir: str | Path | None = None,
     driver: bool = False,
     motor_states: tuple[str, int] | None = None,
-    formulation: str = "relative",
+    formulation: str = "auto",
+    visuals: bool = True,
 ) -> MujocoBuild:
     """Build the ``MjSpec`` of ``machine`` (see the module docstring for the topology).
 
@@ -408,9 +452,10 @@ def build_spec(
         (its hinge coordinate is its absolute angle) and every shaft a fixed tendon
         ``angle(a) - angle(b)`` with the shaft's stiffness and damping, so the joint-space
         inertia stays diagonal in the nodes and a step costs O(n) instead of O(n³)
-        (``benchmarks/formulation.py``).  Use it with RK4: with Euler the tendon damping is
-        explicit and with implicit/implicitfast only its diagonal is implicit, which changes
-        the integrators' frequency error laws (``../shared/notes``, MuJoCo measurements).
+        (``benchmarks/formulation.py``); ``"auto"`` (default): absolute with RK4, relative
+        with the Euler-type integrators (:func:`resolve_formulation` says why).
+    visuals : add the visual meshes (massless, contact-free geoms).  ``False`` builds the
+        same dynamics without them (faster to build and compile; the linearisation uses it).
     """
     key = str(integrator).lower()
     if key not in _INTEGRATORS:
@@ -418,11 +463,13 @@ def build_spec(
         raise BuildError(f"machine {machine.name!r}: integrator: expected {allowed}, got {integrator!r}")
     if not _finite_pos(timestep):
         raise BuildError(f"machine {machine.name!r}: timestep: expected a positive time step [s], got {timestep!r}")
-    if formulation not in ("relative", "absolute"):
-        raise BuildError(f"machine {machine.name!r}: formulation: expected 'relative' or 'absolute', "
-                         f"got {formulation!r}")
     try:
-        return _build(machine, float(timestep), key, meshdir, driver, motor_states, formulation == "absolute")
+        resolved = resolve_formulation(formulation, key)
+    except BuildError as err:
+        raise BuildError(f"machine {machine.name!r}: {err}") from None
+    try:
+        return _build(machine, float(timestep), key, meshdir, driver, motor_states, resolved == "absolute",
+                      bool(visuals))
     except BuildError:
         raise
     except ValueError as err:  # MjSpec rejects an element (e.g. a repeated name)
@@ -431,7 +478,7 @@ def build_spec(
 
 def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | None,
            driver: bool = False, motor_states: tuple[str, int] | None = None,
-           absolute_angles: bool = False) -> MujocoBuild:
+           absolute_angles: bool = False, visuals: bool = True) -> MujocoBuild:
     spec = mujoco.MjSpec()
     spec.modelname = machine.name
     spec.compiler.degree = False
@@ -449,12 +496,14 @@ def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | No
     visual.geom.density = 0.0
 
     # meshes
-    mesh_objs = _meshes.build_meshes(machine)
+    mesh_objs = _meshes.build_meshes(machine) if visuals else {}
     mesh_files = {name: _meshes.mesh_file_name(name) for name in mesh_objs}
     if len(set(mesh_files.values())) != len(mesh_files):
         raise BuildError(f"machine {machine.name!r}: element names give clashing mesh file names; "
                          "use names that differ in letters, digits, '_', '.', '-'")
-    if meshdir is None:
+    if not visuals:
+        pass
+    elif meshdir is None:
         spec.assets = {mesh_files[n]: _meshes.stl_bytes(m) for n, m in mesh_objs.items()}
     else:
         _meshes.generate_meshes(machine, meshdir)
@@ -510,7 +559,7 @@ def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | No
             abs_damping[c.at] = abs_damping.get(c.at, 0.0) + c.damping
             abs_sources.setdefault(c.at, []).append(f"cylinder {c.name!r} damping ({c.damping:g} N*m*s/rad)")
 
-    kinds = _meshes.node_kinds(machine)
+    kinds = _meshes.node_kinds(machine) if visuals else {}
     offsets = _meshes.cylinder_offsets(machine)
     ring_nodes = {t.name for t in machine.tuned_dampers}
 
@@ -555,8 +604,9 @@ def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | No
                 else:
                     shaft_element[e.name] = ("joint", jname)
             node_joint[n] = jname
-            body.add_geom(default=visual, name=f"{n}/visual", meshname=f"{n}_{kinds[n]}",
-                          rgba=list(_COLORS[kinds[n]]), info=f"visual of {what}")
+            if visuals:
+                body.add_geom(default=visual, name=f"{n}/visual", meshname=f"{n}_{kinds[n]}",
+                              rgba=list(_COLORS[kinds[n]]), info=f"visual of {what}")
 
     def path(n: str) -> list[str]:
         out = [n]
@@ -625,7 +675,7 @@ def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | No
     piston_joint: dict[str, str] = {}
     cyl_eq: dict[str, str] = {}
     for c in machine.cylinders:
-        names = _add_cylinder(spec, visual, c, bodies[c.at], pos[c.at], offsets[c.name], solref)
+        names = _add_cylinder(spec, visual if visuals else None, c, bodies[c.at], pos[c.at], offsets[c.name], solref)
         rod_body[c.name], rod_joint[c.name], piston_body[c.name], piston_joint[c.name], cyl_eq[c.name] = names
 
     driver_joint = None
@@ -656,11 +706,11 @@ def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | No
         tuned_damper_stiffness=dict(k_td), tuned_damper_damping=c_td,
         cylinder_rod_body=rod_body, cylinder_rod_joint=rod_joint, cylinder_piston_body=piston_body,
         cylinder_piston_joint=piston_joint, cylinder_equality=cyl_eq, mesh_files=mesh_files,
-        driver_joint=driver_joint,
+        driver_joint=driver_joint, formulation="absolute" if absolute_angles else "relative",
     )
 
 
-def _add_cylinder(spec: mujoco.MjSpec, visual: mujoco.MjsDefault, c: Cylinder, throw: mujoco.MjsBody,
+def _add_cylinder(spec: mujoco.MjSpec, visual: mujoco.MjsDefault | None, c: Cylinder, throw: mujoco.MjsBody,
                   throw_pos: np.ndarray, dx: float, solref: list[float]) -> tuple[str, str, str, str, str]:
     """Crank pin, rod, piston and loop closure of one cylinder; returns rod body/joint, piston body/joint, loop."""
     r, l, e, B = c.throw, c.rod_length, c.eccentricity, c.bore
@@ -682,8 +732,9 @@ def _add_cylinder(spec: mujoco.MjSpec, visual: mujoco.MjsDefault, c: Cylinder, t
     rj = rod.add_joint(name=f"{c.name}/rod_hinge", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[1.0, 0.0, 0.0],
                        ref=psi0, info=f"cylinder {c.name!r}: rod angle relative to the crank arm [rad]")
     rod.add_site(name=f"{c.name}/small_end", pos=[0.0, 0.0, l], info=f"cylinder {c.name!r}: rod small end")
-    rod.add_geom(default=visual, name=f"{c.name}/rod_visual", meshname=f"{c.name}_rod",
-                 rgba=list(_COLORS["rod"]), info=f"visual of cylinder {c.name!r} rod")
+    if visual is not None:
+        rod.add_geom(default=visual, name=f"{c.name}/rod_visual", meshname=f"{c.name}_rod",
+                     rgba=list(_COLORS["rod"]), info=f"visual of cylinder {c.name!r} rod")
     m_p = max(c.reciprocating_mass - m_rod, MIN_BODY_MASS)
     R, H = 0.49 * B, 0.75 * B
     piston = spec.worldbody.add_body(
@@ -699,8 +750,9 @@ def _add_cylinder(spec: mujoco.MjSpec, visual: mujoco.MjsDefault, c: Cylinder, t
                           ref=x0, info=f"cylinder {c.name!r}: piston pin position x along the cylinder axis "
                                        "from the crank axis [m]")
     piston.add_site(name=f"{c.name}/piston_pin", pos=[0.0, 0.0, 0.0], info=f"cylinder {c.name!r}: piston pin")
-    piston.add_geom(default=visual, name=f"{c.name}/piston_visual", meshname=f"{c.name}_piston",
-                    rgba=list(_COLORS["piston"]), info=f"visual of cylinder {c.name!r} piston")
+    if visual is not None:
+        piston.add_geom(default=visual, name=f"{c.name}/piston_visual", meshname=f"{c.name}_piston",
+                        rgba=list(_COLORS["piston"]), info=f"visual of cylinder {c.name!r} piston")
     eq = spec.add_equality(name=f"{c.name}/loop", type=mujoco.mjtEq.mjEQ_CONNECT, objtype=mujoco.mjtObj.mjOBJ_SITE,
                            name1=f"{c.name}/small_end", name2=f"{c.name}/piston_pin", solref=solref,
                            solimp=list(SOLIMP), info=f"cylinder {c.name!r}: slider-crank loop closure")
@@ -865,17 +917,34 @@ def _readme(build: MujocoBuild, model: mujoco.MjModel) -> str:
         "1. Every node (inertia, tuned-damper ring) is a body with its inertia on the body: explicit",
         "   `<inertial>` at the joint axis, `diaginertia = (J, Jt, Jt)`; `Jt` and the body mass are those of",
         "   a steel disk of thickness R/2 with polar inertia J (they do not enter the torsional motion).",
-        "2. Shafts form a spanning forest of the shaft graph; each tree's root is hinged to the world (its",
-        "   first gear node, else its first node), every other node is hinged to its parent: the hinge",
-        "   coordinate is the shaft twist, hinge stiffness/damping are the shaft's.",
-        "   Shafts closing a loop are fixed tendons `<shaft>/twist` over the absolute angles.",
-        "3. The absolute angle of a non-root node is the fixed tendon `<node>/angle` (coefficient 1 on the",
-        "   node's hinge and every ancestor hinge). Rigid gears `angle(b) = ratio * angle(a)` are joint",
-        "   equalities between root hinges, else tendon equalities between `angle` tendons.",
-        "4. Absolute dampers (`Damper`, cylinder damping) are joint damping on a root hinge or tendon damping",
-        "   on the node's `angle` tendon. Their mean-speed reference (a constant torque c*Omega) is added by",
-        "   the simulator, not by the model.",
-        "5. Tuned damper: ring body hinged to its hub with the rubber stiffness k and the viscous",
+    ]
+    if build.formulation == "absolute":
+        out += [
+            "2. Absolute formulation: every node is hinged to the world; its hinge coordinate is the node's",
+            "   absolute angle. Every shaft is a fixed tendon `<shaft>/twist` = angle(a) - angle(b) with the",
+            "   shaft's stiffness/damping, so the joint-space inertia stays diagonal in the nodes (a step",
+            "   costs O(n); vproto builds this for RK4, `vproto.mujoco.build.resolve_formulation`).",
+            "3. Rigid gears `angle(b) = ratio * angle(a)` are joint equalities between the two hinges.",
+            "4. Absolute dampers (`Damper`, cylinder damping) are joint damping on the node's hinge. Their",
+            "   mean-speed reference (a constant torque c*Omega) is added by the simulator, not by the model.",
+        ]
+    else:
+        out += [
+            "2. Relative formulation: shafts form a spanning forest of the shaft graph; each tree's root is",
+            "   hinged to the world (its first gear node, else its first node), every other node is hinged to",
+            "   its parent: the hinge coordinate is the shaft twist, hinge stiffness/damping are the shaft's.",
+            "   Shafts closing a loop are fixed tendons `<shaft>/twist` over the absolute angles.",
+            "3. The absolute angle of a non-root node is the fixed tendon `<node>/angle` (coefficient 1 on the",
+            "   node's hinge and every ancestor hinge). Rigid gears `angle(b) = ratio * angle(a)` are joint",
+            "   equalities between root hinges, else tendon equalities between `angle` tendons.",
+            "4. Absolute dampers (`Damper`, cylinder damping) are joint damping on a root hinge or tendon damping",
+            "   on the node's `angle` tendon. Their mean-speed reference (a constant torque c*Omega) is added by",
+            "   the simulator, not by the model.",
+        ]
+    out += [
+        ("5. Tuned damper: ring body hinged to the world, the rubber a fixed tendon `<damper>/twist` with"
+         if build.formulation == "absolute" else "5. Tuned damper: ring body hinged to its hub with")
+        + " the rubber stiffness k and the viscous",
         "   equivalent c = k / (M w_d), w_d = sqrt(k / I_ring).",
         "6. Cylinders: crank pin on the throw body at radius r, on the cylinder axis (+z) when the throw's",
         "   absolute angle equals the cylinder's TDC angle; connecting-rod body hinged at the pin (joint",
@@ -946,6 +1015,7 @@ def export_mjcf(
     timestep: float = 2e-5,
     integrator: str = "implicitfast",
     meshdir: str | Path | None = None,
+    formulation: str = "auto",
 ) -> Path:
     """Write a menagerie-style model folder; returns the path of ``scene.xml``.
 
@@ -955,10 +1025,11 @@ def export_mjcf(
     ``assets/`` (a self-contained folder), or in ``meshdir`` if given (the
     shipped ``mjcf/<machine>/`` folders refer to ``meshes/<machine>/`` so that
     each mesh has one copy).  It loads with ``mujoco.MjModel.from_xml_path(scene.xml)``.
+    ``formulation``: as in :func:`build_spec` (``"auto"``: relative with the default implicitfast).
     """
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    build = build_spec(machine, timestep=timestep, integrator=integrator)
+    build = build_spec(machine, timestep=timestep, integrator=integrator, formulation=formulation)
     model = build.compile()
     assets = folder / "assets" if meshdir is None else Path(meshdir)
     assets.mkdir(parents=True, exist_ok=True)

@@ -226,7 +226,11 @@ def _send_poses(rec: "rerun.RecordingStream", root: str, bodies: Sequence[str], 
 
 def _result_qpos(result: "SimResult", build: "MujocoBuild", model: "mujoco.MjModel") -> np.ndarray:
     """The result's ``qpos``, else rebuilt from the node angles (slider-cranks closed exactly)."""
-    if result.qpos is not None:
+    meta = result.meta or {}
+    # a run's joint coordinates belong to its formulation (vproto.mujoco.build); runs saved before the
+    # formulation was recorded were all relative.  Another build replays it from the node angles.
+    formulation = meta.get("formulation", "relative" if "integrator" in meta else build.formulation)
+    if result.qpos is not None and formulation == build.formulation:
         q = np.asarray(result.qpos, dtype=float)
         if q.shape != (result.time.size, model.nq):
             raise UsageError(f"SimResult.qpos: expected shape ({result.time.size}, {model.nq}) "

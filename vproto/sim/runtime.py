@@ -16,6 +16,12 @@ schemes, so the I4's 496 Hz mode comes out within 1e-4 at h = 8e-5 s; the
 stability limit is ``ω_max h < 2.78`` (the stiffest mode of the lumped twin).
 At constant speed the step is shortened so that a working cycle is a whole
 number of steps and samples (order analysis without leakage).
+
+Formulation (``SimConfig.formulation``, :func:`vproto.mujoco.build.resolve_formulation`):
+``"auto"`` builds the absolute-angle model (every node hinged to the world, shafts as fixed
+tendons; O(n) per step) with RK4 and the nested one with the Euler-type integrators.  The
+probes, health checks, hold and kernel read node angles through ``build.node_map``, so they do
+not depend on it; ``meta["formulation"]`` records the one used (``qpos`` is in its coordinates).
 """
 
 from __future__ import annotations
@@ -41,6 +47,9 @@ from vproto.sim.elements.load import LoadTorque
 from vproto.sim.elements.motor import InductionMotor
 from vproto.sim.elements.reference_damping import ReferenceDamping
 from vproto.sim.kernel import KernelPlan
+from vproto.sim.loop import (
+    EnergyGrowth, Health, gear_residual_of_train, loop_residual_of_train, step_loop,
+)
 from vproto.model.rigid_motion import rigid_motion
 from vproto.results.sim import SimResult, label
 from vproto.units import RPM_PER_RAD_S, rpm_to_rad_s
@@ -80,6 +89,7 @@ class SimConfig:
     check_timestep: bool = True
     max_residual: float = 5e-4  # largest loop-closure violation [m] before the run is stopped
     progress: bool = False
+    formulation: str = "auto"  # MuJoCo build: "auto" (absolute with RK4, else relative), "relative", "absolute"
 
     def __post_init__(self) -> None:
         def bad(fld: str, allowed: str, given) -> ModelError:
@@ -108,6 +118,9 @@ class SimConfig:
             raise bad("start", "'periodic', 'rigid' or 'rest'", self.start)
         if self.samples_per_cycle < 24:
             raise bad("samples_per_cycle", "at least 24", self.samples_per_cycle)
+        if self.formulation not in ("auto", "relative", "absolute"):
+            raise bad("formulation", "'auto', 'relative' or 'absolute' (vproto.mujoco.build.resolve_formulation)",
+                      self.formulation)
 
 
 # ---------------------------------------------------------------- controllers
@@ -467,7 +480,7 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
 
         n_act = n_flux(motor.params)
     build = build_spec(machine, timestep=h, integrator=config.integrator, driver=True,
-                       motor_states=(motor.at, n_act) if n_act else None)
+                       motor_states=(motor.at, n_act) if n_act else None, formulation=config.formulation)
     model = build.compile()
     data = mujoco.MjData(model)
     accel = 0.0
@@ -514,9 +527,7 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
     qpos = np.empty((n_samples + 1, model.nq))
     qvel = np.empty((n_samples + 1, model.nv))
     times = np.empty(n_samples + 1)
-    qpos[0], qvel[0], times[0] = data.qpos, data.qvel, data.time
     sync = motor.params.synchronous_speed_rpm if motor is not None else 0.0
-    limit_speed = 20.0 * rpm_to_rad_s(max(config.rpm, config.rpm_end or 0.0, sync, 100.0))
     cyl_cols = [(int(model.jnt_qposadr[model.joint(build.cylinder_piston_joint[c.name]).id]), c)
                 for c in machine.cylinders]
     A = build.node_map(model)
@@ -527,42 +538,39 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
     if hold is not None:
         kplan.set_hold_torque(hold.torque)
         hold_torque[0] = hold.torque
-    growth = _Growth(machine, A, samples_per_cycle=max(1, spc) if cycle_time else 0,
-                     enabled=motor is None and config.start != "rest")
+    health = Health(name=machine.name, timestep=h, speed_rows=A,
+                    speed_limit=20.0 * rpm_to_rad_s(max(config.rpm, config.rpm_end or 0.0, sync, 100.0)),
+                    loop_residual=loop_residual_of_train(machine, model, A, cyl_cols) if cyl_cols else None,
+                    loop_limit=config.max_residual, gear_residual=gear_residual_of_train(machine, model, A),
+                    growth=EnergyGrowth(machine, A, samples_per_cycle=max(1, spc) if cycle_time else 0,
+                                        enabled=motor is None and config.start != "rest"),
+                    mujoco_warnings=True)
     native.compile_kernel()
     py_hook, nb_kernel = _callbacks(callbacks, machine, A)
     t_wall = _time.perf_counter()
     from vproto.progress import Progress
 
-    bar = Progress(n_samples, label="simulating", enabled=config.progress)
-    native.install(model, data, kplan, python_hook=py_hook, numba_callback=nb_kernel)
-    try:
-        for k in range(1, n_samples + 1):
-            while events and events[0][0] <= k - 1:
-                events.pop(0)[1]()
-            mujoco.mj_step(model, data, nstep=every)
-            if py_hook is not None:
-                py_hook.check()
-            qpos[k] = data.qpos
-            qvel[k] = data.qvel
-            times[k] = data.time
-            if hold is not None:
-                hold_torque[k] = hold.torque
-                if k % spc == 0:
-                    kplan.set_hold_torque(hold.update(qpos[k - spc:k + 1]))
-            if k % 32 == 0 or k == n_samples:
-                _health(machine, model, data, A, cyl_cols, limit_speed, config, h, times[k])
-                growth.check(data.qpos, k, times[k], h)
-                bar.update(k)
-                if config.stop_below_rpm is not None and k > 32 and \
-                        abs(float(A[0] @ data.qvel)) * RPM_PER_RAD_S < config.stop_below_rpm:
-                    n_samples = k
-                    qpos, qvel, times = qpos[:k + 1], qvel[:k + 1], times[:k + 1]
-                    hold_torque = hold_torque[:k + 1]
-                    break
-    finally:
-        native.uninstall()
-        bar.close()
+    def record(k: int) -> None:
+        qpos[k], qvel[k], times[k] = data.qpos, data.qvel, data.time
+
+    def on_sample(k: int) -> None:
+        if hold is not None:
+            hold_torque[k] = hold.torque
+            if k % spc == 0:
+                kplan.set_hold_torque(hold.update(qpos[k - spc:k + 1]))
+
+    def stop(k: int) -> bool:
+        return config.stop_below_rpm is not None and k > 32 and \
+            abs(float(A[0] @ data.qvel)) * RPM_PER_RAD_S < config.stop_below_rpm
+
+    n = step_loop(model, data, samples=n_samples, every=every, record=record,
+                  install=lambda: native.install(model, data, kplan, python_hook=py_hook, numba_callback=nb_kernel),
+                  uninstall=native.uninstall, events=[(s * every, a) for s, a in events], health=health,
+                  after_chunk=py_hook.check if py_hook is not None else None, on_sample=on_sample, stop=stop,
+                  bar=Progress(n_samples, label="simulating", enabled=config.progress))
+    if n < n_samples + 1:  # stopped early
+        n_samples = n - 1
+        qpos, qvel, times, hold_torque = qpos[:n], qvel[:n], times[:n], hold_torque[:n]
     wall = _time.perf_counter() - t_wall
     cyl_tables = {c.name: t for c, t in run_tables(machine, controllers)}
     values, labels, units = _probes(machine, build, model, qpos, qvel, governor, cyl_tables,
@@ -582,6 +590,7 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
     meta = {
         "machine": machine.name, "source": machine.source, "rpm": config.rpm, "rpm_end": config.rpm_end,
         "ramp_time": config.ramp_time, "timestep": h, "sample_every": every, "integrator": config.integrator,
+        "formulation": build.formulation,
         "cycle_time": cycle_time, "samples_per_cycle": None if timed else int(round(cycle_time / (h * every))),
         "motor": None if motor is None else {"at": motor.at, "kloss": motor.kloss, "events": list(motor.events)},
         "cycle_angle": machine.cycle_angle, "misfire": list(config.misfire), "start": config.start,
@@ -680,70 +689,6 @@ class _HoldLoop:
         v_bar = (y[-1] - y[0]) / self.T  # cycle-mean speed error
         self.torque = self.feed_forward - (self.kp * v_bar + self.ki * a_bar) / self.u_at
         return self.torque
-
-
-class _Growth:
-    """Detects exponential growth of the elastic energy ``Σ k θ²/2`` of the shafts (a numerical
-    instability): checked every 32 samples; after two cycles, energy above 1e4 × the largest value
-    seen in the first two stops the run."""
-
-    def __init__(self, machine: Machine, A: np.ndarray, samples_per_cycle: int, enabled: bool = True) -> None:
-        self.enabled = enabled and samples_per_cycle > 0
-        idx = {n: i for i, n in enumerate(machine.node_names)}
-        self.S = np.array([A[idx[s.between[0]]] - A[idx[s.between[1]]] for s in machine.shafts]).reshape(-1, A.shape[1])
-        self.k = np.array([s.stiffness for s in machine.shafts])
-        self.nv = A.shape[1]
-        self.first = 2 * samples_per_cycle
-        self.base = 0.0
-        self.peak = 0.0
-        self.name = machine.name
-
-    def check(self, qpos: np.ndarray, k: int, t: float, h: float) -> None:
-        if not self.enabled or not self.k.size:
-            return
-        tw = self.S @ qpos[:self.nv]
-        e = 0.5 * float(self.k @ (tw * tw))
-        if k <= self.first:
-            self.base = max(self.base, e)
-            return
-        self.peak = max(self.peak, e)
-        if self.base > 0 and self.peak > 1e4 * self.base:
-            raise SimulationError(
-                f"'{self.name}': the shafts' elastic energy grew {self.peak / self.base:.3g}x above its first-cycle "
-                f"value by t = {t:.4g} s: a numerical instability (step {h:.3g} s against the stiffest mode) "
-                f"or an unstable controller; halve --dt or check the governor and damper settings")
-
-
-def _health(machine, model, data, A, cyl_cols, limit_speed, config, h, t) -> None:
-    """Stop a run that diverged or whose slider-crank loops came apart, saying why and what to do."""
-    import mujoco
-
-    if not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
-        raise SimulationError(
-            f"'{machine.name}' diverged at t = {t:.4g} s (NaN in the state): the step {h:.3g} s is too large for "
-            f"the stiffest dynamics or a force is unbounded; halve --dt, or check the excitation amplitudes")
-    w = A @ data.qvel
-    if np.max(np.abs(w)) > limit_speed:
-        raise SimulationError(
-            f"'{machine.name}' diverged at t = {t:.4g} s: a node turns at {np.max(np.abs(w)) * RPM_PER_RAD_S:.3g} "
-            f"rev/min, 20x the driver speed; the governor cannot hold the mean torque (stiffen [governor]) "
-            f"or the step {h:.3g} s is unstable (halve --dt)")
-    if cyl_cols:
-        theta = A @ data.qpos[:model.nv]
-        idx = {n: i for i, n in enumerate(machine.node_names)}
-        worst = 0.0
-        for j, c in cyl_cols:
-            x = slider_crank.piston_position(theta[idx[c.at]] - c.tdc_angle, c.throw, c.rod_length, c.eccentricity)
-            worst = max(worst, abs(float(data.qpos[j] - x)))
-        if worst > config.max_residual:
-            raise SimulationError(
-                f"'{machine.name}': the slider-crank loop opened by {worst * 1e3:.3g} mm at t = {t:.4g} s "
-                f"(limit {config.max_residual * 1e3:.3g} mm): the connect constraint cannot follow at step "
-                f"{h:.3g} s; halve --dt (the constraint time constant is 5·dt with RK4)")
-    if np.any(data.warning.number):
-        names = [mujoco.mjtWarning(i).name for i, n in enumerate(data.warning.number) if n]
-        raise SimulationError(f"'{machine.name}': MuJoCo warned {names} at t = {t:.4g} s; "
-                              f"the model or step is ill-conditioned: halve --dt")
 
 
 def _versions() -> dict:
