@@ -2,7 +2,10 @@
 
 Solves ``(Kc − ω² J + i ω C) x = F`` with ``Kc`` possibly complex (hysteretic
 rubber).  The first-order system is eigen-decomposed once, so each frequency
-then costs a few vector operations instead of a matrix solve.
+then costs a few vector operations instead of a matrix solve.  A long chain or
+tree (more than :data:`vproto.lumped.banded.MIN_BANDED` coordinates, banded
+after reordering) is instead solved directly, one banded LU per frequency:
+O(n b²) each, where the eigenbasis would cost O(n³) to build.
 """
 
 from __future__ import annotations
@@ -11,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
+
+from vproto.lumped.banded import band_plan, gb_layout, gb_solve
 
 __all__ = ["HarmonicSolver"]
 
@@ -35,6 +40,8 @@ class HarmonicSolver:
     lam: np.ndarray | None  # eigenvalues of the (deflated) first-order system
     left: np.ndarray | None  # maps modal loads to displacements (n, 2m)
     right: np.ndarray | None  # maps loads to modal loads (2m, n)
+    band: tuple | None = None  # (plan, zgbsv storage of Kc, C, J): a long chain or tree, solved directly
+
 
     @classmethod
     def build(cls, Kc: np.ndarray, C: np.ndarray, J: np.ndarray,
@@ -42,6 +49,14 @@ class HarmonicSolver:
         Kc = np.asarray(Kc, complex)
         C = np.asarray(C, float)
         J = np.asarray(J, float)
+        plan = band_plan(Kc, C, J)
+        if plan is not None:
+            # a long chain or tree: one banded solve per frequency, O(n b²) each, no eigenbasis to build
+            # (the full dynamic stiffness is regular at ω > 0 even with a free rigid-body mode)
+            b = plan.b
+            return cls(Kc=Kc, C=C, J=J, rigid=None, Q=None, lam=None, left=None, right=None,
+                       band=(plan, gb_layout(plan.permute(Kc), b), gb_layout(plan.permute(C), b).astype(complex),
+                             gb_layout(plan.permute(J), b).astype(complex)))
         u = rigid_mode
         if u is None and J.shape[0] > 1:
             w2, modes = scipy.linalg.eigh(Kc.real, J)
@@ -77,6 +92,18 @@ class HarmonicSolver:
         """Responses (n_freq, n) to loads ``F`` (n_freq, n) at frequencies ``w`` > 0 [rad/s]."""
         F = np.asarray(F, complex)
         w = np.asarray(w, float)
+        if self.band is not None:
+            plan, gK, gC, gJ = self.band
+            x = np.empty_like(F)
+            Fp = F[:, plan.perm]
+            xp = np.empty_like(Fp)
+            for i, wi in enumerate(w):
+                ab = np.asfortranarray(gK - (wi * wi) * gJ + (1j * wi) * gC)
+                xp[i], info = gb_solve(ab, plan.b, Fp[i].copy())
+                if info != 0:
+                    raise np.linalg.LinAlgError(f"singular dynamic stiffness at {wi:g} rad/s")
+            x[:, plan.perm] = xp
+            return x
         if self.lam is None:  # ill-conditioned or trivial: direct solves
             if self.Q is not None and self.Q.shape[1] == 0:
                 x = np.zeros_like(F)

@@ -11,6 +11,7 @@ from typing import Sequence
 import numpy as np
 import scipy.linalg
 
+from vproto.lumped.banded import band_matvec, band_plan, diagonals, eigh_banded, gb_layout, gb_solve, one_per_row
 from vproto.results.modal import Mode, ModalResult  # the result classes live in the results layer
 
 __all__ = ["Mode", "ModalResult", "modal_analysis"]
@@ -41,7 +42,14 @@ def modal_analysis(
     J = np.asarray(J, float)
     K = np.asarray(K, float)
     C = np.asarray(C, float)
-    w2, vecs = scipy.linalg.eigh(K, J)
+    plan = band_plan(J, K, C)
+    if plan is None:
+        w2, vecs = scipy.linalg.eigh(K, J)
+    else:  # a long chain or tree: banded in the ordering of the plan
+        Jp, Kp, Cp = plan.permute(J), plan.permute(K), plan.permute(C)
+        w2, vp = eigh_banded(Kp, Jp, plan.b)
+        vecs = np.empty_like(vp)
+        vecs[plan.perm] = vp
     scale = max(float(np.max(np.abs(w2))), 1e-300)
     if rigid_modes is None:
         rigid = w2 < _RIGID_TOL * scale
@@ -51,46 +59,131 @@ def modal_analysis(
     flex = np.flatnonzero(~rigid)
     omegas = np.sqrt(w2[flex])
 
-    # damped modes: state-space eigenvalues, paired to undamped modes by modal projection
-    m = J.shape[0]
     zeta = np.zeros(len(flex))
     wd = omegas.copy()
     if np.any(C):
-        Jinv = np.linalg.inv(J)
-        A = np.block([[np.zeros((m, m)), np.eye(m)], [-Jinv @ K, -Jinv @ C]])
-        lam, lvec = np.linalg.eig(A)
-        osc = np.flatnonzero(lam.imag > 1e-9 * np.sqrt(scale))
-        # modal assurance criterion of every (damped, undamped) pair, in matrix products:
-        # |ψ^H J φ|² / ((ψ^H J ψ)(φ^T J φ)); each undamped mode in turn takes its best unused one
-        phis = vecs[:, flex]
-        psis = lvec[:m, osc]
-        j_phis = J @ phis
-        mac = np.abs(psis.conj().T @ j_phis) ** 2 / np.outer(
-            np.einsum("ij,ij->j", psis.conj(), J @ psis).real, np.einsum("ij,ij->j", phis, j_phis))
-        free = np.ones(len(osc), bool)
-        for k in range(len(flex)):
-            if not free.any():  # overdamped: fall back to the modal-projection estimate
-                phi = phis[:, k]
-                zeta[k] = float(phi @ C @ phi) / (2.0 * omegas[k] * float(phi @ J @ phi))
-                wd[k] = 0.0
-                continue
-            pick = int(np.argmax(np.where(free, mac[:, k], -np.inf)))
-            free[pick] = False
-            lb = lam[osc[pick]]
-            zeta[k] = -lb.real / abs(lb)
-            wd[k] = lb.imag
+        got = None
+        if plan is not None and n_rigid <= 1:
+            got = _damped_by_iteration(Jp, Kp, Cp, plan.b, vp[:, flex], omegas, scale)
+        zeta, wd = got if got is not None else _damped_dense(J, K, C, vecs[:, flex], omegas, scale)
 
     T = np.asarray(transform, float)
+    gather = one_per_row(T)
+    shapes = gather[1][:, None] * vecs[gather[0]][:, flex] if gather is not None else T @ vecs[:, flex]
     modes = []
-    for k, idx in enumerate(flex):
-        shape = T @ vecs[:, idx]
+    for k in range(len(flex)):
+        shape = shapes[:, k]
         i = int(np.argmax(np.abs(shape)))
         shape = shape / shape[i]
         modes.append(Mode(
             frequency_hz=float(omegas[k] / (2 * np.pi)),
             damping_ratio=float(zeta[k]),
             damped_frequency_hz=float(wd[k] / (2 * np.pi)),
-            shape={n: float(v) for n, v in zip(node_names, shape)},
+            shape=dict(zip(node_names, shape.tolist())),
         ))
     return ModalResult(engine=engine, node_names=tuple(node_names), modes=tuple(modes),
                        rigid_body_modes=n_rigid, machine_name=machine_name, meta={"model": machine_name})
+
+
+def _damped_dense(J, K, C, phis, omegas, scale):
+    """Damped modes from the dense state-space eigenvalues, paired to the undamped modes by modal projection."""
+    m = J.shape[0]
+    zeta = np.zeros(len(omegas))
+    wd = omegas.copy()
+    Jinv = np.linalg.inv(J)
+    A = np.block([[np.zeros((m, m)), np.eye(m)], [-Jinv @ K, -Jinv @ C]])
+    lam, lvec = np.linalg.eig(A)
+    osc = np.flatnonzero(lam.imag > 1e-9 * np.sqrt(scale))
+    # modal assurance criterion of every (damped, undamped) pair, in matrix products:
+    # |ψ^H J φ|² / ((ψ^H J ψ)(φ^T J φ)); each undamped mode in turn takes its best unused one
+    psis = lvec[:m, osc]
+    j_phis = J @ phis
+    mac = np.abs(psis.conj().T @ j_phis) ** 2 / np.outer(
+        np.einsum("ij,ij->j", psis.conj(), J @ psis).real, np.einsum("ij,ij->j", phis, j_phis))
+    free = np.ones(len(osc), bool)
+    for k in range(len(omegas)):
+        if not free.any():  # overdamped: fall back to the modal-projection estimate
+            phi = phis[:, k]
+            zeta[k] = float(phi @ C @ phi) / (2.0 * omegas[k] * float(phi @ J @ phi))
+            wd[k] = 0.0
+            continue
+        pick = int(np.argmax(np.where(free, mac[:, k], -np.inf)))
+        free[pick] = False
+        lb = lam[osc[pick]]
+        zeta[k] = -lb.real / abs(lb)
+        wd[k] = lb.imag
+    return zeta, wd
+
+
+_MAX_ITERATIONS = 30
+_MAC_MIN = 0.5 + 1e-6  # above one half, each damped mode's own undamped mode is its unique best (see below)
+
+
+def _damped_by_iteration(J, K, C, b, phis, omegas, scale):
+    """Damped modes of a banded train, one per undamped mode, or ``None`` (then the dense solution).
+
+    From each undamped pair (ω, φ), Rayleigh-quotient iteration on the quadratic eigenproblem
+    ``(λ² J + λ C + K) ψ = 0``: the complex-symmetric Rayleigh functional (the root of
+    ``ψᵀ(λ² J + λ C + K)ψ = 0`` nearest the last λ) and one banded complex solve
+    ``(λ² J + λ C + K) y = (2λ J + C) ψ`` per step (cubic convergence).  The result equals the dense
+    state-space pairing when every λ found is oscillatory and every damped mode's MAC with its own
+    undamped mode exceeds 1/2: the MACs of one damped mode over the J-orthonormal undamped modes sum to
+    at most 1, so its own is then the strict maximum of every column and the greedy pairing of
+    :func:`_damped_dense` picks exactly these; with at most one rigid-body mode there are no more
+    oscillatory eigenvalues than flexible modes.  Anything else (overdamped or strongly mixed modes, a
+    step that does not converge) returns ``None``.
+    """
+    gJ, gC, gK = gb_layout(J, b), gb_layout(C, b), gb_layout(K, b)
+    dJ, dC, dK = diagonals(J, b), diagonals(C, b), diagonals(K, b)
+    osc_min = 1e-9 * np.sqrt(scale)
+    zeta = np.zeros(len(omegas))
+    wd = np.zeros(len(omegas))
+    for k in range(len(omegas)):
+        x = phis[:, k].astype(complex)
+        lam = _rayleigh(x, dJ, dC, dK, 1j * omegas[k])
+        if lam is None:
+            return None
+        for _ in range(_MAX_ITERATIONS):
+            ab = np.zeros((3 * b + 1, x.size), complex, order="F")
+            ab += lam * lam * gJ
+            ab += lam * gC
+            ab += gK
+            rhs = 2.0 * lam * band_matvec(dJ, x) + band_matvec(dC, x)
+            y, info = gb_solve(ab, b, rhs)
+            if info > 0:  # exactly singular: λ is an eigenvalue and x its vector
+                break
+            if info < 0 or not np.all(np.isfinite(y)):
+                return None
+            x = y / y[int(np.argmax(np.abs(y)))]
+            new = _rayleigh(x, dJ, dC, dK, lam)
+            if new is None:
+                return None
+            done = abs(new - lam) <= 1e-13 * abs(new)
+            lam = new
+            if done:
+                break
+        else:
+            return None
+        if not lam.imag > osc_min:
+            return None
+        jx = band_matvec(dJ, x)
+        phi = phis[:, k]
+        mac = abs(jx @ phi) ** 2 / ((x.conj() @ jx).real * float(phi @ band_matvec(dJ, phi)))
+        if not mac > _MAC_MIN:
+            return None
+        zeta[k] = -lam.real / abs(lam)
+        wd[k] = lam.imag
+    return zeta, wd
+
+
+def _rayleigh(x, dJ, dC, dK, near):
+    """The root of ``xᵀ(λ² J + λ C + K)x = 0`` nearest ``near`` (complex-symmetric Rayleigh functional)."""
+    a = x @ band_matvec(dJ, x)
+    b = x @ band_matvec(dC, x)
+    c = x @ band_matvec(dK, x)
+    if a == 0:
+        return None
+    disc = np.sqrt(b * b - 4.0 * a * c + 0j)
+    roots = ((-b + disc) / (2.0 * a), (-b - disc) / (2.0 * a))
+    lam = min(roots, key=lambda r: abs(r - near))
+    return complex(lam) if np.isfinite(lam) else None

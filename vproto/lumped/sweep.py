@@ -14,6 +14,7 @@ from typing import Sequence
 
 import numpy as np
 
+from vproto.lumped.banded import MIN_BANDED, one_per_row
 from vproto.lumped.excitation import check_orders, excitation_vectors, excited_orders
 from vproto.errors import ModelError
 from vproto.lumped.twin import LumpedTwin
@@ -96,13 +97,25 @@ def sweep(machine: Machine, rpm: Sequence[float] | np.ndarray, *, orders: Sequen
     F = excitation_vectors(machine, rpm, orders)
     T = twin.transform
     geared = bool(machine.gears)
-    if geared:
-        F = F @ T  # reduced loads (n_rpm, n_orders, m)
+    gather = one_per_row(T) if geared else None  # a gear transformation: one coordinate per node
+    if geared:  # reduced loads (n_rpm, n_orders, m)
+        if gather is not None and T.shape[0] > MIN_BANDED:
+            col, fac = gather
+            Fr = np.zeros(F.shape[:-1] + (T.shape[1],), complex)
+            np.add.at(Fr, (Ellipsis, col), F * fac)  # F @ T, in O(n) per load
+            F = Fr
+        else:
+            F = F @ T
     X = twin.harmonic_solver.solve(F.reshape(-1, F.shape[-1]), w_all.ravel()).reshape(F.shape)
     if geared:
-        X = X @ T.T
+        X = X[..., gather[0]] * gather[1] if gather is not None and T.shape[0] > MIN_BANDED else X @ T.T
     S, ks, cs = twin.shaft_operator
-    torque = (X @ S.T) * (ks[None, None, :] + 1j * w_all[..., None] * cs[None, None, :])
+    if S.shape[1] > MIN_BANDED:  # S θ in O(n): one +1 and one -1 per shaft
+        a, b = np.argmax(S > 0, axis=1), np.argmax(S < 0, axis=1)
+        twist = X[..., a] - X[..., b]
+    else:
+        twist = X @ S.T
+    torque = twist * (ks[None, None, :] + 1j * w_all[..., None] * cs[None, None, :])
     fn = tuple(float(f) for f in twin.natural_frequencies_hz)
     return SweepResult(
         machine_name=machine.name, rpm=rpm, orders=tuple(float(x) for x in orders),

@@ -83,7 +83,8 @@ def tuned_damper_stiffness(machine: Machine) -> dict[str, float]:
 class LumpedTwin:
     """Linear torsional model of a machine (full node space plus gear reduction).
 
-    Attributes are SI: ``J`` [kg m²] (vector), ``K`` [N m/rad], ``C`` [N m s/rad]
+    Attributes are SI: ``J`` [kg m²] (vector: the lumped node inertias), ``M`` [kg m²] (the full node mass
+    matrix: ``diag(J)`` plus the consistent mass of shafts with their own mass), ``K`` [N m/rad], ``C`` [N m s/rad]
     (viscous elements incl. the tuned dampers' viscous equivalent), ``K_loss``
     (the hysteretic part ``k/M`` of the rubber, used instead of its viscous
     equivalent in the frequency domain), ``C_hyst_free`` = C without the rubber.
@@ -142,18 +143,40 @@ class LumpedTwin:
         return cls(machine=machine, node_names=names, J=J, K=K, C=C, C_no_rubber=C_no_rubber,
                    K_loss=K_loss, transform=T, coordinates=coords)
 
+    @cached_property
+    def M(self) -> np.ndarray:
+        """Node-space mass matrix [kg m²]: ``diag(J)`` with, for every shaft carrying its own mass with
+        ``mass_model = "consistent"``, each element's lumped halves replaced by its consistent mass matrix
+        ``(ρ I_p L_e / 6) [[2, 1], [1, 2]]`` (a correction ``(ρ I_p L_e / 6) [[−1, 1], [1, −1]]``; see
+        :mod:`vproto.model.shaft_geometry`).  Symmetric positive definite, banded along shaft lines;
+        its row sums are ``J`` (so the rigid-body inertia ``uᵀ M u = Σ J u²`` for a rigid motion ``u``).
+        ``J`` stays the diagonal lumping (what the MuJoCo bodies carry)."""
+        M = np.diag(self.J)
+        idx = {n: i for i, n in enumerate(self.node_names)}
+        for d in self.machine.distributed_shafts:
+            if d.mass_model != "consistent":
+                continue
+            for a, b, m in zip(d.nodes[:-1], d.nodes[1:], d.element_inertias):
+                i, j = idx[a], idx[b]
+                M[i, i] -= m / 6.0
+                M[j, j] -= m / 6.0
+                M[i, j] += m / 6.0
+                M[j, i] += m / 6.0
+        return M
+
     # reduced matrices (gear constraints eliminated)
     @cached_property
     def Jr(self) -> np.ndarray:
-        return self.transform.T @ np.diag(self.J) @ self.transform
+        """Reduced mass matrix ``Tᵀ M T`` (the consistent shaft masses included)."""
+        return _reduce(self.transform, self.M)
 
     @cached_property
     def Kr(self) -> np.ndarray:
-        return self.transform.T @ self.K @ self.transform
+        return _reduce(self.transform, self.K)
 
     @cached_property
     def Cr(self) -> np.ndarray:
-        return self.transform.T @ self.C @ self.transform
+        return _reduce(self.transform, self.C)
 
     @classmethod
     def cached(cls, machine: Machine) -> "LumpedTwin":
@@ -163,14 +186,20 @@ class LumpedTwin:
     @cached_property
     def natural_frequencies_hz(self) -> np.ndarray:
         """Flexible undamped natural frequencies [Hz], ascending (no shapes, no damping)."""
-        w2 = scipy.linalg.eigh(self.Kr, self.Jr, eigvals_only=True)
+        from vproto.lumped.banded import band_plan, eigh_banded
+
+        plan = band_plan(self.Kr, self.Jr)
+        if plan is None:
+            w2 = scipy.linalg.eigh(self.Kr, self.Jr, eigvals_only=True)
+        else:  # a long chain or tree: banded, O(n² b)
+            w2 = eigh_banded(plan.permute(self.Kr), plan.permute(self.Jr), plan.b, vectors=False)[0]
         return np.sqrt(w2[w2 > 1e-9 * max(float(np.max(np.abs(w2))), 1e-300)]) / (2 * math.pi)
 
     @cached_property
     def harmonic_solver(self) -> HarmonicSolver:
         """Receptance of the reduced train with the rubber as complex stiffness."""
         T = self.transform
-        Kc, Cr = T.T @ (self.K + 1j * self.K_loss) @ T, T.T @ self.C_no_rubber @ T
+        Kc, Cr = _reduce(T, self.K + 1j * self.K_loss), _reduce(T, self.C_no_rubber)
         return HarmonicSolver.build(Kc, Cr, self.Jr, rigid_mode=self._free_mode(Kc, Cr))
 
     def _free_mode(self, Kc: np.ndarray, Cr: np.ndarray) -> np.ndarray | None:
@@ -260,13 +289,30 @@ class LumpedTwin:
     def dynamic_stiffness(self, omega: float) -> np.ndarray:
         """Reduced ``K(1 + i·loss) − ω² J + i ω C`` at excitation frequency ω [rad/s]."""
         T = self.transform
-        Z = self.K + 1j * self.K_loss - omega**2 * np.diag(self.J) + 1j * omega * self.C_no_rubber
+        Z = self.K + 1j * self.K_loss - omega**2 * self.M + 1j * omega * self.C_no_rubber
         return T.T @ Z @ T
 
     def max_frequency_hz(self) -> float:
         """Highest natural frequency [Hz] (for time-step checks)."""
         f = self.modes().frequencies_hz
         return float(f[-1]) if len(f) else 0.0
+
+
+def _reduce(T: np.ndarray, A: np.ndarray) -> np.ndarray:
+    """``Tᵀ A T``; for a long train with a gear transformation (one nonzero per row of ``T``) by index
+    sums in O(n²) instead of two dense O(n³) products."""
+    from vproto.lumped.banded import MIN_BANDED, one_per_row
+
+    gather = one_per_row(T) if T.shape[0] > MIN_BANDED else None
+    if gather is None:
+        return T.T @ A @ T
+    col, fac = gather
+    m = T.shape[1]
+    rows = np.zeros((m, A.shape[1]), dtype=A.dtype)
+    np.add.at(rows, col, A * fac[:, None])
+    out = np.zeros((m, m), dtype=A.dtype)
+    np.add.at(out, (slice(None), col), rows * fac[None, :])
+    return out
 
 
 def _cylinder_inertia(cyl, how: CylinderInertia) -> float:
@@ -347,7 +393,9 @@ def assemble_machine(*, couplings=(), viscous_dampers=(), **kwargs) -> Machine:
                 f1 = first_flexible_frequency(m0)
             c = replace(c, reference_frequency=f1)
         resolved.append(c)
-    return replace(m0, shafts=shafts + tuple(c.shaft() for c in resolved), couplings=tuple(resolved))
+    # m0's own shafts: shafts with their own mass are already cut into elements there (the couplings last)
+    return replace(m0, shafts=m0.shafts[:-len(undamped)] + tuple(c.shaft() for c in resolved),
+                   couplings=tuple(resolved))
 
 
 def with_couplings(machine: Machine, *couplings) -> Machine:

@@ -27,7 +27,63 @@ def order_key(order: float) -> str:
 
 
 def _half_peak_to_peak(spectrum: np.ndarray, cycle_index: np.ndarray, n_samples: int) -> np.ndarray:
-    """Half peak-to-peak over the cycle of ``Σ Re(X_j e^{i j φ})`` (last axis: orders)."""
+    """Half peak-to-peak over the cycle of ``Σ Re(X_j e^{i j φ})`` (last axis: orders), sampled at
+    ``φ = 2π s / n_samples``.
+
+    Exactly the extremes of those ``n_samples`` samples, without synthesising them all: the wave is
+    synthesised on a coarse subgrid (at least 8 samples per period of the highest order); on an
+    interval of width ``h`` the wave is below ``max(f(a), f(a + h)) + h² M₂ / 8`` with ``M₂ = Σ |X_j| j²``
+    its largest curvature, so only intervals where that bound reaches the largest sample found so far
+    can hold the maximum.  Those are halved, their midpoints (fine samples) evaluated, and the test
+    repeated until the intervals are one fine sample wide (the same for the minimum).  Cost about the
+    coarse grid per row instead of ``n_samples log n_samples``.
+    """
+    shape = spectrum.shape[:-1]
+    rows = spectrum.reshape(-1, spectrum.shape[-1])
+    out = np.empty(rows.shape[0])
+    if rows.shape[0] == 0:
+        return out.reshape(shape)
+    cols, inverse = np.unique(np.asarray(cycle_index), return_inverse=True)
+    X = np.zeros((rows.shape[0], cols.size), dtype=complex)
+    np.add.at(X, (slice(None), inverse), rows)  # duplicates summed (orders given twice)
+    n_coarse = int(min(n_samples, max(128, 2 ** math.ceil(math.log2(8 * int(cols.max()))))))
+    r = n_samples // n_coarse
+    tab = np.exp(2j * math.pi * np.arange(n_samples) / n_samples)
+    block = max(1, 2**20 // n_coarse)
+    for i in range(0, rows.shape[0], block):
+        Xb = X[i:i + block]
+        full = np.zeros((Xb.shape[0], n_coarse // 2 + 1), dtype=complex)
+        full[:, cols] = Xb
+        coarse = np.fft.irfft(full * (n_coarse / 2.0), n=n_coarse, axis=-1)
+        slack = 1e-12 * np.abs(Xb).sum(axis=1)  # rounding of the samples
+        curv = (np.abs(Xb) @ (cols.astype(float) ** 2)) / 8.0  # M₂ / 8
+        ext = []
+        for sign in (1.0, -1.0):
+            w = sign * coarse
+            top = w.max(axis=1)
+            width = r  # interval width in fine samples
+            h = 2 * math.pi * width / n_samples
+            right = np.roll(w, -1, axis=1)
+            ri, ci = np.nonzero(np.maximum(w, right) + (h * h * curv + slack)[:, None] >= top[:, None])
+            start, fl, fr = ci * r, w[ri, ci], right[ri, ci]
+            while width > 1 and ri.size:
+                width //= 2
+                h = 2 * math.pi * width / n_samples
+                mid = (start + width) % n_samples
+                fm = sign * np.einsum("pk,pk->p", Xb[ri], tab[(mid[:, None] * cols[None, :]) % n_samples]).real
+                np.maximum.at(top, ri, fm)
+                ri = np.concatenate([ri, ri])
+                start = np.concatenate([start, start + width])
+                fl, fr = np.concatenate([fl, fm]), np.concatenate([fm, fr])
+                keep = np.maximum(fl, fr) + h * h * curv[ri] + slack[ri] >= top[ri]
+                ri, start, fl, fr = ri[keep], start[keep], fl[keep], fr[keep]
+            ext.append(sign * top)
+        out[i:i + block] = 0.5 * (ext[0] - ext[1])
+    return out.reshape(shape)
+
+
+def _half_peak_to_peak_all_samples(spectrum: np.ndarray, cycle_index: np.ndarray, n_samples: int) -> np.ndarray:
+    """The same by synthesising every sample (the reference of the tests)."""
     shape = spectrum.shape[:-1]
     rows = spectrum.reshape(-1, spectrum.shape[-1])
     out = np.empty(rows.shape[0])
