@@ -46,6 +46,8 @@ DIMENSIONS: dict[str, tuple[str, str]] = {
     "specific_gas_constant": ("[length] ** 2 / [time] ** 2 / [temperature]", "J/(kg*K)"),
     "heat_transfer_coefficient": ("[mass] / [time] ** 3 / [temperature]", "W/(m^2*K)"),
     "quadratic_damping": ("[mass] * [length] ** 2", "N*m*s^2/rad^2"),
+    "modulus": ("[mass] / [length] / [time] ** 2", "Pa"),  # elastic moduli (shear modulus G): above any pressure
+    "density": ("[mass] / [length] ** 3", "kg/m^3"),
 }
 
 # Largest magnitude accepted per kind, SI.  Generous: one to three decades beyond the largest
@@ -57,9 +59,9 @@ LIMITS: dict[str, float] = {
     "angle": 1e4, "ratio": 1e6, "speed": 1e6, "pressure": 1e10, "force": 1e12, "linear_stiffness": 1e16,
     "linear_damping": 1e12, "time": 1e7, "frequency": 1e7, "power": 1e10, "voltage": 1e7, "resistance": 1e6,
     "inductance": 1e4, "volume": 1e3, "temperature": 1e5, "specific_gas_constant": 1e6,
-    "heat_transfer_coefficient": 1e7, "quadratic_damping": 1e9,
+    "heat_transfer_coefficient": 1e7, "quadratic_damping": 1e9, "modulus": 1e13, "density": 1e5,
 }
-_KIND_OF_UNIT = {unit: kind for kind, (_, unit) in DIMENSIONS.items() if kind not in ("ratio", "angle")}
+_KIND_OF_UNIT = {unit: kind for kind, (_, unit) in DIMENSIONS.items() if kind not in ("ratio", "angle", "modulus")}
 _KIND_OF_UNIT.update({"1": "ratio", "rad": "angle"})
 
 
@@ -191,6 +193,8 @@ def _example(kind: str) -> str:
         "specific_gas_constant": "287 J/(kg*K)",
         "heat_transfer_coefficient": "30 W/(m^2*K)",
         "quadratic_damping": "1e-4 N*m*s^2",
+        "modulus": "79.3 GPa",
+        "density": "7850 kg/m^3",
     }[kind]
 
 

@@ -45,7 +45,7 @@ REQUIRED = _Required()  # Spec.default of a field without a default
 #: kinds besides the unit kinds: what the file holds
 PLAIN = {
     "str": "text", "bool": "true/false", "int": "integer", "nodes": "[a, b]", "rpm3": "[start, stop, step]",
-    "list": "list", "prefix": "file prefix",
+    "list": "list", "prefix": "file prefix", "tables": "list of tables",
 }
 
 
@@ -67,6 +67,7 @@ class Spec:
     required: bool = False  # in a model file
     in_file: bool = True  # False: set by Python or the loader, not a key of the file
     default: Any = None  # as declared (REQUIRED: none)
+    record: Any = None  # kind "tables": the record class of each table (read and checked with its own specs)
 
     @property
     def unit(self) -> str:
@@ -103,7 +104,9 @@ class Spec:
             text = {"str": "a non-empty string", "bool": "true or false", "int": "an integer",
                     "nodes": 'two node names, e.g. ["a", "b"]', "prefix": "a non-empty string",
                     "rpm3": "[start, stop, step] in rev/min, e.g. [750, 6500, 250]",
-                    "list": f"a non-empty list of values of {self.of}"}[self.kind]
+                    "list": f"a non-empty list of values of {self.of}",
+                    "tables": "a non-empty list of tables, e.g. [{length = \"2 m\", diameter = \"200 mm\"}]",
+                    }[self.kind]
             if self.kind == "int" and (b := self.bounds(name)):
                 text += " " + b
         else:
@@ -119,13 +122,15 @@ class Spec:
 
 def spec(kind: str, default: Any = MISSING, *, lo: float = -INF, hi: float = INF, open_lo: bool = False,
          open_hi: bool = False, positive: bool = False, magnitude: bool = False, choices: tuple = (), of: str = "",
-         what: str = "", hint: str = "", doc: str = "", required: bool | None = None, in_file: bool = True) -> Any:
-    """A dataclass field declared with its :class:`Spec` (``positive``: ``lo = 0``, open)."""
+         what: str = "", hint: str = "", doc: str = "", required: bool | None = None, in_file: bool = True,
+         record: Any = None) -> Any:
+    """A dataclass field declared with its :class:`Spec` (``positive``: ``lo = 0``, open; ``record``: the
+    class of each table of a ``"tables"`` field)."""
     if positive:
         lo, open_lo = 0.0, True
     s = Spec(kind, lo, hi, open_lo, open_hi, magnitude, tuple(choices), of, what, hint, doc,
              default is MISSING if required is None else required, in_file,
-             REQUIRED if default is MISSING else default)
+             REQUIRED if default is MISSING else default, record)
     # lo, hi and open_lo also as plain keys: for readers of a field's range (vproto.studies.air_engine)
     return dataclasses.field(default=default, metadata={"spec": s, "lo": lo, "hi": hi, "open_lo": open_lo})
 
@@ -205,6 +210,20 @@ def _convert(s: Spec, raw: Any, element: str, name: str, file: str | None) -> An
         if not isinstance(raw, list) or not raw:
             raise _error(file, element, name, s.allowed(name), raw)
         return tuple(_convert(Spec(s.of), x, element, name, file) for x in raw)
+    if s.kind == "tables":
+        if not isinstance(raw, list) or not raw or not all(isinstance(x, dict) for x in raw):
+            raise _error(file, element, name, s.allowed(name), raw)
+        out = []
+        for i, item in enumerate(raw):
+            sub = f"{element} {name}[{i + 1}]"
+            kw = read(s.record, item, sub, file=file)
+            try:
+                out.append(s.record(**kw))
+            except ModelError as exc:
+                numeric = isinstance(exc.given, (int, float)) and not isinstance(exc.given, bool)
+                given = item.get(exc.field, exc.given) if (exc.field and numeric) else exc.given
+                raise _error(file, sub, exc.field, exc.allowed, given) from None
+        return tuple(out)
     try:
         return to_si(raw, s.kind)
     except UnitError as exc:

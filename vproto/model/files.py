@@ -64,8 +64,13 @@ COMPRESSOR_FIELDS = (*_OPTIONAL, "pressure_ratio")
 
 def field_tables() -> str:
     """The README's tables of the crank-train and compressor model files (from the declarations)."""
+    from vproto.model.shaft_geometry import ShaftSection
+
     head = {k: f"`[{k}]`" if k in ("analysis", "governor", "motor") else f"`[[{k}]]`" for k in TABLES}
-    return "\n\n".join(f"{head[k]}\n\n{fields.markdown_table(*TABLES[k])}" for k in TABLES)
+    blocks = [f"{head[k]}\n\n{fields.markdown_table(*TABLES[k])}" for k in TABLES]
+    at = list(TABLES).index("shaft") + 1  # each table of a stepped shaft's sections
+    blocks.insert(at, f"`[[shaft]]` `sections = [{{...}}, ...]`, each\n\n{fields.markdown_table(ShaftSection)}")
+    return "\n\n".join(blocks)
 
 
 def load_machine(path: str | Path) -> Machine:

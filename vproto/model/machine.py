@@ -18,7 +18,9 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Optional
 
 from vproto.errors import ModelError, UnknownNameError, UsageError
-from vproto.model.fields import check, spec
+from vproto.model.fields import check, spec, specs
+from vproto.model.shaft_geometry import MASS_MODELS, MATERIALS, MAX_ELEMENTS, DistributedShaft, ShaftSection
+from vproto.units import limit_text, within_limit
 from vproto.model.rigid_motion import links, propagate
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -43,6 +45,8 @@ MAX_HARMONICS_POINTS = 2 ** 18  # samples per cycle of the harmonic analysis
 MAX_RPM = 1e6  # [rev/min]
 MIN_RPM = 1e-3  # [rev/min] slowest speed of a sweep (the rigid-body response grows as 1/speed²)
 MAX_SPEEDS = 20_000  # speeds of one sweep (about 25 s of sweep on two cores)
+MIN_SHEAR_MODULUS = 1e8  # [Pa] 0.1 GPa: below any shaft material (polymers ~1 GPa); "80 bar" for "80 GPa"
+MIN_DENSITY = 100.0  # [kg/m^3]: below any solid shaft; "7.85 kg/m^3" for "7.85 g/cm^3"
 MIN_INERTIA = 1e-20  # [kg m^2]: below, stiffness / inertia overflows the eigensolver (a unit slip anyway)
 
 
@@ -85,17 +89,139 @@ class Inertia:
 
 @dataclass(frozen=True, kw_only=True)
 class Shaft:
-    """Massless torsional spring with relative viscous damping between two nodes."""
+    """Torsional spring with relative viscous damping between two nodes.
+
+    Give ``stiffness``, or the geometry (``length`` and ``diameter`` [+ ``inner_diameter``], or stepped
+    ``sections``) and ``shear_modulus`` or ``material``: then ``stiffness = G π (D⁴ − d⁴) / (32 L)``,
+    sections in series (:mod:`vproto.model.shaft_geometry`).  With ``elements`` (or ``element_length``)
+    and ``density`` (or ``material``) the shaft carries its own mass as finite elements: a
+    :class:`Machine` expands it into element shafts and station nodes (``Machine.distributed_shafts``).
+    Without them it is massless.
+    """
 
     name: str = spec("str", doc="shaft name")
     between: tuple[str, str] = spec("nodes", doc=_BETWEEN + "; torque k (θa − θb) + c (θ̇a − θ̇b)")
-    stiffness: float = spec("stiffness", positive=True, what="torsional stiffness")
+    stiffness: float = spec("stiffness", None, positive=True, what="torsional stiffness",
+                            doc="or: the geometry (length and diameter, or sections) and shear_modulus or material")
     damping: float = spec("damping", 0.0, lo=0.0, what="relative damping", doc="relative viscous damping")
     allowable_torque: Optional[float] = spec("torque", None, positive=True,
                                              doc="peak torque allowed in normal transients")
+    length: Optional[float] = spec("length", None, positive=True, doc="uniform shaft: length (with diameter)")
+    diameter: Optional[float] = spec("length", None, positive=True, doc="uniform shaft: outer diameter D")
+    inner_diameter: float = spec("length", 0.0, lo=0.0, doc="uniform shaft: bore d (< diameter)")
+    sections: Optional[tuple[ShaftSection, ...]] = spec(
+        "tables", None, record=ShaftSection, doc="stepped shaft: [{length, diameter, inner_diameter}, ...] "
+        "from a to b, in series (instead of length and diameter)")
+    shear_modulus: Optional[float] = spec("modulus", None, lo=MIN_SHEAR_MODULUS, hint="check the unit",
+                                          doc="G of the geometry (default: the material's)")
+    material: Optional[str] = spec("str", None, choices=tuple(MATERIALS),
+                                   doc="G and density from the README's materials table")
+    density: Optional[float] = spec("density", None, lo=MIN_DENSITY, hint="check the unit",
+                                    doc="with elements or element_length (default: the material's)")
+    elements: Optional[int] = spec("int", None, lo=1, hi=MAX_ELEMENTS,
+                                   doc="N finite elements carrying the shaft's own mass (stations <shaft>.1 ...)")
+    element_length: Optional[float] = spec("length", None, positive=True,
+                                           doc="or: target element length (ceil(L/h) elements per section)")
+    mass_model: str = spec("str", "consistent", choices=MASS_MODELS,
+                           doc="lumped twin: consistent element mass matrix or half to each end")
 
     def __post_init__(self) -> None:
-        check(self, f"[[shaft]] '{self.name}'")
+        el = f"[[shaft]] '{self.name}'"
+        check(self, el)
+        if type(self) is Shaft:
+            self._resolve(el)
+
+    # geometry ---------------------------------------------------------------------------------------
+    @property
+    def has_geometry(self) -> bool:
+        return self.length is not None or self.diameter is not None or self.sections is not None
+
+    @property
+    def carries_mass(self) -> bool:
+        """The shaft has its own mass (``elements`` or ``element_length``): a Machine expands it."""
+        return self.elements is not None or self.element_length is not None
+
+    @property
+    def segments(self) -> tuple[ShaftSection, ...]:
+        """The sections a → b (one for a uniform shaft); empty without geometry."""
+        if self.sections is not None:
+            return tuple(self.sections)
+        if self.length is None or self.diameter is None:
+            return ()
+        return (ShaftSection(length=self.length, diameter=self.diameter, inner_diameter=self.inner_diameter),)
+
+    @property
+    def modulus(self) -> Optional[float]:
+        """Shear modulus G [Pa]: ``shear_modulus`` or the material's."""
+        if self.shear_modulus is not None:
+            return self.shear_modulus
+        return MATERIALS[self.material].shear_modulus if self.material is not None else None
+
+    @property
+    def mass_density(self) -> Optional[float]:
+        """Density ρ [kg/m³]: ``density`` or the material's."""
+        if self.density is not None:
+            return self.density
+        return MATERIALS[self.material].density if self.material is not None else None
+
+    @property
+    def total_length(self) -> Optional[float]:
+        segs = self.segments
+        return math.fsum(s.length for s in segs) if segs else None
+
+    def _resolve(self, el: str) -> None:
+        geo = self.has_geometry
+        if self.stiffness is None and not geo:
+            _need(el, "stiffness", False, "a value (required field 'stiffness' is missing; or give the geometry: "
+                  "length and diameter, or sections)", "<missing>")
+        if not geo:
+            for f in ("shear_modulus", "material", "density", "elements", "element_length"):
+                _need(el, f, getattr(self, f) is None, "this field only with the geometry (length and diameter, "
+                      "or sections) instead of stiffness", getattr(self, f))
+            _need(el, "inner_diameter", self.inner_diameter == 0.0, "this field only with length and diameter",
+                  self.inner_diameter)
+            return
+        if self.sections is not None:
+            for f in ("length", "diameter"):
+                _need(el, f, getattr(self, f) is None, "either sections or length and diameter, not both",
+                      getattr(self, f))
+            _need(el, "inner_diameter", self.inner_diameter == 0.0,
+                  "the bore of each section in sections, not here", self.inner_diameter)
+            _need(el, "sections", len(self.sections) > 0, "at least one section", [])
+        else:
+            for f in ("length", "diameter"):
+                _need(el, f, getattr(self, f) is not None, "a value: length and diameter give the geometry "
+                      "(or sections)", "<missing>")
+            _need(el, "inner_diameter", self.inner_diameter < self.diameter,
+                  f"a bore below the outer diameter {self.diameter:.6g} m", self.inner_diameter)
+        G = self.modulus
+        _need(el, "shear_modulus", G is not None, "a shear modulus G (or a material) for the geometry",
+              "<missing>")
+        k = 1.0 / math.fsum(s.length / (G * s.polar_moment) for s in self.segments)
+        spec_k = specs(Shaft)["stiffness"]
+        if not (math.isfinite(k) and spec_k.contains(k) and within_limit(k, "stiffness")):
+            _need(el, "stiffness", False, f"a geometry whose stiffness G π (D⁴ − d⁴) / (32 L) is a positive "
+                  f"torsional stiffness, {limit_text('stiffness')}", k)
+        # a stiffness beside the geometry only as the geometry's own (dataclasses.replace of a resolved shaft)
+        _need(el, "stiffness", self.stiffness is None or abs(self.stiffness - k) <= 1e-12 * k,
+              f"either stiffness or the geometry (length, diameter, sections), not both (the geometry gives "
+              f"{k:.9g} N*m/rad)", self.stiffness)
+        object.__setattr__(self, "stiffness", k)
+        if self.carries_mass:
+            _need(el, "element_length", self.elements is None or self.element_length is None,
+                  "either elements or element_length, not both", self.element_length)
+            _need(el, "density", self.mass_density is not None,
+                  "a density (or a material) for the shaft's own mass (elements)", "<missing>")
+            n = len(self.segments)
+            if self.elements is not None:
+                _need(el, "elements", self.elements >= n, f"at least one element per section ({n})", self.elements)
+            else:
+                count = sum(max(1, math.ceil(s.length / self.element_length * (1 - 1e-12))) for s in self.segments)
+                _need(el, "element_length", count <= MAX_ELEMENTS,
+                      f"an element length giving at most {MAX_ELEMENTS} elements", self.element_length)
+        else:
+            _need(el, "density", self.density is None,
+                  "this field only with elements or element_length (the shaft's own mass)", self.density)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -521,9 +647,18 @@ class Machine:
     viscous_dampers: tuple[ViscousDamper, ...] = ()  # each is also an Inertia (ring) and a DamperShaft
     loads: tuple[Load, ...] = ()  # time-domain load torques (lumped twin: `linear` as absolute damper)
     mounts: tuple[Mount, ...] = ()  # springs to ground (a motor frame)
+    # shafts with their own mass: each is also element shafts and station inertias above (shaft_geometry.expand)
+    distributed_shafts: tuple[DistributedShaft, ...] = ()
 
     def __post_init__(self) -> None:
         try:
+            if any(s.carries_mass for s in self.shafts if type(s) is Shaft):
+                from vproto.model.shaft_geometry import expand
+
+                inertias, shafts, records = expand(self.inertias, self.shafts, source=self.source)
+                object.__setattr__(self, "inertias", inertias)
+                object.__setattr__(self, "shafts", shafts)
+                object.__setattr__(self, "distributed_shafts", tuple(self.distributed_shafts) + records)
             _validate_topology(self)
         except ModelError as exc:
             if exc.file is None and self.source is not None:
@@ -554,7 +689,8 @@ class Machine:
     def flywheel(self) -> str:
         if self.analysis.flywheel:
             return self.analysis.flywheel
-        return max(self.inertias, key=lambda i: i.inertia).name
+        stations = {n for d in self.distributed_shafts for n in d.inner_nodes}
+        return max((i for i in self.inertias if i.name not in stations), key=lambda i: i.inertia).name
 
     @property
     def twist_nodes(self) -> tuple[str, str]:
@@ -762,6 +898,14 @@ def _validate_records(m: Machine, seen: dict[str, str], ref) -> None:
         if isinstance(s, DamperShaft):
             _need(f"[[shaft]] '{s.name}'", "name", any(v.shaft_name == s.name for v in m.viscous_dampers),
                   "a DamperShaft that belongs to a ViscousDamper of the machine", s.name)
+    for d in m.distributed_shafts:
+        el = f"[[shaft]] '{d.name}'"
+        pairs = list(zip(d.nodes[:-1], d.nodes[1:]))
+        _need(el, "elements", len(d.elements) == len(pairs) == len(d.element_inertias) and all(
+            e in shafts and tuple(shafts[e].between) == p for e, p in zip(d.elements, pairs))
+            and all(seen.get(n) == "inertia" for n in d.nodes) and d.mass_model in ("consistent", "lumped"),
+            "element shafts and station inertias of the machine as vproto.model.shaft_geometry.expand makes them",
+            list(d.elements))
     for ld in m.loads:
         ref(f"[[load]] at '{ld.at}'", "at", ld.at)
     comp = [c for c in m.cylinders if c.compressor is not None]

@@ -292,10 +292,18 @@ def plot_flywheel_speed(sweep: "SweepResult", *, orders: Sequence[float] | None 
 
 def plot_shaft_torque(sweep: "SweepResult", *, ax: "Axes | None" = None, legend: str = "outside") -> Figure:
     """Total vibratory torque [N m] (half peak-to-peak, all orders) in every shaft vs speed."""
+    import re
+
     fig, ax = _axes(ax)
-    for k, (name, tot) in enumerate(sweep.shaft_torque_total_nm.items()):
-        ax.plot(sweep.rpm, tot, color=_PALETTE[k % len(_PALETTE)], lw=1.6, marker="o", ms=2.8,
-                label=name, gid=f"shaft {name}")
+    # the elements <shaft>.e1 ... of a shaft with its own mass: one line, the largest over its elements
+    lines: dict[str, list] = {}
+    for name, tot in sweep.shaft_torque_total_nm.items():
+        m = re.fullmatch(r"(.+)\.e\d+", name)
+        lines.setdefault(m.group(1) if m else name, []).append(np.asarray(tot))
+    for k, (name, tots) in enumerate(lines.items()):
+        label = name if len(tots) == 1 else f"{name} (max of {len(tots)} elements)"
+        ax.plot(sweep.rpm, np.max(tots, axis=0), color=_PALETTE[k % len(_PALETTE)], lw=1.6, marker="o", ms=2.8,
+                label=label, gid=f"shaft {name}")
     _style_axes(ax, f"{sweep.machine_name}: vibratory shaft torque, total", "vibratory torque [N m]")
     _finish_rpm_axis(ax, sweep.rpm)
     ax.set_ylim(bottom=0.0)
