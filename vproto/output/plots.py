@@ -14,6 +14,8 @@ Examples
 
 from __future__ import annotations
 
+import re
+
 from typing import TYPE_CHECKING, Mapping, Sequence
 
 import numpy as np
@@ -548,10 +550,16 @@ def plot_mode_shapes(modal: "ModalResult", *, n: int = 4, node_order: Sequence[s
                 label=f"mode {k + 1}: {mode.frequency_hz:.0f} Hz, \u03b6 {100 * mode.damping_ratio:.1f} %",
                 gid=f"mode {k + 1}")
     ax.axhline(0.0, color="black", lw=0.8)
-    ax.set_xticks(x)
     crowded = len(nodes) > 12 or sum(len(nd) + 2 for nd in nodes) > 90
-    ax.set_xticklabels(nodes, rotation=35 if crowded else 0, ha="right" if crowded else "center",
-                       rotation_mode="anchor")
+    # a long train (shaft stations <shaft>.1 ...): every node is labelled up to 24 nodes, beyond that
+    # the element nodes and every k-th station, so that the labels stay legible
+    step = max(1, -(-len(nodes) // 24))
+    station = re.compile(r".+\.(\d+)$")
+    shown = [i for i, nd in enumerate(nodes)
+             if step == 1 or not (st := station.match(nd)) or int(st.group(1)) % step == 0]
+    ax.set_xticks(x[shown])
+    ax.set_xticklabels([nodes[i] for i in shown], rotation=35 if crowded else 0, ha="right" if crowded else "center",
+                       rotation_mode="anchor", fontsize=None if len(shown) <= 16 else 8)
     ax.set_xlim(-0.3, len(nodes) - 0.7)
     ax.set_ylim(-1.12, 1.12)
     name = getattr(modal, "machine_name", "") or "train"
