@@ -1,4 +1,4 @@
-"""The wheel carries controllers/, mjcf/, meshes/ and the examples, and works outside the checkout."""
+"""The wheel carries controllers/, mjcf/, meshes/, the examples and py.typed, and works outside the checkout."""
 
 from __future__ import annotations
 
@@ -22,6 +22,10 @@ SCRIPT = textwrap.dedent("""
     here = pathlib.Path(vproto.__file__).resolve()
     assert str(here).startswith(sys.argv[1]), (here, sys.argv[1])
     assert asset_root() == here.parent / "_assets", asset_root()
+    assert (here.parent / "py.typed").is_file()  # PEP 561: the package ships its type hints
+    # vproto/controllers is a symlink to controllers/ in the checkout; the wheel holds the files
+    assert (here.parent / "controllers" / "gas_pressure.py").is_file()
+    assert not (here.parent / "controllers").is_symlink()
     m = vproto.load_machine(example_model("i4_crank"))
     f1 = vproto.modes(m).frequencies_hz[0]
     scenes = sorted(p.parent.name for p in mjcf_dir().glob("*/scene.xml"))
