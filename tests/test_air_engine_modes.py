@@ -211,10 +211,10 @@ def test_the_twin_imports_no_engine():
 def _mujoco_state(engine, twin):
     """Build, kernel data with the gas switched off (piston area 0: V stays the clearance, no gas force —
     the twin leaves the gas out), and the twin's operating point as joint positions."""
-    from vproto.mujoco.air_engine import build, initial_qpos
+    from vproto.mujoco.air_engine import build_spec, initial_qpos
     from vproto.sim.air_engine import kernel_data
 
-    b = build(engine)
+    b = build_spec(engine)
     kd = kernel_data(b)
     kd.set("cylinder", area=0.0)
     q0 = initial_qpos(b, twin.crank_angle)  # crank, rod, piston, camshaft with the loop closed exactly

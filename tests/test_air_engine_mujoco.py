@@ -27,7 +27,7 @@ import pytest
 from numpy.testing import assert_allclose
 from vproto.controllers import air_engine as core
 
-from vproto.mujoco.air_engine import build, initial_qpos
+from vproto.mujoco.air_engine import build_spec, initial_qpos
 from vproto.sim.air_engine_kernel import PROBES, probe
 from vproto.model.air_engine import load_air_engine, loads_air_engine
 from vproto.sim.air_engine import (
@@ -371,7 +371,7 @@ def test_cycle_indicators_follow_their_definitions(steady):
 @pytest.mark.parametrize("deg, flank", [(20.0, "intake rise"), (120.0, "intake return"),
                                         (320.0, "exhaust return")])
 def test_cam_torque_is_follower_force_times_lift_slope(engine, deg, flank):
-    b = build(engine)
+    b = build_spec(engine)
     kd = kernel_data(b)
     theta = math.radians(deg)
     w = 25.0

@@ -27,7 +27,7 @@ from vproto.assets import example_model
 
 rr = pytest.importorskip("rerun")
 from vproto.output import air_engine_recording as recording
-from vproto.mujoco.air_engine import VALVE_Y, VALVES, cam_mesh, build
+from vproto.mujoco.air_engine import VALVE_Y, VALVES, cam_mesh, build_spec
 from vproto.sim.air_engine import simulate
 
 pytestmark = pytest.mark.mujoco
@@ -47,12 +47,12 @@ def result(engine):
 
 @pytest.fixture(scope="module")
 def built(engine):
-    return build(engine, engine.settings.timestep)
+    return build_spec(engine, engine.settings.timestep)
 
 
 @pytest.fixture(scope="module")
 def rrd(result, tmp_path_factory):
-    return recording.record_run(result, tmp_path_factory.mktemp("rrd") / "air_engine.rrd", max_frames=MAX_FRAMES)
+    return recording.record_simulation(result, tmp_path_factory.mktemp("rrd") / "air_engine.rrd", max_frames=MAX_FRAMES)
 
 
 @pytest.fixture(scope="module")

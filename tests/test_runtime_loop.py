@@ -164,12 +164,12 @@ def test_air_engine_kernel_records_are_typed_by_kind():
     from vproto.assets import example_model
     from vproto.controllers.air_engine import valve_area
     from vproto.model.air_engine import load_air_engine
-    from vproto.mujoco.air_engine import build, initial_qpos
+    from vproto.mujoco.air_engine import build_spec, initial_qpos
     from vproto.sim.air_engine import kernel_data
     from vproto.sim.air_engine_kernel import KINDS, PROBES, probe
 
     e = load_air_engine(example_model("air_engine"))
-    b = build(e)
+    b = build_spec(e)
     kd = kernel_data(b)
     assert list(kd.records) == [k.NAME for k in KINDS] == ["valve_train", "cylinder", "crank", "starter"]
     for k in KINDS:

@@ -134,11 +134,30 @@ def simulate(machine: Machine, config: "SimConfig", *, controllers=None, probes=
 
 
 def run(models=None, out: str | _Path = "report", *, progress: bool = True) -> _Path:
-    """The report of ``vproto run``: modes, sweeps, time domain, scenarios and studies of each model,
-    written under ``out``; returns the folder."""
+    """The report of ``vproto run``: modes, sweeps, time domain, scenarios and studies of each model
+    (model files or shipped example names; default the I4 pair), written under ``out``; returns the
+    folder.  One air-engine model gets its own report (start-up, validation, flywheel and valve-timing
+    studies) as ``vproto run air_engine`` does."""
+    from vproto.model.air_engine import is_air_engine_file
+
+    paths = [_model_path(str(m)) for m in ([models] if isinstance(models, (str, _Path)) else models or [])]
+    if any(is_air_engine_file(p) for p in paths):
+        if len(paths) != 1:
+            raise ModelError(file=None, element="vproto.run", field="models",
+                             allowed="one air-engine model per report (it has its own report)",
+                             given=[str(p) for p in paths])
+        from vproto.model.air_engine import load_air_engine
+        from vproto.output.air_engine_report import air_engine_report
+
+        from vproto.io import output_folder
+
+        folder = output_folder(out, "out")
+        air_engine_report(load_air_engine(paths[0]), folder, progress=progress)
+        return folder
+    from vproto.io import output_folder
     from vproto.output.report import run_report
 
-    return run_report(models, _Path(out), progress=progress)
+    return run_report(paths or None, output_folder(out, "out"), progress=progress)
 
 
 def __getattr__(name: str):

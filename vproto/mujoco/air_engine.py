@@ -43,7 +43,7 @@ import numpy as np
 
 from vproto.model.air_engine import ROCKER_SPRING_STIFFNESS, ROD_GYRATION, SPRING_DAMPING_RATIO, AirEngine, Valve
 
-__all__ = ["AirEngineBuild", "build", "export_mjcf", "GAS_STATES", "VALVES", "initial_qpos", "cam_mesh"]
+__all__ = ["AirEngineBuild", "build_spec", "export_mjcf", "GAS_STATES", "VALVES", "initial_qpos", "cam_mesh"]
 
 GAS_STATES = ("mass", "temperature", "intake_mass", "exhaust_mass", "work", "temperature_angle")
 VALVES = ("intake", "exhaust")
@@ -127,7 +127,7 @@ def initial_qpos(build: AirEngineBuild, theta: float) -> np.ndarray:
     return q
 
 
-def build(engine: AirEngine, timestep: float | None = None) -> AirEngineBuild:
+def build_spec(engine: AirEngine, timestep: float | None = None) -> AirEngineBuild:
     """Compile the mechanism of ``engine`` (RK4 at ``timestep``, default ``engine.settings.timestep``)."""
     import mujoco
 
@@ -270,7 +270,7 @@ def export_mjcf(engine: AirEngine, folder: str | Path) -> Path:
 
     from vproto.io import output_folder, safe_name, write_text_atomic
 
-    b = build(engine)
+    b = build_spec(engine)
     folder = output_folder(folder, option="folder")
     xml = b.spec.to_xml()
     base = safe_name(engine.name)  # the file name never leaves the folder

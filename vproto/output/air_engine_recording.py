@@ -1,4 +1,4 @@
-"""Rerun recording (``.rrd``) of an air-engine run: :func:`record_run`.
+"""Rerun recording (``.rrd``) of an air-engine run: :func:`record_simulation`.
 
 The run's joint positions are replayed on the MuJoCo mechanism of
 :mod:`vproto.mujoco.air_engine` (rebuilt from ``result.engine``): for each of
@@ -63,7 +63,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
     from vproto.sim.air_engine import AirEngineResult
 
-__all__ = ["FIXED", "SIGNALS", "decimate", "record_run"]
+__all__ = ["FIXED", "SIGNALS", "decimate", "record_simulation"]
 
 FIXED = "fixed"  # entity-path part of the world body's (static) geoms under ``world``
 
@@ -186,7 +186,7 @@ def _blueprint(name: str):
     return rrb.Blueprint(layout, rrb.TimePanel(timeline=SIM_TIMELINE), collapse_panels=False)
 
 
-def record_run(result: AirEngineResult, path: str | Path, *, max_frames: int = 3000) -> Path:
+def record_simulation(result: AirEngineResult, path: str | Path, *, max_frames: int = 3000) -> Path:
     """Write an ``.rrd`` replaying an air-engine run on its 3-D mechanism, with its signals; returns the path.
 
     The mechanism is rebuilt from ``result.engine`` at its time step; the body
@@ -196,14 +196,14 @@ def record_run(result: AirEngineResult, path: str | Path, *, max_frames: int = 3
     """
     import rerun as rr
 
-    from vproto.mujoco.air_engine import build
+    from vproto.mujoco.air_engine import build_spec
 
-    b = build(result.engine, result.engine.settings.timestep)
+    b = build_spec(result.engine, result.engine.settings.timestep)
     model = b.model
     t = np.asarray(result.t, dtype=float)
     qpos = np.asarray(result.qpos, dtype=float)
     if qpos.shape != (t.size, model.nq):
-        raise UsageError(f"record_run: result.qpos has shape {qpos.shape}, expected ({t.size}, {model.nq}) "
+        raise UsageError(f"record_simulation: result.qpos has shape {qpos.shape}, expected ({t.size}, {model.nq}) "
                          f"(samples, model.nq of {result.engine.name!r})")
     idx = decimate(t.size, max_frames)
     bodies = [model.body(i).name for i in range(1, model.nbody)]

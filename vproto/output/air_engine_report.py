@@ -68,7 +68,7 @@ def air_engine_report(engine: AirEngine, out: Path, *, progress: bool = True, ex
     Every case of the studies is checked first (:func:`~vproto.studies.air_engine.check_studies`);
     ``out/manifest.json`` marks the folder complete only once everything is written.
     """
-    from vproto.output.air_engine_recording import record_run
+    from vproto.output.air_engine_recording import record_simulation
     from vproto.sim.air_engine import simulate
     from vproto.studies.air_engine import (
         adjust_load,
@@ -101,7 +101,7 @@ def air_engine_report(engine: AirEngine, out: Path, *, progress: bool = True, ex
     save_figure(r.plot("overview"), out / "startup.png")
     save_figure(r.plot("pv"), out / "pv.png")
     save_figure(r.plot("ptheta"), out / "ptheta.png")
-    record_run(r, out / "startup.rrd")
+    record_simulation(r, out / "startup.rrd")
     summary: dict[str, Any] = {"model": engine.name, "source_file": engine.source, **r.summary()}
     summary["validation"] = {
         "supply_pressure_mpa": st.validation_pressure / 1e6, "target_speed_rpm": rpm_t,

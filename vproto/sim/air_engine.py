@@ -34,7 +34,7 @@ from vproto.mujoco.air_engine import (
     GAS_STATES,
     VALVES,
     AirEngineBuild,
-    build,
+    build_spec,
     initial_qpos,
 )
 from vproto.sim.air_engine_kernel import NOUT, PROBES, KernelData
@@ -124,7 +124,7 @@ def simulate(engine: AirEngine, *, duration: float | None = None, until_steady: 
     h = e.settings.timestep
     check_timestep(e, h)
     T_end = float(e.settings.duration if duration is None else duration)
-    b = build(e, h)
+    b = build_spec(e, h)
     m = b.model
     kd = kernel_data(b)
     d = mujoco.MjData(m)
