@@ -34,7 +34,7 @@ if TYPE_CHECKING:  # the names below are imported on first use (PEP 562), so tha
     from vproto.lumped.twin import LumpedTwin
     from vproto.model.files import load_machine, loads_machine
     from vproto.model.machine import (
-        AnalysisSettings, Cylinder, Damper, Excitation, Gear, Inertia, Machine, Shaft, TunedDamper,
+        AnalysisSettings, Bearing, Cylinder, Damper, Excitation, Gear, Inertia, Machine, Mesh, Shaft, TunedDamper,
     )
     from vproto.results.sim import SimResult
     from vproto.sim.runtime import SimConfig
@@ -46,8 +46,8 @@ _LAZY = {
     "SweepResult": "vproto.lumped.sweep", "parse_rpm_range": "vproto.lumped.sweep", "sweep": "vproto.lumped.sweep",
     "LumpedTwin": "vproto.lumped.twin",
     "load_machine": "vproto.model.files", "loads_machine": "vproto.model.files",
-    **{n: "vproto.model.machine" for n in ("AnalysisSettings", "Cylinder", "Damper", "Excitation", "Gear",
-                                           "Inertia", "Machine", "Shaft", "TunedDamper")},
+    **{n: "vproto.model.machine" for n in ("AnalysisSettings", "Bearing", "Cylinder", "Damper", "Excitation",
+                                           "Gear", "Inertia", "Machine", "Mesh", "Shaft", "TunedDamper")},
     "SimResult": "vproto.results.sim",
     "SimConfig": "vproto.sim.runtime",
 }
@@ -55,8 +55,8 @@ _LAZY = {
 __version__ = "0.1.0"
 
 __all__ = [
-    "AnalysisSettings", "BuildError", "Cylinder", "Damper", "Excitation", "Gear", "Inertia",
-    "LumpedTwin", "Machine", "ModalResult", "Result", "load_result", "ModelError", "OrderResult", "Shaft", "SimConfig", "SimResult",
+    "AnalysisSettings", "Bearing", "BuildError", "Cylinder", "Damper", "Excitation", "Gear", "Inertia",
+    "LumpedTwin", "Machine", "Mesh", "ModalResult", "Result", "load_result", "ModelError", "OrderResult", "Shaft", "SimConfig", "SimResult",
     "SimulationError", "SweepResult", "TunedDamper", "VprotoError", "example_model", "load", "load_machine",
     "loads_machine", "modes", "order_analysis", "parse_rpm_range", "run", "simulate", "sweep",
 ]

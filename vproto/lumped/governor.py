@@ -26,11 +26,9 @@ DEFAULT_DAMPING_RATIO = 0.5
 def rigid_inertia(machine: Machine, at: str | None = None) -> float:
     """Inertia [kg m²] of the rigid train referred to node ``at`` (gear ratios squared)."""
     from vproto.lumped.twin import LumpedTwin
-    from vproto.model.rigid_motion import rigid_motion
-
     twin = LumpedTwin.cached(machine)
     at = at or machine.flywheel
-    u = rigid_motion(machine)  # the rigid-body mode on the nodes (gear ratios with their signs)
+    u = twin.rigid_motion  # the rigid-body mode on the nodes (gear ratios with their signs; bearings at rest)
     u = u / u[twin.node_names.index(at)]  # per unit rotation of `at`
     return float(np.sum(twin.J * u**2))
 

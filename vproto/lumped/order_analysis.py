@@ -42,9 +42,7 @@ def settling_cycles(machine: Machine, rpm: float, *, decay: float = 0.01) -> int
     gov = machine.governor
     if gov is None:
         return max(1, n_modes, hold_settling_cycles(decay))
-    from vproto.model.rigid_motion import rigid_motion
-
-    u = rigid_motion(machine)
+    u = twin.rigid_motion  # bearing translations at rest
     u = u / u[machine.node_names.index(gov.at)]
     J, c = float(twin.J @ u**2), float(u @ twin.C @ u) + gov.damping  # the rigid train on the governor
     roots = np.roots([J, c, gov.stiffness])

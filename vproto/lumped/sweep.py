@@ -95,6 +95,8 @@ def sweep(machine: Machine, rpm: Sequence[float] | np.ndarray, *, orders: Sequen
     o = np.asarray(orders)
     w_all = rpm_to_rad_s(rpm)[:, None] * o[None, :]  # (n_rpm, n_orders)
     F = excitation_vectors(machine, rpm, orders)
+    if len(twin.node_names) > F.shape[-1]:  # no load on the bearing translations
+        F = np.concatenate([F, np.zeros(F.shape[:-1] + (len(twin.node_names) - F.shape[-1],), complex)], axis=-1)
     T = twin.transform
     geared = bool(machine.gears)
     gather = one_per_row(T) if geared else None  # a gear transformation: one coordinate per node

@@ -1,8 +1,11 @@
 """The analytic lumped twin: inertia, stiffness and damping matrices.
 
 Built from a :class:`~vproto.model.machine.Machine`: one coordinate per node (the
-node's absolute angle), rigid gears eliminated by the constraint
-transformation ``θ = T q``, the mean slider-crank inertia added at each throw.
+node's absolute angle), then one per ``[[bearing]]`` (the translation ``<node>/y`` [m] of the
+shaft centre along the line of action), rigid gears eliminated by the constraint
+transformation ``θ = T q``, the mean slider-crank inertia added at each throw.  An elastic
+``[[mesh]]`` in contact adds ``k g gᵀ`` to ``K`` and ``c g gᵀ`` to ``C``, ``g`` the gradient of
+``δ = r_a θ_a + r_b θ_b + y_a + y_b`` (:func:`mesh_gradients`).
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from vproto.errors import ModelError, UsageError
 from vproto.model.machine import Machine
 from vproto.lumped.modes import ModalResult, modal_analysis
 from vproto.model import slider_crank
-__all__ = ["LumpedTwin", "CylinderInertia", "gear_transform", "tuned_damper_stiffness", "first_flexible_frequency",
+__all__ = ["LumpedTwin", "CylinderInertia", "gear_transform", "mesh_gradients", "tuned_damper_stiffness", "first_flexible_frequency",
            "assemble_machine", "with_couplings", "with_viscous_dampers"]
 
 ACCURACY_LOSS = 1e-6  # largest relative error of the lowest flexible frequency accepted from eigh
@@ -65,6 +68,24 @@ def gear_transform(machine: Machine) -> tuple[np.ndarray, tuple[str, ...]]:
     return T, tuple(roots)
 
 
+def mesh_gradients(machine: Machine, index: dict[str, int] | None = None) -> list[np.ndarray]:
+    """Per ``[[mesh]]``: the gradient ``g`` of ``δ = r_a θ_a + r_b θ_b + y_a + y_b`` over the twin's
+    coordinates (nodes, then bearing translations ``<node>/y``)."""
+    if index is None:
+        names = machine.node_names + tuple(b.coordinate for b in machine.bearings)
+        index = {n: i for i, n in enumerate(names)}
+    out = []
+    for me in machine.meshes:
+        g = np.zeros(len(index))
+        for node, r in zip(me.between, me.pitch_radius):
+            g[index[node]] += r
+            y = f"{node}/y"
+            if y in index and any(b.at == node for b in machine.bearings):
+                g[index[y]] += 1.0
+        out.append(g)
+    return out
+
+
 def tuned_damper_stiffness(machine: Machine) -> dict[str, float]:
     """Rubber stiffness [N m/rad] of each tuned damper (explicit or from the tuning ratio)."""
     out: dict[str, float] = {}
@@ -102,10 +123,12 @@ class LumpedTwin:
 
     @classmethod
     def from_machine(cls, machine: Machine, *, cylinder_inertia: CylinderInertia = "mean") -> "LumpedTwin":
-        names = machine.node_names
+        # nodes (angles [rad]), then one translation [m] per bearing, named <node>/y
+        names = machine.node_names + tuple(b.coordinate for b in machine.bearings)
         idx = {n: i for i, n in enumerate(names)}
         n = len(names)
-        J = np.array([machine.inertia_of(x) for x in names], dtype=float)
+        J = np.array([machine.inertia_of(x) for x in machine.node_names] + [b.mass for b in machine.bearings],
+                     dtype=float)
         K = np.zeros((n, n))
         C = np.zeros((n, n))
         for cyl in machine.cylinders:
@@ -129,6 +152,12 @@ class LumpedTwin:
             C[idx[mt.at], idx[mt.at]] += mt.damping
         for ld in machine.loads:  # the linear part of a [[load]] is an absolute damper; the rest is ignored
             C[idx[ld.at], idx[ld.at]] += ld.linear
+        for br in machine.bearings:  # the shaft centre on its bearing spring and damper to ground
+            K[idx[br.coordinate], idx[br.coordinate]] += br.stiffness
+            C[idx[br.coordinate], idx[br.coordinate]] += br.damping
+        for me, g in zip(machine.meshes, mesh_gradients(machine, idx)):  # teeth in contact: k g gᵀ, c g gᵀ
+            K += me.stiffness * np.outer(g, g)
+            C += me.damping * np.outer(g, g)
         C_no_rubber = C.copy()
         K_loss = np.zeros((n, n))
         if machine.tuned_dampers:
@@ -140,6 +169,9 @@ class LumpedTwin:
                 couple(K_loss, td.at, td.name, k / td.dynamic_magnifier)
                 couple(C, td.at, td.name, k / (td.dynamic_magnifier * wd))
         T, coords = gear_transform(machine)
+        if machine.bearings:  # the translations are independent coordinates
+            T = scipy.linalg.block_diag(T, np.eye(len(machine.bearings)))
+            coords = coords + tuple(b.coordinate for b in machine.bearings)
         return cls(machine=machine, node_names=names, J=J, K=K, C=C, C_no_rubber=C_no_rubber,
                    K_loss=K_loss, transform=T, coordinates=coords)
 
@@ -163,6 +195,15 @@ class LumpedTwin:
                 M[i, j] += m / 6.0
                 M[j, i] += m / 6.0
         return M
+
+    @cached_property
+    def rigid_motion(self) -> np.ndarray:
+        """The rigid-body motion on the twin's coordinates ``node_names``
+        (:func:`vproto.model.rigid_motion.rigid_motion` on the nodes, 0 for the bearing translations)."""
+        from vproto.model.rigid_motion import rigid_motion
+
+        u = rigid_motion(self.machine)
+        return np.concatenate([u, np.zeros(len(self.node_names) - u.size)])
 
     # reduced matrices (gear constraints eliminated)
     @cached_property
@@ -219,7 +260,7 @@ class LumpedTwin:
 
             if rigid_body_mode_count(self.machine) != 1:
                 return None
-            u = rigid_motion(self.machine)
+            u = self.rigid_motion
             return u[[self.node_names.index(c) for c in self.coordinates]]
         n = Kc.shape[0]
         scale_k = max(float(np.abs(Kc).max()), 1e-300)

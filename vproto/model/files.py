@@ -18,8 +18,8 @@ from vproto.errors import ModelError
 from vproto.model import fields
 from vproto.model.fields import Spec, keys, made, read
 from vproto.model.machine import (
-    AnalysisSettings, CompressorLoad, Coupling, Cylinder, Damper, Excitation, Gear, Governor, Inertia, Load, Machine,
-    Mount, Shaft, TunedDamper, ViscousDamper,
+    AnalysisSettings, Bearing, CompressorLoad, Coupling, Cylinder, Damper, Excitation, Gear, Governor, Inertia, Load,
+    Machine, Mesh, Mount, Shaft, TunedDamper, ViscousDamper,
 )
 from vproto.model.motor import CIRCUIT_FIELDS, MotorSpec
 from vproto.model.pressure import load_pressure_tables
@@ -49,12 +49,13 @@ GOVERNOR_EXTRA: dict[str, Spec] = {
 TABLES: dict[str, tuple[type, dict[str, Spec]]] = {
     "inertia": (Inertia, {}), "shaft": (Shaft, {}), "coupling": (Coupling, {}),
     "viscous_damper": (ViscousDamper, {}), "mount": (Mount, {}), "load": (Load, {}), "damper": (Damper, {}),
-    "gear": (Gear, {}), "excitation": (Excitation, {}), "cylinder": (Cylinder, CYLINDER_EXTRA),
+    "gear": (Gear, {}), "mesh": (Mesh, {}), "bearing": (Bearing, {}), "excitation": (Excitation, {}),
+    "cylinder": (Cylinder, CYLINDER_EXTRA),
     "tuned_damper": (TunedDamper, {}), "scenario": (Scenario, {}),
     "analysis": (AnalysisSettings, {}), "governor": (Governor, GOVERNOR_EXTRA), "motor": (MotorSpec, CIRCUIT_FIELDS),
 }
-_ARRAYS = ("inertia", "shaft", "coupling", "viscous_damper", "mount", "load", "damper", "gear", "excitation",
-           "cylinder", "tuned_damper")
+_ARRAYS = ("inertia", "shaft", "coupling", "viscous_damper", "mount", "load", "damper", "gear", "mesh", "bearing",
+           "excitation", "cylinder", "tuned_damper")
 #: the keys of every [[kind]] array of elements
 SCHEMA: dict[str, dict[str, Spec]] = {k: keys(*TABLES[k]) for k in _ARRAYS}
 ANALYSIS, GOVERNOR, MOTOR, SCENARIO = (keys(*TABLES[k]) for k in ("analysis", "governor", "motor", "scenario"))
@@ -171,7 +172,7 @@ class _Loader:
             name=name, inertias=inertias, shafts=built["shaft"], dampers=built["damper"], gears=built["gear"],
             excitations=built["excitation"], cylinders=cyls, tuned_dampers=built["tuned_damper"], analysis=analysis,
             source=self.file, loads=built["load"], mounts=built["mount"], couplings=built["coupling"],
-            viscous_dampers=built["viscous_damper"],
+            viscous_dampers=built["viscous_damper"], meshes=built["mesh"], bearings=built["bearing"],
         ), {})
         if "governor" in doc:
             gov = self.governor(doc["governor"], machine)

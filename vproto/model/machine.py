@@ -8,7 +8,9 @@ Sign convention (one for everything): every node turns about the same
 positive axis; a positive torque accelerates a node in the positive sense; a
 shaft ``between = [a, b]`` carries the torque ``k (θa − θb) + c (θ̇a − θ̇b)``
 (positive when ``a`` leads ``b``); a gear ``between = [a, b]`` imposes
-``θb = ratio · θa``.
+``θb = ratio · θa``; an elastic mesh ``between = [a, b]`` loads its teeth with
+``δ = r_a θa + r_b θb + y_a + y_b`` (``y``: bearing translations along the line
+of action), so in contact ``speed of b = −(r_a / r_b) · speed of a``.
 """
 
 from __future__ import annotations
@@ -67,6 +69,8 @@ __all__ = [
     "CompressorLoad",
     "Damper",
     "Gear",
+    "Mesh",
+    "Bearing",
     "Excitation",
     "Cylinder",
     "TunedDamper",
@@ -448,6 +452,78 @@ class Gear:
         return f"gear {self.between[0]}-{self.between[1]}"
 
 
+MAX_PITCH_ERROR_ORDER = 100  # harmonics of the speed of a mesh's first node
+
+
+@dataclass(frozen=True, kw_only=True)
+class Mesh:
+    """Elastic external gear mesh along the line of action: tooth spring, oil damping, backlash, pitch error.
+
+    The relative displacement of the pitch points is ``δ = r_a θ_a + r_b θ_b + y_a + y_b`` (``y``: the
+    translation of a node's shaft centre in its :class:`Bearing` along the line of action, 0 without
+    one); the teeth turn the two nodes in opposite senses, ``speed of b = −(r_a / r_b) · speed of a``
+    when they stay in contact.  The lumped twin takes the mesh in contact: stiffness ``k`` and damping
+    ``c`` on ``δ``.  The time domain uses the full law (:mod:`vproto.controllers.gear_mesh`): dead band
+    ``|δ| ≤ b/2``, damping that never pulls the teeth together, and ``E sin(order · θ_a)`` added to δ.
+    """
+
+    between: tuple[str, str] = spec("nodes", doc=_BETWEEN + "; speed of b = −(r_a / r_b) × speed of a")
+    pitch_radius: tuple[float, float] = spec("list", of="length",
+                                             doc="[r_a, r_b]: pitch radii of the two wheels [m]")
+    stiffness: float = spec("linear_stiffness", positive=True, what="tooth stiffness",
+                            doc="along the line of action [N/m]")
+    damping: float = spec("linear_damping", 0.0, lo=0.0, what="tooth damping",
+                          doc="oil damping between the teeth [N*s/m]")
+    backlash: float = spec("length", 0.0, lo=0.0, hi=0.1, doc="total dead band along the line of action")
+    pitch_error: float = spec("length", 0.0, lo=0.0, hi=0.01,
+                              doc="half amplitude E of the cumulative pitch error (time domain)")
+    pitch_error_order: float = spec("ratio", 2.0, positive=True, hi=MAX_PITCH_ERROR_ORDER,
+                                    what="pitch-error order", doc="harmonic of the speed of a")
+
+    def __post_init__(self) -> None:
+        el = f"[[mesh]] '{self.name}'"
+        if isinstance(self.pitch_radius, list):
+            object.__setattr__(self, "pitch_radius", tuple(self.pitch_radius))
+        check(self, el)
+        r = self.pitch_radius
+        ok = (isinstance(r, tuple) and len(r) == 2
+              and all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+                      and 0 < x <= 10.0 for x in r))
+        _need(el, "pitch_radius", ok, "two positive pitch radii [r_a, r_b] of at most 10 m", r)
+        ratio = r[0] / r[1]
+        _need(el, "pitch_radius", MIN_GEAR_RATIO <= ratio <= 1.0 / MIN_GEAR_RATIO,
+              f"radii whose ratio r_a / r_b lies from {MIN_GEAR_RATIO:g} to {1 / MIN_GEAR_RATIO:g}", list(r))
+
+    @property
+    def name(self) -> str:
+        return f"mesh {self.between[0]}-{self.between[1]}"
+
+    @property
+    def ratio(self) -> float:
+        """Speed of b / speed of a with the teeth in contact: ``−r_a / r_b``."""
+        return -self.pitch_radius[0] / self.pitch_radius[1]
+
+
+@dataclass(frozen=True, kw_only=True)
+class Bearing:
+    """The shaft centre of node ``at`` (a :class:`Mesh` node) translating along the line of action in its
+    bearings: a mass on a spring and damper to ground.  Adds the coordinate ``<at>/y`` [m]."""
+
+    at: str = spec("str", doc="the mesh node whose shaft moves in its bearings")
+    mass: float = spec("mass", positive=True, what="translating mass", doc="wheel and shaft [kg]")
+    stiffness: float = spec("linear_stiffness", positive=True, what="bearing stiffness",
+                            doc="to ground along the line of action [N/m]")
+    damping: float = spec("linear_damping", 0.0, lo=0.0, what="bearing damping", doc="to ground [N*s/m]")
+
+    def __post_init__(self) -> None:
+        check(self, f"[[bearing]] at '{self.at}'")
+
+    @property
+    def coordinate(self) -> str:
+        """The name of its translation in the lumped twin's coordinates and results."""
+        return f"{self.at}/y"
+
+
 @dataclass(frozen=True, kw_only=True)
 class Excitation:
     """Harmonic torque ``amplitude · cos(order · θ + phase)`` at a node (θ: crank angle)."""
@@ -649,6 +725,8 @@ class Machine:
     mounts: tuple[Mount, ...] = ()  # springs to ground (a motor frame)
     # shafts with their own mass: each is also element shafts and station inertias above (shaft_geometry.expand)
     distributed_shafts: tuple[DistributedShaft, ...] = ()
+    meshes: tuple[Mesh, ...] = ()  # [[mesh]]: elastic gear meshes (lumped twin so far)
+    bearings: tuple[Bearing, ...] = ()  # [[bearing]]: translating shaft centres of mesh nodes
 
     def __post_init__(self) -> None:
         try:
@@ -754,6 +832,25 @@ def _validate_topology(m: Machine) -> None:
               "two different node names", list(g.between))
         for n in g.between:
             ref(el, "between", n)
+    gear_pairs = {frozenset(g.between) for g in m.gears}
+    mesh_nodes: set[str] = set()
+    for me in m.meshes:
+        el = f"[[mesh]] '{me.name}'"
+        _need(el, "between", len(me.between) == 2 and me.between[0] != me.between[1],
+              "two different node names", list(me.between))
+        for n in me.between:
+            ref(el, "between", n)
+        _need(el, "between", frozenset(me.between) not in gear_pairs,
+              "a pair of nodes without a rigid [[gear]] (a mesh is the elastic gear: give one or the other)",
+              list(me.between))
+        mesh_nodes.update(me.between)
+    bearing_nodes: set[str] = set()
+    for br in m.bearings:
+        el = f"[[bearing]] at '{br.at}'"
+        ref(el, "at", br.at)
+        _need(el, "at", br.at in mesh_nodes, f"a node of a [[mesh]] ({sorted(mesh_nodes)})", br.at)
+        _need(el, "at", br.at not in bearing_nodes, "a node with no other [[bearing]]", br.at)
+        bearing_nodes.add(br.at)
     for d in m.dampers:
         ref(f"[[damper]] at '{d.at}'", "at", d.at)
     for x in m.excitations:
@@ -800,7 +897,7 @@ def _validate_topology(m: Machine) -> None:
     for t in m.tuned_dampers:
         adj[t.at].append((t.name, None))
         adj[t.name].append((t.at, None))
-    for g in m.gears:
+    for g in list(m.gears) + list(m.meshes):
         adj[g.between[0]].append((g.between[1], g.ratio))
         adj[g.between[1]].append((g.between[0], 1.0 / g.ratio))
     first = m.node_names[0]
@@ -836,6 +933,10 @@ def _validate_topology(m: Machine) -> None:
     _, conflict = propagate(m.node_names, links(m))
     if conflict is not None:
         el, needed = conflict
+        if isinstance(el, Mesh):
+            _need(f"[[mesh]] '{el.name}'", "pitch_radius", False,
+                  f"pitch radii whose ratio -r_a/r_b is consistent with the shafts and gears of its loop "
+                  f"({needed:.6g}): with any other the train cannot turn", list(el.pitch_radius))
         if isinstance(el, Gear):
             _need(f"[[gear]] '{el.name}'", "ratio", False,
                   f"a ratio consistent with the shafts and gears of its loop ({needed:.6g}): with any other "

@@ -3,7 +3,8 @@
 A train that turns as a whole (no twist in any shaft, every gear meshing)
 moves along one vector ``u`` of node speeds: ``u[first node] = 1``, a shaft
 or damper element passes the speed on unchanged, a gear ``between = [a, b]``
-multiplies it by its ratio (``u_b = ratio · u_a``, with its sign), and a node
+multiplies it by its ratio (``u_b = ratio · u_a``, with its sign), an elastic
+``[[mesh]]`` by ``−r_a / r_b`` (its bearing translations stay at rest), and a node
 group held to ground by a ``[[mount]]`` does not turn (``u = 0``).  ``u`` is
 the null vector of the stiffness in the gear-reduced coordinates of the lumped
 twin; it is computed here from the element graph, exactly and with its sign,
@@ -81,6 +82,8 @@ def links(machine: "Machine") -> list[tuple[str, str, float, object]]:
     out: list[tuple[str, str, float, object]] = [(s.between[0], s.between[1], 1.0, s) for s in machine.shafts]
     out += [(t.at, t.name, 1.0, t) for t in machine.tuned_dampers]
     out += [(g.between[0], g.between[1], float(g.ratio), g) for g in machine.gears]
+    # an elastic mesh in contact turns its nodes like a gear of ratio -r_a/r_b (bearings at rest)
+    out += [(m.between[0], m.between[1], float(m.ratio), m) for m in getattr(machine, "meshes", ())]
     return out
 
 

@@ -419,6 +419,10 @@ def _layout(machine: Machine, parent: Mapping[str, str | None], tree_edge: Mappi
 
 
 
+MESH_NOT_BUILT = ("elastic meshes and bearings are in the lumped twin only so far; the MuJoCo build comes "
+                  "with issue 13 (use `vproto modes` / `vproto sweep`, the lumped engine)")
+
+
 def build_spec(
     machine: Machine,
     *,
@@ -457,6 +461,8 @@ def build_spec(
     visuals : add the visual meshes (massless, contact-free geoms).  ``False`` builds the
         same dynamics without them (faster to build and compile; the linearisation uses it).
     """
+    if machine.meshes or machine.bearings:
+        raise BuildError(f"machine {machine.name!r}: {MESH_NOT_BUILT}")
     key = str(integrator).lower()
     if key not in _INTEGRATORS:
         allowed = "'implicitfast', 'Euler', 'implicit' or 'RK4' ('discrete' adds numerical damping)"

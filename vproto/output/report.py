@@ -95,6 +95,13 @@ def run_report(models: Sequence[str | Path] | None, out: Path, *, progress: bool
                                      "each model gets a folder and a block of summary.json by its name",
                              given=m.name)
         seen[m.name] = p
+        if m.meshes or m.bearings:  # the run's MuJoCo modes and scenarios need the MuJoCo build
+            from vproto.errors import ModelError
+            from vproto.mujoco.build import MESH_NOT_BUILT
+
+            raise ModelError(file=str(p), element="[[mesh]]" if m.meshes else "[[bearing]]", field=None,
+                             allowed=f"a machine `vproto run` can build in MuJoCo: {MESH_NOT_BUILT}",
+                             given=f"<{len(m.meshes)} meshes, {len(m.bearings)} bearings>")
     out = output_folder(out, option="out")
     manifest = ReportManifest(out, command="vproto run", inputs={"models": [
         {"name": m.name, "file": str(p), "sha256": file_sha256(p), "folder": safe_name(m.name)}
