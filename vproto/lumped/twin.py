@@ -256,7 +256,7 @@ class LumpedTwin:
         """
         if not any(v.stiffness == 0.0 for v in self.machine.viscous_dampers):
             # the rigid-body motion from the structure (exact, whatever the stiffness ratios)
-            from vproto.model.rigid_motion import rigid_body_mode_count, rigid_motion
+            from vproto.model.rigid_motion import rigid_body_mode_count
 
             if rigid_body_mode_count(self.machine) != 1:
                 return None

@@ -826,20 +826,17 @@ def _validate_topology(m: Machine) -> None:
               "two different node names", list(s.between))
         for n, fld in zip(s.between, fields):
             ref(el, fld, n)
-    for g in m.gears:
-        el = f"[[gear]] '{g.name}'"
-        _need(el, "between", len(g.between) == 2 and g.between[0] != g.between[1],
-              "two different node names", list(g.between))
-        for n in g.between:
-            ref(el, "between", n)
+    for table, pairs in (("gear", m.gears), ("mesh", m.meshes)):  # rigid and elastic gears
+        for g in pairs:
+            el = f"[[{table}]] '{g.name}'"
+            _need(el, "between", len(g.between) == 2 and g.between[0] != g.between[1],
+                  "two different node names", list(g.between))
+            for n in g.between:
+                ref(el, "between", n)
     gear_pairs = {frozenset(g.between) for g in m.gears}
     mesh_nodes: set[str] = set()
     for me in m.meshes:
         el = f"[[mesh]] '{me.name}'"
-        _need(el, "between", len(me.between) == 2 and me.between[0] != me.between[1],
-              "two different node names", list(me.between))
-        for n in me.between:
-            ref(el, "between", n)
         _need(el, "between", frozenset(me.between) not in gear_pairs,
               "a pair of nodes without a rigid [[gear]] (a mesh is the elastic gear: give one or the other)",
               list(me.between))
