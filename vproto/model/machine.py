@@ -794,6 +794,17 @@ class Machine:
         raise UnknownNameError(node)
 
 
+def _component(adj: dict[str, list], seed: str) -> set[str]:
+    """The nodes reachable from ``seed`` in the adjacency ``adj`` (node -> [(neighbour, ratio)])."""
+    group, stack = {seed}, [seed]
+    while stack:
+        for v, _ in adj[stack.pop()]:
+            if v not in group:
+                group.add(v)
+                stack.append(v)
+    return group
+
+
 def _validate_topology(m: Machine) -> None:
     """Cross-element checks: names, references, connectivity, gear loops."""
     _need("machine", "name", isinstance(m.name, str) and m.name.strip() != "", "a non-empty name", m.name)
@@ -897,15 +908,7 @@ def _validate_topology(m: Machine) -> None:
     for g in list(m.gears) + list(m.meshes):
         adj[g.between[0]].append((g.between[1], g.ratio))
         adj[g.between[1]].append((g.between[0], 1.0 / g.ratio))
-    first = m.node_names[0]
-    reach = {first}
-    stack = [first]
-    while stack:
-        u = stack.pop()
-        for v, _ in adj[u]:
-            if v not in reach:
-                reach.add(v)
-                stack.append(v)
+    reach = _component(adj, m.node_names[0])
     for mt in m.mounts:
         ref(f"[[mount]] at '{mt.at}'", "at", mt.at)
     grounded = {mt.at for mt in m.mounts}
@@ -913,19 +916,12 @@ def _validate_topology(m: Machine) -> None:
     # nodes apart from the train are allowed when their group is held by a mount (a motor frame)
     rest = set(missing)
     while rest:
-        seed = next(iter(rest))
-        group, stack = {seed}, [seed]
-        while stack:
-            u = stack.pop()
-            for v, _ in adj[u]:
-                if v not in group:
-                    group.add(v)
-                    stack.append(v)
+        group = _component(adj, next(iter(rest)))
         rest -= group
         if group & grounded:
             missing = [n for n in missing if n not in group]
     _need("machine", "shaft", not missing,
-          f"one connected train (every node joined to '{first}' by shafts, gears or dampers)",
+          f"one connected train (every node joined to '{m.node_names[0]}' by shafts, gears or dampers)",
           f"<not connected: {', '.join(missing)}>")
     _, conflict = propagate(m.node_names, links(m))
     if conflict is not None:

@@ -102,23 +102,6 @@ class KernelData:
         return self.out.view(np.float64)
 
 
-def _forces(numba, voidptr):
-    """``forces(c, s)``: each kind's ``apply`` on its records at its context slots, in the order of
-    :data:`KINDS` (generated source, one line per kind; everything inlined into the kernel)."""
-    from numba import carray
-
-    env = {"carray": carray, "voidptr": voidptr, "f8": np.float64}
-    src = ["def forces(c, s):"]
-    for k, kind in enumerate(KINDS):
-        at = KINDS_AT + 4 * k
-        env[f"apply{k}"] = numba.njit(cache=False, nogil=True, inline="always")(kind.apply.py_func)
-        env[f"dtype{k}"] = kind.DTYPE
-        src.append(f"    apply{k}(carray(voidptr(c[{at}]), (c[{at + 1}],), dtype=dtype{k}), "
-                   f"carray(voidptr(c[{at + 2}]), (c[{at + 3}],), dtype=f8), s)  # {kind.NAME}")
-    exec("\n".join(src), env)
-    return numba.njit(cache=False, nogil=True, inline="always")(env["forces"])
-
-
 @cache
 def _compiled():
     from numba import carray
@@ -128,7 +111,7 @@ def _compiled():
     numba, types, voidptr = mjcb.numba_tools()
     ctx = np.zeros(CTX_SIZE, dtype=np.int64)
     CTX = ctx.ctypes.data
-    forces = _forces(numba, voidptr)
+    forces = mjcb.kinds_forces(KINDS, KINDS_AT)
 
     @numba.njit(cache=False, nogil=True)
     def at_state(c, qpos, qvel, qfrc, act, dact, out):

@@ -92,28 +92,6 @@ class KernelPlan:
         self.set("motor", mode=mode, v_d=v_d, v_q=v_q)
 
 
-def _forces():
-    """One numba function ``forces(c, s)`` calling each kind's ``apply`` on its records at its context
-    slots, in the order of :data:`KINDS`: generated source, one line per kind.
-
-    The adapters, ``forces`` and ``body`` are inlined into ``run`` (numba ``inline="always"``): one
-    function to type and lower instead of one per kind keeps the compile time near that of a single
-    hand-written kernel."""
-    numba, _, voidptr = mjcb.numba_tools()
-    from numba import carray
-
-    env = {"carray": carray, "voidptr": voidptr, "f8": np.float64}
-    src = ["def forces(c, s):"]
-    for k, kind in enumerate(KINDS):
-        at = KINDS_AT + 4 * k
-        env[f"apply{k}"] = numba.njit(cache=False, nogil=True, inline="always")(kind.apply.py_func)
-        env[f"dtype{k}"] = kind.DTYPE
-        src.append(f"    apply{k}(carray(voidptr(c[{at}]), (c[{at + 1}],), dtype=dtype{k}), "
-                   f"carray(voidptr(c[{at + 2}]), (c[{at + 3}],), dtype=f8), s)  # {kind.NAME}")
-    exec("\n".join(src), env)
-    return numba.njit(cache=False, nogil=True, inline="always")(env["forces"])
-
-
 @cache
 def _compiled():
     """Compile the kernel (once per process) and allocate its context block."""
@@ -125,7 +103,7 @@ def _compiled():
     ctx = np.zeros(CTX_SIZE, dtype=np.int64)
     CTX = ctx.ctypes.data
 
-    forces = _forces()
+    forces = mjcb.kinds_forces(KINDS, KINDS_AT)
 
     @numba.njit(cache=False, nogil=True, inline="always")
     def body(c):

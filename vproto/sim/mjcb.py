@@ -4,7 +4,8 @@
 :func:`register` takes the process's lock (refusing a second run with a
 :class:`~vproto.errors.SimulationError`), sets the callbacks and keeps alive what they point at;
 :func:`unregister` clears them and releases the lock.  :func:`numba_tools` is the numba setup the
-kernels share (the controller cores registered, an intrinsic turning an address into a pointer).
+kernels share (the controller cores registered, an intrinsic turning an address into a pointer);
+:func:`kinds_forces` the generated function that runs every element kind of a kernel.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from functools import cache
 
 from vproto.errors import SimulationError
 
-__all__ = ["register", "unregister", "numba_tools"]
+__all__ = ["register", "unregister", "numba_tools", "kinds_forces"]
 
 _LOCK = threading.Lock()
 _KEEP: list = []  # what the installed callbacks point at, kept alive while they run
@@ -67,3 +68,28 @@ def numba_tools():
         return sig, codegen
 
     return numba, types, voidptr
+
+
+def kinds_forces(kinds, first_slot: int):
+    """One numba function ``forces(c, s)`` calling each kind's ``apply`` on its records, in the order
+    of ``kinds``: generated source, one line per kind.  Kind ``k`` finds its records and bulk data in
+    the context block ``c`` at ``first_slot + 4k``: records address, count, data address, length.
+
+    The adapters and ``forces`` are inlined into the kernel (numba ``inline="always"``): one function
+    to type and lower instead of one per kind keeps the compile time near that of a single
+    hand-written kernel."""
+    import numpy as np
+
+    numba, _, voidptr = numba_tools()
+    from numba import carray
+
+    env = {"carray": carray, "voidptr": voidptr, "f8": np.float64}
+    src = ["def forces(c, s):"]
+    for k, kind in enumerate(kinds):
+        at = first_slot + 4 * k
+        env[f"apply{k}"] = numba.njit(cache=False, nogil=True, inline="always")(kind.apply.py_func)
+        env[f"dtype{k}"] = kind.DTYPE
+        src.append(f"    apply{k}(carray(voidptr(c[{at}]), (c[{at + 1}],), dtype=dtype{k}), "
+                   f"carray(voidptr(c[{at + 2}]), (c[{at + 3}],), dtype=f8), s)  # {kind.NAME}")
+    exec("\n".join(src), env)
+    return numba.njit(cache=False, nogil=True, inline="always")(env["forces"])
