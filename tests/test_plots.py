@@ -203,7 +203,7 @@ def test_comparison_solid_vs_dashed(res, res_damper, tmp_path):
 # ------------------------------------------------------------------ Campbell
 def test_campbell_order_lines_bands_and_critical_speeds(res, tmp_path):
     orders = (2, 4, 6, 8)
-    fig = plots.plot_campbell(res, rpm_range=(750, 6500), orders=orders, margin=0.10)
+    fig = plots.plot_campbell(res, rpm_range=(750, 6500), orders=orders, margin=0.10, half_orders=False)
     ax = fig.axes[0]
     assert ax.get_xlabel() == "engine speed [rev/min]" and ax.get_ylabel() == "frequency [Hz]"
     assert res.machine_name in ax.get_title()

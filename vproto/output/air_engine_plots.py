@@ -9,6 +9,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from vproto.errors import UsageError
 from vproto.output.figures import DPI as FIGURE_DPI, new_figure
+from vproto.units import RAD2DEG
 
 if TYPE_CHECKING:  # pragma: no cover
     from vproto.results.air_engine import AirEngineResult
@@ -18,12 +19,12 @@ __all__ = ["result_figure", "study_figure", "overview", "pv_diagram", "p_theta",
            "impact_figure", "rise_figure", "compare_runs"]
 
 DPI = FIGURE_DPI  # the one resolution of every figure (vproto.output.figures)
-DEG = 180.0 / math.pi
+DEG = RAD2DEG
 
 
-def _fig(rows=1, cols=1, size=(9.0, 5.5)):
+def _fig(rows=1, cols=1, size=(9.0, 5.5), **kw):
     fig = new_figure(size)
-    axs = fig.subplots(rows, cols, squeeze=False)
+    axs = fig.subplots(rows, cols, squeeze=False, **kw)
     return fig, axs
 
 
@@ -59,14 +60,11 @@ def overview(r: "AirEngineResult") -> Figure:
     ax.set_ylabel("cylinder pressure [MPa]")
     ax.legend(loc="upper right", fontsize=8)
     ax = axs[2, 0]
-    r_ = r.engine.geometry.crank_radius
-    gas_torque = _gas_torque(r)
-    ax.plot(t, gas_torque, lw=0.6, color="C2", label="gas torque on the crank")
+    ax.plot(t, _gas_torque(r), lw=0.6, color="C2", label="gas torque on the crank")
     ax.plot(t, -r.signal("load_torque"), lw=0.8, color="C4", label="load torque")
     ax.plot(t, r.signal("cam_torque"), lw=0.6, color="C5", label="valve-train torque on the camshaft")
     ax.set_ylabel("torque [N m]")
     ax.legend(loc="upper right", fontsize=8)
-    del r_
     ax = axs[3, 0]
     for v, lift in r.valve_lift.items():
         ax.plot(t, lift * 1e3, lw=0.7, label=f"{v} valve lift")
@@ -189,18 +187,24 @@ def flywheel_figure(rows: Sequence[dict], fit: dict) -> Figure:
 
 
 def timing_figure(effects, names: Sequence[str], units: Sequence[str]) -> Figure:
-    """Main effects of the grey relational grade per factor level."""
+    """Main effects of the grey relational grade per factor level, on one y-scale shared by all factors
+    (so the factors' effects compare at a glance), with the overall mean grade dotted."""
     n = len(names)
-    fig, axs = _fig(1, n, (3.0 * n, 4.0))
+    fig, axs = _fig(1, n, (3.0 * n, 4.0), sharey=True)
+    means = [float(np.mean(effects[name][1])) for name in names]
+    grand = float(np.mean(means)) if means else None
     for j, name in enumerate(names):
         a = axs[0, j]
         lv = effects[name]
         a.plot(lv[0], lv[1], "o-")
+        if grand is not None:
+            a.axhline(grand, color="0.4", ls=":", lw=1.0, label="overall mean")
         a.set_xlabel(f"{name} [{units[j]}]")
         if j == 0:
             a.set_ylabel("mean grey relational grade")
+            a.legend(fontsize=8, loc="best")
         _grid(a)
-    fig.suptitle("valve timing study: main effects on the grey relational grade")
+    fig.suptitle("valve timing study: main effects on the grey relational grade (one scale for all factors)")
     return fig
 
 

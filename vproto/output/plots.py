@@ -50,11 +50,13 @@ DPI = FIGURE_DPI  # the one resolution of every figure (vproto.output.figures)
 RPM_LABEL = "engine speed [rev/min]"
 TOTAL_STYLE = {"color": "black", "lw": 2.6, "zorder": 5}
 LIMIT_STYLE = {"color": "red", "ls": "--", "lw": 1.6, "zorder": 6}
-# order colours: no black (the total) and no red (the limit, the natural frequencies)
-_PALETTE = ("tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:brown",
-            "tab:cyan", "tab:pink", "tab:olive", "#1a237e", "#00695c")
+# order colours: no black (the total) and no red (the limit, the natural frequencies); twelve, so that the
+# whole orders up to 12 all differ in colour (half orders are dashed, so their colours may repeat a whole one's)
+_PALETTE = ("tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:cyan", "tab:pink", "tab:olive",
+            "#1a237e", "#00695c", "#e6ab02", "#555555")
+_WHOLE_LS = ("-", (0, (6, 1.5, 1.5, 1.5)))  # whole orders solid, dash-dot once the palette is used up
+_HALF_LS = ("--", ":")  # half (and other fractional) orders dashed, then dotted
 _VARIANT_STYLES = ("-", "--", ":", "-.")
-_MINOR_LS = (0, (6, 1.5, 1.5, 1.5))  # dash-dot: orders that are not multiples of the firing order
 _TITLE_SIZE = 12
 _LABEL_SIZE = 11
 
@@ -64,15 +66,23 @@ def _fmt_order(o: float) -> str:
     return f"{o:g}"
 
 
-def _new_figure(figsize=FIGSIZE) -> Figure:
-    return new_figure(figsize)
-
-
 def _axes(ax: "Axes | None", figsize=FIGSIZE) -> "tuple[Figure, Axes]":
     if ax is not None:
         return ax.figure, ax
-    fig = _new_figure(figsize)
+    fig = new_figure(figsize)
     return fig, fig.add_subplot()
+
+
+def speed_label(sweep: "SweepResult | None") -> str:
+    """x-axis label of a speed sweep: ``engine speed`` for a four-stroke cycle (an engine), else ``shaft speed``.
+
+    ``sweep.meta["speed_label"]`` (e.g. ``"compressor speed"``) overrides it.
+    """
+    if sweep is None:
+        return "shaft speed [rev/min]"
+    name = sweep.meta.get("speed_label") or ("engine speed" if sweep.cycle_angle > 2 * np.pi + 1e-9
+                                             else "shaft speed")
+    return f"{name} [rev/min]"
 
 
 def _style_axes(ax: "Axes", title: str, ylabel: str, xlabel: str = RPM_LABEL) -> None:
@@ -84,12 +94,25 @@ def _style_axes(ax: "Axes", title: str, ylabel: str, xlabel: str = RPM_LABEL) ->
     ax.minorticks_on()
 
 
+def _note(ax: "Axes", text: str, gid: str = "note", width: int | None = 30) -> None:
+    """A legend line without a symbol, wrapped to ``width`` characters: what the chart leaves out or cuts.
+
+    :func:`_legend` puts the notes last; ``gid`` (``"note ..."``) finds them in tests.
+    """
+    import textwrap
+
+    ax.plot([], [], ls="none", label=textwrap.fill(text, width) if width else text, gid=f"note {gid}")
+
+
 def _legend(ax: "Axes", *, outside: bool = True, **kw):
-    """Legend outside the axes on the right (never over the curves), or ``best`` inside."""
+    """Legend outside the axes on the right (never over the curves), or ``best`` inside; notes last."""
+    handles, labels = ax.get_legend_handles_labels()
+    order = sorted(range(len(handles)), key=lambda i: (handles[i].get_gid() or "").startswith("note "))
+    args = ([handles[i] for i in order], [labels[i] for i in order])
     if outside:
-        return ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0,
+        return ax.legend(*args, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0,
                          fontsize=9, frameon=False, **kw)
-    return ax.legend(loc="best", fontsize=8, framealpha=0.85, **kw)
+    return ax.legend(*args, loc="best", fontsize=8, framealpha=0.85, **kw)
 
 
 def _is_multiple(o: float, base: float) -> bool:
@@ -145,36 +168,37 @@ def _major_orders(sweep: "SweepResult") -> list[float]:
     return [o for o in sweep.orders if _is_multiple(o, base)]
 
 
-def _order_colours(sweep: "SweepResult", shown: Sequence[float]) -> dict[float, str]:
-    """Stable colour per order across the plots of one sweep.
+def _order_styles(orders: Sequence[float], major: Sequence[float] = ()) -> dict[float, dict]:
+    """Colour, line style and width of every order of ``orders``; no two orders share colour and style.
 
-    The first four major orders take blue, green, orange, purple (2, 4, 6, 8 for
-    an I4); the other orders cycle through the remaining colours.  Within one
-    plot a colour is never used twice while the palette lasts (major orders win).
+    Whole orders are solid, half (fractional) orders dashed; within each kind the
+    first four ``major`` orders take the first colours (blue, green, orange,
+    purple: 2, 4, 6, 8 for an I4), the others follow in ascending order.  Called
+    with all the orders of a sweep, it gives each order the same look in every plot.
     """
-    major = _major_orders(sweep)
-    rest = [o for o in sweep.orders if o not in major]
-    canon = {o: _PALETTE[i] for i, o in enumerate(major[:4])}
-    others = _PALETTE[4:]
-    canon.update({o: others[i % len(others)] for i, o in enumerate(major[4:] + rest)})
-    prio = sorted(shown, key=lambda o: (o not in major, o))
-    out: dict[float, str] = {}
-    used: set[str] = set()
-    for o in prio:
-        c = canon.get(o, _PALETTE[0])
-        if c in used and len(used) < len(_PALETTE):
-            c = next(p for p in _PALETTE[4:] + _PALETTE[:4] if p not in used)
-        used.add(c)
-        out[o] = c
+    first = set(list(major)[:4])
+    whole = [o for o in orders if _is_multiple(o, 1.0)]
+    half = [o for o in orders if not _is_multiple(o, 1.0)]
+    n = len(_PALETTE)
+    out: dict[float, dict] = {}
+    for kind, styles in ((whole, _WHOLE_LS), (half, _HALF_LS)):
+        for i, o in enumerate(sorted(kind, key=lambda o: (o not in first, o))):
+            out[o] = {"color": _PALETTE[i % n], "ls": styles[(i // n) % len(styles)],
+                      "lw": 1.6 if o in major else 1.2}
     return out
 
 
 def _order_style(sweep: "SweepResult", shown: Sequence[float]) -> dict[float, dict]:
-    """Line style per order: major orders solid, the others dash-dotted and thinner."""
-    colours = _order_colours(sweep, shown)
-    major = set(_major_orders(sweep))
-    return {o: {"color": colours[o], "ls": "-" if o in major else _MINOR_LS, "lw": 1.6 if o in major else 1.2}
-            for o in shown}
+    """:func:`_order_styles` of ``shown`` as the whole sweep assigns them (stable across the plots of one sweep)."""
+    major = _major_orders(sweep)
+    canon = _order_styles(list(sweep.orders), major)
+    if not all(o in canon for o in shown):  # pragma: no cover - orders outside the sweep
+        canon = _order_styles(list(shown), major)
+    return {o: canon[o] for o in shown}
+
+
+def _order_colours(sweep: "SweepResult", shown: Sequence[float]) -> dict[float, str]:
+    return {o: st["color"] for o, st in _order_style(sweep, shown).items()}
 
 
 def _resolve_orders(sweep: "SweepResult", orders, values, limit=None) -> list[float]:
@@ -187,11 +211,18 @@ def _resolve_orders(sweep: "SweepResult", orders, values, limit=None) -> list[fl
     return out
 
 
-def _order_lines(ax: "Axes", sweep: "SweepResult", values: np.ndarray, orders: Sequence[float]) -> None:
+def _order_lines(ax: "Axes", sweep: "SweepResult", values: np.ndarray, orders: Sequence[float],
+                 unit: str = "deg") -> None:
+    """One line per order of ``orders``, and a legend note of how many orders are not drawn and how small."""
     styles = _order_style(sweep, orders)
     for o in orders:
         ax.plot(sweep.rpm, values[:, sweep._order(o)], marker="o", ms=2.8, label=f"order {_fmt_order(o)}",
                 gid=f"order {_fmt_order(o)}", **styles[o])
+    left = [k for k, o in enumerate(sweep.orders) if not any(abs(o - s) < 1e-9 for s in orders)]
+    if left:
+        peak = float(np.max(np.asarray(values)[:, left]))
+        _note(ax, f"{len(left)} more order{'s' if len(left) > 1 else ''} not drawn, "
+                  f"peak{'s' if len(left) > 1 else ''} up to {peak:.2g} {unit}", gid="orders not drawn")
 
 
 def _total_line(ax: "Axes", sweep: "SweepResult", total: np.ndarray) -> None:
@@ -205,14 +236,19 @@ def _finish_rpm_axis(ax: "Axes", rpm: np.ndarray) -> None:
 
 
 _LOG_SPREAD = 8.0  # "auto" goes logarithmic when the largest curve peaks this far above the median one
+LOG_DECADES = 4  # a log axis reaches down to the smallest value drawn, at most this many decades below the peak
 
 
-def _apply_yscale(ax: "Axes", yscale: str, curves: Sequence[np.ndarray], ref: float | None = None) -> str:
-    """Set the y scale: ``linear`` from 0, ``log`` over three decades, ``auto`` picks one.
+def _apply_yscale(ax: "Axes", yscale: str, curves: Sequence[np.ndarray], ref: float | None = None,
+                  unit: str = "deg") -> str:
+    """Set the y scale: ``linear`` from 0, ``log`` from the data, ``auto`` picks one.
 
     ``auto`` chooses log when one curve dwarfs the others or the reference
     (a 2nd-order nose roll of several degrees next to a 0.15 deg limit), so
-    the limit and the small orders stay readable.
+    the limit and the small orders stay readable.  A log axis starts just
+    below the smallest positive value drawn, but at most :data:`LOG_DECADES`
+    decades below the peak; when that cuts a curve, a legend note says from
+    which value on.
     """
     if yscale not in ("linear", "log", "auto"):
         raise UsageError(f"yscale must be 'auto', 'linear' or 'log', got {yscale!r}")
@@ -224,11 +260,19 @@ def _apply_yscale(ax: "Axes", yscale: str, curves: Sequence[np.ndarray], ref: fl
         yscale = "log" if dwarfs or over_limit else "linear"
     if yscale == "log":
         top = float(peaks.max()) if ref is None else max(float(peaks.max()), ref)
+        positive = [float(np.min(c[c > 0])) for c in map(np.asarray, curves) if np.any(c > 0)]
+        low = min(positive, default=top * 1e-3)
+        if ref is not None:
+            low = min(low, ref / 3.0)  # keep room below the limit
+        floor = top * 10.0 ** -LOG_DECADES
+        bottom = max(low / 1.5, floor)
         ax.set_yscale("log")
-        bottom = top * 1e-3 if ref is None else min(top * 1e-3, ref / 30.0)  # keep room below the limit
         ax.set_ylim(bottom, top * 2.0)
         ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))  # 0.1, not 10^-1
         ax.set_ylabel(ax.get_ylabel() + ", log scale", fontsize=_LABEL_SIZE)
+        if low < bottom:
+            _note(ax, f"log axis {LOG_DECADES} decades deep: values below {bottom:.2g} {unit} not shown",
+                  gid="log cut")
     else:
         ax.set_ylim(bottom=0.0)
     return yscale
@@ -243,6 +287,7 @@ def plot_nose_motion(sweep: "SweepResult", *, orders: Sequence[float] | None = N
     per-order limit ``sweep.nose_limit``.  ``yscale``: ``"auto"`` (log when
     one order dwarfs the others, so the limit stays readable), ``"linear"``
     or ``"log"``.  ``legend``: ``"outside"`` (right of the axes) or ``"best"``.
+    The legend says how many orders are not drawn and how small they stay.
     """
     fig, ax = _axes(ax)
     amp = sweep.amplitude_deg(sweep.nose)
@@ -252,7 +297,8 @@ def plot_nose_motion(sweep: "SweepResult", *, orders: Sequence[float] | None = N
     _order_lines(ax, sweep, amp, shown)
     _total_line(ax, sweep, total)
     ax.axhline(lim, label=f"limit {lim:g} deg", gid="limit", **LIMIT_STYLE)
-    _style_axes(ax, f"{sweep.machine_name}: crank nose motion ({sweep.nose})", "amplitude [deg]")
+    _style_axes(ax, f"{sweep.machine_name}: crank nose motion ({sweep.nose})", "amplitude [deg]",
+                speed_label(sweep))
     _finish_rpm_axis(ax, sweep.rpm)
     _apply_yscale(ax, yscale, [amp[:, sweep._order(o)] for o in shown] + [total], ref=lim)
     _legend(ax, outside=legend == "outside")
@@ -268,7 +314,8 @@ def plot_twist(sweep: "SweepResult", *, orders: Sequence[float] | None = None, a
     _order_lines(ax, sweep, tw, shown)
     _total_line(ax, sweep, sweep.twist_total_deg)
     a, b = sweep.twist_nodes
-    _style_axes(ax, f"{sweep.machine_name}: crankshaft twist {a} \u2212 {b}", "twist amplitude [deg]")
+    _style_axes(ax, f"{sweep.machine_name}: crankshaft twist {a} \u2212 {b}", "twist amplitude [deg]",
+                speed_label(sweep))
     _finish_rpm_axis(ax, sweep.rpm)
     _apply_yscale(ax, yscale, [tw[:, sweep._order(o)] for o in shown] + [sweep.twist_total_deg])
     _legend(ax, outside=legend == "outside")
@@ -282,10 +329,10 @@ def plot_flywheel_speed(sweep: "SweepResult", *, orders: Sequence[float] | None 
     sp = sweep.flywheel_speed_rpm()
     # the flywheel sees few orders: at most four lines by default
     shown = main_orders(sweep, sp, max_lines=4) if orders is None else _resolve_orders(sweep, orders, sp)
-    _order_lines(ax, sweep, sp, shown)
+    _order_lines(ax, sweep, sp, shown, unit="rev/min")
     _total_line(ax, sweep, sweep.flywheel_speed_total_rpm)
     _style_axes(ax, f"{sweep.machine_name}: flywheel speed variation ({sweep.flywheel})",
-                "speed variation [rev/min]")
+                "speed variation [rev/min]", speed_label(sweep))
     _finish_rpm_axis(ax, sweep.rpm)
     ax.set_ylim(bottom=0.0)
     _legend(ax, outside=legend == "outside")
@@ -294,8 +341,6 @@ def plot_flywheel_speed(sweep: "SweepResult", *, orders: Sequence[float] | None 
 
 def plot_shaft_torque(sweep: "SweepResult", *, ax: "Axes | None" = None, legend: str = "outside") -> Figure:
     """Total vibratory torque [N m] (half peak-to-peak, all orders) in every shaft vs speed."""
-    import re
-
     fig, ax = _axes(ax)
     # the elements <shaft>.e1 ... of a shaft with its own mass: one line, the largest over its elements
     lines: dict[str, list] = {}
@@ -304,9 +349,11 @@ def plot_shaft_torque(sweep: "SweepResult", *, ax: "Axes | None" = None, legend:
         lines.setdefault(m.group(1) if m else name, []).append(np.asarray(tot))
     for k, (name, tots) in enumerate(lines.items()):
         label = name if len(tots) == 1 else f"{name} (max of {len(tots)} elements)"
-        ax.plot(sweep.rpm, np.max(tots, axis=0), color=_PALETTE[k % len(_PALETTE)], lw=1.6, marker="o", ms=2.8,
+        ax.plot(sweep.rpm, np.max(tots, axis=0), color=_PALETTE[k % len(_PALETTE)],
+                ls=_WHOLE_LS[(k // len(_PALETTE)) % len(_WHOLE_LS)], lw=1.6, marker="o", ms=2.8,
                 label=label, gid=f"shaft {name}")
-    _style_axes(ax, f"{sweep.machine_name}: vibratory shaft torque, total", "vibratory torque [N m]")
+    _style_axes(ax, f"{sweep.machine_name}: vibratory shaft torque, total", "vibratory torque [N m]",
+                speed_label(sweep))
     _finish_rpm_axis(ax, sweep.rpm)
     ax.set_ylim(bottom=0.0)
     _legend(ax, outside=legend == "outside", title="shaft")
@@ -315,7 +362,7 @@ def plot_shaft_torque(sweep: "SweepResult", *, ax: "Axes | None" = None, legend:
 
 def plot_sweep(sweep: "SweepResult") -> Figure:
     """2 x 2 summary: nose motion, crank twist, flywheel speed, shaft vibratory torque."""
-    fig = _new_figure((14.0, 9.0))
+    fig = new_figure((14.0, 9.0))
     axs = fig.subplots(2, 2)
     plot_nose_motion(sweep, ax=axs[0, 0])
     plot_twist(sweep, ax=axs[0, 1])
@@ -329,13 +376,6 @@ def plot_sweep(sweep: "SweepResult") -> Figure:
 
 
 # ----------------------------------------------------------------- comparison
-_QUANTITIES = {
-    "nose": ("crank nose motion", "amplitude [deg]"),
-    "twist": ("crankshaft twist", "twist amplitude [deg]"),
-    "flywheel_speed": ("flywheel speed variation", "speed variation [rev/min]"),
-}
-
-
 def _quantity(sweep: "SweepResult", quantity: str) -> tuple[np.ndarray, np.ndarray, str, str]:
     """(per-order values, total, title, ylabel) of a quantity name."""
     if quantity == "nose":
@@ -357,7 +397,7 @@ def _quantity(sweep: "SweepResult", quantity: str) -> tuple[np.ndarray, np.ndarr
     if quantity in sweep.node_names:
         return sweep.amplitude_deg(quantity), sweep.total_deg[quantity], f"motion of {quantity}", \
             "amplitude [deg]"
-    raise UsageError(f"quantity must be one of {sorted(_QUANTITIES)}, 'shaft:<name>' or a node name "
+    raise UsageError(f"quantity must be one of ['flywheel_speed', 'nose', 'twist'], 'shaft:<name>' or a node name "
                      f"{list(sweep.node_names)}, got {quantity!r}")
 
 
@@ -399,7 +439,7 @@ def plot_comparison(sweeps: Mapping[str, "SweepResult"], *, quantity: str = "twi
         ax.axhline(lim, label=f"limit {lim:g} deg", gid="limit", **LIMIT_STYLE)
     names = " vs ".join(label if label == sw.machine_name else f"{label} ({sw.machine_name})"
                         for label, sw in items)
-    _style_axes(ax, f"{data[0][4]}: {names}", data[0][5])
+    _style_axes(ax, f"{data[0][4]}: {names}", data[0][5], speed_label(first))
     _finish_rpm_axis(ax, np.concatenate([np.asarray(sw.rpm) for _, sw in items]))
     _apply_yscale(ax, yscale, curves, ref=lim)
     _legend(ax, outside=True)
@@ -422,27 +462,33 @@ def critical_speeds(freqs_hz: Sequence[float], orders: Sequence[float],
 
 def plot_campbell(sweep_or_modes: "SweepResult | ModalResult", *,
                   rpm_range: Sequence[float] | None = None, orders: Sequence[float] | None = None,
-                  margin: float = 0.10, ax: "Axes | None" = None) -> Figure:
+                  margin: float = 0.10, half_orders: bool = True, ax: "Axes | None" = None) -> Figure:
     """Campbell (interference) diagram: natural frequencies, order lines, ±margin bands.
 
     Natural frequencies are horizontal red lines with a shaded ``±margin``
-    band; order ``n`` is the line ``f = n · rpm / 60`` (integer orders solid,
-    half orders dashed), labelled at its end.  Every crossing (critical speed
-    ``60 f / n``) inside ``rpm_range`` (the shaded operating range) is marked
-    and annotated with its speed.  With a :class:`~vproto.lumped.sweep.SweepResult`
-    ``rpm_range`` defaults to its speeds and ``orders`` to its main nose
-    orders; with a :class:`~vproto.lumped.modes.ModalResult` both are required.
+    band; order ``n`` is the line ``f = n · rpm / 60`` (whole orders solid,
+    half orders thinner and dashed, no two orders alike), labelled at its end.
+    With a :class:`~vproto.lumped.sweep.SweepResult` ``rpm_range`` defaults to
+    its speeds and ``orders`` to its main nose orders, and ``half_orders`` adds
+    the sweep's half orders up to the highest order given; every crossing
+    (critical speed ``60 f / n``) inside ``rpm_range`` (the shaded operating
+    range) is marked, and the crossings of the orders that respond (the orders
+    of the nose and twist plots, :func:`main_orders`) are annotated with their
+    speed.  With a :class:`~vproto.lumped.modes.ModalResult` ``rpm_range`` and
+    ``orders`` are required and every crossing is annotated.  Modes too high
+    for the chart are named in the legend.
     """
     from vproto.lumped.sweep import SweepResult
 
-    if isinstance(sweep_or_modes, SweepResult):
-        sw = sweep_or_modes
+    sw = sweep_or_modes if isinstance(sweep_or_modes, SweepResult) else None
+    if sw is not None:
         freqs = np.asarray(sw.natural_frequencies_hz, float)
         name = sw.machine_name
+        lim = sw.nose_limit * RAD2DEG
         if rpm_range is None:
             rpm_range = (float(sw.rpm.min()), float(sw.rpm.max()))
         if orders is None:
-            orders = main_orders(sw, sw.amplitude_deg(sw.nose), limit=sw.nose_limit * RAD2DEG)
+            orders = main_orders(sw, sw.amplitude_deg(sw.nose), limit=lim)
     else:
         freqs = np.asarray(sweep_or_modes.frequencies_hz, float)
         name = getattr(sweep_or_modes, "machine_name", "") or "train"
@@ -453,75 +499,89 @@ def plot_campbell(sweep_or_modes: "SweepResult | ModalResult", *,
         raise UsageError(f"rpm_range must be two speeds 0 <= lo < hi [rev/min], got {list(rpm_range)}")
     if not 0 <= margin < 1:
         raise UsageError(f"margin must be a fraction in [0, 1), got {margin!r}")
-    orders = sorted(float(o) for o in orders)
+    orders = sorted({float(o) for o in orders})
     if not orders or min(orders) <= 0:
         raise UsageError(f"orders must be positive, got {orders}")
+    if sw is not None and half_orders:
+        orders = sorted(set(orders) | {float(o) for o in sw.orders if not _is_multiple(o, 1.0) and o <= orders[-1]})
+    if sw is not None:  # the crossings worth a label: orders that respond
+        labelled = set(main_orders(sw, sw.amplitude_deg(sw.nose), limit=lim)) | set(main_orders(sw, sw.twist_deg()))
+        styles = _order_style(sw, orders)  # same look per order as the sweep plots
+    else:
+        labelled = set(orders)
+        styles = _order_styles(orders)
 
     fig, ax = _axes(ax)
-    ytop = 1.2 * max(orders) * hi / 60.0  # no crossing in the range can lie above this
+    # the chart reaches 20 % above the highest order line; a mode whose band starts below that is drawn whole
+    ytop = 1.2 * orders[-1] * hi / 60.0
     if freqs.size:
         ytop = max(ytop, 1.15 * freqs[0] * (1 + margin))
+    inside = [k for k, f in enumerate(freqs) if f * (1 - margin) < ytop]
+    ytop = max([ytop] + [1.06 * freqs[k] * (1 + margin) for k in inside])
     xpad = 0.02 * hi
 
     # operating range, natural frequencies and margin bands
     ax.axvspan(lo, hi, color="0.5", alpha=0.07, lw=0, zorder=0, label="speed range", gid="speed range")
-    band_label = f"\u00b1{margin * 100:g} % margin"
-    above = []
-    for k, f in enumerate(freqs):
-        if f * (1 - margin) > ytop:
-            above.append(f"f{k + 1} {f:.0f} Hz")
-            continue
+    for k in inside:
+        f = freqs[k]
         ax.axhspan(f * (1 - margin), f * (1 + margin), color="tab:red", alpha=0.10, lw=0,
-                   label=band_label if k == 0 else None, gid=f"band f{k + 1}")
+                   label=f"\u00b1{margin * 100:g} % margin" if k == 0 else None, gid=f"band f{k + 1}")
         ax.axhline(f, color="tab:red", lw=1.5, gid=f"f{k + 1}")
-        if f < ytop:
-            ax.text(xpad, f, f"f{k + 1} {f:.0f} Hz", color="darkred", fontsize=10, va="bottom", ha="left",
-                    fontweight="bold", clip_on=True)
-    if above:
-        ax.text(0.99, 0.99, "above the chart: " + ", ".join(above[:3]) + (" ..." if len(above) > 3 else ""),
-                transform=ax.transAxes, ha="right", va="top", fontsize=8.5, color="darkred",
-                bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "none", "alpha": 0.85})
+        ax.text(xpad, f, f"f{k + 1} {f:.0f} Hz", color="darkred", fontsize=10, va="bottom", ha="left",
+                fontweight="bold", gid=f"label f{k + 1}")
 
     # order lines, labelled where they leave the chart
-    if isinstance(sweep_or_modes, SweepResult) and all(o in sweep_or_modes.orders for o in orders):
-        colours = _order_colours(sweep_or_modes, orders)  # same colour per order as the sweep plots
-    else:
-        colours = {o: _PALETTE[i % len(_PALETTE)] for i, o in enumerate(orders)}
     r = np.array([0.0, hi])
     for o in orders:
         half = not _is_multiple(o, 1.0)
-        ax.plot(r, o * r / 60.0, color=colours[o], lw=1.1 if half else 1.5, ls="--" if half else "-",
+        st = styles[o]
+        ax.plot(r, o * r / 60.0, color=st["color"], ls=st["ls"], lw=1.0 if half else 1.5, alpha=0.8 if half else 1.0,
                 gid=f"order {_fmt_order(o)}", label=f"order {_fmt_order(o)}")
         f_end = o * hi / 60.0
-        if f_end <= ytop:
-            ax.text(hi + 0.005 * hi, f_end, _fmt_order(o), color=colours[o], fontsize=9.5, va="center",
-                    ha="left", fontweight="bold", clip_on=False)
-        else:  # leaves through the top edge
-            ax.text(60.0 * ytop / o, ytop, _fmt_order(o), color=colours[o], fontsize=9.5, va="bottom",
-                    ha="center", fontweight="bold", clip_on=False)
+        at_top = f_end > ytop  # leaves through the top edge
+        ax.text(60.0 * ytop / o if at_top else hi + 0.005 * hi, ytop if at_top else f_end, _fmt_order(o),
+                color=st["color"], fontsize=8 if half else 9.5, va="bottom" if at_top else "center",
+                ha="center" if at_top else "left", fontweight="normal" if half else "bold", clip_on=False)
 
-    # critical speeds: markers, speeds written beside them (vertical when crowded)
-    crit = critical_speeds(freqs, orders, (lo, hi))
-    for k in {c[0] for c in crit}:
-        rcs = sorted(c[2] for c in crit if c[0] == k)
+    # critical speeds: every crossing marked, those of the responding orders labelled with their speed;
+    # crowded labels turn vertical and alternate below / above the frequency line
+    crit = critical_speeds(freqs[:len(inside)], orders, (lo, hi))
+    key = [c for c in crit if c[1] in labelled]
+    minor = [c for c in crit if c[1] not in labelled]
+    min_dx = 0.035 * (hi + xpad)
+    for k in sorted({c[0] for c in key}):
+        rcs = sorted(c[2] for c in key if c[0] == k)
         f = freqs[k - 1]
         crowded = len(rcs) > 1 and float(np.min(np.diff(rcs))) < 0.07 * hi
+        last = {"below": -np.inf, "above": -np.inf}
         for rc in rcs:
-            ax.annotate(f"{rc:.0f}", (rc, f), xytext=(0, -8) if crowded else (4, -5),
+            side = "below" if rc - last["below"] >= min_dx or rc - last["above"] < min_dx else "above"
+            last[side] = rc
+            dy = -8 if side == "below" else 8
+            ax.annotate(f"{rc:.0f}", (rc, f), xytext=(0, dy) if crowded else (4, dy * 5 / 8),
                         textcoords="offset points", fontsize=8 if crowded else 8.5,
-                        rotation=90 if crowded else 0, ha="center" if crowded else "left", va="top",
+                        rotation=90 if crowded else 0, ha="center" if crowded else "left",
+                        va="top" if side == "below" else "bottom",
                         bbox={"boxstyle": "round,pad=0.12", "fc": "white", "ec": "none", "alpha": 0.8},
-                        zorder=7)
-    ax.plot([c[2] for c in crit], [freqs[c[0] - 1] for c in crit], ls="none", marker="o", ms=7, mfc="white",
+                        zorder=7, gid="critical speed label")
+    ax.plot([c[2] for c in key], [freqs[c[0] - 1] for c in key], ls="none", marker="o", ms=7, mfc="white",
             mec="black", mew=1.6, zorder=6, label="critical speed [rev/min]", gid="critical speeds")
+    if minor:
+        ax.plot([c[2] for c in minor], [freqs[c[0] - 1] for c in minor], ls="none", marker="o", ms=4.5,
+                mfc="0.55", mec="0.3", mew=0.8, zorder=6, label="crossing of an order with a small response",
+                gid="minor crossings")
+    above = [f"f{k + 1} {f:.0f} Hz" for k, f in enumerate(freqs) if k >= len(inside)]
+    if above:
+        _note(ax, "above the chart: " + ", ".join(above[:3]) + (" ..." if len(above) > 3 else ""),
+              gid="modes above", width=None)
 
     ax.set_xlim(0.0, hi + xpad)
     ax.set_ylim(0.0, ytop)
-    _style_axes(ax, f"{name}: Campbell diagram ({lo:g}\u2013{hi:g} rev/min)", "frequency [Hz]")
-    # legend: band, range and critical-speed marker only (the orders are labelled on their lines)
+    _style_axes(ax, f"{name}: Campbell diagram ({lo:g}\u2013{hi:g} rev/min)", "frequency [Hz]", speed_label(sw))
+    # legend below the chart: band, range, critical-speed markers, notes (the orders are labelled on their lines)
     handles, labels = ax.get_legend_handles_labels()
     keep = [(h, lab) for h, lab in zip(handles, labels) if not lab.startswith("order ")]
-    ax.legend(*zip(*keep), loc="upper center", bbox_to_anchor=(0.5, -0.11), ncol=len(keep), fontsize=9,
+    ax.legend(*zip(*keep), loc="upper center", bbox_to_anchor=(0.5, -0.11), ncol=min(len(keep), 3), fontsize=9,
               frameon=False)
     return fig
 
@@ -532,7 +592,8 @@ def plot_mode_shapes(modal: "ModalResult", *, n: int = 4, node_order: Sequence[s
     """Shapes of the first ``n`` flexible modes along the train, largest |value| = 1.
 
     Nodes are on x in ``modal.node_names`` order (or ``node_order``, e.g. to put
-    a damper ring beside its hub); the legend gives frequency and damping ratio.
+    a damper ring beside its hub); the legend gives frequency and damping ratio
+    and names the frequencies of the modes left out.
     """
     if n < 1:
         raise UsageError(f"n must be >= 1, got {n!r}")
@@ -549,6 +610,11 @@ def plot_mode_shapes(modal: "ModalResult", *, n: int = 4, node_order: Sequence[s
                 ms=max(4.0, 8.0 - 1.0 * k), zorder=5 - 0.1 * k,
                 label=f"mode {k + 1}: {mode.frequency_hz:.0f} Hz, \u03b6 {100 * mode.damping_ratio:.1f} %",
                 gid=f"mode {k + 1}")
+    left = modal.modes[n:]
+    if left:
+        which = f"mode {n + 1}" if len(left) == 1 else f"modes {n + 1}\u2013{len(modal.modes)}"
+        freqs = ", ".join(f"{m.frequency_hz:.0f}" for m in left[:4]) + (" ..." if len(left) > 4 else "")
+        _note(ax, f"not drawn: {which} ({freqs} Hz)", gid="modes not drawn", width=40)
     ax.axhline(0.0, color="black", lw=0.8)
     crowded = len(nodes) > 12 or sum(len(nd) + 2 for nd in nodes) > 90
     # a long train (shaft stations <shaft>.1 ...): every node is labelled up to 24 nodes, beyond that

@@ -23,15 +23,45 @@ if TYPE_CHECKING:  # pragma: no cover
     from vproto.results.sim import SimResult
 
 __all__ = ["plot_time_history", "plot_order_amplitudes", "plot_scenario", "plot_spectrogram",
-           "plot_time_vs_sweep", "plot_run_up", "plot_misfire", "ORDER_COLORS"]
-
-ORDER_COLORS = {2: "tab:blue", 4: "tab:green", 6: "tab:orange", 8: "tab:purple", 0.5: "tab:red", 1: "tab:brown"}
+           "plot_time_vs_sweep", "plot_run_up", "plot_misfire", "unit_text"]
 
 
 def _order_key(o: float) -> str:
     from vproto.results.sweep import order_key
 
     return order_key(o)
+
+
+def _order_colours(sweep, orders) -> dict:
+    """The colour of each order in the sweep plots (:mod:`vproto.output.plots`), so that the figures agree."""
+    from vproto.output.plots import _order_colours as colours
+
+    return colours(sweep, [float(o) for o in orders])
+
+
+def unit_text(unit: str) -> str:
+    """A unit as the figures write it: ``"N*m"`` -> ``"N m"`` (the product is a space)."""
+    return unit.replace("*", " ")
+
+
+def _legend_outside(ax, **kw):
+    """Legend to the right of the axes: it never covers a trace."""
+    return ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=8, frameon=False,
+                     **kw)
+
+
+def _history_title(result: "SimResult") -> str:
+    """``i4_crank: simulated time history, 3000 rev/min, 4 cycles (MuJoCo, RK4)``, from the run's metadata."""
+    meta = result.meta
+    parts = [f"{meta.get('machine') or 'machine'}: simulated time history"]
+    rpm, rpm_end = meta.get("rpm"), meta.get("rpm_end")
+    if rpm is not None:
+        parts.append(f"{rpm:g} \u2192 {rpm_end:g} rev/min" if rpm_end is not None else f"{rpm:g} rev/min")
+    span = float(result.time[-1] - result.time[0]) if result.time.size else 0.0
+    cyc = meta.get("cycle_time")
+    parts.append(f"{span:.3g} s" + (f" = {span / cyc:.3g} cycles" if cyc and rpm_end is None else ""))
+    how = ", ".join(str(meta[k]) for k in ("integrator",) if meta.get(k))
+    return ", ".join(parts) + f" (MuJoCo{', ' + how if how else ''})"
 
 
 def plot_time_history(result: "SimResult", signals: Iterable[str] | None = None) -> Figure:
@@ -47,15 +77,15 @@ def plot_time_history(result: "SimResult", signals: Iterable[str] | None = None)
     fig = new_figure((10, 2.6 * max(1, len(groups))))
     axes = fig.subplots(len(groups) or 1, 1, sharex=True, squeeze=False)[:, 0]
     for ax, (q, members) in zip(axes, groups.items()):
-        scale, unit = (RPM_PER_RAD_S, "rev/min") if q == "speed" else (1.0, result.unit(members[0]))
+        scale, unit = (RPM_PER_RAD_S, "rev/min") if q == "speed" else (1.0, unit_text(result.unit(members[0])))
         for n in members:
             parts = n.split("/")
             ax.plot(result.time, result[n] * scale, lw=0.9, label=parts[1] if len(parts) > 1 else n)
         ax.set_ylabel(f"{q} [{unit}]")
         ax.grid(True, alpha=0.3)
-        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+        _legend_outside(ax, title={"speed": "node", "torque": "shaft"}.get(q))
     axes[-1].set_xlabel("time [s]")
-    fig.suptitle(str(result.meta.get("machine", "")))
+    fig.suptitle(_history_title(result))
     return fig
 
 
@@ -85,16 +115,35 @@ def plot_scenario(res: "ScenarioResult", kind: str = "torques", shaft: str | Non
     r = res.result
     fig = new_figure((11, 7.5))
     ax, ax2 = fig.subplots(2, 1, sharex=True, height_ratios=[2, 1])
+    colours = {s: f"C{k % 10}" for k, s in enumerate(res.peaks)}
+    drawn: dict[str, tuple[np.ndarray, object]] = {}
     for s in res.peaks:
-        ax.plot(r.time, r[f"shaft/{s}/torque"] / 1e3, lw=0.8, label=s)
-        allow = res.peaks[s]["allowable_nm"]
-        if allow:
-            ax.axhline(allow / 1e3, ls="--", lw=0.8, color="red")
-            ax.axhline(-allow / 1e3, ls="--", lw=0.8, color="red")
+        y = r[f"shaft/{s}/torque"] / 1e3
+        # a trace that coincides with one drawn before (a shaft and the coupling in series, within 5 % rms):
+        # the earlier one becomes a wide pale band under it, so that both stay visible
+        same = next((t for t, (yt, _ln) in drawn.items()
+                     if np.sqrt(np.mean((yt - y) ** 2)) < 0.05 * max(np.sqrt(np.mean(yt ** 2)), 1e-12)), None)
+        if same is not None:
+            drawn[same][1].set(lw=3.5, alpha=0.45, zorder=1)
+        (ln,) = ax.plot(r.time, y, color=colours[s], lw=0.8, zorder=2,
+                        label=s if same is None else f"{s} (\u2248 {same})", gid=f"shaft {s}")
+        drawn[s] = (y, ln)
+    # allowables: one dashed pair per value, labelled with the shafts it belongs to
+    by_value: dict[float, list[str]] = {}
+    for s, p in res.peaks.items():
+        if p["allowable_nm"]:
+            by_value.setdefault(float(p["allowable_nm"]), []).append(s)
+    for allow, shafts in sorted(by_value.items()):
+        col = colours[shafts[0]] if len(shafts) == 1 else "red"
+        for sign in (1, -1):
+            ax.axhline(sign * allow / 1e3, ls="--", lw=1.0, color=col, gid=f"allowable {', '.join(shafts)}")
+        ax.text(0.005, allow / 1e3, f"allowable \u00b1{allow / 1e3:g} kN m: {', '.join(shafts)}",
+                transform=ax.get_yaxis_transform(), color=col, fontsize=8, va="bottom", ha="left",
+                gid=f"allowable label {', '.join(shafts)}")
     ax.set_ylabel("shaft torque [kN m]")
-    ax.set_title(f"{res.machine_name}: {res.scenario.name} (dashed: allowables)")
+    ax.set_title(f"{res.machine_name}: {res.scenario.name}, shaft torques and their allowables (dashed)")
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="upper right", fontsize=8, ncols=2)
+    _legend_outside(ax, title="shaft")
     ax2.plot(r.time, r[f"node/{res.motor}/speed"] * RPM_PER_RAD_S, color="k", lw=1.0)
     ax2.set_xlabel("time [s]")
     ax2.set_ylabel("motor speed [rev/min]")
@@ -132,12 +181,15 @@ def plot_time_vs_sweep(c: "Comparison") -> Figure:
     """Time-domain order amplitudes (markers) on the sweep's curves: crank twist and nose."""
     fig = new_figure((11, 5.2))
     axes = fig.subplots(1, 2)
+    a, b = c.sweep.twist_nodes
+    colours = _order_colours(c.sweep, c.orders)
     for ax, (what, td, fd_fun) in zip(axes, [
-        ("crank twist", c.td_twist, lambda o: c.sweep.twist_deg(o)),
-        (f"nose '{c.nose}'", c.td_nose, lambda o: c.sweep.amplitude_deg(c.nose, o)),
+        (f"crank twist {a} \u2212 {b}", c.td_twist, lambda o: c.sweep.twist_deg(o)),
+        ("crank nose" if c.nose == "nose" else f"crank nose ({c.nose})", c.td_nose,
+         lambda o: c.sweep.amplitude_deg(c.nose, o)),
     ]):
         for k, o in enumerate(c.orders):
-            col = ORDER_COLORS.get(o, None)
+            col = colours[float(o)]
             ax.plot(c.sweep.rpm, fd_fun(o), color=col, lw=1.6, label=f"order {_order_key(o)}, sweep (lumped)")
             ax.plot(c.rpm, td[:, k], "o", color=col, ms=7, mfc="white", mew=2,
                     label=f"order {_order_key(o)}, time domain (MuJoCo)")
@@ -145,7 +197,7 @@ def plot_time_vs_sweep(c: "Comparison") -> Figure:
         ax.set_ylabel(f"{what} amplitude [deg]")
         ax.grid(True, alpha=0.3)
         ax.set_title(what)
-    axes[1].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    _legend_outside(axes[1])
     fig.suptitle(f"{c.machine_name}: time domain (real slider-cranks) vs frequency domain (mean inertia)")
     return fig
 
@@ -154,8 +206,9 @@ def plot_run_up(ru: "RunUp") -> Figure:
     """Tracked order amplitudes of a run-up against the steady-state sweep, and the speeds."""
     fig = new_figure((11, 7.5))
     ax, ax2 = fig.subplots(2, 1, sharex=False, height_ratios=[2.2, 1])
+    colours = _order_colours(ru.sweep, ru.orders)
     for o in ru.orders:
-        col = ORDER_COLORS.get(o, None)
+        col = colours[float(o)]
         ax.plot(ru.tracking["rpm"], ru.tracking["twist_deg"][o], color=col, lw=1.8,
                 label=f"order {_order_key(o)}, run-up ({ru.ramp_rate_rpm_s:.0f} rev/min/s)")
         ax.plot(ru.sweep.rpm, ru.sweep.twist_deg(o), color=col, lw=1.0, ls="--",
@@ -189,7 +242,7 @@ def plot_misfire(mf: "Misfire") -> Figure:
     ax.set_ylabel(f"{mf.flywheel} speed [rev/min]")
     ax.set_title(f"{mf.machine_name}: single-cylinder misfire at {mf.rpm:.0f} rev/min")
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="upper right", fontsize=8)
+    _legend_outside(ax)
     o = np.asarray(mf.normal.orders)
     n = mf.normal.node_names[0]
     wdt = 0.2
@@ -199,5 +252,5 @@ def plot_misfire(mf: "Misfire") -> Figure:
     ax2.set_ylabel(f"{n} amplitude [deg]")
     ax2.set_yscale("log")
     ax2.grid(True, axis="y", alpha=0.3)
-    ax2.legend(fontsize=8)
+    _legend_outside(ax2)
     return fig

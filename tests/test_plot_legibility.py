@@ -1,0 +1,276 @@
+"""Plots read as an engineer expects (issue 15, part 3 "Plots"): what a new user found, pinned.
+
+Campbell: half orders drawn (dashed), no two order lines alike, labels inside the axes and apart,
+modes above the chart named outside it, the machine's own speed label.  Legends never cover a
+trace.  Log axes reach the smallest value drawn or say where they cut; left-out orders and modes
+are named.  One y-scale across the factors of the timing study; "N m" everywhere; descriptive titles.
+The time-domain figures are fed small synthetic results, so no simulation runs here.
+"""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+from vproto.lumped.sweep import parse_rpm_range, sweep
+from vproto.lumped.twin import LumpedTwin
+from vproto.model.files import load_machine
+from vproto.output import plots, time_plots
+from vproto.output.air_engine_plots import timing_figure
+from vproto.results.sim import SimResult
+
+EXAMPLES = __import__("pathlib").Path(__file__).resolve().parents[1] / "examples"
+
+
+@pytest.fixture(scope="module")
+def res(i4):
+    return sweep(i4, parse_rpm_range("750:6500:250"))
+
+
+@pytest.fixture(scope="module")
+def comp():
+    m = load_machine(EXAMPLES / "compressor_startup.toml")
+    return sweep(m, parse_rpm_range("30:450:10"))
+
+
+def drawn(fig):
+    FigureCanvasAgg(fig).draw()
+    return fig.canvas.get_renderer()
+
+
+def order_lines(ax):
+    return [ln for ln in ax.get_lines() if (ln.get_gid() or "").startswith("order ")]
+
+
+def notes(ax) -> dict[str, str]:
+    """The legend notes of ``ax`` (symbol-less entries, gid ``note ...``) that the legend shows."""
+    shown = [t.get_text() for t in ax.get_legend().get_texts()]
+    out = {ln.get_gid(): ln.get_label() for ln in ax.get_lines() if (ln.get_gid() or "").startswith("note ")}
+    assert all(text in shown for text in out.values())
+    return out
+
+
+def assert_legend_clear_of_traces(ax):
+    """No data point of any line of ``ax`` lies under its legend (display coordinates, after drawing)."""
+    drawn(ax.figure)
+    box = ax.get_legend().get_window_extent()
+    for ln in ax.get_lines():
+        xy = np.column_stack([np.asarray(ln.get_xdata(), float), np.asarray(ln.get_ydata(), float)])
+        if xy.size == 0:
+            continue
+        if ln.get_transform() != ax.transData:  # axhline: spans the axes width
+            xy = np.array([[x, xy[0, 1]] for x in np.linspace(*ax.get_xlim(), 200)])
+        pts = ax.transData.transform(xy)
+        inside = ((pts[:, 0] >= box.x0) & (pts[:, 0] <= box.x1) & (pts[:, 1] >= box.y0) & (pts[:, 1] <= box.y1))
+        assert not inside.any(), f"legend covers {ln.get_label()!r} at {xy[inside][:3]}"
+
+
+def assert_unique_looks(lines):
+    looks = [(ln.get_color(), str(ln.get_linestyle()), str(getattr(ln, "_dash_pattern", ""))) for ln in lines]
+    dup = {lk for lk in looks if looks.count(lk) > 1}
+    assert not dup, f"orders share colour and line style: {[ln.get_gid() for ln, lk in zip(lines, looks) if lk in dup]}"
+
+
+# ------------------------------------------------------------------ Campbell
+def test_campbell_draws_the_half_orders_dashed(res):
+    whole = [o for o in res.orders if float(o).is_integer()]  # what `vproto run` passes
+    ax = plots.plot_campbell(res, orders=whole).axes[0]
+    gids = {ln.get_gid(): ln for ln in order_lines(ax)}
+    for o in res.orders:
+        assert f"order {o:g}" in gids
+    assert gids["order 6.5"].get_linestyle() == "--" and gids["order 6"].get_linestyle() == "-"
+    assert gids["order 6.5"].get_linewidth() < gids["order 6"].get_linewidth()
+    # the 6.5 crossing of the 496 Hz mode (4578 rev/min, where crank_twist.png peaks) is labelled
+    assert "4578" in [t.get_text() for t in ax.texts]
+    assert len(order_lines(plots.plot_campbell(res, orders=whole, half_orders=False).axes[0])) == len(whole)
+
+
+@pytest.mark.parametrize("which", ["res", "comp"])
+def test_no_two_orders_look_alike(which, request):
+    sw = request.getfixturevalue(which)
+    whole = [o for o in sw.orders if float(o).is_integer()]
+    assert_unique_looks(order_lines(plots.plot_campbell(sw, orders=whole).axes[0]))
+    assert_unique_looks(order_lines(plots.plot_nose_motion(sw).axes[0]))
+    assert_unique_looks(order_lines(plots.plot_twist(sw).axes[0]))
+    # the pairs the issue found: I4 1/9, 10/11; compressor 5/11, 6/12
+    ax = plots.plot_campbell(sw, orders=whole).axes[0]
+    col = {ln.get_gid(): ln.get_color() for ln in order_lines(ax)}
+    for a, b in ((1, 9), (10, 11), (5, 11), (6, 12)):
+        assert col[f"order {a}"] != col[f"order {b}"]
+
+
+def test_campbell_order_colours_match_the_sweep_plots(res):
+    camp = {ln.get_gid(): ln.get_color() for ln in order_lines(plots.plot_campbell(res).axes[0])}
+    nose = {ln.get_gid(): ln.get_color() for ln in order_lines(plots.plot_nose_motion(res).axes[0])}
+    assert all(camp[g] == c for g, c in nose.items() if g in camp)
+
+
+def test_compressor_campbell_is_legible(comp):
+    whole = [o for o in comp.orders if float(o).is_integer()]
+    fig = plots.plot_campbell(comp, rpm_range=(30, 450), orders=whole)
+    ax = fig.axes[0]
+    assert ax.get_xlabel() == "shaft speed [rev/min]"
+    r = drawn(fig)
+    frame = ax.get_window_extent(r)
+    # every mode label (f1, f2, f3 105 Hz) inside the axes, none on the border
+    mode_labels = [t for t in ax.texts if (t.get_gid() or "").startswith("label f")]
+    assert {t.get_text() for t in mode_labels} >= {"f1 10 Hz", "f2 46 Hz", "f3 105 Hz"}
+    for t in mode_labels:
+        bb = t.get_window_extent(r)
+        assert frame.y0 <= bb.y0 and bb.y1 <= frame.y1 - 2, t.get_text()
+    # the modes above the chart are named in the legend below it, not over a band
+    assert not any(t.get_text().startswith("above the chart") for t in ax.texts)
+    assert notes(ax)["note modes above"].startswith("above the chart: f4 125 Hz")
+    # critical-speed labels do not overlap each other
+    boxes = [t.get_window_extent(r) for t in ax.texts if t.get_gid() == "critical speed label"]
+    assert len(boxes) >= 5
+    for i, a in enumerate(boxes):
+        for b in boxes[i + 1:]:
+            assert not a.overlaps(b), "critical-speed labels overlap"
+    # the low-speed crossings of the weak high orders are marked but not labelled
+    minor = next(ln for ln in ax.get_lines() if ln.get_gid() == "minor crossings")
+    assert min(minor.get_xdata()) < 60 and len(boxes) + len(minor.get_xdata()) == len(
+        plots.critical_speeds(comp.natural_frequencies_hz[:3], whole, (30, 450)))
+
+
+def test_campbell_of_modes_says_shaft_speed(res, i4):
+    modal = LumpedTwin.from_machine(i4).modes()
+    ax = plots.plot_campbell(modal, rpm_range=(750, 6500), orders=(2, 4)).axes[0]
+    assert ax.get_xlabel() == "shaft speed [rev/min]"
+
+
+# ------------------------------------------------------------------ log axes and left-out orders
+@pytest.mark.parametrize("which", ["res", "comp"])
+@pytest.mark.parametrize("kind", ["nose", "twist"])
+def test_log_axis_reaches_the_data_or_says_where_it_cuts(which, kind, request):
+    sw = request.getfixturevalue(which)
+    fn = plots.plot_nose_motion if kind == "nose" else plots.plot_twist
+    ax = fn(sw, yscale="log").axes[0]
+    lo, hi = ax.get_ylim()
+    curves = [np.asarray(ln.get_ydata(), float) for ln in ax.get_lines() if ln.get_gid() != "limit"
+              and np.size(ln.get_ydata()) > 1]
+    smallest = min(float(c[c > 0].min()) for c in curves)
+    top = max(float(c.max()) for c in curves)
+    assert lo >= top * 10.0 ** -plots.LOG_DECADES * (1 - 1e-9)  # a few decades, not the whole dynamic range
+    if smallest < lo:
+        assert f"below {lo:.2g} deg not shown" in notes(ax)["note log cut"].replace("\n", " ")
+    else:
+        assert "note log cut" not in notes(ax)
+
+
+def test_i4_nose_log_axis_is_deeper_than_before(res):
+    ax = plots.plot_nose_motion(res).axes[0]
+    dip = float(np.min(next(ln for ln in ax.get_lines() if ln.get_gid() == "order 2").get_ydata()))
+    assert ax.get_yscale() == "log" and ax.get_ylim()[0] < dip  # the order-2 dip near 5000 rev/min shows
+
+
+@pytest.mark.parametrize("fn", [plots.plot_nose_motion, plots.plot_twist, plots.plot_flywheel_speed])
+def test_left_out_orders_are_counted(res, fn):
+    ax = fn(res).axes[0]
+    shown = len(order_lines(ax))
+    text = notes(ax)["note orders not drawn"].replace("\n", " ")
+    assert text.startswith(f"{len(res.orders) - shown} more orders not drawn, peaks up to")
+    assert ax.get_legend().get_texts()[-1].get_text() in notes(ax).values()  # notes come last
+    assert not [g for g in notes(plots.plot_nose_motion(res, orders=res.orders).axes[0]) if "orders" in g]
+
+
+def test_legends_of_the_sweep_plots_stay_off_the_curves(res):
+    for fn in (plots.plot_nose_motion, plots.plot_twist, plots.plot_flywheel_speed, plots.plot_shaft_torque):
+        assert_legend_clear_of_traces(fn(res).axes[0])
+
+
+# ------------------------------------------------------------------ mode shapes
+def test_mode_shapes_name_the_modes_left_out(i4):
+    modal = LumpedTwin.from_machine(i4).modes()
+    assert len(modal.modes) == 5
+    ax = plots.plot_mode_shapes(modal, n=4).axes[0]
+    f5 = modal.modes[4].frequency_hz
+    assert notes(ax)["note modes not drawn"].replace("\n", " ") == f"not drawn: mode 5 ({f5:.0f} Hz)"
+    assert "note modes not drawn" not in notes(plots.plot_mode_shapes(modal, n=5).axes[0])
+
+
+# ------------------------------------------------------------------ time-domain figures
+def _sim(labels, units, cols, t, **meta):
+    return SimResult(np.asarray(t, float), np.column_stack(cols), tuple(labels), tuple(units),
+                     {"machine": "toy", **meta})
+
+
+def test_misfire_legend_does_not_hide_the_trace():
+    cyc = 4 * math.pi
+    th = np.linspace(0.0, 3 * cyc, 1500)
+    w = 3000 / 9.549296585513721
+    runs = [_sim(["driver/driver/angle", "node/fly/speed"], ["rad", "rad/s"],
+                 [th, w * (1 + a * np.cos((th - th[-1]) / 2))], th / w) for a in (0.005, 0.013)]  # peaks at the end
+    orders = SimpleNamespace(orders=(0.5, 1.0, 2.0), node_names=("nose",),
+                             amplitude_deg=lambda n: np.array([0.04, 0.002, 0.1]))
+    mf = SimpleNamespace(normal_run=runs[0], misfire_run=runs[1], cylinder="cyl2", flywheel="fly", rpm=3000.0,
+                         machine_name="toy", normal=orders, misfiring=orders)
+    fig = time_plots.plot_misfire(mf)
+    for ax in fig.axes:
+        assert_legend_clear_of_traces(ax)
+
+
+def _scenario():
+    t = np.linspace(0, 2, 801)
+    base = 50e3 + 40e3 * np.sin(2 * np.pi * 6 * t) * np.exp(-t)
+    cols = {"motor_shaft": base, "K1": 0.8 * base, "coupling": base * 1.004 + 200.0}
+    sim = _sim([f"shaft/{s}/torque" for s in cols] + ["node/motor/speed"], ["N*m"] * 3 + ["rad/s"],
+               list(cols.values()) + [39 * (1 - np.exp(-3 * t))], t)
+    allow = {"motor_shaft": 350e3, "K1": 200e3, "coupling": 300e3}
+    peaks = {s: {"peak_nm": float(np.max(np.abs(c))), "at_s": 0.1, "allowable_nm": allow[s], "pass": True}
+             for s, c in cols.items()}
+    return SimpleNamespace(result=sim, peaks=peaks, machine_name="toy", scenario=SimpleNamespace(name="start_loaded"),
+                           motor="motor")
+
+
+def test_scenario_allowables_name_their_shaft_and_no_trace_hides():
+    fig = time_plots.plot_scenario(_scenario())
+    ax = fig.axes[0]
+    labels = [t.get_text() for t in ax.texts]
+    assert "allowable \u00b1350 kN m: motor_shaft" in labels and "allowable \u00b1300 kN m: coupling" in labels
+    assert "allowable \u00b1200 kN m: K1" in labels
+    assert_legend_clear_of_traces(ax)  # the legend sits right of the axes, off every allowable line
+    shafts = {ln.get_gid(): ln for ln in ax.get_lines() if (ln.get_gid() or "").startswith("shaft ")}
+    # the coupling carries the motor-shaft torque: the motor shaft is a wide band under it, both visible
+    assert shafts["shaft motor_shaft"].get_linewidth() > 2 * shafts["shaft coupling"].get_linewidth()
+    assert shafts["shaft motor_shaft"].get_zorder() < shafts["shaft coupling"].get_zorder()
+    assert "coupling (\u2248 motor_shaft)" in [t.get_text() for t in ax.get_legend().get_texts()]
+    assert shafts["shaft K1"].get_linewidth() == shafts["shaft coupling"].get_linewidth()
+
+
+def test_time_vs_frequency_names_the_nose_once(res):
+    k = len(res.rpm)
+    c = SimpleNamespace(sweep=res, orders=(2.0, 6.0), rpm=res.rpm, td_twist=np.ones((k, 2)) * 0.05,
+                        td_nose=np.ones((k, 2)) * 0.05, nose=res.nose, machine_name=res.machine_name)
+    fig = time_plots.plot_time_vs_sweep(c)
+    titles = [ax.get_title() for ax in fig.axes]
+    assert titles[1] == "crank nose" and "'" not in " ".join(titles)
+    assert all(ax.get_xlabel() == "engine speed [rev/min]" for ax in fig.axes)
+    assert_legend_clear_of_traces(fig.axes[1])
+
+
+def test_time_history_title_and_unit_spelling():
+    t = np.linspace(0, 0.16, 401)
+    sim = _sim(["node/a/speed", "shaft/k/torque"], ["rad/s", "N*m"], [314 + np.sin(t), 100 * np.sin(50 * t)], t,
+               rpm=3000.0, rpm_end=None, cycle_time=0.04, integrator="RK4")
+    fig = time_plots.plot_time_history(sim)
+    title = fig.get_suptitle()
+    assert title.startswith("toy: simulated time history") and "3000 rev/min" in title and "4 cycles" in title
+    ylabels = [ax.get_ylabel() for ax in fig.axes]
+    assert "torque [N m]" in ylabels and not any("*" in y for y in ylabels)
+    assert time_plots.unit_text("N*m*s/rad") == "N m s/rad"
+
+
+# ------------------------------------------------------------------ timing study
+def test_timing_factors_share_one_y_scale():
+    eff = {"supply_pressure": ([0.4, 0.6, 0.8], [0.5, 0.6, 0.8]), "intake_advance": ([0, 10, 20], [0.63, 0.64, 0.62]),
+           "exhaust_duration": ([150, 170, 190], [0.58, 0.66, 0.7])}
+    fig = timing_figure(eff, list(eff), ["MPa", "deg", "deg"])
+    lims = {ax.get_ylim() for ax in fig.axes}
+    assert len(lims) == 1
+    lo, hi = lims.pop()
+    assert lo <= 0.5 and hi >= 0.8  # every factor's effects on the one scale
