@@ -42,7 +42,10 @@ def random_chain(n: int, seed: int = 0, *, branch_damping: float = 2.0, damper_a
 
 
 def dense_reference(J, K, C):
-    """Today's dense solution: eigh(K, J), the 2n state-space eigenvalues, greedy MAC pairing."""
+    """The dense solution: eigh(K, J), the 2n state-space eigenvalues, the one-to-one MAC pairing of largest
+    total MAC (a greedy pass in frequency order let an overdamped mode take its neighbour's partner)."""
+    from scipy.optimize import linear_sum_assignment
+
     w2, vecs = scipy.linalg.eigh(K, J)
     flex = np.flatnonzero(w2 > 1e-9 * np.abs(w2).max())
     phis, omegas = vecs[:, flex], np.sqrt(w2[flex])
@@ -53,16 +56,15 @@ def dense_reference(J, K, C):
     psis = lvec[:m, osc]
     mac = np.abs(psis.conj().T @ J @ phis) ** 2 / np.outer(
         np.einsum("ij,ij->j", psis.conj(), J @ psis).real, np.einsum("ij,ij->j", phis, J @ phis))
-    free = np.ones(len(osc), bool)
+    rows, cols = linear_sum_assignment(-mac)
+    partner = dict(zip(cols.tolist(), rows.tolist()))
     zeta = np.zeros(len(flex))
     for k in range(len(flex)):
-        if not free.any():  # overdamped: the modal-projection estimate
+        if k not in partner:  # overdamped: the modal-projection estimate
             phi = phis[:, k]
             zeta[k] = (phi @ C @ phi) / (2.0 * omegas[k] * (phi @ J @ phi))
             continue
-        pick = int(np.argmax(np.where(free, mac[:, k], -np.inf)))
-        free[pick] = False
-        zeta[k] = -lam[osc[pick]].real / abs(lam[osc[pick]])
+        zeta[k] = -lam[osc[partner[k]]].real / abs(lam[osc[partner[k]]])
     return omegas / (2 * np.pi), zeta
 
 
@@ -94,7 +96,9 @@ def test_strongly_damped_branch_falls_back_and_stays_right():
     f_ref, zeta_ref = dense_reference(twin.Jr, twin.Kr, twin.Cr)
     assert_allclose(res.frequencies_hz, f_ref, rtol=1e-9)
     assert_allclose(res.damping_ratios, zeta_ref, rtol=1e-7, atol=1e-12)
-    assert res.modes[-1].damped_frequency_hz == 0.0  # the overdamped fallback of the dense pairing
+    # the overdamped fallback of the dense pairing: the heavily damped ring's mode, and only it
+    assert [m.damped_frequency_hz for m in res.modes].count(0.0) == 1
+    assert res.damping_ratios[[m.damped_frequency_hz for m in res.modes].index(0.0)] > 1.0
 
 
 def test_400_node_sweep_equals_dense_direct_solves(chain400):

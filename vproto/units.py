@@ -48,6 +48,8 @@ DIMENSIONS: dict[str, tuple[str, str]] = {
     "quadratic_damping": ("[mass] * [length] ** 2", "N*m*s^2/rad^2"),
     "modulus": ("[mass] / [length] / [time] ** 2", "Pa"),  # elastic moduli (shear modulus G): above any pressure
     "density": ("[mass] / [length] ** 3", "kg/m^3"),
+    "velocity": ("[length] / [time]", "m/s"),  # vehicle speed ("100 km/h", "60 mph")
+    "area": ("[length] ** 2", "m^2"),
 }
 
 # Largest magnitude accepted per kind, SI.  Generous: one to three decades beyond the largest
@@ -60,6 +62,7 @@ LIMITS: dict[str, float] = {
     "linear_damping": 1e12, "time": 1e7, "frequency": 1e7, "power": 1e10, "voltage": 1e7, "resistance": 1e6,
     "inductance": 1e4, "volume": 1e3, "temperature": 1e5, "specific_gas_constant": 1e6,
     "heat_transfer_coefficient": 1e7, "quadratic_damping": 1e9, "modulus": 1e13, "density": 1e5,
+    "velocity": 1e4, "area": 1e4,
 }
 _KIND_OF_UNIT = {unit: kind for kind, (_, unit) in DIMENSIONS.items() if kind not in ("ratio", "angle", "modulus")}
 _KIND_OF_UNIT.update({"1": "ratio", "rad": "angle"})

@@ -100,16 +100,22 @@ def _damped_dense(J, K, C, phis, omegas, scale):
     j_phis = J @ phis
     mac = np.abs(psis.conj().T @ j_phis) ** 2 / np.outer(
         np.einsum("ij,ij->j", psis.conj(), J @ psis).real, np.einsum("ij,ij->j", phis, j_phis))
-    free = np.ones(len(osc), bool)
+    # one-to-one pairing that maximises the total MAC (a greedy pass in frequency order let an overdamped
+    # mode, which has no oscillatory partner, take the partner of the next mode and shift all above it);
+    # undamped modes left without a partner (overdamped) fall back to the modal-projection estimate
+    from scipy.optimize import linear_sum_assignment
+
+    partner = {}
+    if len(osc):
+        rows, cols = linear_sum_assignment(-np.nan_to_num(mac))
+        partner = {int(k): int(d) for d, k in zip(rows, cols)}
     for k in range(len(omegas)):
-        if not free.any():  # overdamped: fall back to the modal-projection estimate
+        if k not in partner:
             phi = phis[:, k]
             zeta[k] = float(phi @ C @ phi) / (2.0 * omegas[k] * float(phi @ J @ phi))
             wd[k] = 0.0
             continue
-        pick = int(np.argmax(np.where(free, mac[:, k], -np.inf)))
-        free[pick] = False
-        lb = lam[osc[pick]]
+        lb = lam[osc[partner[k]]]
         zeta[k] = -lb.real / abs(lb)
         wd[k] = lb.imag
     return zeta, wd

@@ -2,8 +2,10 @@
 
 Built from a :class:`~vproto.model.machine.Machine`: one coordinate per node (the
 node's absolute angle), then one per ``[[bearing]]`` (the translation ``<node>/y`` [m] of the
-shaft centre along the line of action), rigid gears eliminated by the constraint
-transformation ``θ = T q``, the mean slider-crank inertia added at each throw.  An elastic
+shaft centre along the line of action), rigid gears (and locked clutches, planetary sets:
+:mod:`vproto.lumped.driveline`) eliminated by the constraint transformation ``θ = T q``, the
+mean slider-crank inertia added at each throw.  A ``[[variator]]`` held at its ratio adds its two
+contacts' ``k g gᵀ``, ``c g gᵀ``; a ``[vehicle]`` its road load linearised at its speed (a damper).  An elastic
 ``[[mesh]]`` in contact adds ``k g gᵀ`` to ``K`` and ``c g gᵀ`` to ``C``, ``g`` the gradient of
 ``δ = r_a θ_a + r_b θ_b + y_a + y_b`` (:func:`mesh_gradients`).
 """
@@ -23,7 +25,8 @@ from vproto.errors import ModelError, UsageError
 from vproto.model.machine import Machine
 from vproto.lumped.modes import ModalResult, modal_analysis
 from vproto.model import slider_crank
-__all__ = ["LumpedTwin", "CylinderInertia", "gear_transform", "mesh_gradients", "tuned_damper_stiffness", "first_flexible_frequency",
+from vproto.lumped.driveline import constraint_transform, needs_constraint_transform, variator_gradients
+__all__ = ["LumpedTwin", "CylinderInertia", "gear_transform", "coordinate_transform", "mesh_gradients", "tuned_damper_stiffness", "first_flexible_frequency",
            "assemble_machine", "with_couplings", "with_viscous_dampers"]
 
 ACCURACY_LOSS = 1e-6  # largest relative error of the lowest flexible frequency accepted from eigh
@@ -66,6 +69,17 @@ def gear_transform(machine: Machine) -> tuple[np.ndarray, tuple[str, ...]]:
     for n, (root, f) in factor.items():
         T[index[n], col[root]] = f
     return T, tuple(roots)
+
+
+def coordinate_transform(machine: Machine) -> tuple[np.ndarray, tuple[str, ...]]:
+    """``θ = T q`` on the twin's coordinates: rigid gears as a tree (:func:`gear_transform`), or with locked
+    clutches or planetary sets the general elimination (:func:`vproto.lumped.driveline.constraint_transform`);
+    then one independent coordinate per bearing translation ``<node>/y`` (identity)."""
+    T, coords = constraint_transform(machine) if needs_constraint_transform(machine) else gear_transform(machine)
+    if machine.bearings:
+        T = scipy.linalg.block_diag(T, np.eye(len(machine.bearings)))
+        coords = coords + tuple(b.coordinate for b in machine.bearings)
+    return T, coords
 
 
 def mesh_gradients(machine: Machine, index: dict[str, int] | None = None) -> list[np.ndarray]:
@@ -158,6 +172,11 @@ class LumpedTwin:
         for me, g in zip(machine.meshes, mesh_gradients(machine, idx)):  # teeth in contact: k g gᵀ, c g gᵀ
             K += me.stiffness * np.outer(g, g)
             C += me.damping * np.outer(g, g)
+        for g, k, c in variator_gradients(machine, idx):  # variator contacts at the held ratio
+            K += k * np.outer(g, g)
+            C += c * np.outer(g, g)
+        if machine.vehicle is not None:  # the road load linearised at the vehicle's speed: a damper to ground
+            C[idx[machine.vehicle.name], idx[machine.vehicle.name]] += machine.vehicle.road_load_damping()
         C_no_rubber = C.copy()
         K_loss = np.zeros((n, n))
         if machine.tuned_dampers:
@@ -168,10 +187,7 @@ class LumpedTwin:
                 couple(K, td.at, td.name, k)
                 couple(K_loss, td.at, td.name, k / td.dynamic_magnifier)
                 couple(C, td.at, td.name, k / (td.dynamic_magnifier * wd))
-        T, coords = gear_transform(machine)
-        if machine.bearings:  # the translations are independent coordinates
-            T = scipy.linalg.block_diag(T, np.eye(len(machine.bearings)))
-            coords = coords + tuple(b.coordinate for b in machine.bearings)
+        T, coords = coordinate_transform(machine)
         return cls(machine=machine, node_names=names, J=J, K=K, C=C, C_no_rubber=C_no_rubber,
                    K_loss=K_loss, transform=T, coordinates=coords)
 

@@ -21,6 +21,8 @@ from vproto.model.machine import (
     AnalysisSettings, Bearing, CompressorLoad, Coupling, Cylinder, Damper, Excitation, Gear, Governor, Inertia, Load,
     Machine, Mesh, Mount, Shaft, TunedDamper, ViscousDamper,
 )
+from vproto.model.driveline import Clutch, EngineMap, Planetary, Variator, Vehicle
+from vproto.model.gear_set import GearSet
 from vproto.model.motor import CIRCUIT_FIELDS, MotorSpec
 from vproto.model.pressure import load_pressure_tables
 from vproto.model.scenario import Scenario
@@ -51,15 +53,19 @@ TABLES: dict[str, tuple[type, dict[str, Spec]]] = {
     "viscous_damper": (ViscousDamper, {}), "mount": (Mount, {}), "load": (Load, {}), "damper": (Damper, {}),
     "gear": (Gear, {}), "mesh": (Mesh, {}), "bearing": (Bearing, {}), "excitation": (Excitation, {}),
     "cylinder": (Cylinder, CYLINDER_EXTRA),
-    "tuned_damper": (TunedDamper, {}), "scenario": (Scenario, {}),
+    "tuned_damper": (TunedDamper, {}),
+    "variator": (Variator, {}), "clutch": (Clutch, {}), "planetary": (Planetary, {}),
+    "vehicle": (Vehicle, {}), "engine_map": (EngineMap, {}), "scenario": (Scenario, {}), "gear_set": (GearSet, {}),
     "analysis": (AnalysisSettings, {}), "governor": (Governor, GOVERNOR_EXTRA), "motor": (MotorSpec, CIRCUIT_FIELDS),
 }
 _ARRAYS = ("inertia", "shaft", "coupling", "viscous_damper", "mount", "load", "damper", "gear", "mesh", "bearing",
-           "excitation", "cylinder", "tuned_damper")
+           "excitation", "cylinder", "tuned_damper", "variator", "clutch", "planetary")
 #: the keys of every [[kind]] array of elements
 SCHEMA: dict[str, dict[str, Spec]] = {k: keys(*TABLES[k]) for k in _ARRAYS}
 ANALYSIS, GOVERNOR, MOTOR, SCENARIO = (keys(*TABLES[k]) for k in ("analysis", "governor", "motor", "scenario"))
-TOP_LEVEL = {"name", "description", "analysis", "governor", "motor", "scenario", *SCHEMA}
+SINGLE = ("analysis", "governor", "motor", "vehicle", "engine_map", "gear_set")  # [table]s (not arrays)
+TOP_LEVEL = {"name", "description", "analysis", "governor", "motor", "scenario", "vehicle", "engine_map", "gear_set",
+             *SCHEMA}
 COMPRESSOR_FIELDS = (*_OPTIONAL, "pressure_ratio")
 
 
@@ -67,10 +73,16 @@ def field_tables() -> str:
     """The README's tables of the crank-train and compressor model files (from the declarations)."""
     from vproto.model.shaft_geometry import ShaftSection
 
-    head = {k: f"`[{k}]`" if k in ("analysis", "governor", "motor") else f"`[[{k}]]`" for k in TABLES}
+    from vproto.model.driveline import EngagementPoint, EngineMapRow, RatioPoint
+
+    head = {k: f"`[{k}]`" if k in SINGLE else f"`[[{k}]]`" for k in TABLES}
     blocks = [f"{head[k]}\n\n{fields.markdown_table(*TABLES[k])}" for k in TABLES]
     at = list(TABLES).index("shaft") + 1  # each table of a stepped shaft's sections
     blocks.insert(at, f"`[[shaft]]` `sections = [{{...}}, ...]`, each\n\n{fields.markdown_table(ShaftSection)}")
+    for owner, key, record in (("variator", "ratio_map", RatioPoint), ("clutch", "engagement", EngagementPoint),
+                               ("engine_map", "rows", EngineMapRow)):
+        at = [b.split("\n")[0] for b in blocks].index(head[owner]) + 1
+        blocks.insert(at, f"{head[owner]} `{key} = [{{...}}, ...]`, each\n\n{fields.markdown_table(record)}")
     return "\n\n".join(blocks)
 
 
@@ -168,20 +180,47 @@ class _Loader:
             analysis = replace(analysis, strokes=2)  # a compressor cycle is one revolution
         from vproto.lumped.twin import assemble_machine
 
+        vehicle = self.single(doc, "vehicle")
+        engine_map = self.single(doc, "engine_map")
+        if vehicle is not None:  # the vehicle's node
+            if any(i.name == vehicle.name for i in inertias):
+                raise self.err(f"[vehicle] '{vehicle.name}'", "name", "a new node name for the vehicle (not an "
+                               "[[inertia]]: the vehicle adds its node, inertia mass * wheel_radius^2)", vehicle.name)
+            inertias += (Inertia(name=vehicle.name, inertia=vehicle.inertia),)
         machine = self.wrap(lambda: assemble_machine(
             name=name, inertias=inertias, shafts=built["shaft"], dampers=built["damper"], gears=built["gear"],
             excitations=built["excitation"], cylinders=cyls, tuned_dampers=built["tuned_damper"], analysis=analysis,
             source=self.file, loads=built["load"], mounts=built["mount"], couplings=built["coupling"],
             viscous_dampers=built["viscous_damper"], meshes=built["mesh"], bearings=built["bearing"],
+            variators=built["variator"], clutches=built["clutch"], planetaries=built["planetary"],
+            vehicle=vehicle, engine_map=engine_map,
         ), {})
         if "governor" in doc:
             gov = self.governor(doc["governor"], machine)
             machine = self.wrap(lambda: replace(machine, governor=gov), doc["governor"])
-        if "motor" in doc or "scenario" in doc:
+        if "motor" in doc or "scenario" in doc or "gear_set" in doc:
             motor = self.motor(doc["motor"]) if "motor" in doc else None
             scenarios = tuple(self.scenario(i, t) for i, t in enumerate(self.array(doc, "scenario")))
-            machine = self.wrap(lambda: replace(machine, motor=motor, scenarios=scenarios), {})
+            gear_set = self.single(doc, "gear_set")
+            machine = self.wrap(lambda: replace(machine, motor=motor, scenarios=scenarios, gear_set=gear_set),
+                                doc.get("gear_set", {}))
         return machine
+
+    def single(self, doc: dict, key: str):
+        """A ``[vehicle]`` or ``[engine_map]`` table's record, or ``None`` when the file has none."""
+        if key not in doc:
+            return None
+        table = doc[key]
+        if not isinstance(table, dict):
+            raise self.err("model file", key, f"a table [{key}]", table)
+        name = table.get("name", table.get("at"))
+        el = f"[{key}] '{name}'" if isinstance(name, str) and name.isprintable() else f"[{key}]"
+        if key == "vehicle" and "name" not in table:
+            el = "[vehicle] 'vehicle'"
+        if key == "engine_map":
+            el = f"[engine_map] at '{name}'" if isinstance(name, str) and name.isprintable() else "[engine_map]"
+        kw = self.read(key, table, el)
+        return self.wrap(lambda: TABLES[key][0](**kw), table)
 
     def motor(self, table: Any):
         """``[motor]``: nameplate data (fitted to an equivalent circuit) or the circuit itself."""

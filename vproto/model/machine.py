@@ -24,8 +24,10 @@ from vproto.model.fields import check, spec, specs
 from vproto.model.shaft_geometry import MASS_MODELS, MATERIALS, MAX_ELEMENTS, DistributedShaft, ShaftSection
 from vproto.units import limit_text, within_limit
 from vproto.model.rigid_motion import links, propagate
+from vproto.model.driveline import GROUND, Clutch, EngineMap, Planetary, Variator, Vehicle
 
 if TYPE_CHECKING:  # pragma: no cover
+    from vproto.model.gear_set import GearSet
     from vproto.model.motor import MotorSpec
     from vproto.model.pressure import PressureTables
     from vproto.model.scenario import Scenario
@@ -75,6 +77,11 @@ __all__ = [
     "Cylinder",
     "TunedDamper",
     "Governor",
+    "Variator",
+    "Clutch",
+    "Planetary",
+    "Vehicle",
+    "EngineMap",
     "AnalysisSettings",
     "Machine",
 ]
@@ -717,6 +724,7 @@ class Machine:
     governor: Optional[Governor] = None
     motor: Optional["MotorSpec"] = None  # [motor]: induction motor for start-up / shut-down scenarios
     scenarios: tuple["Scenario", ...] = ()  # [[scenario]]: runs of the motor-driven train
+    gear_set: Optional["GearSet"] = None  # [gear_set]: the geared set's runs (vproto.studies.geared)
     source: Optional[str] = None  # the model file it came from, if any
     # records of elements that are represented by shafts and inertias above (see each class)
     couplings: tuple[Coupling, ...] = ()  # each is also the Shaft of the same name
@@ -727,6 +735,19 @@ class Machine:
     distributed_shafts: tuple[DistributedShaft, ...] = ()
     meshes: tuple[Mesh, ...] = ()  # [[mesh]]: elastic gear meshes (lumped twin so far)
     bearings: tuple[Bearing, ...] = ()  # [[bearing]]: translating shaft centres of mesh nodes
+    # driveline (vproto.model.driveline; lumped twin so far)
+    variators: tuple[Variator, ...] = ()  # [[variator]]: variable-ratio contacts, held at their `ratio`
+    clutches: tuple[Clutch, ...] = ()  # [[clutch]]: locked (rigid) or open in the lumped twin; brakes to ground
+    planetaries: tuple[Planetary, ...] = ()  # [[planetary]]: kinematic constraints
+    vehicle: Optional[Vehicle] = None  # [vehicle]: its node (an Inertia of mass r_w^2) under road load
+    engine_map: Optional[EngineMap] = None  # [engine_map]: torque over speed x throttle (time domain)
+
+    @property
+    def has_driveline(self) -> bool:
+        """Any of the driveline kinds (variators, clutches, planetaries, vehicle, engine map): the MuJoCo
+        build does not take them yet."""
+        return bool(self.variators or self.clutches or self.planetaries or self.vehicle is not None
+                    or self.engine_map is not None)
 
     def __post_init__(self) -> None:
         try:
@@ -859,6 +880,7 @@ def _validate_topology(m: Machine) -> None:
         _need(el, "at", br.at in mesh_nodes, f"a node of a [[mesh]] ({sorted(mesh_nodes)})", br.at)
         _need(el, "at", br.at not in bearing_nodes, "a node with no other [[bearing]]", br.at)
         bearing_nodes.add(br.at)
+    _validate_driveline(m, nodes, ref)
     for d in m.dampers:
         ref(f"[[damper]] at '{d.at}'", "at", d.at)
     for x in m.excitations:
@@ -883,6 +905,16 @@ def _validate_topology(m: Machine) -> None:
                   "a frame node other than the rotor", m.motor.stator)
     if m.scenarios and m.motor is None:
         _need("[[scenario]]", "motor", False, "a [motor] table: scenarios switch the motor", "none")
+    if m.gear_set is not None:
+        gs = m.gear_set
+        for fld in ("motor", "compressor", "turbine"):
+            ref("[gear_set]", fld, getattr(gs, fld))
+        _need("[gear_set]", "coupling", any(s.name == gs.coupling for s in m.shafts),
+              f"a shaft of the machine ({', '.join(s.name for s in m.shafts)})", gs.coupling)
+        _need("[gear_set]", "motor", bool(m.meshes), "a machine with a [[mesh]] (the gear the runs load)", "none")
+        _need("[gear_set]", "full_load_torque", gs.full_load_torque is not None or (
+            m.motor is not None and m.motor.rated_power is not None and m.motor.rated_speed is not None),
+            "a full-load torque, or a [motor] with rated_power and rated_speed", None)
     seen_scenarios: set[str] = set()
     for sc in m.scenarios:  # each names its result files: one name, one run
         _need(f"[[scenario]] '{sc.name}'", "name", sc.name not in seen_scenarios,
@@ -908,6 +940,13 @@ def _validate_topology(m: Machine) -> None:
     for g in list(m.gears) + list(m.meshes):
         adj[g.between[0]].append((g.between[1], g.ratio))
         adj[g.between[1]].append((g.between[0], 1.0 / g.ratio))
+    # the driveline's elements join their nodes whatever their state (an open clutch is still in the train)
+    pairs = [(v.input, v.roller) for v in m.variators] + [(v.roller, v.output) for v in m.variators]
+    pairs += [tuple(c.between) for c in m.clutches if not c.is_brake]
+    pairs += [(p.sun, p.carrier) for p in m.planetaries] + [(p.ring, p.carrier) for p in m.planetaries]
+    for a, b in pairs:
+        adj[a].append((b, None))
+        adj[b].append((a, None))
     reach = _component(adj, m.node_names[0])
     for mt in m.mounts:
         ref(f"[[mount]] at '{mt.at}'", "at", mt.at)
@@ -930,6 +969,14 @@ def _validate_topology(m: Machine) -> None:
             _need(f"[[mesh]] '{el.name}'", "pitch_radius", False,
                   f"pitch radii whose ratio -r_a/r_b is consistent with the shafts and gears of its loop "
                   f"({needed:.6g}): with any other the train cannot turn", list(el.pitch_radius))
+        if isinstance(el, Variator):
+            _need(el.element, "ratio", False, f"a held ratio consistent with the shafts and gears of its loop "
+                  f"(a stage would need {needed:.6g}): with any other the train cannot turn", el.ratio)
+        if isinstance(el, (Clutch, Planetary)):
+            kind = "clutch" if isinstance(el, Clutch) else "planetary"
+            _need(f"[[{kind}]] '{el.name}'", "state" if kind == "clutch" else "ring_teeth", False,
+                  f"an element that closes no loop of other ratio (it would need {needed:.6g}): with it "
+                  "the train cannot turn", getattr(el, "state", None) or el.ring_teeth)
         if isinstance(el, Gear):
             _need(f"[[gear]] '{el.name}'", "ratio", False,
                   f"a ratio consistent with the shafts and gears of its loop ({needed:.6g}): with any other "
@@ -937,6 +984,45 @@ def _validate_topology(m: Machine) -> None:
         _need(f"[[shaft]] '{el.name}'", "between", False,
               "a shaft that closes no loop through gears whose ratios multiply to other than 1 "
               "(the train could not turn)", list(el.between))
+
+
+def _validate_driveline(m: Machine, nodes: set[str], ref) -> None:
+    """Variators, clutches, planetaries and the vehicle against the nodes."""
+    if any(c.is_brake for c in m.clutches):
+        _need("machine", "inertia", GROUND not in nodes, f'no node named "{GROUND}" with a brake (a [[clutch]] '
+              f'between = [node, "{GROUND}"]: the casing)', GROUND)
+    names: set[str] = set()
+    for v in m.variators:
+        _need(v.element, "name", v.name not in names, "a variator name not already used", v.name)
+        names.add(v.name)
+        for f in ("input", "roller", "output"):
+            ref(v.element, f, getattr(v, f))
+    names = set()
+    for c in m.clutches:
+        el = f"[[clutch]] '{c.name}'"
+        _need(el, "name", c.name not in names, "a clutch name not already used", c.name)
+        names.add(c.name)
+        ref(el, "between", c.between[0])
+        if not c.is_brake:
+            ref(el, "between", c.between[1])
+    names = set()
+    members: dict[str, str] = {}
+    for p in m.planetaries:
+        el = f"[[planetary]] '{p.name}'"
+        _need(el, "name", p.name not in names, "a planetary name not already used", p.name)
+        names.add(p.name)
+        for f in ("sun", "ring", "carrier"):
+            n = getattr(p, f)
+            ref(el, f, n)
+            _need(el, f, n not in members, f"a node of no other planetary set (it is in '{members.get(n)}')", n)
+            members[n] = p.name
+    if m.vehicle is not None:
+        el = f"[vehicle] '{m.vehicle.name}'"
+        _need(el, "name", m.vehicle.name in nodes and m.inertia_of(m.vehicle.name) == m.vehicle.inertia,
+              f"its node as an Inertia of mass * wheel_radius^2 = {m.vehicle.inertia:.6g} kg*m^2 "
+              "(the model file adds it)", m.vehicle.name)
+    if m.engine_map is not None:
+        ref(f"[engine_map] at '{m.engine_map.at}'", "at", m.engine_map.at)
 
 
 def _validate_records(m: Machine, seen: dict[str, str], ref) -> None:

@@ -24,7 +24,8 @@ from vproto.errors import UsageError
 if TYPE_CHECKING:  # pragma: no cover
     from vproto.model.machine import Machine
 
-__all__ = ["rigid_motion", "rigid_body_mode_count", "propagate", "links", "RATIO_TOLERANCE"]
+__all__ = ["rigid_motion", "rigid_body_mode_count", "propagate", "links", "driveline_links", "held_nodes",
+           "free_planetaries", "RATIO_TOLERANCE"]
 
 RATIO_TOLERANCE = 1e-9  # relative mismatch of two paths' speed factors that counts as a contradiction
 
@@ -84,12 +85,50 @@ def links(machine: "Machine") -> list[tuple[str, str, float, object]]:
     out += [(g.between[0], g.between[1], float(g.ratio), g) for g in machine.gears]
     # an elastic mesh in contact turns its nodes like a gear of ratio -r_a/r_b (bearings at rest)
     out += [(m.between[0], m.between[1], float(m.ratio), m) for m in getattr(machine, "meshes", ())]
+    return out + driveline_links(machine)
+
+
+def driveline_links(machine: "Machine") -> list[tuple[str, str, float, object]]:
+    """Variators at their held ratio (input -> roller ``R1``, roller -> output ``R2``), locked clutches
+    (ratio 1), and each planetary set that a locked clutch reduces to one ratio: two of its members locked
+    together (it turns as one), or one held by a locked brake (a fixed-axis gear between the other two).
+    A planetary with all three members free has two degrees of freedom: no pairwise link."""
+    out: list[tuple[str, str, float, object]] = []
+    for v in getattr(machine, "variators", ()):
+        r1, r2 = v.stage_ratios()
+        out += [(v.input, v.roller, r1, v), (v.roller, v.output, r2, v)]
+    locked = [c for c in getattr(machine, "clutches", ()) if c.locked]
+    out += [(c.between[0], c.between[1], 1.0, c) for c in locked if not c.is_brake]
+    held = {c.between[0] for c in locked if c.is_brake}
+    joined = {frozenset(c.between) for c in locked if not c.is_brake}
+    for p in getattr(machine, "planetaries", ()):
+        zs, zr = float(p.sun_teeth), float(p.ring_teeth)
+        if any(frozenset(pair) in joined for pair in ((p.sun, p.ring), (p.sun, p.carrier), (p.ring, p.carrier))):
+            out += [(p.sun, p.carrier, 1.0, p), (p.ring, p.carrier, 1.0, p)]
+        elif p.ring in held:
+            out.append((p.sun, p.carrier, zs / (zs + zr), p))
+        elif p.sun in held:
+            out.append((p.ring, p.carrier, zr / (zs + zr), p))
+        elif p.carrier in held:
+            out.append((p.sun, p.ring, -zs / zr, p))
     return out
+
+
+def held_nodes(machine: "Machine") -> list[str]:
+    """Nodes held to ground by locked brakes (clutches ``between = [node, "ground"]``)."""
+    return [c.between[0] for c in getattr(machine, "clutches", ()) if c.locked and c.is_brake]
+
+
+def free_planetaries(machine: "Machine") -> list:
+    """The planetary sets no locked clutch reduces to one ratio (see :func:`driveline_links`)."""
+    reduced = {id(link[3]) for link in driveline_links(machine)}
+    return [p for p in getattr(machine, "planetaries", ()) if id(p) not in reduced]
 
 
 def rigid_motion(machine: "Machine") -> np.ndarray:
     """Mean speed of each node (``machine.node_names`` order) per unit speed of the first node."""
-    factor, conflict = propagate(machine.node_names, links(machine), (mt.at for mt in machine.mounts))
+    factor, conflict = propagate(machine.node_names, links(machine),
+                                 [mt.at for mt in machine.mounts] + held_nodes(machine))
     if conflict is not None:  # Machine validation refuses such trains; reached only by hand-made objects
         raise UsageError(f"machine {machine.name!r}: element {conflict[0]!r} closes a loop that cannot turn")
     return np.array([factor[n] for n in machine.node_names])
@@ -104,5 +143,11 @@ def rigid_body_mode_count(machine: "Machine") -> int:
     """
     stiff = [link for link in links(machine) if getattr(link[3], "stiffness", 1.0) != 0.0]
     roots, _ = _join(list(machine.node_names), stiff)
-    held = {roots[mt.at][0] for mt in machine.mounts if mt.stiffness > 0}
-    return len({root for root, _ in roots.values()} - held)
+    held = {roots[mt.at][0] for mt in machine.mounts if mt.stiffness > 0} | {roots[n][0] for n in held_nodes(machine)}
+    groups = {root for root, _ in roots.values()} - held
+    # a free planetary set joins its members' groups by one constraint (two degrees of freedom out of three)
+    for p in free_planetaries(machine):
+        free = {roots[n][0] for n in p.nodes} - held
+        if len(free) == len({roots[n][0] for n in p.nodes}) == 3:
+            groups -= {next(iter(free))}
+    return len(groups)

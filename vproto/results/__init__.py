@@ -12,6 +12,7 @@ from vproto.results.base import Result, json_ready, load_result, read_header
 from vproto.results.crank import Comparison, Misfire, RunUp
 from vproto.results.modal import ModalResult, Mode
 from vproto.results.orders import OrderResult
+from vproto.results.parametric import ParametricModesResult
 from vproto.results.scenario import ScenarioResult
 from vproto.results.sim import SimResult, label
 from vproto.results.study import StudyResult
@@ -19,4 +20,4 @@ from vproto.results.sweep import SweepResult, order_key
 
 __all__ = ["Result", "load_result", "read_header", "json_ready", "SimResult", "label", "ModalResult", "Mode",
            "SweepResult", "order_key", "OrderResult", "ScenarioResult", "AirEngineResult", "CycleIndicators",
-           "Comparison", "RunUp", "Misfire", "StudyResult"]
+           "Comparison", "RunUp", "Misfire", "StudyResult", "ParametricModesResult"]

@@ -1,0 +1,340 @@
+"""Driveline element kinds (DESIGN §3.5, issue 14; Zhang & Dutta-Roy, SAE 2004): the variable-ratio contact of a
+half-toroidal variator, clutches and brakes, planetary gear sets, the vehicle under road load and the
+engine's torque map.  Frozen, typed, SI inside (vehicle speeds in m/s, angular speeds in rad/s).
+
+Sign convention (as everywhere, :mod:`vproto.model.machine`): every node turns about the same positive axis.
+A ``[[variator]]`` turns input toroid, roller and output toroid all positively: the roller speed is
+``R1 ·`` input speed, the output speed ``R2 ·`` roller speed, the speed ratio ``s = R1 R2 = ω_out / ω_in``
+(the real output toroid turns the other way; the sign is absorbed in its coordinate, as the paper does).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from vproto.errors import ModelError
+from vproto.model.fields import check, spec
+
+__all__ = ["GROUND", "RatioPoint", "EngagementPoint", "Schedule", "Variator", "Clutch", "Planetary", "Vehicle",
+           "EngineMapRow", "EngineMap", "MIN_RATIO", "MAX_RATIO"]
+
+GROUND = "ground"  # the casing: a clutch ``between = [node, "ground"]`` is a brake
+MIN_RATIO, MAX_RATIO = 1e-3, 1e3  # speed ratio of a variator (as one gear stage, vproto.model.machine)
+
+
+def _need(element: str, field: str, ok: bool, allowed: str, given: object) -> None:
+    if not ok:
+        raise ModelError(file=None, element=element, field=field, allowed=allowed, given=given)
+
+
+_AXIS_DOC = "exactly one of time and speed per point (all points alike)"
+
+
+@dataclass(frozen=True, kw_only=True)
+class RatioPoint:
+    """One point of a variator's ratio map: the speed ratio at a time or at a vehicle speed."""
+
+    time: Optional[float] = spec("time", None, lo=0.0, doc="time from the start of the run; " + _AXIS_DOC)
+    speed: Optional[float] = spec("velocity", None, lo=0.0, doc="or: vehicle speed")
+    ratio: float = spec("ratio", lo=MIN_RATIO, hi=MAX_RATIO, what="speed ratio (output / input speed)",
+                        doc="speed ratio s = output toroid speed / input toroid speed")
+
+    def __post_init__(self) -> None:
+        check(self, "ratio point")
+        _need("ratio point", "time", (self.time is None) != (self.speed is None), "exactly one of 'time' and "
+              "'speed'", "both" if self.time is not None else "neither")
+
+
+@dataclass(frozen=True, kw_only=True)
+class EngagementPoint:
+    """One point of a clutch's engagement profile: the fraction of its capacity at a time or a vehicle speed."""
+
+    time: Optional[float] = spec("time", None, lo=0.0, doc="time from the start of the run; " + _AXIS_DOC)
+    speed: Optional[float] = spec("velocity", None, lo=0.0, doc="or: vehicle speed")
+    engagement: float = spec("ratio", lo=0.0, hi=1.0, doc="fraction of the torque capacity (0 open, 1 full)")
+
+    def __post_init__(self) -> None:
+        check(self, "engagement point")
+        _need("engagement point", "time", (self.time is None) != (self.speed is None), "exactly one of 'time' "
+              "and 'speed'", "both" if self.time is not None else "neither")
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """A piecewise-linear function of time [s] or vehicle speed [m/s]: continuous, constant beyond its end
+    points, its derivative bounded by :attr:`max_rate` (the steepest segment)."""
+
+    axis: str  # "time" or "speed"
+    x: tuple[float, ...]
+    y: tuple[float, ...]
+
+    @classmethod
+    def of(cls, points, value: str, element: str, field: str) -> "Schedule":
+        """The schedule of ``points`` (records with ``time``/``speed`` and ``value``), checked: one axis for
+        all points, strictly increasing abscissae."""
+        pts = tuple(points)
+        _need(element, field, len(pts) >= 1, "at least one point", [])
+        axis = "time" if pts[0].time is not None else "speed"
+        xs = [p.time if axis == "time" else p.speed for p in pts]
+        _need(element, field, all(x is not None for x in xs),
+              f"points all on one axis ('{axis}' as the first point)", [_shown(p) for p in pts])
+        unit = "s" if axis == "time" else "m/s"
+        for i in range(1, len(xs)):
+            _need(element, field, xs[i] > xs[i - 1],
+                  f"points in strictly increasing {axis} (point {i + 1}: {xs[i]:.6g} {unit} after "
+                  f"{xs[i - 1]:.6g} {unit})", [float(x) for x in xs])
+        return cls(axis=axis, x=tuple(float(v) for v in xs), y=tuple(float(getattr(p, value)) for p in pts))
+
+    def __call__(self, at: float) -> tuple[float, float]:
+        """``(value, d value / d axis)`` at ``at`` (the right-hand slope at a break point, 0 outside)."""
+        x, y = self.x, self.y
+        if len(x) == 1 or at < x[0] or at >= x[-1]:
+            return (y[0] if at < x[0] else y[-1]), 0.0
+        k = int(np.searchsorted(x, at, side="right")) - 1
+        slope = (y[k + 1] - y[k]) / (x[k + 1] - x[k])
+        return y[k] + slope * (at - x[k]), slope
+
+    @property
+    def max_rate(self) -> float:
+        """The bound of ``|d value / d axis|``: the steepest segment (0 for one point)."""
+        return max((abs((b - a) / (xb - xa)) for a, b, xa, xb in zip(self.y, self.y[1:], self.x, self.x[1:])),
+                   default=0.0)
+
+    @property
+    def span(self) -> tuple[float, float]:
+        return min(self.y), max(self.y)
+
+
+def _shown(p) -> dict:
+    return {k: v for k, v in (("time", p.time), ("speed", p.speed)) if v is not None}
+
+
+@dataclass(frozen=True, kw_only=True)
+class Variator:
+    """Half-toroidal variator: input toroid, roller(s) (lumped as one, synchronised), output toroid.
+
+    Speed ratio ``s = ω_out / ω_in`` from ``ratio_map`` (piecewise linear in time or vehicle speed); the
+    lumped twin holds it at ``ratio`` (default: the map's first point).  The contact radii on the toroids
+    follow the roller's tilt with ``r1 + r2 = 2 mean_radius`` and ``s = r1 / r2``, so the two stage ratios
+    (the paper's dummy elements) are ``R1 = r1 / roller_radius`` (roller / input speed) and
+    ``R2 = roller_radius / r2`` (output / roller speed), ``R1 R2 = s``.  Each contact is a torsional spring
+    and damper on the roller-side slip angle: ``δ1 = R1 θ_in − θ_roller`` (torque ``k1 δ1 + c1 δ̇1`` on the
+    roller, ``−R1`` times it on the input toroid) and ``δ2 = R2 θ_roller − θ_out`` (on the output toroid).
+    """
+
+    name: str = spec("str", doc="variator name")
+    input: str = spec("str", doc="the input toroid node")
+    roller: str = spec("str", doc="the roller node (the rollers lumped)")
+    output: str = spec("str", doc="the output toroid node")
+    ratio_map: tuple[RatioPoint, ...] = spec("tables", record=RatioPoint,
+                                             doc="[{time (or speed), ratio}, ...]: speed ratio s = w_out / w_in, "
+                                                 "piecewise linear")
+    ratio: Optional[float] = spec("ratio", None, lo=MIN_RATIO, hi=MAX_RATIO, what="held speed ratio",
+                                  doc="the ratio the lumped twin holds (default: the map's first)")
+    mean_radius: float = spec("length", positive=True, hi=2.0, doc="mean contact radius (r1 + r2) / 2 on the toroids")
+    roller_radius: float = spec("length", positive=True, hi=2.0, doc="roller radius at the contacts")
+    input_stiffness: float = spec("stiffness", positive=True, what="input contact stiffness",
+                                  doc="k1: input toroid-roller contact, on the roller angle")
+    output_stiffness: float = spec("stiffness", positive=True, what="output contact stiffness",
+                                   doc="k2: roller-output toroid contact, on the output angle")
+    input_damping: float = spec("damping", 0.0, lo=0.0, what="input contact damping", doc="c1 (with k1)")
+    output_damping: float = spec("damping", 0.0, lo=0.0, what="output contact damping", doc="c2 (with k2)")
+
+    def __post_init__(self) -> None:
+        el = f"[[variator]] '{self.name}'"
+        if isinstance(self.ratio_map, list):
+            object.__setattr__(self, "ratio_map", tuple(self.ratio_map))
+        check(self, el)
+        nodes = (self.input, self.roller, self.output)
+        _need(el, "output", len(set(nodes)) == 3, "three different nodes (input, roller, output)", list(nodes))
+        sched = self.schedule  # the map's own checks
+        if self.ratio is None:
+            object.__setattr__(self, "ratio", sched.y[0])
+
+    @property
+    def element(self) -> str:
+        return f"[[variator]] '{self.name}'"
+
+    @property
+    def schedule(self) -> Schedule:
+        """The ratio map as a :class:`Schedule` (``(s, ds/dt)`` or ``(s, ds/dV)``)."""
+        return Schedule.of(self.ratio_map, "ratio", self.element, "ratio_map")
+
+    def stage_ratios(self, s: float | None = None) -> tuple[float, float]:
+        """``(R1, R2)`` at speed ratio ``s`` (default the held ratio): roller/input and output/roller speed."""
+        s = self.ratio if s is None else s
+        r2 = 2.0 * self.mean_radius / (1.0 + s)
+        return s * r2 / self.roller_radius, self.roller_radius / r2
+
+
+@dataclass(frozen=True, kw_only=True)
+class Clutch:
+    """Friction clutch between two nodes, or a brake (``between = [node, "ground"]``).
+
+    The lumped twin takes ``state``: ``"locked"`` joins the two nodes rigidly (a gear of ratio 1; a locked
+    brake holds its node), ``"open"`` couples nothing.  The time domain (to come) uses the torque
+    ``capacity · engagement(t or V)`` with the friction law ``T = T_c tanh(ω_slip / slip_speed)`` while
+    slipping and stick below ``friction_ratio · T_c`` (static over kinetic friction).
+    """
+
+    name: str = spec("str", doc="clutch name")
+    between: tuple[str, str] = spec("nodes", doc='[a, b]: the two nodes it joins (b = "ground": a brake)')
+    capacity: float = spec("torque", positive=True, what="torque capacity", doc="fully engaged, slipping")
+    state: str = spec("str", "locked", choices=("locked", "open"), doc="for the lumped twin")
+    engagement: Optional[tuple[EngagementPoint, ...]] = spec(
+        "tables", None, record=EngagementPoint, doc="[{time (or speed), engagement}, ...] for the time domain")
+    friction_ratio: float = spec("ratio", 1.0, lo=1.0, hi=3.0, what="static / kinetic friction ratio")
+    slip_speed: float = spec("speed", 0.1, positive=True, doc="w_s of the slip law tanh(w_slip / w_s)")
+
+    def __post_init__(self) -> None:
+        el = f"[[clutch]] '{self.name}'"
+        if isinstance(self.engagement, list):
+            object.__setattr__(self, "engagement", tuple(self.engagement))
+        check(self, el)
+        _need(el, "between", self.between[0] != self.between[1] and self.between[0] != GROUND,
+              f'two different nodes [a, b] (only b may be "{GROUND}")', list(self.between))
+        if self.engagement is not None:
+            self.profile  # its checks
+
+    @property
+    def is_brake(self) -> bool:
+        return self.between[1] == GROUND
+
+    @property
+    def locked(self) -> bool:
+        return self.state == "locked"
+
+    @property
+    def profile(self) -> Schedule | None:
+        """The engagement profile as a :class:`Schedule` (``None``: always fully engaged)."""
+        if self.engagement is None:
+            return None
+        return Schedule.of(self.engagement, "engagement", f"[[clutch]] '{self.name}'", "engagement")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Planetary:
+    """Simple planetary gear set: the kinematic constraint ``Z_s ω_s + Z_r ω_r = (Z_s + Z_r) ω_c``
+    (planet inertias neglected or lumped into the carrier node)."""
+
+    name: str = spec("str", doc="planetary set name")
+    sun: str = spec("str", doc="the sun node")
+    ring: str = spec("str", doc="the ring (annulus) node")
+    carrier: str = spec("str", doc="the planet carrier node")
+    sun_teeth: int = spec("int", lo=1, hi=10_000, doc="Z_s")
+    ring_teeth: int = spec("int", lo=1, hi=10_000, doc="Z_r > Z_s")
+
+    def __post_init__(self) -> None:
+        el = f"[[planetary]] '{self.name}'"
+        check(self, el)
+        _need(el, "ring_teeth", self.ring_teeth > self.sun_teeth,
+              f"more ring teeth than the sun's {self.sun_teeth}", self.ring_teeth)
+        nodes = (self.sun, self.ring, self.carrier)
+        _need(el, "carrier", len(set(nodes)) == 3, "three different nodes (sun, ring, carrier)", list(nodes))
+
+    @property
+    def nodes(self) -> tuple[str, str, str]:
+        return self.sun, self.ring, self.carrier
+
+    @property
+    def coefficients(self) -> tuple[float, float, float]:
+        """``(Z_s, Z_r, −(Z_s + Z_r))``: the constraint on (sun, ring, carrier) angles is their dot product = 0."""
+        return float(self.sun_teeth), float(self.ring_teeth), -float(self.sun_teeth + self.ring_teeth)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Vehicle:
+    """The vehicle as an inertia under road load (``[vehicle]``); adds the node ``name`` with the inertia
+    ``mass · wheel_radius²`` (the whole vehicle's translation seen at the wheel; join it to the wheel by the
+    tyre's ``[[shaft]]``).
+
+    Road load at speed ``V = wheel_radius · ω``: rolling ``f_r m g`` with ``f_r = f0 + 3.24 fs (V/100 mph)^2.5``
+    and aerodynamic drag ``½ ρ C_D A V²`` (:mod:`vproto.controllers.road_load`).  The lumped twin linearises it at
+    ``speed``: an absolute damper ``wheel_radius² · dF/dV`` at the node.
+    """
+
+    name: str = spec("str", "vehicle", doc="the node it adds (inertia mass * wheel_radius^2)")
+    mass: float = spec("mass", positive=True, hi=1e6, what="vehicle mass", hint="check the unit")
+    wheel_radius: float = spec("length", positive=True, hi=5.0, doc="rolling radius of the driven wheels")
+    f0: float = spec("ratio", 0.01, lo=0.0, hi=1.0, what="basic rolling coefficient", doc="f0 of f_r")
+    fs: float = spec("ratio", 0.005, lo=0.0, hi=1.0, what="speed-effect rolling coefficient", doc="fs of f_r")
+    air_density: float = spec("density", 1.225, lo=0.0, hi=10.0, doc="rho")
+    drag_coefficient: float = spec("ratio", 0.3, lo=0.0, hi=5.0, what="drag coefficient", doc="C_D")
+    frontal_area: float = spec("area", 2.0, lo=0.0, hi=100.0, doc="A")
+    speed: float = spec("velocity", 0.0, lo=0.0, hi=200.0, what="linearisation speed",
+                        doc="vehicle speed of the lumped twin's road-load damping")
+
+    def __post_init__(self) -> None:
+        check(self, f"[vehicle] '{self.name}'")
+
+    @property
+    def inertia(self) -> float:
+        """``m r_w²`` [kg m²]: the vehicle's inertia at its node."""
+        return self.mass * self.wheel_radius ** 2
+
+    def _law(self):
+        return self.mass, self.f0, self.fs, self.air_density, self.drag_coefficient, self.frontal_area
+
+    def road_load_torque(self, speed: float) -> float:
+        """Road-load torque [N m] at the wheel at vehicle speed ``speed`` [m/s] (opposing motion)."""
+        from vproto.controllers.road_load import road_load_torque
+
+        return float(road_load_torque(speed, self.wheel_radius, *self._law()))
+
+    def road_load_damping(self, speed: float | None = None) -> float:
+        """``r_w² dF/dV`` [N m s/rad] at ``speed`` (default :attr:`speed`)."""
+        from vproto.controllers.road_load import road_load_slope
+
+        v = self.speed if speed is None else speed
+        return float(self.wheel_radius ** 2 * road_load_slope(v, *self._law()))
+
+
+@dataclass(frozen=True, kw_only=True)
+class EngineMapRow:
+    """One throttle line of an engine torque map: torques at the map's speeds."""
+
+    throttle: float = spec("ratio", lo=0.0, hi=1.0, doc="throttle opening (0 to 1)")
+    torque: tuple[float, ...] = spec("list", of="torque", doc="engine torque at each of the map's speeds")
+
+    def __post_init__(self) -> None:
+        check(self, "engine map row")
+
+
+@dataclass(frozen=True, kw_only=True)
+class EngineMap:
+    """Engine torque from a speed × throttle map (``[engine_map]``), bilinear, clamped at its edges.
+
+    The time domain (to come) drives node ``at`` with it; firing harmonics are ``[[excitation]]`` tables at
+    the same node (orders of the crank speed).  The lumped twin does not use the map (its slope
+    ``∂T/∂ω`` would be a damper at the engine node; see the README)."""
+
+    at: str = spec("str", doc="the engine node")
+    speeds: tuple[float, ...] = spec("list", of="speed", doc="engine speeds of the map, increasing")
+    rows: tuple[EngineMapRow, ...] = spec("tables", record=EngineMapRow,
+                                          doc="[{throttle, torque = [...]}, ...], throttle increasing")
+    throttle: float = spec("ratio", 0.8, lo=0.0, hi=1.0, doc="throttle of constant-throttle runs")
+
+    def __post_init__(self) -> None:
+        el = f"[engine_map] at '{self.at}'"
+        for f in ("speeds", "rows"):
+            if isinstance(getattr(self, f), list):
+                object.__setattr__(self, f, tuple(getattr(self, f)))
+        check(self, el)
+        w = self.speeds
+        _need(el, "speeds", len(w) >= 2 and all(b > a for a, b in zip(w, w[1:])),
+              "at least two speeds, strictly increasing", list(w))
+        th = [r.throttle for r in self.rows]
+        _need(el, "rows", all(b > a for a, b in zip(th, th[1:])), "rows in strictly increasing throttle", th)
+        for i, r in enumerate(self.rows):
+            _need(el, "rows", len(r.torque) == len(w), f"{len(w)} torques per row, one per speed "
+                  f"(row {i + 1} has {len(r.torque)})", list(r.torque))
+
+    def torque(self, speed: float, throttle: float | None = None) -> float:
+        """Engine torque [N m] at ``speed`` [rad/s] and ``throttle`` (default :attr:`throttle`)."""
+        th = self.throttle if throttle is None else throttle
+        per_row = np.array([np.interp(speed, self.speeds, r.torque) for r in self.rows])
+        levels = [r.throttle for r in self.rows]
+        return float(np.interp(th, levels, per_row)) if len(levels) > 1 else float(per_row[0])
