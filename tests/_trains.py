@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from vproto import Excitation, Gear, Inertia, Machine, Shaft
+from vproto import Bearing, Damper, Excitation, Gear, Inertia, Machine, Mesh, Shaft
 
 
 def geared_train(seed: int, *, gears: int = 1, zeta: float = 0.015, signs: tuple[int, ...] | None = None,
@@ -84,3 +84,35 @@ def compare(machine: Machine, rpm: float, *, cycles: int | None = None, **config
     td = order_analysis(run, machine)
     fd = vproto.sweep(machine, [rpm], orders=td.orders)
     return np.abs(td.response), np.abs(fd.response[0])
+
+
+def meshed_train(seed: int, *, meshes: int = 1, bearings: bool = True, zeta_scale: float = 1.0) -> Machine:
+    """Chains of 2-3 nodes joined by `meshes` elastic meshes (either wheel the larger, either order
+    in `between`), bearings on a random subset of the mesh nodes, light damping everywhere."""
+    rng = np.random.default_rng(seed)
+    inertias, shafts, mesh_list, bearing_list, dampers = [], [], [], [], []
+    chains = []
+    for g in range(meshes + 1):
+        chain = [f"c{g}n{k}" for k in range(int(rng.integers(2, 4)))]
+        chains.append(chain)
+        for n in chain:
+            inertias.append(Inertia(name=n, inertia=float(10 ** rng.uniform(-1, 1))))
+        for a, b in zip(chain, chain[1:]):
+            k = float(10 ** rng.uniform(5, 6))
+            shafts.append(Shaft(name=f"s_{a}_{b}", between=(a, b), stiffness=k, damping=zeta_scale * 1e-4 * k))
+    for g in range(meshes):
+        a = chains[g][int(rng.integers(len(chains[g])))]
+        b = chains[g + 1][0]
+        ra, rb = float(rng.uniform(0.05, 0.5)), float(rng.uniform(0.05, 0.5))
+        pair = (a, b) if rng.random() < 0.5 else (b, a)
+        radii = (ra, rb) if pair[0] == a else (rb, ra)
+        kt = float(10 ** rng.uniform(7.5, 9))
+        mesh_list.append(Mesh(between=pair, pitch_radius=radii, stiffness=kt, damping=zeta_scale * 2e-5 * kt))
+        for n in pair:
+            if bearings and n not in {x.at for x in bearing_list} and rng.random() < 0.7:
+                kb = float(10 ** rng.uniform(7.5, 9))
+                bearing_list.append(Bearing(at=n, mass=float(10 ** rng.uniform(0.5, 2)), stiffness=kb,
+                                            damping=zeta_scale * 3e-5 * kb))
+    dampers.append(Damper(at=chains[0][0], damping=zeta_scale * 0.5))
+    return Machine(name=f"meshed{seed}", inertias=tuple(inertias), shafts=tuple(shafts), meshes=tuple(mesh_list),
+                   bearings=tuple(bearing_list), dampers=tuple(dampers))

@@ -1,6 +1,6 @@
 """Elastic meshes and bearings in the lumped twin (issue 13, linear half): modes and sweeps against an
 independent assembly, the rigid-bearing and rigid-tooth limits, the classic single-shaft equivalent,
-the shipped example and the refusals of the MuJoCo paths."""
+the shipped example (the MuJoCo half: tests/test_geared_mujoco.py)."""
 
 from __future__ import annotations
 
@@ -11,42 +11,12 @@ import pytest
 import scipy.linalg
 from numpy.testing import assert_allclose
 
-from vproto import Bearing, Damper, Excitation, Gear, Inertia, Machine, Mesh, Shaft, LumpedTwin
-from vproto.errors import BuildError, ModelError
+from vproto import Bearing, Excitation, Gear, Inertia, Machine, Mesh, Shaft, LumpedTwin
+from vproto.errors import ModelError
 from vproto.lumped.sweep import sweep
 from vproto.model.rigid_motion import rigid_body_mode_count, rigid_motion
 
-
-def random_train(seed: int, *, meshes: int = 1, bearings: bool = True, zeta_scale: float = 1.0) -> Machine:
-    """Chains of 2-3 nodes joined by `meshes` elastic meshes (either wheel the larger, either order
-    in `between`), bearings on a random subset of the mesh nodes, light damping everywhere."""
-    rng = np.random.default_rng(seed)
-    inertias, shafts, mesh_list, bearing_list, dampers = [], [], [], [], []
-    chains = []
-    for g in range(meshes + 1):
-        chain = [f"c{g}n{k}" for k in range(int(rng.integers(2, 4)))]
-        chains.append(chain)
-        for n in chain:
-            inertias.append(Inertia(name=n, inertia=float(10 ** rng.uniform(-1, 1))))
-        for a, b in zip(chain, chain[1:]):
-            k = float(10 ** rng.uniform(5, 6))
-            shafts.append(Shaft(name=f"s_{a}_{b}", between=(a, b), stiffness=k, damping=zeta_scale * 1e-4 * k))
-    for g in range(meshes):
-        a = chains[g][int(rng.integers(len(chains[g])))]
-        b = chains[g + 1][0]
-        ra, rb = float(rng.uniform(0.05, 0.5)), float(rng.uniform(0.05, 0.5))
-        pair = (a, b) if rng.random() < 0.5 else (b, a)
-        radii = (ra, rb) if pair[0] == a else (rb, ra)
-        kt = float(10 ** rng.uniform(7.5, 9))
-        mesh_list.append(Mesh(between=pair, pitch_radius=radii, stiffness=kt, damping=zeta_scale * 2e-5 * kt))
-        for n in pair:
-            if bearings and n not in {x.at for x in bearing_list} and rng.random() < 0.7:
-                kb = float(10 ** rng.uniform(7.5, 9))
-                bearing_list.append(Bearing(at=n, mass=float(10 ** rng.uniform(0.5, 2)), stiffness=kb,
-                                            damping=zeta_scale * 3e-5 * kb))
-    dampers.append(Damper(at=chains[0][0], damping=zeta_scale * 0.5))
-    return Machine(name=f"meshed{seed}", inertias=tuple(inertias), shafts=tuple(shafts), meshes=tuple(mesh_list),
-                   bearings=tuple(bearing_list), dampers=tuple(dampers))
+from _trains import meshed_train as random_train
 
 
 def independent(machine: Machine):
@@ -308,28 +278,17 @@ def test_geared_compressor_example_third_mode_near_twice_motor_speed():
     assert max(abs(third.shape[n]) for n in ("motor", "gear", "pinion")) < 0.2
     # the classic single-shaft equivalent (rigid gear of ratio -r_g/r_p, rigid bearings): its third mode
     # near twice motor speed too (63.2 Hz), above the full model's (the bearings soften the train)
-    from dataclasses import replace
+    from vproto.lumped.geared import classic_equivalent
 
-    classic = replace(m, meshes=(), bearings=(), gears=(Gear(between=("gear", "pinion"), ratio=m.meshes[0].ratio),))
+    classic = classic_equivalent(m)
+    assert classic.gears == (Gear(between=("gear", "pinion"), ratio=m.meshes[0].ratio),) and not classic.bearings
     f3 = LumpedTwin.from_machine(classic).modes().frequencies_hz[2]
     assert third.frequency_hz < f3 < 1.1 * twice
 
 
-def test_mujoco_paths_refuse_meshes_and_bearings(tmp_path, capsys):
-    import vproto
+def test_lumped_paths_take_meshes_and_bearings(capsys):
     from vproto.cli import main
-    from vproto.mujoco.build import build_spec
 
-    m = vproto.load("geared_compressor")
-    with pytest.raises(BuildError, match="lumped twin only so far; the MuJoCo build comes with issue 13"):
-        build_spec(m)
-    for argv in (["simulate", "geared_compressor", "--rpm", "1780", "--cycles", "1"],
-                 ["export-mjcf", "geared_compressor", "--out", str(tmp_path / "x")],
-                 ["modes", "geared_compressor", "--engine", "mujoco"],
-                 ["run", "geared_compressor", "--out", str(tmp_path / "r")]):
-        assert main(argv) != 0, argv
-        err = capsys.readouterr().err
-        assert "lumped twin only so far; the MuJoCo build comes with issue 13" in err, (argv, err)
     assert main(["modes", "geared_compressor"]) == 0
     out = capsys.readouterr().out
     assert "gear/y" in out and "pinion/y" in out

@@ -77,7 +77,7 @@ from __future__ import annotations
 import math
 import os
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping, Sequence
 
@@ -120,6 +120,7 @@ _COLORS = {
     "flywheel": (0.45, 0.47, 0.50, 1.0),
     "pulley": (0.30, 0.32, 0.36, 1.0),
     "gear": (0.72, 0.60, 0.30, 1.0),
+    "wheel": (0.72, 0.60, 0.30, 1.0),
     "ring": (0.12, 0.12, 0.12, 1.0),
     "rod": (0.35, 0.45, 0.60, 1.0),
     "piston": (0.80, 0.80, 0.82, 1.0),
@@ -202,6 +203,8 @@ class MujocoBuild:
     mesh_files: Mapping[str, str]  # mesh name -> STL file name (in the spec's assets)
     driver_joint: str | None = None  # the constant-speed driver's hinge (time-domain builds only)
     formulation: str = "relative"  # "relative" (nested twist hinges) or "absolute" (every node on the world)
+    bearing_joint: Mapping[str, str] = field(default_factory=dict)  # node -> its bearing's slide joint
+    mesh_tendon: Mapping[str, str] = field(default_factory=dict)  # mesh name -> its fixed tendon delta [m]
 
     def compile(self) -> mujoco.MjModel:
         """Compile the spec; MuJoCo's compile errors come back as :class:`BuildError`."""
@@ -230,6 +233,28 @@ class MujocoBuild:
                 A[i, model.jnt_dofadr[model.joint(self.node_joint[a]).id]] = 1.0
         return A
 
+    def _by_name(self, values: Mapping[str, float] | Sequence[float]) -> Mapping[str, float]:
+        """Values by coordinate name from a mapping, or from a sequence over the nodes (then, optionally,
+        the bearing translations ``<node>/y``: the lumped twin's coordinates)."""
+        if isinstance(values, Mapping):
+            return values
+        names = self.machine.node_names
+        values = list(values)
+        if len(values) == len(names) + len(self.machine.bearings):
+            names = names + tuple(br.coordinate for br in self.machine.bearings)
+        return dict(zip(names, values, strict=True))
+
+    def coordinate_map(self, model: mujoco.MjModel) -> np.ndarray:
+        """``A`` (n_coordinates × nv) over the lumped twin's coordinates: :meth:`node_map`'s node rows,
+        then one row per bearing translation ``<node>/y`` [m] (its slide)."""
+        A = self.node_map(model)
+        if not self.machine.bearings:
+            return A
+        Y = np.zeros((len(self.machine.bearings), model.nv))
+        for i, br in enumerate(self.machine.bearings):
+            Y[i, model.jnt_dofadr[model.joint(self.bearing_joint[br.at]).id]] = 1.0
+        return np.vstack([A, Y])
+
     def rigid_node_angles(self, crank_angle: float) -> dict[str, float]:
         """Absolute node angles of the rigid train turned by ``crank_angle`` [rad].
 
@@ -252,13 +277,14 @@ class MujocoBuild:
         the given angles satisfy them (see :meth:`rigid_node_angles`).
         """
         names = self.machine.node_names
-        if not isinstance(node_angles, Mapping):
-            node_angles = dict(zip(names, node_angles, strict=True))
+        node_angles = self._by_name(node_angles)
         q = model.qpos0.copy()
         for node in names:
             parent = self.node_parent[node]
             rel = node_angles[node] - (node_angles[parent] if parent is not None else 0.0)
             q[model.jnt_qposadr[model.joint(self.node_joint[node]).id]] = rel
+        for br in self.machine.bearings:
+            q[model.jnt_qposadr[model.joint(self.bearing_joint[br.at]).id]] = node_angles.get(br.coordinate, 0.0)
         for cyl in self.machine.cylinders:
             rod, piston, _ = _rod_and_piston(cyl, node_angles[cyl.at])
             q[model.jnt_qposadr[model.joint(self.cylinder_rod_joint[cyl.name]).id]] = rod
@@ -273,15 +299,14 @@ class MujocoBuild:
         (``ẋ = dx/dθ · θ̇``), so the velocity-level loop constraints hold.
         """
         names = self.machine.node_names
-        if not isinstance(node_angles, Mapping):
-            node_angles = dict(zip(names, node_angles, strict=True))
-        if not isinstance(node_speeds, Mapping):
-            node_speeds = dict(zip(names, node_speeds, strict=True))
+        node_angles, node_speeds = self._by_name(node_angles), self._by_name(node_speeds)
         v = np.zeros(model.nv)
         for node in names:
             parent = self.node_parent[node]
             rel = node_speeds[node] - (node_speeds[parent] if parent is not None else 0.0)
             v[model.jnt_dofadr[model.joint(self.node_joint[node]).id]] = rel
+        for br in self.machine.bearings:
+            v[model.jnt_dofadr[model.joint(self.bearing_joint[br.at]).id]] = node_speeds.get(br.coordinate, 0.0)
         for cyl in self.machine.cylinders:
             r, l, e = cyl.throw, cyl.rod_length, cyl.eccentricity
             tc = node_angles[cyl.at] - cyl.tdc_angle
@@ -419,8 +444,42 @@ def _layout(machine: Machine, parent: Mapping[str, str | None], tree_edge: Mappi
 
 
 
-MESH_NOT_BUILT = ("elastic meshes and bearings are in the lumped twin only so far; the MuJoCo build comes "
-                  "with issue 13 (use `vproto modes` / `vproto sweep`, the lumped engine)")
+DRIVELINE_NOT_BUILT = ("variators, clutches, planetary sets, the vehicle and the engine map are in the lumped "
+                       "twin only so far (issue 14): use `vproto modes` and vproto.lumped.parametric; the MuJoCo "
+                       "build comes with the CVT powertrain's time domain")
+
+
+def _mesh_wheels_in_contact(machine: Machine, pos: dict[str, np.ndarray], trees: list[list[str]]) -> None:
+    """Move the shaft line of each mesh's wheel ``b`` so that the pitch circles touch: ``b`` at ``a``'s
+    axial position, ``r_a + r_b`` beside it in +y (a line already moved by an earlier mesh stays)."""
+    tree_of = {n: k for k, order in enumerate(trees) for n in order}
+    placed = {tree_of[machine.meshes[0].between[0]]} if machine.meshes else set()
+    for me in machine.meshes:
+        (a, b), (ra, rb) = me.between, me.pitch_radius
+        if tree_of[b] in placed:
+            continue
+        shift = pos[a] + np.array([0.0, ra + rb, 0.0]) - pos[b]
+        for n in trees[tree_of[b]]:
+            pos[n] = pos[n] + shift
+        placed.add(tree_of[b])
+
+
+def _lines_of_action(machine: Machine, pos: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Direction of each bearing's slide: the way its pitch point moves for a positive turn, ``x × e``
+    (``e`` towards the partner wheel of its first mesh), so that ``+y`` presses the teeth together as
+    ``δ = r_a θ_a + r_b θ_b + y_a + y_b`` says; +z for a bearing node in no mesh."""
+    out: dict[str, np.ndarray] = {}
+    for br in machine.bearings:
+        axis = np.array([0.0, 0.0, 1.0])
+        me = next((m for m in machine.meshes if br.at in m.between), None)
+        if me is not None:
+            other = me.between[1 - me.between.index(br.at)]
+            e = pos[other] - pos[br.at]
+            e[0] = 0.0
+            if np.linalg.norm(e) > 0:
+                axis = np.cross([1.0, 0.0, 0.0], e / np.linalg.norm(e))
+        out[br.at] = np.where(np.abs(axis) < 1e-15, 0.0, axis)
+    return out
 
 
 def build_spec(
@@ -461,8 +520,8 @@ def build_spec(
     visuals : add the visual meshes (massless, contact-free geoms).  ``False`` builds the
         same dynamics without them (faster to build and compile; the linearisation uses it).
     """
-    if machine.meshes or machine.bearings:
-        raise BuildError(f"machine {machine.name!r}: {MESH_NOT_BUILT}")
+    if machine.has_driveline:
+        raise BuildError(f"machine {machine.name!r}: {DRIVELINE_NOT_BUILT}")
     key = str(integrator).lower()
     if key not in _INTEGRATORS:
         allowed = "'implicitfast', 'Euler', 'implicit' or 'RK4' ('discrete' adds numerical damping)"
@@ -473,6 +532,12 @@ def build_spec(
         resolved = resolve_formulation(formulation, key)
     except BuildError as err:
         raise BuildError(f"machine {machine.name!r}: {err}") from None
+    if machine.bearings:  # a shaft centre translates in its bearing: the wheel must not ride on another body
+        if formulation == "relative":
+            raise BuildError(f"machine {machine.name!r}: formulation: a machine with [[bearing]]s builds in the "
+                             "'absolute' formulation only (each wheel on its bearing slide, hinged to the world); "
+                             "got 'relative'")
+        resolved = "absolute"
     try:
         return _build(machine, float(timestep), key, meshdir, driver, motor_states, resolved == "absolute",
                       bool(visuals))
@@ -544,6 +609,7 @@ def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | No
                            f"damping k/(M*w_d) with M = {t.dynamic_magnifier:g}", kind="tuned_damper"))
     parent, tree_edge, loops, trees = _forest(machine, edges)
     pos = _layout(machine, parent, tree_edge, trees)
+    _mesh_wheels_in_contact(machine, pos, trees)
     if absolute_angles:  # every node its own root; every shaft closes a "loop" as a tendon
         parent = {n: None for n in parent}
         loops = edges
@@ -569,6 +635,9 @@ def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | No
     offsets = _meshes.cylinder_offsets(machine)
     ring_nodes = {t.name for t in machine.tuned_dampers}
 
+    bearing_of = {br.at: br for br in machine.bearings}
+    line_of_action = _lines_of_action(machine, pos)
+    bearing_joint: dict[str, str] = {}
     node_body: dict[str, str] = {}
     node_joint: dict[str, str] = {}
     bodies: dict[str, mujoco.MjsBody] = {}
@@ -590,6 +659,17 @@ def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | No
             body.inertia = [J, size.transverse_inertia, size.transverse_inertia]
             bodies[n] = body
             node_body[n] = n
+            if n in bearing_of:  # the slide first: the hinge turns about the translated centre
+                br = bearing_of[n]
+                body.mass = br.mass  # the translating mass (the slide's inertia)
+                body.info += f"; on its bearing: {br.mass:.6g} kg translating"
+                slide = body.add_joint(name=f"{n}/slide", type=mujoco.mjtJoint.mjJNT_SLIDE,
+                                       axis=list(line_of_action[n]),
+                                       info=f"bearing at {n!r}: shaft-centre translation {br.coordinate!r} along the "
+                                            f"line of action, stiffness {br.stiffness:g} N/m, damping {br.damping:g} N*s/m")
+                slide.stiffness[0] = br.stiffness
+                slide.damping[0] = br.damping
+                bearing_joint[n] = slide.name
             jname = f"{n}/hinge"
             joint = body.add_joint(name=jname, type=mujoco.mjtJoint.mjJNT_HINGE, axis=[1.0, 0.0, 0.0])
             if p is None:
@@ -675,6 +755,26 @@ def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | No
         eq.data[:5] = [0.0, g.ratio, 0.0, 0.0, 0.0]  # polycoef: b − b0 = ratio·(a − a0); rest stays default
         gear_equality[g.name] = name
 
+    mesh_tendon: dict[str, str] = {}
+    for me in machine.meshes:  # delta = r_a angle(a) + r_b angle(b) + y_a + y_b; the kernel applies the law
+        coefs: dict[str, float] = {}
+        for node, r in zip(me.between, me.pitch_radius):
+            for j, v in absolute(node).items():
+                coefs[j] = coefs.get(j, 0.0) + r * v
+            if node in bearing_joint:
+                coefs[bearing_joint[node]] = coefs.get(bearing_joint[node], 0.0) + 1.0
+        (a, ra), (b, rb) = zip(me.between, me.pitch_radius)
+        t = spec.add_tendon(name=f"{a}-{b}/mesh",
+                            info=f"{me.name}: delta = {ra:g} angle({a}) + {rb:g} angle({b}) + y({a}) + y({b}) [m], "
+                                 f"teeth pressed together for delta > backlash/2 = {me.backlash / 2:g} m; no stiffness "
+                                 f"here: the time-domain kernel applies the tooth law (k = {me.stiffness:g} N/m, "
+                                 f"c = {me.damping:g} N*s/m, pitch error {me.pitch_error:g} m at order "
+                                 f"{me.pitch_error_order:g})")
+        for j, coef in coefs.items():
+            if coef:
+                t.wrap_joint(j, coef)
+        mesh_tendon[me.name] = t.name
+
     rod_body: dict[str, str] = {}
     rod_joint: dict[str, str] = {}
     piston_body: dict[str, str] = {}
@@ -713,6 +813,7 @@ def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | No
         cylinder_rod_body=rod_body, cylinder_rod_joint=rod_joint, cylinder_piston_body=piston_body,
         cylinder_piston_joint=piston_joint, cylinder_equality=cyl_eq, mesh_files=mesh_files,
         driver_joint=driver_joint, formulation="absolute" if absolute_angles else "relative",
+        bearing_joint=bearing_joint, mesh_tendon=mesh_tendon,
     )
 
 
@@ -987,6 +1088,20 @@ def _readme(build: MujocoBuild, model: mujoco.MjModel) -> str:
             wraps = ", ".join(f"{model.joint(int(model.wrap_objid[k])).name} ({model.wrap_prm[k]:g})"
                               for k in range(adr, adr + num))
             out.append(f"| `{t.name}` | {float(model.tendon_stiffness[i]):.6g} | {float(model.tendon_damping[i]):.6g} | {wraps} |")
+    if mc.bearings or mc.meshes:
+        out += ["", "## Bearings and elastic meshes", "",
+                "A wheel on a `[[bearing]]` has two joints: `<node>/slide` along the line of action (the bearing's",
+                "stiffness and damping, the body's mass the translating mass), then `<node>/hinge`. Each `[[mesh]]` is",
+                "the fixed tendon `<a>-<b>/mesh`, `delta = r_a angle(a) + r_b angle(b) + y(a) + y(b)` [m], with no",
+                "stiffness in this file: **the tooth force is applied by vproto's time-domain kernel**",
+                "(`vproto.sim.elements.mesh`: dead band, oil damping that never pulls, pitch error). Loaded alone,",
+                "this MJCF has the wheels uncoupled; add your own law on the tendon's length to couple them.", "",
+                "| mesh | tendon | r_a, r_b [m] | k [N/m] | c [N s/m] | backlash [m] | pitch error [m] (order) |",
+                "|---|---|---|---|---|---|---|"]
+        for me in mc.meshes:
+            out.append(f"| {me.name} | `{build.mesh_tendon[me.name]}` | {me.pitch_radius[0]:g}, {me.pitch_radius[1]:g} | "
+                       f"{me.stiffness:.6g} | {me.damping:.6g} | {me.backlash:g} | {me.pitch_error:g} "
+                       f"({me.pitch_error_order:g}) |")
     if mc.gears:
         out += ["", "## Gears", "", "| equality | constraint |", "|---|---|"]
         for g in mc.gears:

@@ -34,8 +34,14 @@ nodes at ratio·θ (:meth:`~vproto.mujoco.build.MujocoBuild.rigid_node_angles`);
 each cylinder sees its own throw's angle.  The lumped twin evaluates every
 cylinder at θ, which is the same whenever the throws are not behind a gear.
 
+Elastic ``[[mesh]]``es are force laws of the time-domain kernel, not passive elements: the
+linearisation takes them **in contact** (the dead band closed), ``k gᵀg`` and ``c gᵀg`` with ``g``
+the wrap coefficients of the mesh's fixed tendon ``δ`` (:func:`mesh_jacobian`); the bearing
+slides are coordinates like the node angles.
+
 The null-space basis is changed so that the reduced coordinates are the
-absolute angles of the independent nodes of :func:`vproto.lumped.twin.gear_transform`;
+absolute angles of the independent nodes of :func:`vproto.lumped.twin.gear_transform`
+(then the bearing translations, :func:`vproto.lumped.twin.coordinate_transform`);
 the reduced matrices are then directly comparable with the lumped twin's
 ``Jr``, ``Kr``, ``Cr`` and the shapes map onto node names through the same
 transform ``T``.
@@ -51,12 +57,13 @@ import scipy.linalg
 import scipy.sparse
 
 from vproto.errors import BuildError, UsageError
-from vproto.lumped.twin import gear_transform
+from vproto.lumped.twin import coordinate_transform
 from vproto.model.machine import Machine
 from vproto.lumped.modes import ModalResult, modal_analysis
 from vproto.mujoco.build import MujocoBuild, build_spec
 
-__all__ = ["Linearization", "linearize", "linearize_build", "mujoco_modes", "passive_matrices", "CYCLE_ANGLES"]
+__all__ = ["Linearization", "linearize", "linearize_build", "mujoco_modes", "passive_matrices", "mesh_jacobian",
+           "CYCLE_ANGLES"]
 
 CYCLE_ANGLES = 36  # crank angles averaged for the cycle-mean inertia
 _FD_STEP = 1e-6  # [rad] or [m]; exact for the linear passive elements, any step works
@@ -163,9 +170,11 @@ class _Prepared:
 
 def _prepare(build: MujocoBuild, model: mujoco.MjModel) -> _Prepared:
     m = _dense_copy(model)
-    T, coords = gear_transform(build.machine)
-    A = build.node_map(m)
-    node_dofs = np.array([m.jnt_dofadr[m.joint(build.node_joint[n]).id] for n in build.machine.node_names], int)
+    T, coords = coordinate_transform(build.machine)
+    A = build.coordinate_map(m)
+    joints = [build.node_joint[n] for n in build.machine.node_names] + \
+        [build.bearing_joint[b.at] for b in build.machine.bearings]
+    node_dofs = np.array([m.jnt_dofadr[m.joint(j).id] for j in joints], int)
     An = A[:, node_dofs]
     rows = T if np.array_equal(An, np.eye(len(node_dofs))) else np.linalg.solve(An, T)
     return _Prepared(m=m, d=mujoco.MjData(m), node_dofs=node_dofs, rest=np.setdiff1d(np.arange(m.nv), node_dofs),
@@ -196,6 +205,25 @@ def _constrained_basis(build: MujocoBuild, p: _Prepared, Jeq: np.ndarray) -> np.
             raise BuildError(f"machine {name!r}: the constraint null space does not map onto the "
                              "independent node angles (inconsistent gear loop?)")
     return B
+
+
+def mesh_jacobian(build: MujocoBuild, model: mujoco.MjModel, mesh: str) -> np.ndarray:
+    """``∂δ/∂qpos`` (nv) of a mesh: its fixed tendon's wrap coefficients (``δ = r_a θ_a + r_b θ_b + y_a + y_b``)."""
+    t = model.tendon(build.mesh_tendon[mesh]).id
+    g = np.zeros(model.nv)
+    for w in range(model.tendon_adr[t], model.tendon_adr[t] + model.tendon_num[t]):
+        g[model.jnt_dofadr[model.wrap_objid[w]]] += model.wrap_prm[w]
+    return g
+
+
+def _meshes_in_contact(build: MujocoBuild, model: mujoco.MjModel, basis: np.ndarray, what: str) -> np.ndarray:
+    """``Σ k Bᵀ g gᵀ B`` (``what="stiffness"``) or ``Σ c Bᵀ g gᵀ B``: the kernel's tooth law with the teeth
+    in contact, linear in δ (tests compare it with the kernel's force Jacobian)."""
+    out = np.zeros((basis.shape[1], basis.shape[1]))
+    for me in build.machine.meshes:
+        gr = basis.T @ mesh_jacobian(build, model, me.name)
+        out += getattr(me, what) * np.outer(gr, gr)
+    return out
 
 
 def _reduce(basis: scipy.sparse.csr_array, X) -> np.ndarray:
@@ -247,9 +275,13 @@ def _linearize(build: MujocoBuild, model: mujoco.MjModel | None = None, *, crank
     else:
         Ks, Cs = passive_matrices(m)
         Kr, Cr = _reduce(Bs, Ks), _reduce(Bs, Cs)
+    if passive is None and build.mesh_tendon:
+        Kr = Kr + _meshes_in_contact(build, m, basis, "stiffness")
+        Cr = Cr + _meshes_in_contact(build, m, basis, "damping")
     Ms = scipy.sparse.csr_array(Mfull) if np.count_nonzero(Mfull) < 0.2 * Mfull.size else Mfull
     return Linearization(M=_reduce(Bs, Ms), K=Kr, C=Cr, transform=T, basis=basis,
-                         coordinates=coords, node_names=build.machine.node_names,
+                         coordinates=coords,
+                         node_names=build.machine.node_names + tuple(b.coordinate for b in build.machine.bearings),
                          crank_angle=float(crank_angle), constraint_violation=violation)
 
 

@@ -4,6 +4,7 @@ Every mesh is built with trimesh in the local frame of the MuJoCo body that
 carries it (shaft axis = local x) and written as binary STL.  Sizes come from
 the machine description only, so the output is deterministic:
 
+* wheels of a ``[[mesh]]``: a spur wheel at its pitch radius (:func:`wheel_size`, :func:`teeth_counts`);
 * disks (flywheel, nose pulley, gears, plain inertias): a steel disk
   (:data:`STEEL_DENSITY`) of thickness ``R/2`` whose polar inertia equals the
   node's inertia, ``J = ρ π R⁴ h / 2`` → ``R = (4 J / (ρ π))^(1/5)``;
@@ -80,24 +81,49 @@ def ring_size(inertia: float, inner_radius: float) -> DiskSize:
 
 
 def node_size(machine: Machine, node: str) -> DiskSize:
-    """Equivalent steel part of a node: a disk, or for a tuned-damper ring an annulus around its hub's disk."""
+    """Equivalent steel part of a node: a disk, for a tuned-damper ring an annulus around its hub's disk,
+    for a wheel of a ``[[mesh]]`` a disk of its pitch radius (see :func:`wheel_size`)."""
     for t in machine.tuned_dampers:
         if t.name == node:
             return ring_size(t.ring_inertia, 1.05 * disk_size(machine.inertia_of(t.at)).radius)
+    r = pitch_radius(machine, node)
+    if r is not None:
+        return wheel_size(machine.inertia_of(node), r)
     return disk_size(machine.inertia_of(node))
 
 
+def pitch_radius(machine: Machine, node: str) -> float | None:
+    """The pitch radius [m] of ``node`` in its first ``[[mesh]]``, None if it is in none."""
+    for me in machine.meshes:
+        if node in me.between:
+            return me.pitch_radius[me.between.index(node)]
+    return None
+
+
+def wheel_size(inertia: float, radius: float) -> DiskSize:
+    """A toothed wheel drawn at its pitch radius, face width ``radius / 2`` (at least 40 mm); the mass is
+    the node's inertia over ``radius² / 2`` (what matters of it is only drawn: the hinge carries ``J``)."""
+    thickness = max(0.5 * radius, 0.04)
+    mass = 2.0 * inertia / radius**2
+    return DiskSize(radius=radius, thickness=thickness, mass=mass,
+                    transverse_inertia=inertia / 2.0 + mass * thickness**2 / 12.0)
+
+
 def node_kinds(machine: Machine) -> dict[str, str]:
-    """What each node looks like: ``throw``, ``ring``, ``gear``, ``pulley``, ``flywheel`` or ``disk``."""
+    """What each node looks like: ``throw``, ``ring``, ``wheel`` (of a ``[[mesh]]``), ``gear``, ``pulley``,
+    ``flywheel`` or ``disk``."""
     throws = {c.at for c in machine.cylinders}
     rings = {t.name for t in machine.tuned_dampers}
     gears = {n for g in machine.gears for n in g.between}
+    wheels = {n for me in machine.meshes for n in me.between}
     kinds: dict[str, str] = {}
     for name in machine.node_names:
         if name in throws:
             kinds[name] = "throw"
         elif name in rings:
             kinds[name] = "ring"
+        elif name in wheels:
+            kinds[name] = "wheel"
         elif name in gears:
             kinds[name] = "gear"
         elif name == machine.nose:
@@ -119,7 +145,9 @@ def node_width(machine: Machine, node: str) -> float:
     cyls = [c for c in machine.cylinders if c.at == node]
     if cyls:
         return sum(cylinder_pitch(c) for c in cyls)
-    return disk_size(machine.inertia_of(node)).thickness
+    r = pitch_radius(machine, node)
+    return wheel_size(machine.inertia_of(node), r).thickness if r is not None else \
+        disk_size(machine.inertia_of(node)).thickness
 
 
 def cylinder_offsets(machine: Machine) -> dict[str, float]:
@@ -214,6 +242,41 @@ def _disk_mesh(size: DiskSize, kind: str) -> trimesh.Trimesh:
     return _revolve_x([(rb, -0.5 * h), (R, -0.5 * h), (R, 0.5 * h), (rb, 0.5 * h)])
 
 
+def teeth_counts(machine: Machine) -> dict[str, int]:
+    """Tooth count of each ``[[mesh]]`` wheel as drawn: one module per mesh, 20 teeth on its smaller wheel
+    (at least 12 on any), so meshing wheels have the same tooth pitch (first mesh of a node wins)."""
+    return {node: z for node, (z, _) in wheel_teeth(machine).items()}
+
+
+def wheel_teeth(machine: Machine) -> dict[str, tuple[int, float]]:
+    """Per ``[[mesh]]`` wheel: its tooth count (:func:`teeth_counts`) and the angle about x [rad] of its first
+    tooth's centre, phased so the wheels mesh where :mod:`vproto.mujoco.build` lays them (``b`` beside
+    ``a`` in +y): a gap of ``a`` faces +y (angle −π/2 from +z), a tooth of ``b`` faces −y (+π/2)."""
+    out: dict[str, tuple[int, float]] = {}
+    for me in machine.meshes:
+        module = 2.0 * min(me.pitch_radius) / 20.0
+        for side, (node, r) in enumerate(zip(me.between, me.pitch_radius)):
+            z = max(12, round(2.0 * r / module))
+            out.setdefault(node, (z, -0.5 * math.pi + math.pi / z if side == 0 else 0.5 * math.pi))
+    return out
+
+
+def _wheel_mesh(size: DiskSize, teeth: int, first: float = 0.0) -> trimesh.Trimesh:
+    """A spur wheel: the rim to the root circle and ``teeth`` block teeth to the tip circle (module
+    ``m = 2 R / z``: addendum ``m``, dedendum ``1.25 m``), the first centred at angle ``first`` about x."""
+    R, h = size.radius, size.thickness
+    m = 2.0 * R / teeth
+    root, tip = R - 1.25 * m, R + m
+    body = _revolve_x([(0.15 * R, -0.5 * h), (root + 0.05 * m, -0.5 * h), (root + 0.05 * m, 0.5 * h),
+                       (0.15 * R, 0.5 * h)])
+    width = 0.5 * math.pi * m  # half the circular pitch
+    parts = [body]
+    for k in range(teeth):
+        parts.append(_box((h, width, tip - root), (0.0, 0.0, 0.5 * (root + tip)),
+                          angle_x=first + 2.0 * math.pi * k / teeth))
+    return _join(parts)
+
+
 def _ring_mesh(size: DiskSize) -> trimesh.Trimesh:
     ri, ro, h = size.inner_radius, size.radius, size.thickness
     return _revolve_x([(ri, -0.5 * h), (ro, -0.5 * h), (ro, 0.5 * h), (ri, 0.5 * h)])
@@ -264,12 +327,15 @@ def build_meshes(machine: Machine) -> dict[str, trimesh.Trimesh]:
     """
     kinds = node_kinds(machine)
     offsets = cylinder_offsets(machine)
+    teeth = wheel_teeth(machine)
     out: dict[str, trimesh.Trimesh] = {}
     for node, kind in kinds.items():
         if kind == "throw":
             mesh = _throw_mesh(machine, node, offsets)
         elif kind == "ring":
             mesh = _ring_mesh(node_size(machine, node))
+        elif kind == "wheel":
+            mesh = _wheel_mesh(node_size(machine, node), *teeth[node])
         else:
             mesh = _disk_mesh(node_size(machine, node), kind)
         out[f"{node}_{kind}"] = mesh

@@ -18,14 +18,16 @@ from vproto.assets import DEFAULT_MODELS, example_model
 from vproto.model.files import load_machine
 from vproto.mujoco.build import export_mjcf
 
-__all__ = ["regenerate"]
+__all__ = ["regenerate", "SHIPPED"]
+
+SHIPPED = (*DEFAULT_MODELS, "geared_compressor.toml")  # crank trains and the geared set (wheels on bearing slides)
 
 
 def regenerate(root: str | Path) -> list[Path]:
     """Write the shipped assets under ``root``; returns the folders written."""
     root = Path(root)
     written = []
-    for name in DEFAULT_MODELS:
+    for name in SHIPPED:
         machine = load_machine(example_model(name))
         meshes = root / "meshes" / machine.name
         written.append(export_mjcf(machine, root / "mjcf" / machine.name, meshdir=meshes).parent)

@@ -95,13 +95,27 @@ def run_report(models: Sequence[str | Path] | None, out: Path, *, progress: bool
                                      "each model gets a folder and a block of summary.json by its name",
                              given=m.name)
         seen[m.name] = p
-        if m.meshes or m.bearings:  # the run's MuJoCo modes and scenarios need the MuJoCo build
+    for p, m in zip(paths, machines):
+        if m.has_driveline:  # its MuJoCo modes and time domain are not built yet
             from vproto.errors import ModelError
-            from vproto.mujoco.build import MESH_NOT_BUILT
+            from vproto.mujoco.build import DRIVELINE_NOT_BUILT
 
-            raise ModelError(file=str(p), element="[[mesh]]" if m.meshes else "[[bearing]]", field=None,
-                             allowed=f"a machine `vproto run` can build in MuJoCo: {MESH_NOT_BUILT}",
-                             given=f"<{len(m.meshes)} meshes, {len(m.bearings)} bearings>")
+            raise ModelError(file=str(p), element="model file", field=None,
+                             allowed=f"a machine `vproto run` can build in MuJoCo: {DRIVELINE_NOT_BUILT}",
+                             given="<a CVT driveline>")
+    geared = [m for m in machines if m.gear_set is not None]
+    if geared:  # a geared set has its own studies and report
+        if len(machines) != 1:
+            from vproto.errors import ModelError
+
+            raise ModelError(file=geared[0].source, element="command line", field="models",
+                             allowed="one geared-set model ([gear_set]) per `vproto run` (it has its own report)",
+                             given=[str(p) for p in paths])
+        from vproto.output.geared_report import geared_report
+
+        out = output_folder(out, option="out")
+        geared_report(machines[0], out, progress=progress)
+        return out
     out = output_folder(out, option="out")
     manifest = ReportManifest(out, command="vproto run", inputs={"models": [
         {"name": m.name, "file": str(p), "sha256": file_sha256(p), "folder": safe_name(m.name)}

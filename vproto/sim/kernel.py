@@ -116,7 +116,10 @@ def _compiled():
         nodes = carray(voidptr(c[9]), (c[10],), dtype=np.int64)
         for k in range(qfrc.size):
             qfrc[k] = 0.0
-        s = State(nodes, qpos, qvel, qfrc, act, dact, qpos[c[11]], qvel[c[11]])
+        t = 0.0
+        if c[12] != 0:
+            t = carray(voidptr(c[12]), (1,), dtype=np.float64)[0]
+        s = State(nodes, qpos, qvel, qfrc, act, dact, qpos[c[11]], qvel[c[11]], t)
         forces(c, s)
         return s
 

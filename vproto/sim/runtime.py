@@ -43,7 +43,9 @@ from vproto.sim.elements.cylinder import TABLE_POINTS, GasPressure, run_tables
 from vproto.sim.elements.excitation import HarmonicExcitation
 from vproto.sim.elements.governor import SpeedGovernor
 from vproto.sim.elements.hold import MeanSpeedHold
+from vproto.sim.elements.drive_torque import DriveTorque
 from vproto.sim.elements.load import LoadTorque
+from vproto.sim.elements.mesh import GearMeshes
 from vproto.sim.elements.motor import InductionMotor
 from vproto.sim.elements.reference_damping import ReferenceDamping
 from vproto.sim.kernel import KernelPlan
@@ -84,7 +86,8 @@ class SimConfig:
     rpm_end: float | None = None
     ramp_time: float | None = None
     misfire: tuple[str, ...] = ()
-    start: str = "periodic"  # "periodic": linear steady state; "rigid": all nodes at speed, no twist; "rest"
+    start: str = "periodic"  # "periodic": linear steady state; "static": its static twist only (no
+    # oscillation: the response builds up); "rigid": all nodes at speed, no twist; "rest"
     stop_below_rpm: float | None = None  # end the run early once the first node turns slower [rev/min]
     check_timestep: bool = True
     max_residual: float = 5e-4  # largest loop-closure violation [m] before the run is stopped
@@ -114,8 +117,8 @@ class SimConfig:
             raise bad("ramp_time", "a ramp time from 0 to 1e6 s", self.ramp_time)
         if self.rpm_end is not None and not (math.isfinite(self.rpm_end) and 0 < self.rpm_end <= MAX_RPM):
             raise bad("rpm_end", f"an end speed from 0 to {MAX_RPM:g} rev/min", self.rpm_end)
-        if self.start not in ("periodic", "rigid", "rest"):
-            raise bad("start", "'periodic', 'rigid' or 'rest'", self.start)
+        if self.start not in ("periodic", "static", "rigid", "rest"):
+            raise bad("start", "'periodic', 'static', 'rigid' or 'rest'", self.start)
         if self.samples_per_cycle < 24:
             raise bad("samples_per_cycle", "at least 24", self.samples_per_cycle)
         if self.formulation not in ("auto", "relative", "absolute"):
@@ -159,6 +162,8 @@ def default_controllers(machine: Machine, config: SimConfig) -> list:
     loads = [LoadTorque(at=ld.at, constant=ld.constant, linear=ld.linear, quadratic=ld.quadratic)
              for ld in machine.loads]
     common = [GasPressure(misfire=tuple(config.misfire)), ReferenceDamping(), HarmonicExcitation(), *loads]
+    if machine.meshes:
+        common.append(GearMeshes())
     if machine.governor is not None:
         return common + [SpeedGovernor(machine.governor)]
     if config.rpm_end is None and config.rpm > 0:
@@ -306,40 +311,47 @@ def initial_state(machine: Machine, rpm: float, gov: Governor | None, how: str,
     """Node angles and speeds at t = 0 (θ_ref = 0, Ω_ref = Ω).
 
     ``periodic``: the linear periodic steady state at ``rpm`` (the sweep's
-    phasors of every excited order) plus the static twist under the mean
+    phasors of every excited order; :func:`simulate` adds the meshes' pitch-error
+    response) plus the static twist under the mean
     torque (:func:`mean_torques`) held by the governor's spring, or — with
     ``balance_at`` (the mean-speed hold's node, or a motor) — balanced by the
     torque on that node that cancels it on the rigid train (and its reaction on
     the motor's ``stator_at`` frame); the static twist then leaves the crank
     (the first node) at angle 0.  So only what the linear twin leaves out has
-    to settle.
+    to settle.  Torques that balance on the rigid train (prescribed drives and
+    loads) deflect it without a balancing node (:func:`_balanced_static`).
+    ``static``: the static twist only, no periodic part (the response builds up).
     """
     from vproto.lumped.excitation import excited_orders
     from vproto.lumped.twin import LumpedTwin
     from vproto.lumped.sweep import sweep
 
     twin = LumpedTwin.cached(machine)
-    n = len(twin.node_names)
+    n = len(twin.node_names)  # the nodes, then the bearing translations
     omega = rpm_to_rad_s(rpm)
     T = twin.transform
-    u = rigid_motion(machine)
+    u = twin.rigid_motion
     angles = np.zeros(n)
     speeds = omega * u  # geared nodes turn at their ratio
     if how in ("rigid", "rest"):
         return angles, speeds
-    orders = excited_orders(machine)
+    orders = excited_orders(machine) if how == "periodic" else ()
     if orders:
         res = sweep(machine, [rpm], twin=twin)
         X = res.response[0]  # (n_orders, n_nodes)
         w = omega * np.asarray(res.orders)
         angles = angles + X.real.sum(axis=0)
         speeds = speeds + (1j * w[:, None] * X).real.sum(axis=0)
-    mean = mean_torques(machine, rpm)
+    mean = np.zeros(n)
+    mean[:len(machine.node_names)] = mean_torques(machine, rpm)
     if extra_mean is not None:
-        mean = mean + extra_mean
+        mean[:len(extra_mean)] += extra_mean
     if not np.any(mean):
         return angles, speeds
     K = twin.K.copy()
+    if balance_at is None and gov is None and abs(float(u @ mean)) <= 1e-9 * float(np.abs(u) @ np.abs(mean)):
+        static = _balanced_static(twin, mean)  # the torques balance on the rigid train: it turns freely
+        return angles + static, speeds
     if balance_at is not None:
         b = twin.node_names.index(balance_at)
         torque = -float(u @ mean) / u[b]
@@ -356,6 +368,50 @@ def initial_state(machine: Machine, rpm: float, gov: Governor | None, how: str,
     else:
         return angles, speeds
     return angles + static, speeds
+
+
+def pitch_error_start(machine: Machine, rpm: float) -> tuple[np.ndarray, np.ndarray]:
+    """The linear periodic response to the meshes' pitch errors ``E sin(n f_a θ_ref)`` at driver speed
+    ``rpm`` at t = 0 (θ_ref = 0): angles and speeds on the twin's coordinates (teeth in contact)."""
+    from vproto.lumped.geared import pitch_error_response
+    from vproto.lumped.twin import LumpedTwin
+
+    twin = LumpedTwin.cached(machine)
+    u = rigid_motion(machine)
+    n = len(twin.node_names)
+    angles, speeds = np.zeros(n), np.zeros(n)
+    for i, me in enumerate(machine.meshes):
+        w = me.pitch_error_order * u[machine.node_names.index(me.between[0])] * rpm_to_rad_s(rpm)
+        if not me.pitch_error or w == 0.0:
+            continue
+        X = math.copysign(1.0, w) * pitch_error_response(machine, [abs(w) / (2 * math.pi)], meshes=[i], twin=twin)[0]
+        angles += X.real
+        speeds += (1j * abs(w) * X).real
+    return angles, speeds
+
+
+def _balanced_static(twin, mean: np.ndarray) -> np.ndarray:
+    """The static deflection under balanced torques ``mean`` (on the twin's coordinates), the first node
+    at angle 0; each ``[[mesh]]`` in contact on the loaded flanks, its dead band closed: its law there is
+    ``k (δ ∓ b/2)``, the linear twin's ``k δ`` with the offset force ``± k b/2`` along its gradient."""
+    from vproto.lumped.twin import mesh_gradients
+
+    T, u = twin.transform, twin.rigid_motion
+    Kr = T.T @ twin.K @ T
+
+    def solve(f: np.ndarray) -> np.ndarray:
+        x = T @ np.linalg.lstsq(Kr, T.T @ f, rcond=None)[0]
+        return x - u * x[0]
+
+    static = solve(mean)
+    meshes = twin.machine.meshes
+    if meshes:
+        grads = mesh_gradients(twin.machine, {c: i for i, c in enumerate(twin.node_names)})
+        offset = np.zeros_like(mean)
+        for me, g in zip(meshes, grads):
+            offset += math.copysign(0.5 * me.backlash * me.stiffness, float(g @ static)) * g
+        static = solve(mean + offset)
+    return static
 
 
 # ---------------------------------------------------------------- probes
@@ -387,6 +443,8 @@ def _probes(machine: Machine, build, model, qpos: np.ndarray, qvel: np.ndarray,
         add(label("shaft", s.name, "twist"), "rad", tw)
         add(label("shaft", s.name, "torque"), "N*m", s.stiffness * tw + s.damping * (omega[:, a] - omega[:, b]))
     drv = int(model.jnt_dofadr[model.joint(build.driver_joint).id])
+    if machine.bearings or machine.meshes:
+        _mesh_probes(machine, build, model, qpos, qvel, theta, omega, drv, add)
     add(label("driver", "driver", "angle"), "rad", qpos[:, drv])
     add(label("driver", "driver", "speed"), "rad/s", qvel[:, drv])
     f = rigid_motion(machine)
@@ -425,6 +483,32 @@ def _probes(machine: Machine, build, model, qpos: np.ndarray, qvel: np.ndarray,
                                            for g in machine.gears], axis=1)), axis=1)
         add("constraint/gear/residual", "rad", gear_res)
     return np.stack(cols, axis=1), labels, units
+
+
+def _mesh_probes(machine: Machine, build, model, qpos, qvel, theta, omega, drv: int, add) -> None:
+    """Bearing translations ``bearing/<node>/y`` [m] and, per mesh, ``mesh/<a>-<b>/delta`` (δ with the
+    pitch error, [m]) and ``mesh/<a>-<b>/force`` (the tooth force of the law the kernel applies, [N])."""
+    from vproto.controllers.gear_mesh import mesh_force
+
+    idx = {n: i for i, n in enumerate(machine.node_names)}
+    y, yd = {}, {}
+    for br in machine.bearings:
+        j = int(model.jnt_dofadr[model.joint(build.bearing_joint[br.at]).id])
+        y[br.at], yd[br.at] = qpos[:, j], qvel[:, j]
+        add(label("bearing", br.at, "y"), "m", y[br.at])
+    f = rigid_motion(machine)
+    for me in machine.meshes:
+        (a, b), (ra, rb) = me.between, me.pitch_radius
+        phase = me.pitch_error_order * f[idx[a]] * qpos[:, drv]
+        delta = ra * theta[:, idx[a]] + rb * theta[:, idx[b]] + me.pitch_error * np.sin(phase)
+        rate = ra * omega[:, idx[a]] + rb * omega[:, idx[b]] + \
+            me.pitch_error * me.pitch_error_order * f[idx[a]] * qvel[:, drv] * np.cos(phase)
+        for n in (a, b):
+            if n in y:
+                delta, rate = delta + y[n], rate + yd[n]
+        force = np.array([mesh_force(x, v, me.stiffness, me.damping, me.backlash) for x, v in zip(delta, rate)])
+        add(label("mesh", f"{a}-{b}", "delta"), "m", delta)
+        add(label("mesh", f"{a}-{b}", "force"), "N", force)
 
 
 # ---------------------------------------------------------------- the loop
@@ -508,8 +592,17 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
 
         cb_exc, cb_mean = rigid_harmonics(callbacks, as_run, config.rpm)
         as_run = replace(as_run, excitations=as_run.excitations + cb_exc)
+    drives = [c for c in controllers if isinstance(c, DriveTorque) and c.steady]
+    static_mean = cb_mean
+    if drives:  # their steady torques deflect the train at the start like the mean torques
+        static_mean = np.zeros(len(machine.node_names)) if cb_mean is None else np.array(cb_mean, float)
+        for c in drives:
+            static_mean[machine.node_names.index(c.at)] += c.steady
     angles, speeds = initial_state(as_run, config.rpm, governor, config.start, balance,
-                                    motor.stator if motor is not None else None, cb_mean)
+                                    motor.stator if motor is not None else None, static_mean)
+    if config.start == "periodic" and any(isinstance(c, GearMeshes) and c.pitch_error for c in controllers):
+        da, ds = pitch_error_start(machine, config.rpm)
+        angles, speeds = angles + da, speeds + ds
     data.qpos[:] = build.qpos(model, angles)
     data.qvel[:] = build.qvel(model, angles, speeds)
     drv = int(model.jnt_dofadr[model.joint(build.driver_joint).id])
@@ -673,8 +766,9 @@ class _HoldLoop:
         from vproto.lumped.twin import LumpedTwin
 
         twin = LumpedTwin.cached(machine)
-        u = rigid_motion(machine)
+        u = twin.rigid_motion  # on the twin's coordinates (bearing translations at rest)
         self.kp, self.ki = hold_gains(float(twin.J @ u**2), float(u @ twin.C @ u), cycle_time)
+        u = rigid_motion(machine)
         self.u_at = float(u[machine.node_names.index(at)])
         mean = mean_torques(machine, rpm) + (0.0 if extra_mean is None else extra_mean)
         self.feed_forward = -float(u @ mean) / self.u_at

@@ -40,14 +40,15 @@ from vproto.controllers._jit import njit
 
 __all__ = ["KINDS", "State", "RunDescription", "CONTROLLERS", "node_angle", "node_speed", "add_torque", "table"]
 
-State = namedtuple("State", "nodes qpos qvel qfrc act dact th_ref w_ref")
+State = namedtuple("State", "nodes qpos qvel qfrc act dact th_ref w_ref t")
 State.__doc__ = """What a force law sees at one evaluation of the dynamics.
 
 ``nodes``: the node → dof map (int64, CSR in one array: node ``n``'s dofs are ``nodes[j]`` for ``j``
 in ``range(nodes[n], nodes[n + 1])``; a node's angle is the sum of its ancestors' hinges);
 ``qpos``, ``qvel``, ``qfrc`` (``qfrc_applied``, zeroed before the first kind); ``act`` the actuator
 activations and ``dact`` their derivatives (written by a kind with states, returned by ``mjcb_act_dyn``);
-``th_ref``, ``w_ref`` the constant-speed driver's angle [rad] and speed [rad/s] (the mean-speed reference).
+``th_ref``, ``w_ref`` the constant-speed driver's angle [rad] and speed [rad/s] (the mean-speed reference);
+``t`` the simulation time [s] (0 where there is none: :func:`vproto.sim.kernel.kernel_torques`).
 """
 
 
@@ -123,8 +124,8 @@ def add_torque(s, n, t):
 
 
 from vproto.sim.elements import (  # noqa: E402  (the kinds use the helpers above)
-    cylinder, excitation, governor, hold, load, motor, ramp, reference_damping,
+    cylinder, drive_torque, excitation, governor, hold, load, mesh, motor, ramp, reference_damping,
 )
 
-KINDS = (ramp, governor, hold, reference_damping, excitation, cylinder, load, motor)
+KINDS = (ramp, governor, hold, reference_damping, excitation, cylinder, load, motor, mesh, drive_torque)
 CONTROLLERS = tuple(k.CONTROLLER for k in KINDS if getattr(k, "CONTROLLER", None) is not None)
