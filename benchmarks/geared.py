@@ -23,7 +23,6 @@ import argparse
 import json
 import statistics
 import sys
-import time
 from pathlib import Path
 
 try:
@@ -33,10 +32,11 @@ except ImportError:  # a source checkout: the repository root is the parent of b
 
 import mujoco
 
+from _overhead import kernel_overhead  # noqa: E402  (benchmarks/ is the script's folder)
+
 from vproto.model.files import load_machine
 from vproto.assets import example_model
 from vproto.mujoco.build import build_spec
-from vproto.sim import kernel as native
 from vproto.sim.elements.mesh import GearMeshes
 from vproto.sim.elements.reference_damping import ReferenceDamping
 from vproto.sim.runtime import SimConfig, initial_state, kernel_plan, pitch_error_start, simulate
@@ -70,25 +70,7 @@ def main() -> None:
     q0[drv], v0[drv] = 0.0, rpm / RPM_PER_RAD_S
     steps = int(round(args.duration / gs.timestep))
 
-    def timed(controlled: bool) -> float:
-        mujoco.mj_resetData(model, data)
-        data.qpos[:], data.qvel[:] = q0, v0
-        mujoco.mj_forward(model, data)
-        if controlled:
-            native.install(model, data, plan)
-        try:
-            t0 = time.perf_counter()
-            mujoco.mj_step(model, data, steps)
-            return time.perf_counter() - t0
-        finally:
-            if controlled:
-                native.uninstall()
-
-    walls, bares = [], []
-    for _ in range(args.repeats):
-        walls.append(timed(True))
-        bares.append(timed(False))
-    w, b = statistics.median(walls), statistics.median(bares)
+    w, b = kernel_overhead(model, data, plan, q0, v0, steps, args.repeats)
     print(json.dumps({
         "wall_s_per_sim_s": 1.0 / statistics.median(rtf), "overhead_ratio": w / b,
         "kernel_step_wall_s_per_sim_s": w / args.duration, "bare_step_wall_s_per_sim_s": b / args.duration,

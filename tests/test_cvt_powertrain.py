@@ -285,10 +285,20 @@ def test_schedule_refuses_mixed_axes():
 def test_engine_map_is_bilinear_and_clamped():
     e = load_machine(EXAMPLE).engine_map
     w = e.speeds
-    assert_allclose(e.torque(w[2]), 180.0, rtol=1e-12)  # 2500 rev/min at the default 80 % throttle
-    assert_allclose(e.torque(0.5 * (w[2] + w[3]), 0.9), 0.5 * (0.5 * (180 + 178) + 0.5 * (192 + 195)), rtol=1e-12)
-    assert_allclose(e.torque(0.0, 1.0), 150.0, rtol=1e-12)  # clamped below the map's first speed
-    assert_allclose(e.torque(w[0], 0.0), 40.0, rtol=1e-12)  # and below its lowest throttle
+    assert_allclose(e.torque(w[2]), 360.0, rtol=1e-12)  # 2500 rev/min at the default 80 % throttle
+    assert_allclose(e.torque(0.5 * (w[2] + w[3]), 0.9), 0.5 * (0.5 * (360 + 356) + 0.5 * (384 + 390)), rtol=1e-12)
+    assert_allclose(e.torque(0.0, 1.0), 300.0, rtol=1e-12)  # clamped below the map's first speed
+    assert_allclose(e.torque(w[0], 0.0), 80.0, rtol=1e-12)  # and below its lowest throttle
+    # the kernel's core (vproto.controllers.driveline.engine_torque) is the same law
+    import numpy as np
+
+    from vproto.controllers.driveline import engine_torque
+
+    table = np.array([x for r in e.rows for x in r.torque])
+    throttles = np.array([r.throttle for r in e.rows])
+    for speed, th in ((0.0, 1.0), (w[0], 0.0), (0.5 * (w[2] + w[3]), 0.9), (1.3 * w[-1], 0.5), (w[4], 0.8)):
+        assert_allclose(engine_torque(speed, th, np.array(w), len(w), throttles, len(throttles), table),
+                        e.torque(speed, th), rtol=1e-14)
 
 
 def test_vproto_modes_prints_the_example(capsys):

@@ -19,7 +19,7 @@ from vproto.errors import ModelError
 from vproto.model.fields import check, spec
 
 __all__ = ["GROUND", "RatioPoint", "EngagementPoint", "Schedule", "Variator", "Clutch", "Planetary", "Vehicle",
-           "EngineMapRow", "EngineMap", "MIN_RATIO", "MAX_RATIO"]
+           "EngineMapRow", "EngineHarmonic", "EngineMap", "MIN_RATIO", "MAX_RATIO"]
 
 GROUND = "ground"  # the casing: a clutch ``between = [node, "ground"]`` is a brake
 MIN_RATIO, MAX_RATIO = 1e-3, 1e3  # speed ratio of a variator (as one gear stage, vproto.model.machine)
@@ -175,9 +175,10 @@ class Clutch:
     """Friction clutch between two nodes, or a brake (``between = [node, "ground"]``).
 
     The lumped twin takes ``state``: ``"locked"`` joins the two nodes rigidly (a gear of ratio 1; a locked
-    brake holds its node), ``"open"`` couples nothing.  The time domain (to come) uses the torque
-    ``capacity · engagement(t or V)`` with the friction law ``T = T_c tanh(ω_slip / slip_speed)`` while
-    slipping and stick below ``friction_ratio · T_c`` (static over kinetic friction).
+    brake holds its node), ``"open"`` couples nothing.  The time domain
+    (:mod:`vproto.sim.elements.clutch`) uses the torque ``T_c = capacity · engagement(t or V)`` with the
+    kinetic law ``T = T_c tanh(ω_slip / slip_speed)`` while slipping and a stick spring below
+    ``friction_ratio · T_c`` (static over kinetic friction).
     """
 
     name: str = spec("str", doc="clutch name")
@@ -304,11 +305,22 @@ class EngineMapRow:
 
 
 @dataclass(frozen=True, kw_only=True)
+class EngineHarmonic:
+    """A firing harmonic of the engine torque: ``amplitude`` times the map torque at ``order`` of the crank."""
+
+    order: float = spec("ratio", positive=True, hi=48.0, what="harmonic order", doc="per crank revolution")
+    amplitude: float = spec("ratio", lo=0.0, hi=5.0, doc="relative to the map torque (mean)")
+
+    def __post_init__(self) -> None:
+        check(self, "engine harmonic")
+
+
+@dataclass(frozen=True, kw_only=True)
 class EngineMap:
     """Engine torque from a speed × throttle map (``[engine_map]``), bilinear, clamped at its edges.
 
-    The time domain (to come) drives node ``at`` with it; firing harmonics are ``[[excitation]]`` tables at
-    the same node (orders of the crank speed).  The lumped twin does not use the map (its slope
+    The time domain drives node ``at`` with it (:mod:`vproto.sim.elements.engine`), times
+    ``1 + Σ a_k cos(n_k θ)`` of its ``harmonics`` (θ the engine's own angle).  The lumped twin does not use the map (its slope
     ``∂T/∂ω`` would be a damper at the engine node; see the README)."""
 
     at: str = spec("str", doc="the engine node")
@@ -316,10 +328,12 @@ class EngineMap:
     rows: tuple[EngineMapRow, ...] = spec("tables", record=EngineMapRow,
                                           doc="[{throttle, torque = [...]}, ...], throttle increasing")
     throttle: float = spec("ratio", 0.8, lo=0.0, hi=1.0, doc="throttle of constant-throttle runs")
+    harmonics: tuple[EngineHarmonic, ...] = spec("tables", (), record=EngineHarmonic,
+                                                 doc="[{order, amplitude}, ...]: T (1 + sum a cos(n theta))")
 
     def __post_init__(self) -> None:
         el = f"[engine_map] at '{self.at}'"
-        for f in ("speeds", "rows"):
+        for f in ("speeds", "rows", "harmonics"):
             if isinstance(getattr(self, f), list):
                 object.__setattr__(self, f, tuple(getattr(self, f)))
         check(self, el)

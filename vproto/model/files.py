@@ -22,6 +22,7 @@ from vproto.model.machine import (
     Machine, Mesh, Mount, Shaft, TunedDamper, ViscousDamper,
 )
 from vproto.model.driveline import Clutch, EngineMap, Planetary, Variator, Vehicle
+from vproto.model.cvt_runs import CvtRuns
 from vproto.model.gear_set import GearSet
 from vproto.model.motor import CIRCUIT_FIELDS, MotorSpec
 from vproto.model.pressure import load_pressure_tables
@@ -56,6 +57,7 @@ TABLES: dict[str, tuple[type, dict[str, Spec]]] = {
     "tuned_damper": (TunedDamper, {}),
     "variator": (Variator, {}), "clutch": (Clutch, {}), "planetary": (Planetary, {}),
     "vehicle": (Vehicle, {}), "engine_map": (EngineMap, {}), "scenario": (Scenario, {}), "gear_set": (GearSet, {}),
+    "cvt_runs": (CvtRuns, {}),
     "analysis": (AnalysisSettings, {}), "governor": (Governor, GOVERNOR_EXTRA), "motor": (MotorSpec, CIRCUIT_FIELDS),
 }
 _ARRAYS = ("inertia", "shaft", "coupling", "viscous_damper", "mount", "load", "damper", "gear", "mesh", "bearing",
@@ -63,9 +65,9 @@ _ARRAYS = ("inertia", "shaft", "coupling", "viscous_damper", "mount", "load", "d
 #: the keys of every [[kind]] array of elements
 SCHEMA: dict[str, dict[str, Spec]] = {k: keys(*TABLES[k]) for k in _ARRAYS}
 ANALYSIS, GOVERNOR, MOTOR, SCENARIO = (keys(*TABLES[k]) for k in ("analysis", "governor", "motor", "scenario"))
-SINGLE = ("analysis", "governor", "motor", "vehicle", "engine_map", "gear_set")  # [table]s (not arrays)
+SINGLE = ("analysis", "governor", "motor", "vehicle", "engine_map", "gear_set", "cvt_runs")  # [table]s
 TOP_LEVEL = {"name", "description", "analysis", "governor", "motor", "scenario", "vehicle", "engine_map", "gear_set",
-             *SCHEMA}
+             "cvt_runs", *SCHEMA}
 COMPRESSOR_FIELDS = (*_OPTIONAL, "pressure_ratio")
 
 
@@ -73,14 +75,16 @@ def field_tables() -> str:
     """The README's tables of the crank-train and compressor model files (from the declarations)."""
     from vproto.model.shaft_geometry import ShaftSection
 
-    from vproto.model.driveline import EngagementPoint, EngineMapRow, RatioPoint
+    from vproto.model.cvt_runs import ThrottlePoint
+    from vproto.model.driveline import EngagementPoint, EngineHarmonic, EngineMapRow, RatioPoint
 
     head = {k: f"`[{k}]`" if k in SINGLE else f"`[[{k}]]`" for k in TABLES}
     blocks = [f"{head[k]}\n\n{fields.markdown_table(*TABLES[k])}" for k in TABLES]
     at = list(TABLES).index("shaft") + 1  # each table of a stepped shaft's sections
     blocks.insert(at, f"`[[shaft]]` `sections = [{{...}}, ...]`, each\n\n{fields.markdown_table(ShaftSection)}")
     for owner, key, record in (("variator", "ratio_map", RatioPoint), ("clutch", "engagement", EngagementPoint),
-                               ("engine_map", "rows", EngineMapRow)):
+                               ("engine_map", "rows", EngineMapRow), ("engine_map", "harmonics", EngineHarmonic),
+                               ("cvt_runs", "throttle_map", ThrottlePoint)):
         at = [b.split("\n")[0] for b in blocks].index(head[owner]) + 1
         blocks.insert(at, f"{head[owner]} `{key} = [{{...}}, ...]`, each\n\n{fields.markdown_table(record)}")
     return "\n\n".join(blocks)
@@ -198,6 +202,9 @@ class _Loader:
         if "governor" in doc:
             gov = self.governor(doc["governor"], machine)
             machine = self.wrap(lambda: replace(machine, governor=gov), doc["governor"])
+        if "cvt_runs" in doc:
+            runs = self.single(doc, "cvt_runs")
+            machine = self.wrap(lambda: replace(machine, cvt_runs=runs), doc["cvt_runs"])
         if "motor" in doc or "scenario" in doc or "gear_set" in doc:
             motor = self.motor(doc["motor"]) if "motor" in doc else None
             scenarios = tuple(self.scenario(i, t) for i, t in enumerate(self.array(doc, "scenario")))

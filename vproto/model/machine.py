@@ -27,6 +27,7 @@ from vproto.model.rigid_motion import links, propagate
 from vproto.model.driveline import GROUND, Clutch, EngineMap, Planetary, Variator, Vehicle
 
 if TYPE_CHECKING:  # pragma: no cover
+    from vproto.model.cvt_runs import CvtRuns
     from vproto.model.gear_set import GearSet
     from vproto.model.motor import MotorSpec
     from vproto.model.pressure import PressureTables
@@ -725,6 +726,7 @@ class Machine:
     motor: Optional["MotorSpec"] = None  # [motor]: induction motor for start-up / shut-down scenarios
     scenarios: tuple["Scenario", ...] = ()  # [[scenario]]: runs of the motor-driven train
     gear_set: Optional["GearSet"] = None  # [gear_set]: the geared set's runs (vproto.studies.geared)
+    cvt_runs: Optional["CvtRuns"] = None  # [cvt_runs]: a CVT powertrain's runs (vproto.studies.cvt)
     source: Optional[str] = None  # the model file it came from, if any
     # records of elements that are represented by shafts and inertias above (see each class)
     couplings: tuple[Coupling, ...] = ()  # each is also the Shaft of the same name
@@ -733,9 +735,9 @@ class Machine:
     mounts: tuple[Mount, ...] = ()  # springs to ground (a motor frame)
     # shafts with their own mass: each is also element shafts and station inertias above (shaft_geometry.expand)
     distributed_shafts: tuple[DistributedShaft, ...] = ()
-    meshes: tuple[Mesh, ...] = ()  # [[mesh]]: elastic gear meshes (lumped twin so far)
+    meshes: tuple[Mesh, ...] = ()  # [[mesh]]: elastic gear meshes
     bearings: tuple[Bearing, ...] = ()  # [[bearing]]: translating shaft centres of mesh nodes
-    # driveline (vproto.model.driveline; lumped twin so far)
+    # driveline (vproto.model.driveline; time domain: vproto.sim.elements.variator, clutch, road_load, engine)
     variators: tuple[Variator, ...] = ()  # [[variator]]: variable-ratio contacts, held at their `ratio`
     clutches: tuple[Clutch, ...] = ()  # [[clutch]]: locked (rigid) or open in the lumped twin; brakes to ground
     planetaries: tuple[Planetary, ...] = ()  # [[planetary]]: kinematic constraints
@@ -905,6 +907,14 @@ def _validate_topology(m: Machine) -> None:
                   "a frame node other than the rotor", m.motor.stator)
     if m.scenarios and m.motor is None:
         _need("[[scenario]]", "motor", False, "a [motor] table: scenarios switch the motor", "none")
+    if m.cvt_runs is not None:
+        cr = m.cvt_runs
+        _need("[cvt_runs]", "tyre", any(s.name == cr.tyre for s in m.shafts),
+              f"a shaft of the machine ({', '.join(s.name for s in m.shafts)})", cr.tyre)
+        _need("[cvt_runs]", "lockup", any(c.name == cr.lockup for c in m.clutches),
+              f"a [[clutch]] of the machine ({', '.join(c.name for c in m.clutches) or 'none'})", cr.lockup)
+        for what, ok in (("[[variator]]", m.variators), ("[vehicle]", m.vehicle), ("[engine_map]", m.engine_map)):
+            _need("[cvt_runs]", "tyre", bool(ok), f"a machine with a {what} (the runs drive it)", "none")
     if m.gear_set is not None:
         gs = m.gear_set
         for fld in ("motor", "compressor", "turbine"):

@@ -205,6 +205,9 @@ class MujocoBuild:
     formulation: str = "relative"  # "relative" (nested twist hinges) or "absolute" (every node on the world)
     bearing_joint: Mapping[str, str] = field(default_factory=dict)  # node -> its bearing's slide joint
     mesh_tendon: Mapping[str, str] = field(default_factory=dict)  # mesh name -> its fixed tendon delta [m]
+    planetary_equality: Mapping[str, str] = field(default_factory=dict)  # planetary name -> its tendon equality
+    states: tuple[str, ...] = ()  # actuators whose activations are kernel states: <variator>/delta1, .../delta2,
+    # <clutch>/stick (after the motor's flux states)
 
     def compile(self) -> mujoco.MjModel:
         """Compile the spec; MuJoCo's compile errors come back as :class:`BuildError`."""
@@ -444,11 +447,6 @@ def _layout(machine: Machine, parent: Mapping[str, str | None], tree_edge: Mappi
 
 
 
-DRIVELINE_NOT_BUILT = ("variators, clutches, planetary sets, the vehicle and the engine map are in the lumped "
-                       "twin only so far (issue 14): use `vproto modes` and vproto.lumped.parametric; the MuJoCo "
-                       "build comes with the CVT powertrain's time domain")
-
-
 def _mesh_wheels_in_contact(machine: Machine, pos: dict[str, np.ndarray], trees: list[list[str]]) -> None:
     """Move the shaft line of each mesh's wheel ``b`` so that the pitch circles touch: ``b`` at ``a``'s
     axial position, ``r_a + r_b`` beside it in +y (a line already moved by an earlier mesh stays)."""
@@ -520,8 +518,6 @@ def build_spec(
     visuals : add the visual meshes (massless, contact-free geoms).  ``False`` builds the
         same dynamics without them (faster to build and compile; the linearisation uses it).
     """
-    if machine.has_driveline:
-        raise BuildError(f"machine {machine.name!r}: {DRIVELINE_NOT_BUILT}")
     key = str(integrator).lower()
     if key not in _INTEGRATORS:
         allowed = "'implicitfast', 'Euler', 'implicit' or 'RK4' ('discrete' adds numerical damping)"
@@ -795,6 +791,26 @@ def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | No
         body.inertia = [1.0, 1.0, 1.0]
         driver_joint = body.add_joint(name="driver/hinge", type=mujoco.mjtJoint.mjJNT_HINGE,
                                       axis=[1.0, 0.0, 0.0]).name
+    planetary_equality: dict[str, str] = {}
+    for pl in machine.planetaries:  # Z_s angle(sun) + Z_r angle(ring) - (Z_s + Z_r) angle(carrier) = 0
+        coefs: dict[str, float] = {}
+        for node, z in zip(pl.nodes, pl.coefficients):
+            for j, v in absolute(node).items():
+                coefs[j] = coefs.get(j, 0.0) + z * v
+        t = spec.add_tendon(name=f"{pl.name}/planetary",
+                            info=f"[[planetary]] '{pl.name}': {pl.sun_teeth} angle({pl.sun}) + {pl.ring_teeth} "
+                                 f"angle({pl.ring}) - {pl.sun_teeth + pl.ring_teeth} angle({pl.carrier}), held at 0")
+        for j, coef in coefs.items():
+            if coef:
+                t.wrap_joint(j, coef)
+        eq = spec.add_equality(name=f"{pl.name}/planetary", type=mujoco.mjtEq.mjEQ_TENDON, name1=t.name,
+                               solref=list(gear_solref(timestep, key)), solimp=list(SOLIMP),
+                               info=f"[[planetary]] '{pl.name}': the tendon's length stays 0 (its qpos0 length)")
+        eq.data[:5] = [0.0, 0.0, 0.0, 0.0, 0.0]
+        planetary_equality[pl.name] = eq.name
+
+    states = [f"{v.name}/{c}" for v in machine.variators for c in ("delta1", "delta2")] + \
+        [f"{c.name}/stick" for c in machine.clutches]
     if motor_states is not None:
         node, n = motor_states
         for k in range(n):
@@ -804,6 +820,13 @@ def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | No
                                     info=f"induction motor on {node!r}: flux linkage state {k} (no force)")
             act.gainprm[0] = 0.0
             act.actdim = 1
+    for name in states:  # after the motor's: the variators' contact and the clutches' stick deflections
+        act = spec.add_actuator(name=name, target=node_joint[machine.node_names[0]], trntype=mujoco.mjtTrn.mjTRN_JOINT,
+                                dyntype=mujoco.mjtDyn.mjDYN_USER, gaintype=mujoco.mjtGain.mjGAIN_FIXED,
+                                biastype=mujoco.mjtBias.mjBIAS_NONE,
+                                info=f"{name.replace('/', ' ')} [rad]: a state of the time-domain kernel (no force)")
+        act.gainprm[0] = 0.0
+        act.actdim = 1
 
     return MujocoBuild(
         machine=machine, spec=spec, timestep=float(timestep), integrator=key,
@@ -813,7 +836,8 @@ def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | No
         cylinder_rod_body=rod_body, cylinder_rod_joint=rod_joint, cylinder_piston_body=piston_body,
         cylinder_piston_joint=piston_joint, cylinder_equality=cyl_eq, mesh_files=mesh_files,
         driver_joint=driver_joint, formulation="absolute" if absolute_angles else "relative",
-        bearing_joint=bearing_joint, mesh_tendon=mesh_tendon,
+        bearing_joint=bearing_joint, mesh_tendon=mesh_tendon, planetary_equality=planetary_equality,
+        states=tuple(states),
     )
 
 

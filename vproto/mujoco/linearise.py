@@ -169,6 +169,10 @@ class _Prepared:
 
 
 def _prepare(build: MujocoBuild, model: mujoco.MjModel) -> _Prepared:
+    if build.machine.has_driveline:
+        raise BuildError(f"machine {build.machine.name!r}: variators and clutches are force laws of the time-domain "
+                         "kernel with states of their own; the MuJoCo linearisation does not take them: use the "
+                         "lumped engine (`vproto modes`, vproto.lumped.parametric)")
     m = _dense_copy(model)
     T, coords = coordinate_transform(build.machine)
     A = build.coordinate_map(m)

@@ -95,26 +95,24 @@ def run_report(models: Sequence[str | Path] | None, out: Path, *, progress: bool
                                      "each model gets a folder and a block of summary.json by its name",
                              given=m.name)
         seen[m.name] = p
-    for p, m in zip(paths, machines):
-        if m.has_driveline:  # its MuJoCo modes and time domain are not built yet
-            from vproto.errors import ModelError
-            from vproto.mujoco.build import DRIVELINE_NOT_BUILT
-
-            raise ModelError(file=str(p), element="model file", field=None,
-                             allowed=f"a machine `vproto run` can build in MuJoCo: {DRIVELINE_NOT_BUILT}",
-                             given="<a CVT driveline>")
-    geared = [m for m in machines if m.gear_set is not None]
-    if geared:  # a geared set has its own studies and report
+    own = [(m, "geared-set model ([gear_set])") for m in machines if m.gear_set is not None]
+    own += [(m, "CVT powertrain model ([cvt_runs])") for m in machines if m.cvt_runs is not None]
+    if own:  # a geared set or a CVT powertrain has its own runs and report
         if len(machines) != 1:
             from vproto.errors import ModelError
 
-            raise ModelError(file=geared[0].source, element="command line", field="models",
-                             allowed="one geared-set model ([gear_set]) per `vproto run` (it has its own report)",
+            raise ModelError(file=own[0][0].source, element="command line", field="models",
+                             allowed=f"one {own[0][1]} per `vproto run` (it has its own report)",
                              given=[str(p) for p in paths])
-        from vproto.output.geared_report import geared_report
-
         out = output_folder(out, option="out")
-        geared_report(machines[0], out, progress=progress)
+        if machines[0].gear_set is not None:
+            from vproto.output.geared_report import geared_report
+
+            geared_report(machines[0], out, progress=progress)
+        else:
+            from vproto.output.cvt_report import cvt_report
+
+            cvt_report(machines[0], out, progress=progress)
         return out
     out = output_folder(out, option="out")
     manifest = ReportManifest(out, command="vproto run", inputs={"models": [

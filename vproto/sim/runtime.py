@@ -44,6 +44,7 @@ from vproto.sim.elements.excitation import HarmonicExcitation
 from vproto.sim.elements.governor import SpeedGovernor
 from vproto.sim.elements.hold import MeanSpeedHold
 from vproto.sim.elements.drive_torque import DriveTorque
+from vproto.sim.elements.engine import EngineDrive
 from vproto.sim.elements.load import LoadTorque
 from vproto.sim.elements.mesh import GearMeshes
 from vproto.sim.elements.motor import InductionMotor
@@ -631,8 +632,10 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
     if hold is not None:
         kplan.set_hold_torque(hold.torque)
         hold_torque[0] = hold.torque
+    top = max((max(machine.engine_map.speeds) * RPM_PER_RAD_S for c in controllers if isinstance(c, EngineDrive)
+               and machine.engine_map is not None), default=0.0)  # an engine's map bounds its speed
     health = Health(name=machine.name, timestep=h, speed_rows=A,
-                    speed_limit=20.0 * rpm_to_rad_s(max(config.rpm, config.rpm_end or 0.0, sync, 100.0)),
+                    speed_limit=20.0 * rpm_to_rad_s(max(config.rpm, config.rpm_end or 0.0, sync, top, 100.0)),
                     loop_residual=loop_residual_of_train(machine, model, A, cyl_cols) if cyl_cols else None,
                     loop_limit=config.max_residual, gear_residual=gear_residual_of_train(machine, model, A),
                     growth=EnergyGrowth(machine, A, samples_per_cycle=max(1, spc) if cycle_time else 0,

@@ -124,8 +124,10 @@ def add_torque(s, n, t):
 
 
 from vproto.sim.elements import (  # noqa: E402  (the kinds use the helpers above)
-    cylinder, drive_torque, excitation, governor, hold, load, mesh, motor, ramp, reference_damping,
+    clutch, cylinder, drive_torque, engine, excitation, governor, hold, load, mesh, motor, ramp, reference_damping,
+    road_load, variator,
 )
 
-KINDS = (ramp, governor, hold, reference_damping, excitation, cylinder, load, motor, mesh, drive_torque)
+KINDS = (ramp, governor, hold, reference_damping, excitation, cylinder, load, motor, mesh, drive_torque, variator,
+         clutch, road_load, engine)
 CONTROLLERS = tuple(k.CONTROLLER for k in KINDS if getattr(k, "CONTROLLER", None) is not None)

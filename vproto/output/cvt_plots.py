@@ -1,0 +1,139 @@
+"""Figures of a CVT powertrain's runs (:class:`~vproto.results.cvt.CvtResult`).
+
+* :func:`plot_run`: engine and CVT output torque, vehicle speed, roller and output-toroid speeds, the
+  ratios, over a run (the paper's Figs. 7-9; 11-13 for the varied throttle);
+* :func:`plot_damping`: damping ratios of the global modes against the variator ratio along each case's
+  run (the paper's Tables 1-3 as curves), the margin marked;
+* :func:`plot_growth`: the roller speed's oscillation over each run with the two windows of the growth ratio.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from vproto.output.figures import new_figure
+from vproto.units import RPM_PER_RAD_S
+
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.figure import Figure
+
+    from vproto.results.cvt import CvtResult
+
+__all__ = ["plot_run", "plot_damping", "plot_growth", "output_shaft"]
+
+_CASE_STYLE = {"nominal": ("#1f77b4", "nominal damping"), "low_damping": ("#d62728", "low tyre and variator damping"),
+               "low_damping_lockup": ("#2ca02c", "low damping, lock-up clutch engaged")}
+
+
+def output_shaft(labels, shafts=("propeller_shaft",)) -> str:
+    """The signal of the CVT's output torque to the driveline: the propeller shaft's torque when there is one."""
+    for s in shafts:
+        if f"shaft/{s}/torque" in labels:
+            return f"shaft/{s}/torque"
+    return next(lbl for lbl in labels if lbl.startswith("shaft/") and lbl.endswith("/torque"))
+
+
+def _shade_change(ax, s: dict) -> None:
+    ax.axvspan(s["clutch_change_s"], s["clutch_change_end_s"], color="0.85", lw=0, zorder=0)
+
+
+def plot_run(res: "CvtResult", run: str = "nominal") -> "Figure":
+    s = res.summary
+    r = res.runs[run]
+    t = r.time
+    fig = new_figure((10.0, 9.0))
+    axes = fig.subplots(4, 1, sharex=True)
+    out = output_shaft(r.labels)
+    from vproto.studies.cvt import DETREND, detrended
+
+    axes[0].plot(t, res.engine_torque[run], color="#ff7f0e", lw=0.4, alpha=0.5, label="engine torque (with firing)")
+    firing, inner = detrended(t, res.engine_torque[run])
+    axes[0].plot(t[inner], (res.engine_torque[run] - firing)[inner], color="#ff7f0e", lw=1.5,
+                 label=f"engine torque, {1e3 * DETREND:.0f} ms mean")
+    axes[0].plot(t, r[out], color="#1f77b4", lw=0.8, label=f"CVT output torque ({out.split('/')[1]})")
+    axes[0].set_ylabel("torque [N m]")
+    axes[0].legend(loc="upper right", fontsize=8)
+    axes[1].plot(t, 3.6 * res.meta["wheel_radius"] * r[f"node/{res.meta['vehicle']}/speed"], color="k", lw=1.2)
+    axes[1].set_ylabel("vehicle speed [km/h]")
+    for node, colour in (("roller", "#9467bd"), ("output_toroid", "#8c564b"), ("engine", "#ff7f0e")):
+        lbl = f"node/{node}/speed"
+        if lbl in r:
+            axes[2].plot(t, r[lbl] * RPM_PER_RAD_S, color=colour, lw=0.8, label=node.replace("_", " "))
+    axes[2].set_ylabel("speed [rev/min]")
+    axes[2].legend(loc="upper left", fontsize=8)
+    ratio = res.damping.get(run, res.damping["nominal"])
+    axes[3].plot(ratio["time_s"], ratio["ratio"], "o-", ms=3, color="#1f77b4",
+                 label="variator speed ratio s = w_out / w_in (map)")
+    if "node/carrier/speed" in r:
+        w = r["node/carrier/speed"]
+        ok = np.abs(w) > 10.0  # from about 100 rev/min of the carrier: the ratio of speeds near rest is noise
+        axes[3].plot(t[ok], r["node/engine/speed"][ok] / w[ok], color="k", lw=1.0,
+                     label="transmission ratio engine / carrier speed (from 100 rev/min)")
+    axes[3].set_ylabel("ratio")
+    axes[3].set_ylim(0.0, 1.15 * max(6.0, float(np.max(ratio["ratio"]))))
+    axes[3].legend(loc="upper right", fontsize=8)
+    axes[3].set_xlabel("time [s]")
+    for a in axes:
+        _shade_change(a, s)
+        a.grid(True, alpha=0.3)
+    what = "constant throttle" if run != "throttle_map" else "varied throttle"
+    case = _CASE_STYLE.get(res.runs[run].meta.get("case", "nominal"), (None, run))[1]
+    fig.suptitle(f"{res.machine_name}: standstill start, {what}, {case}; "
+                 f"clutch change {s['clutch_change_s']:g}-{s['clutch_change_end_s']:g} s (grey)", fontsize=10)
+    return fig
+
+
+def plot_damping(res: "CvtResult") -> "Figure":
+    s = res.summary
+    cases = [c for c in _CASE_STYLE if c in res.damping]
+    fig = new_figure((11.0, 4.6))
+    axes = fig.subplots(1, len(cases), sharey=True, squeeze=False)[0]
+    for ax, case in zip(axes, cases):
+        d = res.damping[case]
+        t = np.array(d["time_s"])
+        ratio = np.array(d["ratio"])
+        z = np.array(d["damping_ratios"]) * 100.0
+        high = t >= s["clutch_change_end_s"]
+        for k in range(z.shape[1]):
+            colour = f"C{k}"
+            ax.plot(ratio[~high], z[~high, k], "o--", ms=3, lw=0.8, color=colour, mfc="none")
+            ax.plot(ratio[high], z[high, k], "o-", ms=3, lw=1.0, color=colour, label=f"mode {k + 1}")
+        ax.axhline(100.0 * s["margin"], color="k", ls=":", lw=1, label=f"margin {100 * s['margin']:g} %")
+        ax.set_title(f"{_CASE_STYLE[case][1]}\nleast {100 * d['min_damping_ratio']:.2f} %", fontsize=9)
+        ax.set_xlabel("variator speed ratio s = w_out / w_in")
+        ax.set_yscale("log")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].set_ylabel("damping ratio of the global modes [%]")
+    axes[-1].legend(loc="upper right", fontsize=7, title="filled: high range; open: low range", title_fontsize=7)
+    fig.suptitle(f"{res.machine_name}: damping of the global modes along the run (the twin frozen at each point)",
+                 fontsize=10)
+    return fig
+
+
+def plot_growth(res: "CvtResult") -> "Figure":
+    from vproto.studies.cvt import DETREND, detrended
+
+    s = res.summary
+    cases = [c for c in _CASE_STYLE if c in res.runs]
+    fig = new_figure((10.0, 7.0))
+    axes = fig.subplots(len(cases), 1, sharex=True, sharey=True, squeeze=False)[:, 0]
+    for ax, case in zip(axes, cases):
+        r = res.runs[case]
+        t = r.time
+        y, inner = detrended(t, r["node/roller/speed"])
+        ax.plot(t[inner], y[inner] * RPM_PER_RAD_S, color=_CASE_STYLE[case][0], lw=0.4)
+        g = res.growth[case]
+        for (a, b), label in ((g["early_window_s"], "after the clutch change"), (g["late_window_s"], "end of run")):
+            ax.axvspan(a, b, color="0.85", lw=0, zorder=0)
+            ax.text(0.5 * (a + b), 0.95, label, transform=ax.get_xaxis_transform(), ha="center", va="top", fontsize=7)
+        ax.set_title(f"{_CASE_STYLE[case][1]}: roller growth ratio {g['ratio']:.2f} "
+                     f"(RMS {g['late_rms_rad_s'] * RPM_PER_RAD_S:.1f} / {g['early_rms_rad_s'] * RPM_PER_RAD_S:.1f} rev/min)",
+                     fontsize=9)
+        ax.set_ylabel("rev/min")
+        ax.grid(True, alpha=0.3)
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle(f"{res.machine_name}: roller speed oscillation (minus its {1e3 * DETREND:.0f} ms running mean); "
+                 f"clutch change at {s['clutch_change_s']:g} s", fontsize=10)
+    return fig
