@@ -1,7 +1,7 @@
 """The ``vproto`` command line.
 
     vproto modes MODEL [--engine lumped|mujoco] [--json] [--rpm N] [--crank-angle DEG]
-    vproto sweep MODEL --rpm START:STOP:STEP [--orders 2 4 6] [--json] [--csv FILE]
+    vproto sweep MODEL --rpm START:STOP:STEP [--orders 2 4 6] [--json] [--csv FILE] [--out FILE.nc]
     vproto run [MODEL ...] [--out DIR]
     vproto export-mjcf MODEL --out DIR
     vproto doe AIR_ENGINE_MODEL [--out DIR] [--executor local|serial|dask] [--workers N]
@@ -22,6 +22,9 @@ from typing import Sequence
 from vproto.errors import VprotoError
 
 __all__ = ["main"]
+
+_MODEL_HELP = ("model file (.toml) or the name of a shipped example (i4_crank, i4_crank_damper, compressor_startup, "
+               "geared_compressor, propulsion_line, air_engine, ...)")
 
 
 def _model_path(text: str) -> Path:
@@ -49,6 +52,44 @@ def _output_file(text: str | None, option: str) -> Path | None:
     except OptionError as exc:
         raise OptionError(option, allowed, text, exc.why) from None
     return p
+
+
+def _netcdf_file(text: str | None, option: str = "--out") -> Path | None:
+    """Check a netCDF output option (``F.nc``) and that the optional extra is installed, before any work."""
+    if text is None:
+        return None
+    from vproto.errors import MissingExtraError, OptionError
+
+    allowed = "a netCDF file name ending in .nc"
+    if not text.strip().lower().endswith(".nc"):
+        raise OptionError(option, allowed, text)
+    try:
+        from vproto.results.labelled import netcdf_engine, require
+
+        require("pandas")
+        require("xarray")
+        netcdf_engine()
+    except MissingExtraError as exc:
+        raise OptionError(option, allowed + ", with the optional extra installed", text, str(exc)) from None
+    return _output_file(text, option)
+
+
+def _compile_kernel(say: bool) -> None:
+    """Compile the time-domain kernel now (a few seconds, once per process) and, with ``say``, tell so on
+    stderr: otherwise the first seconds of ``vproto simulate`` show nothing."""
+    from vproto.sim import kernel
+
+    if kernel.is_compiled():
+        return
+    import time
+
+    t0 = time.perf_counter()
+    if say:
+        print("vproto: compiling the time-domain kernel (once per process, a few seconds)...", file=sys.stderr,
+              flush=True)
+    kernel.compile_kernel()
+    if say:
+        print(f"vproto: kernel compiled in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
 
 
 def _print_json(obj) -> None:
@@ -93,7 +134,12 @@ def _cmd_modes(args: argparse.Namespace) -> int:
             raise OptionError(option, "an air-engine model with it (it sets the operating point of its lumped "
                               "twin); a crank train's modes take none", value)
     machine = _load(args.model)
-    result = vproto.modes(machine, engine=args.engine)
+    if args.engine == "mujoco":  # its progress bar on stderr (drawn once the work takes a second), or none: --quiet
+        from vproto.mujoco.linearise import mujoco_modes
+
+        result = mujoco_modes(machine, progress=not args.quiet)
+    else:
+        result = vproto.modes(machine, engine=args.engine)
     if args.json:
         _print_json(result.to_dict())
         return 0
@@ -149,6 +195,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from vproto.lumped.sweep import order_key, parse_rpm_range, sweep
 
     csv = _output_file(args.csv, "--csv")
+    nc = _netcdf_file(args.out, "--out")
     machine = _load(args.model)
     rpm = parse_rpm_range(args.rpm)
     result = sweep(machine, rpm, orders=_orders(args.orders))
@@ -156,18 +203,25 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         _print_json(result.to_dict())
     if csv:
         result.to_csv(csv)
+    if nc:
+        result.to_netcdf(nc)
     if args.json:
         return 0
     print(f"{machine.name}: order response, {len(result.rpm)} speeds x {len(result.orders)} orders")
-    print(f"nose '{result.nose}' amplitude [deg] (limit {result.nose_limit * 57.29577951308232:.3g} deg)")
+    limit = ("no limit set: [analysis] nose_limit" if result.nose_limit is None
+             else f"limit {result.nose_limit * 57.29577951308232:.3g} deg per order")
+    print(f"nose '{result.nose}' amplitude [deg] ({limit})")
     shown = list(result.orders)[:12]
     print(f"{'rpm':>7} " + " ".join(f"{order_key(o):>7}" for o in shown) + f" {'total':>8}")
     amp = result.amplitude_deg(result.nose)
     tot = result.total_deg[result.nose]
     for i, r in enumerate(result.rpm):
         print(f"{r:>7.0f} " + " ".join(f"{amp[i, k]:>7.4f}" for k in range(len(shown))) + f" {tot[i]:>8.4f}")
-    if len(result.orders) > len(shown):
-        print(f"({len(result.orders) - len(shown)} more orders: use --json or --csv for all)")
+    files = [str(f) for f in (csv, nc) if f]
+    if files:
+        print(f"all {len(result.orders)} orders written to {' and '.join(files)}")
+    elif len(result.orders) > len(shown):
+        print(f"({len(result.orders) - len(shown)} more orders: use --json, --csv FILE or --out FILE.nc for all)")
     over = result.nose_exceedances()
     if over:
         print("orders above the nose limit: " + ", ".join(
@@ -269,6 +323,87 @@ def _cmd_doe(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_study(args: argparse.Namespace) -> int:
+    """``vproto study``: a parameter study on any crank-train or drive-train model (:mod:`vproto.studies.study`)."""
+    from vproto.errors import OptionError
+
+    if args.list_objectives:
+        from vproto.studies.study import OBJECTIVES
+
+        for o in OBJECTIVES.values():
+            name = o.base + (f".{o.args}" if o.args else "")
+            print(f"{name:<36} [{o.unit}]  {o.doc}")
+        return 0
+    if args.model is None:
+        raise OptionError("MODEL", "a model file or shipped example to study (or --list-objectives)", None)
+    design, n = args.design[0], None
+    if len(args.design) > 2:
+        raise OptionError("--design", "full, taguchi, lhs N or random N", " ".join(args.design))
+    if len(args.design) == 2:
+        try:
+            n = int(args.design[1])
+        except ValueError:
+            raise OptionError("--design", f"{design} N with N a whole number of cases", " ".join(args.design)) \
+                from None
+    elif design in ("lhs", "random"):
+        raise OptionError("--design", f"{design} N: the number of cases, e.g. --design {design} 200", design)
+    if args.workers is not None and args.workers < 1:
+        raise OptionError("--workers", "a number of worker processes >= 1", args.workers)
+    if args.scheduler is not None and args.executor != "dask":
+        raise OptionError("--scheduler", "--executor dask with it", args.scheduler, f"--executor is {args.executor}")
+    if args.workers is not None and args.executor == "serial":
+        raise OptionError("--workers", "no --workers with --executor serial (one case after the other, here)",
+                          args.workers)
+    if args.workers is not None and args.scheduler is not None:
+        raise OptionError("--workers", "no --workers with --scheduler (its cluster has its own workers)",
+                          args.workers)
+    if args.executor == "dask":
+        try:
+            import dask.distributed  # noqa: F401
+        except ImportError as exc:
+            raise OptionError("--executor", "an installed executor", "dask",
+                              f"dask.distributed is not installed: pip install 'vproto[dask]' ({exc})") from None
+    from vproto.io import output_folder
+    from vproto.studies.doe import SCHEDULER_TIMEOUT, connect_scheduler
+    from vproto.studies.study import format_table, plan_study, run_plan
+
+    plan = plan_study(_model_path(args.model), args.vary or [], design=design, cases=n,
+                      objectives=args.objective or ["first_mode_hz"], seed=args.seed, maximize=args.maximize,
+                      rpm=args.rpm)
+    out = output_folder(args.out, "--out")
+    client = connect_scheduler(args.scheduler, timeout=SCHEDULER_TIMEOUT, option="--scheduler") \
+        if args.scheduler else None
+    try:
+        result = run_plan(plan, out, executor=args.executor, workers=args.workers, client=client,
+                          progress=not args.quiet)
+    finally:
+        if client is not None:
+            client.close()
+    if args.json:
+        _print_json(result.to_dict())
+        return 0
+    ok, bad = len(result.ok_cases), len(result.failed_cases)
+    print(f"{result.model}: {result.design} design, {len(result.cases)} cases ({ok} ok, {bad} failed), "
+          f"objectives {', '.join(result.objective_names)}")
+    print(format_table(result))
+    best = result.best
+    sense = "largest" if result.maximize else "smallest"
+    if best is not None:
+        first = result.objective_names[0]
+        print(f"best ({sense} {first}): case {best['id']}: "
+              + ", ".join(f"{k} = {v:.6g}" if isinstance(v, float) else f"{k} = {v}" for k, v in best["values"].items())
+              + f" -> {first} = {best['results'][first]:.6g}")
+    for td in result.reference.get("tuned_dampers", []):
+        print(f"Den Hartog optimum of tuned damper '{td['damper']}' (mass ratio mu = {td['mass_ratio']:.4f} on the "
+              f"{td['first_mode_hz']:.1f} Hz mode): tuning ratio 1/(1+mu) = {td['den_hartog_tuning_ratio']:.4f}, "
+              f"damping ratio {td['den_hartog_damping_ratio']:.4f} (dynamic magnifier ~ "
+              f"{td['equivalent_dynamic_magnifier']:.2f})")
+    written = [n for n in ("results.csv", "results.json", "main_effects.png", "response_surface.png")
+               if (out / n).exists()]
+    print(f"results in {out.resolve()} ({', '.join(written)}, cases/*.json, manifest.json)")
+    return 0
+
+
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from vproto.model.air_engine import is_air_engine_file
 
@@ -280,7 +415,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     rerun = _output_file(args.rerun, "--rerun")
     from vproto.io import output_folder
 
-    folder = output_folder(args.out, "--out") if args.out else None
+    nc = _netcdf_file(args.out, "--out") if args.out and args.out.strip().lower().endswith(".nc") else None
+    folder = output_folder(args.out, "--out") if args.out and nc is None else None
     machine = _load(args.model)
     kw = {"rpm": args.rpm, "cycles": args.cycles, "duration": args.duration, "misfire": tuple(args.misfire or ()),
           "progress": not args.quiet}
@@ -296,6 +432,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from vproto.sim.callbacks import load_callback
 
     callbacks = [load_callback(spec) for spec in args.callback or ()]
+    _compile_kernel(not args.quiet)
     result = simulate(machine, config, callbacks=callbacks)
     out = {"rpm": args.rpm}
     orders = None
@@ -323,6 +460,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         save_figure(result.plot(), folder / "time_history.png")
         if orders is not None:
             write_text_atomic(folder / "orders.json", json_text(out, indent=2) + "\n")
+    if nc is not None:
+        result.to_netcdf(nc, orders=orders)
     if args.rerun:
         from vproto.mujoco.build import build_spec
         from vproto.output.recording import record_simulation
@@ -335,12 +474,18 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             print("vproto: warning: " + w, file=sys.stderr)
         _print_json(out)
         return 0
-    print(f"{machine.name}: simulated {meta['steps']} steps of {meta['timestep']:.3g} s ({meta['integrator']}), "
-          f"{meta['steps'] * meta['timestep']:.3f} s in {meta['wall_time_s']:.1f} s "
-          f"(real-time factor {meta['real_time_factor']:.2f})")
+    print(f"{machine.name}: simulated {meta['steps'] * meta['timestep']:.3f} s of machine time ({meta['steps']} "
+          f"steps of {meta['timestep']:.3g} s, {meta['integrator']}) in {meta['wall_time_s']:.2f} s of wall time "
+          f"(real-time factor {meta['real_time_factor']:.2f}; kernel compile not included)")
     if orders is not None:
-        print(f"steady state: {orders.cycles} cycles after {orders.discarded_cycles} discarded, mean speed "
-              f"{orders.rpm:.1f} rev/min")
+        used, gone, need = orders.cycles, orders.discarded_cycles, settling_cycles(machine, args.rpm)
+        print(f"steady state: analysed {_n(used, 'cycle')} of the {used + gone} simulated, the first {gone} "
+              f"discarded as start-up (the slowest transient needs {_n(need, 'cycle')} to decay to 1 %); mean "
+              f"speed {orders.rpm:.1f} rev/min")
+        if args.cycles is not None and gone:
+            want = max(1, int(args.cycles))
+            print(f"  (--cycles counts the simulated cycles, start-up included: --cycles {need + want} analyses "
+                  f"{_n(want, 'cycle')})")
         nose = machine.nose
         top = sorted(range(len(orders.orders)), key=lambda k: -abs(orders.response[k, 0]))[:8]
         print(f"{nose} amplitude [deg] by order: " + ", ".join(
@@ -352,6 +497,11 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     if args.rerun:
         print(f"rerun recording: {Path(args.rerun).resolve()}")
     return 0
+
+
+def _n(k: int, word: str) -> str:
+    """``"1 cycle"``, ``"4 cycles"``."""
+    return f"{k} {word}" + ("" if k == 1 else "s")
 
 
 def _simulate_air_engine(args: argparse.Namespace) -> int:
@@ -367,6 +517,9 @@ def _simulate_air_engine(args: argparse.Namespace) -> int:
         if value is not None:
             raise OptionError(option, "no such option for an air-engine model (its run is held at --rpm; "
                               "[simulation] of the model file sets the step)", value)
+    if args.out and args.out.strip().lower().endswith(".nc"):
+        raise OptionError("--out", "a folder for an air-engine model (its held run has no netCDF form; "
+                          "simulation.npz and held.json are written there)", args.out)
     folder = output_folder(args.out, "--out") if args.out else None
     engine = load_air_engine(_model_path(args.model))
     block, result = held_run(engine, args.rpm, cycles=args.cycles, duration=args.duration, progress=not args.quiet)
@@ -405,21 +558,29 @@ def _parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     m = sub.add_parser("modes", help="natural frequencies, damping ratios and mode shapes")
-    m.add_argument("model", help="model file (.toml) or shipped example name")
-    m.add_argument("--engine", choices=("lumped", "mujoco"), default="lumped")
+    m.add_argument("model", help=_MODEL_HELP)
+    m.add_argument("--engine", choices=("lumped", "mujoco"), default="lumped",
+                   help="lumped: the analytic twin (default); mujoco: the linearised MuJoCo model (a progress "
+                        "bar on stderr on large trains)")
     m.add_argument("--json", action="store_true", help="print JSON to stdout")
     m.add_argument("--rpm", type=float, help="air engine: speed for the crank's damping (default [study] "
                    "validation_speed)")
     m.add_argument("--crank-angle", type=float, help="air engine: crank angle of the operating point [deg from "
                    "TDC] (default: both valves seated)")
+    m.add_argument("--quiet", action="store_true", help="no progress output on stderr")
     m.set_defaults(func=_cmd_modes)
 
     s = sub.add_parser("sweep", help="order-response speed sweep (frequency domain)")
-    s.add_argument("model")
+    s.add_argument("model", help=_MODEL_HELP)
     s.add_argument("--rpm", required=True, help="START:STOP:STEP in rev/min, STOP included")
     s.add_argument("--orders", nargs="+", help="orders to analyse (default: every excited order)")
-    s.add_argument("--json", action="store_true")
-    s.add_argument("--csv", help="also write all results as CSV to this file")
+    s.add_argument("--json", action="store_true",
+                   help="print every order, node and shaft as JSON to stdout (README: JSON contracts) instead "
+                        "of the table")
+    s.add_argument("--csv", metavar="FILE", help="also write all results as long-format CSV to this file")
+    s.add_argument("--out", metavar="FILE.nc",
+                   help="also write all results as netCDF (dimensions rpm, order, node, shaft; units in the "
+                        "attributes); needs pip install \"vproto[data]\"")
     s.set_defaults(func=_cmd_sweep)
 
     r = sub.add_parser("run", help="the main job: modes, sweep, plots and summary.json")
@@ -440,17 +601,44 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--quiet", action="store_true", help="no progress bar")
     d.set_defaults(func=_cmd_doe)
 
+    st = sub.add_parser("study", help="parameter study on any model: vary model-file values, evaluate objectives")
+    st.add_argument("model", nargs="?", help="model file (.toml) or shipped example name")
+    st.add_argument("--vary", nargs="+", action="extend", metavar="FIELD=LEVELS",
+                    help="a model-file value and its levels: table.element.field (or table.field) = a,b,c or "
+                         "START:STOP:N, numbers SI or with units, e.g. shaft.K2.stiffness=1e6,2e6")
+    st.add_argument("--design", nargs="+", default=["full"], metavar="full|taguchi|lhs|random [N]",
+                    help="full factorial (default), Taguchi orthogonal array, Latin hypercube of N cases or N "
+                         "random cases")
+    st.add_argument("--objective", nargs="+", action="extend", metavar="NAME",
+                    help="named results of each case (default first_mode_hz); the best case is by the first; "
+                         "see --list-objectives")
+    st.add_argument("--maximize", action="store_true", help="the best case has the largest first objective")
+    st.add_argument("--list-objectives", action="store_true", help="print the objectives and exit")
+    st.add_argument("--rpm", help="sweep speeds START:STOP:STEP [rev/min] of the sweep objectives "
+                    "(default [analysis] sweep_rpm)")
+    st.add_argument("--seed", type=int, default=0, help="seed of the lhs and random designs (default 0)")
+    st.add_argument("--executor", choices=("serial", "local", "dask"), default="serial",
+                    help="this process (default), local processes, or a Dask cluster")
+    st.add_argument("--workers", type=int, help="worker processes (local, or a Dask LocalCluster)")
+    st.add_argument("--scheduler", help="dask: address of a running scheduler (default: a LocalCluster)")
+    st.add_argument("--out", default="vproto-study", help="results folder; finished cases are kept and reused")
+    st.add_argument("--json", action="store_true", help="print the cases and the best case as JSON")
+    st.add_argument("--quiet", action="store_true", help="no progress bar")
+    st.set_defaults(func=_cmd_study)
+
     t = sub.add_parser("simulate", help="time-domain run of the MuJoCo model with its controllers")
-    t.add_argument("model")
+    t.add_argument("model", help=_MODEL_HELP)
     t.add_argument("--rpm", type=float, required=True, help="mean speed held by the governor [rev/min]")
     g = t.add_mutually_exclusive_group(required=True)
-    g.add_argument("--cycles", type=float, help="working cycles to simulate")
+    g.add_argument("--cycles", type=float, help="working cycles to simulate; the first ones are discarded as "
+                   "start-up (as many as the slowest transient needs to decay to 1 %%), the rest analysed")
     g.add_argument("--duration", type=float, help="simulated time [s]")
     t.add_argument("--rpm-end", type=float, help="ramp the driver to this speed [rev/min] ...")
     t.add_argument("--ramp-time", type=float, help="... over this time [s]")
     t.add_argument("--misfire", nargs="+", help="cylinders that misfire (their motored pressure trace)")
     t.add_argument("--dt", type=float, help="largest time step [s] (default 8e-5 with RK4)")
-    t.add_argument("--integrator", choices=("RK4", "implicitfast", "Euler", "implicit"))
+    t.add_argument("--integrator", choices=("RK4", "implicitfast", "Euler", "implicit"),
+                   help="MuJoCo's integrator (default RK4; README, Time domain)")
     t.add_argument("--formulation", choices=("auto", "relative", "absolute"),
                    help="MuJoCo coordinates: absolute node angles with shafts as tendons (O(n) per step), or "
                         "nested twist hinges; default auto: absolute with RK4, relative with the Euler-type "
@@ -459,14 +647,17 @@ def _parser() -> argparse.ArgumentParser:
                    help="a torque callback f(t, angle, speed) -> {node: torque} (or numba f(t, angle, speed, "
                         "torque)) from a Python file, called at every evaluation of the dynamics; repeatable")
     t.add_argument("--rerun", help="write a rerun recording (.rrd) of the run")
-    t.add_argument("--out", help="folder for simulation.npz, time_history.png and orders.json")
+    t.add_argument("--out", metavar="DIR|FILE.nc",
+                   help="folder for simulation.npz, time_history.png and orders.json; or a FILE.nc: the signals "
+                        "and the steady-state orders as netCDF (needs pip install \"vproto[data]\")")
     t.add_argument("--json", action="store_true", help="print the steady-state order amplitudes as JSON")
-    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.add_argument("--quiet", action="store_true", help="no progress bar nor kernel-compile note on stderr")
     t.set_defaults(func=_cmd_simulate)
 
     e = sub.add_parser("export-mjcf", help="write the MuJoCo model as a standalone MJCF folder")
-    e.add_argument("model")
-    e.add_argument("--out", required=True)
+    e.add_argument("model", help=_MODEL_HELP)
+    e.add_argument("--out", required=True, metavar="DIR",
+                   help="folder to write (created if missing): <name>.xml, scene.xml, README.md and assets/ (meshes)")
     e.set_defaults(func=_cmd_export)
     return p
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["UsageError", "UnknownNameError", "ArgumentTypeError", "UnitError", "MissingFileError", "VprotoError", "ModelError", "BuildError", "SimulationError", "OutputError"]
+__all__ = ["UsageError", "MissingExtraError", "UnknownNameError", "ArgumentTypeError", "UnitError", "MissingFileError", "VprotoError", "ModelError", "BuildError", "SimulationError", "OutputError"]
 
 
 class VprotoError(Exception):
@@ -92,6 +92,11 @@ class CaseFunctionError(VprotoError, TypeError):
 
 class UsageError(VprotoError, ValueError):
     """A public function was called with an argument outside what it accepts (the message says what)."""
+
+
+class MissingExtraError(VprotoError, ImportError):
+    """An optional extra is not installed (labelled results need ``pip install "vproto[data]"``); the message
+    names the extra."""
 
 
 class ArgumentTypeError(VprotoError, TypeError):

@@ -678,7 +678,8 @@ class AnalysisSettings:
     nose: Optional[str] = spec("str", None, doc="node checked against nose_limit (default: first inertia)")
     flywheel: Optional[str] = spec("str", None, doc="node for the speed variation (default: largest inertia)")
     twist: Optional[tuple[str, str]] = spec("nodes", None, doc="crank twist = θa − θb (default: nose, flywheel)")
-    nose_limit: float = spec("angle", math.radians(0.15), positive=True, what="amplitude limit", doc="per order")
+    nose_limit: Optional[float] = spec("angle", None, positive=True, what="amplitude limit",
+                                       doc="per order at the nose (default: none, no order is checked)")
     strokes: int = spec("int", 4, choices=(2, 4), doc="4: 720 deg cycle, half orders; 2: 360 deg")
     sweep_rpm: tuple[float, float, float] = spec("rpm3", (750.0, 6500.0, 250.0),
                                                  doc="speeds of `vproto run` [rev/min], stop included")

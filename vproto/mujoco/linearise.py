@@ -66,6 +66,7 @@ __all__ = ["Linearization", "linearize", "linearize_build", "mujoco_modes", "pas
            "CYCLE_ANGLES"]
 
 CYCLE_ANGLES = 36  # crank angles averaged for the cycle-mean inertia
+LARGE_EIGEN = 100  # coordinates from which the progress bar shows before the eigen-solution
 _FD_STEP = 1e-6  # [rad] or [m]; exact for the linear passive elements, any step works
 
 
@@ -334,7 +335,9 @@ def mujoco_modes(machine: Machine, *, crank_angle: float | None = None, n_angles
             M += _linearize(build, model, crank_angle=theta, passive=(lin.K, lin.C), prepared=prepared).M
             bar.update(1 + k, f"linearised at {k}/{len(angles)} crank angles")
         M /= len(angles)
-        bar.update(1 + len(angles), "eigen-solution", force=bar.shown)
+        # the eigen-solution is the slow step of a large train: show the bar before it, not only after
+        bar.update(1 + len(angles), f"eigen-solution ({M.shape[0]} coordinates)",
+                   force=bar.shown or M.shape[0] >= LARGE_EIGEN)
         from vproto.model.rigid_motion import rigid_body_mode_count
 
         result = modal_analysis(M, lin.K, lin.C, lin.transform, lin.node_names, engine="mujoco",

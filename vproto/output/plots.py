@@ -291,12 +291,13 @@ def plot_nose_motion(sweep: "SweepResult", *, orders: Sequence[float] | None = N
     """
     fig, ax = _axes(ax)
     amp = sweep.amplitude_deg(sweep.nose)
-    lim = float(sweep.nose_limit) * RAD2DEG
+    lim = None if sweep.nose_limit is None else float(sweep.nose_limit) * RAD2DEG  # None: the model names none
     shown = _resolve_orders(sweep, orders, amp, limit=lim)
     total = sweep.total_deg[sweep.nose]
     _order_lines(ax, sweep, amp, shown)
     _total_line(ax, sweep, total)
-    ax.axhline(lim, label=f"limit {lim:g} deg", gid="limit", **LIMIT_STYLE)
+    if lim is not None:
+        ax.axhline(lim, label=f"limit {lim:g} deg", gid="limit", **LIMIT_STYLE)
     _style_axes(ax, f"{sweep.machine_name}: crank nose motion ({sweep.nose})", "amplitude [deg]",
                 speed_label(sweep))
     _finish_rpm_axis(ax, sweep.rpm)
@@ -434,7 +435,7 @@ def plot_comparison(sweeps: Mapping[str, "SweepResult"], *, quantity: str = "twi
             ax.plot(sw.rpm, tot, ls=_VARIANT_STYLES[v % len(_VARIANT_STYLES)], label=f"total, {label}",
                     gid=f"total|{label}", **TOTAL_STYLE)
     lim = None
-    if quantity == "nose":
+    if quantity == "nose" and first.nose_limit is not None:
         lim = float(first.nose_limit) * RAD2DEG
         ax.axhline(lim, label=f"limit {lim:g} deg", gid="limit", **LIMIT_STYLE)
     names = " vs ".join(label if label == sw.machine_name else f"{label} ({sw.machine_name})"
@@ -484,7 +485,7 @@ def plot_campbell(sweep_or_modes: "SweepResult | ModalResult", *,
     if sw is not None:
         freqs = np.asarray(sw.natural_frequencies_hz, float)
         name = sw.machine_name
-        lim = sw.nose_limit * RAD2DEG
+        lim = None if sw.nose_limit is None else sw.nose_limit * RAD2DEG
         if rpm_range is None:
             rpm_range = (float(sw.rpm.min()), float(sw.rpm.max()))
         if orders is None:

@@ -39,6 +39,17 @@ def _max_with_rpm(values: np.ndarray, rpm: np.ndarray) -> dict:
     return {"value": float(values[i]), "at_rpm": float(rpm[i])}
 
 
+def _speeds(rpm: np.ndarray) -> dict:
+    """The sweep's speeds: ``{"start", "stop", "step", "speeds"}`` [rev/min] (``step`` None unless evenly spaced)."""
+    rpm = np.asarray(rpm, float)
+    step = None
+    if rpm.size > 1:
+        d = np.diff(rpm)
+        if np.allclose(d, d[0], rtol=1e-9, atol=0.0):
+            step = float(round(float(d[0]), 9))
+    return {"start": float(rpm[0]), "stop": float(rpm[-1]), "step": step, "speeds": int(rpm.size)}
+
+
 def model_summary(machine: Machine, modes, result: SweepResult, mujoco_modes=None) -> dict:
     """The per-model block of ``summary.json``."""
     over = result.nose_exceedances()
@@ -49,10 +60,10 @@ def model_summary(machine: Machine, modes, result: SweepResult, mujoco_modes=Non
         "frequencies_hz": [float(f) for f in modes.frequencies_hz],
         "damping_ratios": [float(z) for z in modes.damping_ratios],
         "rigid_body_modes": modes.rigid_body_modes,
-        "sweep_rpm": [float(result.rpm[0]), float(result.rpm[-1]), len(result.rpm)],
+        "sweep_rpm": _speeds(result.rpm),
         "orders": [order_key(o) for o in result.orders],
         "nose": result.nose,
-        "nose_limit_deg": result.nose_limit * RAD2DEG,
+        "nose_limit_deg": None if result.nose_limit is None else result.nose_limit * RAD2DEG,
         "orders_above_nose_limit": [e["order"] for e in over],
         "nose_exceedances": over,
         "max_nose_total_deg": _max_with_rpm(result.total_deg[result.nose], result.rpm),

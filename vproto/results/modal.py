@@ -10,6 +10,10 @@ import numpy as np
 from vproto.results.base import Result
 
 if TYPE_CHECKING:  # pragma: no cover
+    from pathlib import Path
+
+    import pandas as pd
+    import xarray as xr
     from matplotlib.figure import Figure
 
 __all__ = ["Mode", "ModalResult"]
@@ -68,6 +72,27 @@ class ModalResult(Result):
             "modes": [m.to_dict() for m in self.modes],
             "rigid_body_modes": int(self.rigid_body_modes),
         }
+
+    # ----- labelled views (optional extra: pip install "vproto[data]")
+    def to_xarray(self) -> "xr.Dataset":
+        """An ``xarray.Dataset`` on dimensions ``mode`` (1, 2, ..., ascending) and ``node``:
+        ``frequency_hz``, ``damping_ratio``, ``damped_frequency_hz``, ``shape`` (:mod:`vproto.results.labelled`)."""
+        from vproto.results.labelled import modal_dataset
+
+        return modal_dataset(self)
+
+    def to_dataframe(self) -> "pd.DataFrame":
+        """Long form, one row per (mode, node): ``mode, node, shape, frequency_hz, damping_ratio,
+        damped_frequency_hz``."""
+        from vproto.results.labelled import modal_dataframe
+
+        return modal_dataframe(self)
+
+    def to_netcdf(self, path) -> "Path":
+        """:meth:`to_xarray` written to a netCDF file, atomically."""
+        from vproto.results.labelled import write_netcdf
+
+        return write_netcdf(self.to_xarray(), path)
 
     def plot(self, *, n: int = 4, **kw) -> "Figure":
         """Mode shapes of the first ``n`` flexible modes along the train

@@ -13,6 +13,7 @@ from vproto.results.sweep import order_key
 from vproto.units import RAD2DEG
 
 if TYPE_CHECKING:  # pragma: no cover
+    import xarray as xr
     from matplotlib.figure import Figure
 
 __all__ = ["OrderResult", "SPEED_TOLERANCE"]
@@ -71,6 +72,12 @@ class OrderResult(Result):
             "window_s": list(self.window),
             "warnings": list(self.warnings),
         }
+
+    def to_xarray(self) -> "xr.Dataset":
+        """An ``xarray.Dataset`` on ``order``, ``node``, ``shaft`` (optional extra ``vproto[data]``)."""
+        from vproto.results.labelled import orders_dataset
+
+        return orders_dataset(self)
 
     def plot(self, node: str | None = None) -> "Figure":
         """Bar chart of the order amplitudes of a node (:func:`vproto.output.time_plots.plot_order_amplitudes`)."""

@@ -26,6 +26,8 @@ from vproto.errors import UnknownNameError, UsageError
 from vproto.results.base import Result, json_ready
 
 if TYPE_CHECKING:  # pragma: no cover
+    import pandas as pd
+    import xarray as xr
     from matplotlib.figure import Figure
 
 __all__ = ["SimResult", "label"]
@@ -108,6 +110,29 @@ class SimResult(Result):
         if path is not None:
             write_atomic(path, lambda p: p.write_text(text))
         return text
+
+    # ----- labelled views (optional extra: pip install "vproto[data]")
+    def to_xarray(self, orders=None) -> "xr.Dataset":
+        """An ``xarray.Dataset`` on ``time``: one variable per kind and quantity, ``node_angle (time, node)``,
+        ``shaft_torque (time, shaft)``, ``cylinder_pressure (time, cylinder)``..., units in ``attrs``;
+        ``orders`` (the run's :class:`~vproto.results.orders.OrderResult`) adds the steady-state order
+        amplitudes on ``order``, ``node``, ``shaft`` (:func:`vproto.results.labelled.sim_dataset`)."""
+        from vproto.results.labelled import sim_dataset
+
+        return sim_dataset(self, orders)
+
+    def to_dataframe(self, long: bool = False) -> "pd.DataFrame":
+        """Wide: one row per time sample (index ``time``), a column per signal label; ``long=True``: one row
+        per (time, signal), columns ``time, signal, value, unit``."""
+        from vproto.results.labelled import sim_dataframe
+
+        return sim_dataframe(self, long)
+
+    def to_netcdf(self, path, orders=None) -> Path:
+        """:meth:`to_xarray` written to a netCDF file, atomically."""
+        from vproto.results.labelled import write_netcdf
+
+        return write_netcdf(self.to_xarray(orders), path)
 
     def plot(self, signals: Iterable[str] | None = None) -> "Figure":
         """One axis per quantity type (shared time axis): :func:`vproto.output.time_plots.plot_time_history`."""

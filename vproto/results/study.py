@@ -9,6 +9,8 @@ from vproto.errors import UnknownNameError
 from vproto.results.base import Result, json_ready
 
 if TYPE_CHECKING:  # pragma: no cover
+    import pandas as pd
+    import xarray as xr
     from matplotlib.figure import Figure
 
 __all__ = ["StudyResult", "STUDIES"]
@@ -53,6 +55,20 @@ class StudyResult(Result):
     def to_dict(self) -> dict:
         """``{"study", "rows", **data}`` (non-finite numbers as ``None``)."""
         return json_ready({"study": self.study, "rows": self.rows, **self.data})
+
+    # ----- labelled views (optional extra: pip install "vproto[data]")
+    def to_dataframe(self) -> "pd.DataFrame":
+        """One row per case (index ``case``), a column per key of the rows (units in ``df.attrs["units"]``)."""
+        from vproto.results.labelled import study_dataframe
+
+        return study_dataframe(self)
+
+    def to_xarray(self) -> "xr.Dataset":
+        """The rows on dimension ``case`` (columns of numbers and text; others named in
+        ``attrs["columns_left_out"]``)."""
+        from vproto.results.labelled import study_dataset
+
+        return study_dataset(self)
 
     def plot(self) -> "Figure":
         """The study's figure (:func:`vproto.output.air_engine_plots.study_figure`)."""

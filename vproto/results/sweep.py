@@ -16,6 +16,10 @@ from vproto.results.base import Result
 from vproto.units import RAD2DEG, RPM_PER_RAD_S, rpm_to_rad_s
 
 if TYPE_CHECKING:  # pragma: no cover
+    from pathlib import Path
+
+    import pandas as pd
+    import xarray as xr
     from matplotlib.figure import Figure
 
 __all__ = ["SweepResult", "order_key"]
@@ -118,7 +122,7 @@ class SweepResult(Result):
     nose: str
     flywheel: str
     twist_nodes: tuple[str, str]
-    nose_limit: float  # [rad]
+    nose_limit: float | None  # [rad] per order; None: the model names no limit (nothing is checked)
     natural_frequencies_hz: tuple[float, ...] = ()
     meta: dict = field(default_factory=dict)
 
@@ -200,7 +204,9 @@ class SweepResult(Result):
         return {s: tot[:, i] for i, s in enumerate(self.shaft_names)}
 
     def nose_exceedances(self) -> list[dict]:
-        """Orders whose nose amplitude exceeds the limit anywhere in the sweep."""
+        """Orders whose nose amplitude exceeds the limit anywhere in the sweep (none without a limit)."""
+        if self.nose_limit is None:
+            return []
         a = self.amplitude_deg(self.nose)
         lim = self.nose_limit * RAD2DEG
         out = []
@@ -260,6 +266,28 @@ class SweepResult(Result):
 
             write_text_atomic(path, text)
         return text
+
+    # ----- labelled views (optional extra: pip install "vproto[data]")
+    def to_xarray(self) -> "xr.Dataset":
+        """An ``xarray.Dataset`` on dimensions ``rpm``, ``order``, ``node``, ``shaft`` with the variables of
+        :meth:`to_dict` (``amplitude_deg``, ``total_deg``, ``shaft_torque_nm``...) plus the phases, units in
+        each variable's ``attrs["units"]`` (:mod:`vproto.results.labelled`)."""
+        from vproto.results.labelled import sweep_dataset
+
+        return sweep_dataset(self)
+
+    def to_dataframe(self, element: str = "node") -> "pd.DataFrame":
+        """Long form, one row per (rpm, order, node): ``rpm, order, node, amplitude_deg, phase_deg``;
+        ``element="shaft"``: per (rpm, order, shaft), ``shaft_torque_nm, shaft_torque_phase_deg``."""
+        from vproto.results.labelled import sweep_dataframe
+
+        return sweep_dataframe(self, element)
+
+    def to_netcdf(self, path) -> "Path":
+        """:meth:`to_xarray` written to a netCDF file, atomically."""
+        from vproto.results.labelled import write_netcdf
+
+        return write_netcdf(self.to_xarray(), path)
 
     def plot(self) -> "Figure":
         """Nose motion, crank twist and flywheel speed variation against speed

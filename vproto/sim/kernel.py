@@ -37,7 +37,7 @@ from vproto.errors import SimulationError
 from vproto.sim import mjcb
 from vproto.sim.elements import KINDS
 
-__all__ = ["KernelPlan", "compile_kernel", "install", "uninstall", "kernel_torques", "user_kernel", "time_offset"]
+__all__ = ["KernelPlan", "compile_kernel", "is_compiled", "install", "uninstall", "kernel_torques", "user_kernel", "time_offset"]
 
 KINDS_AT = 16  # first context slot of the kinds
 CTX_SIZE = KINDS_AT + 4 * len(KINDS)
@@ -247,6 +247,11 @@ def _find_time_offset(data) -> int:
 def compile_kernel() -> None:
     """Compile the kernel now (a few seconds, once per process) rather than in the first step."""
     _compiled()
+
+
+def is_compiled() -> bool:
+    """Whether this process has compiled the kernel already (:func:`compile_kernel` is then free)."""
+    return _compiled.cache_info().currsize > 0
 
 
 def install(model, data, plan: KernelPlan, *, python_hook=None, numba_callback=None) -> None:
