@@ -5,6 +5,8 @@
     vproto run [MODEL ...] [--out DIR]
     vproto export-mjcf MODEL --out DIR
     vproto doe AIR_ENGINE_MODEL [--out DIR] [--executor local|serial|dask] [--workers N]
+    vproto study MODEL --vary FIELD=LEVELS ... [--design full|taguchi|lhs N|random N] [--objective NAME ...]
+                 [--executor serial|local|dask] [--out DIR] [--json]
 
 MODEL is a model file or the name of a shipped example (``i4_crank``).
 Errors in the input print one line naming the file, element and field and

@@ -10,8 +10,11 @@ from here.
 from vproto.results.air_engine import AirEngineResult, CycleIndicators
 from vproto.results.base import Result, json_ready, load_result, read_header
 from vproto.results.crank import Comparison, Misfire, RunUp
+from vproto.results.cvt import CvtResult
+from vproto.results.geared import GearedSetResult, SteadyRun
 from vproto.results.modal import ModalResult, Mode
 from vproto.results.orders import OrderResult
+from vproto.results.param_study import ParamStudyResult
 from vproto.results.parametric import ParametricModesResult
 from vproto.results.scenario import ScenarioResult
 from vproto.results.sim import SimResult, label
@@ -20,4 +23,5 @@ from vproto.results.sweep import SweepResult, order_key
 
 __all__ = ["Result", "load_result", "read_header", "json_ready", "SimResult", "label", "ModalResult", "Mode",
            "SweepResult", "order_key", "OrderResult", "ScenarioResult", "AirEngineResult", "CycleIndicators",
-           "Comparison", "RunUp", "Misfire", "StudyResult", "ParametricModesResult"]
+           "Comparison", "RunUp", "Misfire", "StudyResult", "ParametricModesResult", "ParamStudyResult",
+           "GearedSetResult", "SteadyRun", "CvtResult"]
