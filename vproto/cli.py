@@ -278,15 +278,10 @@ def _run_air_engine(path: Path, args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_doe(args: argparse.Namespace) -> int:
-    from vproto.model.air_engine import load_air_engine
-    from vproto.output.air_engine_report import timing_report
-    from vproto.studies.air_engine import check_studies
-    from vproto.studies.doe import SCHEDULER_TIMEOUT, connect_scheduler
+def _check_executor(args: argparse.Namespace) -> None:
+    """``--executor``, ``--workers`` and ``--scheduler`` of ``doe`` and ``study``, before any work."""
     from vproto.errors import OptionError
-    from vproto.io import output_folder
 
-    # every argument, the model and every case of the design are checked before any work
     if args.workers is not None and args.workers < 1:
         raise OptionError("--workers", "a number of worker processes >= 1", args.workers)
     if args.scheduler is not None and args.executor != "dask":
@@ -303,6 +298,17 @@ def _cmd_doe(args: argparse.Namespace) -> int:
         except ImportError as exc:
             raise OptionError("--executor", "an installed executor", "dask",
                               f"dask.distributed is not installed: pip install 'vproto[dask]' ({exc})") from None
+
+
+def _cmd_doe(args: argparse.Namespace) -> int:
+    from vproto.model.air_engine import load_air_engine
+    from vproto.output.air_engine_report import timing_report
+    from vproto.studies.air_engine import check_studies
+    from vproto.studies.doe import SCHEDULER_TIMEOUT, connect_scheduler
+    from vproto.io import output_folder
+
+    # every argument, the model and every case of the design are checked before any work
+    _check_executor(args)
     engine = load_air_engine(_model_path(args.model))
     check_studies(engine, timing=True, others=False)
     # a running scheduler must answer within SCHEDULER_TIMEOUT (5 s), not Dask's 30 s
@@ -349,22 +355,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
                 from None
     elif design in ("lhs", "random"):
         raise OptionError("--design", f"{design} N: the number of cases, e.g. --design {design} 200", design)
-    if args.workers is not None and args.workers < 1:
-        raise OptionError("--workers", "a number of worker processes >= 1", args.workers)
-    if args.scheduler is not None and args.executor != "dask":
-        raise OptionError("--scheduler", "--executor dask with it", args.scheduler, f"--executor is {args.executor}")
-    if args.workers is not None and args.executor == "serial":
-        raise OptionError("--workers", "no --workers with --executor serial (one case after the other, here)",
-                          args.workers)
-    if args.workers is not None and args.scheduler is not None:
-        raise OptionError("--workers", "no --workers with --scheduler (its cluster has its own workers)",
-                          args.workers)
-    if args.executor == "dask":
-        try:
-            import dask.distributed  # noqa: F401
-        except ImportError as exc:
-            raise OptionError("--executor", "an installed executor", "dask",
-                              f"dask.distributed is not installed: pip install 'vproto[dask]' ({exc})") from None
+    _check_executor(args)
     from vproto.io import output_folder
     from vproto.studies.doe import SCHEDULER_TIMEOUT, connect_scheduler
     from vproto.studies.study import format_table, plan_study, run_plan
