@@ -814,19 +814,11 @@ def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | No
     if motor_states is not None:
         node, n = motor_states
         for k in range(n):
-            act = spec.add_actuator(name=f"motor/flux{k}", target=node_joint[node],
-                                    trntype=mujoco.mjtTrn.mjTRN_JOINT, dyntype=mujoco.mjtDyn.mjDYN_USER,
-                                    gaintype=mujoco.mjtGain.mjGAIN_FIXED, biastype=mujoco.mjtBias.mjBIAS_NONE,
-                                    info=f"induction motor on {node!r}: flux linkage state {k} (no force)")
-            act.gainprm[0] = 0.0
-            act.actdim = 1
+            _state_actuator(spec, f"motor/flux{k}", node_joint[node],
+                            f"induction motor on {node!r}: flux linkage state {k} (no force)")
     for name in states:  # after the motor's: the variators' contact and the clutches' stick deflections
-        act = spec.add_actuator(name=name, target=node_joint[machine.node_names[0]], trntype=mujoco.mjtTrn.mjTRN_JOINT,
-                                dyntype=mujoco.mjtDyn.mjDYN_USER, gaintype=mujoco.mjtGain.mjGAIN_FIXED,
-                                biastype=mujoco.mjtBias.mjBIAS_NONE,
-                                info=f"{name.replace('/', ' ')} [rad]: a state of the time-domain kernel (no force)")
-        act.gainprm[0] = 0.0
-        act.actdim = 1
+        _state_actuator(spec, name, node_joint[machine.node_names[0]],
+                        f"{name.replace('/', ' ')} [rad]: a state of the time-domain kernel (no force)")
 
     return MujocoBuild(
         machine=machine, spec=spec, timestep=float(timestep), integrator=key,
@@ -839,6 +831,15 @@ def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | No
         bearing_joint=bearing_joint, mesh_tendon=mesh_tendon, planetary_equality=planetary_equality,
         states=tuple(states),
     )
+
+
+def _state_actuator(spec: mujoco.MjSpec, name: str, joint: str, info: str) -> None:
+    """A zero-gain user-dynamics actuator on ``joint`` whose one activation is a state of the kernel."""
+    act = spec.add_actuator(name=name, target=joint, trntype=mujoco.mjtTrn.mjTRN_JOINT,
+                            dyntype=mujoco.mjtDyn.mjDYN_USER, gaintype=mujoco.mjtGain.mjGAIN_FIXED,
+                            biastype=mujoco.mjtBias.mjBIAS_NONE, info=info)
+    act.gainprm[0] = 0.0
+    act.actdim = 1
 
 
 def _add_cylinder(spec: mujoco.MjSpec, visual: mujoco.MjsDefault | None, c: Cylinder, throw: mujoco.MjsBody,

@@ -66,9 +66,10 @@ def case_machine(machine: Machine, case: str) -> Machine:
     return replace(machine, shafts=shafts, variators=variators)
 
 
-def run_controllers(machine: Machine, case: str, *, throttle_map: tuple = ()) -> list:
-    """The kernel's controllers of a run: contacts, clutches (lock-up open but in the lock-up case), road
-    load, engine map with its harmonics, reference (here absolute) damping."""
+def run_controllers(machine: Machine, case: str, *, throttle_map: tuple = (), form: str = "velocity") -> list:
+    """The kernel's controllers of a run: contacts (in ``form``, :class:`~vproto.sim.elements.variator.VariatorContacts`),
+    clutches (lock-up open but in the lock-up case), road load, engine map with its harmonics, reference
+    (here absolute) damping."""
     from vproto.sim.elements.clutch import ClutchFriction
     from vproto.sim.elements.engine import EngineDrive
     from vproto.sim.elements.reference_damping import ReferenceDamping
@@ -78,7 +79,7 @@ def run_controllers(machine: Machine, case: str, *, throttle_map: tuple = ()) ->
     cr = _runs(machine)
     em = machine.engine_map
     forced = () if case == "low_damping_lockup" else ((cr.lockup, False),)
-    return [ReferenceDamping(), VariatorContacts(), ClutchFriction(engaged=forced), RoadLoad(),
+    return [ReferenceDamping(), VariatorContacts(form=form), ClutchFriction(engaged=forced), RoadLoad(),
             EngineDrive(throttle_map=throttle_map, harmonics=tuple((h.order, h.amplitude) for h in em.harmonics))]
 
 
@@ -94,16 +95,17 @@ def run_duration(machine: Machine) -> float:
     return float(sch.x[-1])
 
 
-def run_case(machine: Machine, case: str, *, throttle_map: tuple = (), progress: bool = False) -> "SimResult":
-    """One run from standstill (MuJoCo, RK4 at ``[cvt_runs] timestep``)."""
+def run_case(machine: Machine, case: str, *, throttle_map: tuple = (), form: str = "velocity",
+             progress: bool = False) -> "SimResult":
+    """One run from standstill (MuJoCo, RK4 at ``[cvt_runs] timestep``; the contacts in ``form``)."""
     from vproto.sim.runtime import SimConfig, simulate
 
     cr = _runs(machine)
     m = case_machine(machine, case)
     cfg = SimConfig(rpm=0.0, duration=run_duration(machine), start="rest", timestep=cr.timestep, integrator="RK4",
                     sample_rate=SAMPLE_RATE, progress=progress)
-    res = simulate(m, cfg, controllers=run_controllers(m, case, throttle_map=throttle_map))
-    res.meta.update({"case": case, "throttle_map": [list(p) for p in throttle_map]})
+    res = simulate(m, cfg, controllers=run_controllers(m, case, throttle_map=throttle_map, form=form))
+    res.meta.update({"case": case, "throttle_map": [list(p) for p in throttle_map], "contact_form": form})
     return res
 
 
@@ -172,12 +174,13 @@ def damping_along_run(machine: Machine, case: str, res: "SimResult", *, points: 
     grid = np.linspace(t[0], t[-1], points)
     speeds = np.interp(grid, t, res[f"node/{veh.name}/speed"]) * veh.wheel_radius
     ratios, f_out, z_out = [], [], []
+    sch = v.schedule
+    profiles = {c.name: c.profile for c in m.clutches}
     for x, vel in zip(grid, speeds):
-        sch = v.schedule
         s = sch(x if sch.axis == "time" else vel)[0]
         states = {}
         for c in m.clutches:
-            prof = c.profile
+            prof = profiles[c.name]
             if c.name == cr.lockup and case != "low_damping_lockup":
                 states[c.name] = "open"
             elif prof is not None:
@@ -216,8 +219,6 @@ def cvt_study(machine: Machine, *, progress=None, paper_form: bool = True) -> "C
     import time as _time
 
     from vproto.results.cvt import CvtResult
-    from vproto.sim.elements.variator import VariatorContacts
-    from vproto.sim.runtime import SimConfig, simulate
 
     cr = _runs(machine)
     say = progress or (lambda k, n, msg: None)
@@ -237,12 +238,7 @@ def cvt_study(machine: Machine, *, progress=None, paper_form: bool = True) -> "C
         torque["throttle_map"] = engine_torque_of(machine, runs["throttle_map"], throttle)
     if paper_form:
         say(total, total, "low damping, the paper's contact form")
-        m = case_machine(machine, "low_damping")
-        ctrl = [VariatorContacts(form="paper") if isinstance(c, VariatorContacts) else c
-                for c in run_controllers(m, "low_damping")]
-        cfg = SimConfig(rpm=0.0, duration=run_duration(machine), start="rest", timestep=cr.timestep,
-                        integrator="RK4", sample_rate=SAMPLE_RATE)
-        runs["paper_form"] = simulate(m, cfg, controllers=ctrl)
+        runs["paper_form"] = run_case(machine, "low_damping", form="paper")
         growth["paper_form"] = roller_growth(machine, runs["paper_form"])
     start, end = clutch_change(machine)
     veh = machine.vehicle

@@ -51,6 +51,12 @@ class VariatorContacts:
 
     form: str = "velocity"
 
+    def __post_init__(self) -> None:
+        if self.form not in ("velocity", "paper"):
+            from vproto.errors import UsageError
+
+            raise UsageError(f"VariatorContacts: form: expected 'velocity' or 'paper', got {self.form!r}")
+
 
 CONTROLLER = VariatorContacts
 
