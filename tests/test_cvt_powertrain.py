@@ -259,6 +259,12 @@ BAD = [
     ('mass = "1500 kg"', 'mass = "1500 t"', "[vehicle] 'vehicle'", "mass", "a vehicle mass > 0 and <= 1e+06",
      "1500 t"),
     ('roller = "roller"', 'roller = "rollers"', "[[variator]] 'cvu'", "roller", "one of the nodes", "rollers"),
+    ('"propeller_shaft", "half_shafts"]', '"propeller_shaft", "half_shaft"]', "[cvt_runs]", "low_damping_shafts",
+     "shafts of the machine other than the tyres", "half_shaft"),
+    ('"propeller_shaft", "half_shafts"]', '"propeller_shaft", "tyres"]', "[cvt_runs]", "low_damping_shafts",
+     "shafts of the machine other than the tyres", "tyres"),
+    ('low_shaft_damping_scale = 0.1', 'low_shaft_damping_scale = 1.5', "[cvt_runs]", "low_shaft_damping_scale",
+     "from 0 to 1", "1.5"),
 ]
 
 

@@ -173,3 +173,16 @@ def test_cvt_runs_short(tmp_path):
     assert 0 < s["min_damping_ratio"]["low_damping"] < s["min_damping_ratio"]["nominal"]
     assert all(math.isfinite(g) and g > 0 for g in s["roller_growth_ratio"].values())
     assert 40.0 < s["vehicle_speed_at_clutch_change_km_h"] < 90.0
+    # the roller's oscillation is the firing harmonics' forced response where no clutch slips (the study's
+    # stick twin; rtol 5 %: 1.5 % measured, the window-centre engine speed and the decaying transient of the
+    # change), and where clutch2 slips (low damping: the harmonic's resonance asks more than its capacity)
+    # the friction holds the roller well below the linear response
+    lin = res.forced["nominal"]
+    keep = [i for i, t in enumerate(lin["time_s"]) if t > 6.8 and not lin["slipping"][i]]
+    assert len(keep) >= 3
+    assert_allclose(np.take(lin["predicted_rms_rad_s"], keep), np.take(lin["measured_rms_rad_s"], keep), rtol=0.05)
+    low = res.forced["low_damping"]
+    late = [i for i, t in enumerate(low["time_s"]) if t > 7.0]
+    assert late and all("clutch2" in low["slipping"][i] for i in late)
+    assert all(low["measured_rms_rad_s"][i] < 0.6 * low["predicted_rms_rad_s"][i] for i in late)
+    assert s["predicted_roller_growth_ratio"]["low_damping"] is None  # not linear: slipping in its windows

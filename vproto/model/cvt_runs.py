@@ -2,8 +2,8 @@
 
 ``vproto run`` on a model with ``[cvt_runs]`` runs (:mod:`vproto.studies.cvt`): standstill to the end of
 the ratio map at the engine map's constant throttle with the nominal damping, with the low tyre and
-variator damping, and low damping with the lock-up clutch engaged by its profile; and the varied
-throttle map with the nominal damping.  The nominal and low-damping runs keep the lock-up clutch open.
+variator damping (and the listed other shafts' damping scaled down), and low damping with the lock-up
+clutch engaged by its profile; and the varied throttle map with the nominal damping.  The nominal and low-damping runs keep the lock-up clutch open.
 """
 
 from __future__ import annotations
@@ -36,6 +36,11 @@ class CvtRuns:
     lockup: str = spec("str", doc="the lock-up clutch (open but in the lock-up run)")
     low_tyre_damping: float = spec("damping", lo=0.0, doc="the tyres' damping of the low-damping runs")
     low_contact_damping: float = spec("damping", lo=0.0, doc="both variator contacts' damping, low-damping runs")
+    low_damping_shafts: tuple[str, ...] = spec("list", (), of="str", doc="the other shafts whose damping the low-damping "
+                                               "runs scale (the paper: 'the damping in the other shafts has also "
+                                               "been varied')")
+    low_shaft_damping_scale: float = spec("ratio", 0.1, lo=0.0, hi=1.0,
+                                          doc="factor on those shafts' damping in the low-damping runs")
     duration: Optional[float] = spec("time", None, positive=True, hi=600.0,
                                      doc="length of each run (default: the end of the ratio map)")
     timestep: float = spec("time", 1e-4, lo=1e-7, hi=1e-3, doc="RK4 step")

@@ -914,6 +914,9 @@ def _validate_topology(m: Machine) -> None:
               f"a shaft of the machine ({', '.join(s.name for s in m.shafts)})", cr.tyre)
         _need("[cvt_runs]", "lockup", any(c.name == cr.lockup for c in m.clutches),
               f"a [[clutch]] of the machine ({', '.join(c.name for c in m.clutches) or 'none'})", cr.lockup)
+        for name in cr.low_damping_shafts:
+            _need("[cvt_runs]", "low_damping_shafts", any(s.name == name for s in m.shafts) and name != cr.tyre,
+                  f"shafts of the machine other than the tyres ({', '.join(s.name for s in m.shafts)})", name)
         for what, ok in (("[[variator]]", m.variators), ("[vehicle]", m.vehicle), ("[engine_map]", m.engine_map)):
             _need("[cvt_runs]", "tyre", bool(ok), f"a machine with a {what} (the runs drive it)", "none")
     if m.gear_set is not None:

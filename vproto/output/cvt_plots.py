@@ -4,7 +4,10 @@
   ratios, over a run (the paper's Figs. 7-9; 11-13 for the varied throttle);
 * :func:`plot_damping`: damping ratios of the global modes against the variator ratio along each case's
   run (the paper's Tables 1-3 as curves), the margin marked;
-* :func:`plot_growth`: the roller speed's oscillation over each run with the two windows of the growth ratio.
+* :func:`plot_growth`: the roller speed's oscillation over each run with the two windows of the growth ratio;
+* :func:`plot_forced`: the roller's oscillation after the clutch change, measured in MuJoCo against the lumped
+  twin's frozen-ratio response to the firing harmonics, and the run's Campbell diagram (the harmonics'
+  frequencies against the twin's mode frequencies along the run).
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
     from vproto.results.cvt import CvtResult
 
-__all__ = ["plot_run", "plot_damping", "plot_growth", "output_shaft"]
+__all__ = ["plot_run", "plot_damping", "plot_growth", "plot_forced", "output_shaft"]
 
 _CASE_STYLE = {"nominal": ("#1f77b4", "nominal damping"), "low_damping": ("#d62728", "low tyre and variator damping"),
                "low_damping_lockup": ("#2ca02c", "low damping, lock-up clutch engaged")}
@@ -136,4 +139,63 @@ def plot_growth(res: "CvtResult") -> "Figure":
     axes[-1].set_xlabel("time [s]")
     fig.suptitle(f"{res.machine_name}: roller speed oscillation (minus its {1e3 * DETREND:.0f} ms running mean); "
                  f"clutch change at {s['clutch_change_s']:g} s", fontsize=10)
+    return fig
+
+
+def plot_forced(res: "CvtResult") -> "Figure":
+    s = res.summary
+    cases = [c for c in _CASE_STYLE if c in res.forced]
+    fig = new_figure((10.0, 7.6))
+    top, bottom = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [1.2, 1.0]})
+    peak = 0.0
+    for case in cases:
+        f = res.forced[case]
+        colour, label = _CASE_STYLE[case]
+        t = np.array(f["time_s"])
+        top.plot(t, np.array(f["measured_rms_rad_s"]) * RPM_PER_RAD_S, color=colour, lw=1.4,
+                 label=f"{label}: MuJoCo (growth {res.growth[case]['ratio']:.2f})")
+        slip = np.array([bool(x) for x in f["slipping"]])
+        pred = np.where(slip, np.nan, np.array(f["predicted_rms_rad_s"]))  # no linear twin of a slipping clutch
+        top.plot(t, pred * RPM_PER_RAD_S, color=colour, lw=1.2, ls="--",
+                 label=f"{label}: twin (growth {f['predicted_growth']['ratio']:.2f}"
+                       + ("" if f["predicted_growth"]["linear"] else ", not valid: a clutch slips") + ")")
+        peak = max(peak, float(np.max(f["measured_rms_rad_s"])), float(np.nanmax(pred, initial=0.0)))
+        if slip.any():
+            names = sorted({n for x in f["slipping"] for n in x})
+            top.plot(t[slip], np.array(f["measured_rms_rad_s"])[slip] * RPM_PER_RAD_S, "x", color=colour, ms=5,
+                     label=f"{label}: {', '.join(names)} slipping or engaging")
+    g = res.growth[cases[0]]
+    for a, b in (g["early_window_s"], g["late_window_s"]):
+        top.axvspan(a, b, color="0.88", lw=0, zorder=0)
+    top.set_ylim(0.0, 1.45 * peak * RPM_PER_RAD_S if peak > 0 else 1.0)
+    top.set_ylabel("roller speed oscillation, RMS [rev/min]")
+    top.set_title("roller oscillation per 0.25 s. Solid: the MuJoCo run; dashed: the lumped twin frozen at the "
+                  "ratio (steady response\nto the firing harmonics; locked clutches as the run's stick springs; "
+                  "left out where a clutch slips); grey: growth windows", fontsize=9)
+    top.legend(fontsize=7, loc="upper right", ncol=1)
+    top.grid(True, alpha=0.3)
+    f = res.forced["nominal" if "nominal" in res.forced else cases[0]]
+    t = np.array(f["time_s"])
+    harm = np.array(f["harmonic_hz"])
+    ymax = 1.6 * float(harm.max()) if harm.size else 200.0
+    n_modes = min(len(m) for m in f["modes_hz"])
+    modes = np.array([m[:n_modes] for m in f["modes_hz"]])
+    for k in range(n_modes):
+        if modes[:, k].min() < ymax:
+            bottom.plot(t, modes[:, k], color="0.35", lw=1.2, label="twin's modes" if k == 0 else None)
+            if modes[-1, k] < 0.97 * ymax:
+                bottom.text(t[-1], modes[-1, k], f" {k + 1}", fontsize=7, va="center")
+    orders = [h.get("order") for h in res.meta.get("harmonics", [])]
+    for j in range(harm.shape[1] if harm.ndim == 2 else 0):
+        name = f"order {orders[j]:g}" if j < len(orders) else f"harmonic {j + 1}"
+        bottom.plot(t, harm[:, j], color=f"C{j + 3}", lw=1.8, label=f"firing {name} of the engine")
+    bottom.set_ylim(0.0, ymax)
+    bottom.set_ylabel("frequency [Hz]")
+    bottom.set_xlabel("time [s]")
+    bottom.set_title("Campbell diagram of the nominal run: the harmonics' frequencies and the frozen twin's "
+                     "natural frequencies", fontsize=9)
+    bottom.legend(fontsize=7, loc="center left")
+    bottom.grid(True, alpha=0.3)
+    fig.suptitle(f"{res.machine_name}: forced response after the clutch change "
+                 f"({s['clutch_change_s']:g}–{s['clutch_change_end_s']:g} s)", fontsize=10)
     return fig

@@ -8,6 +8,8 @@ Files written into the output folder::
     run_throttle_map.png  the same for the varied throttle (when [cvt_runs] has a throttle_map)
     damping.png         damping ratios of the global modes against the variator ratio, per case
     roller_growth.png   the roller's speed oscillation per case with the windows of the growth ratio
+    forced_response.png the roller's oscillation after the clutch change, MuJoCo against the twin's frozen-ratio
+                        response to the firing harmonics, and the run's Campbell diagram
     clutch_change.rrd   rerun recording of the nominal run around the clutch change
     cvt.npz             the result at 200 Hz, without qpos (vproto.load_result)
     manifest.json       inputs, outputs, versions
@@ -42,13 +44,15 @@ def cvt_report(machine: Machine, out: Path, *, progress: bool = True) -> dict:
             print(f"{machine.name}: run {k}/{n}: {msg}", file=sys.stderr, flush=True)
 
     res = cvt_study(machine, progress=tell)
-    files = ["summary.json", "run_nominal.png", "damping.png", "roller_growth.png", "clutch_change.rrd", "cvt.npz"]
+    files = ["summary.json", "run_nominal.png", "damping.png", "roller_growth.png", "forced_response.png",
+             "clutch_change.rrd", "cvt.npz"]
     save_figure(cp.plot_run(res, "nominal"), out / "run_nominal.png")
     if "throttle_map" in res.runs:
         save_figure(cp.plot_run(res, "throttle_map"), out / "run_throttle_map.png")
         files.insert(2, "run_throttle_map.png")
     save_figure(cp.plot_damping(res), out / "damping.png")
     save_figure(cp.plot_growth(res), out / "roller_growth.png")
+    save_figure(cp.plot_forced(res), out / "forced_response.png")
     run = res.runs["nominal"]
     s = res.summary
     clip = run.window(max(0.0, s["clutch_change_s"] - 1.0), s["clutch_change_end_s"] + 1.5)

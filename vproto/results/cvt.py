@@ -27,6 +27,7 @@ class CvtResult(Result):
     growth: dict  # case -> roller_growth dict
     damping: dict  # case -> damping_along_run dict
     engine_torque: dict  # case -> the engine's torque over the run [N m] (numpy array)
+    forced: dict = field(default_factory=dict)  # case -> forced_response_study dict (measured and predicted)
     meta: dict = field(default_factory=dict)
 
     def decimated(self, every: int = 10) -> "CvtResult":
@@ -43,6 +44,8 @@ class CvtResult(Result):
 
     def to_dict(self) -> dict:
         return json_ready({**self.summary, "growth": self.growth,
+                           "forced_response": {k: {kk: vv for kk, vv in v.items() if kk != "modes_hz"}
+                                               for k, v in self.forced.items()},
                            "damping": {k: {kk: vv for kk, vv in v.items() if kk != "frequencies_hz"}
                                        for k, v in self.damping.items()}})
 

@@ -17,6 +17,16 @@ variator at the map's ratio, every clutch locked where its engagement is at leas
 open but in the lock-up case), the road load linearised at the run's vehicle speed — and the damping
 ratios of its lowest :data:`GLOBAL_MODES` flexible (global) modes; a damping ratio below
 :data:`MARGIN` is flagged.
+
+**Forced response** (:func:`forced_response_study`): what drives the roller's oscillation after the clutch
+change.  At each quarter second the twin frozen there (:func:`frozen_machine`) is driven by the engine's
+firing harmonics at their frequencies; its steady response, the RMS of the roller's detrended speed
+(:func:`forced_response_along_run`), is set against the run's, beside the run's Campbell diagram (the
+harmonics' frequencies and the twin's natural frequencies).  Where the run is linear — no clutch slipping or
+engaging (:func:`clutches_slipping`) — the two agree to a few per cent (``tests/test_cvt_forced.py``): the
+roller's oscillation is the firing harmonics' forced response, and its growth follows a mode's approach to
+or departure from a harmonic as the ratio changes.  Where they part, a clutch slips: the friction limits
+the response (the capacity is exceeded).
 """
 
 from __future__ import annotations
@@ -32,11 +42,13 @@ from vproto.model.machine import Machine
 if TYPE_CHECKING:  # pragma: no cover
     from vproto.results.cvt import CvtResult
     from vproto.results.sim import SimResult
+    from vproto.lumped.twin import LumpedTwin
 
 __all__ = ["CASES", "case_machine", "run_controllers", "run_case", "run_duration", "clutch_change", "detrended",
-           "oscillation",
-           "roller_growth", "damping_along_run", "engine_torque_of", "GLOBAL_MODES", "MARGIN", "DETREND",
-           "SAMPLE_RATE", "cvt_study"]
+           "oscillation", "roller_growth", "frozen_machine", "damping_along_run", "detrend_gain",
+           "harmonic_response", "forced_response_along_run", "forced_response_study", "clutches_slipping",
+           "predicted_growth", "engine_torque_of", "GLOBAL_MODES", "MARGIN", "DETREND", "SAMPLE_RATE",
+           "cvt_study"]
 
 CASES = ("nominal", "low_damping", "low_damping_lockup")
 GLOBAL_MODES = 4  # the paper's zeta_1 ... zeta_4
@@ -54,13 +66,22 @@ def _runs(machine: Machine):
 
 
 def case_machine(machine: Machine, case: str) -> Machine:
-    """The machine of a case: ``low_damping*`` lowers the tyres' and the variator contacts' damping."""
+    """The machine of a case: ``low_damping*`` lowers the tyres' and the variator contacts' damping to
+    ``[cvt_runs]``'s values and scales the ``low_damping_shafts``' damping by ``low_shaft_damping_scale``."""
     if case not in CASES:
         raise ModelError(file=machine.source, element="cvt run", field="case", allowed=f"one of {CASES}", given=case)
     if case == "nominal":
         return machine
     cr = _runs(machine)
-    shafts = tuple(replace(s, damping=cr.low_tyre_damping) if s.name == cr.tyre else s for s in machine.shafts)
+
+    def lowered(s):
+        if s.name == cr.tyre:
+            return replace(s, damping=cr.low_tyre_damping)
+        if s.name in cr.low_damping_shafts:
+            return replace(s, damping=s.damping * cr.low_shaft_damping_scale)
+        return s
+
+    shafts = tuple(lowered(s) for s in machine.shafts)
     variators = tuple(replace(v, input_damping=cr.low_contact_damping, output_damping=cr.low_contact_damping)
                       for v in machine.variators)
     return replace(machine, shafts=shafts, variators=variators)
@@ -160,41 +181,203 @@ def roller_growth(machine: Machine, res: "SimResult") -> dict:
             "ratio": b / a}
 
 
-def damping_along_run(machine: Machine, case: str, res: "SimResult", *, points: int = 40) -> dict:
-    """Damping ratios of the lowest :data:`GLOBAL_MODES` flexible modes of the twin frozen at ``points``
-    times of the run (module docstring): times, ratios, vehicle speeds, frequencies, damping ratios."""
+def frozen_machine(machine: Machine, case: str, time: float, speed: float, *, locked: str = "rigid") -> Machine:
+    """The case's machine frozen at ``time`` [s] and vehicle ``speed`` [m/s] of its run: the variator at its
+    map's ratio, every clutch locked where its engagement is at least ½ (the lock-up clutch open but in the
+    lock-up case), the road load linearised at ``speed``.
+
+    ``locked="rigid"``: a locked clutch is a rigid joint (the physics); ``"stick"``: a locked clutch between two
+    nodes is the stick spring of the MuJoCo run (:func:`vproto.sim.elements.clutch.stick_stiffness`, 20 times
+    its stiffest neighbour), a brake stays rigid — the twin of what MuJoCo integrates."""
     from vproto.lumped.parametric import at_ratio, with_clutch_states
-    from vproto.lumped.twin import LumpedTwin
+
+    if locked not in ("rigid", "stick"):
+        raise ModelError(file=None, element="frozen machine", field="locked", allowed="'rigid' or 'stick'",
+                         given=locked)
 
     cr = _runs(machine)
     m = case_machine(machine, case)
-    v = m.variators[0]
-    veh = m.vehicle
-    t = res.time
-    grid = np.linspace(t[0], t[-1], points)
-    speeds = np.interp(grid, t, res[f"node/{veh.name}/speed"]) * veh.wheel_radius
+    sch = m.variators[0].schedule
+    states = {}
+    for c in m.clutches:
+        prof = c.profile
+        if c.name == cr.lockup and case != "low_damping_lockup":
+            states[c.name] = "open"
+        elif prof is not None:
+            states[c.name] = "locked" if prof(time if prof.axis == "time" else speed)[0] >= 0.5 else "open"
+    frozen = with_clutch_states(at_ratio(m, sch(time if sch.axis == "time" else speed)[0]), states)
+    frozen = replace(frozen, vehicle=replace(frozen.vehicle, speed=float(max(speed, 0.0))))
+    return _stick_springs(frozen) if locked == "stick" else frozen
+
+
+def _stick_springs(m: Machine) -> Machine:
+    """``m`` with each locked clutch between two nodes opened and bridged by its stick spring and damper."""
+    from vproto.model.machine import Shaft
+    from vproto.sim.elements.clutch import stick_damping, stick_stiffness
+
+    sticks = [c for c in m.clutches if c.locked and not c.is_brake]
+    springs = tuple(Shaft(name=f"{c.name}/stick", between=c.between, stiffness=stick_stiffness(m, c),
+                          damping=stick_damping(m, c)) for c in sticks)
+    return replace(m, shafts=m.shafts + springs,
+                   clutches=tuple(replace(c, state="open") if c in sticks else c for c in m.clutches))
+
+
+def _along(machine: Machine, res: "SimResult", times: np.ndarray) -> np.ndarray:
+    """The run's vehicle speed [m/s] at ``times``."""
+    veh = machine.vehicle
+    return np.interp(times, res.time, res[f"node/{veh.name}/speed"]) * veh.wheel_radius
+
+
+def damping_along_run(machine: Machine, case: str, res: "SimResult", *, points: int = 40) -> dict:
+    """Damping ratios of the lowest :data:`GLOBAL_MODES` flexible modes of the twin frozen at ``points``
+    times of the run (:func:`frozen_machine`): times, ratios, vehicle speeds, frequencies, damping ratios."""
+    from vproto.lumped.twin import LumpedTwin
+
+    grid = np.linspace(res.time[0], res.time[-1], points)
+    speeds = _along(machine, res, grid)
     ratios, f_out, z_out = [], [], []
-    sch = v.schedule
-    profiles = {c.name: c.profile for c in m.clutches}
     for x, vel in zip(grid, speeds):
-        s = sch(x if sch.axis == "time" else vel)[0]
-        states = {}
-        for c in m.clutches:
-            prof = profiles[c.name]
-            if c.name == cr.lockup and case != "low_damping_lockup":
-                states[c.name] = "open"
-            elif prof is not None:
-                states[c.name] = "locked" if prof(x if prof.axis == "time" else vel)[0] >= 0.5 else "open"
-        frozen = with_clutch_states(at_ratio(m, s), states)
-        frozen = replace(frozen, vehicle=replace(frozen.vehicle, speed=float(max(vel, 0.0))))
+        frozen = frozen_machine(machine, case, float(x), float(vel))
         modes = LumpedTwin.from_machine(frozen).modes()
-        ratios.append(s)
+        ratios.append(frozen.variators[0].ratio)
         f_out.append(list(modes.frequencies_hz[:GLOBAL_MODES]))
         z_out.append(list(modes.damping_ratios[:GLOBAL_MODES]))
     z = np.array(z_out)
     return {"time_s": grid.tolist(), "ratio": ratios, "vehicle_speed_m_s": speeds.tolist(),
             "frequencies_hz": f_out, "damping_ratios": z.tolist(), "min_damping_ratio": float(z.min()),
             "flagged": int(np.sum(z < MARGIN))}
+
+
+def detrend_gain(frequency_hz: np.ndarray, detrend: float = DETREND) -> np.ndarray:
+    """Gain of :func:`detrended` (``x`` minus its centred running mean over ``detrend`` s) on a sine of
+    ``frequency_hz``: ``|1 − sinc(f T)|``."""
+    return np.abs(1.0 - np.sinc(np.asarray(frequency_hz, float) * detrend))
+
+
+def harmonic_response(twin: "LumpedTwin", engine: str, node: str, speed: float, mean_torque: float,
+                      harmonics) -> tuple[float, np.ndarray]:
+    """``(RMS [rad/s], frequencies [Hz])``: the steady response of ``twin`` to firing harmonics on ``engine``
+    turning at ``speed`` [rad/s] with ``mean_torque`` [N m], as the RMS of ``node``'s speed after
+    :func:`detrended` (``harmonics``: ``(order, amplitude / mean)`` pairs; torque ``a T cos(n θ)``).
+
+    Each harmonic is a torque of amplitude ``a T`` at ``ω = n |speed|`` on the engine node; the node's speed
+    amplitude is ``|ω x|`` from ``(K − ω² M + iω C) x = f`` on the twin's coordinates, times
+    :func:`detrend_gain`; the RMS is ``sqrt(Σ amplitude² / 2)``."""
+    T = twin.transform
+    e, r = twin.node_names.index(engine), twin.node_names.index(node)
+    w = np.array([float(n) for n, _ in harmonics]) * abs(speed)
+    amp = np.array([wk * abs(T[r] @ np.linalg.solve(twin.Kr - wk * wk * twin.Jr + 1j * wk * twin.Cr,
+                                                    T[e] * a * mean_torque))
+                    for (_, a), wk in zip(harmonics, w)])
+    amp = amp * detrend_gain(w / (2 * np.pi))
+    return float(np.sqrt(np.sum(amp ** 2) / 2.0)), w / (2 * np.pi)
+
+
+def forced_response_along_run(machine: Machine, case: str, res: "SimResult", times, *, node: str | None = None,
+                              throttle_map: tuple = (), locked: str = "rigid", modes: bool = False) -> dict:
+    """The steady response of the twin frozen at ``times`` of the run (:func:`frozen_machine`, ``locked`` as
+    there) to the engine's firing harmonics (:func:`harmonic_response`) at the run's engine speed and the
+    map's mean torque there, as the RMS of ``node``'s (default the roller's) detrended speed; ``modes``: also
+    the frozen twin's undamped flexible frequencies [Hz] at each time.
+
+    The frozen response holds while the ratio changes slowly against the decay of the modes near the
+    harmonics (``ṡ/s ≪ ζω``) and no clutch slips."""
+    from vproto.controllers.driveline import schedule
+    from vproto.lumped.twin import LumpedTwin
+
+    em = machine.engine_map
+    node = node or machine.variators[0].roller
+    times = np.asarray(times, float)
+    speeds = _along(machine, res, times)
+    w_e = np.interp(times, res.time, res[f"node/{em.at}/speed"])
+    pts = throttle_map or ((0.0, em.throttle),)
+    xs, ys = np.array([p[0] for p in pts], float), np.array([p[1] for p in pts], float)
+    harmonics = [(h.order, h.amplitude) for h in em.harmonics]
+    rms, freqs, modes_hz = [], [], []
+    for t, vel, we in zip(times, speeds, w_e):
+        twin = LumpedTwin.from_machine(frozen_machine(machine, case, float(t), float(vel), locked=locked))
+        mean = em.torque(float(we), schedule(float(t), xs, ys, len(xs)))
+        x, f = harmonic_response(twin, em.at, node, float(we), mean, harmonics)
+        rms.append(x)
+        freqs.append(f.tolist())
+        if modes:
+            modes_hz.append(twin.natural_frequencies_hz.tolist())
+    out = {"time_s": times.tolist(), "rms_rad_s": rms, "harmonic_hz": freqs, "node": node}
+    return {**out, "modes_hz": modes_hz} if modes else out
+
+
+def forced_response_study(machine: Machine, case: str, res: "SimResult", growth: dict, *,
+                          step: float = 0.25, locked: str = "stick") -> dict:
+    """The roller's oscillation over ``step``-second windows from the end of the clutch change to the end of
+    the run, measured (:func:`oscillation` of the run) and predicted (:func:`forced_response_along_run` at
+    each window's centre, with the frozen twin's mode frequencies; ``locked="stick"``: the locked clutches as
+    the run's stick springs, so that the two agree where the run is linear), the clutches that slipped in
+    each window (:func:`clutches_slipping`: there the run is not linear) and the predicted growth ratio
+    (:func:`predicted_growth`, ``linear``: no clutch slips in its windows)."""
+    _, end = clutch_change(machine)
+    roller = f"node/{machine.variators[0].roller}/speed"
+    stop = float(res.time[-1]) - 2 * DETREND
+    starts = np.arange(end, stop - step + 1e-9, step)
+    measured = [oscillation(res.time, res[roller], a, a + step) for a in starts]
+    pred = forced_response_along_run(machine, case, res, starts + 0.5 * step, locked=locked, modes=True)
+    slipped = [clutches_slipping(machine, case, res, a, a + step) for a in starts]
+    spans: dict[str, list[float]] = {}
+    for a, names in zip(starts, slipped):
+        for n in names:
+            spans.setdefault(n, [float(a), float(a + step)])[1] = float(a + step)
+    return {"time_s": pred["time_s"], "measured_rms_rad_s": measured, "predicted_rms_rad_s": pred["rms_rad_s"],
+            "harmonic_hz": pred["harmonic_hz"], "modes_hz": pred["modes_hz"], "slipping": slipped,
+            "clutch_slip_s": spans, "locked": locked,
+            "predicted_growth": {**predicted_growth(machine, case, res, growth, locked=locked),
+                                 "linear": not any(clutches_slipping(machine, case, res, *w)
+                                                   for w in (growth["early_window_s"], growth["late_window_s"]))}}
+
+
+def clutches_slipping(machine: Machine, case: str, res: "SimResult", t0: float, t1: float) -> list[str]:
+    """The clutches that do not act as joints over ``[t0, t1)``: those whose engagement changes over it, and
+    those locked in the frozen machine at its middle whose two sides turned against each other by more than
+    the stick spring's whole elastic range ``2 friction_ratio T_c / k``
+    (:func:`vproto.sim.elements.clutch.stick_stiffness`): they slipped."""
+    from vproto.sim.elements.clutch import stick_stiffness
+
+    mid = 0.5 * (t0 + t1)
+    v0, v_mid, v1 = _along(machine, res, np.array([t0, mid, t1]))
+    frozen = frozen_machine(machine, case, mid, float(v_mid))
+    i0, i1 = (int(np.searchsorted(res.time, x)) for x in (t0, t1))
+    i1 = min(i1, res.time.size - 1)
+    cr = _runs(machine)
+    out = []
+    for c in frozen.clutches:
+        prof = c.profile
+        forced_open = c.name == cr.lockup and case != "low_damping_lockup"
+        if prof is not None and not forced_open:
+            e0, e1 = (prof(t if prof.axis == "time" else v)[0] for t, v in ((t0, v0), (t1, v1)))
+            if e0 != e1:  # engaging or releasing: a friction damper, not a joint
+                out.append(c.name)
+                continue
+        if not c.locked:
+            continue
+        a, b = c.between
+
+        def turned(n: str) -> float:
+            return 0.0 if n not in machine.node_names else float(res[f"node/{n}/angle"][i1] - res[f"node/{n}/angle"][i0])
+
+        elastic = 2.0 * c.friction_ratio * c.capacity / stick_stiffness(machine, c)
+        if abs(turned(a) - turned(b)) > elastic:
+            out.append(c.name)
+    return out
+
+
+def predicted_growth(machine: Machine, case: str, res: "SimResult", growth: dict, *, points: int = 21,
+                     locked: str = "rigid") -> dict:
+    """The roller growth ratio of :func:`roller_growth`'s windows from :func:`forced_response_along_run`
+    (the RMS over each window of the frozen response at ``points`` times in it)."""
+    def window_rms(t0: float, t1: float) -> float:
+        r = forced_response_along_run(machine, case, res, np.linspace(t0, t1, points), locked=locked)
+        return float(np.sqrt(np.mean(np.square(r["rms_rad_s"]))))
+
+    a, b = window_rms(*growth["early_window_s"]), window_rms(*growth["late_window_s"])
+    return {"early_rms_rad_s": a, "late_rms_rad_s": b, "ratio": b / a}
 
 
 def engine_torque_of(machine: Machine, res: "SimResult", throttle_map: tuple = ()) -> np.ndarray:
@@ -225,12 +408,13 @@ def cvt_study(machine: Machine, *, progress=None, paper_form: bool = True) -> "C
     t_wall = _time.perf_counter()
     throttle = tuple((p.time, p.throttle) for p in cr.throttle_map)
     total = len(CASES) + bool(throttle) + bool(paper_form)
-    runs, growth, damping, torque = {}, {}, {}, {}
+    runs, growth, damping, torque, forced = {}, {}, {}, {}, {}
     for k, case in enumerate(CASES, start=1):
         say(k, total, f"{case}: standstill to {run_duration(machine):g} s")
         runs[case] = run_case(machine, case)
         growth[case] = roller_growth(machine, runs[case])
         damping[case] = damping_along_run(machine, case, runs[case])
+        forced[case] = forced_response_study(machine, case, runs[case], growth[case])
         torque[case] = engine_torque_of(machine, runs[case])
     if throttle:
         say(len(CASES) + 1, total, "nominal, varied throttle")
@@ -255,6 +439,10 @@ def cvt_study(machine: Machine, *, progress=None, paper_form: bool = True) -> "C
         "final_vehicle_speed_km_h": 3.6 * veh.wheel_radius * float(nominal[speed][-1]),
         "min_damping_ratio": {c: damping[c]["min_damping_ratio"] for c in CASES},
         "roller_growth_ratio": {c: growth[c]["ratio"] for c in CASES},
+        # the frozen twin's growth ratio; None where a clutch slips in a window (the run is not linear there)
+        "predicted_roller_growth_ratio": {c: forced[c]["predicted_growth"]["ratio"]
+                                          if forced[c]["predicted_growth"]["linear"] else None for c in CASES},
+        "clutch_slip_s": {c: forced[c]["clutch_slip_s"] for c in CASES},
         "stable": {c: damping[c]["min_damping_ratio"] > 0 and growth[c]["ratio"] < 1 for c in CASES},
         "margin": MARGIN, "global_modes": GLOBAL_MODES,
         "peak_engine_torque_nm": float(np.max(torque["nominal"])),
@@ -264,5 +452,8 @@ def cvt_study(machine: Machine, *, progress=None, paper_form: bool = True) -> "C
         summary["paper_form"] = {"roller_growth_ratio": growth["paper_form"]["ratio"],
                                  "final_vehicle_speed_km_h": 3.6 * veh.wheel_radius * float(runs["paper_form"][speed][-1])}
     return CvtResult(machine_name=machine.name, summary=summary, runs=runs, growth=growth, damping=damping,
-                     engine_torque=torque, meta={"machine": machine.name, "source": machine.source,
-                                                 "vehicle": veh.name, "wheel_radius": veh.wheel_radius})
+                     engine_torque=torque, forced=forced,
+                     meta={"machine": machine.name, "source": machine.source, "vehicle": veh.name,
+                           "wheel_radius": veh.wheel_radius,
+                           "harmonics": [{"order": h.order, "amplitude": h.amplitude}
+                                         for h in machine.engine_map.harmonics]})
