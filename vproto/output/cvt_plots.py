@@ -167,7 +167,7 @@ def plot_forced(res: "CvtResult") -> "Figure":
     g = res.growth[cases[0]]
     for a, b in (g["early_window_s"], g["late_window_s"]):
         top.axvspan(a, b, color="0.88", lw=0, zorder=0)
-    top.set_ylim(0.0, 1.45 * peak * RPM_PER_RAD_S if peak > 0 else 1.0)
+    top.set_ylim(0.0, 2.0 * peak * RPM_PER_RAD_S if peak > 0 else 1.0)  # the legend above the lines
     top.set_ylabel("roller speed oscillation, RMS [rev/min]")
     top.set_title("roller oscillation per 0.25 s. Solid: the MuJoCo run; dashed: the lumped twin frozen at the "
                   "ratio (steady response\nto the firing harmonics; locked clutches as the run's stick springs; "
