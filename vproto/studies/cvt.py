@@ -46,7 +46,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = ["CASES", "case_machine", "run_controllers", "run_case", "run_duration", "clutch_change", "detrended",
            "oscillation", "roller_growth", "frozen_machine", "damping_along_run", "detrend_gain",
-           "harmonic_response", "forced_response_along_run", "forced_response_study", "clutches_slipping",
+           "harmonic_response", "forced_response_along_run", "forced_response_study", "clutches_slipping", "slipped",
            "predicted_growth", "engine_torque_of", "GLOBAL_MODES", "MARGIN", "DETREND", "SAMPLE_RATE",
            "cvt_study"]
 
@@ -333,13 +333,18 @@ def forced_response_study(machine: Machine, case: str, res: "SimResult", growth:
                                                    for w in (growth["early_window_s"], growth["late_window_s"]))}}
 
 
-def clutches_slipping(machine: Machine, case: str, res: "SimResult", t0: float, t1: float) -> list[str]:
-    """The clutches that do not act as joints over ``[t0, t1)``: those whose engagement changes over it, and
-    those locked in the frozen machine at its middle whose two sides turned against each other by more than
-    the stick spring's whole elastic range ``2 friction_ratio T_c / k``
-    (:func:`vproto.sim.elements.clutch.stick_stiffness`): they slipped."""
+def slipped(machine: Machine, clutch, turned: float) -> bool:
+    """Whether a clutch held at full engagement slipped while its two sides turned ``turned`` [rad] against
+    each other: more than the stick spring's whole elastic range ``2 friction_ratio T_c / k``
+    (:func:`vproto.sim.elements.clutch.stick_stiffness`), which a stuck clutch cannot travel."""
     from vproto.sim.elements.clutch import stick_stiffness
 
+    return abs(turned) > 2.0 * clutch.friction_ratio * clutch.capacity / stick_stiffness(machine, clutch)
+
+
+def clutches_slipping(machine: Machine, case: str, res: "SimResult", t0: float, t1: float) -> list[str]:
+    """The clutches that do not act as joints over ``[t0, t1)``: those whose engagement changes over it, and
+    those locked in the frozen machine at its middle that :func:`slipped`."""
     mid = 0.5 * (t0 + t1)
     v0, v_mid, v1 = _along(machine, res, np.array([t0, mid, t1]))
     frozen = frozen_machine(machine, case, mid, float(v_mid))
@@ -362,8 +367,7 @@ def clutches_slipping(machine: Machine, case: str, res: "SimResult", t0: float, 
         def turned(n: str) -> float:
             return 0.0 if n not in machine.node_names else float(res[f"node/{n}/angle"][i1] - res[f"node/{n}/angle"][i0])
 
-        elastic = 2.0 * c.friction_ratio * c.capacity / stick_stiffness(machine, c)
-        if abs(turned(a) - turned(b)) > elastic:
+        if slipped(machine, c, turned(a) - turned(b)):
             out.append(c.name)
     return out
 
