@@ -76,24 +76,6 @@ def _netcdf_file(text: str | None, option: str = "--out") -> Path | None:
     return _output_file(text, option)
 
 
-def _compile_kernel(say: bool) -> None:
-    """Compile the time-domain kernel now (a few seconds, once per process) and, with ``say``, tell so on
-    stderr: otherwise the first seconds of ``vproto simulate`` show nothing."""
-    from vproto.sim import kernel
-
-    if kernel.is_compiled():
-        return
-    import time
-
-    t0 = time.perf_counter()
-    if say:
-        print("vproto: compiling the time-domain kernel (once per process, a few seconds)...", file=sys.stderr,
-              flush=True)
-    kernel.compile_kernel()
-    if say:
-        print(f"vproto: kernel compiled in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
-
-
 def _print_json(obj) -> None:
     """JSON on stdout; a non-finite number is an error, never ``NaN`` or ``Infinity`` in the output."""
     from vproto.io import json_text
@@ -425,7 +407,6 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from vproto.sim.callbacks import load_callback
 
     callbacks = [load_callback(spec) for spec in args.callback or ()]
-    _compile_kernel(not args.quiet)
     result = simulate(machine, config, callbacks=callbacks)
     out = {"rpm": args.rpm}
     orders = None

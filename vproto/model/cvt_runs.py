@@ -36,7 +36,7 @@ class CvtRuns:
     lockup: str = spec("str", doc="the lock-up clutch (open but in the lock-up run)")
     low_tyre_damping: float = spec("damping", lo=0.0, doc="the tyres' damping of the low-damping runs")
     low_contact_damping: float = spec("damping", lo=0.0, doc="both variator contacts' damping, low-damping runs")
-    low_damping_shafts: tuple[str, ...] = spec("list", (), of="str", doc="the other shafts whose damping the low-damping "
+    low_damping_shafts: tuple[str, ...] = spec("names", (), doc="the other shafts whose damping the low-damping "
                                                "runs scale (the paper: 'the damping in the other shafts has also "
                                                "been varied')")
     low_shaft_damping_scale: float = spec("ratio", 0.1, lo=0.0, hi=1.0,

@@ -45,7 +45,7 @@ REQUIRED = _Required()  # Spec.default of a field without a default
 #: kinds besides the unit kinds: what the file holds
 PLAIN = {
     "str": "text", "bool": "true/false", "int": "integer", "nodes": "[a, b]", "rpm3": "[start, stop, step]",
-    "list": "list", "prefix": "file prefix", "tables": "list of tables",
+    "list": "list", "names": "list of names", "prefix": "file prefix", "tables": "list of tables",
 }
 
 
@@ -103,6 +103,7 @@ class Spec:
         elif self.kind in PLAIN:
             text = {"str": "a non-empty string", "bool": "true or false", "int": "an integer",
                     "nodes": 'two node names, e.g. ["a", "b"]', "prefix": "a non-empty string",
+                    "names": 'a non-empty list of element names, e.g. ["s1", "s2"]',
                     "rpm3": "[start, stop, step] in rev/min, e.g. [750, 6500, 250]",
                     "list": f"a non-empty list of values of {self.of}",
                     "tables": "a non-empty list of tables, e.g. [{length = \"2 m\", diameter = \"200 mm\"}]",
@@ -206,6 +207,10 @@ def _convert(s: Spec, raw: Any, element: str, name: str, file: str | None) -> An
                 and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in raw)):
             raise _error(file, element, name, s.allowed(name), raw)
         return tuple(float(x) for x in raw)
+    if s.kind == "names":
+        if not (isinstance(raw, list) and raw and all(isinstance(x, str) and x for x in raw)):
+            raise _error(file, element, name, s.allowed(name), raw)
+        return tuple(raw)
     if s.kind == "list":
         if not isinstance(raw, list) or not raw:
             raise _error(file, element, name, s.allowed(name), raw)

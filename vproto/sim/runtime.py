@@ -641,7 +641,7 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
                     growth=EnergyGrowth(machine, A, samples_per_cycle=max(1, spc) if cycle_time else 0,
                                         enabled=motor is None and config.start != "rest"),
                     mujoco_warnings=True)
-    native.compile_kernel()
+    native.compile_kernel(say=config.progress)  # after every check: a refused run says only why
     py_hook, nb_kernel = _callbacks(callbacks, machine, A)
     t_wall = _time.perf_counter()
     from vproto.progress import Progress
