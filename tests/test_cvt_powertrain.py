@@ -263,6 +263,8 @@ BAD = [
      "shafts of the machine other than the tyres", "half_shaft"),
     ('"propeller_shaft", "half_shafts"]', '"propeller_shaft", "tyres"]', "[cvt_runs]", "low_damping_shafts",
      "shafts of the machine other than the tyres", "tyres"),
+    ('"propeller_shaft", "half_shafts"]', '"propeller_shaft", 3]', "[cvt_runs]", "low_damping_shafts",
+     "a non-empty list of element names", "3"),
     ('low_shaft_damping_scale = 0.1', 'low_shaft_damping_scale = 1.5', "[cvt_runs]", "low_shaft_damping_scale",
      "from 0 to 1", "1.5"),
 ]

@@ -247,16 +247,17 @@ def _find_time_offset(data) -> int:
 def compile_kernel(say: bool = False) -> None:
     """Compile the kernel now (a few seconds, once per process) rather than in the first step; with ``say``,
     tell so on stderr (otherwise the first seconds of a run show nothing)."""
-    if say and not is_compiled():
-        import sys
-        import time
-
-        t0 = time.perf_counter()
-        print("vproto: compiling the time-domain kernel (once per process, a few seconds)...", file=sys.stderr,
-              flush=True)
+    if not say or is_compiled():
         _compiled()
-        print(f"vproto: kernel compiled in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
+        return
+    import sys
+    import time
+
+    t0 = time.perf_counter()
+    print("vproto: compiling the time-domain kernel (once per process, a few seconds)...", file=sys.stderr,
+          flush=True)
     _compiled()
+    print(f"vproto: kernel compiled in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
 
 
 def is_compiled() -> bool:
