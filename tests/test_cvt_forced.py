@@ -118,8 +118,7 @@ def stuck_harmonic(m: Machine, speed: float) -> tuple[complex, complex]:
         Shaft(name="stick", between=c.between, stiffness=k, damping=cd),)))
     T, wk = twin.transform, h.order * abs(speed)
     e, b = (twin.node_names.index(n) for n in c.between)
-    x = np.linalg.solve(twin.Kr - wk * wk * twin.Jr + 1j * wk * twin.Cr,
-                        T[e] * h.amplitude * m.engine_map.torque(abs(speed)))
+    x = np.linalg.solve(twin.dynamic_stiffness(wk), T[e] * h.amplitude * m.engine_map.torque(abs(speed)))
     slip = (T[e] - T[b]) @ x
     return slip, (k + 1j * wk * cd) * slip
 

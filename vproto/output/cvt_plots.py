@@ -143,6 +143,8 @@ def plot_growth(res: "CvtResult") -> "Figure":
 
 
 def plot_forced(res: "CvtResult") -> "Figure":
+    """The roller's oscillation per window, MuJoCo against the frozen twin (left out where a clutch slips),
+    and the Campbell diagram of the nominal run (module docstring)."""
     s = res.summary
     cases = [c for c in _CASE_STYLE if c in res.forced]
     fig = new_figure((10.0, 7.6))

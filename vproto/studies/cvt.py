@@ -261,13 +261,12 @@ def harmonic_response(twin: "LumpedTwin", engine: str, node: str, speed: float, 
     :func:`detrended` (``harmonics``: ``(order, amplitude / mean)`` pairs; torque ``a T cos(n θ)``).
 
     Each harmonic is a torque of amplitude ``a T`` at ``ω = n |speed|`` on the engine node; the node's speed
-    amplitude is ``|ω x|`` from ``(K − ω² M + iω C) x = f`` on the twin's coordinates, times
-    :func:`detrend_gain`; the RMS is ``sqrt(Σ amplitude² / 2)``."""
+    amplitude is ``|ω x|`` from the twin's :meth:`~vproto.lumped.twin.LumpedTwin.dynamic_stiffness`
+    ``Z(ω) x = f``, times :func:`detrend_gain`; the RMS is ``sqrt(Σ amplitude² / 2)``."""
     T = twin.transform
     e, r = twin.node_names.index(engine), twin.node_names.index(node)
     w = np.array([float(n) for n, _ in harmonics]) * abs(speed)
-    amp = np.array([wk * abs(T[r] @ np.linalg.solve(twin.Kr - wk * wk * twin.Jr + 1j * wk * twin.Cr,
-                                                    T[e] * a * mean_torque))
+    amp = np.array([wk * abs(T[r] @ np.linalg.solve(twin.dynamic_stiffness(wk), T[e] * a * mean_torque))
                     for (_, a), wk in zip(harmonics, w)])
     amp = amp * detrend_gain(w / (2 * np.pi))
     return float(np.sqrt(np.sum(amp ** 2) / 2.0)), w / (2 * np.pi)
@@ -282,7 +281,6 @@ def forced_response_along_run(machine: Machine, case: str, res: "SimResult", tim
 
     The frozen response holds while the ratio changes slowly against the decay of the modes near the
     harmonics (``ṡ/s ≪ ζω``) and no clutch slips."""
-    from vproto.controllers.driveline import schedule
     from vproto.lumped.twin import LumpedTwin
 
     em = machine.engine_map
@@ -290,13 +288,12 @@ def forced_response_along_run(machine: Machine, case: str, res: "SimResult", tim
     times = np.asarray(times, float)
     speeds = _along(machine, res, times)
     w_e = np.interp(times, res.time, res[f"node/{em.at}/speed"])
-    pts = throttle_map or ((0.0, em.throttle),)
-    xs, ys = np.array([p[0] for p in pts], float), np.array([p[1] for p in pts], float)
+    throttle = _throttle(machine, throttle_map)
     harmonics = [(h.order, h.amplitude) for h in em.harmonics]
     rms, freqs, modes_hz = [], [], []
     for t, vel, we in zip(times, speeds, w_e):
         twin = LumpedTwin.from_machine(frozen_machine(machine, case, float(t), float(vel), locked=locked))
-        mean = em.torque(float(we), schedule(float(t), xs, ys, len(xs)))
+        mean = em.torque(float(we), throttle(float(t)))
         x, f = harmonic_response(twin, em.at, node, float(we), mean, harmonics)
         rms.append(x)
         freqs.append(f.tolist())
@@ -351,6 +348,10 @@ def clutches_slipping(machine: Machine, case: str, res: "SimResult", t0: float, 
     i0, i1 = (int(np.searchsorted(res.time, x)) for x in (t0, t1))
     i1 = min(i1, res.time.size - 1)
     cr = _runs(machine)
+
+    def turned(n: str) -> float:
+        return 0.0 if n not in machine.node_names else float(res[f"node/{n}/angle"][i1] - res[f"node/{n}/angle"][i0])
+
     out = []
     for c in frozen.clutches:
         prof = c.profile
@@ -363,10 +364,6 @@ def clutches_slipping(machine: Machine, case: str, res: "SimResult", t0: float, 
         if not c.locked:
             continue
         a, b = c.between
-
-        def turned(n: str) -> float:
-            return 0.0 if n not in machine.node_names else float(res[f"node/{n}/angle"][i1] - res[f"node/{n}/angle"][i0])
-
         if slipped(machine, c, turned(a) - turned(b)):
             out.append(c.name)
     return out
@@ -384,16 +381,23 @@ def predicted_growth(machine: Machine, case: str, res: "SimResult", growth: dict
     return {"early_rms_rad_s": a, "late_rms_rad_s": b, "ratio": b / a}
 
 
-def engine_torque_of(machine: Machine, res: "SimResult", throttle_map: tuple = ()) -> np.ndarray:
-    """The engine's torque [N m] over the run (the kernel's law, recomputed from the recorded speed and angle)."""
+def _throttle(machine: Machine, throttle_map: tuple = ()):
+    """The throttle of a run as a function of time: ``throttle_map``'s ``(time, throttle)`` points (the kernel's
+    interpolation), else the engine map's constant throttle."""
     from vproto.controllers.driveline import schedule
 
+    pts = throttle_map or ((0.0, machine.engine_map.throttle),)
+    xs, ys = np.array([p[0] for p in pts], float), np.array([p[1] for p in pts], float)
+    return lambda t: schedule(t, xs, ys, len(xs))
+
+
+def engine_torque_of(machine: Machine, res: "SimResult", throttle_map: tuple = ()) -> np.ndarray:
+    """The engine's torque [N m] over the run (the kernel's law, recomputed from the recorded speed and angle)."""
     em = machine.engine_map
     w = res[f"node/{em.at}/speed"]
     th = res[f"node/{em.at}/angle"]
-    pts = throttle_map or ((0.0, em.throttle),)
-    xs, ys = np.array([p[0] for p in pts], float), np.array([p[1] for p in pts], float)
-    thr = np.array([schedule(x, xs, ys, len(xs)) for x in res.time])
+    throttle = _throttle(machine, throttle_map)
+    thr = np.array([throttle(x) for x in res.time])
     torque = np.array([em.torque(a, b) for a, b in zip(w, thr)])
     return torque * (1.0 + sum(h.amplitude * np.cos(h.order * th) for h in em.harmonics))
 
