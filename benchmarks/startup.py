@@ -1,8 +1,18 @@
-"""Loaded direct-on-line start of the compressor train: cost of the controllers.
+"""Start-up costs: a fresh ``vproto simulate`` process against bare MuJoCo, and the compressor train's start.
 
 Prints one JSON line::
 
-    {"overhead_ratio": o, "wall_s_per_sim_s": w, ...}
+    {"warm_cache_first_run_overhead": r, "cold_compile_s": c, "overhead_ratio": o, "wall_s_per_sim_s": w, ...}
+
+``warm_cache_first_run_overhead``: CPU time of a fresh process running
+``vproto simulate i4_crank --rpm 3000 --duration 2`` with the kernel cache warm,
+over the CPU time of a fresh process that imports mujoco, compiles the same
+MuJoCo model (the run's own, written as MJCF: same step, integrator and
+formulation) and steps it bare for the same number of steps (imports included
+in both; medians of ``--process-repeats``; wall times beside).
+``cold_compile_s``: the same ``vproto simulate`` process on an empty kernel
+cache less the warm one (CPU), i.e. what compiling the I4's kernel costs once
+per machine.  Target: overhead <= 1.5.
 
 ``wall_s_per_sim_s``: wall time of the stepping loop of ``simulate()`` per
 simulated second (motor dq fluxes as activations, compressor gas forces,
@@ -18,8 +28,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import resource
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -29,6 +43,7 @@ except ImportError:  # a source checkout
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import mujoco
+import numpy as np
 
 import vproto
 from vproto.mujoco.build import build_spec
@@ -36,11 +51,79 @@ from vproto.studies.scenarios import Scenario, scenario_controllers, prepared_ma
 from vproto.sim.runtime import SimConfig, simulate
 
 
+ROOT = Path(__file__).resolve().parents[1]
+
+BARE = """
+import sys
+import mujoco
+import numpy as np
+model = mujoco.MjModel.from_xml_path(sys.argv[1])
+data = mujoco.MjData(model)
+data.qvel[:] = np.load(sys.argv[2])
+mujoco.mj_step(model, data, nstep=int(sys.argv[3]))
+"""
+
+
+def _process(cmd: list[str], env: dict) -> tuple[float, float, str]:
+    """(CPU [s] of the child, wall [s], stdout) of one fresh process."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    run = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT, check=False)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if run.returncode != 0:
+        raise SystemExit(f"benchmark: {' '.join(cmd)} failed:\n{run.stderr}")
+    return after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime, wall, run.stdout
+
+
+def fresh_processes(repeats: int, rpm: float = 3000.0, duration: float = 2.0) -> dict:
+    """A fresh ``vproto simulate`` process (cold cache once, then warm) against a bare MuJoCo process."""
+    from vproto.model.files import load_machine
+    from vproto.assets import example_model
+    from vproto.sim.runtime import SimConfig, initial_state, default_controllers, SpeedGovernor
+    from vproto.units import RPM_PER_RAD_S
+
+    work = Path(tempfile.mkdtemp(prefix="vproto-startup-"))
+    env = {**os.environ, "VPROTO_CACHE_DIR": str(work / "cache"), "PYTHONPATH": str(ROOT)}
+    env.pop("NUMBA_CACHE_DIR", None)
+    cmd = [sys.executable, "-m", "vproto", "simulate", "i4_crank", "--rpm", f"{rpm:g}", "--duration", f"{duration:g}",
+           "--quiet", "--json"]
+    cold_cpu, cold_wall, out = _process(cmd, env)
+    sim = json.loads(out)["simulation"]
+    warm = [_process(cmd, env)[:2] for _ in range(repeats)]
+
+    machine = load_machine(example_model("i4_crank"))
+    build = build_spec(machine, timestep=sim["timestep"], integrator=sim["integrator"], driver=True,
+                       formulation=sim["formulation"], visuals=False)
+    xml = work / "i4_crank.xml"
+    xml.write_text(build.spec.to_xml())
+    model = build.compile()
+    config = SimConfig(rpm=rpm, duration=duration)
+    gov = next((c.governor for c in default_controllers(machine, config) if isinstance(c, SpeedGovernor)), None)
+    angles, speeds = initial_state(machine, rpm, gov, "periodic")
+    v0 = build.qvel(model, angles, speeds)
+    v0[int(model.jnt_dofadr[model.joint(build.driver_joint).id])] = rpm / RPM_PER_RAD_S
+    np.save(work / "qvel.npy", v0)
+    bare_cmd = [sys.executable, "-c", BARE, str(xml), str(work / "qvel.npy"), str(sim["steps"])]
+    bare = [_process(bare_cmd, env)[:2] for _ in range(repeats)]
+    warm_cpu, warm_wall = statistics.median(c for c, _ in warm), statistics.median(w for _, w in warm)
+    bare_cpu, bare_wall = statistics.median(c for c, _ in bare), statistics.median(w for _, w in bare)
+    return {"warm_cache_first_run_overhead": round(warm_cpu / bare_cpu, 3),
+            "warm_cache_first_run_overhead_wall": round(warm_wall / bare_wall, 3),
+            "cold_compile_s": round(cold_cpu - warm_cpu, 2),
+            "vproto_process_cpu_s": {"cold_cache": round(cold_cpu, 2), "warm_cache": round(warm_cpu, 2)},
+            "vproto_process_wall_s": {"cold_cache": round(cold_wall, 2), "warm_cache": round(warm_wall, 2)},
+            "bare_mujoco_process_cpu_s": round(bare_cpu, 2), "bare_mujoco_process_wall_s": round(bare_wall, 2),
+            "process_steps": sim["steps"], "process_dt": sim["timestep"], "process_simulated_s": duration}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--process-repeats", type=int, default=3, help="fresh processes of each kind (medians)")
     ap.add_argument("--duration", type=float, default=1.5, help="simulated seconds of the start-up")
     args = ap.parse_args(argv)
+    processes = fresh_processes(args.process_repeats)
     machine = vproto.load_machine(vproto.example_model("compressor_startup"))
     sc = Scenario(name="bench", kind="start", loaded=True, duration=args.duration)
     m = prepared_machine(machine, sc)
@@ -67,7 +150,7 @@ def main(argv=None) -> int:
         mujoco.mj_step(model, data, nstep=steps)
         bare_wall.append(time.perf_counter() - t0)
     ws, wb = statistics.median(sim_wall), statistics.median(bare_wall)
-    print(json.dumps({"overhead_ratio": ws / wb, "wall_s_per_sim_s": ws / args.duration,
+    print(json.dumps({**processes, "overhead_ratio": ws / wb, "wall_s_per_sim_s": ws / args.duration,
                       "bare_wall_s_per_sim_s": wb / args.duration, "steps": steps, "dt": sc.timestep,
                       "integrator": "RK4", "simulated_s": args.duration}))
     return 0

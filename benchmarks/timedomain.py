@@ -9,13 +9,20 @@ Run from the repository root::
 
     python benchmarks/timedomain.py [--rpm 3000] [--duration 1.0] [--repeats 7]
 
-(a) real-time factor: simulated time / wall time of ``simulate()``'s stepping
-    loop (its ``meta["real_time_factor"]``), median of the repeats, one core;
-(b) overhead ratio: wall time of ``mj_step(model, data, nstep=N)`` with the
+(a) real-time factor: simulated time / CPU time of ``simulate()``'s stepping
+    loop (its ``meta["real_time_factor_cpu"]``: the thread's CPU time, which a
+    busy host inflates far less than the wall time), median of the repeats, one
+    core; ``real_time_factor_wall`` beside it;
+(b) overhead ratio: CPU time of ``mj_step(model, data, nstep=N)`` with the
     compiled control kernel installed, divided by the same call on the same
     compiled model from the same initial state with no callback (the two
-    alternate in every repeat; medians).  ``overhead_ratio_simulate`` is
+    alternate in every repeat; medians), with ``cpu_us_per_step`` and
+    ``bare_cpu_us_per_step`` (and their wall times) for both MuJoCo
+    formulations (``relative``: nested twist hinges, ``absolute``: shafts as
+    tendons; the run's own is ``formulation``).  ``overhead_ratio_simulate`` is
     ``simulate()``'s whole loop (sampling, health checks) over the bare step;
+    ``bare_real_time_factor`` is the bare step's, from CPU time: on a host where
+    bare MuJoCo misses a real-time target, the ratio is what vproto adds;
 (c) first-mode error: free vibration of the same MuJoCo model (same step and
     integrator) from rest at crank angles 0..165 deg, each compared with the
     lumped twin frozen at that angle (``LumpedTwin.from_machine(m,
@@ -54,9 +61,11 @@ from vproto.sim.runtime import SimConfig, SpeedGovernor, default_controllers, in
 from vproto.units import RPM_PER_RAD_S
 
 
-def stepping_overhead(machine, config: SimConfig, h: float, steps: int, repeats: int) -> tuple[float, float, float]:
-    """(median wall with the kernel, median wall bare, bare real-time factor) of mj_step(nstep=steps)."""
-    build = build_spec(machine, timestep=h, integrator=config.integrator, driver=True)
+def stepping_overhead(machine, config: SimConfig, h: float, steps: int, repeats: int,
+                      formulation: str = "auto") -> dict:
+    """Median CPU and wall times [s] of mj_step(nstep=steps) with the kernel and bare, alternated."""
+    build = build_spec(machine, timestep=h, integrator=config.integrator, driver=True, formulation=formulation,
+                       visuals=False)
     model = build.compile()
     data = mujoco.MjData(model)
     controllers = default_controllers(machine, config)
@@ -73,26 +82,27 @@ def stepping_overhead(machine, config: SimConfig, h: float, steps: int, repeats:
         data.qpos[:], data.qvel[:] = q0, v0
         mujoco.mj_forward(model, data)
 
-    def timed(controlled: bool) -> float:
+    def timed(controlled: bool) -> tuple[float, float]:
         reset()
         if controlled:
             native.install(model, data, kplan)
         try:
-            t0 = time.perf_counter()
+            c0, t0 = time.thread_time(), time.perf_counter()
             mujoco.mj_step(model, data, nstep=steps)
-            return time.perf_counter() - t0
+            return time.thread_time() - c0, time.perf_counter() - t0
         finally:
             if controlled:
                 native.uninstall()
 
-    native.compile_kernel()
+    native.compile_kernel(kplan)
     timed(True), timed(False)  # warm up
     ctrl, bare = [], []
     for _ in range(repeats):
         ctrl.append(timed(True))
         bare.append(timed(False))
-    tb = statistics.median(bare)
-    return statistics.median(ctrl), tb, steps * h / tb
+    med = lambda rows, k: statistics.median(r[k] for r in rows)  # noqa: E731
+    return {"cpu": med(ctrl, 0), "wall": med(ctrl, 1), "bare_cpu": med(bare, 0), "bare_wall": med(bare, 1),
+            "formulation": build.formulation}
 
 
 def _era(y: np.ndarray, h: float, depth: int = 12, tol: float = 1e-8) -> np.ndarray:
@@ -156,8 +166,9 @@ def main(argv=None) -> int:
     # (a) real-time factor of simulate() (numba kernel compiled by a short warm-up run first)
     simulate(machine, SimConfig(rpm=args.rpm, cycles=1))
     runs = [simulate(machine, config) for _ in range(max(3, args.repeats // 2))]
-    rtf = statistics.median(r.meta["real_time_factor"] for r in runs)
-    wall_sim = statistics.median(r.meta["wall_time_s"] for r in runs)
+    rtf = statistics.median(r.meta["real_time_factor_cpu"] for r in runs)
+    rtf_wall = statistics.median(r.meta["real_time_factor"] for r in runs)
+    cpu_sim = statistics.median(r.meta["cpu_time_s"] for r in runs)
     h = runs[0].meta["timestep"]
     steps = runs[0].meta["steps"]
 
@@ -166,10 +177,14 @@ def main(argv=None) -> int:
 
     held = replace(machine, governor=None)
     hold_runs = [simulate(held, config) for _ in range(max(3, args.repeats // 2))]
-    wall_hold = statistics.median(r.meta["wall_time_s"] for r in hold_runs)
+    cpu_hold = statistics.median(r.meta["cpu_time_s"] for r in hold_runs)
 
-    # (b) kernel overhead on the bare step, same compiled model and initial state
-    t_ctrl, t_bare, rtf_bare = stepping_overhead(machine, config, h, steps, args.repeats)
+    # (b) kernel overhead on the bare step, same compiled model and initial state, both formulations
+    runs_formulation = runs[0].meta["formulation"]
+    steps_of = {f: stepping_overhead(machine, config, h, steps, args.repeats, f) for f in ("relative", "absolute")}
+    own = steps_of[runs_formulation]
+    t_ctrl, t_bare = own["cpu"], own["bare_cpu"]
+    rtf_bare = steps * h / t_bare
 
     # (c) first torsional mode of the MuJoCo model vs the lumped twin, by free vibration
     errs = {a: first_mode_error(machine, h, config.integrator, a) for a in range(0, 180, 15)}
@@ -192,11 +207,18 @@ def main(argv=None) -> int:
         "first_mode_hz": round(f1, 3),
         "first_mode_hz_frozen_range": [round(min(v[1] for v in errs.values()), 3),
                                        round(max(v[1] for v in errs.values()), 3)],
-        "overhead_ratio_simulate": round(wall_sim / t_bare, 4),
-        "hold_over_governor": round(wall_hold / wall_sim, 4),
+        "real_time_factor_wall": round(rtf_wall, 3),
+        "formulation": runs_formulation,
+        "cpu_us_per_step": round(1e6 * t_ctrl / steps, 2),
+        "bare_cpu_us_per_step": round(1e6 * t_bare / steps, 2),
+        "us_per_step": round(1e6 * own["wall"] / steps, 2),
+        "us_per_step_bare": round(1e6 * own["bare_wall"] / steps, 2),
+        "formulations": {f: {"cpu_us_per_step": round(1e6 * v["cpu"] / steps, 2),
+                             "bare_cpu_us_per_step": round(1e6 * v["bare_cpu"] / steps, 2),
+                             "overhead_ratio": round(v["cpu"] / v["bare_cpu"], 4)} for f, v in steps_of.items()},
+        "overhead_ratio_simulate": round(cpu_sim / t_bare, 4),
+        "hold_over_governor": round(cpu_hold / cpu_sim, 4),
         "bare_real_time_factor": round(rtf_bare, 3),
-        "us_per_step": round(1e6 * t_ctrl / steps, 2),
-        "us_per_step_bare": round(1e6 * t_bare / steps, 2),
         "rpm": args.rpm,
         "simulated_s": round(steps * h, 6),
     }

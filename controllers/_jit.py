@@ -29,12 +29,13 @@ class LazyJit:
 
     @property
     def dispatcher(self) -> Any:
-        """The numba dispatcher of the core (imports numba on first use)."""
+        """The numba dispatcher of the core (imports numba on first use; cached on disk, see
+        :mod:`vproto.sim.native`)."""
         if self._dispatcher is None:
             _register()
             import numba
 
-            self._dispatcher = numba.njit(cache=False, nogil=True)(self.py_func)
+            self._dispatcher = numba.njit(cache=True, nogil=True)(self.py_func)
         return self._dispatcher
 
 

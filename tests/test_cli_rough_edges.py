@@ -143,16 +143,23 @@ def test_modes_engine_mujoco_says_what_it_computes_on_a_large_train(tmp_path, ca
 
 @pytest.mark.mujoco
 def test_simulate_says_it_compiles_the_kernel_and_how_many_cycles_it_analyses(tmp_path):
-    """A fresh process (the kernel is compiled once per process): the note on stderr before the silent
-    seconds, the analysed and discarded cycles and how to analyse the number asked for."""
+    """A fresh process on an empty kernel cache: the note on stderr before the silent seconds of the compile
+    (once: a second process loads the cached kernel and says nothing of it), the analysed and discarded
+    cycles and how to analyse the number asked for."""
     nc = tmp_path / "run.nc"
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    run = subprocess.run([sys.executable, "-m", "vproto", "simulate", "i4_crank", "--rpm", "3000", "--cycles", "4",
-                          "--out", str(nc)], capture_output=True, text=True, timeout=300, cwd=tmp_path, env=env)
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "VPROTO_CACHE_DIR": str(tmp_path / "cache")}
+    env.pop("NUMBA_CACHE_DIR", None)
+    args = [sys.executable, "-m", "vproto", "simulate", "i4_crank", "--rpm", "3000", "--cycles", "4", "--out", str(nc)]
+    run = subprocess.run(args, capture_output=True, text=True, timeout=300, cwd=tmp_path, env=env)
     assert run.returncode == 0, run.stderr
     err = run.stderr.splitlines()
-    assert err[0] == "vproto: compiling the time-domain kernel (once per process, a few seconds)..."
-    assert re.fullmatch(r"vproto: kernel compiled in \d+\.\d s", err[1]), err
+    assert err[0] == "vproto: compiling the time-domain kernel (once)..."
+    assert re.fullmatch(r"vproto: kernel compiled in \d+\.\d s and cached", err[1]), err
+    again = subprocess.run(args, capture_output=True, text=True, timeout=300, cwd=tmp_path, env=env)
+    assert again.returncode == 0, again.stderr
+    assert "compil" not in again.stderr, again.stderr
+    timing = re.compile(r"in \d+\.\d\d s of wall time \(real-time factor \d+\.\d\d")
+    assert timing.sub("", again.stdout) == timing.sub("", run.stdout)
     out = run.stdout
     assert re.search(r"simulated 0\.160 s of machine time \(2000 steps of 8e-05 s, RK4\) in \d+\.\d\d s of wall time",
                      out), out

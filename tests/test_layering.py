@@ -26,7 +26,7 @@ PKG = ROOT / "vproto"
 HEAVY = ("mujoco", "numba", "matplotlib", "rerun")
 
 # (layer, its modules' prefix(es), the heavy engines it may import when imported alone)
-BASE = ("vproto.errors", "vproto.units", "vproto.io", "vproto.assets", "vproto.progress")
+BASE = ("vproto.errors", "vproto.units", "vproto.unit_parser", "vproto.io", "vproto.assets", "vproto.progress")
 LAYERS = [
     ("base", BASE, ()),
     ("model", ("vproto.model",), ()),

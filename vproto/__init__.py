@@ -66,14 +66,9 @@ def load(model: str | _Path):
     """A model file or the name of a shipped example (``"i4_crank"``), of any machine kind: a
     :class:`Machine` (crank trains, motor-driven compressors) or an
     :class:`~vproto.model.air_engine.AirEngine`.  Imports none of MuJoCo, numba, matplotlib, rerun."""
-    from vproto.model.air_engine import is_air_engine_file, load_air_engine
+    from vproto.model.kind import load_model
 
-    from vproto.model.files import load_machine
-
-    path = _model_path(str(model))
-    if is_air_engine_file(path):
-        return load_air_engine(path)
-    return load_machine(path)
+    return load_model(_model_path(str(model)))
 
 
 def _model_path(text: str) -> _Path:
@@ -138,7 +133,7 @@ def run(models=None, out: str | _Path = "report", *, progress: bool = True) -> _
     (model files or shipped example names; default the I4 pair), written under ``out``; returns the
     folder.  One air-engine model gets its own report (start-up, validation, flywheel and valve-timing
     studies) as ``vproto run air_engine`` does."""
-    from vproto.model.air_engine import is_air_engine_file
+    from vproto.model.kind import is_air_engine_file
 
     paths = [_model_path(str(m)) for m in ([models] if isinstance(models, (str, _Path)) else models or [])]
     if any(is_air_engine_file(p) for p in paths):

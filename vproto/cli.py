@@ -108,7 +108,7 @@ def _orders(values: Sequence[str] | None) -> list[float] | None:
 def _cmd_modes(args: argparse.Namespace) -> int:
     import vproto
     from vproto.errors import OptionError
-    from vproto.model.air_engine import is_air_engine_file
+    from vproto.model.kind import is_air_engine_file
 
     path = _model_path(args.model)
     if is_air_engine_file(path):
@@ -214,7 +214,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from vproto.model.air_engine import is_air_engine_file
+    from vproto.model.kind import is_air_engine_file
     from vproto.errors import OptionError
     from vproto.io import output_folder
     from vproto.output.report import run_report
@@ -380,7 +380,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    from vproto.model.air_engine import is_air_engine_file
+    from vproto.model.kind import is_air_engine_file
 
     if is_air_engine_file(_model_path(args.model)):
         return _simulate_air_engine(args)
@@ -424,7 +424,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
                              f"{need + 1} cycles")
         out["warnings"] = warnings_
     meta = result.meta
-    out["simulation"] = {k: meta[k] for k in ("timestep", "integrator", "steps", "wall_time_s", "real_time_factor")}
+    out["simulation"] = {k: meta[k] for k in ("timestep", "integrator", "formulation", "steps", "wall_time_s",
+                                              "cpu_time_s", "real_time_factor", "real_time_factor_cpu")}
     out["health"] = result.health()
     if folder is not None:
         result.save(folder / "simulation.npz")

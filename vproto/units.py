@@ -2,8 +2,10 @@
 
 Model files give numbers in SI (radians for angles) or strings with units
 (``"1200 kg*mm^2"``, ``"0.9 deg"``); :func:`to_si` turns either into a float in
-SI after checking the physical dimension.  The pint registry is created on
-first use, not on import.
+SI after checking the physical dimension.  The common unit strings are read by
+the small exact parser of :mod:`vproto.unit_parser` (no pint import: a model
+file loads in a fraction of a second); anything else, and every error, by pint,
+whose registry is created on first use (from pint's cache folder), not on import.
 """
 
 from __future__ import annotations
@@ -88,7 +90,10 @@ def registry() -> Any:
     """The shared pint ``UnitRegistry`` (created lazily)."""
     import pint
 
-    ureg = pint.UnitRegistry()
+    try:
+        ureg = pint.UnitRegistry(cache_folder=":auto:")  # parsed definitions kept in the user's cache
+    except Exception:  # noqa: BLE001 - a cache folder that cannot be written: parse the definitions
+        ureg = pint.UnitRegistry()
     ureg.define("rev_per_min = revolution / minute = rpm")
     return ureg
 
@@ -113,6 +118,9 @@ def to_si(value: Any, kind: str) -> float:
     if len(value) > MAX_TEXT or not _bounded_powers(value):  # pint evaluates integer powers exactly
         raise UnitError(f"{_article(kind)} {kind} with a unit, such as '{_example(kind)}' (at most {MAX_TEXT} "
                          "characters, powers with exponents of at most two digits)")
+    fast = _fast(value, kind)
+    if fast is not None:
+        return _checked(fast, kind)
     ureg = registry()
     try:
         if kind == "temperature":  # offset units (degC) cannot be multiplied: number and unit apart
@@ -140,6 +148,26 @@ def to_si(value: Any, kind: str) -> float:
     except (OverflowError, ArithmeticError):  # '10**400 mm': an integer magnitude beyond any double
         v = math.inf
     return _checked(v, kind)
+
+
+def _fast(text: str, kind: str) -> float | None:
+    """``text`` in SI by :mod:`vproto.unit_parser` when it reads it and the dimension is ``kind``'s, else None."""
+    from vproto import unit_parser
+
+    if kind == "temperature" and not re.fullmatch(r"\s*\S+\s*K\s*", text):  # offset units (degC): pint
+        return None
+    got = unit_parser.parse(text)
+    if got is None or got[1] != _kind_dims(kind):
+        return None
+    return got[0]
+
+
+@cache
+def _kind_dims(kind: str) -> tuple:
+    from vproto import unit_parser
+
+    unit = DIMENSIONS[kind][1]
+    return (0,) * len(unit_parser.DIMS) if unit == "1" else unit_parser.parse("1 " + unit)[1]
 
 
 MAX_TEXT = 200  # characters of a value with a unit

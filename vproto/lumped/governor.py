@@ -12,7 +12,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.linalg
 
 from vproto.model.machine import Governor, Machine
 
@@ -95,6 +94,7 @@ def hold_loop_radius(kp: float, ki: float, inertia: float, damping: float, cycle
     M[1, 1] = -c / J
     M[2, 0] = 1.0
     M[1, 3] = 1.0 / J
+    import scipy.linalg  # on first use: loading a model needs none
     E = scipy.linalg.expm(M * T)
     A = np.zeros((4, 4))  # closed loop on [x, ẋ, (∫x reset each cycle), F]
     for j in range(4):

@@ -18,7 +18,6 @@ from functools import cached_property, lru_cache
 from typing import Union
 
 import numpy as np
-import scipy.linalg
 
 from vproto.lumped.harmonic import HarmonicSolver
 from vproto.errors import ModelError, UsageError
@@ -26,6 +25,7 @@ from vproto.model.machine import Machine
 from vproto.lumped.modes import ModalResult, modal_analysis
 from vproto.model import slider_crank
 from vproto.lumped.driveline import constraint_transform, needs_constraint_transform, variator_gradients
+from vproto.model.assemble import assemble_machine  # noqa: F401  (re-exported: its home before)
 __all__ = ["LumpedTwin", "CylinderInertia", "gear_transform", "coordinate_transform", "mesh_gradients", "tuned_damper_stiffness", "first_flexible_frequency",
            "assemble_machine", "with_couplings", "with_viscous_dampers"]
 
@@ -77,6 +77,7 @@ def coordinate_transform(machine: Machine) -> tuple[np.ndarray, tuple[str, ...]]
     then one independent coordinate per bearing translation ``<node>/y`` (identity)."""
     T, coords = constraint_transform(machine) if needs_constraint_transform(machine) else gear_transform(machine)
     if machine.bearings:
+        import scipy.linalg  # on first use: loading a model needs none
         T = scipy.linalg.block_diag(T, np.eye(len(machine.bearings)))
         coords = coords + tuple(b.coordinate for b in machine.bearings)
     return T, coords
@@ -247,6 +248,7 @@ class LumpedTwin:
 
         plan = band_plan(self.Kr, self.Jr)
         if plan is None:
+            import scipy.linalg  # on first use: loading a model needs none
             w2 = scipy.linalg.eigh(self.Kr, self.Jr, eigvals_only=True)
         else:  # a long chain or tree: banded, O(n² b)
             w2 = eigh_banded(plan.permute(self.Kr), plan.permute(self.Jr), plan.b, vectors=False)[0]
@@ -283,6 +285,7 @@ class LumpedTwin:
         scale_c = max(float(np.abs(Cr).max()), 1e-300)
         D = np.diag(1.0 / np.sqrt(np.diag(self.Jr)))  # mass-scaled coordinates
         stacked = np.vstack([D @ Kc.real @ D / scale_k, D @ Kc.imag @ D / scale_k, D @ Cr @ D / scale_c])
+        import scipy.linalg  # on first use: loading a model needs none
         null = scipy.linalg.null_space(stacked, rcond=1e-10)
         if null.shape[1] != 1 or n < 2:
             return None
@@ -394,65 +397,6 @@ def first_flexible_frequency(machine: Machine) -> float:
     if not len(f):
         raise UsageError(f"machine {machine.name!r} has no flexible mode")
     return float(f[0])
-
-
-def assemble_machine(*, couplings=(), viscous_dampers=(), **kwargs) -> Machine:
-    """A :class:`Machine` from its keyword arguments plus coupling and viscous-damper records.
-
-    ``kwargs`` are :class:`Machine` fields (``name``, ``inertias``, ``shafts``, ...).
-    Each :class:`~vproto.model.machine.ViscousDamper` adds its ring inertia and its
-    fluid shaft (:meth:`~vproto.model.machine.ViscousDamper.elements`); each
-    :class:`~vproto.model.machine.Coupling` adds the shaft of the same name with its
-    stiffness, allowable torque and the equivalent viscous damping
-    ``c = ψ k / (2π ω_ref)``.  A coupling without ``reference_frequency`` is
-    damped at the train's first flexible natural frequency: the lumped twin
-    (``cylinder_inertia="mean"``) of the whole machine with every coupling
-    undamped (undamped frequencies do not depend on damping anyway; viscous
-    damper rings without stiffness are zero-frequency modes, not counted).
-    The records in the result carry the frequency used.  Shaft order: the
-    given shafts, the damper fluids, the couplings.
-    """
-    from dataclasses import replace
-
-    from vproto.model.machine import Shaft
-
-    inertias = tuple(kwargs.pop("inertias", ()))
-    shafts = tuple(kwargs.pop("shafts", ()))
-    vds = tuple(viscous_dampers)
-    expanded = tuple(kwargs.pop("_expanded_viscous_dampers", ()))  # records whose elements are already in
-    used = {i.name for i in inertias} | {t.name for t in kwargs.get("tuned_dampers", ())}
-    for v in vds:
-        if v.name in used:
-            raise ModelError(file=kwargs.get("source"), element=f"[[viscous_damper]] '{v.name}'", field="name",
-                             allowed="a new node name for the ring (not already used by a node)", given=v.name)
-        used.add(v.name)
-        ring, fluid = v.elements()
-        inertias += (ring,)
-        shafts += (fluid,)
-    common = dict(inertias=inertias, viscous_dampers=expanded + vds, **kwargs)
-    if couplings:  # check with the records first, so that errors in a coupling name the [[coupling]]
-        probe = tuple(replace(c, reference_frequency=1.0) for c in couplings)
-        try:
-            Machine(shafts=shafts + tuple(c.shaft() for c in probe), couplings=probe, **common)
-        except ModelError as exc:
-            if exc.element.startswith("[[coupling]]"):
-                raise
-    undamped = tuple(Shaft(name=c.name, between=tuple(c.between), stiffness=c.stiffness, damping=0.0,
-                           allowable_torque=c.allowable_torque) for c in couplings)
-    m0 = Machine(shafts=shafts + undamped, **common)
-    if not couplings:
-        return m0
-    f1 = None
-    resolved = []
-    for c in couplings:
-        if c.reference_frequency is None:
-            if f1 is None:
-                f1 = first_flexible_frequency(m0)
-            c = replace(c, reference_frequency=f1)
-        resolved.append(c)
-    # m0's own shafts: shafts with their own mass are already cut into elements there (the couplings last)
-    return replace(m0, shafts=m0.shafts[:-len(undamped)] + tuple(c.shaft() for c in resolved),
-                   couplings=tuple(resolved))
 
 
 def with_couplings(machine: Machine, *couplings) -> Machine:

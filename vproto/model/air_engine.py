@@ -45,6 +45,7 @@ from vproto.controllers.air_engine import CamTiming
 from vproto.errors import ModelError, ModelFileError
 from vproto.model import fields as _fields
 from vproto.model.fields import Spec, check, spec
+from vproto.model.kind import air_engine_hint, is_air_engine_file  # noqa: F401  (their home before)
 
 __all__ = [
     "AirEngine", "Geometry", "Gas", "Reservoir", "Valve", "LoadLaw", "Friction", "Start", "Settings", "Studies",
@@ -414,16 +415,6 @@ def field_tables() -> str:
     return "\n\n".join(out)
 
 
-def is_air_engine_file(path: str | Path) -> bool:
-    from vproto.model.files import parse_toml, read_text_file
-
-    try:
-        doc = parse_toml(read_text_file(Path(path), "model file", "a readable TOML file"), str(path))
-        return isinstance(doc.get("air_engine"), dict)  # the [air_engine] table, not a stray key
-    except ModelError:  # missing, a folder, binary, not TOML: not an air-engine file
-        return False
-
-
 def load_air_engine(path: str | Path) -> AirEngine:
     from vproto.model.files import read_text_file  # UTF-8 (or a ModelError: missing, a folder, binary, too large)
 
@@ -521,23 +512,3 @@ class _Loader:
         return vals
 
 
-def air_engine_hint(path, file: str | None = None) -> str | None:
-    """For commands that take crank-train and compressor models: what to say when given an air engine.
-
-    ``path`` is a model file, or its parsed TOML table (then ``file`` names it
-    in the message).  Returns ``None`` unless it describes an air engine (has
-    an ``[air_engine]`` table), else the sentence::
-
-        X is an air-engine model file: `vproto run X` and `vproto doe X` analyse it;
-        sweep takes crank-train and compressor models (modes, simulate and export-mjcf take both)
-    """
-    if isinstance(path, dict):
-        doc_is_air = isinstance(path.get("air_engine"), dict)
-        name = file if file is not None else "this model"
-    else:
-        doc_is_air = is_air_engine_file(path)
-        name = file if file is not None else str(path)
-    if not doc_is_air:
-        return None
-    return (f"{name} is an air-engine model file: `vproto run {name}` and `vproto doe {name}` analyse it; "
-            "sweep takes crank-train and compressor models (modes, simulate and export-mjcf take both)")

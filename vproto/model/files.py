@@ -125,7 +125,12 @@ def read_text_file(path: Path, element: str, allowed: str) -> str:
 
 def loads_machine(text: str, *, base_dir: str | Path = ".", file: str | None = None) -> Machine:
     """Parse model-file text; ``base_dir`` is where pressure tables are looked up."""
-    return _Loader(file, Path(base_dir)).machine(parse_toml(text, file))
+    return machine_from_doc(parse_toml(text, file), base_dir=base_dir, file=file)
+
+
+def machine_from_doc(doc: dict, *, base_dir: str | Path = ".", file: str | None = None) -> Machine:
+    """The :class:`Machine` of a parsed model file (:func:`parse_toml`)."""
+    return _Loader(file, Path(base_dir)).machine(doc)
 
 
 MAX_KEY_PARTS = 64  # parts of one dotted key (tomllib takes quadratic time in them: 50000 parts, minutes)
@@ -161,7 +166,8 @@ class _Loader:
         return ModelError(file=self.file, element=element, field=field, allowed=allowed, given=given)
 
     def machine(self, doc: dict) -> Machine:
-        from vproto.model.air_engine import ModelFileError, air_engine_hint
+        from vproto.errors import ModelFileError
+        from vproto.model.kind import air_engine_hint
 
         if (hint := air_engine_hint(doc, self.file)) is not None:
             raise ModelFileError(hint, file=self.file, element="model file", field="air_engine")
@@ -182,7 +188,7 @@ class _Loader:
         if any(c.compressor is not None for c in cyls) and isinstance(raw_analysis, dict) \
                 and "strokes" not in raw_analysis:
             analysis = replace(analysis, strokes=2)  # a compressor cycle is one revolution
-        from vproto.lumped.twin import assemble_machine
+        from vproto.model.assemble import assemble_machine
 
         vehicle = self.single(doc, "vehicle")
         engine_map = self.single(doc, "engine_map")

@@ -127,26 +127,47 @@ def read_pressure_table(path: Path, rpm: float) -> PressureTable:
 _SUFFIX = re.compile(r"^(?P<rpm>\d+(?:\.\d+)?)$")
 
 
+_READ: dict[tuple, PressureTables] = {}  # (prefix, folder, files with their mtime and size) -> tables
+_READ_MAX = 64
+
+
 def load_pressure_tables(prefix: str, directory: Path, *, model_file: str | None,
                          element: str, field: str = "pressure") -> PressureTables:
-    """Find and read every ``PREFIX.<rpm>`` file in ``directory``."""
+    """Find and read every ``PREFIX.<rpm>`` file in ``directory``.
+
+    Read once: a prefix shared by several cylinders (or loaded again) returns the same tables while
+    none of its files changed (keyed by path, modification time and size); their arrays are read-only."""
     base = Path(prefix)
     folder = (directory / base.parent) if not base.is_absolute() else base.parent
     stem = base.name
-    tables: list[PressureTable] = []
+    found: list[tuple[Path, float, tuple]] = []
     if folder.is_dir():
         for path in sorted(folder.iterdir()):
             if not path.name.startswith(stem + "."):
                 continue
             m = _SUFFIX.match(path.name[len(stem) + 1:])
             if m and path.is_file():
-                tables.append(read_pressure_table(path, float(m.group("rpm"))))
+                st = path.stat()
+                found.append((path, float(m.group("rpm")), (path.name, st.st_mtime_ns, st.st_size)))
+    key = (prefix, str(folder.resolve()) if found else None, tuple(f[2] for f in found))
+    if found and key in _READ:
+        return _READ[key]
+    tables: list[PressureTable] = []
+    for path, rpm, _ in found:
+        t = read_pressure_table(path, rpm)
+        t.angle.flags.writeable = False
+        t.pressure.flags.writeable = False
+        tables.append(t)
     if not tables:
         raise ModelError(file=model_file, element=element, field=field,
                          allowed=f"a prefix with files '{stem}.<rpm>' in {folder}",
                          given=prefix)
     tables.sort(key=lambda t: t.rpm)
-    return PressureTables(prefix=prefix, tables=tuple(tables))
+    out = PressureTables(prefix=prefix, tables=tuple(tables))
+    if len(_READ) >= _READ_MAX:
+        _READ.pop(next(iter(_READ)))
+    _READ[key] = out
+    return out
 
 
 def write_pressure_table(path: Path, angle_deg: np.ndarray, pressure_bar: np.ndarray,

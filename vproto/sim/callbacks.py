@@ -9,7 +9,8 @@ built-in controllers:
   ``benchmarks/callbacks.py``).
 - **numba** ``@numba.njit def f(t, angle, speed, torque)``: arrays by node index (the order of
   ``machine.node_names``); ``f`` *adds* its torques into ``torque`` (zeroed before each call).  It is
-  compiled into the kernel (a second or two, once per function and process) and runs at native cost.
+  compiled into the kernel (a few seconds, once per machine: the compiled kernel is cached, see
+  :func:`vproto.sim.kernel.user_kernel`) and runs at native cost.
 
 ``vproto simulate MODEL ... --callback FILE.py:NAME`` loads ``NAME`` from ``FILE.py`` (repeatable).
 """
@@ -26,7 +27,7 @@ import numpy as np
 
 from vproto.errors import ModelError, SimulationError
 
-__all__ = ["load_callback", "is_numba", "PythonHook", "chain_numba", "rigid_harmonics"]
+__all__ = ["load_callback", "is_numba", "PythonHook", "rigid_harmonics"]
 
 HARMONIC_SAMPLES = 512  # samples per cycle of a callback on the rigid motion (orders up to 64 for 720 deg)
 
@@ -116,22 +117,6 @@ class PythonHook:
 
 def _name(fn: Callable) -> str:
     return getattr(fn, "__qualname__", None) or repr(fn)
-
-
-def chain_numba(fns: Sequence[Callable]) -> Callable:
-    """One numba function calling each of ``fns(t, angle, speed, torque)`` in turn (their torques add)."""
-    import numba
-
-    if len(fns) == 1:
-        return fns[0]
-    first, rest = fns[0], chain_numba(fns[1:])
-
-    @numba.njit(cache=False, nogil=True)
-    def both(t, angle, speed, torque):
-        first(t, angle, speed, torque)
-        rest(t, angle, speed, torque)
-
-    return both
 
 
 def rigid_harmonics(callbacks: Sequence[Callable], machine, rpm: float):

@@ -8,8 +8,11 @@ with its typed parameter record); their physics lives in the controllers'
 cores (:mod:`vproto.controllers`), plain numba functions, callable and tested
 from Python.
 
-The kernel is compiled once per process.  It finds the arrays of the current
-run through a context block of int64 (:data:`CTX_SIZE`), filled by
+The kernel is generated for the kinds a run has records of (:attr:`KernelPlan.kinds`: an I4 does
+not compile the motor, the meshes or the CVT's laws), compiled once per machine and kept in the
+kernel cache (:mod:`vproto.sim.native`): a later process loads its machine code in a fraction of a
+second.  It finds the arrays of the current run through a context block of int64
+(:data:`CTX_SIZE`, one per process, named in the code by a symbol, not by its address), filled by
 :func:`install`:
 
 =====  ==================================================================
@@ -22,12 +25,14 @@ run through a context block of int64 (:data:`CTX_SIZE`), filled by
 11     the driver's dof (the mean-speed reference)
 12     address of ``mjData.time``
 13     number of nodes
+14, 15 the numba callbacks' work array: address, stride (:data:`MAX_USER_NODES`)
 16+4k  kind ``k`` of :data:`~vproto.sim.elements.KINDS`: records address, count, data address, size
 =====  ==================================================================
 """
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 from functools import cache
 
@@ -37,7 +42,8 @@ from vproto.errors import SimulationError
 from vproto.sim import mjcb
 from vproto.sim.elements import KINDS
 
-__all__ = ["KernelPlan", "compile_kernel", "is_compiled", "install", "uninstall", "kernel_torques", "user_kernel", "time_offset"]
+__all__ = ["KernelPlan", "compile_kernel", "is_compiled", "install", "uninstall", "kernel_torques", "user_kernel",
+           "user_functions", "callable_key", "time_offset"]
 
 KINDS_AT = 16  # first context slot of the kinds
 CTX_SIZE = KINDS_AT + 4 * len(KINDS)
@@ -77,6 +83,12 @@ class KernelPlan:
         return cls(nodes=np.array(ptr + dofs, dtype=np.int64), driver=d.driver_dof, records=records, data=data,
                    dact=np.zeros(max(8, d.model.na)))
 
+    @property
+    def kinds(self) -> tuple[str, ...]:
+        """The names of the kinds this run has records of, in the order of :data:`KINDS`: the kernel
+        compiles only these."""
+        return tuple(k.NAME for k in KINDS if self.records[k.NAME].size)
+
     def set(self, kind: str, **fields) -> None:
         """Set fields of every record of ``kind`` (takes effect at the next evaluation of the dynamics)."""
         recs = self.records[kind]
@@ -92,129 +104,160 @@ class KernelPlan:
         self.set("motor", mode=mode, v_d=v_d, v_q=v_q)
 
 
-@cache
-def _compiled():
-    """Compile the kernel (once per process) and allocate its context block."""
-    numba, types, voidptr = mjcb.numba_tools()
-    from numba import carray
+SYMBOL = "vproto_crank_train_context"  # the context block's symbol in the compiled code
 
-    from vproto.sim.elements import State
+
+@cache
+def _context() -> np.ndarray:
+    """This process's context block (bound to :data:`SYMBOL`) and the user callbacks' work array."""
+    from vproto.sim import native
 
     ctx = np.zeros(CTX_SIZE, dtype=np.int64)
-    CTX = ctx.ctypes.data
-
-    forces = mjcb.kinds_forces(KINDS, KINDS_AT)
-
-    @numba.njit(cache=False, nogil=True, inline="always")
-    def body(c):
-        """Every kind's force law on the arrays of context block ``c``; returns the state."""
-        qpos = carray(voidptr(c[0]), (c[1],), dtype=np.float64)
-        qvel = carray(voidptr(c[2]), (c[3],), dtype=np.float64)
-        qfrc = carray(voidptr(c[4]), (c[3],), dtype=np.float64)
-        act = carray(voidptr(c[5]), (c[6],), dtype=np.float64)
-        dact = carray(voidptr(c[7]), (c[8],), dtype=np.float64)
-        nodes = carray(voidptr(c[9]), (c[10],), dtype=np.int64)
-        for k in range(qfrc.size):
-            qfrc[k] = 0.0
-        t = 0.0
-        if c[12] != 0:
-            t = carray(voidptr(c[12]), (1,), dtype=np.float64)[0]
-        s = State(nodes, qpos, qvel, qfrc, act, dact, qpos[c[11]], qvel[c[11]], t)
-        forces(c, s)
-        return s
-
-    @numba.njit(cache=False, nogil=True)
-    def run():
-        """The kernel on the installed context block; returns it and the state (for a user callback)."""
-        c = carray(voidptr(CTX), (CTX_SIZE,), dtype=np.int64)
-        return c, body(c)
-
-    @numba.cfunc(types.void(types.voidptr, types.voidptr), nopython=True)
-    def callback(m_, d_):
-        run()
-
-    @numba.cfunc(types.float64(types.voidptr, types.voidptr, types.int32), nopython=True)
-    def act_dyn(m_, d_, i):
-        """d(act_i)/dt: what the kernel left in ``dact`` (the motor's flux derivatives)."""
-        c = carray(voidptr(CTX), (CTX_SIZE,), dtype=np.int64)
-        return carray(voidptr(c[7]), (c[8],), dtype=np.float64)[i]
-
-    return ctx, callback, body, act_dyn, run
+    native.bind_symbol(SYMBOL, ctx.ctypes.data)
+    return ctx
 
 
-def _fill(c: np.ndarray, plan: KernelPlan, qpos, qvel, qfrc, act, time_address: int = 0) -> None:
-    """Write the context block ``c`` for these arrays (the caller keeps them alive while it is used)."""
-    c[:] = 0
-    c[0:2] = qpos.ctypes.data, qpos.size
-    c[2:4] = qvel.ctypes.data, qvel.size
-    c[4] = qfrc.ctypes.data
-    c[5:7] = act.ctypes.data, act.size
-    c[7:9] = plan.dact.ctypes.data, plan.dact.size
-    c[9:11] = plan.nodes.ctypes.data, plan.nodes.size
-    c[11] = plan.driver
-    c[12] = time_address
-    c[13] = plan.nodes[0] - 1  # the CSR's first entry is the position of the first dof: n_nodes + 1
-    for k, kind in enumerate(KINDS):
-        recs, data = plan.records[kind.NAME], plan.data[kind.NAME]
-        c[KINDS_AT + 4 * k: KINDS_AT + 4 * k + 4] = recs.ctypes.data, recs.size, data.ctypes.data, data.size
+_WORK = np.zeros(0)
 
 
-def _user_torques():
-    """numba function adding a user's torques ``f(t, angle, speed, torque)`` (by node index) to qfrc."""
-    numba, _, _ = mjcb.numba_tools()
-
-    @numba.njit(cache=False, nogil=True)
-    def apply(fn, t, s, n_nodes, angle, speed, torque):
-        nodes = s.nodes
-        for n in range(n_nodes):
-            th = 0.0
-            w = 0.0
-            for j in range(nodes[n], nodes[n + 1]):
-                th += s.qpos[nodes[j]]
-                w += s.qvel[nodes[j]]
-            angle[n] = th
-            speed[n] = w
-            torque[n] = 0.0
-        fn(t, angle, speed, torque)
-        for n in range(n_nodes):
-            for j in range(nodes[n], nodes[n + 1]):
-                s.qfrc[nodes[j]] += torque[n]
-
-    return apply
+def _work() -> np.ndarray:
+    """Angle, speed and torque by node for numba callbacks (``3 * MAX_USER_NODES``, allocated once)."""
+    global _WORK
+    if _WORK.size == 0:
+        _WORK = np.zeros(3 * MAX_USER_NODES)
+    return _WORK
 
 
-_USER: dict[int, tuple] = {}
-MAX_USER_NODES = 4096
+_HEADER = '''"""The crank-train kernel for the element kinds {names}{users}.
+
+Generated by vproto.sim.kernel (do not edit: the file is named by the hash of its text and of the
+sources it compiles, and numba keeps its machine code beside it)."""
+
+import numpy as np
+import numba
+from numba import carray, types
+
+from vproto.controllers._jit import _register
+from vproto.sim.elements import State
+from vproto.sim.native import global_address, voidptr
+{imports}
+
+_register()
+CTX_SIZE = {ctx_size}
+context_address = global_address("{symbol}")
+{adapters}
 
 
-def user_kernel(fn, n_nodes: int):
-    """A control callback running the built-in kernel, then the numba function ``fn(t, angle, speed,
-    torque)`` (arrays by node index; ``fn`` adds torques [N m] into ``torque``), compiled into one ``cfunc``
-    (once per function and process: a second or two).  Returns the ``cfunc``."""
-    if n_nodes > MAX_USER_NODES:
-        raise SimulationError(f"numba callbacks serve trains of up to {MAX_USER_NODES} nodes, this one has {n_nodes}")
-    key = id(fn)
-    if key in _USER and _USER[key][0] is fn:
-        return _USER[key][1]
-    numba, types, voidptr = mjcb.numba_tools()
-    from numba import carray
-
-    ctx, _, _, _, run = _compiled()
-    apply = _user_torques()
-    n_work = MAX_USER_NODES
-    work = np.zeros(3 * n_work)  # angle, speed, torque per node
-    WORK = work.ctypes.data
-
-    @numba.cfunc(types.void(types.voidptr, types.voidptr), nopython=True)
-    def callback(m_, d_):
-        c, s = run()
+@numba.njit(cache=True, nogil=True)
+def body(c):
+    """Every kind's force law on the arrays of context block ``c``; returns the state."""
+    qpos = carray(voidptr(c[0]), (c[1],), dtype=np.float64)
+    qvel = carray(voidptr(c[2]), (c[3],), dtype=np.float64)
+    qfrc = carray(voidptr(c[4]), (c[3],), dtype=np.float64)
+    act = carray(voidptr(c[5]), (c[6],), dtype=np.float64)
+    dact = carray(voidptr(c[7]), (c[8],), dtype=np.float64)
+    nodes = carray(voidptr(c[9]), (c[10],), dtype=np.int64)
+    for k in range(qfrc.size):
+        qfrc[k] = 0.0
+    t = 0.0
+    if c[12] != 0:
         t = carray(voidptr(c[12]), (1,), dtype=np.float64)[0]
-        w = carray(voidptr(WORK), (3 * n_work,), dtype=np.float64)
-        n = c[13]
-        apply(fn, t, s, n, w[:n], w[n_work:n_work + n], w[2 * n_work:2 * n_work + n])
+    s = State(nodes, qpos, qvel, qfrc, act, dact, qpos[c[11]], qvel[c[11]], t)
+{calls}
+    return s
 
-    _USER[key] = (fn, callback, work)
-    return callback
+
+@numba.cfunc(types.void(types.voidptr, types.voidptr), nopython=True, cache=True)
+def callback(m_, d_):
+    body(carray(voidptr(context_address()), (CTX_SIZE,), dtype=np.int64))
+
+
+@numba.cfunc(types.float64(types.voidptr, types.voidptr, types.int32), nopython=True, cache=True)
+def act_dyn(m_, d_, i):
+    """d(act_i)/dt: what the kernel left in ``dact`` (the motor's flux derivatives)."""
+    c = carray(voidptr(context_address()), (CTX_SIZE,), dtype=np.int64)
+    return carray(voidptr(c[7]), (c[8],), dtype=np.float64)[i]
+'''
+
+_USER_PART = '''
+
+from vproto.sim.kernel import user_functions
+
+{fns} = user_functions("{key}")
+
+
+@numba.njit(nogil=True)
+def user_torques(t, s, n_nodes, angle, speed, torque):
+    """The user's callbacks on the node angles and speeds; their torques added at the nodes."""
+    nodes = s.nodes
+    for n in range(n_nodes):
+        th = 0.0
+        w = 0.0
+        for j in range(nodes[n], nodes[n + 1]):
+            th += s.qpos[nodes[j]]
+            w += s.qvel[nodes[j]]
+        angle[n] = th
+        speed[n] = w
+        torque[n] = 0.0
+{user_calls}
+    for n in range(n_nodes):
+        for j in range(nodes[n], nodes[n + 1]):
+            s.qfrc[nodes[j]] += torque[n]
+
+
+@numba.cfunc(types.void(types.voidptr, types.voidptr), nopython=True, cache={cacheable})
+def user_callback(m_, d_):
+    c = carray(voidptr(context_address()), (CTX_SIZE,), dtype=np.int64)
+    s = body(c)
+    w = carray(voidptr(c[14]), (3 * c[15],), dtype=np.float64)
+    n, nw = c[13], c[15]
+    user_torques(s.t, s, n, w[:n], w[nw:nw + n], w[2 * nw:2 * nw + n])
+'''
+
+
+def _source(kinds: tuple[str, ...], user: tuple[str, int, bool] | None = None) -> str:
+    """The kernel module's source for the kinds named ``kinds`` (and the user callbacks ``user``:
+    their registry key, count and whether they may be cached)."""
+    by_name = {k.NAME: (i, k) for i, k in enumerate(KINDS)}
+    imports, adapters, calls = [], [], []
+    for name in kinds:
+        i, kind = by_name[name]
+        at = KINDS_AT + 4 * i
+        mod = kind.__name__.rsplit(".", 1)[1]
+        imports.append(f"from vproto.sim.elements import {mod} as kind{i}")
+        adapters.append(f"apply{i} = numba.njit(nogil=True, inline=\"always\")(kind{i}.apply.py_func)")
+        calls.append(f"    apply{i}(carray(voidptr(c[{at}]), (c[{at + 1}],), dtype=kind{i}.DTYPE), "
+                     f"carray(voidptr(c[{at + 2}]), (c[{at + 3}],), dtype=np.float64), s)  # {name}")
+    text = _HEADER.format(names=", ".join(kinds) or "(none)", users="" if user is None else " and user callbacks",
+                          imports="\n".join(imports), ctx_size=CTX_SIZE, symbol=SYMBOL,
+                          adapters="\n".join(adapters), calls="\n".join(calls) or "    pass")
+    if user is not None:
+        key, count, cacheable = user
+        names = [f"fn{k}" for k in range(count)]
+        text += _USER_PART.format(fns=", ".join(names) + ("," if count == 1 else ""), key=key,
+                                  user_calls="\n".join(f"    {f}(t, angle, speed, torque)" for f in names),
+                                  cacheable=cacheable)
+    return text
+
+
+def _kernel(kinds: tuple[str, ...], user: tuple[str, int, bool] | None = None):
+    """The compiled kernel module for these kinds (compiled once per machine, then loaded from the cache)."""
+    from vproto.sim import native
+
+    _context()
+    source = _source(kinds, user)
+    if user is not None and not user[2]:  # callbacks numba cannot cache: compiled in this process only
+        return _uncached_module(source)
+    return native.generated_module("crank_train_kernel", source)
+
+
+@cache
+def _uncached_module(source: str):
+    import types as pytypes
+
+    module = pytypes.ModuleType("vproto_kernels.crank_train_kernel_uncached")
+    exec(compile(source.replace("cache=True", "cache=False"), "<vproto kernel>", "exec"), module.__dict__)
+    return module
 
 
 def time_offset(data) -> int:
@@ -244,25 +287,115 @@ def _find_time_offset(data) -> int:
     raise SimulationError("mjData.time not found in the first 2 MB of mjData")
 
 
-def compile_kernel(say: bool = False) -> None:
-    """Compile the kernel now (a few seconds, once per process) rather than in the first step; with ``say``,
-    tell so on stderr (otherwise the first seconds of a run show nothing)."""
-    if not say or is_compiled():
-        _compiled()
+def _fill(c: np.ndarray, plan: KernelPlan, qpos, qvel, qfrc, act, time_address: int = 0) -> None:
+    """Write the context block ``c`` for these arrays (the caller keeps them alive while it is used)."""
+    c[:] = 0
+    c[0:2] = qpos.ctypes.data, qpos.size
+    c[2:4] = qvel.ctypes.data, qvel.size
+    c[4] = qfrc.ctypes.data
+    c[5:7] = act.ctypes.data, act.size
+    c[7:9] = plan.dact.ctypes.data, plan.dact.size
+    c[9:11] = plan.nodes.ctypes.data, plan.nodes.size
+    c[11] = plan.driver
+    c[12] = time_address
+    c[13] = plan.nodes[0] - 1  # the CSR's first entry is the position of the first dof: n_nodes + 1
+    for k, kind in enumerate(KINDS):
+        recs, data = plan.records[kind.NAME], plan.data[kind.NAME]
+        c[KINDS_AT + 4 * k: KINDS_AT + 4 * k + 4] = recs.ctypes.data, recs.size, data.ctypes.data, data.size
+
+
+_USER: dict[str, tuple] = {}
+MAX_USER_NODES = 4096
+
+
+def user_functions(key: str) -> tuple:
+    """The numba callbacks registered under ``key`` (read by a generated kernel when it is imported)."""
+    return _USER[key]
+
+
+def user_kernel(plan: KernelPlan, fns, n_nodes: int):
+    """The ``cfunc`` running the built-in kernel of ``plan``, then each numba function ``fn(t, angle,
+    speed, torque)`` of ``fns`` in turn (arrays by node index; each adds torques [N m] into ``torque``).
+
+    Compiled once per machine when numba can cache the callbacks (functions of a module, their
+    globals numbers, strings, arrays, modules or other such functions: :func:`callable_key`),
+    else once per process."""
+    if n_nodes > MAX_USER_NODES:
+        raise SimulationError(f"numba callbacks serve trains of up to {MAX_USER_NODES} nodes, this one has {n_nodes}")
+    fns = tuple(fns)
+    keys = [callable_key(f) for f in fns]
+    cacheable = all(k is not None for k in keys)
+    key = hashlib.sha256("|".join(keys).encode()).hexdigest()[:20] if cacheable else f"process-{id(fns[0])}-" \
+        + "-".join(str(id(f)) for f in fns)
+    known = _USER.get(key)
+    if known is not None and not all(a is b for a, b in zip(known, fns)):
+        key += f"-{id(fns)}"  # another function of the same key in this process: its own kernel
+    _USER.setdefault(key, fns)
+    return _kernel(plan.kinds, (key, len(fns), cacheable)).user_callback
+
+
+def callable_key(fn) -> str | None:
+    """A text naming a numba function by what its compiled code depends on (module, qualified name,
+    byte code and constants, the values of its globals and closure cells), or None where that cannot
+    be told (a global or cell of another type: the function is compiled without the disk cache)."""
+    import marshal
+    import types as pytypes
+
+    py = getattr(fn, "py_func", None)
+    if py is None:
+        return None
+    h = hashlib.sha256(f"{py.__module__}.{py.__qualname__}".encode())
+    h.update(marshal.dumps(py.__code__))
+    names = set(_code_names(py.__code__))
+    values = [(n, py.__globals__[n]) for n in sorted(names) if n in py.__globals__]
+    values += [(f"cell{k}", c.cell_contents) for k, c in enumerate(py.__closure__ or ())]
+    for name, v in values:
+        h.update(name.encode())
+        if isinstance(v, (bool, int, float, complex, str, bytes, type(None))):
+            h.update(repr(v).encode())
+        elif isinstance(v, np.ndarray):
+            h.update(f"{v.dtype}{v.shape}".encode() + np.ascontiguousarray(v).tobytes())
+        elif isinstance(v, pytypes.ModuleType):
+            h.update(v.__name__.encode())
+        elif hasattr(v, "py_func") and v is not fn:
+            sub = callable_key(v)
+            if sub is None:
+                return None
+            h.update(sub.encode())
+        else:
+            return None
+    return h.hexdigest()
+
+
+def _code_names(code):
+    yield from code.co_names
+    for c in code.co_consts:
+        if hasattr(c, "co_names"):
+            yield from _code_names(c)
+
+
+def compile_kernel(plan: KernelPlan, say: bool = False) -> None:
+    """Compile the kernel of ``plan`` now, or load it from the kernel cache, rather than in the first step;
+    with ``say``, tell on stderr when it compiles (once per machine: otherwise the first seconds of a run
+    show nothing)."""
+    if not say or is_compiled(plan):
+        _kernel(plan.kinds)
         return
     import sys
     import time
 
     t0 = time.perf_counter()
-    print("vproto: compiling the time-domain kernel (once per process, a few seconds)...", file=sys.stderr,
-          flush=True)
-    _compiled()
-    print(f"vproto: kernel compiled in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
+    print("vproto: compiling the time-domain kernel (once)...", file=sys.stderr, flush=True)
+    _kernel(plan.kinds)
+    print(f"vproto: kernel compiled in {time.perf_counter() - t0:.1f} s and cached", file=sys.stderr, flush=True)
 
 
-def is_compiled() -> bool:
-    """Whether this process has compiled the kernel already (:func:`compile_kernel` is then free)."""
-    return _compiled.cache_info().currsize > 0
+def is_compiled(plan: KernelPlan) -> bool:
+    """Whether the kernel of ``plan`` is loaded in this process or in the kernel cache (then free or a
+    fraction of a second)."""
+    from vproto.sim import native
+
+    return native.is_compiled("crank_train_kernel", _source(plan.kinds))
 
 
 def install(model, data, plan: KernelPlan, *, python_hook=None, numba_callback=None) -> None:
@@ -271,10 +404,10 @@ def install(model, data, plan: KernelPlan, *, python_hook=None, numba_callback=N
 
     ``python_hook(data)``, if given, runs after the kernel at every evaluation of the dynamics (a
     Python control callback: the kernel is then called through ctypes).  ``numba_callback`` is a
-    ``cfunc`` from :func:`user_kernel`, registered instead of the plain kernel.
+    ``cfunc`` from :func:`user_kernel` (of the same plan), registered instead of the plain kernel.
     """
-    ctx, callback, _, act_dyn, _ = _compiled()
-    kernel = (numba_callback or callback).ctypes
+    module = _kernel(plan.kinds)
+    kernel = (numba_callback or module.callback).ctypes
     if python_hook is None:
         control = kernel
     else:
@@ -284,20 +417,23 @@ def install(model, data, plan: KernelPlan, *, python_hook=None, numba_callback=N
 
     act = data.act if model.na else np.zeros(1)
     time_address = data._address + time_offset(data)
-    mjcb.register(control, act_dyn.ctypes if model.na else None, keep=(data, act, plan))
+    mjcb.register(control, module.act_dyn.ctypes if model.na else None, keep=(data, act, plan))
+    ctx = _context()
     _fill(ctx, plan, data.qpos, data.qvel, data.qfrc_applied, act, time_address)
+    work = _work()
+    ctx[14:16] = work.ctypes.data, MAX_USER_NODES
 
 
 def uninstall() -> None:
-    ctx, *_ = _compiled()
     mjcb.unregister()
-    ctx[:] = 0
+    _context()[:] = 0
 
 
 def kernel_torques(plan: KernelPlan, qpos: np.ndarray, qvel: np.ndarray,
                    act: np.ndarray | None = None) -> np.ndarray:
-    """The generalised forces the kernel writes for one state (for tests and probes)."""
-    body = _compiled()[2]
+    """The generalised forces the kernel writes for one state (for tests and probes): the same compiled
+    ``body`` as the MuJoCo callback's."""
+    body = _kernel(plan.kinds).body
     c = np.zeros(CTX_SIZE, dtype=np.int64)
     qfrc = np.zeros(qvel.size)
     a = np.zeros(1) if act is None else np.ascontiguousarray(act, float)

@@ -565,7 +565,8 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
 
         n_act = n_flux(motor.params)
     build = build_spec(machine, timestep=h, integrator=config.integrator, driver=True,
-                       motor_states=(motor.at, n_act) if n_act else None, formulation=config.formulation)
+                       motor_states=(motor.at, n_act) if n_act else None, formulation=config.formulation,
+                       visuals=False)  # massless, contact-free: a recording builds its own with them
     model = build.compile()
     data = mujoco.MjData(model)
     accel = 0.0
@@ -641,9 +642,9 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
                     growth=EnergyGrowth(machine, A, samples_per_cycle=max(1, spc) if cycle_time else 0,
                                         enabled=motor is None and config.start != "rest"),
                     mujoco_warnings=True)
-    native.compile_kernel(say=config.progress)  # after every check: a refused run says only why
-    py_hook, nb_kernel = _callbacks(callbacks, machine, A)
-    t_wall = _time.perf_counter()
+    native.compile_kernel(kplan, say=config.progress)  # after every check: a refused run says only why
+    py_hook, nb_kernel = _callbacks(callbacks, machine, A, kplan)
+    t_wall, t_cpu = _time.perf_counter(), _time.thread_time()
     from vproto.progress import Progress
 
     def record(k: int) -> None:
@@ -667,7 +668,7 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
     if n < n_samples + 1:  # stopped early
         n_samples = n - 1
         qpos, qvel, times, hold_torque = qpos[:n], qvel[:n], times[:n], hold_torque[:n]
-    wall = _time.perf_counter() - t_wall
+    wall, cpu = _time.perf_counter() - t_wall, _time.thread_time() - t_cpu
     cyl_tables = {c.name: t for c, t in run_tables(machine, controllers)}
     values, labels, units = _probes(machine, build, model, qpos, qvel, governor, cyl_tables,
                                     (held.at, hold_torque) if hold is not None else None)
@@ -694,16 +695,18 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
                                                    "damping": governor.damping},
         "mean_speed_hold": None if hold is None else {"at": held.at, "kp": hold.kp, "ki": hold.ki,
                                                       "feed_forward": hold.feed_forward},
-        "node_factors": rigid_motion(machine).tolist(), "wall_time_s": wall, "steps": n_samples * every, "real_time_factor": (n_samples * every * h) / wall,
+        "node_factors": rigid_motion(machine).tolist(), "wall_time_s": wall, "cpu_time_s": cpu,
+        "steps": n_samples * every, "real_time_factor": (n_samples * every * h) / wall,
+        "real_time_factor_cpu": (n_samples * every * h) / max(cpu, 1e-9),
         "versions": _versions(), "model_hash": _model_hash(build), "health": health,
         **step_info,
     }
     return SimResult(time=times, data=values, labels=tuple(labels), units=tuple(units), meta=meta, qpos=qpos)
 
 
-def _callbacks(callbacks: Sequence[Callable], machine: Machine, A: np.ndarray):
+def _callbacks(callbacks: Sequence[Callable], machine: Machine, A: np.ndarray, plan: KernelPlan):
     """(Python hook or None, compiled numba kernel or None) of the user's torque callbacks."""
-    from vproto.sim.callbacks import PythonHook, chain_numba, is_numba
+    from vproto.sim.callbacks import PythonHook, is_numba
 
     fns = list(callbacks)
     for f in fns:
@@ -717,7 +720,7 @@ def _callbacks(callbacks: Sequence[Callable], machine: Machine, A: np.ndarray):
     kernel = None
     if numba_fns:
         from vproto.sim import kernel as native
-        kernel = native.user_kernel(chain_numba(numba_fns), len(machine.node_names))
+        kernel = native.user_kernel(plan, numba_fns, len(machine.node_names))
     return hook, kernel
 
 

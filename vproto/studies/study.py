@@ -708,7 +708,7 @@ def plan_study(model: str | Path, vary: Sequence[str], *, design: str = "full", 
                rpm: str | Sequence[float] | None = None) -> StudyPlan:
     """Check everything (model, factors, objectives, design) and list the cases; no case is run."""
     from vproto import _model_path
-    from vproto.model.air_engine import is_air_engine_file
+    from vproto.model.kind import is_air_engine_file
     from vproto.model.files import load_machine, parse_toml
 
     path = _model_path(str(model)).resolve() if not isinstance(model, Path) else model.resolve()

@@ -1,0 +1,64 @@
+"""Which kind of machine a model file describes, told without loading the kind's modules.
+
+A file with an ``[air_engine]`` table is an air engine (:mod:`vproto.model.air_engine`); any other is
+a crank train, compressor or driveline (:mod:`vproto.model.files`).  :func:`load_model` reads and
+parses a file once and hands the parsed table to the loader of its kind.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from vproto.errors import ModelError
+
+__all__ = ["is_air_engine", "is_air_engine_file", "air_engine_hint", "load_model"]
+
+
+def is_air_engine(doc: dict) -> bool:
+    """A parsed model file with an ``[air_engine]`` table (not a stray key)."""
+    return isinstance(doc.get("air_engine"), dict)
+
+
+def is_air_engine_file(path: str | Path) -> bool:
+    from vproto.model.files import parse_toml, read_text_file
+
+    try:
+        return is_air_engine(parse_toml(read_text_file(Path(path), "model file", "a readable TOML file"), str(path)))
+    except ModelError:  # missing, a folder, binary, not TOML: not an air-engine file
+        return False
+
+
+def air_engine_hint(path, file: str | None = None) -> str | None:
+    """For commands that take crank-train and compressor models: what to say when given an air engine.
+
+    ``path`` is a model file, or its parsed TOML table (then ``file`` names it
+    in the message).  Returns ``None`` unless it describes an air engine (has
+    an ``[air_engine]`` table), else the sentence::
+
+        X is an air-engine model file: `vproto run X` and `vproto doe X` analyse it;
+        sweep takes crank-train and compressor models (modes, simulate and export-mjcf take both)
+    """
+    if isinstance(path, dict):
+        doc_is_air = is_air_engine(path)
+        name = file if file is not None else "this model"
+    else:
+        doc_is_air = is_air_engine_file(path)
+        name = file if file is not None else str(path)
+    if not doc_is_air:
+        return None
+    return (f"{name} is an air-engine model file: `vproto run {name}` and `vproto doe {name}` analyse it; "
+            "sweep takes crank-train and compressor models (modes, simulate and export-mjcf take both)")
+
+
+def load_model(path: str | Path):
+    """The machine of a model file of any kind, the file read and parsed once."""
+    from vproto.model.files import machine_from_doc, parse_toml, read_text_file
+
+    path = Path(path)
+    text = read_text_file(path, "model file", "a readable TOML file")
+    doc = parse_toml(text, str(path))
+    if is_air_engine(doc):
+        from vproto.model.air_engine import loads_air_engine
+
+        return loads_air_engine(text, file=str(path))
+    return machine_from_doc(doc, base_dir=path.parent, file=str(path))

@@ -1,0 +1,180 @@
+"""A small exact parser for the common unit strings of model files, so that loading one needs no pint.
+
+``parse("1200 kg*mm^2")`` → ``(magnitude in SI, dimension vector)`` or ``None`` when the text uses a
+unit, a syntax or a number form outside this small grammar (the caller then asks pint, which stays
+the reference: :func:`vproto.units.to_si`).  The grammar: a decimal number, then units and numbers
+joined by ``*``, ``/``, spaces and parentheses, each with an optional integer power (``^2``,
+``**-1``), left to right as in Python (``"2000 kg * (0.37 m)^2"``, ``"25.5e6 N*m/rad / 32.174"``).  The units are the SI ones with their prefixes and a few others of drive trains
+(``deg``, ``revolution``, ``rpm``, ``min``, ``h``, ``bar``, ``%``, ``L``, ``ft``, ``inch``, ``lb``, ``lbf``,
+``mph``, ``slug``), each defined as pint defines it; the radian is dimensionless, as in pint.
+
+The rational part of a conversion is exact (``fractions.Fraction``) and rounded once, so
+``"1200 kg*mm^2"`` is the double nearest to 0.0012; units with π (the degree, the revolution) add
+one rounding of ``math.pi`` powers.  Tests compare every unit and random products with pint.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from fractions import Fraction
+
+__all__ = ["parse", "DIMS"]
+
+DIMS = ("mass", "length", "time", "current", "temperature")
+_F = Fraction
+
+
+def _u(factor, mass=0, length=0, time=0, current=0, temperature=0, pi=0):
+    return (_F(factor), (mass, length, time, current, temperature), pi)
+
+
+_LB = _F("0.45359237")  # kg, exact by definition
+_FT = _F("0.3048")  # m
+_G0 = _F("9.80665")  # m/s^2
+_BASE = {  # name -> (factor to SI, dimension exponents, power of pi); pint's definitions
+    "g": _u(_F(1, 1000), mass=1), "gram": _u(_F(1, 1000), mass=1),
+    "m": _u(1, length=1), "meter": _u(1, length=1), "metre": _u(1, length=1),
+    "s": _u(1, time=1), "second": _u(1, time=1), "sec": _u(1, time=1),
+    "A": _u(1, current=1), "ampere": _u(1, current=1),
+    "K": _u(1, temperature=1), "kelvin": _u(1, temperature=1),
+    "N": _u(1, mass=1, length=1, time=-2), "newton": _u(1, mass=1, length=1, time=-2),
+    "Pa": _u(1, mass=1, length=-1, time=-2), "pascal": _u(1, mass=1, length=-1, time=-2),
+    "J": _u(1, mass=1, length=2, time=-2), "joule": _u(1, mass=1, length=2, time=-2),
+    "W": _u(1, mass=1, length=2, time=-3), "watt": _u(1, mass=1, length=2, time=-3),
+    "V": _u(1, mass=1, length=2, time=-3, current=-1), "volt": _u(1, mass=1, length=2, time=-3, current=-1),
+    "ohm": _u(1, mass=1, length=2, time=-3, current=-2), "Ω": _u(1, mass=1, length=2, time=-3, current=-2),
+    "H": _u(1, mass=1, length=2, time=-2, current=-2), "henry": _u(1, mass=1, length=2, time=-2, current=-2),
+    "Hz": _u(1, time=-1), "hertz": _u(1, time=-1),
+    "bar": _u(100000, mass=1, length=-1, time=-2),
+    "L": _u(_F(1, 1000), length=3), "l": _u(_F(1, 1000), length=3), "liter": _u(_F(1, 1000), length=3),
+    "litre": _u(_F(1, 1000), length=3),
+}
+_PREFIXES = {"Y": _F(10) ** 24, "Z": _F(10) ** 21, "E": _F(10) ** 18, "P": _F(10) ** 15, "T": _F(10) ** 12,
+             "G": _F(10) ** 9, "M": _F(10) ** 6, "k": _F(10) ** 3, "h": _F(100), "da": _F(10), "d": _F(1, 10),
+             "c": _F(1, 100), "m": _F(1, 1000), "u": _F(1, 10**6), "µ": _F(1, 10**6), "μ": _F(1, 10**6),
+             "n": _F(1, 10**9), "p": _F(1, 10**12), "f": _F(1, 10**15)}
+_SYMBOLS = ("g", "m", "s", "A", "K", "N", "Pa", "J", "W", "V", "ohm", "Ω", "H", "Hz", "bar", "L")
+_OTHER = {  # no prefixes
+    "rad": _u(1), "radian": _u(1),
+    "deg": _u(_F(1, 180), pi=1), "degree": _u(_F(1, 180), pi=1),
+    "revolution": _u(2, pi=1), "turn": _u(2, pi=1),
+    "rpm": _u(_F(2, 60), time=-1, pi=1),
+    "min": _u(60, time=1), "minute": _u(60, time=1),
+    "h": _u(3600, time=1), "hr": _u(3600, time=1), "hour": _u(3600, time=1),
+    "percent": _u(_F(1, 100)), "%": _u(_F(1, 100)),
+    "ft": _u(_FT, length=1), "foot": _u(_FT, length=1), "feet": _u(_FT, length=1),
+    "inch": _u(_FT / 12, length=1),
+    "lb": _u(_LB, mass=1), "pound": _u(_LB, mass=1),
+    "lbf": _u(_LB * _G0, mass=1, length=1, time=-2),
+    "mph": _u(_F(1609344, 1000) / 3600, length=1, time=-1),
+    "slug": _u(_LB * _G0 / _FT, mass=1),
+}
+
+_NUMBER = re.compile(r"\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)")
+_TOKEN = re.compile(r"\s*(\*\*|\^|\*|/|\(|\)|[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|[A-Za-zµμΩ%_]+)")
+_LITERAL = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
+
+
+_PINT_NAMES = {"hbar"}  # prefix + symbol that pint reads as another unit (the reduced Planck constant)
+
+
+def _unit(name: str):
+    if name in _PINT_NAMES:
+        return None
+    if name in _OTHER:
+        return _OTHER[name]
+    if name in _BASE:
+        return _BASE[name]
+    for p, f in _PREFIXES.items():  # a prefix and an SI symbol ("mm", "kN", "MPa", "mH", "kHz")
+        if name.startswith(p) and name[len(p):] in _SYMBOLS:
+            base = _BASE[name[len(p):]]
+            return (base[0] * f, base[1], base[2])
+    return None
+
+
+def _mul(a, b, sign=1):
+    return (a[0] * b[0] ** sign, tuple(x + sign * y for x, y in zip(a[1], b[1])), a[2] + sign * b[2])
+
+
+def _pow(a, n: int):
+    return (a[0] ** n, tuple(x * n for x in a[1]), a[2] * n)
+
+
+def _parse_units(tokens: list[str]):
+    pos = 0
+
+    def factor():
+        nonlocal pos
+        if pos >= len(tokens):
+            raise ValueError
+        tok = tokens[pos]
+        pos += 1
+        if tok == "(":
+            val = expr()
+            if pos >= len(tokens) or tokens[pos] != ")":
+                raise ValueError
+            pos += 1
+        elif _LITERAL.fullmatch(tok):  # a number in the expression: "(0.37 m)^2", "N*m/rad / 32.174"
+            val = (_F(tok), (0,) * len(DIMS), 0)
+        else:
+            val = _unit(tok)
+            if val is None:
+                raise ValueError
+        if pos < len(tokens) and tokens[pos] in ("^", "**"):
+            if pos + 1 >= len(tokens) or not re.fullmatch(r"[-+]?\d{1,2}", tokens[pos + 1]):
+                raise ValueError
+            val = _pow(val, int(tokens[pos + 1]))
+            pos += 2
+        return val
+
+    def expr():
+        nonlocal pos
+        val = factor()
+        while pos < len(tokens) and tokens[pos] != ")":
+            op = tokens[pos]
+            if op in ("*", "/"):
+                pos += 1
+                val = _mul(val, factor(), -1 if op == "/" else 1)
+            else:  # juxtaposition multiplies ("N m")
+                val = _mul(val, factor())
+        return val
+
+    val = expr()
+    if pos != len(tokens):
+        raise ValueError
+    return val
+
+
+def parse(text: str):
+    """``(SI magnitude, dimension exponents over DIMS)`` of a number with units, or None."""
+    m = _NUMBER.match(text)
+    if m is None:
+        return None
+    rest = text[m.end():]
+    tokens, pos = [], 0
+    while pos < len(rest):
+        if rest[pos:].isspace():
+            break
+        t = _TOKEN.match(rest, pos)
+        if t is None:
+            return None
+        tokens.append(t.group(1))
+        pos = t.end()
+    try:
+        magnitude = _F(m.group(1))
+    except (ValueError, ZeroDivisionError):
+        return None
+    if not tokens:
+        return float(magnitude), (0,) * len(DIMS)
+    try:
+        factor, dims, pi = _parse_units(tokens)
+    except (ValueError, ZeroDivisionError, OverflowError):  # outside the grammar
+        return None
+    try:
+        value = float(magnitude * factor)
+    except OverflowError:
+        value = math.copysign(math.inf, magnitude)
+    if pi:
+        value *= math.pi ** pi
+    return value, dims
