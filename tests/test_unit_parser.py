@@ -31,9 +31,9 @@ def _pint(text: str):
 
 
 def _units() -> list[str]:
-    names = list(unit_parser._BASE) + list(unit_parser._OTHER)
-    names += [p + s for p in unit_parser._PREFIXES for s in unit_parser._SYMBOLS]
-    return [n for n in names if n not in unit_parser._PINT_NAMES]
+    names = list(unit_parser.BASE_UNITS) + list(unit_parser.OTHER_UNITS)
+    names += [p + s for p in unit_parser.PREFIXES for s in unit_parser.PREFIXABLE]
+    return [n for n in names if n not in unit_parser.PINT_NAMES]
 
 
 def test_a_prefixed_name_pint_reads_otherwise_is_left_to_pint():
@@ -88,15 +88,21 @@ def test_text_outside_the_grammar_is_left_to_pint(text):
 
 
 @pytest.mark.parametrize("kind", sorted(DIMENSIONS))
-def test_to_si_with_and_without_the_parser(kind, monkeypatch):
-    """to_si of each kind's example string: the parser's value equals pint's path to rounding."""
-    from vproto import units
-
-    text = units._example(kind) if kind not in ("velocity", "area") else {"velocity": "60 mph",
-                                                                          "area": "12 cm^2"}[kind]
-    fast = to_si(text, kind)
-    monkeypatch.setattr(units, "_fast", lambda t, k: None)
-    assert_allclose(fast, to_si(text, kind), rtol=ULPS, atol=0)
+def test_to_si_of_every_kind_as_pint(kind):
+    """to_si of a value in each kind's SI unit and in a prefixed or other unit of it: pint's value."""
+    si = DIMENSIONS[kind][1]
+    other = {"inertia": "kg*mm^2", "stiffness": "kN*m/rad", "damping": "N*m*s/deg", "torque": "lbf*ft",
+             "length": "inch", "mass": "lb", "angle": "deg", "ratio": "percent", "speed": "rpm", "pressure": "bar",
+             "force": "kN", "linear_stiffness": "N/mm", "linear_damping": "lbf*s/ft", "time": "ms", "frequency": "kHz",
+             "power": "MW", "voltage": "kV", "resistance": "mohm", "inductance": "mH", "volume": "L",
+             "temperature": "K", "specific_gas_constant": "kJ/(kg*K)", "heat_transfer_coefficient": "W/(cm^2*K)",
+             "quadratic_damping": "N*m*s^2/rad^2", "modulus": "GPa", "density": "g/cm^3", "velocity": "km/h",
+             "area": "cm^2"}[kind]
+    for unit in (si, other):
+        text = f"1.7 {unit}" if unit != "1" else "1.7"
+        want = registry().Quantity(text)
+        want = float(want) if isinstance(want, (int, float)) else float(want.to(si if si != "1" else "").magnitude)
+        assert_allclose(to_si(text, kind), want, rtol=ULPS, atol=0, err_msg=text)
 
 
 def test_loading_the_i4_imports_no_pint():

@@ -32,7 +32,7 @@ def _u(factor, mass=0, length=0, time=0, current=0, temperature=0, pi=0):
 _LB = _F("0.45359237")  # kg, exact by definition
 _FT = _F("0.3048")  # m
 _G0 = _F("9.80665")  # m/s^2
-_BASE = {  # name -> (factor to SI, dimension exponents, power of pi); pint's definitions
+BASE_UNITS = {  # name -> (factor to SI, dimension exponents, power of pi); pint's definitions
     "g": _u(_F(1, 1000), mass=1), "gram": _u(_F(1, 1000), mass=1),
     "m": _u(1, length=1), "meter": _u(1, length=1), "metre": _u(1, length=1),
     "s": _u(1, time=1), "second": _u(1, time=1), "sec": _u(1, time=1),
@@ -50,12 +50,12 @@ _BASE = {  # name -> (factor to SI, dimension exponents, power of pi); pint's de
     "L": _u(_F(1, 1000), length=3), "l": _u(_F(1, 1000), length=3), "liter": _u(_F(1, 1000), length=3),
     "litre": _u(_F(1, 1000), length=3),
 }
-_PREFIXES = {"Y": _F(10) ** 24, "Z": _F(10) ** 21, "E": _F(10) ** 18, "P": _F(10) ** 15, "T": _F(10) ** 12,
+PREFIXES = {"Y": _F(10) ** 24, "Z": _F(10) ** 21, "E": _F(10) ** 18, "P": _F(10) ** 15, "T": _F(10) ** 12,
              "G": _F(10) ** 9, "M": _F(10) ** 6, "k": _F(10) ** 3, "h": _F(100), "da": _F(10), "d": _F(1, 10),
              "c": _F(1, 100), "m": _F(1, 1000), "u": _F(1, 10**6), "µ": _F(1, 10**6), "μ": _F(1, 10**6),
              "n": _F(1, 10**9), "p": _F(1, 10**12), "f": _F(1, 10**15)}
-_SYMBOLS = ("g", "m", "s", "A", "K", "N", "Pa", "J", "W", "V", "ohm", "Ω", "H", "Hz", "bar", "L")
-_OTHER = {  # no prefixes
+PREFIXABLE = ("g", "m", "s", "A", "K", "N", "Pa", "J", "W", "V", "ohm", "Ω", "H", "Hz", "bar", "L")
+OTHER_UNITS = {  # no prefixes
     "rad": _u(1), "radian": _u(1),
     "deg": _u(_F(1, 180), pi=1), "degree": _u(_F(1, 180), pi=1),
     "revolution": _u(2, pi=1), "turn": _u(2, pi=1),
@@ -76,19 +76,19 @@ _TOKEN = re.compile(r"\s*(\*\*|\^|\*|/|\(|\)|[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]
 _LITERAL = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
 
 
-_PINT_NAMES = {"hbar"}  # prefix + symbol that pint reads as another unit (the reduced Planck constant)
+PINT_NAMES = {"hbar"}  # prefix + symbol that pint reads as another unit (the reduced Planck constant)
 
 
 def _unit(name: str):
-    if name in _PINT_NAMES:
+    if name in PINT_NAMES:
         return None
-    if name in _OTHER:
-        return _OTHER[name]
-    if name in _BASE:
-        return _BASE[name]
-    for p, f in _PREFIXES.items():  # a prefix and an SI symbol ("mm", "kN", "MPa", "mH", "kHz")
-        if name.startswith(p) and name[len(p):] in _SYMBOLS:
-            base = _BASE[name[len(p):]]
+    if name in OTHER_UNITS:
+        return OTHER_UNITS[name]
+    if name in BASE_UNITS:
+        return BASE_UNITS[name]
+    for p, f in PREFIXES.items():  # a prefix and an SI symbol ("mm", "kN", "MPa", "mH", "kHz")
+        if name.startswith(p) and name[len(p):] in PREFIXABLE:
+            base = BASE_UNITS[name[len(p):]]
             return (base[0] * f, base[1], base[2])
     return None
 

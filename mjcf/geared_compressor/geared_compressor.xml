@@ -33,7 +33,7 @@
     </body>
     <!-- inertia 'pinion': 0.819515 kg*m^2 about the shaft axis x; on its bearing: 134.7 kg translating -->
     <body name="pinion" pos="0.33409524444802796 0.653 0">
-      <inertial pos="0 0 0" mass="134.7" diaginertia="0.8195147999999999 0.44390384999999993 0.44390384999999993" />
+      <inertial pos="0 0 0" mass="134.7" diaginertia="0.8195148 0.44390385 0.44390385" />
       <!-- bearing at 'pinion': shaft-centre translation 'pinion/y' along the line of action, stiffness 1e+09 N/m, damping 100000 N*s/m -->
       <joint name="pinion/slide" type="slide" stiffness="1000000000" damping="100000" axis="0 0 -1" />
       <!-- node 'pinion': absolute angle (root of its shaft line, hinged to the world); damping: damper at 'pinion' (0.00565674 N*m*s/rad) -->
@@ -44,7 +44,7 @@
     <body name="compressor" pos="0.4666666053141574 0.653 0">
       <inertial pos="0 0 0" mass="405.1362807424653" diaginertia="20.78 11.255833333333333 11.255833333333333" />
       <!-- node 'compressor': absolute angle (root of its shaft line, hinged to the world); damping: damper at 'compressor' (0.0217567 N*m*s/rad) -->
-      <joint name="compressor/hinge" damping="0.02175669795487039" axis="1 0 0" />
+      <joint name="compressor/hinge" damping="0.021756697954870393" axis="1 0 0" />
       <geom name="compressor/visual" class="visual" rgba="0.55 0.57 0.6 1" mesh="compressor_disk" />
     </body>
     <!-- inertia 'turbine': 32 kg*m^2 about the shaft axis x -->
@@ -57,7 +57,7 @@
   </worldbody>
   <tendon>
     <!-- shaft 'motor_gear' between 'motor' and 'gear': shaft as a tendon between absolute angles, twist = angle(motor) - angle(gear) -->
-    <fixed name="motor_gear/twist" stiffness="792565.4254988501" springlength="0">
+    <fixed name="motor_gear/twist" stiffness="792565.42549885" springlength="0">
       <joint joint="motor/hinge" coef="1" />
       <joint joint="gear/hinge" coef="-1" />
     </fixed>

@@ -103,11 +103,9 @@ def _damped_dense(J, K, C, phis, omegas, scale):
     # one-to-one pairing that maximises the total MAC (a greedy pass in frequency order let an overdamped
     # mode, which has no oscillatory partner, take the partner of the next mode and shift all above it);
     # undamped modes left without a partner (overdamped) fall back to the modal-projection estimate
-    from scipy.optimize import linear_sum_assignment
-
     partner = {}
     if len(osc):
-        rows, cols = linear_sum_assignment(-np.nan_to_num(mac))
+        rows, cols = best_pairing(np.nan_to_num(mac))
         partner = {int(k): int(d) for d, k in zip(rows, cols)}
     for k in range(len(omegas)):
         if k not in partner:
@@ -119,6 +117,19 @@ def _damped_dense(J, K, C, phis, omegas, scale):
         zeta[k] = -lb.real / abs(lb)
         wd[k] = lb.imag
     return zeta, wd
+
+
+def best_pairing(mac: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rows and columns of the one-to-one assignment maximising the total of ``mac`` (rows at most as many
+    as columns).  Where every row's best column is another row's no one's, that is the assignment (the sum of
+    the row maxima bounds every assignment's total), as for every lightly damped train; else the Hungarian
+    method (``scipy.optimize.linear_sum_assignment``, whose import costs a tenth of a second)."""
+    best = np.argmax(mac, axis=1)
+    if mac.shape[0] <= mac.shape[1] and np.unique(best).size == best.size:
+        return np.arange(mac.shape[0]), best
+    from scipy.optimize import linear_sum_assignment
+
+    return linear_sum_assignment(-mac)
 
 
 _MAX_ITERATIONS = 30

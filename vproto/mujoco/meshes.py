@@ -25,9 +25,20 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import trimesh
+
+from typing import TYPE_CHECKING
 
 from vproto.model.machine import Cylinder, Machine
+
+if TYPE_CHECKING:
+    import trimesh
+
+
+def _tm():
+    """trimesh, imported on first use (0.5 s: a run without a recording or an export needs no mesh)."""
+    import trimesh
+
+    return trimesh
 
 __all__ = [
     "STEEL_DENSITY",
@@ -183,7 +194,8 @@ def crank_pin_local(cyl: Cylinder, dx: float = 0.0) -> np.ndarray:
 
 # ---------------------------------------------------------------- primitives
 
-_Z_TO_X = trimesh.transformations.rotation_matrix(math.pi / 2.0, [0.0, 1.0, 0.0])
+def _z_to_x() -> np.ndarray:
+    return _tm().transformations.rotation_matrix(math.pi / 2.0, [0.0, 1.0, 0.0])
 
 
 def _translate(mesh: trimesh.Trimesh, offset) -> trimesh.Trimesh:
@@ -192,30 +204,30 @@ def _translate(mesh: trimesh.Trimesh, offset) -> trimesh.Trimesh:
 
 
 def _cylinder_x(radius: float, length: float, center=(0.0, 0.0, 0.0)) -> trimesh.Trimesh:
-    m = trimesh.creation.cylinder(radius=radius, height=length, sections=_SECTIONS, transform=_Z_TO_X)
+    m = _tm().creation.cylinder(radius=radius, height=length, sections=_SECTIONS, transform=_z_to_x())
     return _translate(m, center)
 
 
 def _revolve_x(profile: list[tuple[float, float]]) -> trimesh.Trimesh:
     """Solid of revolution about x from a closed (radius, axial) profile."""
     pts = np.array(profile + [profile[0]], float)
-    m = trimesh.creation.revolve(pts, sections=_SECTIONS)
+    m = _tm().creation.revolve(pts, sections=_SECTIONS)
     if not m.is_volume or m.volume < 0:
-        m = trimesh.creation.revolve(pts[::-1], sections=_SECTIONS)
-    m.apply_transform(_Z_TO_X)
+        m = _tm().creation.revolve(pts[::-1], sections=_SECTIONS)
+    m.apply_transform(_z_to_x())
     return m
 
 
 def _box(extents, center, angle_x: float = 0.0) -> trimesh.Trimesh:
-    m = trimesh.creation.box(extents=extents)
+    m = _tm().creation.box(extents=extents)
     m.apply_translation(np.asarray(center, float))
     if angle_x:
-        m.apply_transform(trimesh.transformations.rotation_matrix(angle_x, [1.0, 0.0, 0.0]))
+        m.apply_transform(_tm().transformations.rotation_matrix(angle_x, [1.0, 0.0, 0.0]))
     return m
 
 
 def _join(parts: list[trimesh.Trimesh]) -> trimesh.Trimesh:
-    return trimesh.util.concatenate(parts)
+    return _tm().util.concatenate(parts)
 
 
 # ---------------------------------------------------------------- parts
@@ -314,7 +326,7 @@ def _rod_mesh(c: Cylinder) -> trimesh.Trimesh:
 
 def _piston_mesh(c: Cylinder) -> trimesh.Trimesh:
     B = c.bore
-    crown = trimesh.creation.cylinder(radius=0.49 * B, height=0.75 * B, sections=_SECTIONS)
+    crown = _tm().creation.cylinder(radius=0.49 * B, height=0.75 * B, sections=_SECTIONS)
     crown.apply_translation([0.0, 0.0, 0.075 * B])  # skirt to −0.3 B, crown at +0.45 B (pin at origin)
     return _join([crown, _cylinder_x(0.14 * B, 0.9 * B)])
 

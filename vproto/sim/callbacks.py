@@ -47,7 +47,9 @@ def load_callback(spec: str) -> Callable:
     if not path.is_file():
         raise ModelError(file=None, element="command line", field="--callback",
                          allowed="FILE.py:NAME with an existing Python file", given=spec)
-    mod_name = f"vproto_user_callback_{abs(hash(str(path.resolve())))}"
+    import hashlib
+
+    mod_name = f"vproto_user_callback_{hashlib.sha256(str(path.resolve()).encode()).hexdigest()[:16]}"
     module_spec = importlib.util.spec_from_file_location(mod_name, path)
     module = importlib.util.module_from_spec(module_spec)
     try:

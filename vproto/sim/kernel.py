@@ -43,7 +43,8 @@ from vproto.sim import mjcb
 from vproto.sim.elements import KINDS
 
 __all__ = ["KernelPlan", "compile_kernel", "is_compiled", "install", "uninstall", "kernel_torques", "user_kernel",
-           "user_functions", "callable_key", "time_offset"]
+           "user_functions", "callable_key", "time_offset",
+           "kernel_source", "kernel_module", "fill_context"]
 
 KINDS_AT = 16  # first context slot of the kinds
 CTX_SIZE = KINDS_AT + 4 * len(KINDS)
@@ -215,7 +216,7 @@ def user_callback(m_, d_):
 '''
 
 
-def _source(kinds: tuple[str, ...], user: tuple[str, int, bool] | None = None) -> str:
+def kernel_source(kinds: tuple[str, ...], user: tuple[str, int, bool] | None = None) -> str:
     """The kernel module's source for the kinds named ``kinds`` (and the user callbacks ``user``:
     their registry key, count and whether they may be cached)."""
     by_name = {k.NAME: (i, k) for i, k in enumerate(KINDS)}
@@ -240,12 +241,12 @@ def _source(kinds: tuple[str, ...], user: tuple[str, int, bool] | None = None) -
     return text
 
 
-def _kernel(kinds: tuple[str, ...], user: tuple[str, int, bool] | None = None):
+def kernel_module(kinds: tuple[str, ...], user: tuple[str, int, bool] | None = None):
     """The compiled kernel module for these kinds (compiled once per machine, then loaded from the cache)."""
     from vproto.sim import native
 
     _context()
-    source = _source(kinds, user)
+    source = kernel_source(kinds, user)
     if user is not None and not user[2]:  # callbacks numba cannot cache: compiled in this process only
         return _uncached_module(source)
     return native.generated_module("crank_train_kernel", source)
@@ -287,7 +288,7 @@ def _find_time_offset(data) -> int:
     raise SimulationError("mjData.time not found in the first 2 MB of mjData")
 
 
-def _fill(c: np.ndarray, plan: KernelPlan, qpos, qvel, qfrc, act, time_address: int = 0) -> None:
+def fill_context(c: np.ndarray, plan: KernelPlan, qpos, qvel, qfrc, act, time_address: int = 0) -> None:
     """Write the context block ``c`` for these arrays (the caller keeps them alive while it is used)."""
     c[:] = 0
     c[0:2] = qpos.ctypes.data, qpos.size
@@ -331,12 +332,12 @@ def user_kernel(plan: KernelPlan, fns, n_nodes: int):
     if known is not None and not all(a is b for a, b in zip(known, fns)):
         key += f"-{id(fns)}"  # another function of the same key in this process: its own kernel
     _USER.setdefault(key, fns)
-    return _kernel(plan.kinds, (key, len(fns), cacheable)).user_callback
+    return kernel_module(plan.kinds, (key, len(fns), cacheable)).user_callback
 
 
 def callable_key(fn) -> str | None:
-    """A text naming a numba function by what its compiled code depends on (module, qualified name,
-    byte code and constants, the values of its globals and closure cells), or None where that cannot
+    """A text naming a numba function by what its compiled code depends on (qualified name, byte code,
+    constants and file, the values of its globals and closure cells), or None where that cannot
     be told (a global or cell of another type: the function is compiled without the disk cache)."""
     import marshal
     import types as pytypes
@@ -344,7 +345,7 @@ def callable_key(fn) -> str | None:
     py = getattr(fn, "py_func", None)
     if py is None:
         return None
-    h = hashlib.sha256(f"{py.__module__}.{py.__qualname__}".encode())
+    h = hashlib.sha256(py.__qualname__.encode())  # the code object names its file
     h.update(marshal.dumps(py.__code__))
     names = set(_code_names(py.__code__))
     values = [(n, py.__globals__[n]) for n in sorted(names) if n in py.__globals__]
@@ -379,14 +380,14 @@ def compile_kernel(plan: KernelPlan, say: bool = False) -> None:
     with ``say``, tell on stderr when it compiles (once per machine: otherwise the first seconds of a run
     show nothing)."""
     if not say or is_compiled(plan):
-        _kernel(plan.kinds)
+        kernel_module(plan.kinds)
         return
     import sys
     import time
 
     t0 = time.perf_counter()
     print("vproto: compiling the time-domain kernel (once)...", file=sys.stderr, flush=True)
-    _kernel(plan.kinds)
+    kernel_module(plan.kinds)
     print(f"vproto: kernel compiled in {time.perf_counter() - t0:.1f} s and cached", file=sys.stderr, flush=True)
 
 
@@ -395,7 +396,7 @@ def is_compiled(plan: KernelPlan) -> bool:
     fraction of a second)."""
     from vproto.sim import native
 
-    return native.is_compiled("crank_train_kernel", _source(plan.kinds))
+    return native.is_compiled("crank_train_kernel", kernel_source(plan.kinds))
 
 
 def install(model, data, plan: KernelPlan, *, python_hook=None, numba_callback=None) -> None:
@@ -406,7 +407,7 @@ def install(model, data, plan: KernelPlan, *, python_hook=None, numba_callback=N
     Python control callback: the kernel is then called through ctypes).  ``numba_callback`` is a
     ``cfunc`` from :func:`user_kernel` (of the same plan), registered instead of the plain kernel.
     """
-    module = _kernel(plan.kinds)
+    module = kernel_module(plan.kinds)
     kernel = (numba_callback or module.callback).ctypes
     if python_hook is None:
         control = kernel
@@ -419,7 +420,7 @@ def install(model, data, plan: KernelPlan, *, python_hook=None, numba_callback=N
     time_address = data._address + time_offset(data)
     mjcb.register(control, module.act_dyn.ctypes if model.na else None, keep=(data, act, plan))
     ctx = _context()
-    _fill(ctx, plan, data.qpos, data.qvel, data.qfrc_applied, act, time_address)
+    fill_context(ctx, plan, data.qpos, data.qvel, data.qfrc_applied, act, time_address)
     work = _work()
     ctx[14:16] = work.ctypes.data, MAX_USER_NODES
 
@@ -433,11 +434,11 @@ def kernel_torques(plan: KernelPlan, qpos: np.ndarray, qvel: np.ndarray,
                    act: np.ndarray | None = None) -> np.ndarray:
     """The generalised forces the kernel writes for one state (for tests and probes): the same compiled
     ``body`` as the MuJoCo callback's."""
-    body = _kernel(plan.kinds).body
+    body = kernel_module(plan.kinds).body
     c = np.zeros(CTX_SIZE, dtype=np.int64)
     qfrc = np.zeros(qvel.size)
     a = np.zeros(1) if act is None else np.ascontiguousarray(act, float)
     qpos, qvel = np.ascontiguousarray(qpos, float), np.ascontiguousarray(qvel, float)
-    _fill(c, plan, qpos, qvel, qfrc, a)
+    fill_context(c, plan, qpos, qvel, qfrc, a)
     body(c)
     return qfrc

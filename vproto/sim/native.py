@@ -34,7 +34,7 @@ from numba.core.caching import UserProvidedCacheLocator
 from numba.extending import intrinsic
 
 __all__ = ["voidptr", "global_address", "bind_symbol", "cache_dir", "generated_module", "sources_hash",
-           "enable_cache", "is_compiled"]
+           "enable_cache", "is_compiled", "module_name"]
 
 PACKAGE = Path(__file__).resolve().parents[1]  # the vproto package folder
 
@@ -158,14 +158,14 @@ def enable_cache() -> None:
 _MODULES: dict[str, object] = {}
 
 
-def _name(stem: str, source: str) -> str:
+def module_name(stem: str, source: str) -> str:
     return f"{stem}_{hashlib.sha256((sources_hash() + source).encode()).hexdigest()[:20]}"
 
 
 def is_compiled(stem: str, source: str) -> bool:
     """Whether the module of ``source`` is imported in this process or was compiled and cached before
     (importing it then loads machine code, no compile)."""
-    name = _name(stem, source)
+    name = module_name(stem, source)
     return name in _MODULES or (cache_dir() / f"{name}.done").is_file()
 
 
@@ -174,21 +174,21 @@ def generated_module(stem: str, source: str):
     written atomically once; numba's cache files of its functions sit beside it).  Importing it
     compiles its ``cfunc`` callbacks, or loads them from numba's cache."""
     enable_cache()
-    name = _name(stem, source)
+    name = module_name(stem, source)
     with _LOCK:
         if name in _MODULES:
             return _MODULES[name]
         path = cache_dir() / f"{name}.py"
         if not path.is_file() or path.read_text() != source:
             _write(path, source)
-        module_name = f"_vproto_{name}"  # in sys.modules: numba's cached code finds its globals by name
-        spec = importlib.util.spec_from_file_location(module_name, path)
+        qualified = f"_vproto_{name}"  # in sys.modules: numba's cached code finds its globals by name
+        spec = importlib.util.spec_from_file_location(qualified, path)
         module = importlib.util.module_from_spec(spec)
-        sys.modules[module_name] = module
+        sys.modules[qualified] = module
         try:
             spec.loader.exec_module(module)
         except BaseException:
-            del sys.modules[module_name]
+            del sys.modules[qualified]
             raise
         _MODULES[name] = module
         done = path.with_suffix(".done")
