@@ -3,7 +3,14 @@
 Prints one JSON line on stdout (see ``benchmarks/README.md``)::
 
     {"speeds": 24, "orders": 24, "vproto_s": ..., "opentorsion_s": ...,
-     "speedup": ..., "max_abs_diff_deg": ...}
+     "speedup": ..., "max_abs_diff_deg": ..., "cold_process_ratio": ...}
+
+``cold_process_ratio``: the CPU time of a fresh ``vproto sweep i4_crank --rpm
+750:6500:250 --json`` process (model file, pressure tables, excitation, sweep,
+JSON) over that of a fresh process doing the same sweep with openTorsion (import,
+the Assembly from the twin's matrices, ``ss_response`` per speed on the same
+excitation, which the parent computes and hands over in a file); medians of
+``--process-repeats`` (wall times beside).
 
 Run from the repository root::
 
@@ -113,10 +120,75 @@ def median_times(fns: dict, repeats: int) -> tuple[dict, dict]:
     return {name: statistics.median(t) for name, t in times.items()}, results
 
 
+OT_PROCESS = """
+import sys
+import numpy as np
+import opentorsion as ot
+z = np.load(sys.argv[1])
+J, K, C, absolute, rpm, orders, loads = (z[k] for k in ("J", "K", "C", "absolute", "rpm", "orders", "loads"))
+n = J.size
+disks = [ot.Disk(i, I=float(J[i]), c=float(absolute[i])) for i in range(n)]
+shafts = [ot.Shaft(int(a), int(b), None, None, k=float(k), c=float(c)) for a, b, k, c in z["shafts"]]
+asm = ot.Assembly(shafts, disk_elements=disks)
+for i, r in enumerate(rpm):
+    w = r * np.pi / 30.0 * orders
+    exc = ot.PeriodicExcitation(n, w)
+    F = loads[i]
+    for j in range(n):
+        if np.any(F[:, j]):
+            exc.add_sines(j, w, np.abs(F[:, j]), np.angle(F[:, j]))
+    q, _ = asm.ss_response(exc.excitation_matrix(), w)
+print(float(np.abs(q).max()))
+"""
+
+
+def cold_processes(machine: Machine, twin: LumpedTwin, rpm: np.ndarray, orders, loads, repeats: int) -> dict:
+    """CPU and wall time of fresh processes: ``vproto sweep`` against openTorsion on the same sweep."""
+    import os
+    import resource
+    import subprocess
+    import tempfile
+
+    root = Path(__file__).resolve().parents[1]
+    idx = {n: i for i, n in enumerate(twin.node_names)}
+    absolute = np.zeros(len(idx))
+    for c in machine.cylinders:
+        absolute[idx[c.at]] += c.damping
+    for d in machine.dampers:
+        absolute[idx[d.at]] += d.damping
+    work = Path(tempfile.mkdtemp(prefix="vproto-sweep-"))
+    np.savez(work / "sweep.npz", J=twin.J, K=twin.K, C=twin.C_no_rubber, absolute=absolute, rpm=rpm,
+             orders=np.asarray(orders, float), loads=np.array(loads),
+             shafts=np.array([(idx[s.between[0]], idx[s.between[1]], s.stiffness, s.damping) for s in machine.shafts]))
+    env = {**os.environ, "PYTHONPATH": str(root)}
+
+    def child(cmd: list[str]) -> tuple[float, float]:
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0 = time.perf_counter()
+        run = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=work, check=False)
+        wall = time.perf_counter() - t0
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        if run.returncode != 0:
+            raise SystemExit(f"benchmark: {cmd} failed:\n{run.stderr}")
+        return after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime, wall
+
+    vp_cmd = [sys.executable, "-m", "vproto", "sweep", "i4_crank", "--rpm", RPM, "--json"]
+    ot_cmd = [sys.executable, "-c", OT_PROCESS, str(work / "sweep.npz")]
+    vp, ot_ = [], []
+    for _ in range(repeats):
+        vp.append(child(vp_cmd))
+        ot_.append(child(ot_cmd))
+    med = lambda rows, k: statistics.median(r[k] for r in rows)  # noqa: E731
+    return {"cold_process_ratio": round(med(vp, 0) / med(ot_, 0), 3),
+            "cold_process_ratio_wall": round(med(vp, 1) / med(ot_, 1), 3),
+            "vproto_process_cpu_s": round(med(vp, 0), 3), "opentorsion_process_cpu_s": round(med(ot_, 0), 3)}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", help="model file (default: the shipped i4_crank example)")
     ap.add_argument("--repeats", type=int, default=15, help="timed repeats per tool (median reported)")
+    ap.add_argument("--process-repeats", type=int, default=3, help="fresh processes of each tool (median)")
     ap.add_argument("--breakdown", action="store_true",
                     help="also print the cost of the excitation alone and of openTorsion with it, on stderr")
     args = ap.parse_args(argv)
@@ -158,7 +230,9 @@ def main(argv: list[str] | None = None) -> int:
     print(json.dumps({"speeds": int(rpm.size), "orders": len(orders), "vproto_s": t["vproto"],
                       "opentorsion_s": t["opentorsion"], "speedup": t["opentorsion"] / t["vproto"],
                       "max_abs_diff_deg": diff, "vproto_cold_s": t["vproto_cold"],
-                      "speedup_cold": t["opentorsion"] / t["vproto_cold"]}))
+                      "speedup_cold": t["opentorsion"] / t["vproto_cold"],
+                      **(cold_processes(machine, twin, rpm, orders, loads, args.process_repeats)
+                         if args.model is None else {})}))
     if args.breakdown:
         print(json.dumps({"excitation_only_s": t["excitation"],
                           "vproto_solve_share": 1.0 - t["excitation"] / t["vproto"],
