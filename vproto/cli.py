@@ -407,11 +407,31 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from vproto.sim.callbacks import load_callback
 
     callbacks = [load_callback(spec) for spec in args.callback or ()]
-    result = simulate(machine, config, callbacks=callbacks)
+    shot = None
+    if args.steady:
+        from vproto.sim.steady import periodic_start
+
+        if not args.quiet:
+            print("vproto: shooting for the periodic state (one simulated cycle per Newton iteration)...",
+                  file=sys.stderr, flush=True)
+        shot = periodic_start(machine, config, callbacks=callbacks)
+        if not shot.converged:
+            from vproto.errors import SimulationError
+
+            raise SimulationError(f"{machine.name}: {shot.describe()}; simulate without --steady and analyse a "
+                                  "long run")
+    result = simulate(machine, config, callbacks=callbacks, initial=shot.state if shot is not None else None)
     out = {"rpm": args.rpm}
     orders = None
     warnings_ = []
-    if config.rpm_end is None:
+    if shot is not None:  # started on the periodic orbit: every simulated cycle is steady
+        orders = order_analysis(result, machine, discard=0)
+        out.update(orders.to_dict())
+        out["steady"] = {"method": "shooting", "iterations": shot.iterations, "cycles_simulated": shot.cycles_simulated,
+                         "residual": shot.residuals[-1], "tolerance": shot.tolerance}
+        warnings_ = list(orders.warnings)
+        out["warnings"] = warnings_
+    elif config.rpm_end is None:
         total = (result.time.size - 1) // int(result.meta["samples_per_cycle"])
         need = settling_cycles(machine, args.rpm)
         discard = min(need, max(total - 1, 0))
@@ -452,7 +472,10 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     print(f"{machine.name}: simulated {meta['steps'] * meta['timestep']:.3f} s of machine time ({meta['steps']} "
           f"steps of {meta['timestep']:.3g} s, {meta['integrator']}) in {meta['wall_time_s']:.2f} s of wall time "
           f"(real-time factor {meta['real_time_factor']:.2f}; kernel compile not included)")
-    if orders is not None:
+    if shot is not None:
+        print(f"steady state: {shot.describe()}; analysed all {_n(orders.cycles, 'cycle')} of the run; mean speed "
+              f"{orders.rpm:.1f} rev/min")
+    if orders is not None and shot is None:
         used, gone, need = orders.cycles, orders.discarded_cycles, settling_cycles(machine, args.rpm)
         print(f"steady state: analysed {_n(used, 'cycle')} of the {used + gone} simulated, the first {gone} "
               f"discarded as start-up (the slowest transient needs {_n(need, 'cycle')} to decay to 1 %); mean "
@@ -461,6 +484,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             want = max(1, int(args.cycles))
             print(f"  (--cycles counts the simulated cycles, start-up included: --cycles {need + want} analyses "
                   f"{_n(want, 'cycle')})")
+    if orders is not None:
         nose = machine.nose
         top = sorted(range(len(orders.orders)), key=lambda k: -abs(orders.response[k, 0]))[:8]
         print(f"{nose} amplitude [deg] by order: " + ", ".join(
@@ -611,6 +635,10 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--rpm-end", type=float, help="ramp the driver to this speed [rev/min] ...")
     t.add_argument("--ramp-time", type=float, help="... over this time [s]")
     t.add_argument("--misfire", nargs="+", help="cylinders that misfire (their motored pressure trace)")
+    t.add_argument("--steady", action="store_true",
+                   help="start on the periodic steady state, found by shooting (Newton on the one-cycle map, a "
+                        "simulated cycle per iteration; needs a [governor]), and analyse every simulated cycle: "
+                        "--cycles 10 gives what a long run gives after its start-up")
     t.add_argument("--dt", type=float, help="largest time step [s] (default 8e-5 with RK4)")
     t.add_argument("--integrator", choices=("RK4", "implicitfast", "Euler", "implicit"),
                    help="MuJoCo's integrator (default RK4; README, Time domain)")

@@ -515,7 +515,8 @@ def _mesh_probes(machine: Machine, build, model, qpos, qvel, theta, omega, drv: 
 # ---------------------------------------------------------------- the loop
 
 def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | None = None,
-             probes: Sequence[str] | None = None, callbacks: Sequence[Callable] = ()) -> SimResult:
+             probes: Sequence[str] | None = None, callbacks: Sequence[Callable] = (),
+             initial: tuple[np.ndarray, np.ndarray] | dict | None = None) -> SimResult:
     """Run ``machine`` in the time domain; returns the sampled probes (see :mod:`vproto.results.sim`).
 
     ``controllers`` default to :func:`default_controllers`; ``probes`` are glob
@@ -524,7 +525,11 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
     are the crank-angle reference of the order analysis).  ``callbacks`` are
     user torque functions, plain Python ``f(t, angle, speed) -> {node: torque}``
     or numba ``f(t, angle, speed, torque)`` (see :mod:`vproto.sim.callbacks`), called
-    at every evaluation of the dynamics after the built-in controllers.
+    at every evaluation of the dynamics after the built-in controllers.  ``initial``: the node angles
+    [rad] and speeds [rad/s] at t = 0 (the twin's coordinates; the driver at angle 0), or the whole MuJoCo
+    state ``{"qpos": ..., "qvel": ...}`` of this model, instead of those of ``config.start``
+    (:func:`vproto.sim.steady.periodic_start` finds the periodic ones).  ``meta["final_qvel"]`` is the last
+    ``qvel`` (the last ``qpos`` is ``result.qpos[-1]``).
     """
     import mujoco
 
@@ -605,8 +610,22 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
     if config.start == "periodic" and any(isinstance(c, GearMeshes) and c.pitch_error for c in controllers):
         da, ds = pitch_error_start(machine, config.rpm)
         angles, speeds = angles + da, speeds + ds
-    data.qpos[:] = build.qpos(model, angles)
-    data.qvel[:] = build.qvel(model, angles, speeds)
+    if isinstance(initial, tuple):
+        from vproto.lumped.twin import LumpedTwin
+
+        angles, speeds = np.array(initial[0], float), np.array(initial[1], float)
+        if angles.shape != speeds.shape or angles.shape != (len(LumpedTwin.cached(machine).node_names),):
+            raise ModelError(file=machine.source, element="simulation", field="initial",
+                             allowed=f"angles and speeds of the {len(machine.node_names)} nodes", given=angles.shape)
+    if isinstance(initial, dict):  # the whole MuJoCo state (the driver's entries are set below)
+        if np.shape(initial["qpos"]) != (model.nq,) or np.shape(initial["qvel"]) != (model.nv,):
+            raise ModelError(file=machine.source, element="simulation", field="initial",
+                             allowed=f"qpos of {model.nq} and qvel of {model.nv} entries",
+                             given=(np.shape(initial["qpos"]), np.shape(initial["qvel"])))
+        data.qpos[:], data.qvel[:] = initial["qpos"], initial["qvel"]
+    else:
+        data.qpos[:] = build.qpos(model, angles)
+        data.qvel[:] = build.qvel(model, angles, speeds)
     drv = int(model.jnt_dofadr[model.joint(build.driver_joint).id])
     data.qpos[drv] = 0.0
     data.qvel[drv] = omega0
@@ -699,6 +718,7 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
         "steps": n_samples * every, "real_time_factor": (n_samples * every * h) / wall,
         "real_time_factor_cpu": (n_samples * every * h) / max(cpu, 1e-9),
         "versions": _versions(), "model_hash": _model_hash(build), "health": health,
+        "final_qvel": qvel[-1].tolist(),
         **step_info,
     }
     return SimResult(time=times, data=values, labels=tuple(labels), units=tuple(units), meta=meta, qpos=qpos)
