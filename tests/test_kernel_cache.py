@@ -179,3 +179,21 @@ def test_callbacks_cached_or_not_run_as_no_callback_would(i4):
     b = simulate(i4, cfg)
     for cbs in ([zero], [zero_too], [zero, zero_too]):
         np.testing.assert_array_equal(simulate(i4, cfg, callbacks=cbs).data, b.data)
+
+
+def test_an_unwritable_cache_folder_falls_back_with_a_warning(tmp_path, monkeypatch):
+    import os
+
+    from vproto.sim import native
+
+    if os.geteuid() == 0:  # root writes anywhere: a file where the folder should be stands in for it
+        blocked = tmp_path / "file"
+        blocked.write_text("")
+        monkeypatch.setenv("VPROTO_CACHE_DIR", str(blocked))
+    else:
+        ro = tmp_path / "ro"
+        ro.mkdir(mode=0o500)
+        monkeypatch.setenv("VPROTO_CACHE_DIR", str(ro))
+    with pytest.warns(RuntimeWarning, match="cannot be written"):
+        got = native.cache_dir.__wrapped__()
+    assert got.is_dir() and "vproto-cache-" in str(got)

@@ -107,7 +107,20 @@ def cache_dir() -> Path:
 
         base = Path(platformdirs.user_cache_dir("vproto", appauthor=False))
     path = base / _version_key()
-    path.mkdir(parents=True, exist_ok=True)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / f".write-test.{os.getpid()}"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:  # a read-only home: a folder of this user's in the temporary folder, and say so
+        import tempfile
+        import warnings
+
+        fallback = Path(tempfile.gettempdir()) / f"vproto-cache-{os.getuid()}" / _version_key()
+        fallback.mkdir(parents=True, exist_ok=True)
+        warnings.warn(f"vproto: the kernel cache {path} cannot be written ({exc.strerror or exc}); using {fallback} "
+                      "(set VPROTO_CACHE_DIR to choose another)", RuntimeWarning, stacklevel=2)
+        return fallback
     return path
 
 
