@@ -110,7 +110,7 @@ SYMBOL = "vproto_crank_train_context"  # the context block's symbol in the compi
 
 @cache
 def _context() -> np.ndarray:
-    """This process's context block (bound to :data:`SYMBOL`) and the user callbacks' work array."""
+    """This process's context block, bound to :data:`SYMBOL` (the kernels read it through that name)."""
     from vproto.sim import native
 
     ctx = np.zeros(CTX_SIZE, dtype=np.int64)
