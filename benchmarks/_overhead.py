@@ -1,9 +1,12 @@
-"""The kernel's stepping overhead: ``mj_step(model, data, nstep)`` with the compiled kernel installed against
-the same call with no callback, on the same model from the same state, alternating in every repeat."""
+"""Shared measurements of the benchmarks: the kernel's stepping overhead (``mj_step(model, data, nstep)`` with
+the compiled kernel installed against the same call with no callback, on the same model from the same state,
+alternating in every repeat), and the CPU and wall time of one fresh child process."""
 
 from __future__ import annotations
 
+import resource
 import statistics
+import subprocess
 import time
 
 import mujoco
@@ -32,3 +35,15 @@ def kernel_overhead(model, data, plan, q0, v0, steps: int, repeats: int) -> tupl
         walls.append(timed(True))
         bares.append(timed(False))
     return statistics.median(walls), statistics.median(bares)
+
+
+def child_process(cmd: list[str], env: dict, cwd) -> tuple[float, float, str]:
+    """(CPU [s] of the child, user and system, wall [s], stdout) of one fresh process running ``cmd``."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    run = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=cwd, check=False)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if run.returncode != 0:
+        raise SystemExit(f"benchmark: {' '.join(map(str, cmd))} failed:\n{run.stderr}")
+    return after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime, wall, run.stdout

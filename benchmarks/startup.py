@@ -29,9 +29,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -50,6 +48,8 @@ from vproto.mujoco.build import build_spec
 from vproto.studies.scenarios import Scenario, scenario_controllers, prepared_machine
 from vproto.sim.runtime import SimConfig, simulate
 
+from _overhead import child_process  # noqa: E402  (benchmarks/ is the script's folder)
+
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -64,18 +64,6 @@ mujoco.mj_step(model, data, nstep=int(sys.argv[3]))
 """
 
 
-def _process(cmd: list[str], env: dict) -> tuple[float, float, str]:
-    """(CPU [s] of the child, wall [s], stdout) of one fresh process."""
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    t0 = time.perf_counter()
-    run = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT, check=False)
-    wall = time.perf_counter() - t0
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    if run.returncode != 0:
-        raise SystemExit(f"benchmark: {' '.join(cmd)} failed:\n{run.stderr}")
-    return after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime, wall, run.stdout
-
-
 def fresh_processes(repeats: int, rpm: float = 3000.0, duration: float = 2.0) -> dict:
     """A fresh ``vproto simulate`` process (cold cache once, then warm) against a bare MuJoCo process."""
     from vproto.model.files import load_machine
@@ -88,9 +76,9 @@ def fresh_processes(repeats: int, rpm: float = 3000.0, duration: float = 2.0) ->
     env.pop("NUMBA_CACHE_DIR", None)
     cmd = [sys.executable, "-m", "vproto", "simulate", "i4_crank", "--rpm", f"{rpm:g}", "--duration", f"{duration:g}",
            "--quiet", "--json"]
-    cold_cpu, cold_wall, out = _process(cmd, env)
+    cold_cpu, cold_wall, out = child_process(cmd, env, ROOT)
     sim = json.loads(out)["simulation"]
-    warm = [_process(cmd, env)[:2] for _ in range(repeats)]
+    warm = [child_process(cmd, env, ROOT)[:2] for _ in range(repeats)]
 
     machine = load_machine(example_model("i4_crank"))
     build = build_spec(machine, timestep=sim["timestep"], integrator=sim["integrator"], driver=True,
@@ -105,7 +93,7 @@ def fresh_processes(repeats: int, rpm: float = 3000.0, duration: float = 2.0) ->
     v0[int(model.jnt_dofadr[model.joint(build.driver_joint).id])] = rpm / RPM_PER_RAD_S
     np.save(work / "qvel.npy", v0)
     bare_cmd = [sys.executable, "-c", BARE, str(xml), str(work / "qvel.npy"), str(sim["steps"])]
-    bare = [_process(bare_cmd, env)[:2] for _ in range(repeats)]
+    bare = [child_process(bare_cmd, env, ROOT)[:2] for _ in range(repeats)]
     warm_cpu, warm_wall = statistics.median(c for c, _ in warm), statistics.median(w for _, w in warm)
     bare_cpu, bare_wall = statistics.median(c for c, _ in bare), statistics.median(w for _, w in bare)
     return {"warm_cache_first_run_overhead": round(warm_cpu / bare_cpu, 3),

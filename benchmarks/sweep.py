@@ -63,6 +63,17 @@ def load_example(path: str | None) -> Machine:
         raise
 
 
+def absolute_damping(machine: Machine, twin: LumpedTwin) -> np.ndarray:
+    """Each node's damping to ground [N m s/rad]: its cylinders' and [[damper]]s'."""
+    idx = {n: i for i, n in enumerate(twin.node_names)}
+    absolute = np.zeros(len(idx))
+    for c in machine.cylinders:
+        absolute[idx[c.at]] += c.damping
+    for d in machine.dampers:
+        absolute[idx[d.at]] += d.damping
+    return absolute
+
+
 def opentorsion_assembly(machine: Machine, twin: LumpedTwin):
     """The lumped twin as an openTorsion Assembly: a Disk per node (J incl. the mean
     reciprocating inertia Mrec r²/2 at the throws, absolute damping of cylinders and
@@ -73,11 +84,7 @@ def opentorsion_assembly(machine: Machine, twin: LumpedTwin):
         raise SystemExit("benchmark: the openTorsion comparison supports trains without gears "
                          "and tuned dampers only")
     idx = {n: i for i, n in enumerate(twin.node_names)}
-    absolute = np.zeros(len(idx))
-    for c in machine.cylinders:
-        absolute[idx[c.at]] += c.damping
-    for d in machine.dampers:
-        absolute[idx[d.at]] += d.damping
+    absolute = absolute_damping(machine, twin)
     disks = [ot.Disk(i, I=float(twin.J[i]), c=float(absolute[i])) for i in range(len(idx))]
     shafts = [ot.Shaft(idx[s.between[0]], idx[s.between[1]], None, None, k=s.stiffness, c=s.damping)
               for s in machine.shafts]
@@ -145,39 +152,25 @@ print(float(np.abs(q).max()))
 def cold_processes(machine: Machine, twin: LumpedTwin, rpm: np.ndarray, orders, loads, repeats: int) -> dict:
     """CPU and wall time of fresh processes: ``vproto sweep`` against openTorsion on the same sweep."""
     import os
-    import resource
-    import subprocess
     import tempfile
+
+    from _overhead import child_process
 
     root = Path(__file__).resolve().parents[1]
     idx = {n: i for i, n in enumerate(twin.node_names)}
-    absolute = np.zeros(len(idx))
-    for c in machine.cylinders:
-        absolute[idx[c.at]] += c.damping
-    for d in machine.dampers:
-        absolute[idx[d.at]] += d.damping
+    absolute = absolute_damping(machine, twin)
     work = Path(tempfile.mkdtemp(prefix="vproto-sweep-"))
     np.savez(work / "sweep.npz", J=twin.J, K=twin.K, C=twin.C_no_rubber, absolute=absolute, rpm=rpm,
              orders=np.asarray(orders, float), loads=np.array(loads),
              shafts=np.array([(idx[s.between[0]], idx[s.between[1]], s.stiffness, s.damping) for s in machine.shafts]))
     env = {**os.environ, "PYTHONPATH": str(root)}
 
-    def child(cmd: list[str]) -> tuple[float, float]:
-        before = resource.getrusage(resource.RUSAGE_CHILDREN)
-        t0 = time.perf_counter()
-        run = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=work, check=False)
-        wall = time.perf_counter() - t0
-        after = resource.getrusage(resource.RUSAGE_CHILDREN)
-        if run.returncode != 0:
-            raise SystemExit(f"benchmark: {cmd} failed:\n{run.stderr}")
-        return after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime, wall
-
     vp_cmd = [sys.executable, "-m", "vproto", "sweep", "i4_crank", "--rpm", RPM, "--json"]
     ot_cmd = [sys.executable, "-c", OT_PROCESS, str(work / "sweep.npz")]
     vp, ot_ = [], []
     for _ in range(repeats):
-        vp.append(child(vp_cmd))
-        ot_.append(child(ot_cmd))
+        vp.append(child_process(vp_cmd, env, work)[:2])
+        ot_.append(child_process(ot_cmd, env, work)[:2])
     med = lambda rows, k: statistics.median(r[k] for r in rows)  # noqa: E731
     return {"cold_process_ratio": round(med(vp, 0) / med(ot_, 0), 3),
             "cold_process_ratio_wall": round(med(vp, 1) / med(ot_, 1), 3),

@@ -152,16 +152,10 @@ def act_dyn(m_, d_, i):
 
 
 def _source() -> str:
-    imports, adapters, calls = [], [], []
-    for i, kind in enumerate(KINDS):
-        at = KINDS_AT + 4 * i
-        mod = kind.__name__.rsplit(".", 1)[1]
-        imports.append(f"from vproto.sim.elements import {mod} as kind{i}")
-        adapters.append(f"apply{i} = numba.njit(nogil=True, inline=\"always\")(kind{i}.apply.py_func)")
-        calls.append(f"    apply{i}(carray(voidptr(c[{at}]), (c[{at + 1}],), dtype=kind{i}.DTYPE), "
-                     f"carray(voidptr(c[{at + 2}]), (c[{at + 3}],), dtype=np.float64), s)  # {kind.NAME}")
-    return _SOURCE.format(names=", ".join(k.NAME for k in KINDS), imports="\n".join(imports), ctx_size=CTX_SIZE,
-                          symbol=SYMBOL, adapters="\n".join(adapters), calls="\n".join(calls))
+    from vproto.sim import native
+
+    return _SOURCE.format(names=", ".join(k.NAME for k in KINDS), ctx_size=CTX_SIZE, symbol=SYMBOL,
+                          **native.kind_lines(enumerate(KINDS), KINDS_AT))
 
 
 @cache

@@ -219,19 +219,12 @@ def user_callback(m_, d_):
 def kernel_source(kinds: tuple[str, ...], user: tuple[str, int, bool] | None = None) -> str:
     """The kernel module's source for the kinds named ``kinds`` (and the user callbacks ``user``:
     their registry key, count and whether they may be cached)."""
-    by_name = {k.NAME: (i, k) for i, k in enumerate(KINDS)}
-    imports, adapters, calls = [], [], []
-    for name in kinds:
-        i, kind = by_name[name]
-        at = KINDS_AT + 4 * i
-        mod = kind.__name__.rsplit(".", 1)[1]
-        imports.append(f"from vproto.sim.elements import {mod} as kind{i}")
-        adapters.append(f"apply{i} = numba.njit(nogil=True, inline=\"always\")(kind{i}.apply.py_func)")
-        calls.append(f"    apply{i}(carray(voidptr(c[{at}]), (c[{at + 1}],), dtype=kind{i}.DTYPE), "
-                     f"carray(voidptr(c[{at + 2}]), (c[{at + 3}],), dtype=np.float64), s)  # {name}")
+    from vproto.sim import native
+
+    index = {k.NAME: (i, k) for i, k in enumerate(KINDS)}
+    lines = native.kind_lines([index[name] for name in kinds], KINDS_AT)
     text = _HEADER.format(names=", ".join(kinds) or "(none)", users="" if user is None else " and user callbacks",
-                          imports="\n".join(imports), ctx_size=CTX_SIZE, symbol=SYMBOL,
-                          adapters="\n".join(adapters), calls="\n".join(calls) or "    pass")
+                          ctx_size=CTX_SIZE, symbol=SYMBOL, **{**lines, "calls": lines["calls"] or "    pass"})
     if user is not None:
         key, count, cacheable = user
         names = [f"fn{k}" for k in range(count)]

@@ -34,7 +34,7 @@ from numba.core.caching import UserProvidedCacheLocator
 from numba.extending import intrinsic
 
 __all__ = ["voidptr", "global_address", "bind_symbol", "cache_dir", "generated_module", "sources_hash",
-           "enable_cache", "is_compiled", "module_name"]
+           "enable_cache", "is_compiled", "module_name", "kind_lines"]
 
 PACKAGE = Path(__file__).resolve().parents[1]  # the vproto package folder
 
@@ -166,6 +166,22 @@ def enable_cache() -> None:
     """Let numba keep vproto's compiled functions in :func:`cache_dir` (once per process)."""
     impl = getattr(caching, "CacheImpl", None) or caching._CacheImpl  # numba >= 0.61 | older
     impl._locator_classes.insert(0, VprotoCacheLocator)
+
+
+def kind_lines(kinds, first_slot: int) -> dict[str, str]:
+    """The generated source's lines for the element kinds ``kinds``, pairs ``(k, module)`` of the kind's
+    index in its kernel's ``KINDS`` and its module: ``imports`` (the modules), ``adapters`` (each kind's
+    ``apply`` inlined into the kernel: one function to type and lower) and ``calls`` (each kind on its
+    records and data, found in the context block ``c`` at ``first_slot + 4k``: records address, count,
+    data address, size; then the state ``s``)."""
+    imports, adapters, calls = [], [], []
+    for k, kind in kinds:
+        at = first_slot + 4 * k
+        imports.append(f"from vproto.sim.elements import {kind.__name__.rsplit('.', 1)[1]} as kind{k}")
+        adapters.append(f"apply{k} = numba.njit(nogil=True, inline=\"always\")(kind{k}.apply.py_func)")
+        calls.append(f"    apply{k}(carray(voidptr(c[{at}]), (c[{at + 1}],), dtype=kind{k}.DTYPE), "
+                     f"carray(voidptr(c[{at + 2}]), (c[{at + 3}],), dtype=np.float64), s)  # {kind.NAME}")
+    return {"imports": "\n".join(imports), "adapters": "\n".join(adapters), "calls": "\n".join(calls)}
 
 
 _MODULES: dict[str, object] = {}

@@ -605,27 +605,14 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
         static_mean = np.zeros(len(machine.node_names)) if cb_mean is None else np.array(cb_mean, float)
         for c in drives:
             static_mean[machine.node_names.index(c.at)] += c.steady
-    angles, speeds = initial_state(as_run, config.rpm, governor, config.start, balance,
-                                    motor.stator if motor is not None else None, static_mean)
-    if config.start == "periodic" and any(isinstance(c, GearMeshes) and c.pitch_error for c in controllers):
-        da, ds = pitch_error_start(machine, config.rpm)
-        angles, speeds = angles + da, speeds + ds
-    if isinstance(initial, tuple):
-        from vproto.lumped.twin import LumpedTwin
-
-        angles, speeds = np.array(initial[0], float), np.array(initial[1], float)
-        if angles.shape != speeds.shape or angles.shape != (len(LumpedTwin.cached(machine).node_names),):
-            raise ModelError(file=machine.source, element="simulation", field="initial",
-                             allowed=f"angles and speeds of the {len(machine.node_names)} nodes", given=angles.shape)
-    if isinstance(initial, dict):  # the whole MuJoCo state (the driver's entries are set below)
-        if np.shape(initial["qpos"]) != (model.nq,) or np.shape(initial["qvel"]) != (model.nv,):
-            raise ModelError(file=machine.source, element="simulation", field="initial",
-                             allowed=f"qpos of {model.nq} and qvel of {model.nv} entries",
-                             given=(np.shape(initial["qpos"]), np.shape(initial["qvel"])))
-        data.qpos[:], data.qvel[:] = initial["qpos"], initial["qvel"]
-    else:
-        data.qpos[:] = build.qpos(model, angles)
-        data.qvel[:] = build.qvel(model, angles, speeds)
+    if initial is None:
+        angles, speeds = initial_state(as_run, config.rpm, governor, config.start, balance,
+                                        motor.stator if motor is not None else None, static_mean)
+        if config.start == "periodic" and any(isinstance(c, GearMeshes) and c.pitch_error for c in controllers):
+            da, ds = pitch_error_start(machine, config.rpm)
+            angles, speeds = angles + da, speeds + ds
+        initial = (angles, speeds)
+    data.qpos[:], data.qvel[:] = _mujoco_state(machine, build, model, initial)
     drv = int(model.jnt_dofadr[model.joint(build.driver_joint).id])
     data.qpos[drv] = 0.0
     data.qvel[drv] = omega0
@@ -722,6 +709,28 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
         **step_info,
     }
     return SimResult(time=times, data=values, labels=tuple(labels), units=tuple(units), meta=meta, qpos=qpos)
+
+
+def _mujoco_state(machine: Machine, build, model, initial) -> tuple[np.ndarray, np.ndarray]:
+    """``(qpos, qvel)`` at t = 0 of node angles and speeds ``(angles, speeds)`` (the twin's coordinates), or
+    of a whole MuJoCo state ``{"qpos", "qvel"}``, checked against the model (the driver's entries are set
+    by the caller)."""
+    if isinstance(initial, dict):
+        qpos, qvel = np.asarray(initial["qpos"], float), np.asarray(initial["qvel"], float)
+        if qpos.shape != (model.nq,) or qvel.shape != (model.nv,):
+            raise ModelError(file=machine.source, element="simulation", field="initial",
+                             allowed=f"qpos of {model.nq} and qvel of {model.nv} entries",
+                             given=(qpos.shape, qvel.shape))
+        return qpos, qvel
+    from vproto.lumped.twin import LumpedTwin
+
+    angles, speeds = np.asarray(initial[0], float), np.asarray(initial[1], float)
+    n = len(LumpedTwin.cached(machine).node_names)
+    if angles.shape != (n,) or speeds.shape != (n,):
+        raise ModelError(file=machine.source, element="simulation", field="initial",
+                         allowed=f"angles and speeds of the {n} coordinates of the twin",
+                         given=(angles.shape, speeds.shape))
+    return build.qpos(model, angles), build.qvel(model, angles, speeds)
 
 
 def _callbacks(callbacks: Sequence[Callable], machine: Machine, A: np.ndarray, plan: KernelPlan):

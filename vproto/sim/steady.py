@@ -8,8 +8,8 @@ method on the one-cycle map ``x ↦ Φ(x)`` of the MuJoCo model (``x`` the node 
 rigid rotation and the node speeds at the driver's angle 0, ``Φ`` one working cycle later), its
 Jacobian ``Φ' − I`` first from the monodromy matrix ``exp(A T)`` of the twin with the governor's
 spring and damper, then corrected after every step by Broyden's rank-one update (the model's
-slider-crank and nonlinear terms are not the twin's), so each iteration costs one simulated cycle.  The fixed point is the periodic orbit; a run started on
-it is steady from its first cycle.
+slider-crank and nonlinear terms are not the twin's), so each iteration costs one simulated cycle.
+The fixed point is the periodic orbit; a run started on it is steady from its first cycle.
 
 Shooting needs a restoring mean-speed control with a state of the train (a ``[governor]``): the
 cycle-mean hold's torque is a state of its own, updated once per cycle, and a free train has no
@@ -19,7 +19,7 @@ isolated periodic orbit.  Trains with ``[[bearing]]`` translations are not shot 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -41,8 +41,12 @@ class ShootingResult:
     residuals: tuple[float, ...]
     converged: bool
     tolerance: float
-    cycles_simulated: int = field(default=0)
     state: dict | None = None  # the whole MuJoCo state at the start ({"qpos", "qvel"}): simulate(initial=...)
+
+    @property
+    def cycles_simulated(self) -> int:
+        """Simulated cycles the shooting took: one per iteration."""
+        return self.iterations
 
     def describe(self) -> str:
         last = self.residuals[-1] if self.residuals else float("nan")
@@ -62,13 +66,11 @@ def monodromy(machine, rpm: float, governor) -> tuple[np.ndarray, np.ndarray]:
 
     twin = LumpedTwin.cached(machine)
     T = twin.transform
-    K, C = twin.K.copy(), twin.C.copy()
-    g = twin.node_names.index(governor.at)
-    K[g, g] += governor.stiffness
-    C[g, g] += governor.damping
-    Jr, Kr, Cr = T.T @ np.diag(twin.J) @ T if twin.J.ndim == 1 else T.T @ twin.J @ T, T.T @ K @ T, T.T @ C @ T
-    n = Jr.shape[0]
-    Ji = np.linalg.inv(Jr)
+    tg = T[twin.node_names.index(governor.at)]  # the governor node's row: its spring and damper on the reduced
+    Kr = twin.Kr + governor.stiffness * np.outer(tg, tg)
+    Cr = twin.Cr + governor.damping * np.outer(tg, tg)
+    n = Kr.shape[0]
+    Ji = np.linalg.inv(twin.Jr)
     A = np.block([[np.zeros((n, n)), np.eye(n)], [-Ji @ Kr, -Ji @ Cr]])
     period = machine.cycle_angle / rpm_to_rad_s(rpm)
     return scipy.linalg.expm(A * period), T
@@ -80,7 +82,8 @@ def periodic_start(machine, config, *, controllers=None, callbacks=(), tolerance
     are not used), by Newton iterations of one simulated cycle each from the twin's periodic start."""
     from vproto.lumped.twin import LumpedTwin
     from vproto.model.rigid_motion import rigid_motion
-    from vproto.sim.runtime import SpeedGovernor, default_controllers, simulate
+    from vproto.mujoco.build import build_spec
+    from vproto.sim.runtime import SpeedGovernor, default_controllers, initial_state, simulate
     from vproto.units import rpm_to_rad_s
 
     if config.rpm_end is not None or config.start != "periodic" or config.rpm <= 0:
@@ -104,9 +107,6 @@ def periodic_start(machine, config, *, controllers=None, callbacks=(), tolerance
     P = np.linalg.pinv(T)  # twin coordinates -> reduced
     jac = M - np.eye(M.shape[0])
     names = machine.node_names
-    from vproto.mujoco.build import build_spec
-    from vproto.sim.runtime import initial_state
-
     build = build_spec(machine, timestep=config.timestep, integrator=config.integrator, driver=True,
                        formulation=config.formulation, visuals=False)
     model = build.compile()
@@ -153,5 +153,5 @@ def periodic_start(machine, config, *, controllers=None, callbacks=(), tolerance
         qvel = v_end - build.qvel(model, a_abs[-1], v[-1]) + build.qvel(model, new_a, new_v)
         start = {"qpos": qpos, "qvel": qvel}
         angles, speeds = new_a, new_v
-    return ShootingResult(angles=angles, speeds=speeds, state=start if isinstance(start, dict) else None, iterations=k, residuals=tuple(residuals), converged=converged,
-                          tolerance=tolerance, cycles_simulated=k)
+    return ShootingResult(angles=angles, speeds=speeds, iterations=k, residuals=tuple(residuals), converged=converged,
+                          tolerance=tolerance, state=start if isinstance(start, dict) else None)
