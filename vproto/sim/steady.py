@@ -89,7 +89,8 @@ def periodic_start(machine, config, *, controllers=None, callbacks=(), tolerance
     if config.rpm_end is not None or config.start != "periodic" or config.rpm <= 0:
         raise ModelError(file=machine.source, element="simulation", field="steady",
                          allowed="a constant-speed run from the periodic start (no ramp, no start from rest)",
-                         given=config.start if config.rpm > 0 else config.rpm)
+                         given=f"rpm_end = {config.rpm_end:g}" if config.rpm_end is not None else
+                         f"start = {config.start!r}" if config.rpm > 0 else f"rpm = {config.rpm:g}")
     controllers = list(controllers) if controllers is not None else default_controllers(machine, config)
     gov = next((c.governor for c in controllers if isinstance(c, SpeedGovernor)), None)
     if gov is None or gov.stiffness <= 0:
