@@ -8,6 +8,11 @@
 * a numba callback's key follows its code and the values it reads: the same function the same key in
   every process, a changed global a new one, an object it cannot name no key (compiled without the
   disk cache) — and such a callback still runs;
+* a warm process maps the kernel's machine code without importing numba (nor scipy.linalg) and runs
+  bit for bit as the process that compiled it; with the machine-code record damaged it goes through
+  numba's own cache, the same run; a user file's numba callback is loaded from the cache by a
+  second process, the same run;
+* the saved object's undefined symbols are read from its ELF symbol table (the context's name among them);
 * (``test_cli_rough_edges``) a second fresh process loads the kernel and says nothing of compiling.
 """
 
@@ -197,3 +202,56 @@ def test_an_unwritable_cache_folder_falls_back_with_a_warning(tmp_path, monkeypa
     with pytest.warns(RuntimeWarning, match="cannot be written"):
         got = native.cache_dir.__wrapped__()
     assert got.is_dir() and "vproto-cache-" in str(got)
+
+
+_RUN = """
+import json, sys
+import vproto
+from vproto.sim.callbacks import load_callback
+from vproto.sim.runtime import SimConfig, simulate
+cbs = [load_callback(sys.argv[1])] if len(sys.argv) > 1 else ()
+r = simulate(vproto.load("i4_crank"), SimConfig(rpm=3000.0, duration=0.02), callbacks=cbs)
+print(json.dumps({"numba": "numba" in sys.modules, "scipy.linalg": "scipy.linalg" in sys.modules,
+                  "qvel": [float(v) for v in r.meta["final_qvel"]]}))
+"""
+
+
+def test_a_warm_process_runs_the_machine_code_without_numba(tmp_path):
+    import json
+    import os
+
+    env = {**os.environ, "VPROTO_CACHE_DIR": str(tmp_path), "PYTHONPATH": str(ROOT)}
+    env.pop("NUMBA_CACHE_DIR", None)
+
+    def run(*args):
+        out = subprocess.run([sys.executable, "-c", _RUN, *args], capture_output=True, text=True, timeout=300,
+                             cwd=ROOT, env=env)
+        assert out.returncode == 0, out.stderr
+        return json.loads(out.stdout.strip().splitlines()[-1])
+
+    cold, warm = run(), run()
+    assert cold["numba"] and not warm["numba"] and not warm["scipy.linalg"]
+    np.testing.assert_array_equal(warm["qvel"], cold["qvel"])
+    records = list(tmp_path.rglob("crank_train_kernel_*.json"))
+    assert len(records) == 1 and len(list(tmp_path.rglob("crank_train_kernel_*.o"))) == 2
+    records[0].write_text("{")  # damaged: through numba's own cache
+    damaged = run()
+    assert damaged["numba"]
+    np.testing.assert_array_equal(damaged["qvel"], cold["qvel"])
+
+    user = f"{CALLBACKS}:alternator_ripple_numba"
+    first, second = run(user), run(user)
+    np.testing.assert_array_equal(second["qvel"], first["qvel"])
+    assert first["qvel"] != cold["qvel"]  # the ripple acts
+
+
+def test_the_undefined_symbols_of_the_saved_object(i4):
+    from vproto.sim import kernel, kernel_cache
+
+    _, _, plan = _plan(i4)
+    kernel.callbacks(plan.kinds)
+    name = kernel_cache.module_name("crank_train_kernel", kernel.kernel_source(plan.kinds))
+    obj = (kernel_cache.cache_dir() / f"{name}.callback.o").read_bytes()
+    names = kernel_cache.undefined_symbols(obj)
+    assert kernel.SYMBOL in names and "NRT_MemInfo_call_dtor" in names
+    assert kernel_cache.undefined_symbols(b"\xcf\xfa\xed\xfe" + obj[4:]) is None  # not ELF: numba's way

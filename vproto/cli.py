@@ -665,7 +665,22 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def single_threaded_blas() -> None:
+    """One BLAS thread for a fresh ``vproto`` process, unless the user chose a number.
+
+    vproto's dense algebra is small (matrices of a few hundred rows at most); OpenBLAS's worker threads
+    gain nothing on it and spin on the other cores after every call (0.4 s of CPU in a 2 s I4 run,
+    measured with ``benchmarks/startup.py``), and in the local and Dask executors' worker processes
+    they would oversubscribe the cores.  Only effective before numpy is imported, so a program that
+    calls ``main()`` after importing numpy keeps its own setting.
+    """
+    if "numpy" in sys.modules or any(v in os.environ for v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")):
+        return
+    os.environ["OPENBLAS_NUM_THREADS"] = "1"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    single_threaded_blas()
     args = _parser().parse_args(argv)
     try:
         return int(args.func(args))

@@ -106,7 +106,7 @@
       <body name="damper_ring">
         <inertial pos="0 0 0" mass="0.9671543392313364" diaginertia="0.003 0.001545953842200424 0.001545953842200424" />
         <!-- tuned damper 'damper_ring' rubber on 'nose': stiffness 23600.3 N*m/rad from tuning ratio 0.9, damping k/(M*w_d) with M = 3.5: twist of 'damper_ring' relative to 'nose' -->
-        <joint name="damper_ring/hinge" stiffness="23600.311783009358" damping="2.404094048026698" axis="1 0 0" />
+        <joint name="damper_ring/hinge" stiffness="23600.31178300932" damping="2.4040940480266957" axis="1 0 0" />
         <geom name="damper_ring/visual" class="visual" rgba="0.12 0.12 0.12 1" mesh="damper_ring_ring" />
       </body>
     </body>

@@ -13,9 +13,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 from vproto.lumped.banded import band_plan, gb_layout, gb_solve
+from vproto.lumped.modes import generalized_eigh
 
 __all__ = ["HarmonicSolver"]
 
@@ -59,7 +59,7 @@ class HarmonicSolver:
                              gb_layout(plan.permute(J), b).astype(complex)))
         u = rigid_mode
         if u is None and J.shape[0] > 1:
-            w2, modes = scipy.linalg.eigh(Kc.real, J)
+            w2, modes = generalized_eigh(Kc.real, J)
             u = modes[:, 0] if abs(w2[0]) < 1e-9 * max(abs(w2[-1]), 1e-300) else None
         free = False
         if u is not None:
@@ -69,7 +69,9 @@ class HarmonicSolver:
         Q = None
         if free:
             u = u / np.sqrt(u @ J @ u)
-            Q = scipy.linalg.null_space((J @ u)[None, :])
+            # the J-orthogonal complement of the rigid mode: the null space of one row, as
+            # scipy.linalg.null_space computes it (the right singular vectors past the rank, 1)
+            Q = np.linalg.svd((J @ u)[None, :], full_matrices=True)[2][1:].T
             Kd, Cd, Jd = Q.T @ Kc @ Q, Q.T @ C @ Q, Q.T @ J @ Q
         else:
             u, Kd, Cd, Jd = None, Kc, C, J

@@ -9,7 +9,6 @@ from __future__ import annotations
 from typing import Sequence
 
 import numpy as np
-import scipy.linalg
 
 from vproto.lumped.banded import band_matvec, band_plan, diagonals, eigh_banded, gb_layout, gb_solve, one_per_row
 from vproto.results.modal import Mode, ModalResult  # the result classes live in the results layer
@@ -44,7 +43,7 @@ def modal_analysis(
     C = np.asarray(C, float)
     plan = band_plan(J, K, C)
     if plan is None:
-        w2, vecs = scipy.linalg.eigh(K, J)
+        w2, vecs = generalized_eigh(K, J)
     else:  # a long chain or tree: banded in the ordering of the plan
         Jp, Kp, Cp = plan.permute(J), plan.permute(K), plan.permute(C)
         w2, vp = eigh_banded(Kp, Jp, plan.b)
@@ -83,6 +82,23 @@ def modal_analysis(
         ))
     return ModalResult(engine=engine, node_names=tuple(node_names), modes=tuple(modes),
                        rigid_body_modes=n_rigid, machine_name=machine_name, meta={"model": machine_name})
+
+
+def generalized_eigh(K: np.ndarray, J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``K φ = ω² J φ`` with ``φᵀ J φ = 1``, ascending: LAPACK's own reduction (``sygvd``: ``J = L Lᵀ``,
+    the standard problem of ``L⁻¹ K L⁻ᵀ``), here with numpy so that a simulate process need not import
+    scipy.linalg (a fifth of its start).  scipy where ``J`` is not positive definite (it then raises
+    the same way ``scipy.linalg.eigh`` does)."""
+    try:
+        L = np.linalg.cholesky(J)
+    except np.linalg.LinAlgError:
+        import scipy.linalg
+
+        return scipy.linalg.eigh(K, J)
+    Linv = np.linalg.inv(L)
+    A = Linv @ K @ Linv.T
+    w2, y = np.linalg.eigh(0.5 * (A + A.T))
+    return w2, Linv.T @ y
 
 
 def _damped_dense(J, K, C, phis, omegas, scale):

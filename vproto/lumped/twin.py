@@ -22,7 +22,7 @@ import numpy as np
 from vproto.lumped.harmonic import HarmonicSolver
 from vproto.errors import ModelError, UsageError
 from vproto.model.machine import Machine
-from vproto.lumped.modes import ModalResult, modal_analysis
+from vproto.lumped.modes import ModalResult, generalized_eigh, modal_analysis
 from vproto.model import slider_crank
 from vproto.lumped.driveline import constraint_transform, needs_constraint_transform, variator_gradients
 from vproto.model.assemble import assemble_machine  # noqa: F401  (re-exported: its home before)
@@ -248,8 +248,7 @@ class LumpedTwin:
 
         plan = band_plan(self.Kr, self.Jr)
         if plan is None:
-            import scipy.linalg  # on first use: loading a model needs none
-            w2 = scipy.linalg.eigh(self.Kr, self.Jr, eigvals_only=True)
+            w2 = generalized_eigh(self.Kr, self.Jr)[0]
         else:  # a long chain or tree: banded, O(n² b)
             w2 = eigh_banded(plan.permute(self.Kr), plan.permute(self.Jr), plan.b, vectors=False)[0]
         return np.sqrt(w2[w2 > 1e-9 * max(float(np.max(np.abs(w2))), 1e-300)]) / (2 * math.pi)

@@ -82,6 +82,28 @@ def read_pressure_table(path: Path, rpm: float) -> PressureTable:
     from vproto.model.files import read_text_file
 
     text = read_text_file(path, "pressure table", "a readable two-column text file")
+    table = parse_at_once(text)
+    if table is None:  # a table with a fault: line by line, to name the line
+        table = parse_by_line(path, text)
+    return _checked_table(path, rpm, table[:, 0], table[:, 1])
+
+
+def parse_at_once(text: str) -> np.ndarray | None:
+    """The ``(n, 2)`` table of a text whose every line passes the line checks of :func:`parse_by_line`
+    (numpy converts the numbers; a quarter of the time), else None."""
+    rows = [r for r in (raw.split("#", 1)[0].replace(",", " ").split() for raw in text.splitlines()) if r]
+    try:
+        table = np.array(rows, dtype=float)
+    except ValueError:
+        return None
+    if (table.ndim == 2 and table.shape[1] == 2 and np.isfinite(table).all() and (table[:, 1] >= 0.0).all()
+            and (table[:, 1] <= MAX_PRESSURE_BAR).all() and (np.diff(table[:, 0]) > 0.0).all()):
+        return table
+    return None
+
+
+def parse_by_line(path: Path, text: str) -> np.ndarray:
+    """The ``(n, 2)`` table of angles [deg] and pressures [bar], each line checked (the error names it)."""
     angles: list[float] = []
     bars: list[float] = []
     for no, raw in enumerate(text.splitlines(), start=1):
@@ -106,9 +128,13 @@ def read_pressure_table(path: Path, rpm: float) -> PressureTable:
             raise _table_error(path, no, f"pressures up to {MAX_PRESSURE_BAR:g} bar{hint}", raw.strip())
         angles.append(a)
         bars.append(p)
-    if len(angles) < 8:
-        raise _table_error(path, None, "at least 8 points covering the 720 deg cycle", f"{len(angles)} points")
-    a = np.asarray(angles)
+    return np.column_stack([np.asarray(angles, float), np.asarray(bars, float)]) if angles else np.zeros((0, 2))
+
+
+def _checked_table(path: Path, rpm: float, a: np.ndarray, bars: np.ndarray) -> PressureTable:
+    """The table of angles [deg] and pressures [bar] whose lines passed their checks: the cycle's checks."""
+    if len(a) < 8:
+        raise _table_error(path, None, "at least 8 points covering the 720 deg cycle", f"{len(a)} points")
     span = a[-1] - a[0]
     steps = np.diff(a)
     gap = 720.0 - span  # from the last point round to the first of the next cycle
@@ -119,7 +145,7 @@ def read_pressure_table(path: Path, rpm: float) -> PressureTable:
 
     rad = np.mod(np.radians(a), CYCLE)
     order = np.argsort(rad, kind="stable")
-    rad, p = rad[order], np.asarray(bars)[order] * BAR
+    rad, p = rad[order], bars[order] * BAR
     keep = np.concatenate([[True], np.diff(rad) > 1e-12])  # 0 and 720 deg are one point
     return PressureTable(rpm=rpm, angle=rad[keep], pressure=p[keep], source=str(path))
 

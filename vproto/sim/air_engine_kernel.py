@@ -151,21 +151,39 @@ def act_dyn(m_, d_, i):
 '''
 
 
+@cache
 def _source() -> str:
-    from vproto.sim import native
+    from vproto.sim import kernel_cache
 
     return _SOURCE.format(names=", ".join(k.NAME for k in KINDS), ctx_size=CTX_SIZE, symbol=SYMBOL,
-                          **native.kind_lines(enumerate(KINDS), KINDS_AT))
+                          **kernel_cache.kind_lines(enumerate(KINDS), KINDS_AT))
 
 
 @cache
-def _compiled():
-    """``(context block, kernel module)``: compiled once per machine, then loaded from the kernel cache."""
-    from vproto.sim import native
+def _context() -> np.ndarray:
+    """This process's context block, bound to :data:`SYMBOL` (the kernel reads it through that name)."""
+    from vproto.sim import kernel_cache
 
     ctx = np.zeros(CTX_SIZE, dtype=np.int64)
-    native.bind_symbol(SYMBOL, ctx.ctypes.data)
-    return ctx, native.generated_module("air_engine_kernel", _source())
+    kernel_cache.bind_symbol(SYMBOL, ctx.ctypes.data)
+    return ctx
+
+
+def _module():
+    """The kernel module (numba): compiled once per machine, then loaded from the kernel cache."""
+    from vproto.sim import kernel_cache, native
+
+    _context()
+    return native.generated_module("air_engine_kernel", _source(), machine_code=tuple(kernel_cache.MUJOCO_CALLBACKS))
+
+
+@cache
+def _callbacks() -> dict:
+    """MuJoCo's callbacks of the kernel, from the cache's machine code where it can (no numba import)."""
+    from vproto.sim import kernel_cache
+
+    _context()
+    return kernel_cache.mujoco_callbacks("air_engine_kernel", _source(), _module)
 
 
 def _fill(c: np.ndarray, kd: KernelData, qpos, qvel, qfrc, act, dact, out) -> None:
@@ -189,7 +207,7 @@ def _fill_kinds(c: np.ndarray, kd: KernelData) -> None:
 def compile_kernel() -> None:
     """Compile now (a few seconds, once per machine; then loaded from the kernel cache) rather than in
     the first step."""
-    _compiled()
+    _callbacks()
 
 
 def install(model, data, kd: KernelData) -> None:
@@ -197,23 +215,22 @@ def install(model, data, kd: KernelData) -> None:
     simulation per process at a time)."""
     from vproto.sim import mjcb
 
-    ctx, module = _compiled()
-    mjcb.register(module.callback.ctypes, module.act_dyn.ctypes, keep=(data, kd))
-    _fill(ctx, kd, data.qpos, data.qvel, data.qfrc_applied, data.act, kd.dact, kd.out)
+    compiled = _callbacks()
+    mjcb.register(compiled["callback"], compiled["act_dyn"], keep=(data, kd))
+    _fill(_context(), kd, data.qpos, data.qvel, data.qfrc_applied, data.act, kd.dact, kd.out)
 
 
 def uninstall() -> None:
     from vproto.sim import mjcb
 
-    ctx, *_ = _compiled()
     mjcb.unregister()
-    ctx[:] = 0
+    _context()[:] = 0
 
 
 def probe(kd: KernelData, qpos: np.ndarray, qvel: np.ndarray, act: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Evaluate the kernel at one state: ``(qfrc, activation derivatives, probes)`` (no MuJoCo involved;
     the probes as floats in the order of :data:`PROBES`)."""
-    at_state = _compiled()[1].at_state
+    at_state = _module().at_state
     qfrc = np.zeros(qvel.size)
     dact = np.zeros(NSTATE)
     out = np.zeros(NOUT)

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import importlib.util
 import math
+import sys
 from pathlib import Path
 from types import MappingProxyType
 from typing import Callable, Sequence
@@ -52,9 +53,15 @@ def load_callback(spec: str) -> Callable:
     mod_name = f"vproto_user_callback_{hashlib.sha256(str(path.resolve()).encode()).hexdigest()[:16]}"
     module_spec = importlib.util.spec_from_file_location(mod_name, path)
     module = importlib.util.module_from_spec(module_spec)
+    previous = sys.modules.get(mod_name)
+    sys.modules[mod_name] = module  # an imported module: numba's cached code finds its functions by module name
     try:
         module_spec.loader.exec_module(module)
     except Exception as exc:  # the user's file: report its error in one line
+        if previous is None:
+            del sys.modules[mod_name]
+        else:
+            sys.modules[mod_name] = previous
         raise ModelError(file=str(path), element="callback file", field=None, allowed="a Python file that imports",
                          given=f"<{type(exc).__name__}: {exc}>") from None
     fn = getattr(module, name, None)

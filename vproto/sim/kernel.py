@@ -40,6 +40,7 @@ import numpy as np
 
 from vproto.errors import SimulationError
 from vproto.sim import mjcb
+from vproto.sim.kernel_cache import MUJOCO_CALLBACKS
 from vproto.sim.elements import KINDS
 
 __all__ = ["KernelPlan", "compile_kernel", "is_compiled", "install", "uninstall", "kernel_torques", "user_kernel",
@@ -111,10 +112,10 @@ SYMBOL = "vproto_crank_train_context"  # the context block's symbol in the compi
 @cache
 def _context() -> np.ndarray:
     """This process's context block, bound to :data:`SYMBOL` (the kernels read it through that name)."""
-    from vproto.sim import native
+    from vproto.sim import kernel_cache
 
     ctx = np.zeros(CTX_SIZE, dtype=np.int64)
-    native.bind_symbol(SYMBOL, ctx.ctypes.data)
+    kernel_cache.bind_symbol(SYMBOL, ctx.ctypes.data)
     return ctx
 
 
@@ -219,10 +220,10 @@ def user_callback(m_, d_):
 def kernel_source(kinds: tuple[str, ...], user: tuple[str, int, bool] | None = None) -> str:
     """The kernel module's source for the kinds named ``kinds`` (and the user callbacks ``user``:
     their registry key, count and whether they may be cached)."""
-    from vproto.sim import native
+    from vproto.sim import kernel_cache
 
     index = {k.NAME: (i, k) for i, k in enumerate(KINDS)}
-    lines = native.kind_lines([index[name] for name in kinds], KINDS_AT)
+    lines = kernel_cache.kind_lines([index[name] for name in kinds], KINDS_AT)
     text = _HEADER.format(names=", ".join(kinds) or "(none)", users="" if user is None else " and user callbacks",
                           ctx_size=CTX_SIZE, symbol=SYMBOL, **{**lines, "calls": lines["calls"] or "    pass"})
     if user is not None:
@@ -242,7 +243,18 @@ def kernel_module(kinds: tuple[str, ...], user: tuple[str, int, bool] | None = N
     source = kernel_source(kinds, user)
     if user is not None and not user[2]:  # callbacks numba cannot cache: compiled in this process only
         return _uncached_module(source)
-    return native.generated_module("crank_train_kernel", source)
+    return native.generated_module("crank_train_kernel", source, machine_code=tuple(MUJOCO_CALLBACKS))
+
+
+@cache
+def callbacks(kinds: tuple[str, ...]) -> dict:
+    """The kernel's MuJoCo callbacks for these kinds as ctypes function pointers (``callback``,
+    ``act_dyn``): from the kernel cache's machine code when it is there (no numba import), else from
+    the module numba compiles or loads (:func:`kernel_module`)."""
+    from vproto.sim import kernel_cache
+
+    _context()
+    return kernel_cache.mujoco_callbacks("crank_train_kernel", kernel_source(kinds), lambda: kernel_module(kinds))
 
 
 @cache
@@ -331,12 +343,17 @@ def user_kernel(plan: KernelPlan, fns, n_nodes: int):
 def callable_key(fn) -> str | None:
     """A text naming a numba function by what its compiled code depends on (qualified name, byte code,
     constants and file, the values of its globals and closure cells), or None where that cannot
-    be told (a global or cell of another type: the function is compiled without the disk cache)."""
+    be told (a global or cell of another type, a function of no imported module: the function is then
+    compiled without the disk cache)."""
     import marshal
     import types as pytypes
 
+    import sys
+
     py = getattr(fn, "py_func", None)
-    if py is None:
+    if py is None or py.__module__ not in sys.modules:
+        # numba names the environment of a function whose module cannot be imported "<dynamic>", and
+        # the cached kernel could not be loaded in another process
         return None
     h = hashlib.sha256(py.__qualname__.encode())  # the code object names its file
     h.update(marshal.dumps(py.__code__))
@@ -373,23 +390,23 @@ def compile_kernel(plan: KernelPlan, say: bool = False) -> None:
     with ``say``, tell on stderr when it compiles (once per machine: otherwise the first seconds of a run
     show nothing)."""
     if not say or is_compiled(plan):
-        kernel_module(plan.kinds)
+        callbacks(plan.kinds)
         return
     import sys
     import time
 
     t0 = time.perf_counter()
     print("vproto: compiling the time-domain kernel (once)...", file=sys.stderr, flush=True)
-    kernel_module(plan.kinds)
+    callbacks(plan.kinds)
     print(f"vproto: kernel compiled in {time.perf_counter() - t0:.1f} s and cached", file=sys.stderr, flush=True)
 
 
 def is_compiled(plan: KernelPlan) -> bool:
     """Whether the kernel of ``plan`` is loaded in this process or in the kernel cache (then free or a
     fraction of a second)."""
-    from vproto.sim import native
+    from vproto.sim import kernel_cache
 
-    return native.is_compiled("crank_train_kernel", kernel_source(plan.kinds))
+    return kernel_cache.is_compiled("crank_train_kernel", kernel_source(plan.kinds))
 
 
 def install(model, data, plan: KernelPlan, *, python_hook=None, numba_callback=None) -> None:
@@ -400,8 +417,8 @@ def install(model, data, plan: KernelPlan, *, python_hook=None, numba_callback=N
     Python control callback: the kernel is then called through ctypes).  ``numba_callback`` is a
     ``cfunc`` from :func:`user_kernel` (of the same plan), registered instead of the plain kernel.
     """
-    module = kernel_module(plan.kinds)
-    kernel = (numba_callback or module.callback).ctypes
+    compiled = callbacks(plan.kinds)
+    kernel = numba_callback.ctypes if numba_callback is not None else compiled["callback"]
     if python_hook is None:
         control = kernel
     else:
@@ -411,7 +428,7 @@ def install(model, data, plan: KernelPlan, *, python_hook=None, numba_callback=N
 
     act = data.act if model.na else np.zeros(1)
     time_address = data._address + time_offset(data)
-    mjcb.register(control, module.act_dyn.ctypes if model.na else None, keep=(data, act, plan))
+    mjcb.register(control, compiled["act_dyn"] if model.na else None, keep=(data, act, plan))
     ctx = _context()
     fill_context(ctx, plan, data.qpos, data.qvel, data.qfrc_applied, act, time_address)
     work = _work()

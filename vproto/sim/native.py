@@ -5,27 +5,22 @@ run uses (:func:`generated_module` writes it to a file of the kernel cache, name
 its text and of the sources it compiles), every jitted function of it is ``cache=True``, and the
 run's context block is found through a named symbol (:func:`global_address`) that each process
 binds to its own block with ``llvmlite.binding.add_symbol``: no address is compiled into the code,
-so the machine code is valid in every process.
+so the machine code is valid in every process, and a warm process maps the callbacks' object code
+without numba (:mod:`vproto.sim.kernel_cache`, which also holds the cache's folder and names).
 
-The cache folder (:func:`cache_dir`) is ``$VPROTO_CACHE_DIR``, else ``$NUMBA_CACHE_DIR/vproto``,
-else the user's cache folder (``platformdirs.user_cache_dir("vproto")``), in a sub-folder keyed by
-vproto's, numba's and Python's versions (an upgrade never loads a stale kernel).  numba keeps its
-own cache files of vproto's functions (the kernels and the controller cores) there too
-(:class:`VprotoCacheLocator`).  Importing this module imports numba.
+numba keeps its own cache files of vproto's functions (the kernels and the controller cores) in
+the kernel cache's folder too (:class:`VprotoCacheLocator`).  Importing this module imports numba.
 """
 
 from __future__ import annotations
 
-import hashlib
 import importlib.util
-import os
 import sys
 import threading
+from contextlib import contextmanager
 from functools import cache
 from pathlib import Path
 
-import numba
-from llvmlite import binding as llvm
 from llvmlite import ir
 from numba import types
 from numba.core import cgutils
@@ -33,11 +28,13 @@ from numba.core import caching
 from numba.core.caching import UserProvidedCacheLocator
 from numba.extending import intrinsic
 
+from vproto.sim.kernel_cache import (  # noqa: F401  (the numba-free half of the cache, named here too)
+    LOADED, PACKAGE, bind_symbol, cache_dir, is_compiled, kind_lines, load_machine_code, module_name,
+    save_machine_code, sources_hash, write_atomic,
+)
+
 __all__ = ["voidptr", "global_address", "bind_symbol", "cache_dir", "generated_module", "sources_hash",
            "enable_cache", "is_compiled", "module_name", "kind_lines"]
-
-PACKAGE = Path(__file__).resolve().parents[1]  # the vproto package folder
-
 
 @intrinsic
 def voidptr(typingctx, src):
@@ -74,70 +71,6 @@ def global_address(symbol: str):
     return address
 
 
-_BOUND: dict[str, int] = {}
-
-
-def bind_symbol(symbol: str, address: int) -> None:
-    """Bind ``symbol`` to ``address`` for the code of this process (once: a kernel's context block
-    lives as long as the process)."""
-    if _BOUND.get(symbol) == address:
-        return
-    if symbol in _BOUND:
-        raise RuntimeError(f"symbol {symbol} is bound already")
-    llvm.add_symbol(symbol, address)
-    _BOUND[symbol] = address
-
-
-def _version_key() -> str:
-    from vproto import __version__
-
-    return f"vproto{__version__}-numba{numba.__version__}-py{sys.version_info[0]}{sys.version_info[1]}"
-
-
-@cache
-def cache_dir() -> Path:
-    """The kernel cache folder of this vproto, numba and Python (created on first use)."""
-    root = os.environ.get("VPROTO_CACHE_DIR")
-    if root:
-        base = Path(root)
-    elif os.environ.get("NUMBA_CACHE_DIR"):
-        base = Path(os.environ["NUMBA_CACHE_DIR"]) / "vproto"
-    else:
-        import platformdirs
-
-        base = Path(platformdirs.user_cache_dir("vproto", appauthor=False))
-    path = base / _version_key()
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-        probe = path / f".write-test.{os.getpid()}"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as exc:  # a read-only home: a folder of this user's in the temporary folder, and say so
-        import tempfile
-        import warnings
-
-        fallback = Path(tempfile.gettempdir()) / f"vproto-cache-{os.getuid()}" / _version_key()
-        fallback.mkdir(parents=True, exist_ok=True)
-        warnings.warn(f"vproto: the kernel cache {path} cannot be written ({exc.strerror or exc}); using {fallback} "
-                      "(set VPROTO_CACHE_DIR to choose another)", RuntimeWarning, stacklevel=2)
-        return fallback
-    return path
-
-
-@cache
-def sources_hash() -> str:
-    """SHA-256 of the sources a kernel compiles: the element kinds, the controller cores, the kernels
-    and this module (a changed core or force law makes new kernel files; numba itself does not see a
-    change in a function that a cached one calls)."""
-    h = hashlib.sha256()
-    files = sorted([*(PACKAGE / "sim" / "elements").glob("*.py"), *(PACKAGE / "controllers").glob("*.py"),
-                    *(PACKAGE / "sim").glob("*kernel*.py"), PACKAGE / "sim" / "native.py"])
-    for f in files:
-        h.update(f.name.encode())
-        h.update(f.read_bytes())
-    return h.hexdigest()
-
-
 class VprotoCacheLocator(UserProvidedCacheLocator):
     """numba's cache files of vproto's own functions (the package and its generated kernels) in
     :func:`cache_dir` (``NUMBA_CACHE_DIR``, when set, takes precedence through numba's own locator)."""
@@ -168,40 +101,15 @@ def enable_cache() -> None:
     impl._locator_classes.insert(0, VprotoCacheLocator)
 
 
-def kind_lines(kinds, first_slot: int) -> dict[str, str]:
-    """The generated source's lines for the element kinds ``kinds``, pairs ``(k, module)`` of the kind's
-    index in its kernel's ``KINDS`` and its module: ``imports`` (the modules), ``adapters`` (each kind's
-    ``apply`` inlined into the kernel: one function to type and lower) and ``calls`` (each kind on its
-    records and data, found in the context block ``c`` at ``first_slot + 4k``: records address, count,
-    data address, size; then the state ``s``)."""
-    imports, adapters, calls = [], [], []
-    for k, kind in kinds:
-        at = first_slot + 4 * k
-        imports.append(f"from vproto.sim.elements import {kind.__name__.rsplit('.', 1)[1]} as kind{k}")
-        adapters.append(f"apply{k} = numba.njit(nogil=True, inline=\"always\")(kind{k}.apply.py_func)")
-        calls.append(f"    apply{k}(carray(voidptr(c[{at}]), (c[{at + 1}],), dtype=kind{k}.DTYPE), "
-                     f"carray(voidptr(c[{at + 2}]), (c[{at + 3}],), dtype=np.float64), s)  # {kind.NAME}")
-    return {"imports": "\n".join(imports), "adapters": "\n".join(adapters), "calls": "\n".join(calls)}
-
-
 _MODULES: dict[str, object] = {}
 
 
-def module_name(stem: str, source: str) -> str:
-    return f"{stem}_{hashlib.sha256((sources_hash() + source).encode()).hexdigest()[:20]}"
-
-
-def is_compiled(stem: str, source: str) -> bool:
-    """Whether the module of ``source`` is imported in this process or was compiled and cached before
-    (importing it then loads machine code, no compile)."""
-    name = module_name(stem, source)
-    return name in _MODULES or (cache_dir() / f"{name}.done").is_file()
-
-
-def generated_module(stem: str, source: str):
+def generated_module(stem: str, source: str, machine_code: tuple[str, ...] = ()):
     """Import the generated ``source`` as a module kept in the kernel cache (``<stem>_<hash>.py``,
     written atomically once; numba's cache files of its functions sit beside it).  Importing it
-    compiles its ``cfunc`` callbacks, or loads them from numba's cache."""
+    compiles its ``cfunc`` callbacks, or loads them from numba's cache.  ``machine_code``: the
+    callbacks whose object code to keep for :func:`~vproto.sim.kernel_cache.load_machine_code`
+    when they are compiled here."""
     enable_cache()
     name = module_name(stem, source)
     with _LOCK:
@@ -209,24 +117,51 @@ def generated_module(stem: str, source: str):
             return _MODULES[name]
         path = cache_dir() / f"{name}.py"
         if not path.is_file() or path.read_text() != source:
-            _write(path, source)
+            write_atomic(path, source)
         qualified = f"_vproto_{name}"  # in sys.modules: numba's cached code finds its globals by name
         spec = importlib.util.spec_from_file_location(qualified, path)
         module = importlib.util.module_from_spec(spec)
         sys.modules[qualified] = module
         try:
-            spec.loader.exec_module(module)
+            with _loading_without_refresh():
+                spec.loader.exec_module(module)
         except BaseException:
             del sys.modules[qualified]
             raise
         _MODULES[name] = module
+        LOADED.add(name)
+        if machine_code and not (cache_dir() / f"{name}.json").is_file():
+            save_machine_code(name, {label: getattr(module, label) for label in machine_code})
         done = path.with_suffix(".done")
         if not done.is_file():
-            _write(done, "")
+            write_atomic(done, "")
         return module
 
 
-def _write(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+@contextmanager
+def _loading_without_refresh():
+    """numba's ``Cache.load_overload`` refreshes the target context before it reads a cached function:
+    it imports and installs every lowering registry of numba (a quarter of a second, scipy.linalg
+    among them), which rebuilding cached machine code never consults; it needs only the runtime's
+    symbols (``rtsys.initialize``, the first step of the refresh).  While a generated module is
+    imported its cached functions load without that refresh; a function not in the cache is then
+    compiled by numba's pipeline, which refreshes the contexts itself (``CompilerBase.__init__``).
+    Any other use of numba's cache meanwhile is still correct: only its refresh is deferred to its
+    first compile."""
+    cls = caching.Cache
+    original = cls.load_overload
+
+    def load_overload(self, sig, target_context):
+        from numba.core.runtime import rtsys
+
+        rtsys.initialize(target_context)  # the one part of the refresh loaded code needs (NRT's symbols)
+        with self._guard_against_spurious_io_errors():
+            return self._load_overload(sig, target_context)
+
+    cls.load_overload = load_overload
+    try:
+        yield
+    finally:
+        cls.load_overload = original
+
+

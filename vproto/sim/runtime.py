@@ -822,12 +822,12 @@ class _HoldLoop:
 
 def _versions() -> dict:
     import mujoco
-    import numba
 
     from vproto import __version__
+    from vproto.sim.kernel_cache import numba_version
 
     return {"vproto": __version__, "mujoco": mujoco.__version__, "numpy": np.__version__,
-            "numba": numba.__version__, "python": sys.version.split()[0]}
+            "numba": numba_version(), "python": sys.version.split()[0]}
 
 
 def _model_hash(build) -> str:
