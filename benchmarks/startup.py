@@ -9,7 +9,8 @@ Prints one JSON line::
 over the CPU time of a fresh process that imports mujoco, compiles the same
 MuJoCo model (the run's own, written as MJCF: same step, integrator and
 formulation) and steps it bare for the same number of steps (imports included
-in both; medians of ``--process-repeats``; wall times beside).
+in both; medians of ``--process-repeats``; wall times beside; Python's bytecode cache on in both,
+whatever the host's ``PYTHONDONTWRITEBYTECODE``: the first, cold process writes it).
 ``cold_compile_s``: the same ``vproto simulate`` process on an empty kernel
 cache less the warm one (CPU), i.e. what compiling the I4's kernel costs once
 per machine.  Target: overhead <= 1.5.
@@ -74,6 +75,9 @@ def fresh_processes(repeats: int, rpm: float = 3000.0, duration: float = 2.0) ->
     work = Path(tempfile.mkdtemp(prefix="vproto-startup-"))
     env = {**os.environ, "VPROTO_CACHE_DIR": str(work / "cache"), "PYTHONPATH": str(ROOT)}
     env.pop("NUMBA_CACHE_DIR", None)
+    # Python's bytecode cache as a user's Python keeps it: a host that sets PYTHONDONTWRITEBYTECODE
+    # compiles every module edited since its .pyc was written again in every process
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     cmd = [sys.executable, "-m", "vproto", "simulate", "i4_crank", "--rpm", f"{rpm:g}", "--duration", f"{duration:g}",
            "--quiet", "--json"]
     cold_cpu, cold_wall, out = child_process(cmd, env, ROOT)

@@ -38,10 +38,18 @@ _ENGINES: list = []  # llvmlite engines holding loaded machine code: kept for th
 
 
 def numba_version() -> str:
-    """numba's version, without importing numba (its package metadata)."""
+    """numba's version without importing numba: the name of its installed ``.dist-info`` folder (what
+    ``importlib.metadata`` reads, without its e-mail parser), else the metadata."""
     numba = sys.modules.get("numba")
     if numba is not None:
         return numba.__version__
+    import importlib.util
+
+    spec = importlib.util.find_spec("numba")
+    if spec is not None and spec.origin:
+        found = sorted(Path(spec.origin).parents[1].glob("numba-*.dist-info"))
+        if len(found) == 1:
+            return found[0].name[len("numba-"):-len(".dist-info")]
     from importlib.metadata import version
 
     return version("numba")
