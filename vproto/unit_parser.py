@@ -1,12 +1,16 @@
 """A small exact parser for the common unit strings of model files, so that loading one needs no pint.
 
-``parse("1200 kg*mm^2")`` → ``(magnitude in SI, dimension vector)`` or ``None`` when the text uses a
+``parse("1200 kg*mm^2")`` → ``(magnitude in SI, dimension vector, angle, cycles)`` or ``None`` when the text uses a
 unit, a syntax or a number form outside this small grammar (the caller then asks pint, which stays
 the reference: :func:`vproto.units.to_si`).  The grammar: a decimal number, then units and numbers
 joined by ``*``, ``/``, spaces and parentheses, each with an optional integer power (``^2``,
 ``**-1``), left to right as in Python (``"2000 kg * (0.37 m)^2"``, ``"25.5e6 N*m/rad / 32.174"``).  The units are the SI ones with their prefixes and a few others of drive trains
-(``deg``, ``revolution``, ``rpm``, ``min``, ``h``, ``bar``, ``%``, ``L``, ``ft``, ``inch``, ``lb``, ``lbf``,
-``mph``, ``slug``), each defined as pint defines it; the radian is dimensionless, as in pint.
+(``deg``, ``revolution``, ``rev``, ``cycle``, ``rpm``, ``min``, ``h``, ``bar``, ``%``, ``L``, ``ft``, ``inch``,
+``lb``, ``lbf``, ``mph``, ``slug``), each defined as pint defines it; the magnitude and the dimension
+vector take the radian as dimensionless, as pint does.  Beside them the parser counts what pint
+forgets: ``angle``, the power of the angle units (rad, deg, rev, cycle, rpm: 1), and ``cycles``, the
+power of the hertz, a cycle per second that pint takes as 1/s.  :func:`vproto.units.to_si` reads a
+value by its meaning from them (``"10 Hz"`` as a speed is 62.8 rad/s; ``"3 deg"`` is no ratio).
 
 The rational part of a conversion is exact (``fractions.Fraction``) and rounded once, so
 ``"1200 kg*mm^2"`` is the double nearest to 0.0012; units with π (the degree, the revolution) add
@@ -25,8 +29,8 @@ DIMS = ("mass", "length", "time", "current", "temperature")
 _F = Fraction
 
 
-def _u(factor, mass=0, length=0, time=0, current=0, temperature=0, pi=0):
-    return (_F(factor), (mass, length, time, current, temperature), pi)
+def _u(factor, mass=0, length=0, time=0, current=0, temperature=0, pi=0, angle=0, cycles=0):
+    return (_F(factor), (mass, length, time, current, temperature, angle, cycles), pi)
 
 
 _LB = _F("0.45359237")  # kg, exact by definition
@@ -45,7 +49,7 @@ BASE_UNITS = {  # name -> (factor to SI, dimension exponents, power of pi); pint
     "V": _u(1, mass=1, length=2, time=-3, current=-1), "volt": _u(1, mass=1, length=2, time=-3, current=-1),
     "ohm": _u(1, mass=1, length=2, time=-3, current=-2), "Ω": _u(1, mass=1, length=2, time=-3, current=-2),
     "H": _u(1, mass=1, length=2, time=-2, current=-2), "henry": _u(1, mass=1, length=2, time=-2, current=-2),
-    "Hz": _u(1, time=-1), "hertz": _u(1, time=-1),
+    "Hz": _u(1, time=-1, cycles=1), "hertz": _u(1, time=-1, cycles=1),
     "bar": _u(100000, mass=1, length=-1, time=-2),
     "L": _u(_F(1, 1000), length=3), "l": _u(_F(1, 1000), length=3), "liter": _u(_F(1, 1000), length=3),
     "litre": _u(_F(1, 1000), length=3),
@@ -56,10 +60,11 @@ PREFIXES = {"Y": _F(10) ** 24, "Z": _F(10) ** 21, "E": _F(10) ** 18, "P": _F(10)
              "n": _F(1, 10**9), "p": _F(1, 10**12), "f": _F(1, 10**15)}
 PREFIXABLE = ("g", "m", "s", "A", "K", "N", "Pa", "J", "W", "V", "ohm", "Ω", "H", "Hz", "bar", "L")
 OTHER_UNITS = {  # no prefixes
-    "rad": _u(1), "radian": _u(1),
-    "deg": _u(_F(1, 180), pi=1), "degree": _u(_F(1, 180), pi=1),
-    "revolution": _u(2, pi=1), "turn": _u(2, pi=1),
-    "rpm": _u(_F(2, 60), time=-1, pi=1),
+    "rad": _u(1, angle=1), "radian": _u(1, angle=1),
+    "deg": _u(_F(1, 180), pi=1, angle=1), "degree": _u(_F(1, 180), pi=1, angle=1),
+    "revolution": _u(2, pi=1, angle=1), "turn": _u(2, pi=1, angle=1), "rev": _u(2, pi=1, angle=1),
+    "cycle": _u(2, pi=1, angle=1),
+    "rpm": _u(_F(2, 60), time=-1, pi=1, angle=1),
     "min": _u(60, time=1), "minute": _u(60, time=1),
     "h": _u(3600, time=1), "hr": _u(3600, time=1), "hour": _u(3600, time=1),
     "percent": _u(_F(1, 100)), "%": _u(_F(1, 100)),
@@ -116,7 +121,7 @@ def _parse_units(tokens: list[str]):
                 raise ValueError
             pos += 1
         elif _LITERAL.fullmatch(tok):  # a number in the expression: "(0.37 m)^2", "N*m/rad / 32.174"
-            val = (_F(tok), (0,) * len(DIMS), 0)
+            val = (_F(tok), (0,) * (len(DIMS) + 2), 0)
         else:
             val = _unit(tok)
             if val is None:
@@ -147,7 +152,9 @@ def _parse_units(tokens: list[str]):
 
 
 def parse(text: str):
-    """``(SI magnitude, dimension exponents over DIMS)`` of a number with units, or None."""
+    """``(SI magnitude, dimension exponents over DIMS, angle, cycles)`` of a number with units, or None
+    (the radian dimensionless in the first two, as in pint; ``angle`` and ``cycles`` the powers of the
+    angle units and of the hertz)."""
     m = _NUMBER.match(text)
     if m is None:
         return None
@@ -166,7 +173,7 @@ def parse(text: str):
     except (ValueError, ZeroDivisionError):
         return None
     if not tokens:
-        return float(magnitude), (0,) * len(DIMS)
+        return float(magnitude), (0,) * len(DIMS), 0, 0
     try:
         factor, dims, pi = _parse_units(tokens)
     except (ValueError, ZeroDivisionError, OverflowError):  # outside the grammar
@@ -177,4 +184,4 @@ def parse(text: str):
         value = math.copysign(math.inf, magnitude)
     if pi:
         value *= math.pi ** pi
-    return value, dims
+    return value, dims[:len(DIMS)], dims[len(DIMS)], dims[len(DIMS) + 1]

@@ -66,23 +66,37 @@ LIMITS: dict[str, float] = {
     "heat_transfer_coefficient": 1e7, "quadratic_damping": 1e9, "modulus": 1e13, "density": 1e5,
     "velocity": 1e4, "area": 1e4,
 }
+# Smallest magnitude of a value that is not zero, per kind of the train's geometry and masses, SI.  Derived
+# from double precision, not from practice (the plausibility warnings speak of practice): a length of at
+# least 1 nm keeps a shaft's D⁴ >= 1e-36 m⁴, so G·Ip/L and ρ·Ip·L are normal doubles far from underflow (a
+# diameter of "1e-300 mm" has D⁴ = 0); an inertia of at least 1e-20 kg m² and a mass of at least 1e-15 kg
+# keep the largest stiffness over it (LIMITS: 1e16) at most 1e36 rad²/s², so ω², its square and the
+# eigen-solver's products stay finite (and the modes' conditioning check, not an overflow, speaks).
+SMALLEST: dict[str, float] = {"length": 1e-9, "mass": 1e-15, "inertia": 1e-20, "area": 1e-18, "volume": 1e-27}
 _KIND_OF_UNIT = {unit: kind for kind, (_, unit) in DIMENSIONS.items() if kind not in ("ratio", "angle", "modulus")}
 _KIND_OF_UNIT.update({"1": "ratio", "rad": "angle"})
 
 
 def within_limit(value: float, kind_or_unit: str) -> bool:
-    """``|value|`` is finite and at most the :data:`LIMITS` of the kind (or of its SI unit string)."""
+    """``|value|`` is finite, at most the :data:`LIMITS` of the kind (or of its SI unit string) and, unless
+    zero, at least its :data:`SMALLEST`."""
     kind = kind_or_unit if kind_or_unit in LIMITS else _KIND_OF_UNIT.get(kind_or_unit)
-    return math.isfinite(value) and (kind is None or abs(value) <= LIMITS[kind])
+    if not math.isfinite(value):
+        return False
+    if kind is None:
+        return True
+    return abs(value) <= LIMITS[kind] and (value == 0 or abs(value) >= SMALLEST.get(kind, 0.0))
 
 
 def limit_text(kind_or_unit: str) -> str:
-    """``"|x| <= 1e+09 kg*m^2"``: the bound of :func:`within_limit` for messages."""
+    """``"at most 1e+09 kg*m^2 in magnitude"``: the bound of :func:`within_limit` for messages."""
     kind = kind_or_unit if kind_or_unit in LIMITS else _KIND_OF_UNIT.get(kind_or_unit)
     if kind is None:
         return "a finite value"
     unit = DIMENSIONS[kind][1]
-    return f"at most {LIMITS[kind]:g}{'' if unit == '1' else ' ' + unit} in magnitude"
+    unit = "" if unit == "1" else " " + unit
+    low = f" and, unless zero, at least {SMALLEST[kind]:g}{unit}" if kind in SMALLEST else ""
+    return f"at most {LIMITS[kind]:g}{unit} in magnitude{low}"
 
 
 @cache
@@ -95,6 +109,7 @@ def registry() -> Any:
     except Exception:  # noqa: BLE001 - a cache folder that cannot be written: parse the definitions
         ureg = pint.UnitRegistry()
     ureg.define("rev_per_min = revolution / minute = rpm")
+    ureg.define("rev = revolution")
     return ureg
 
 
@@ -118,9 +133,55 @@ def to_si(value: Any, kind: str) -> float:
     if len(value) > MAX_TEXT or not _bounded_powers(value):  # pint evaluates integer powers exactly
         raise UnitError(f"{_article(kind)} {kind} with a unit, such as '{_example(kind)}' (at most {MAX_TEXT} "
                          "characters, powers with exponents of at most two digits)")
-    fast = _fast(value, kind)
-    if fast is not None:
-        return _checked(fast, kind)
+    got = _fast(value, kind)
+    if got is None:
+        got = _by_pint(value, kind)
+    magnitude, angle, cycles = got
+    return _checked(_by_meaning(value, kind, magnitude, angle, cycles), kind)
+
+
+# The radian in each kind's SI unit: its power, and what one of the unit's angles is in radians (the
+# hertz is a cycle per second: 2π rad/s).  pint, like SI, takes the radian as dimensionless; vproto
+# reads angles by their meaning: "10 Hz" as a speed is 62.8 rad/s, "60 rpm" as a frequency 1 Hz,
+# "3 deg" no ratio, "50 %" no angle.
+ANGLE_POWER = {"angle": 1, "speed": 1, "frequency": 1, "stiffness": -1, "damping": -1, "quadratic_damping": -2}
+_CYCLE_KINDS = ("frequency",)  # kinds whose SI unit counts cycles (Hz), not radians
+_ANGLE_WORDS = {"angle": "an angle (deg, rad, rev)", "speed": "an angular speed (rpm, rad/s, rev/s, Hz, deg/s)",
+                "frequency": "a frequency (Hz, cycle/min, rpm, rad/s)"}
+
+
+def _by_meaning(text: str, kind: str, magnitude: float, angle: int, cycles: int) -> float:
+    """The value of ``text`` in ``kind``'s SI unit from its magnitude with the radian dimensionless, the power
+    of its angle units and of its hertz: converted where the angles agree with the kind's, refused where
+    they do not.  A kind per radian (a stiffness) takes a unit without one ("N*m") as per radian; a
+    frequency takes 1/s as cycles per second; an angular speed or an angle needs an angle unit."""
+    want = ANGLE_POWER.get(kind, 0)
+    have = angle + cycles
+    if have == want:  # cycles to radians, radians to the kind's angle (one product: "10 Hz" stays 10 Hz)
+        turns = cycles - (want if kind in _CYCLE_KINDS else 0)
+        return magnitude * (2.0 * math.pi) ** turns if turns else magnitude
+    value = magnitude * (2.0 * math.pi) ** cycles if cycles else magnitude
+    bare = _BARE_NUMBER.fullmatch(text) is not None
+    if have == 0 and (bare or kind in ("stiffness", "damping", "quadratic_damping", "frequency")):
+        return value  # a plain number, or no angle unit where the kind's own is implied (rad, cycle)
+    si = DIMENSIONS[kind][1]
+    if kind in _ANGLE_WORDS:
+        expected = f"{_ANGLE_WORDS[kind]} [{si}]"
+    else:
+        expected = f"{_article(kind)} {kind} [{si}]" + (" (a plain number or %)" if kind == "ratio" else "")
+    if have == 0:
+        what = "has no angle unit" + (" (write rpm for rev/min)" if kind == "speed" else "")
+    else:
+        what = f"has angle units{'' if have == 1 else f' to the power {have}'}"
+    raise UnitError(f"{expected}, but {text.strip()!r} {what}")
+
+
+_BARE_NUMBER = re.compile(r"\s*[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?\s*")
+
+
+def _by_pint(value: str, kind: str) -> tuple[float, int, int]:
+    """``(magnitude with the radian dimensionless, angle power, hertz power)`` of ``value`` by pint."""
+    dim, si_unit = DIMENSIONS[kind]
     ureg = registry()
     try:
         if kind == "temperature":  # offset units (degC) cannot be multiplied: number and unit apart
@@ -139,19 +200,26 @@ def to_si(value: Any, kind: str) -> float:
         raise UnitError(f"{_article(kind)} {kind} [{si_unit}], but {value!r} has dimension "
                          f"{q.dimensionality or 'dimensionless'}")
     try:
+        angle = int(dict(q.to_root_units().unit_items()).get("radian", 0))
+        cycles = int(sum(e for name, e in q.unit_items() if name.endswith("hertz")))
+    except Exception:  # noqa: BLE001 - a unit pint cannot reduce to its roots: no angle units
+        angle = cycles = 0
+    try:
         if kind == "temperature":
             v = float(q.to("kelvin").magnitude)
-        elif kind == "angle" or kind == "ratio":
-            v = float(q.to("radian").magnitude) if kind == "angle" else float(q.to("").magnitude)
+        elif kind in ("angle", "ratio", "speed", "frequency", "stiffness", "damping", "quadratic_damping"):
+            # the radian dimensionless, as the parser's magnitude: SI base units without it
+            v = float(q.to_base_units().magnitude)
         else:
             v = float(q.to(si_unit).magnitude)
     except (OverflowError, ArithmeticError):  # '10**400 mm': an integer magnitude beyond any double
         v = math.inf
-    return _checked(v, kind)
+    return v, angle, cycles
 
 
-def _fast(text: str, kind: str) -> float | None:
-    """``text`` in SI by :mod:`vproto.unit_parser` when it reads it and the dimension is ``kind``'s, else None."""
+def _fast(text: str, kind: str) -> tuple[float, int, int] | None:
+    """``(magnitude, angle power, hertz power)`` of ``text`` by :mod:`vproto.unit_parser` when it reads it
+    and the dimension is ``kind``'s, else None (pint then reads it, and words any error)."""
     from vproto import unit_parser
 
     if kind == "temperature" and not re.fullmatch(r"\s*\S+\s*K\s*", text):  # offset units (degC): pint
@@ -159,7 +227,7 @@ def _fast(text: str, kind: str) -> float | None:
     got = unit_parser.parse(text)
     if got is None or got[1] != _kind_dims(kind):
         return None
-    return got[0]
+    return got[0], got[2], got[3]
 
 
 @cache
@@ -189,8 +257,9 @@ def _checked(v: float, kind: str) -> float:
     if not math.isfinite(v):
         raise UnitError(f"a finite {kind} [{DIMENSIONS[kind][1]}]")
     if not within_limit(v, kind):
-        raise UnitError(f"{_article(kind)} {kind} {limit_text(kind)} (a larger value is beyond any machine: "
-                         f"check the unit)")
+        small = v != 0 and abs(v) < SMALLEST.get(kind, 0.0)
+        raise UnitError(f"{_article(kind)} {kind} {limit_text(kind)} (a {'smaller' if small else 'larger'} value is "
+                        f"beyond any machine and what double precision carries through the analysis: check the unit)")
     return v
 
 
