@@ -155,7 +155,7 @@ def test_simulate_says_it_compiles_the_kernel_and_how_many_cycles_it_analyses(tm
     err = run.stderr.splitlines()
     assert err[0] == "vproto: compiling the time-domain kernel (once)..."
     assert re.fullmatch(r"vproto: kernel compiled in \d+\.\d s and cached", err[1]), err
-    again = subprocess.run(args, capture_output=True, text=True, timeout=300, cwd=tmp_path, env=env)
+    again = subprocess.run([*args, "--overwrite"], capture_output=True, text=True, timeout=300, cwd=tmp_path, env=env)
     assert again.returncode == 0, again.stderr
     assert "compil" not in again.stderr, again.stderr
     timing = re.compile(r"in \d+\.\d\d s of wall time \(real-time factor \d+\.\d\d")

@@ -253,7 +253,8 @@ def _watch_threads(i: int) -> dict:
 # ---------------------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("args, fragments", [
-    (["run", AIR, "--workers", "0"], ["--workers", "got 0", ">= 1"]),
+    (["run", AIR, "--workers", "0"], ["--workers", "got 0", "from 1 to"]),
+    (["doe", AIR, "--workers", "1000"], ["--workers", "got 1000", "per core", "--scheduler"]),
     (["run", AIR, "--workers", "-2"], ["--workers", "got -2"]),
     (["doe", AIR, "--workers", "0"], ["--workers", "got 0"]),
     (["doe", AIR, "--executor", "local", "--scheduler", "tcp://127.0.0.1:8786"], ["--scheduler", "--executor dask"]),
@@ -424,7 +425,7 @@ LONG = "L" * 299 + "/"
 
 
 @given(st.text(max_size=400))
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300, deadline=None, database=None, derandomize=True)
 def test_safe_name_is_one_safe_short_path_part(name):
     s = safe_name(name)
     assert re.fullmatch(r"[A-Za-z0-9._-]{1,80}", s) and not s.startswith(".")

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 from pathlib import Path
 from typing import Sequence
@@ -35,28 +36,34 @@ def _model_path(text: str) -> Path:
     return model_path(text)
 
 
-def _output_file(text: str | None, option: str) -> Path | None:
-    """Check an output file option before any work: its folder exists or can be made, it is not a folder."""
+def _output_file(text: str | None, option: str, overwrite: bool = False) -> Path | None:
+    """Check an output file option before any work: its folder exists or can be made; the path is a new
+    file, or (``overwrite``) a regular file to replace; never a folder, a device, a FIFO or a link."""
     if text is None:
         return None
     from vproto.errors import OptionError
-    from vproto.io import output_folder
+    from vproto.io import output_folder, special_file
 
     allowed = "a file to write (its folder existing or to be created)"
     p = Path(text)
     if not text.strip() or p.is_dir():
         raise OptionError(option, allowed, text, "a folder" if text.strip() else "an empty path")
+    what = special_file(p)
+    if what is not None:
+        raise OptionError(option, allowed + "; only a regular file is ever replaced", text, what)
+    if p.exists() and not overwrite:
+        raise OptionError(option, "a new file (or --overwrite to replace an existing one)", text, "an existing file")
     for parent in p.parents:
         if parent.exists() and not parent.is_dir():
             raise OptionError(option, allowed, text, f"below the file '{parent}'")
     try:
-        output_folder(p.parent, option)
+        output_folder(p.parent, option, whole=False)
     except OptionError as exc:
         raise OptionError(option, allowed, text, exc.why) from None
     return p
 
 
-def _netcdf_file(text: str | None, option: str = "--out") -> Path | None:
+def _netcdf_file(text: str | None, option: str = "--out", overwrite: bool = False) -> Path | None:
     """Check a netCDF output option (``F.nc``) and that the optional extra is installed, before any work."""
     if text is None:
         return None
@@ -73,7 +80,24 @@ def _netcdf_file(text: str | None, option: str = "--out") -> Path | None:
         netcdf_engine()
     except MissingExtraError as exc:
         raise OptionError(option, allowed + ", with the optional extra installed", text, str(exc)) from None
-    return _output_file(text, option)
+    return _output_file(text, option, overwrite)
+
+
+#: local worker processes at most this many per core (each holds a model, its kernel and a MuJoCo run)
+WORKERS_PER_CORE = 4
+
+
+def _check_workers(workers: int | None) -> None:
+    """``--workers``: 1 to :data:`WORKERS_PER_CORE` x the machine's cores (more only thrash and fill memory)."""
+    if workers is None:
+        return
+    from vproto.errors import OptionError
+
+    cores = os.cpu_count() or 1
+    if not 1 <= workers <= WORKERS_PER_CORE * cores:
+        raise OptionError("--workers", f"a number of local worker processes from 1 to {WORKERS_PER_CORE * cores} "
+                          f"({WORKERS_PER_CORE} per core, {cores} cores here; a larger cluster: --scheduler)",
+                          workers)
 
 
 def _print_json(obj) -> None:
@@ -83,10 +107,32 @@ def _print_json(obj) -> None:
     print(json_text(obj))
 
 
-def _load(text: str):
+def _load(text: str, args: argparse.Namespace | None = None):
+    """The machine of a model argument, its implausible values said as warnings (``--strict``: an error)."""
     from vproto.model.files import load_machine
 
-    return load_machine(_model_path(text))
+    machine = load_machine(_model_path(text))
+    if args is not None:
+        from vproto.model.plausibility import check_machine
+
+        _plausible(check_machine(machine), args)
+    return machine
+
+
+def _plausible(found, args: argparse.Namespace) -> None:
+    """Print each :class:`~vproto.model.plausibility.Implausible` as a warning, or with ``--strict`` raise
+    the first as an error (exit 2)."""
+    if not found:
+        return
+    if getattr(args, "strict", False):
+        from vproto.errors import ModelError
+
+        f = found[0]
+        raise ModelError(file=f.file, element=f.element, field=f.field,
+                         allowed=f"a value inside what {f.practice} (--strict: implausible values are errors; "
+                                 f"{f.hint})", given=f.shown)
+    for f in found:
+        print(f"vproto: warning: {f}", file=sys.stderr)
 
 
 def _orders(values: Sequence[str] | None) -> list[float] | None:
@@ -117,13 +163,16 @@ def _cmd_modes(args: argparse.Namespace) -> int:
         if value is not None:
             raise OptionError(option, "an air-engine model with it (it sets the operating point of its lumped "
                               "twin); a crank train's modes take none", value)
-    machine = _load(args.model)
+    machine = _load(args.model, args)
     if args.engine == "mujoco":  # its progress bar on stderr (drawn once the work takes a second), or none: --quiet
         from vproto.mujoco.linearise import mujoco_modes
 
         result = mujoco_modes(machine, progress=not args.quiet)
     else:
         result = vproto.modes(machine, engine=args.engine)
+    from vproto.model.plausibility import check_modes
+
+    _plausible(check_modes(result.modes, machine), args)
     if args.json:
         _print_json(result.to_dict())
         return 0
@@ -178,9 +227,9 @@ def _print_modes(result) -> None:
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from vproto.lumped.sweep import order_key, parse_rpm_range, sweep
 
-    csv = _output_file(args.csv, "--csv")
-    nc = _netcdf_file(args.out, "--out")
-    machine = _load(args.model)
+    csv = _output_file(args.csv, "--csv", args.overwrite)
+    nc = _netcdf_file(args.out, "--out", args.overwrite)
+    machine = _load(args.model, args)
     rpm = parse_rpm_range(args.rpm)
     result = sweep(machine, rpm, orders=_orders(args.orders))
     if args.json:
@@ -220,8 +269,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from vproto.output.report import run_report
 
     # every argument is checked before any work
-    if args.workers is not None and args.workers < 1:
-        raise OptionError("--workers", "a number of worker processes >= 1", args.workers)
+    _check_workers(args.workers)
     models = [_model_path(m) for m in args.models] if args.models else None
     if models and any(is_air_engine_file(m) for m in models):
         if len(models) != 1:
@@ -236,6 +284,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
             raise OptionError(opt, "an air-engine model with it (it sets the air engine's studies)", value,
                               "the models are crank-train or compressor models")
     out = output_folder(args.out, "--out")
+    if models:
+        for path in models:
+            _load(str(path), args)
     out = run_report(models, out, progress=not args.quiet)
     print(f"report written to {out.resolve()}")
     print(f"  summary: {(out / 'summary.json').resolve()}")
@@ -264,8 +315,7 @@ def _check_executor(args: argparse.Namespace) -> None:
     """``--executor``, ``--workers`` and ``--scheduler`` of ``doe`` and ``study``, before any work."""
     from vproto.errors import OptionError
 
-    if args.workers is not None and args.workers < 1:
-        raise OptionError("--workers", "a number of worker processes >= 1", args.workers)
+    _check_workers(args.workers)
     if args.scheduler is not None and args.executor != "dask":
         raise OptionError("--scheduler", "--executor dask with it", args.scheduler, f"--executor is {args.executor}")
     if args.workers is not None and args.executor == "serial":
@@ -387,12 +437,12 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from vproto.lumped.order_analysis import order_analysis, settling_cycles
     from vproto.sim.runtime import SimConfig, simulate
 
-    rerun = _output_file(args.rerun, "--rerun")
+    rerun = _output_file(args.rerun, "--rerun", args.overwrite)
     from vproto.io import output_folder
 
-    nc = _netcdf_file(args.out, "--out") if args.out and args.out.strip().lower().endswith(".nc") else None
+    nc = _netcdf_file(args.out, "--out", args.overwrite) if args.out and args.out.strip().lower().endswith(".nc") else None
     folder = output_folder(args.out, "--out") if args.out and nc is None else None
-    machine = _load(args.model)
+    machine = _load(args.model, args)
     kw = {"rpm": args.rpm, "cycles": args.cycles, "duration": args.duration, "misfire": tuple(args.misfire or ()),
           "progress": not args.quiet}
     if args.dt is not None:
@@ -580,6 +630,7 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--out", metavar="FILE.nc",
                    help="also write all results as netCDF (dimensions rpm, order, node, shaft; units in the "
                         "attributes); needs pip install \"vproto[data]\"")
+    s.add_argument("--overwrite", action="store_true", help="replace an existing --csv or --out file")
     s.set_defaults(func=_cmd_sweep)
 
     r = sub.add_parser("run", help="the main job: modes, sweep, plots and summary.json")
@@ -654,6 +705,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="folder for simulation.npz, time_history.png and orders.json; or a FILE.nc: the signals "
                         "and the steady-state orders as netCDF (needs pip install \"vproto[data]\")")
     t.add_argument("--json", action="store_true", help="print the steady-state order amplitudes as JSON")
+    t.add_argument("--overwrite", action="store_true", help="replace an existing --rerun or --out FILE.nc")
     t.add_argument("--quiet", action="store_true", help="no progress bar nor kernel-compile note on stderr")
     t.set_defaults(func=_cmd_simulate)
 
@@ -662,6 +714,10 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--out", required=True, metavar="DIR",
                    help="folder to write (created if missing): <name>.xml, scene.xml, README.md and assets/ (meshes)")
     e.set_defaults(func=_cmd_export)
+    for each in (m, s, r, t):  # the commands that read crank-train models and say what is implausible
+        each.add_argument("--strict", action="store_true",
+                          help="implausible values (a coupling below 1 N*m/rad, a mode damped above 100 %%, ...: "
+                               "likely unit slips, warned of) are errors")
     return p
 
 
@@ -679,9 +735,25 @@ def single_threaded_blas() -> None:
     os.environ["OPENBLAS_NUM_THREADS"] = "1"
 
 
+_NEGATIVE = re.compile(r"-(\d|\.\d)")  # "-1e-5", "-100:200:10": a value, not an option
+
+
+def _negative_values(argv: Sequence[str]) -> list[str]:
+    """``--dt -1e-5`` as ``--dt=-1e-5``: argparse takes a token that starts with ``-`` and is not a plain
+    decimal for an option, so a negative value in exponent or range form would be "expected one argument"
+    rather than the value's own range check."""
+    out: list[str] = []
+    for tok in argv:
+        if out and out[-1].startswith("--") and "=" not in out[-1] and _NEGATIVE.match(tok):
+            out[-1] = f"{out[-1]}={tok}"
+        else:
+            out.append(tok)
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     single_threaded_blas()
-    args = _parser().parse_args(argv)
+    args = _parser().parse_args(_negative_values(sys.argv[1:] if argv is None else list(argv)))
     try:
         return int(args.func(args))
     except VprotoError as exc:

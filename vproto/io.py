@@ -14,21 +14,44 @@ import json
 import math
 import os
 import re
+import stat
 import tempfile
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any, Callable
 
-__all__ = ["write_text_atomic", "write_atomic", "json_text", "safe_name", "output_folder", "ReportManifest", "verify_report",
+__all__ = ["write_text_atomic", "write_atomic", "special_file", "links_leaving", "model_inputs", "json_text", "safe_name", "output_folder", "ReportManifest", "verify_report",
            "file_sha256", "MANIFEST"]
 
 
+def special_file(path: str | Path) -> str | None:
+    """What ``path`` is when it exists and is not a regular file ("a symbolic link to '/x'", "a character
+    device", "a FIFO", ...; a folder: "a folder"), else None (a regular file, or nothing there)."""
+    try:
+        st = os.lstat(path)
+    except OSError:
+        return None
+    if stat.S_ISREG(st.st_mode):
+        return None
+    if stat.S_ISLNK(st.st_mode):
+        return f"a symbolic link to '{os.readlink(path)}'"
+    if stat.S_ISDIR(st.st_mode):
+        return "a folder"
+    return {stat.S_IFCHR: "a character device", stat.S_IFBLK: "a block device", stat.S_IFIFO: "a FIFO (named pipe)",
+            stat.S_IFSOCK: "a socket"}.get(stat.S_IFMT(st.st_mode), "not a regular file")
+
+
 def write_atomic(path: str | Path, writer: Callable[[Path], None]) -> Path:
-    """Call ``writer(tmp_path)`` then rename the temporary file onto ``path``."""
+    """Call ``writer(tmp_path)`` then rename the temporary file onto ``path``.
+
+    Only a regular file (or nothing) is ever replaced: a device (``/dev/null``), a FIFO, a socket, a
+    folder or a symbolic link at ``path`` raises :class:`~vproto.errors.OutputError` before anything is
+    written, so an atomic write never turns a special file into a regular one nor a link into a copy."""
     path = Path(path)
     try:
-        if path.is_dir():
-            raise IsADirectoryError(21, "it is a folder")
+        what = special_file(path)
+        if what is not None:
+            raise OSError(21, f"it is {what}; only a regular file is replaced")
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name[:40]}.", suffix=path.suffix[:16] or ".tmp", dir=path.parent)
     except OSError as exc:  # name the user's path, not the temporary file
@@ -87,12 +110,35 @@ def safe_name(name: str, max_len: int = SAFE_NAME_MAX) -> str:
     return f"{s[:max(max_len - 9, 0)]}-{digest}" if s else f"_{digest}"
 
 
-def output_folder(path: str | os.PathLike, option: str = "--out") -> Path:
+def links_leaving(folder: str | Path, limit: int = 100_000) -> list[tuple[Path, str]]:
+    """The symbolic links below ``folder`` (not followed) that resolve outside it: ``(link, target)``.
+
+    A report written through one (``out/<model> -> /elsewhere``) would put its files outside its
+    folder.  At most ``limit`` entries are looked at (a report folder holds far fewer)."""
+    folder = Path(folder)
+    root = folder.resolve()
+    out: list[tuple[Path, str]] = []
+    seen = 0
+    for dirpath, dirnames, filenames in os.walk(folder):
+        for name in (*dirnames, *filenames):
+            seen += 1
+            p = Path(dirpath, name)
+            if p.is_symlink():
+                target = p.resolve()
+                if target != root and root not in target.parents:
+                    out.append((p, os.readlink(p)))
+        if seen > limit:
+            break
+    return out
+
+
+def output_folder(path: str | os.PathLike, option: str = "--out", *, whole: bool = True) -> Path:
     """Check that ``path`` is a usable output folder, create it (and its parents), return it.
 
     Raises :class:`~vproto.errors.OptionError` naming ``option`` when the path
     is empty, is a file, lies below a file, cannot be created or is not
-    writable::
+    writable, or (``whole``: the folder is the command's, not one file's) holds a symbolic link
+    that leads outside it::
 
         --out: expected a folder (existing or to be created), got 'x.txt' (a file)
     """
@@ -116,6 +162,13 @@ def output_folder(path: str | os.PathLike, option: str = "--out") -> Path:
     except OSError as exc:
         why = exc.strerror or type(exc).__name__
         raise OptionError(option, allowed, str(text), f"cannot write there: {why}") from None
+    leaving = links_leaving(p) if whole else []
+    if leaving:
+        link, target = leaving[0]
+        more = f" (and {len(leaving) - 1} more)" if len(leaving) > 1 else ""
+        raise OptionError(option, allowed + " with no symbolic link leading outside it", str(text),
+                          f"it holds '{link}' -> '{target}', outside the folder{more}: remove the link or "
+                          "choose another folder")
     return p
 
 
@@ -202,6 +255,15 @@ class ReportManifest:
         return data
 
 
+def model_inputs(machine: Any, path: str | Path | None = None, **extra: Any) -> dict[str, Any]:
+    """A model's entry in a manifest's ``inputs``: its name, file and the file's SHA-256, and every other
+    file it read (``machine.input_files()``: pressure tables) with its SHA-256."""
+    path = path if path is not None else getattr(machine, "source", None)
+    files = machine.input_files() if hasattr(machine, "input_files") else {}
+    return {"name": machine.name, "file": None if path is None else str(path),
+            "sha256": file_sha256(path) if path else None, **extra, "input_files": files}
+
+
 def verify_report(folder: str | Path) -> list[str]:
     """What makes ``folder`` not a consistent finished report (empty list: consistent)."""
     folder = Path(folder)
@@ -213,10 +275,15 @@ def verify_report(folder: str | Path) -> list[str]:
         return [f"{folder / MANIFEST}: not valid JSON"]
     if not isinstance(data, dict) or data.get("complete") is not True:
         return [f"{folder / MANIFEST}: \"complete\" is not true (the run was interrupted or failed)"]
-    problems = []
+    problems = [f"{link}: a symbolic link to '{target}', outside the report folder"
+                for link, target in links_leaving(folder)]
+    root = folder.resolve()
     for rel, info in data.get("files", {}).items():
         p = folder / rel
-        if not p.is_file():
+        if not isinstance(rel, str) or Path(rel).is_absolute() or ".." in Path(rel).parts or (
+                p.exists() and root not in p.resolve().parents):
+            problems.append(f"{p}: listed in {MANIFEST} but outside the report folder")
+        elif not p.is_file():
             problems.append(f"{p}: listed in {MANIFEST} but missing")
         elif p.stat().st_size != info.get("size") or file_sha256(p) != info.get("sha256"):
             problems.append(f"{p}: changed after the run that wrote {MANIFEST}")
