@@ -20,6 +20,7 @@ from __future__ import annotations
 import importlib.util
 import math
 import sys
+import time
 from pathlib import Path
 from types import MappingProxyType
 from typing import Callable, Sequence
@@ -28,7 +29,7 @@ import numpy as np
 
 from vproto.errors import ModelError, SimulationError
 
-__all__ = ["load_callback", "is_numba", "PythonHook", "rigid_harmonics"]
+__all__ = ["load_callback", "is_numba", "PythonHook", "GuardedNumbaCall", "probe_numba", "rigid_harmonics"]
 
 HARMONIC_SAMPLES = 512  # samples per cycle of a callback on the rigid motion (orders up to 64 for 720 deg)
 
@@ -57,7 +58,7 @@ def load_callback(spec: str) -> Callable:
     sys.modules[mod_name] = module  # an imported module: numba's cached code finds its functions by module name
     try:
         module_spec.loader.exec_module(module)
-    except Exception as exc:  # the user's file: report its error in one line
+    except (Exception, SystemExit) as exc:  # the user's file (sys.exit() in it too): its error in one line
         if previous is None:
             del sys.modules[mod_name]
         else:
@@ -73,14 +74,25 @@ def load_callback(spec: str) -> Callable:
     return fn
 
 
+#: the time budget of plain-Python callbacks: one call at most this long [s] ...
+CALL_LIMIT_S = 5.0
+#: ... and all calls together at most this share of the run's wall time, once the run is this old [s]
+SHARE_LIMIT, SHARE_AFTER_S = 0.95, 60.0
+
+
 class PythonHook:
     """Runs plain-Python callbacks from MuJoCo's control callback and adds their torques.
 
     An exception in a callback cannot cross MuJoCo's C code: it is kept, the torques of that
     evaluation are zero, and :meth:`check` (after each step) raises it as a SimulationError.
+    Each call is timed: one longer than ``call_limit`` seconds, or all of them together taking more
+    than ``share_limit`` of the wall time once the run has gone ``share_after`` seconds, stops the run
+    naming the slowest callback and the budget (:data:`CALL_LIMIT_S`, :data:`SHARE_LIMIT`).
     """
 
-    def __init__(self, callbacks: Sequence[Callable], node_names: Sequence[str], A: np.ndarray) -> None:
+    def __init__(self, callbacks: Sequence[Callable], node_names: Sequence[str], A: np.ndarray, *,
+                 call_limit: float | None = None, share_limit: float | None = None,
+                 share_after: float | None = None) -> None:
         self.callbacks = list(callbacks)
         self.names = tuple(node_names)
         self.index = {n: i for i, n in enumerate(self.names)}
@@ -88,10 +100,31 @@ class PythonHook:
         self.nv = A.shape[1]
         self.error: BaseException | None = None
         self.calls = 0
+        self.call_limit = CALL_LIMIT_S if call_limit is None else call_limit
+        self.share_limit = SHARE_LIMIT if share_limit is None else share_limit
+        self.share_after = SHARE_AFTER_S if share_after is None else share_after
+        self.spent = [0.0] * len(self.callbacks)  # seconds in each callback
+        self.started: float | None = None
+
+    def _over_budget(self) -> str | None:
+        """Why the callbacks' time is over the budget, or None."""
+        if self.started is None:
+            return None
+        wall = time.perf_counter() - self.started
+        total = sum(self.spent)
+        if wall < self.share_after or total <= self.share_limit * wall:
+            return None
+        k = max(range(len(self.spent)), key=self.spent.__getitem__)
+        return (f"the torque callbacks took {total:.1f} s of the run's {wall:.1f} s ({100 * total / wall:.0f} %, "
+                f"budget {100 * self.share_limit:.0f} % after {self.share_after:g} s), {_name(self.callbacks[k])} "
+                f"{self.spent[k]:.1f} s in {self.calls} evaluations: make the callback cheaper (a numba callback, "
+                "FILE.py:NAME with @numba.njit, runs inside the compiled kernel) or shorten the run")
 
     def __call__(self, data) -> None:
         if self.error is not None:
             return
+        if self.started is None:
+            self.started = time.perf_counter()
         try:
             theta = self.A @ data.qpos[:self.nv]
             omega = self.A @ data.qvel
@@ -99,8 +132,15 @@ class PythonHook:
             speed = MappingProxyType(dict(zip(self.names, omega.tolist())))
             tau = np.zeros(len(self.names))
             t = float(data.time)
-            for fn in self.callbacks:
+            for j, fn in enumerate(self.callbacks):
+                t0 = time.perf_counter()
                 out = fn(t, angle, speed)
+                took = time.perf_counter() - t0
+                self.spent[j] += took
+                if took > self.call_limit:
+                    raise SimulationError(f"torque callback {_name(fn)} took {took:.1f} s in one call at t = "
+                                          f"{t:.6g} s (budget {self.call_limit:g} s per call): it runs at every "
+                                          "evaluation of the dynamics (four per RK4 step)")
                 if out is None:
                     continue
                 for node, value in dict(out).items():
@@ -119,9 +159,22 @@ class PythonHook:
             self.error = exc
 
     def check(self) -> None:
+        """Raise what a callback raised in the last evaluation: Ctrl-C as itself (the run ends as
+        interrupted), anything else, ``sys.exit()`` and ``MemoryError`` included, as a SimulationError."""
+        if self.error is None:
+            why = self._over_budget()
+            if why is not None:
+                self.error = SimulationError(why)
         if self.error is not None:
             exc = self.error
-            raise SimulationError(f"a torque callback failed: {type(exc).__name__}: {exc}") from exc
+            if isinstance(exc, KeyboardInterrupt):
+                raise exc
+            if isinstance(exc, SimulationError):
+                raise exc
+            what = "ran out of memory" if isinstance(exc, MemoryError) else "failed"
+            raise SimulationError(f"a torque callback {what}: {type(exc).__name__}: {exc}"
+                                  + (" (a callback must not end the process: return torques or raise an error)"
+                                     if isinstance(exc, SystemExit) else "")) from exc
 
 
 def _name(fn: Callable) -> str:
@@ -153,7 +206,9 @@ def rigid_harmonics(callbacks: Sequence[Callable], machine, rpm: float):
             _sample(fn, t, omega * u, names, index, tau)
         except SimulationError:
             raise
-        except Exception as exc:  # the user's code: one line naming it
+        except KeyboardInterrupt:
+            raise
+        except BaseException as exc:  # the user's code, sys.exit() in it too: one line naming it
             raise SimulationError(f"torque callback {_name(fn)} failed on the rigid motion at {rpm:g} rev/min: "
                                   f"{type(exc).__name__}: {exc}") from exc
     if not np.all(np.isfinite(tau)):
@@ -176,17 +231,82 @@ def rigid_harmonics(callbacks: Sequence[Callable], machine, rpm: float):
     return tuple(exc), mean
 
 
+class GuardedNumbaCall:
+    """Calls a numba callback ``fn(t, angle, speed, torque)`` with its arrays as the kernel gives them,
+    views of ``n`` nodes into a work array of :data:`~vproto.sim.kernel.MAX_USER_NODES` per array (and as
+    much again after the last), and looks at the rest of the work array after every call: compiled code
+    does not check indices, so a write beyond the train's nodes (``torque[100]`` on a 6-node train) stops
+    the run naming it, before the time domain where it would corrupt memory.  The first call compiles
+    ``fn`` for float64 arrays here, in Python: a callback numba cannot type is named with numba's message
+    (compiled inside the kernel it could abort the process)."""
+
+    def __init__(self, fn: Callable, names: Sequence[str]) -> None:
+        from vproto.sim.kernel import MAX_USER_NODES as stride
+
+        self.fn, self.names, self.n, self.stride = fn, list(names), len(names), stride
+        self.work = np.zeros(4 * stride)
+        self.views = [self.work[j * stride: j * stride + self.n] for j in range(3)]
+        self.compiled = False
+
+    def __call__(self, t: float, angle: np.ndarray, speed: np.ndarray) -> np.ndarray:
+        """The torques by node of one call (a copy)."""
+        v = self.views
+        v[0][:], v[1][:], v[2][:] = angle, speed, 0.0
+        if self.compiled:
+            self.fn(float(t), *v)
+        else:
+            try:
+                self.fn(float(t), *v)
+            except Exception as exc:  # numba's typing and lowering errors: the callback's, in one line
+                first = next((ln.strip() for ln in str(exc).splitlines() if ln.strip()), type(exc).__name__)
+                raise SimulationError(f"numba callback {_name(self.fn)} ({_file(self.fn)}) cannot be compiled as "
+                                      "f(t: float64, angle: float64[:], speed: float64[:], torque: float64[:]) "
+                                      f"-> None: {type(exc).__name__}: {first}") from None
+            self.compiled = True
+        out = v[2].copy()
+        for j in range(3):
+            v[j][:] = 0.0
+        if self.work.any():
+            at = int(np.flatnonzero(self.work)[0])
+            n, stride = self.n, self.stride
+            array, i = ("angle", "speed", "torque", "torque")[at // stride], at % stride + (stride if at >= 3 * stride else 0)
+            self.work[:] = 0.0
+            raise SimulationError(f"numba callback {_name(self.fn)} wrote {array}[{i}] on a train of {n} nodes "
+                                  f"(indices 0 to {n - 1}, by the order of the train's nodes {self.names[:8]}"
+                                  f"{' ...' if n > 8 else ''}): compiled code does not check its indices, "
+                                  "so such a write would corrupt memory in the time domain")
+        return out
+
+
+def _file(fn: Callable) -> str:
+    code = getattr(getattr(fn, "py_func", fn), "__code__", None)
+    return code.co_filename if code is not None else "?"
+
+
+def probe_numba(fns: Sequence[Callable], names: Sequence[str], speed: np.ndarray) -> None:
+    """Call each numba callback once, guarded (:class:`GuardedNumbaCall`), at t = 0 on the rigid motion
+    ``speed``: before its kernel is compiled, whatever the start."""
+    for fn in fns:
+        GuardedNumbaCall(fn, names)(0.0, np.zeros(len(names)), np.asarray(speed, float))
+
+
 def _sample(fn: Callable, t: np.ndarray, speed: np.ndarray, names, index, tau: np.ndarray) -> None:
-    """Add ``fn``'s torques on the rigid motion (node speeds ``speed``) at the times ``t`` into ``tau``."""
+    """Add ``fn``'s torques on the rigid motion (node speeds ``speed``) at the times ``t`` into ``tau``
+    (a numba callback through :class:`GuardedNumbaCall`)."""
+    guarded = GuardedNumbaCall(fn, names) if is_numba(fn) else None
     for k, tk in enumerate(t):
         angle = speed * tk
-        if is_numba(fn):
-            out = np.zeros(len(names))
-            fn(float(tk), angle.copy(), speed.copy(), out)
-            tau[k] += out
+        if guarded is not None:
+            tau[k] += guarded(float(tk), angle, speed)
             continue
+        t0 = time.perf_counter()
         res = fn(float(tk), MappingProxyType(dict(zip(names, angle.tolist()))),
                  MappingProxyType(dict(zip(names, speed.tolist()))))
+        took = time.perf_counter() - t0
+        if took > CALL_LIMIT_S:
+            raise SimulationError(f"torque callback {_name(fn)} took {took:.1f} s in one call at t = {tk:.6g} s "
+                                  f"(budget {CALL_LIMIT_S:g} s per call): it runs at every evaluation of the "
+                                  "dynamics (four per RK4 step)")
         for node, v in dict(res or {}).items():
             if node not in index:
                 raise SimulationError(f"callback {_name(fn)} returned a torque for node {node!r}; the nodes are "

@@ -126,7 +126,7 @@ def _work() -> np.ndarray:
     """Angle, speed and torque by node for numba callbacks (``3 * MAX_USER_NODES``, allocated once)."""
     global _WORK
     if _WORK.size == 0:
-        _WORK = np.zeros(3 * MAX_USER_NODES)
+        _WORK = np.zeros(4 * MAX_USER_NODES)  # a fourth as slack after the torques
     return _WORK
 
 

@@ -255,6 +255,9 @@ def step_loop(model, data, *, samples: int, every: int, record: Callable[[int], 
 
     record(0)
     n = samples + 1
+    said: list[str] = []  # MuJoCo's warnings of this run: kept for the error, not written to MUJOCO_LOG.TXT
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(lambda msg: said.append(str(msg)) if len(said) < 8 else None)
     install()
     try:
         if health is not None and check_first:
@@ -287,7 +290,12 @@ def step_loop(model, data, *, samples: int, every: int, record: Callable[[int], 
                 if stop is not None and stop(k):
                     n = k + 1
                     break
+    except SimulationError as exc:
+        if said:
+            raise SimulationError(f"{exc} (MuJoCo: {said[0].strip()})") from exc
+        raise
     finally:
+        mujoco.set_mju_user_warning(previous)
         uninstall()
         if bar is not None:
             bar.close()
