@@ -65,6 +65,7 @@ def modal_analysis(
         if plan is not None and n_rigid <= 1:
             got = _damped_by_iteration(Jp, Kp, Cp, plan.b, vp[:, flex], omegas, scale)
         zeta, wd = got if got is not None else _damped_dense(J, K, C, vecs[:, flex], omegas, scale)
+        zeta = np.where(np.abs(zeta) <= rounding_tolerance(J, C, omegas, scale), 0.0, zeta)
 
     T = np.asarray(transform, float)
     gather = one_per_row(T)
@@ -82,6 +83,17 @@ def modal_analysis(
         ))
     return ModalResult(engine=engine, node_names=tuple(node_names), modes=tuple(modes),
                        rigid_body_modes=n_rigid, machine_name=machine_name, meta={"model": machine_name})
+
+
+def rounding_tolerance(J: np.ndarray, C: np.ndarray, omegas: np.ndarray, scale: float) -> np.ndarray:
+    """The damping ratio each mode's eigenvalue can carry from rounding alone: a backward-stable eigen-solver
+    finds ``λ`` of the state matrix ``[[0, I], [-J⁻¹K, -J⁻¹C]]`` to about ``n ε ‖A‖``, so ``ζ = -Re λ / |λ|`` to
+    ``n ε ‖A‖ / ω`` (``‖A‖`` bounded by ``1 + max ω² + ‖C‖₁ / min Jᵢᵢ``), times 4 for the pairing's projections.
+    A ratio within it is zero (an undamped mode, "-2e-17" no physics), never reported as negative."""
+    n = J.shape[0]
+    jmin = max(float(np.min(np.diag(J))), 1e-300)
+    anorm = 1.0 + scale + float(np.abs(C).sum(axis=0).max(initial=0.0)) / jmin
+    return 4.0 * 2 * n * np.finfo(float).eps * anorm / np.maximum(omegas, 1e-300)
 
 
 def generalized_eigh(K: np.ndarray, J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -166,7 +166,7 @@ class Valve(_Checked):
     seat_angle: float = _f("angle", math.radians(45.0), 0.0, math.radians(89.0), open_lo=False,
                            doc="valve contact angle")
     port_diameter: float = _f("length", 0.016, hi=0.5)
-    stem_diameter: float = _f("length", 0.005, 0.0, open_lo=False, hi=0.5, doc="< port_diameter")
+    stem_diameter: float = _f("length", 0.005, 0.0, open_lo=True, hi=0.5, doc="< port_diameter (the stem is a body of the MuJoCo model)")
     discharge_coefficient: float = _f("ratio", 0.8, hi=1.0)
     lash: float = _f("length", 1.0e-4, 0.0, 0.01, open_lo=False, doc="< rocker_ratio · cam_lift")
     spring_stiffness: float = _f("linear_stiffness", 1.5e4)

@@ -82,10 +82,10 @@ class Schedule:
         _need(element, field, all(x is not None for x in xs),
               f"points all on one axis ('{axis}' as the first point)", [_shown(p) for p in pts])
         unit = "s" if axis == "time" else "m/s"
-        for i in range(1, len(xs)):
-            _need(element, field, xs[i] > xs[i - 1],
-                  f"points in strictly increasing {axis} (point {i + 1}: {xs[i]:.6g} {unit} after "
-                  f"{xs[i - 1]:.6g} {unit})", [float(x) for x in xs])
+        i = next((i for i in range(1, len(xs)) if not xs[i] > xs[i - 1]), None)  # the message only on a fault
+        if i is not None:
+            _need(element, field, False, f"points in strictly increasing {axis} (point {i + 1}: {xs[i]:.6g} {unit} "
+                  f"after {xs[i - 1]:.6g} {unit})", [float(x) for x in xs])
         return cls(axis=axis, x=tuple(float(v) for v in xs), y=tuple(float(getattr(p, value)) for p in pts))
 
     def __call__(self, at: float) -> tuple[float, float]:

@@ -33,6 +33,7 @@ from vproto.units import DIMENSIONS, RAD2DEG, limit_text, to_si, within_limit
 __all__ = ["Spec", "spec", "specs", "keys", "check", "check_value", "read", "made", "markdown_table", "PLAIN"]
 
 INF = math.inf
+MAX_ITEMS = 10_000  # entries of one list or array of tables in a model file (ratio maps, engine maps, levels)
 
 
 class _Required:
@@ -211,6 +212,8 @@ def _convert(s: Spec, raw: Any, element: str, name: str, file: str | None) -> An
         if not (isinstance(raw, list) and raw and all(isinstance(x, str) and x for x in raw)):
             raise _error(file, element, name, s.allowed(name), raw)
         return tuple(raw)
+    if s.kind in ("list", "names", "tables") and isinstance(raw, list) and len(raw) > MAX_ITEMS:
+        raise _error(file, element, name, f"{s.allowed(name)} of at most {MAX_ITEMS} entries", f"<{len(raw)} entries>")
     if s.kind == "list":
         if not isinstance(raw, list) or not raw:
             raise _error(file, element, name, s.allowed(name), raw)

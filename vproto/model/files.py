@@ -102,14 +102,27 @@ MAX_FILE_BYTES = 16 * 2**20  # a model file or pressure table larger than this i
 
 def read_text_file(path: Path, element: str, allowed: str) -> str:
     """The UTF-8 text of a user's file, or a ModelError naming it (missing, a folder, binary, too large)."""
+    import stat
+
     try:
-        size = path.stat().st_size
-        if path.is_dir():
+        st = path.stat()  # a link is followed: its target must be a regular file
+        if stat.S_ISDIR(st.st_mode):
             raise IsADirectoryError(21, "is a folder")
-        if size > MAX_FILE_BYTES:
-            raise ModelError(file=str(path), element=element, field=None,
-                             allowed=f"{allowed} of at most {MAX_FILE_BYTES // 2**20} MiB", given=f"<{size} bytes>")
-        data = path.read_bytes()
+        if not stat.S_ISREG(st.st_mode):  # /dev/zero, a FIFO, a socket: never read (endless or blocking)
+            from vproto.io import special_file
+
+            what = special_file(path.resolve()) or "not a regular file"
+            raise ModelError(file=str(path), element=element, field=None, allowed=f"{allowed} (a regular file)",
+                             given=f"<{what}>")
+        too_large = ModelError(file=str(path), element=element, field=None,
+                               allowed=f"{allowed} of at most {MAX_FILE_BYTES // 2**20} MiB",
+                               given=f"<{st.st_size} bytes>")
+        if st.st_size > MAX_FILE_BYTES:
+            raise too_large
+        with open(path, "rb") as f:  # at most the limit, whatever the size said (a file still growing)
+            data = f.read(MAX_FILE_BYTES + 1)
+        if len(data) > MAX_FILE_BYTES:
+            raise too_large
     except OSError as exc:
         raise ModelError(file=str(path), element=element, field=None, allowed=allowed,
                          given=f"<{exc.strerror or exc}>") from None

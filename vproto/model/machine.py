@@ -23,7 +23,7 @@ from vproto.errors import ModelError, UnknownNameError, UsageError
 from vproto.model.fields import check, spec, specs
 from vproto.model.shaft_geometry import MASS_MODELS, MATERIALS, MAX_ELEMENTS, DistributedShaft, ShaftSection
 from vproto.units import limit_text, within_limit
-from vproto.model.rigid_motion import links, propagate
+from vproto.model.rigid_motion import RATIO_TOLERANCE, links, propagate
 from vproto.model.driveline import GROUND, Clutch, EngineMap, Planetary, Variator, Vehicle
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -808,6 +808,17 @@ class Machine:
 
         return replace(self, tuned_dampers=())
 
+    def input_files(self) -> dict[str, str]:
+        """The files the model read beside its own file (the cylinders' pressure tables), each with the
+        SHA-256 of its bytes: what a study's cases and a report's manifest are keyed on, so that an edited
+        table never passes for the one a result was computed from."""
+        out: dict[str, str] = {}
+        for c in self.cylinders:
+            for tables in (getattr(c, "pressure", None), getattr(c, "motored_pressure", None)):
+                if tables is not None and hasattr(tables, "files"):
+                    out.update(tables.files)
+        return dict(sorted(out.items()))
+
     def inertia_of(self, node: str) -> float:
         for i in self.inertias:
             if i.name == node:
@@ -982,18 +993,22 @@ def _validate_topology(m: Machine) -> None:
         if isinstance(el, Mesh):
             _need(f"[[mesh]] '{el.name}'", "pitch_radius", False,
                   f"pitch radii whose ratio -r_a/r_b is consistent with the shafts and gears of its loop "
-                  f"({needed:.6g}): with any other the train cannot turn", list(el.pitch_radius))
+                  f"({needed:.12g}, to a relative {RATIO_TOLERANCE:g}): with any other the train cannot turn",
+                  list(el.pitch_radius))
         if isinstance(el, Variator):
             _need(el.element, "ratio", False, f"a held ratio consistent with the shafts and gears of its loop "
-                  f"(a stage would need {needed:.6g}): with any other the train cannot turn", el.ratio)
+                  f"(a stage would need {needed:.12g}, to a relative {RATIO_TOLERANCE:g}): with any other the train "
+                  "cannot turn", el.ratio)
         if isinstance(el, (Clutch, Planetary)):
             kind = "clutch" if isinstance(el, Clutch) else "planetary"
             _need(f"[[{kind}]] '{el.name}'", "state" if kind == "clutch" else "ring_teeth", False,
-                  f"an element that closes no loop of other ratio (it would need {needed:.6g}): with it "
+                  f"an element that closes no loop of other ratio (it would need {needed:.12g}, to a relative "
+                  f"{RATIO_TOLERANCE:g}): with it "
                   "the train cannot turn", getattr(el, "state", None) or el.ring_teeth)
         if isinstance(el, Gear):
             _need(f"[[gear]] '{el.name}'", "ratio", False,
-                  f"a ratio consistent with the shafts and gears of its loop ({needed:.6g}): with any other "
+                  f"a ratio consistent with the shafts and gears of its loop ({needed:.12g}, to a relative "
+                  f"{RATIO_TOLERANCE:g}): with any other "
                   "the train cannot turn", el.ratio)
         _need(f"[[shaft]] '{el.name}'", "between", False,
               "a shaft that closes no loop through gears whose ratios multiply to other than 1 "

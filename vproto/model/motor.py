@@ -9,9 +9,12 @@ uses the steady torque–slip curve.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Optional
+
+import numpy as np
 
 from vproto.errors import ModelError
 from vproto.model.fields import Spec, check, check_value, spec
@@ -45,11 +48,15 @@ class MotorSpec:
     frequency: float = spec("frequency", 50.0, positive=True, what="line frequency", required=True)
     voltage: float = spec("voltage", 400.0, positive=True, what="line voltage", required=True,
                           doc="RMS line to line")
-    rated_power: Optional[float] = spec("power", None, positive=True, doc=_NP)
+    # nameplate ranges of induction motors in practice, checked before the fit (IEC 60034-12, NEMA MG 1
+    # designs A-D: breakdown 1.6-3.5, locked-rotor torque 0.5-3, starting current 4-9 times rated), widened
+    rated_power: Optional[float] = spec("power", None, lo=1.0, doc=_NP)
     rated_speed: Optional[float] = spec("speed", None, positive=True, doc=_NP)
-    breakdown_torque_ratio: Optional[float] = spec("ratio", None, positive=True, doc=_NP + ", / rated torque")
-    locked_rotor_torque_ratio: Optional[float] = spec("ratio", None, positive=True, doc=_NP + ", / rated torque")
-    starting_current_ratio: Optional[float] = spec("ratio", None, positive=True, doc=_NP + ", / rated current")
+    breakdown_torque_ratio: Optional[float] = spec("ratio", None, lo=1.0, hi=10.0, open_lo=True,
+                                                   doc=_NP + ", / rated torque (above 1: the motor carries its rating)")
+    locked_rotor_torque_ratio: Optional[float] = spec("ratio", None, lo=0.05, hi=10.0, doc=_NP + ", / rated torque")
+    starting_current_ratio: Optional[float] = spec("ratio", None, lo=1.0, hi=20.0, open_lo=True,
+                                                   doc=_NP + ", / rated current")
     efficiency: Optional[float] = spec("ratio", None, positive=True, hi=1.0, doc="optional nameplate data")
     power_factor: Optional[float] = spec("ratio", None, positive=True, hi=1.0, doc="optional nameplate data")
     rotor: str = spec("str", "double", choices=("single", "double"), what="cage", doc="cage of the fit")
@@ -93,6 +100,12 @@ class MotorSpec:
                 self.voltage, self.breakdown_torque_ratio, self.locked_rotor_torque_ratio,
                 self.starting_current_ratio, efficiency=self.efficiency, power_factor=self.power_factor,
                 rotor=self.rotor)
-        except ValueError as exc:
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+            given = (f"<{self.rated_power:.4g} W at {self.rated_speed * 30.0 / math.pi:.5g} rev/min, breakdown "
+                     f"{self.breakdown_torque_ratio:g}, locked-rotor torque {self.locked_rotor_torque_ratio:g}, "
+                     f"starting current {self.starting_current_ratio:g} x rated: no {self.rotor}-cage circuit "
+                     "meets them all>")
             raise ModelError(file=self.source, element=f"[motor] at '{self.at}'", field=None,
-                             allowed="nameplate data an equivalent circuit can meet", given=f"<{exc}>") from None
+                             allowed=("nameplate data an equivalent circuit can meet (try rotor = \"single\" or "
+                                      "\"double\", check the ratios against the data sheet, or give the circuit: "
+                                      f"{', '.join(CIRCUIT)})"), given=given) from None

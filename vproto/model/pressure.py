@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -28,6 +28,7 @@ __all__ = ["PressureTable", "PressureTables", "load_pressure_tables", "write_pre
            "pressure_angle", "piston_gas_force", "resample_tables"]
 
 BAR = 1.0e5
+MAX_TABLE_POINTS = 100_000  # points of one pressure table (a 0.01-deg trace of a 720-deg cycle has 72,001)
 MAX_PRESSURE_BAR = 3000.0  # highest peak cylinder pressure accepted (large diesels fire at about 250 bar)
 CYCLE = 4.0 * math.pi
 
@@ -40,6 +41,7 @@ class PressureTable:
     angle: np.ndarray
     pressure: np.ndarray
     source: str | None = None
+    sha256: str | None = None  # of the file's bytes as read: what a study's case and a report's manifest key on
 
     def at(self, angle: np.ndarray | float) -> np.ndarray:
         """Pressure [Pa] at crank angles [rad] (any value; wrapped to the cycle)."""
@@ -53,6 +55,11 @@ class PressureTables:
 
     prefix: str
     tables: tuple[PressureTable, ...]
+
+    @cached_property
+    def files(self) -> dict[str, str]:
+        """Each table's file and the SHA-256 of its bytes."""
+        return {t.source: t.sha256 for t in self.tables if t.source is not None and t.sha256 is not None}
 
     @cached_property
     def speeds_rpm(self) -> tuple[float, ...]:
@@ -82,6 +89,9 @@ def read_pressure_table(path: Path, rpm: float) -> PressureTable:
     from vproto.model.files import read_text_file
 
     text = read_text_file(path, "pressure table", "a readable two-column text file")
+    points = sum(1 for raw in text.splitlines() if raw.split("#", 1)[0].strip())
+    if points > MAX_TABLE_POINTS:
+        raise _table_error(path, None, f"at most {MAX_TABLE_POINTS} points", f"{points} points")
     table = parse_at_once(text)
     if table is None:  # a table with a fault: line by line, to name the line
         table = parse_by_line(path, text)
@@ -181,6 +191,9 @@ def load_pressure_tables(prefix: str, directory: Path, *, model_file: str | None
     tables: list[PressureTable] = []
     for path, rpm, _ in found:
         t = read_pressure_table(path, rpm)
+        from vproto.io import file_sha256
+
+        t = replace(t, sha256=file_sha256(path))
         t.angle.flags.writeable = False
         t.pressure.flags.writeable = False
         tables.append(t)

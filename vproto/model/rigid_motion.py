@@ -24,7 +24,7 @@ from vproto.errors import UsageError
 if TYPE_CHECKING:  # pragma: no cover
     from vproto.model.machine import Machine
 
-__all__ = ["rigid_motion", "rigid_body_mode_count", "propagate", "links", "driveline_links", "held_nodes",
+__all__ = ["rigid_motion", "check_turns", "rigid_body_mode_count", "propagate", "links", "driveline_links", "held_nodes",
            "free_planetaries", "RATIO_TOLERANCE"]
 
 RATIO_TOLERANCE = 1e-9  # relative mismatch of two paths' speed factors that counts as a contradiction
@@ -132,6 +132,33 @@ def rigid_motion(machine: "Machine") -> np.ndarray:
     if conflict is not None:  # Machine validation refuses such trains; reached only by hand-made objects
         raise UsageError(f"machine {machine.name!r}: element {conflict[0]!r} closes a loop that cannot turn")
     return np.array([factor[n] for n in machine.node_names])
+
+
+def check_turns(machine: "Machine") -> None:
+    """Refuse a train whose first node (the driver's reference) cannot turn: locked brakes or mounts hold
+    the group it belongs to, through locked clutches and planetaries (a CVT with both range clutches locked:
+    the planetary locked as one and braked).  The message names what holds it, before any solve."""
+    from vproto.errors import ModelError
+
+    first = machine.node_names[0]
+    factor, _ = propagate(machine.node_names, links(machine), [mt.at for mt in machine.mounts] + held_nodes(machine))
+    if factor[first] != 0.0:
+        return
+    roots, _ = _join(list(machine.node_names), links(machine))
+    group = roots[first][0]
+    brakes = [c for c in getattr(machine, "clutches", ()) if c.locked and c.is_brake and roots[c.between[0]][0] == group]
+    mounts = [mt for mt in machine.mounts if roots[mt.at][0] == group]
+    joints = [c.name for c in getattr(machine, "clutches", ()) if c.locked and not c.is_brake
+              and roots[c.between[0]][0] == group]
+    holder = (f"[[clutch]] '{brakes[0].name}'", "state") if brakes else (f"[[mount]] at '{mounts[0].at}'", "at")
+    what = ", ".join([f"the locked brake '{c.name}' ({c.between[0]} to ground)" for c in brakes]
+                     + [f"the mount at '{mt.at}'" for mt in mounts])
+    through = f" through the locked clutch{'es' if len(joints) > 1 else ''} {', '.join(map(repr, joints))}" if joints else ""
+    raise ModelError(file=machine.source, element=holder[0], field=holder[1],
+                     allowed=(f"a train that turns: {what} hold{'s' if len(brakes) + len(mounts) == 1 else ''} "
+                              f"'{first}' and everything joined to it{through} at rest; open one of them "
+                              "(state = \"open\")"),
+                     given="locked" if brakes else mounts[0].at)
 
 
 def rigid_body_mode_count(machine: "Machine") -> int:

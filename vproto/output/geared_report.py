@@ -20,7 +20,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from vproto.io import ReportManifest, file_sha256, json_text, write_text_atomic
+from vproto.io import ReportManifest, json_text, model_inputs, write_text_atomic
 from vproto.model.machine import Machine
 from vproto.output.figures import save_figure
 
@@ -40,8 +40,7 @@ def geared_report(machine: Machine, out: Path, *, progress: bool = True) -> dict
     from vproto.studies.geared import geared_study
 
     out.mkdir(parents=True, exist_ok=True)
-    inputs = {"models": [{"name": machine.name, "file": machine.source,
-                          "sha256": file_sha256(machine.source) if machine.source else None}]}
+    inputs = {"models": [model_inputs(machine)]}
     manifest = ReportManifest(out, command="vproto run", inputs=inputs).start()
     bar = None
 

@@ -21,9 +21,7 @@ from typing import Sequence
 
 import numpy as np
 
-from vproto.io import (
-    ReportManifest, file_sha256, json_text, output_folder, safe_name, write_text_atomic,
-)
+from vproto.io import ReportManifest, json_text, model_inputs, output_folder, safe_name, write_text_atomic
 from vproto.lumped.twin import LumpedTwin
 from vproto.output.figures import save_figure
 from vproto.model.machine import Machine
@@ -127,7 +125,7 @@ def run_report(models: Sequence[str | Path] | None, out: Path, *, progress: bool
         return out
     out = output_folder(out, option="out")
     manifest = ReportManifest(out, command="vproto run", inputs={"models": [
-        {"name": m.name, "file": str(p), "sha256": file_sha256(p), "folder": safe_name(m.name)}
+        model_inputs(m, p, folder=safe_name(m.name))
         for p, m in zip(paths, machines)]}).start()
 
     def say(msg: str) -> None:

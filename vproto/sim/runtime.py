@@ -53,7 +53,7 @@ from vproto.sim.kernel import KernelPlan
 from vproto.sim.loop import (
     EnergyGrowth, Health, gear_residual_of_train, loop_residual_of_train, step_loop,
 )
-from vproto.model.rigid_motion import rigid_motion
+from vproto.model.rigid_motion import check_turns, rigid_motion
 from vproto.results.sim import SimResult, label
 from vproto.units import RPM_PER_RAD_S, rpm_to_rad_s
 
@@ -536,6 +536,7 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
     from vproto.sim import kernel as native
     from vproto.mujoco.build import build_spec
 
+    check_turns(machine)
     controllers = list(controllers) if controllers is not None else default_controllers(machine, config)
     motor = next((c for c in controllers if isinstance(c, InductionMotor)), None)
     omega0 = rpm_to_rad_s(config.rpm)
@@ -749,6 +750,9 @@ def _callbacks(callbacks: Sequence[Callable], machine: Machine, A: np.ndarray, p
     kernel = None
     if numba_fns:
         from vproto.sim import kernel as native
+        from vproto.sim.callbacks import probe_numba
+
+        probe_numba(numba_fns, machine.node_names, rigid_motion(machine))  # typed and bounds-checked first
         kernel = native.user_kernel(plan, numba_fns, len(machine.node_names))
     return hook, kernel
 

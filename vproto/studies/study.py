@@ -45,6 +45,7 @@ import hashlib
 import itertools
 import math
 import re
+import sys
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -525,11 +526,12 @@ def case_machine(model: str | Path, changes: Mapping[str, Any], fields_: Sequenc
 
 
 def study_case(model: str, sha256: str, fields: list, changes: dict, objectives: list,
-               rpm: list | None = None) -> dict:
+               rpm: list | None = None, inputs: dict | None = None) -> dict:
     """One case of a study: ``{"results": {objective: value}}``. Top-level, JSON in and out, for
-    :func:`vproto.studies.doe.run_cases`; a bad value raises the loader's :class:`ModelError`."""
+    :func:`vproto.studies.doe.run_cases`; a bad value raises the loader's :class:`ModelError`, and so does
+    a model file or one of its ``inputs`` (pressure tables, by SHA-256) changed since the study was planned."""
     with _one_blas_thread():
-        return _study_case(model, sha256, fields, changes, objectives, rpm)
+        return _study_case(model, sha256, fields, changes, objectives, rpm, inputs or {})
 
 
 def _one_blas_thread():
@@ -548,7 +550,8 @@ def _one_blas_thread():
     return threadpool_limits(limits=1, user_api="blas")
 
 
-def _study_case(model: str, sha256: str, fields: list, changes: dict, objectives: list, rpm: list | None) -> dict:
+def _study_case(model: str, sha256: str, fields: list, changes: dict, objectives: list, rpm: list | None,
+                inputs: dict) -> dict:
     path = Path(model)
     text = _model_text(path)
     if _sha(text) != sha256:
@@ -556,6 +559,12 @@ def _study_case(model: str, sha256: str, fields: list, changes: dict, objectives
                          allowed="the model file the study was planned on (its SHA-256 changed since: start the "
                                  "study again)", given=f"<sha256 {_sha(text)[:12]}>")
     machine = case_machine(path, changes, fields, text)
+    now = machine.input_files()
+    changed = sorted(f for f in set(now) | set(inputs) if now.get(f) != inputs.get(f))
+    if changed:
+        raise ModelError(file=changed[0], element="input file", field=None,
+                         allowed="the file the study was planned on (its SHA-256 changed since: start the study "
+                                 "again)", given=f"<sha256 {(now.get(changed[0]) or 'missing')[:12]}>")
     bound = [resolve_objective(name, machine) for name in objectives]
     ev = _Evaluation(machine, bound, None if rpm is None else np.asarray(rpm, dtype=float))
     out = {}
@@ -587,13 +596,14 @@ class StudyPlan:
     rpm: tuple[float, ...] | None
     cases: tuple[dict, ...]  #: per case ``{field: file value}``
     reference: dict = field(default_factory=dict)  #: Den Hartog optimum of each tuned damper of the base model
+    inputs: dict = field(default_factory=dict)  #: the other files the model reads (pressure tables) -> SHA-256
 
     def params(self) -> list[dict]:
         """The runner's parameters of every case (what its id hashes)."""
         fields_ = [{"field": f.field, "table": f.table, "index": f.index, "key": f.key} for f in self.factors]
         rpm = None if self.rpm is None else list(self.rpm)
-        return [{"model": str(self.model), "sha256": self.sha256, "fields": fields_, "changes": dict(c),
-                 "objectives": list(self.objectives), "rpm": rpm} for c in self.cases]
+        return [{"model": str(self.model), "sha256": self.sha256, "inputs": dict(self.inputs), "fields": fields_,
+                 "changes": dict(c), "objectives": list(self.objectives), "rpm": rpm} for c in self.cases]
 
     def si_values(self, changes: Mapping[str, Any]) -> dict[str, Any]:
         return {f.field: _si(changes[f.field], f.kind) for f in self.factors}
@@ -748,7 +758,8 @@ def plan_study(model: str | Path, vary: Sequence[str], *, design: str = "full", 
     points = _design_points(factors, design, cases, int(seed))
     return StudyPlan(model=path, sha256=_sha(text), machine_name=machine.name, factors=factors, design=design,
                      seed=int(seed), objectives=tuple(objectives), maximize=bool(maximize), rpm=rpm_t,
-                     cases=tuple(points), reference={"tuned_dampers": den_hartog(machine)})
+                     cases=tuple(points), reference={"tuned_dampers": den_hartog(machine)},
+                     inputs=machine.input_files())
 
 
 # --------------------------------------------------------------------------------------------
@@ -765,6 +776,42 @@ def _message(error: str | None) -> str:
     return m.group(2) if m else last
 
 
+def stale_cases(params: Sequence[Mapping[str, Any]], cases_dir: Path) -> dict[int, list[str]]:
+    """The cases of ``params`` that have no record of their own in ``cases_dir`` but a finished record of
+    the same case computed from other inputs (an edited model file or pressure table): case index -> the
+    files that changed.  Such a case is run again (its id hashes its inputs); this says why."""
+    import json
+
+    if not cases_dir.is_dir():
+        return {}
+    from vproto.studies.doe import case_id
+
+    def same_case(p: Mapping[str, Any]) -> str:
+        return json.dumps({k: v for k, v in p.items() if k not in ("sha256", "inputs")}, sort_keys=True)
+
+    old: dict[str, Mapping[str, Any]] = {}
+    for rec in cases_dir.glob("*.json"):
+        try:
+            data = json.loads(rec.read_text())
+        except (OSError, ValueError):
+            continue
+        if isinstance(data, dict) and data.get("status") == "ok" and isinstance(data.get("params"), dict):
+            old.setdefault(same_case(data["params"]), data["params"])
+    out: dict[int, list[str]] = {}
+    for i, p in enumerate(params):
+        if (cases_dir / f"{case_id(p)}.json").is_file():
+            continue
+        before = old.get(same_case(p))
+        if before is None:
+            continue
+        was, now = dict(before.get("inputs") or {}), dict(p.get("inputs") or {})
+        changed = sorted(f for f in set(was) | set(now) if was.get(f) != now.get(f))
+        if before.get("sha256") != p.get("sha256"):
+            changed.insert(0, str(p.get("model")))
+        out[i] = changed or [str(p.get("model"))]
+    return out
+
+
 def run_plan(plan: StudyPlan, out: str | Path, *, executor: str = "serial", workers: int | None = None,
              client: Any = None, progress: bool = True, resume: bool = True,
              plots: bool = True) -> ParamStudyResult:
@@ -776,9 +823,16 @@ def run_plan(plan: StudyPlan, out: str | Path, *, executor: str = "serial", work
 
     folder = output_folder(out, "--out")
     manifest = ReportManifest(folder, command="vproto study", inputs={
-        "model": str(plan.model), "model_sha256": plan.sha256, "design": plan.design, "seed": plan.seed,
+        "model": str(plan.model), "model_sha256": plan.sha256, "input_files": dict(plan.inputs),
+        "design": plan.design, "seed": plan.seed,
         "factors": [f.field for f in plan.factors], "objectives": list(plan.objectives)}).start()
     params = plan.params()
+    stale = stale_cases(params, folder / "cases") if resume else {}
+    if stale:
+        files = sorted({f for changed in stale.values() for f in changed})
+        shown = ", ".join(files[:3]) + (f" and {len(files) - 3} more" if len(files) > 3 else "")
+        print(f"vproto study: {len(stale)} finished case{'s' if len(stale) > 1 else ''} run again: "
+              f"{'their' if len(stale) > 1 else 'its'} inputs changed since ({shown})", file=sys.stderr, flush=True)
     records = run_cases(study_case, params, folder / "cases", executor=executor, workers=workers, client=client,
                         progress=progress, resume=resume)
     manifest.use(r.path for r in records if r.cached and r.path is not None)
