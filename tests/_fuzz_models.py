@@ -21,7 +21,10 @@ from hypothesis import strategies as st
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
 CRANK = ("i4_crank", "i4_crank_damper", "compressor_startup")
-PRESSURE_USERS = ("i4_crank", "i4_crank_damper")
+#: the newer kinds: meshes, bearings, the gear set and its motor; variators, clutches, planetaries, the vehicle,
+#: the engine map and the CVT runs; geometry shafts with their own mass and a catalogue coupling
+DRIVELINES = ("geared_compressor", "cvt_powertrain", "propulsion_line")
+PRESSURE_USERS = ("i4_crank", "i4_crank_damper", "propulsion_line")
 
 
 # ------------------------------------------------------------------------------------------ TOML writer

@@ -57,7 +57,7 @@ from vproto.errors import ModelError
 from vproto.model.files import load_machine
 
 from _fuzz_models import (
-    CRANK, EXAMPLES, Case, air_engine_cases, dumps, example_doc, model_cases, pressure_cases, text_cases,
+    CRANK, DRIVELINES, EXAMPLES, Case, air_engine_cases, dumps, example_doc, model_cases, pressure_cases, text_cases,
 )
 
 pytestmark = pytest.mark.validation
@@ -221,7 +221,7 @@ def run_air_case(case: Case) -> str:
 
 # ------------------------------------------------------------------------------------------ model properties
 
-@pytest.mark.parametrize("name", [*CRANK, "air_engine"])
+@pytest.mark.parametrize("name", [*CRANK, *DRIVELINES, "air_engine"])
 def test_the_toml_writer_round_trips_the_examples(name):
     import tomllib
 
@@ -232,6 +232,14 @@ def test_the_toml_writer_round_trips_the_examples(name):
 @_examples(40)
 @given(case=model_cases())
 def test_crank_and_compressor_model_files(case):
+    run_model_case(case)
+
+
+@_examples(40)
+@given(case=model_cases(DRIVELINES))
+def test_geared_driveline_and_geometry_model_files(case):
+    """The newer kinds (meshes, bearings, gear set, motor; variators, clutches, planetaries, vehicle, engine map,
+    CVT runs; geometry shafts, a catalogue coupling), mutated as the crank trains are."""
     run_model_case(case)
 
 

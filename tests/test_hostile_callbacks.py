@@ -133,3 +133,51 @@ def test_numba_callback_beyond_the_train_is_stopped_on_a_rigid_start(i4):
 
     with pytest.raises(SimulationError, match=r"wrote torque\[7\]"):
         simulate(i4, SimConfig(rpm=3000.0, cycles=1, start="rigid"), callbacks=[beyond])
+
+
+HOSTILE_BODIES = [  # (body of f(t, a, w), the phrase of the one-line error, or None: the run completes)
+    ("return {'nose': float('nan')}", "f returned the non-finite torque nan at node 'nose'"),
+    ("return {'nose': 1e300}", None),  # finite: the run's own health check or a result, never a traceback
+    ("return {'nowhere': 1.0}", "node 'nowhere'"),
+    ("return 3.0", "callback"),
+    ("return {'nose': 'x'}", "callback"),
+    ("return [1, 2]", "callback"),
+    ("raise RuntimeError('sensor lost')", "sensor lost"),
+    ("import os; os.environ['X'] = '1'; return {}", None),
+    ("return {'nose': a['nose'] * 0.0 + w['nose'] * 1e-6}", None),
+    ("a['nose'] = 0.0", "callback"),  # the angles are read-only
+    ("raise GeneratorExit", "GeneratorExit"),
+    ("raise SystemExit('bye')", "SystemExit: bye"),
+]
+
+
+@pytest.mark.parametrize("body,phrase", HOSTILE_BODIES, ids=[b[:30] for b, _ in HOSTILE_BODIES])
+def test_hostile_python_callbacks_end_in_one_line_or_a_result(tmp_path, capsys, body, phrase):
+    code, out, err = _cli(tmp_path, capsys, f"def f(t, a, w):\n    {body}\n")
+    if phrase is None:
+        assert code in (0, 2), (code, err)
+        if code == 2:
+            assert len(err) == 1 and err[0].startswith("vproto: error: "), err
+        return
+    assert code == 2 and out == "", (code, out, err)
+    assert len(err) == 1 and err[0].startswith("vproto: error: ") and phrase in err[0], err
+
+
+NUMBA_BODIES = [
+    ("torque[0] += 1.0", None),
+    ("torque[len(torque)] = 1.0", "wrote torque[6]"),
+    ("torque[-1] += angle[0] * 0.0", None),
+    ("speed[10] = 1.0", "wrote speed[10]"),
+    ("torque[0] = t / 0.0", None),  # inf at t > 0 in compiled code: the run's health check, or its error
+]
+
+
+@pytest.mark.parametrize("body,phrase", NUMBA_BODIES, ids=[b for b, _ in NUMBA_BODIES])
+def test_hostile_numba_callbacks_end_in_one_line_or_a_result(tmp_path, capsys, body, phrase):
+    pytest.importorskip("numba")
+    code, out, err = _cli(tmp_path, capsys, f"import numba\n\n@numba.njit\ndef f(t, angle, speed, torque):\n    {body}\n")
+    assert code in (0, 2), (code, err)
+    if code == 2:
+        assert len(err) == 1 and err[0].startswith("vproto: error: "), err
+    if phrase is not None:
+        assert code == 2 and phrase in err[0], err

@@ -288,3 +288,64 @@ def test_a_diverging_run_says_what_mujoco_said_and_writes_no_log(tmp_path, monke
         simulate(m, SimConfig(rpm=3000, cycles=6, timestep=5e-3, integrator="Euler", check_timestep=False))
     assert list(tmp_path.iterdir()) == []
     assert mujoco.get_mju_user_warning() is before
+
+
+def test_a_cvt_window_outside_the_run_is_refused_before_any_run(tmp_path, capsys):
+    import time
+
+    path = _edited(tmp_path, "cvt_powertrain.toml", "[cvt_runs]", '[cvt_runs]\nwindow = "50 s"')
+    t0 = time.perf_counter()
+    line = _error(capsys, "run", path, "--out", tmp_path / "out", "--quiet")
+    assert time.perf_counter() - t0 < 20.0  # was refused only after 23 s of runs
+    assert "[cvt_runs]: field 'window'" in line and "got '50 s" in line, line
+
+
+@pytest.mark.parametrize("old,new,field", [
+    ('description = "single', 'description = 3\nx = "single', "description"),
+    ('description = "single', 'description = {a = 1}\nx = "single', "description"),
+    ('name = "air_engine"', 'name = "two\\nlines"', "name"),
+])
+def test_air_engine_name_and_description_are_checked(tmp_path, capsys, old, new, field):
+    text = (EX / "air_engine.toml").read_text()
+    assert old in text
+    text = text.replace(old, new, 1)
+    if new.startswith("description"):  # drop the rest of the old line
+        text = re.sub(r'\nx = "single[^\n]*', "", text)
+    path = tmp_path / "air_engine.toml"
+    path.write_text(text)
+    line = _error(capsys, "modes", path)
+    assert f"[air_engine]: field '{field}'" in line, line
+
+
+def test_ctrl_c_ends_a_local_study_at_once_keeping_its_records(tmp_path):
+    """SIGINT to a `vproto study` on local workers: it ends at once (it waited for the running cases at the
+    interpreter's exit: 19-22 s in the issue), exit 130, the finished case records kept, the manifest incomplete."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from vproto.io import verify_report
+
+    out = tmp_path / "study"
+    # cases of about 3 s each (a motor start in the time domain): an interrupted one must not be waited for
+    cmd = [sys.executable, "-m", "vproto", "study", "compressor_startup", "--vary",
+           "shaft.motor_shaft.stiffness=2e6,2.5e6,3e6,3.5e6,4e6,4.5e6", "--objective",
+           "peak_torque_nm.motor_shaft.start_unloaded", "--out", str(out), "--quiet", "--executor", "local",
+           "--workers", "2"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        if len(list((out / "cases").glob("[!.]*.json"))) >= 1:
+            break
+        time.sleep(0.05)
+    if proc.poll() is not None:
+        pytest.skip("the study finished before it could be interrupted")
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    proc.wait(timeout=60)
+    took = time.monotonic() - t0
+    assert proc.returncode == 130, proc.stderr.read()
+    assert took < 2.0, took  # the running cases' remaining seconds are not waited for
+    assert len(list((out / "cases").glob("[!.]*.json"))) >= 1
+    assert verify_report(out) != []  # interrupted: never a finished report

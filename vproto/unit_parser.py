@@ -151,6 +151,14 @@ def _parse_units(tokens: list[str]):
     return val
 
 
+def _float(x: Fraction) -> float:
+    """``x`` as the nearest double, ±inf beyond the largest (the caller's range check then refuses it)."""
+    try:
+        return float(x)
+    except OverflowError:  # '1e400 kg': float(Fraction) and copysign(inf, Fraction) both overflow
+        return math.inf if x > 0 else -math.inf
+
+
 def parse(text: str):
     """``(SI magnitude, dimension exponents over DIMS, angle, cycles)`` of a number with units, or None
     (the radian dimensionless in the first two, as in pint; ``angle`` and ``cycles`` the powers of the
@@ -173,15 +181,12 @@ def parse(text: str):
     except (ValueError, ZeroDivisionError):
         return None
     if not tokens:
-        return float(magnitude), (0,) * len(DIMS), 0, 0
+        return _float(magnitude), (0,) * len(DIMS), 0, 0
     try:
         factor, dims, pi = _parse_units(tokens)
     except (ValueError, ZeroDivisionError, OverflowError):  # outside the grammar
         return None
-    try:
-        value = float(magnitude * factor)
-    except OverflowError:
-        value = math.copysign(math.inf, magnitude)
+    value = _float(magnitude * factor)
     if pi:
         value *= math.pi ** pi
     return value, dims[:len(DIMS)], dims[len(DIMS)], dims[len(DIMS) + 1]

@@ -56,7 +56,7 @@ def modal_analysis(
         rigid = np.arange(w2.size) < rigid_modes
     n_rigid = int(np.count_nonzero(rigid))
     flex = np.flatnonzero(~rigid)
-    omegas = np.sqrt(w2[flex])
+    omegas = np.sqrt(np.maximum(w2[flex], 0.0))  # a rounding-negative ω² is 0 (the conditioning check speaks)
 
     zeta = np.zeros(len(flex))
     wd = omegas.copy()

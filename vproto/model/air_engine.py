@@ -449,9 +449,13 @@ class _Loader:
             if key not in ("name", "description"):
                 raise self.err("[air_engine]", key, "one of the fields ['description', 'name']", key)
         name = head.get("name", "air_engine")
-        if not isinstance(name, str) or not name.strip():
-            raise self.err("[air_engine]", "name", "a non-empty string", name)
-        kw: dict[str, Any] = {"name": name, "description": str(head.get("description", "")), "source": self.file}
+        if not isinstance(name, str) or not name.strip() or not name.isprintable():
+            raise self.err("[air_engine]", "name", "a non-empty string of printable characters (no newlines, tabs "
+                           "or other control characters)", name)
+        description = head.get("description", "")
+        if not isinstance(description, str):
+            raise self.err("[air_engine]", "description", "a string", description)
+        kw: dict[str, Any] = {"name": name, "description": description, "source": self.file}
         defaults = AirEngine()
         for sec, (attr, cls) in _SECTIONS.items():
             if sec in doc:

@@ -94,12 +94,16 @@ class MotorSpec:
                                         Lls=c["stator_leakage_inductance"], Llr=c["rotor_leakage_inductance"],
                                         Lm=c["magnetizing_inductance"], poles=self.poles,
                                         frequency=self.frequency, voltage=self.voltage)
+        import warnings
+
         try:
-            return InductionMotorParams.from_nameplate(
-                self.rated_power, self.rated_speed * 30.0 / 3.141592653589793, self.poles, self.frequency,
-                self.voltage, self.breakdown_torque_ratio, self.locked_rotor_torque_ratio,
-                self.starting_current_ratio, efficiency=self.efficiency, power_factor=self.power_factor,
-                rotor=self.rotor)
+            with warnings.catch_warnings(), np.errstate(all="ignore"):  # a failed fit is said below, once
+                warnings.simplefilter("ignore", RuntimeWarning)
+                return InductionMotorParams.from_nameplate(
+                    self.rated_power, self.rated_speed * 30.0 / 3.141592653589793, self.poles, self.frequency,
+                    self.voltage, self.breakdown_torque_ratio, self.locked_rotor_torque_ratio,
+                    self.starting_current_ratio, efficiency=self.efficiency, power_factor=self.power_factor,
+                    rotor=self.rotor)
         except (ValueError, ArithmeticError, np.linalg.LinAlgError):
             given = (f"<{self.rated_power:.4g} W at {self.rated_speed * 30.0 / math.pi:.5g} rev/min, breakdown "
                      f"{self.breakdown_torque_ratio:g}, locked-rotor torque {self.locked_rotor_torque_ratio:g}, "

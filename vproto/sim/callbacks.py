@@ -204,6 +204,11 @@ def rigid_harmonics(callbacks: Sequence[Callable], machine, rpm: float):
     for fn in callbacks:
         try:
             _sample(fn, t, omega * u, names, index, tau)
+            if not np.all(np.isfinite(tau)):
+                bad = np.argwhere(~np.isfinite(tau))[0]
+                raise SimulationError(f"torque callback {_name(fn)} returned the non-finite torque "
+                                      f"{tau[bad[0], bad[1]]} at node {names[bad[1]]!r}, t = {t[bad[0]]:.6g} s on "
+                                      f"the rigid motion at {rpm:g} rev/min")
         except SimulationError:
             raise
         except KeyboardInterrupt:

@@ -167,6 +167,24 @@ def oscillation(time: np.ndarray, x: np.ndarray, t0: float, t1: float, detrend: 
     return float(np.sqrt(np.mean(y[sel] ** 2)))
 
 
+def growth_windows(machine: Machine) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The early and late windows [s] of :func:`roller_growth`, checked before any run: both inside the
+    analysed span of the run (its duration less the detrending at its end), the early one after the
+    clutch change and its settling."""
+    cr = _runs(machine)
+    _, end = clutch_change(machine)
+    stop = run_duration(machine) - 2 * DETREND
+    early = (end + cr.settle, end + cr.settle + cr.window)
+    late = (stop - cr.window, stop)
+    if not (DETREND <= early[0] and early[1] <= stop and late[0] >= DETREND):
+        raise ModelError(file=machine.source, element="[cvt_runs]", field="window",
+                         allowed=(f"windows inside the run: settle + window after the clutch change ends "
+                                  f"({end:.4g} s) up to {stop:.4g} s (the duration {run_duration(machine):.4g} s less "
+                                  f"{2 * DETREND:g} s of detrending); shorten window or settle, or lengthen duration"),
+                         given=f"{cr.window:g} s (early window {early[0]:.4g} to {early[1]:.4g} s)")
+    return early, late
+
+
 def roller_growth(machine: Machine, res: "SimResult") -> dict:
     """The roller's speed oscillation after the clutch change and at the end of the run, and their ratio."""
     cr = _runs(machine)
@@ -412,6 +430,7 @@ def cvt_study(machine: Machine, *, progress=None, paper_form: bool = True) -> "C
     from vproto.results.cvt import CvtResult
 
     cr = _runs(machine)
+    growth_windows(machine)  # a window outside the run is refused before the first run, not after it
     say = progress or (lambda k, n, msg: None)
     t_wall = _time.perf_counter()
     throttle = tuple((p.time, p.throttle) for p in cr.throttle_map)

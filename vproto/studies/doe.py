@@ -772,6 +772,17 @@ def _pool(n: int, ctx) -> cf.ProcessPoolExecutor:
                                   initargs=(os.getpid(),))
 
 
+def _terminate(procs: list) -> None:
+    """End a pool's worker processes at once (SIGTERM, then SIGKILL after a second)."""
+    for p in procs:
+        if p.is_alive():
+            p.terminate()
+    for p in procs:
+        p.join(1.0)
+        if p.is_alive():
+            p.kill()
+
+
 def _run_local(fn, pending, unique, workers, finish, lost) -> None:
     n = min(workers or _usable_cores(), len(pending))
     ctx = multiprocessing.get_context("spawn")
@@ -789,8 +800,11 @@ def _run_local(fn, pending, unique, workers, finish, lost) -> None:
             except Exception as exc:  # noqa: BLE001 - unpicklable argument or result
                 rec = lost(cid, exc)
             finish(cid, rec)
-    except BaseException:
+    except BaseException as exc:
+        procs = list((getattr(pool, "_processes", None) or {}).values())  # shutdown() forgets them
         pool.shutdown(wait=False, cancel_futures=True)
+        if isinstance(exc, KeyboardInterrupt):  # Ctrl-C: the running cases end too, now (the finished records
+            _terminate(procs)                    # stay); else the interpreter's exit waits for them
         raise
     pool.shutdown(wait=True)
     if not broken:
