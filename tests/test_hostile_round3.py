@@ -349,3 +349,18 @@ def test_ctrl_c_ends_a_local_study_at_once_keeping_its_records(tmp_path):
     assert took < 2.0, took  # the running cases' remaining seconds are not waited for
     assert len(list((out / "cases").glob("[!.]*.json"))) >= 1
     assert verify_report(out) != []  # interrupted: never a finished report
+
+
+def test_a_simulate_folder_has_a_manifest_of_its_model_tables_and_callbacks(tmp_path, capsys):
+    from vproto.io import file_sha256, verify_report
+
+    cb = tmp_path / "cb.py"
+    cb.write_text("def f(t, a, w):\n    return {}\n")
+    out = tmp_path / "out"
+    assert main(["simulate", "i4_crank", "--rpm", "3000", "--cycles", "2", "--quiet", "--out", str(out),
+                 "--callback", f"{cb}:f"]) == 0
+    capsys.readouterr()
+    assert verify_report(out) == []
+    data = json.loads((out / "manifest.json").read_text())
+    assert data["inputs"]["callbacks"] == {str(cb): file_sha256(cb)}
+    assert len(data["inputs"]["models"][0]["input_files"]) == 48 and "simulation.npz" in data["files"]

@@ -498,13 +498,18 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
                                               "cpu_time_s", "real_time_factor", "real_time_factor_cpu")}
     out["health"] = result.health()
     if folder is not None:
-        result.save(folder / "simulation.npz")
-        from vproto.io import json_text, write_text_atomic
+        from vproto.io import ReportManifest, file_sha256, json_text, model_inputs, write_text_atomic
         from vproto.output.figures import save_figure
 
+        sources = sorted({spec.rpartition(":")[0] for spec in args.callback or ()})
+        manifest = ReportManifest(folder, command="vproto simulate", inputs={
+            "models": [model_inputs(machine, _model_path(args.model))],
+            "callbacks": {src: file_sha256(src) for src in sources}}).start()
+        result.save(folder / "simulation.npz")
         save_figure(result.plot(), folder / "time_history.png")
         if orders is not None:
             write_text_atomic(folder / "orders.json", json_text(out, indent=2) + "\n")
+        manifest.finish()
     if nc is not None:
         result.to_netcdf(nc, orders=orders)
     if args.rerun:
