@@ -181,3 +181,17 @@ def test_hostile_numba_callbacks_end_in_one_line_or_a_result(tmp_path, capsys, b
         assert len(err) == 1 and err[0].startswith("vproto: error: "), err
     if phrase is not None:
         assert code == 2 and phrase in err[0], err
+
+
+def test_a_python_warning_is_one_line(tmp_path, capsys):
+    code, out, err = _cli(tmp_path, capsys, """
+        import warnings
+        def f(t, a, w):
+            if t > 1e-3:
+                warnings.warn("sensor drift\\nsecond line")
+            return {}
+        """)
+    assert code == 0, err
+    drift = [ln for ln in err if "sensor drift" in ln]
+    assert drift and drift[0] == "vproto: warning: sensor drift second line", err
+    assert not any("warnings.warn" in ln for ln in err), err

@@ -31,7 +31,7 @@ _MODEL_HELP = ("model file (.toml) or the name of a shipped example (i4_crank, i
 
 
 def _model_path(text: str) -> Path:
-    from vproto import _model_path as model_path
+    from vproto.assets import model_path
 
     return model_path(text)
 
@@ -756,11 +756,23 @@ def _negative_values(argv: Sequence[str]) -> list[str]:
     return out
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """A warning as ``vproto: warning: MESSAGE`` on one line of stderr (its category where it is not ours)."""
+    text = " ".join(str(message).split())
+    text = text[len("vproto: "):] if text.startswith("vproto: ") else text
+    kind = "" if category is UserWarning else f"{category.__name__}: "
+    print(f"vproto: warning: {kind}{text}", file=sys.stderr if file is None else file)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     single_threaded_blas()
     args = _parser().parse_args(_negative_values(sys.argv[1:] if argv is None else list(argv)))
+    import warnings
+
     try:
-        return int(args.func(args))
+        with warnings.catch_warnings():  # Python warnings as one line each, like vproto's own (no source lines)
+            warnings.showwarning = _show_warning
+            return int(args.func(args))
     except VprotoError as exc:
         print(f"vproto: error: {exc}", file=sys.stderr)
         return 2
