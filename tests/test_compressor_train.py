@@ -31,6 +31,7 @@ from numpy.testing import assert_allclose
 import vproto
 from vproto.model import compressor
 from vproto.model import slider_crank
+from vproto.studies import scenarios
 from vproto.assets import example_model
 from vproto.controllers.compressor import indicated_work as chamber_work
 from vproto.model.pressure import pressure_angle
@@ -274,7 +275,7 @@ def test_python_api_checks():
     ok = Machine(name="m", inertias=(a, b), shafts=(s,), cylinders=(cyl,), analysis=AnalysisSettings(strokes=2))
     assert ok.cylinders[0].pressure is not None
     with pytest.raises(ModelError, match="a machine with compressor cylinders"):
-        compressor.with_load(Machine(name="m", inertias=(a, b), shafts=(s,)), True)
+        scenarios.with_load(Machine(name="m", inertias=(a, b), shafts=(s,)), True)
 
 
 # ---------------------------------------------------------------- coupling damping
@@ -423,10 +424,10 @@ def test_example_loads_with_its_elements(example):
     assert 10.0 < f.frequencies_hz[0] < 11.0  # the coupling mode (10.45 Hz)
     # the indicated power of the chosen cylinders: 2.12 MW at 375 rev/min, zero unloaded
     assert_allclose(compressor.indicated_power(m, 375.0), 2.117e6, rtol=1e-3)
-    idle = compressor.with_load(m, False)
+    idle = scenarios.with_load(m, False)
     assert compressor.indicated_power(idle, 375.0) == 0.0
     assert all(c.compressor.unloaded for c in idle.cylinders)
-    back = compressor.with_load(idle, True)
+    back = scenarios.with_load(idle, True)
     assert_allclose(back.cylinders[2].pressure.tables[0].pressure, m.cylinders[2].pressure.tables[0].pressure,
                     rtol=0)
 

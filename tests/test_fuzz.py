@@ -530,7 +530,7 @@ def test_regressions(example, mutate):
 
 
 def test_an_air_engine_file_that_is_not_text_is_not_an_air_engine_file(tmp_path):
-    from vproto.model.air_engine import is_air_engine_file
+    from vproto.model.kind import is_air_engine_file
 
     (tmp_path / "deep.toml").write_text("air_engine" + ".a" * 50000 + " = 1\n")
     (tmp_path / "bin.toml").write_bytes(bytes(range(256)))

@@ -22,7 +22,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vproto.model.air_engine import air_engine_hint
+from vproto.model.kind import air_engine_hint
 from vproto.model.air_engine import load_air_engine
 from vproto.assets import example_model
 from vproto.cli import main

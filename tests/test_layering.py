@@ -26,7 +26,8 @@ PKG = ROOT / "vproto"
 HEAVY = ("mujoco", "numba", "matplotlib", "rerun")
 
 # (layer, its modules' prefix(es), the heavy engines it may import when imported alone)
-BASE = ("vproto.errors", "vproto.units", "vproto.unit_parser", "vproto.io", "vproto.assets", "vproto.progress")
+BASE = ("vproto.errors", "vproto.units", "vproto.unit_parser", "vproto.io", "vproto.assets", "vproto.progress",
+        "vproto.version")
 LAYERS = [
     ("base", BASE, ()),
     ("model", ("vproto.model",), ()),
@@ -53,6 +54,146 @@ def _modules(prefixes) -> list[str]:
 
 def _later(i: int) -> list[str]:
     return [p for _, prefixes, _ in LAYERS[i + 1:] for p in prefixes]
+
+
+# ---------------------------------------------------------------------------------------------- the static graph
+# Every import a module's source holds (top-level, function-local and TYPE_CHECKING ones alike), read with
+# ast: a cycle through a function-local import is a cycle, however lazily it is taken.  The order of the
+# layers, low to high: the physics cores, then LAYERS above, then the package's API, then the CLI.
+ORDER = [("cores", ("vproto.controllers",))] + [(name, prefixes) for name, prefixes, _ in LAYERS if name != "cli"] \
+    + [("api", ("vproto",)), ("cli", ("vproto.cli", "vproto.__main__"))]
+#: imports of a later layer still to cut (issue 24): the loader resolves a coupling's reference frequency and
+#: a tuned governor with the lumped twin; the resolve step belongs above the model layer
+KNOWN_LATER = {("vproto.model.assemble", "vproto.lumped.twin"), ("vproto.model.files", "vproto.lumped.governor")}
+
+
+def source_modules(root: Path = ROOT, package: str = "vproto") -> dict[str, Path]:
+    """Module name -> source file of ``package`` under ``root`` (the cores through their real folder)."""
+    out = {}
+    for path in sorted((root / package).rglob("*.py")):
+        if "controllers" in path.relative_to(root / package).parts:
+            continue
+        out[".".join(path.relative_to(root).with_suffix("").parts).removesuffix(".__init__")] = path
+    cores = root / "controllers"
+    for path in sorted(cores.glob("*.py")) if cores.is_dir() else ():
+        out[f"{package}.controllers" + ("" if path.stem == "__init__" else f".{path.stem}")] = path
+    return out
+
+
+def import_graph(mods: dict[str, Path], package: str = "vproto") -> dict[str, set[str]]:
+    """Module -> the package's modules it imports anywhere in its source (``from pkg import name`` is
+    ``pkg.name`` where that is a module)."""
+    graph = {}
+    for name, path in mods.items():
+        pkg = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        targets = set()
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                found = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    parts = pkg.split(".")[:len(pkg.split(".")) - node.level + 1]
+                    base = ".".join(parts + ([node.module] if node.module else []))
+                found = [f"{base}.{a.name}" if f"{base}.{a.name}" in mods else base for a in node.names]
+            else:
+                continue
+            for t in found:
+                while t and t not in mods:
+                    t = t.rpartition(".")[0]
+                if t and t != name and (t == package or t.startswith(package + ".")):
+                    targets.add(t)
+        graph[name] = targets
+    return graph
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan, iterative)."""
+    index, low, stack, on, out, counter = {}, {}, [], set(), [], [0]
+    for root in graph:
+        if root in index:
+            continue
+        work = [(root, iter(sorted(graph[root])))]
+        index[root] = low[root] = counter[0]
+        counter[0] += 1
+        stack.append(root)
+        on.add(root)
+        while work:
+            v, it = work[-1]
+            w = next(it, None)
+            if w is not None:
+                if w not in graph:
+                    continue
+                if w not in index:
+                    index[w] = low[w] = counter[0]
+                    counter[0] += 1
+                    stack.append(w)
+                    on.add(w)
+                    work.append((w, iter(sorted(graph[w]))))
+                elif w in on:
+                    low[v] = min(low[v], index[w])
+                continue
+            work.pop()
+            if work:
+                low[work[-1][0]] = min(low[work[-1][0]], low[v])
+            if low[v] == index[v]:
+                comp = []
+                while True:
+                    w = stack.pop()
+                    on.discard(w)
+                    comp.append(w)
+                    if w == v:
+                        break
+                if len(comp) > 1:
+                    out.append(sorted(comp))
+    return out
+
+
+def layer_of(module: str) -> int:
+    best = max(((i, len(p)) for i, (_, prefixes) in enumerate(ORDER) for p in prefixes
+                if module == p or module.startswith(p + ".")), key=lambda x: x[1])
+    return best[0]
+
+
+GRAPH = import_graph(source_modules())
+
+
+def test_no_import_cycle_between_modules():
+    graph = {m: {t for t in ts if (m, t) not in KNOWN_LATER} for m, ts in GRAPH.items()}
+    assert cycles(graph) == []
+
+
+def test_no_module_imports_a_later_layer():
+    later = sorted((m, t) for m, ts in GRAPH.items() for t in ts if layer_of(t) > layer_of(m))
+    assert [e for e in later if e not in KNOWN_LATER] == [], "an import of a later layer (ORDER)"
+    assert set(later) == KNOWN_LATER, "a known import was cut: take it out of KNOWN_LATER"
+
+
+def test_the_static_test_sees_a_function_local_cycle(tmp_path):
+    """A test of the test: a planted cycle through a function-local and a TYPE_CHECKING import is found."""
+    pkg = tmp_path / "plant"
+    (pkg / "sub").mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "sub" / "__init__.py").write_text("")
+    (pkg / "a.py").write_text("from plant.sub import b\n")
+    (pkg / "sub" / "b.py").write_text("def f():\n    from ..c import g\n    return g\n")
+    (pkg / "c.py").write_text("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    import plant.a\ndef g():\n    pass\n")
+    (pkg / "d.py").write_text("import plant.a\n")
+    mods = {".".join(p.relative_to(tmp_path).with_suffix("").parts).removesuffix(".__init__"): p
+            for p in sorted(pkg.rglob("*.py"))}
+    graph = import_graph(mods, "plant")
+    assert graph["plant.sub.b"] == {"plant.c"} and graph["plant.c"] == {"plant.a"}
+    assert cycles(graph) == [["plant.a", "plant.c", "plant.sub.b"]]
+    (pkg / "c.py").write_text("def g():\n    pass\n")
+    assert cycles(import_graph(mods, "plant")) == []
+
+
+def test_the_version_is_the_projects():
+    import tomllib
+
+    from vproto.version import __version__
+
+    assert tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"] == __version__
 
 
 def test_every_module_belongs_to_a_layer():

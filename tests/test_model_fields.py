@@ -11,9 +11,10 @@ import pytest
 
 from vproto.assets import example_model
 from vproto.errors import ModelError
-from vproto.model import air_engine, fields, files
+from vproto.model import air_engine, field_tables, fields, files
 from vproto.model.air_engine import AirEngine, loads_air_engine
-from vproto.model.fields import BEGIN, END, PLAIN, Spec, check_value, specs
+from vproto.model.field_tables import BEGIN, END
+from vproto.model.fields import PLAIN, Spec, check_value, specs
 from vproto.model.files import loads_machine
 from vproto.model.machine import Inertia, Shaft
 from vproto.units import DIMENSIONS
@@ -25,12 +26,12 @@ _AIR = {table: type(getattr(AirEngine(), attr)) for attr, table in air_engine.TA
 
 def test_the_readme_tables_are_the_generated_ones():
     text = README.read_text()
-    for name, body in fields.readme_blocks().items():
+    for name, body in field_tables.readme_blocks().items():
         head = BEGIN.format(name)
         assert head in text, f"README lacks the block {head}"
         a = text.index(head) + len(head)
         written = text[a:text.index(END, a)].strip("\n")
-        assert written == body, f"README block '{name}' is stale: run `python -m vproto.model.fields README.md`"
+        assert written == body, f"README block '{name}' is stale: run `python -m vproto.model.field_tables README.md`"
 
 
 def _all_tables():

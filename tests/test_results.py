@@ -240,7 +240,7 @@ def test_results_layer_imports_no_producer():
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr
     mods = json.loads(run.stdout.strip().splitlines()[-1])
-    allowed = {"vproto", "vproto.errors", "vproto.units", "vproto.io"}
+    allowed = {"vproto", "vproto.errors", "vproto.units", "vproto.io", "vproto.assets", "vproto.version"}  # the base layer
     assert [m for m in mods if m not in allowed and not m.startswith("vproto.results")] == []
 
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 from pathlib import Path as _Path
 from typing import TYPE_CHECKING
 
+from vproto.assets import model_path
 from vproto.errors import BuildError, ModelError, SimulationError, UsageError, VprotoError
 
 if TYPE_CHECKING:  # the names below are imported on first use (PEP 562), so that importing one
@@ -52,7 +53,7 @@ _LAZY = {
     "SimConfig": "vproto.sim.runtime",
 }
 
-__version__ = "0.1.0"
+from vproto.version import __version__  # noqa: E402 - re-exported
 
 __all__ = [
     "AnalysisSettings", "Bearing", "BuildError", "Cylinder", "Damper", "Excitation", "Gear", "Inertia",
@@ -66,28 +67,9 @@ def load(model: str | _Path):
     """A model file or the name of a shipped example (``"i4_crank"``), of any machine kind: a
     :class:`Machine` (crank trains, motor-driven compressors) or an
     :class:`~vproto.model.air_engine.AirEngine`.  Imports none of MuJoCo, numba, matplotlib, rerun."""
-    from vproto.model.kind import load_model
+    from vproto.model.load import load_model
 
-    return load_model(_model_path(str(model)))
-
-
-def _model_path(text: str) -> _Path:
-    """``text`` as a path, or the shipped example of that name; a ModelError lists the examples."""
-    import difflib
-
-    p = _Path(text)
-    if p.exists() or p.suffix == ".toml" or "/" in text:
-        return p
-    from vproto.assets import example_model, examples_dir
-
-    try:
-        return example_model(text)
-    except FileNotFoundError:
-        names = sorted(x.stem for x in examples_dir().glob("*.toml"))
-        close = difflib.get_close_matches(text, names, n=1)
-        raise ModelError(file=None, element="command line", field="MODEL",
-                         allowed=("a model file or a shipped example: " + ", ".join(names)
-                                  + (f" (did you mean '{close[0]}'?)" if close else "")), given=text) from None
+    return load_model(model_path(str(model)))
 
 
 def modes(machine: Machine, *, engine: str = "lumped", crank_angle: float | None = None,
@@ -135,7 +117,7 @@ def run(models=None, out: str | _Path = "report", *, progress: bool = True) -> _
     studies) as ``vproto run air_engine`` does."""
     from vproto.model.kind import is_air_engine_file
 
-    paths = [_model_path(str(m)) for m in ([models] if isinstance(models, (str, _Path)) else models or [])]
+    paths = [model_path(str(m)) for m in ([models] if isinstance(models, (str, _Path)) else models or [])]
     if any(is_air_engine_file(p) for p in paths):
         if len(paths) != 1:
             raise ModelError(file=None, element="vproto.run", field="models",

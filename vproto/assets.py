@@ -7,9 +7,9 @@ the repository root.
 from __future__ import annotations
 
 from pathlib import Path
-from vproto.errors import MissingFileError
+from vproto.errors import MissingFileError, ModelError
 
-__all__ = ["asset_root", "examples_dir", "mjcf_dir", "meshes_dir", "example_model", "DEFAULT_MODELS"]
+__all__ = ["asset_root", "examples_dir", "mjcf_dir", "meshes_dir", "example_model", "model_path", "DEFAULT_MODELS"]
 
 _PKG = Path(__file__).resolve().parent
 
@@ -43,3 +43,20 @@ def example_model(name: str) -> Path:
         available = sorted(x.name for x in examples_dir().glob("*.toml"))
         raise MissingFileError(f"no shipped example {fname!r}; available: {available}")
     return p
+
+
+def model_path(text: str) -> Path:
+    """``text`` as a path, or the shipped example of that name; a ModelError lists the examples."""
+    import difflib
+
+    p = Path(text)
+    if p.exists() or p.suffix == ".toml" or "/" in text:
+        return p
+    try:
+        return example_model(text)
+    except FileNotFoundError:
+        names = sorted(x.stem for x in examples_dir().glob("*.toml"))
+        close = difflib.get_close_matches(text, names, n=1)
+        raise ModelError(file=None, element="command line", field="MODEL",
+                         allowed=("a model file or a shipped example: " + ", ".join(names)
+                                  + (f" (did you mean '{close[0]}'?)" if close else "")), given=text) from None

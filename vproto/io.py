@@ -225,7 +225,7 @@ class ReportManifest:
         self._head: dict[str, Any] = {}
 
     def start(self) -> ReportManifest:
-        from vproto import __version__
+        from vproto.version import __version__
 
         self._before = _tree(self.folder)
         self._head = {"complete": False, "command": self.command, "vproto_version": __version__,

@@ -45,7 +45,6 @@ from vproto.controllers.air_engine import CamTiming
 from vproto.errors import ModelError, ModelFileError
 from vproto.model import fields as _fields
 from vproto.model.fields import Spec, check, spec
-from vproto.model.kind import air_engine_hint, is_air_engine_file  # noqa: F401  (their home before)
 
 __all__ = [
     "AirEngine", "Geometry", "Gas", "Reservoir", "Valve", "LoadLaw", "Friction", "Start", "Settings", "Studies",
@@ -416,14 +415,14 @@ def field_tables() -> str:
 
 
 def load_air_engine(path: str | Path) -> AirEngine:
-    from vproto.model.files import read_text_file  # UTF-8 (or a ModelError: missing, a folder, binary, too large)
+    from vproto.model.text_file import read_text_file  # UTF-8 (or a ModelError: missing, a folder, binary, too large)
 
     path = Path(path)
     return loads_air_engine(read_text_file(path, "model file", "a readable TOML file"), file=str(path))
 
 
 def loads_air_engine(text: str, *, file: str | None = None) -> AirEngine:
-    from vproto.model.files import parse_toml  # syntax, nesting and size errors as ModelError
+    from vproto.model.text_file import parse_toml  # syntax, nesting and size errors as ModelError
 
     return _Loader(file).engine(parse_toml(text, file))
 

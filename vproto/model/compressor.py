@@ -41,21 +41,23 @@ strokes = 2`` (360 deg cycle, integer orders).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
 from vproto.model import slider_crank
 from vproto.controllers.compressor import chamber_pressure, indicated_work as _chamber_work
-from vproto.errors import ArgumentTypeError, ModelError, UsageError
-from vproto.model.machine import CompressorLoad, Cylinder, Machine
+from vproto.errors import ModelError, UsageError
 from vproto.model.pressure import PressureTable, PressureTables
 from vproto.units import rpm_to_rad_s
 
 __all__ = [
-    "TABLE_STEP_DEG", "Chambers", "chambers", "equivalent_pressure", "compressor_tables", "with_load",
+    "TABLE_STEP_DEG", "Chambers", "chambers", "equivalent_pressure", "compressor_tables",
     "indicated_work", "indicated_power", "is_compressor",
 ]
+
+# "Cylinder", "CompressorLoad" and "Machine" in the annotations are vproto.model.machine's, named, not imported:
+# machine imports this module to build a compressor cylinder's table
 
 TABLE_STEP_DEG = 1.0  # angular resolution of the in-memory table [deg]
 
@@ -88,17 +90,17 @@ class Chambers:
         return self.clearance * vs, (1.0 + self.clearance) * vs
 
 
-def is_compressor(cyl: Cylinder) -> bool:
+def is_compressor(cyl: "Cylinder") -> bool:
     return cyl.compressor is not None
 
 
-def _load(cyl: Cylinder) -> CompressorLoad:
+def _load(cyl: "Cylinder") -> "CompressorLoad":
     if cyl.compressor is None:
         raise UsageError(f"cylinder {cyl.name!r} is not a compressor cylinder (no load = 'compressor')")
     return cyl.compressor
 
 
-def chambers(cyl: Cylinder) -> Chambers:
+def chambers(cyl: "Cylinder") -> Chambers:
     """Chamber areas, stroke and dead-centre positions of a compressor cylinder."""
     c = _load(cyl)
     r, l, e = cyl.throw, cyl.rod_length, cyl.eccentricity
@@ -110,7 +112,7 @@ def chambers(cyl: Cylinder) -> Chambers:
                     clearance=c.clearance)
 
 
-def chamber_pressures(cyl: Cylinder, psi) -> tuple[np.ndarray, np.ndarray]:
+def chamber_pressures(cyl: "Cylinder", psi) -> tuple[np.ndarray, np.ndarray]:
     """Head-end and crank-end pressures [Pa] at table angles ψ [rad] (crank turning forward)."""
     c = _load(cyl)
     g = chambers(cyl)
@@ -131,14 +133,14 @@ def chamber_pressures(cyl: Cylinder, psi) -> tuple[np.ndarray, np.ndarray]:
     return ph, pc
 
 
-def equivalent_pressure(cyl: Cylinder, psi) -> np.ndarray:
+def equivalent_pressure(cyl: "Cylinder", psi) -> np.ndarray:
     """``p_eq = (p_head·A − p_crank·A_c) / A`` [Pa] at table angles ψ [rad]."""
     g = chambers(cyl)
     ph, pc = chamber_pressures(cyl, psi)
     return (ph * g.head_area - pc * g.crank_area) / g.head_area
 
 
-def compressor_tables(cyl: Cylinder) -> PressureTables:
+def compressor_tables(cyl: "Cylinder") -> PressureTables:
     """The cylinder's in-memory pressure table: ``p_eq`` every 1 deg over 0..719 deg (360 deg cycle, twice)."""
     c = _load(cyl)
     n = int(round(360.0 / TABLE_STEP_DEG))
@@ -151,7 +153,7 @@ def compressor_tables(cyl: Cylinder) -> PressureTables:
     return PressureTables(prefix=prefix, tables=(table,))
 
 
-def indicated_work(cyl: Cylinder) -> float:
+def indicated_work(cyl: "Cylinder") -> float:
     """Ideal indicated work per revolution [J] (closed form, head + crank end; 0 when unloaded)."""
     c = _load(cyl)
     if c.unloaded:
@@ -164,41 +166,7 @@ def indicated_work(cyl: Cylinder) -> float:
     return float(w)
 
 
-def indicated_power(machine: Machine, rpm: float) -> float:
+def indicated_power(machine: "Machine", rpm: float) -> float:
     """Ideal indicated power [W] of all compressor cylinders at ``rpm`` [rev/min]."""
     return sum(indicated_work(c) for c in machine.cylinders if c.compressor is not None) * rpm_to_rad_s(rpm) / (
         2.0 * math.pi)
-
-
-def with_load(machine: Machine, loaded: bool) -> Machine:
-    """The same machine with every compressor cylinder loaded (``True``) or unloaded (``False``).
-
-    The cylinders' pressure tables are rebuilt from their compressor settings.
-    """
-    if not isinstance(loaded, bool):
-        raise ArgumentTypeError(f"loaded: expected True or False, got {loaded!r}")
-    if not any(c.compressor is not None for c in machine.cylinders):
-        raise ModelError(file=machine.source, element="machine", field="cylinder",
-                         allowed="a machine with compressor cylinders (load = 'compressor')",
-                         given=machine.name)
-    cyls = tuple(replace(c, compressor=replace(c.compressor, unloaded=not loaded), pressure=None)
-                 if c.compressor is not None else c for c in machine.cylinders)
-    return replace(machine, cylinders=cyls)
-
-
-def with_coupling_stiffness(machine: Machine, stiffness: float) -> Machine:
-    """The same machine with every coupling's stiffness set to ``stiffness`` [N m/rad] (e.g. a stiff
-    coupling instead of the highly flexible one); the equivalent damping ``ψ k / (2π ω_ref)`` is
-    recomputed at the new train's first natural frequency."""
-    from vproto.lumped.twin import LumpedTwin
-
-    names = {c.name for c in machine.couplings}
-    if not names:
-        raise ModelError(file=machine.source, element="machine", field="coupling",
-                         allowed="a machine with a [[coupling]]", given=machine.name)
-    stiff = tuple(replace(s, stiffness=stiffness) if s.name in names else s for s in machine.shafts)
-    f1 = float(LumpedTwin.from_machine(replace(machine, shafts=stiff, couplings=())).natural_frequencies_hz[0])
-    records = tuple(replace(c, stiffness=stiffness, reference_frequency=f1) for c in machine.couplings)
-    by_name = {c.name: c for c in records}
-    shafts = tuple(replace(s, damping=by_name[s.name].damping) if s.name in names else s for s in stiff)
-    return replace(machine, shafts=shafts, couplings=records)

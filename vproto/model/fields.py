@@ -10,7 +10,7 @@ documentation — as the dataclass field's metadata.  Everything else comes from
   record built in Python is checked like one read from a file);
 - the errors: one :class:`~vproto.errors.ModelError` naming the file, element, field, the allowed
   range (:meth:`Spec.allowed`) and the value as given;
-- the README: :func:`markdown_table` (``python -m vproto.model.fields README.md`` rewrites the tables
+- the README: :func:`markdown_table` (``python -m vproto.model.field_tables README.md`` rewrites the tables
   there; a test keeps them equal).
 
 Relations between fields (a rod longer than the throw, a lash below the lift) stay in each class's
@@ -28,7 +28,7 @@ from functools import cache
 from typing import Any, Callable, Mapping
 
 from vproto.errors import ModelError, UnitError
-from vproto.units import DIMENSIONS, RAD2DEG, limit_text, to_si, within_limit
+from vproto.units import DIMENSIONS, RAD2DEG, SMALLEST, limit_text, to_si, within_limit
 
 __all__ = ["Spec", "spec", "specs", "keys", "check", "check_value", "read", "made", "markdown_table", "PLAIN"]
 
@@ -303,6 +303,10 @@ def markdown_table(cls: type | None, extra: Mapping[str, Spec] | None = None, de
         rng = s.bounds(name, units=False) if s.kind not in PLAIN or s.choices or s.kind == "int" else ""
         if not rng and s.positive:
             rng = "> 0"
+        kind = s.of if s.kind == "list" else s.kind
+        if kind in SMALLEST and s.lo < SMALLEST[kind]:  # the double-precision floor (vproto.units.SMALLEST)
+            low = SMALLEST[kind]
+            rng = f">= {low:g}" if rng == "> 0" else (rng + ", " if rng else "") + f"|x| >= {low:g} unless 0"
         if isinstance(defaults, Mapping):
             default = defaults.get(name, shown(s))
         else:
@@ -310,32 +314,3 @@ def markdown_table(cls: type | None, extra: Mapping[str, Spec] | None = None, de
         rows.append(f"| `{name}` | {unit} | {default} | {rng.replace('|', chr(92) + '|')} | "
                     f"{(s.what if s.what and not s.doc else s.doc).replace('|', chr(92) + '|')} |")
     return "\n".join(rows)
-
-
-BEGIN, END = "<!-- fields: {} (generated: python -m vproto.model.fields README.md) -->", "<!-- end fields -->"
-
-
-def readme_blocks() -> dict[str, str]:
-    """The generated blocks of the README: model-file tables of the crank trains and of the air engine."""
-    from vproto.model import air_engine, files
-
-    return {"crank": files.field_tables(), "air_engine": air_engine.field_tables()}
-
-
-def update_readme(path: str) -> None:
-    """Rewrite the generated blocks of the README at ``path``."""
-    from pathlib import Path
-
-    text = Path(path).read_text()
-    for name, body in readme_blocks().items():
-        head = BEGIN.format(name)
-        a = text.index(head) + len(head)
-        b = text.index(END, a)
-        text = text[:a] + "\n" + body + "\n" + text[b:]
-    Path(path).write_text(text)
-
-
-if __name__ == "__main__":  # pragma: no cover
-    import sys
-
-    update_readme(sys.argv[1] if len(sys.argv) > 1 else "README.md")

@@ -8,8 +8,6 @@ field, what is allowed and what was given.  See the README for the format.
 
 from __future__ import annotations
 
-import re
-import tomllib
 from dataclasses import replace
 from pathlib import Path
 from typing import Any, Callable
@@ -26,6 +24,7 @@ from vproto.model.cvt_runs import CvtRuns
 from vproto.model.gear_set import GearSet
 from vproto.model.motor import CIRCUIT_FIELDS, MotorSpec
 from vproto.model.pressure import load_pressure_tables
+from vproto.model.text_file import MAX_FILE_BYTES, parse_toml, read_text_file  # noqa: F401 - part of this API
 from vproto.model.scenario import Scenario
 
 __all__ = ["load_machine", "loads_machine", "SCHEMA", "COMPRESSOR_FIELDS", "TABLES", "field_tables"]
@@ -97,45 +96,6 @@ def load_machine(path: str | Path) -> Machine:
                          file=str(path))
 
 
-MAX_FILE_BYTES = 16 * 2**20  # a model file or pressure table larger than this is not one
-
-
-def read_text_file(path: Path, element: str, allowed: str) -> str:
-    """The UTF-8 text of a user's file, or a ModelError naming it (missing, a folder, binary, too large)."""
-    import stat
-
-    try:
-        st = path.stat()  # a link is followed: its target must be a regular file
-        if stat.S_ISDIR(st.st_mode):
-            raise IsADirectoryError(21, "is a folder")
-        if not stat.S_ISREG(st.st_mode):  # /dev/zero, a FIFO, a socket: never read (endless or blocking)
-            from vproto.io import special_file
-
-            what = special_file(path.resolve()) or "not a regular file"
-            raise ModelError(file=str(path), element=element, field=None, allowed=f"{allowed} (a regular file)",
-                             given=f"<{what}>")
-        too_large = ModelError(file=str(path), element=element, field=None,
-                               allowed=f"{allowed} of at most {MAX_FILE_BYTES // 2**20} MiB",
-                               given=f"<{st.st_size} bytes>")
-        if st.st_size > MAX_FILE_BYTES:
-            raise too_large
-        with open(path, "rb") as f:  # at most the limit, whatever the size said (a file still growing)
-            data = f.read(MAX_FILE_BYTES + 1)
-        if len(data) > MAX_FILE_BYTES:
-            raise too_large
-    except OSError as exc:
-        raise ModelError(file=str(path), element=element, field=None, allowed=allowed,
-                         given=f"<{exc.strerror or exc}>") from None
-    try:
-        return data.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        utf16 = data[:2] in (b"\xff\xfe", b"\xfe\xff")
-        raise ModelError(file=str(path), element=element, field=None,
-                         allowed="UTF-8 text" + (" (this file is UTF-16: save it as UTF-8)" if utf16 else ""),
-                         given=f"<byte {data[exc.start]:#04x} at offset {exc.start}"
-                               + (">" if utf16 else ", not UTF-8: a binary file?>")) from None
-
-
 def loads_machine(text: str, *, base_dir: str | Path = ".", file: str | None = None) -> Machine:
     """Parse model-file text; ``base_dir`` is where pressure tables are looked up."""
     return machine_from_doc(parse_toml(text, file), base_dir=base_dir, file=file)
@@ -144,30 +104,6 @@ def loads_machine(text: str, *, base_dir: str | Path = ".", file: str | None = N
 def machine_from_doc(doc: dict, *, base_dir: str | Path = ".", file: str | None = None) -> Machine:
     """The :class:`Machine` of a parsed model file (:func:`parse_toml`)."""
     return _Loader(file, Path(base_dir)).machine(doc)
-
-
-MAX_KEY_PARTS = 64  # parts of one dotted key (tomllib takes quadratic time in them: 50000 parts, minutes)
-_DOTTED = re.compile(r"""(?:\.[ \t]*(?:[A-Za-z0-9_-]+|"[^"\n]*"|'[^'\n]*')[ \t]*)+""")
-
-
-def parse_toml(text: str, file: str | None) -> dict:
-    """``tomllib.loads`` with every failure a ModelError naming the file (syntax, nesting, sizes)."""
-    for m in _DOTTED.finditer(text):
-        if m.group().count(".") >= MAX_KEY_PARTS:
-            raise ModelError(file=file, element="model file", field=None,
-                             allowed=f"valid TOML with dotted keys of at most {MAX_KEY_PARTS} parts",
-                             given=f"<a dotted key of {m.group().count('.') + 1} or more parts>")
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ModelError(file=file, element="model file", field=None, allowed="valid TOML",
-                         given=f"<{exc}>") from None
-    except RecursionError:
-        raise ModelError(file=file, element="model file", field=None, allowed="TOML nested to a sane depth",
-                         given="<arrays or tables nested too deeply to read>") from None
-    except ValueError as exc:  # an integer of more than 4300 digits
-        raise ModelError(file=file, element="model file", field=None, allowed="valid TOML with numbers a "
-                         "double can hold", given=f"<{str(exc).split(':')[0]}>") from None
 
 
 class _Loader:

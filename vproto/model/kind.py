@@ -1,8 +1,9 @@
 """Which kind of machine a model file describes, told without loading the kind's modules.
 
 A file with an ``[air_engine]`` table is an air engine (:mod:`vproto.model.air_engine`); any other is
-a crank train, compressor or driveline (:mod:`vproto.model.files`).  :func:`load_model` reads and
-parses a file once and hands the parsed table to the loader of its kind.
+a crank train, compressor or driveline (:mod:`vproto.model.files`).  A leaf of the model layer (the
+loaders import it); :func:`vproto.model.load.load_model` reads and parses a file once and hands the
+parsed table to the loader of its kind.
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ from pathlib import Path
 
 from vproto.errors import ModelError
 
-__all__ = ["is_air_engine", "is_air_engine_file", "air_engine_hint", "load_model"]
+__all__ = ["is_air_engine", "is_air_engine_file", "air_engine_hint"]
 
 
 def is_air_engine(doc: dict) -> bool:
@@ -20,7 +21,7 @@ def is_air_engine(doc: dict) -> bool:
 
 
 def is_air_engine_file(path: str | Path) -> bool:
-    from vproto.model.files import parse_toml, read_text_file
+    from vproto.model.text_file import parse_toml, read_text_file
 
     try:
         return is_air_engine(parse_toml(read_text_file(Path(path), "model file", "a readable TOML file"), str(path)))
@@ -48,17 +49,3 @@ def air_engine_hint(path, file: str | None = None) -> str | None:
         return None
     return (f"{name} is an air-engine model file: `vproto run {name}` and `vproto doe {name}` analyse it; "
             "sweep takes crank-train and compressor models (modes, simulate and export-mjcf take both)")
-
-
-def load_model(path: str | Path):
-    """The machine of a model file of any kind, the file read and parsed once."""
-    from vproto.model.files import machine_from_doc, parse_toml, read_text_file
-
-    path = Path(path)
-    text = read_text_file(path, "model file", "a readable TOML file")
-    doc = parse_toml(text, str(path))
-    if is_air_engine(doc):
-        from vproto.model.air_engine import loads_air_engine
-
-        return loads_air_engine(text, file=str(path))
-    return machine_from_doc(doc, base_dir=path.parent, file=str(path))

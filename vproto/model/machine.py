@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Optional
 
 from vproto.errors import ModelError, UnknownNameError, UsageError
 from vproto.model.fields import check, spec, specs
-from vproto.model.shaft_geometry import MASS_MODELS, MATERIALS, MAX_ELEMENTS, DistributedShaft, ShaftSection
+from vproto.model.shaft_geometry import MASS_MODELS, MATERIALS, MAX_ELEMENTS, DistributedShaft, ShaftSection, expand
 from vproto.units import limit_text, within_limit
 from vproto.model.rigid_motion import RATIO_TOLERANCE, links, propagate
 from vproto.model.driveline import GROUND, Clutch, EngineMap, Planetary, Variator, Vehicle
@@ -755,9 +755,8 @@ class Machine:
     def __post_init__(self) -> None:
         try:
             if any(s.carries_mass for s in self.shafts if type(s) is Shaft):
-                from vproto.model.shaft_geometry import expand
-
-                inertias, shafts, records = expand(self.inertias, self.shafts, source=self.source)
+                inertias, shafts, records = expand(self.inertias, self.shafts, inertia_type=Inertia, shaft_type=Shaft,
+                                                   source=self.source)
                 object.__setattr__(self, "inertias", inertias)
                 object.__setattr__(self, "shafts", shafts)
                 object.__setattr__(self, "distributed_shafts", tuple(self.distributed_shafts) + records)

@@ -15,15 +15,12 @@ import re
 from dataclasses import dataclass, replace
 from functools import cached_property
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from vproto.errors import ModelError
 
-if TYPE_CHECKING:
-    from vproto.model.machine import Cylinder
-
+# "Cylinder" in the annotations is vproto.model.machine.Cylinder, named, not imported: machine imports this module
 __all__ = ["PressureTable", "PressureTables", "load_pressure_tables", "write_pressure_table",
            "pressure_angle", "piston_gas_force", "resample_tables"]
 
@@ -86,7 +83,7 @@ def _table_error(path: Path, line: int | None, allowed: str, given: object) -> M
 
 def read_pressure_table(path: Path, rpm: float) -> PressureTable:
     """Read and check one table file."""
-    from vproto.model.files import read_text_file
+    from vproto.model.text_file import read_text_file
 
     text = read_text_file(path, "pressure table", "a readable two-column text file")
     points = sum(1 for raw in text.splitlines() if raw.split("#", 1)[0].strip())

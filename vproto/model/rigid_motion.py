@@ -16,14 +16,12 @@ analysis).  A loop of shafts and gears whose ratios multiply to anything but
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Iterable
+from typing import Iterable
 
 import numpy as np
 from vproto.errors import UsageError
 
-if TYPE_CHECKING:  # pragma: no cover
-    from vproto.model.machine import Machine
-
+# "Machine" in the annotations is vproto.model.machine.Machine, named, not imported: machine imports this module
 __all__ = ["rigid_motion", "check_turns", "rigid_body_mode_count", "propagate", "links", "driveline_links", "held_nodes",
            "free_planetaries", "RATIO_TOLERANCE"]
 

@@ -35,14 +35,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Sequence
+from typing import Sequence
 
 from vproto.errors import ModelError
 from vproto.model.fields import check, spec
 
-if TYPE_CHECKING:  # pragma: no cover
-    from vproto.model.machine import Inertia, Shaft
-
+# "Inertia" and "Shaft" in the annotations are vproto.model.machine's records, named, not imported: machine
+# imports this module and hands :func:`expand` its record types
 __all__ = ["Material", "MATERIALS", "ShaftSection", "DistributedShaft", "polar_moment", "MAX_ELEMENTS",
            "MASS_MODELS", "expand", "discretise"]
 
@@ -157,16 +156,15 @@ def discretise(shaft: "Shaft") -> list[tuple[float, float]]:
     return [(s.length / c, s.polar_moment) for s, c in zip(secs, counts) for _ in range(c)]
 
 
-def expand(inertias: Sequence["Inertia"], shafts: Sequence["Shaft"], *, source: str | None = None
-           ) -> tuple[tuple["Inertia", ...], tuple["Shaft", ...], tuple[DistributedShaft, ...]]:
+def expand(inertias: Sequence["Inertia"], shafts: Sequence["Shaft"], *, inertia_type: type, shaft_type: type,
+           source: str | None = None) -> tuple[tuple["Inertia", ...], tuple["Shaft", ...], tuple[DistributedShaft, ...]]:
     """Inertias, shafts and records with every mass-carrying shaft cut into its elements.
 
     Inner stations are inserted right after the shaft's first node (so a train written in order stays in
     order); the end nodes (which must be ``[[inertia]]`` nodes) gain half an element's inertia each."""
     from dataclasses import replace
 
-    from vproto.model.machine import Inertia, Shaft
-
+    Inertia, Shaft = inertia_type, shaft_type  # the machine's record types (shafts of that exact type carry mass)
     out_inertias = list(inertias)
     position = {i.name: k for k, i in enumerate(out_inertias)}
     used = set(position)

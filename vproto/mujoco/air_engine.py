@@ -42,10 +42,10 @@ from pathlib import Path
 import numpy as np
 
 from vproto.model.air_engine import ROCKER_SPRING_STIFFNESS, ROD_GYRATION, SPRING_DAMPING_RATIO, AirEngine, Valve
+from vproto.results.air_engine import GAS_STATES  # the layout of the activations: the results' contract
 
 __all__ = ["AirEngineBuild", "build_spec", "export_mjcf", "GAS_STATES", "VALVES", "initial_qpos", "cam_mesh"]
 
-GAS_STATES = ("mass", "temperature", "intake_mass", "exhaust_mass", "work", "temperature_angle")
 VALVES = ("intake", "exhaust")
 VALVE_Y = {"intake": -0.012, "exhaust": 0.012}
 VALVE_X = 0.010  # valve axes beside the cylinder axis

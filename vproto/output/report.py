@@ -276,6 +276,6 @@ def time_domain_report(machine: Machine, modes, folder: Path, *, say=lambda msg:
 
 
 def _version() -> str:
-    from vproto import __version__
+    from vproto.version import __version__
 
     return __version__

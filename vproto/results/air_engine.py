@@ -27,6 +27,16 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = ["AirEngineResult", "CycleIndicators"]
 
 
+#: the columns of a run's gas activations (MuJoCo ``act``, :mod:`vproto.mujoco.air_engine`) and of its
+#: probes (the kernel's outputs, :mod:`vproto.sim.air_engine_kernel`): the data contract between the
+#: producers and this result, kept here, below both
+GAS_STATES = ("mass", "temperature", "intake_mass", "exhaust_mass", "work", "temperature_angle")
+PROBES = ("pressure", "volume", "dvdt", "flow_in", "flow_out", "area_in", "area_out", "gas_force",
+          "cam_force_in", "cam_force_ex", "push_force_in", "push_force_ex", "valve_force_in", "valve_force_ex",
+          "seat_force_in", "seat_force_ex", "cam_torque", "load_torque", "friction_torque", "start_torque",
+          "lift_in", "lift_ex", "cam_lift_in", "cam_lift_ex")
+
+
 @dataclass(frozen=True)
 class CycleIndicators:
     """One TDC-to-TDC cycle."""
@@ -85,10 +95,7 @@ class AirEngineResult(Result):
     gas_states: tuple[str, ...] = ()  # names of the activations' columns (default: the build's GAS_STATES)
 
     def __post_init__(self) -> None:
-        if not self.probe_names or not self.gas_states:  # made by hand: the producer's layouts
-            from vproto.mujoco.air_engine import GAS_STATES
-            from vproto.sim.air_engine_kernel import PROBES
-
+        if not self.probe_names or not self.gas_states:  # made by hand: the producers' layouts
             object.__setattr__(self, "probe_names", tuple(self.probe_names or PROBES))
             object.__setattr__(self, "gas_states", tuple(self.gas_states or GAS_STATES))
         n = self.t.size

@@ -55,7 +55,7 @@ _SAFE_KEY = re.compile(r"[^A-Za-z0-9._-]")
 
 def versions() -> dict[str, str]:
     """The versions a result is stamped with: ``vproto_version`` and ``numpy_version``."""
-    from vproto import __version__
+    from vproto.version import __version__
 
     return {"vproto_version": str(__version__), "numpy_version": np.__version__}
 
@@ -135,7 +135,12 @@ class Result:
         """A :class:`matplotlib.figure.Figure` of the result, built by the plotting layer (``vproto.output``)."""
         if not self.PLOT:
             raise UsageError(f"{type(self).__name__} has no plot")
-        module, _, name = self.PLOT.partition(":")
+        return self._hand_off(self.PLOT, *args, **kwargs)
+
+    def _hand_off(self, target: str, *args: Any, **kwargs: Any) -> Any:
+        """Call ``"module:function"`` of the plotting layer with this result, importing it at call time: the
+        results layer sits below ``vproto.output``, which names it by a string, never by an import."""
+        module, _, name = target.partition(":")
         return getattr(importlib.import_module(module), name)(self, *args, **kwargs)
 
 

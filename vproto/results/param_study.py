@@ -145,6 +145,11 @@ class ParamStudyResult(Result):
         return df
 
     # ----- figures
+    def save_plots(self, folder: str | Path) -> list[Path]:
+        """``main_effects.png`` (and ``response_surface.png`` for two numeric factors) in ``folder``:
+        :func:`vproto.output.study_plots.write_study_plots`."""
+        return self._hand_off("vproto.output.study_plots:write_study_plots", folder)
+
     def plot(self, kind: str = "main_effects") -> "Figure":
         """``kind="main_effects"`` (one row of panels per objective, its factors on a shared y-scale) or
         ``"response_surface"`` (two numeric factors: contours of each objective):

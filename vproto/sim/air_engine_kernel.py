@@ -38,6 +38,7 @@ from functools import cache
 
 import numpy as np
 
+from vproto.results.air_engine import PROBES  # the layout of the probes: the results' contract
 from vproto.sim.elements import (
     air_engine_crank, air_engine_cylinder, air_engine_starter, air_engine_valve_train,
 )
@@ -46,10 +47,6 @@ __all__ = ["PROBES", "PROBE_DTYPE", "KINDS", "KernelData", "AirEngineState", "in
            "compile_kernel"]
 
 KINDS = (air_engine_valve_train, air_engine_cylinder, air_engine_crank, air_engine_starter)
-PROBES = ("pressure", "volume", "dvdt", "flow_in", "flow_out", "area_in", "area_out", "gas_force",
-          "cam_force_in", "cam_force_ex", "push_force_in", "push_force_ex", "valve_force_in", "valve_force_ex",
-          "seat_force_in", "seat_force_ex", "cam_torque", "load_torque", "friction_torque", "start_torque",
-          "lift_in", "lift_ex", "cam_lift_in", "cam_lift_ex")
 PROBE_DTYPE = np.dtype([(n, np.float64) for n in PROBES])
 NOUT = len(PROBES)
 NSTATE = 6  # gas activations

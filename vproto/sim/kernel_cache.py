@@ -56,7 +56,7 @@ def numba_version() -> str:
 
 
 def _version_key() -> str:
-    from vproto import __version__
+    from vproto.version import __version__
 
     return f"vproto{__version__}-numba{numba_version()}-py{sys.version_info[0]}{sys.version_info[1]}"
 

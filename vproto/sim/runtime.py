@@ -827,7 +827,7 @@ class _HoldLoop:
 def _versions() -> dict:
     import mujoco
 
-    from vproto import __version__
+    from vproto.version import __version__
     from vproto.sim.kernel_cache import numba_version
 
     return {"vproto": __version__, "mujoco": mujoco.__version__, "numpy": np.__version__,

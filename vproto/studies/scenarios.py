@@ -9,20 +9,55 @@ histories with their peaks against the allowables.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
-from vproto.errors import ModelError
+from vproto.errors import ArgumentTypeError, ModelError
 from vproto.model.machine import Machine
 from vproto.model.scenario import Scenario  # the description (re-exported)
 from vproto.results.scenario import ScenarioResult  # the result class lives in the results layer
 from vproto.units import RPM_PER_RAD_S
 
-__all__ = ["Scenario", "ScenarioResult", "run_scenario", "operating_point", "prepared_machine", "scenario_controllers"]
+__all__ = ["Scenario", "ScenarioResult", "run_scenario", "operating_point", "prepared_machine", "scenario_controllers",
+           "with_load", "with_coupling_stiffness"]
+
+
+def with_load(machine: Machine, loaded: bool) -> Machine:
+    """The same machine with every compressor cylinder loaded (``True``) or unloaded (``False``).
+
+    The cylinders' pressure tables are rebuilt from their compressor settings.
+    """
+    if not isinstance(loaded, bool):
+        raise ArgumentTypeError(f"loaded: expected True or False, got {loaded!r}")
+    if not any(c.compressor is not None for c in machine.cylinders):
+        raise ModelError(file=machine.source, element="machine", field="cylinder",
+                         allowed="a machine with compressor cylinders (load = 'compressor')",
+                         given=machine.name)
+    cyls = tuple(replace(c, compressor=replace(c.compressor, unloaded=not loaded), pressure=None)
+                 if c.compressor is not None else c for c in machine.cylinders)
+    return replace(machine, cylinders=cyls)
+
+
+def with_coupling_stiffness(machine: Machine, stiffness: float) -> Machine:
+    """The same machine with every coupling's stiffness set to ``stiffness`` [N m/rad] (e.g. a stiff
+    coupling instead of the highly flexible one); the equivalent damping ``ψ k / (2π ω_ref)`` is
+    recomputed at the new train's first natural frequency."""
+    from vproto.lumped.twin import LumpedTwin
+
+    names = {c.name for c in machine.couplings}
+    if not names:
+        raise ModelError(file=machine.source, element="machine", field="coupling",
+                         allowed="a machine with a [[coupling]]", given=machine.name)
+    stiff = tuple(replace(s, stiffness=stiffness) if s.name in names else s for s in machine.shafts)
+    f1 = float(LumpedTwin.from_machine(replace(machine, shafts=stiff, couplings=())).natural_frequencies_hz[0])
+    records = tuple(replace(c, stiffness=stiffness, reference_frequency=f1) for c in machine.couplings)
+    by_name = {c.name: c for c in records}
+    shafts = tuple(replace(s, damping=by_name[s.name].damping) if s.name in names else s for s in stiff)
+    return replace(machine, shafts=shafts, couplings=records)
 
 
 def prepared_machine(machine: Machine, sc: Scenario) -> Machine:
-    from vproto.model.compressor import with_coupling_stiffness, with_load
-
     m = with_load(machine, sc.loaded)
     if sc.coupling_stiffness is not None:
         m = with_coupling_stiffness(m, sc.coupling_stiffness)

@@ -499,7 +499,7 @@ class _Evaluation:
 # --------------------------------------------------------------------------------------------
 
 def _model_text(path: Path) -> str:
-    from vproto.model.files import read_text_file
+    from vproto.model.text_file import read_text_file
 
     return read_text_file(path, "model file", "a readable TOML file")
 
@@ -717,7 +717,7 @@ def plan_study(model: str | Path, vary: Sequence[str], *, design: str = "full", 
                objectives: Sequence[str] = ("first_mode_hz",), seed: int = 0, maximize: bool = False,
                rpm: str | Sequence[float] | None = None) -> StudyPlan:
     """Check everything (model, factors, objectives, design) and list the cases; no case is run."""
-    from vproto import _model_path
+    from vproto.assets import model_path as _model_path
     from vproto.model.kind import is_air_engine_file
     from vproto.model.files import load_machine, parse_toml
 
@@ -857,9 +857,7 @@ def run_plan(plan: StudyPlan, out: str | Path, *, executor: str = "serial", work
     result.to_json(folder / "results.json")
     result.to_csv(folder / "results.csv")
     if plots:
-        from vproto.output.study_plots import write_study_plots  # the output layer, at call time
-
-        write_study_plots(result, folder)
+        result.save_plots(folder)
     manifest.finish()
     return result
 

@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from vproto.controllers._jit import njit
-from vproto.sim.elements import NO_DATA, table
+from vproto.sim.elements.state import NO_DATA, table
 
 NAME = "crank"
 DTYPE = np.dtype([("crank", np.int64)] + [(n, np.float64) for n in (

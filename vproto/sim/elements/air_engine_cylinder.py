@@ -35,7 +35,7 @@ import numpy as np
 
 from vproto.controllers._jit import njit
 from vproto.controllers.air_engine import cylinder_derivatives, wall_area
-from vproto.sim.elements import NO_DATA, table
+from vproto.sim.elements.state import NO_DATA, table
 
 NAME = "cylinder"
 DTYPE = np.dtype([("piston", np.int64), ("crank", np.int64), ("act", np.int64)] + [(n, np.float64) for n in (

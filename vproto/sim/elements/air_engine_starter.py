@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from vproto.controllers._jit import njit
-from vproto.sim.elements import NO_DATA, table
+from vproto.sim.elements.state import NO_DATA, table
 
 NAME = "starter"
 DTYPE = np.dtype([("crank", np.int64), ("torque", np.float64)])

@@ -48,7 +48,7 @@ import numpy as np
 
 from vproto.controllers._jit import njit
 from vproto.controllers.air_engine import cam_lift_core, valve_area
-from vproto.sim.elements import NO_DATA, table
+from vproto.sim.elements.state import NO_DATA, table
 
 NAME = "valve_train"
 DTYPE = np.dtype([("side", np.int64), ("cam", np.int64), ("follower", np.int64), ("rocker", np.int64),

@@ -30,7 +30,7 @@ import numpy as np
 
 from vproto.controllers._jit import njit
 from vproto.controllers.driveline import clutch_torque, schedule
-from vproto.sim.elements import add_torque, node_speed, table
+from vproto.sim.elements.state import add_torque, node_speed, table
 
 NAME = "clutch"
 DTYPE = np.dtype([("a", np.int64), ("b", np.int64), ("z", np.int64), ("axis", np.int64), ("veh", np.int64),

@@ -32,7 +32,7 @@ import numpy as np
 from vproto.controllers._jit import njit
 from vproto.controllers.gas_pressure import table_pressure
 from vproto.errors import ModelError
-from vproto.sim.elements import node_angle, node_speed, table
+from vproto.sim.elements.state import node_angle, node_speed, table
 
 NAME = "cylinder"
 DTYPE = np.dtype([("node", np.int64), ("dof", np.int64), ("table", np.int64), ("speed_node", np.int64),

@@ -23,7 +23,7 @@ import numpy as np
 
 from vproto.controllers._jit import njit
 from vproto.controllers.transient_torque import enveloped_sine
-from vproto.sim.elements import NO_DATA, add_torque, table
+from vproto.sim.elements.state import NO_DATA, add_torque, table
 
 NAME = "drive_torque"
 DTYPE = np.dtype([("node", np.int64), ("steady", np.float64), ("amplitude", np.float64), ("omega", np.float64),

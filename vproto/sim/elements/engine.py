@@ -22,7 +22,7 @@ import numpy as np
 
 from vproto.controllers._jit import njit
 from vproto.controllers.driveline import engine_torque, schedule
-from vproto.sim.elements import add_torque, node_angle, node_speed, table
+from vproto.sim.elements.state import add_torque, node_angle, node_speed, table
 
 NAME = "engine"
 DTYPE = np.dtype([("node", np.int64), ("ns", np.int64), ("nt", np.int64), ("sp", np.int64), ("th", np.int64),

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vproto.controllers._jit import njit
-from vproto.sim.elements import NO_DATA, add_torque, table
+from vproto.sim.elements.state import NO_DATA, add_torque, table
 
 NAME = "excitation"
 DTYPE = np.dtype([("node", np.int64), ("amplitude", np.float64), ("order", np.float64), ("phase", np.float64)])

@@ -20,7 +20,7 @@ import numpy as np
 
 from vproto.controllers._jit import njit
 from vproto.controllers.governor import governor_torque
-from vproto.sim.elements import NO_DATA, add_torque, node_angle, node_speed, table
+from vproto.sim.elements.state import NO_DATA, add_torque, node_angle, node_speed, table
 
 NAME = "governor"
 DTYPE = np.dtype([("node", np.int64), ("stiffness", np.float64), ("damping", np.float64), ("factor", np.float64)])

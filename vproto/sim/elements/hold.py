@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vproto.controllers._jit import njit
-from vproto.sim.elements import NO_DATA, add_torque, table
+from vproto.sim.elements.state import NO_DATA, add_torque, table
 
 NAME = "hold"
 DTYPE = np.dtype([("node", np.int64), ("torque", np.float64)])

@@ -20,7 +20,7 @@ import numpy as np
 
 from vproto.controllers._jit import njit
 from vproto.controllers.load import load_torque
-from vproto.sim.elements import NO_DATA, add_torque, node_speed, table
+from vproto.sim.elements.state import NO_DATA, add_torque, node_speed, table
 
 NAME = "load"
 DTYPE = np.dtype([("node", np.int64), ("constant", np.float64), ("linear", np.float64), ("quadratic", np.float64)])

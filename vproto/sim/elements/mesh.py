@@ -30,7 +30,7 @@ import numpy as np
 
 from vproto.controllers._jit import njit
 from vproto.controllers.gear_mesh import mesh_force
-from vproto.sim.elements import NO_DATA, add_torque, node_angle, node_speed, table
+from vproto.sim.elements.state import NO_DATA, add_torque, node_angle, node_speed, table
 
 NAME = "mesh"
 DTYPE = np.dtype([("a", np.int64), ("b", np.int64), ("ya", np.int64), ("yb", np.int64),

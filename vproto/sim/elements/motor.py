@@ -29,7 +29,7 @@ from vproto.controllers._jit import njit
 from vproto.controllers.induction_motor import (
     P_SIZE, electromagnetic_torque, flux_derivatives, open_circuit_derivatives,
 )
-from vproto.sim.elements import NO_DATA, add_torque, node_speed, table
+from vproto.sim.elements.state import NO_DATA, add_torque, node_speed, table
 
 NAME = "motor"
 OFF, SUPPLY, SHORT, OPEN, KLOSS = 0, 1, 2, 3, 4

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from vproto.controllers._jit import njit
-from vproto.sim.elements import NO_DATA, table
+from vproto.sim.elements.state import NO_DATA, table
 
 NAME = "ramp"
 CONTROLLER = None  # set by the run's SimConfig (rpm_end, ramp_time)

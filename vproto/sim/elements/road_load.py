@@ -22,7 +22,7 @@ import numpy as np
 
 from vproto.controllers._jit import njit
 from vproto.controllers.road_load import road_load_torque
-from vproto.sim.elements import NO_DATA, add_torque, node_speed, table
+from vproto.sim.elements.state import NO_DATA, add_torque, node_speed, table
 
 NAME = "road_load"
 DTYPE = np.dtype([("node", np.int64), ("rw", np.float64), ("mass", np.float64), ("f0", np.float64),

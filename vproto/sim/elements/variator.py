@@ -31,7 +31,7 @@ import numpy as np
 
 from vproto.controllers._jit import njit
 from vproto.controllers.driveline import contact_torque, schedule, stage_ratios
-from vproto.sim.elements import add_torque, node_angle, node_speed, table
+from vproto.sim.elements.state import add_torque, node_angle, node_speed, table
 
 NAME = "variator"
 DTYPE = np.dtype([("inp", np.int64), ("rol", np.int64), ("out", np.int64), ("a1", np.int64), ("a2", np.int64),
