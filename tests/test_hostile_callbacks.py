@@ -195,3 +195,25 @@ def test_a_python_warning_is_one_line(tmp_path, capsys):
     drift = [ln for ln in err if "sensor drift" in ln]
     assert drift and drift[0] == "vproto: warning: sensor drift second line", err
     assert not any("warnings.warn" in ln for ln in err), err
+
+
+@pytest.mark.parametrize("start", ["periodic", "rigid"])
+def test_a_callback_that_never_returns_is_interrupted_at_its_budget(i4, monkeypatch, start):
+    """``time.sleep(1e9)`` in a callback (on the rigid motion of the periodic start, or in the run): stopped
+    about half a second after its budget, named, and the run ends with a SimulationError, not a hang."""
+    def stuck(t, angle, speed):
+        if t > 1e-3:
+            time.sleep(1e9)
+        return {}
+
+    monkeypatch.setattr(cb, "CALL_LIMIT_S", 0.2)
+    t0 = time.perf_counter()
+    with pytest.raises(SimulationError, match=r"stuck did not return within 0\.2 s .* and was interrupted"):
+        simulate(i4, SimConfig(rpm=3000.0, cycles=1, start=start), callbacks=[stuck])
+    assert time.perf_counter() - t0 < 5.0
+
+
+def test_the_cli_names_a_callback_that_never_returns(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(cb, "CALL_LIMIT_S", 0.2)
+    code, out, err = _cli(tmp_path, capsys, "import time\ndef f(t, a, w):\n    time.sleep(1e9)\n")
+    assert code == 2 and len(err) == 1 and "did not return within 0.2 s" in err[0], (code, err)

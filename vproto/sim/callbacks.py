@@ -20,6 +20,7 @@ from __future__ import annotations
 import importlib.util
 import math
 import sys
+import threading
 import time
 from pathlib import Path
 from types import MappingProxyType
@@ -80,6 +81,73 @@ CALL_LIMIT_S = 5.0
 SHARE_LIMIT, SHARE_AFTER_S = 0.95, 60.0
 
 
+class _Watchdog:
+    """Interrupts the main thread when one callback call runs past its budget and does not return (an endless
+    loop, ``time.sleep(1e9)``): a daemon thread, started on the first watched call, looks every 50 ms.  Only
+    calls on the main thread are watched (only it can be interrupted); a call that returns is judged by the
+    caller on its own time, so the watchdog waits half a second more."""
+
+    GRACE_S = 0.5
+
+    def __init__(self) -> None:
+        self.since: float | None = None
+        self.limit = math.inf
+        self.fired = False
+        self._thread: threading.Thread | None = None
+
+    def start(self, limit: float) -> bool:
+        if threading.current_thread() is not threading.main_thread():
+            return False
+        self.fired, self.limit, self.since = False, limit, time.perf_counter()
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._run, name="vproto-callback-watchdog", daemon=True)
+            self._thread.start()
+        return True
+
+    def end(self) -> None:
+        self.since = None
+
+    def _run(self) -> None:
+        import signal
+
+        main = threading.main_thread().ident
+        while True:
+            time.sleep(0.05)
+            since = self.since
+            if since is not None and not self.fired and time.perf_counter() - since > self.limit + self.GRACE_S:
+                self.fired = True
+                # a real SIGINT to the main thread: it wakes a blocking call (sleep, a lock) where
+                # _thread.interrupt_main only flags the interpreter
+                signal.pthread_kill(main, signal.SIGINT)
+
+
+_WATCHDOG = _Watchdog()
+
+
+def _call_within(fn: Callable, limit: float, t: float, *args):
+    """``(fn(t, *args), seconds)``, or a SimulationError naming ``fn`` when the call took longer than ``limit``
+    seconds (or had to be interrupted for it)."""
+    watched = _WATCHDOG.start(limit)
+    t0 = time.perf_counter()
+    try:
+        out = fn(t, *args)
+    except KeyboardInterrupt:
+        if watched and _WATCHDOG.fired:
+            raise SimulationError(f"torque callback {_name(fn)} did not return within {limit:g} s (the budget per "
+                                  f"call) at t = {t:.6g} s, and was interrupted: it runs at every evaluation of the "
+                                  "dynamics (four per RK4 step)") from None
+        raise
+    finally:
+        if watched:
+            _WATCHDOG.end()
+    took = time.perf_counter() - t0
+    if took > limit:
+        raise SimulationError(f"torque callback {_name(fn)} took {took:.1f} s in one call at t = {t:.6g} s "
+                              f"(budget {limit:g} s per call): it runs at every evaluation of the dynamics "
+                              "(four per RK4 step)")
+    return out, took
+
+
 class PythonHook:
     """Runs plain-Python callbacks from MuJoCo's control callback and adds their torques.
 
@@ -133,14 +201,8 @@ class PythonHook:
             tau = np.zeros(len(self.names))
             t = float(data.time)
             for j, fn in enumerate(self.callbacks):
-                t0 = time.perf_counter()
-                out = fn(t, angle, speed)
-                took = time.perf_counter() - t0
+                out, took = _call_within(fn, self.call_limit, t, angle, speed)
                 self.spent[j] += took
-                if took > self.call_limit:
-                    raise SimulationError(f"torque callback {_name(fn)} took {took:.1f} s in one call at t = "
-                                          f"{t:.6g} s (budget {self.call_limit:g} s per call): it runs at every "
-                                          "evaluation of the dynamics (four per RK4 step)")
                 if out is None:
                     continue
                 for node, value in dict(out).items():
@@ -304,14 +366,8 @@ def _sample(fn: Callable, t: np.ndarray, speed: np.ndarray, names, index, tau: n
         if guarded is not None:
             tau[k] += guarded(float(tk), angle, speed)
             continue
-        t0 = time.perf_counter()
-        res = fn(float(tk), MappingProxyType(dict(zip(names, angle.tolist()))),
-                 MappingProxyType(dict(zip(names, speed.tolist()))))
-        took = time.perf_counter() - t0
-        if took > CALL_LIMIT_S:
-            raise SimulationError(f"torque callback {_name(fn)} took {took:.1f} s in one call at t = {tk:.6g} s "
-                                  f"(budget {CALL_LIMIT_S:g} s per call): it runs at every evaluation of the "
-                                  "dynamics (four per RK4 step)")
+        res, _ = _call_within(fn, CALL_LIMIT_S, float(tk), MappingProxyType(dict(zip(names, angle.tolist()))),
+                              MappingProxyType(dict(zip(names, speed.tolist()))))
         for node, v in dict(res or {}).items():
             if node not in index:
                 raise SimulationError(f"callback {_name(fn)} returned a torque for node {node!r}; the nodes are "
