@@ -64,12 +64,12 @@ def test_an_extra_kind_without_records_writes_the_same_forces(i4):
     rng = np.random.default_rng(7)
     for _ in range(3):
         qpos, qvel = rng.normal(size=model.nq), rng.normal(size=model.nv) * 40.0
-        c = np.zeros(kernel.CTX_SIZE, dtype=np.int64)
+        c = kernel.new_context()
         a, b = np.zeros(model.nv), np.zeros(model.nv)
         kernel.fill_context(c, plan, qpos, qvel, a, np.zeros(1))
-        kernel.kernel_module(plan.kinds).body(c)
+        kernel.kernel_module(plan.kinds).body(c[0])
         kernel.fill_context(c, plan, qpos, qvel, b, np.zeros(1))
-        kernel.kernel_module(extra).body(c)
+        kernel.kernel_module(extra).body(c[0])
         assert np.any(a != 0.0)
         np.testing.assert_array_equal(a, b)
         np.testing.assert_array_equal(a, kernel.kernel_torques(plan, qpos, qvel))

@@ -16,18 +16,18 @@ dtype read by field name in numba), run in the order of :data:`KINDS`:
 Each kind ``apply(recs, data, s)`` sees an :data:`AirEngineState` ``s`` (``qpos``, ``qvel``,
 ``qfrc``, ``act``, ``dact`` and ``out``, one record of :data:`PROBE_DTYPE` receiving the probes of
 the evaluation, field names :data:`PROBES`).  The kernel is compiled once per machine and kept in the
-kernel cache (:mod:`vproto.sim.native`); it finds the arrays of the run through a context block of
-int64 filled by :func:`install` (one per process, named in the code by a symbol):
+kernel cache (:mod:`vproto.sim.native`); it finds the arrays of the run through a context record
+(:data:`CTX_DTYPE`) filled by :func:`install` (one per process, named in the code by a symbol):
 
-=====  ==================================================================
-0, 1   ``qpos`` address, size
-2, 3   ``qvel`` address, size
-4      ``qfrc_applied`` address
-5, 6   activations ``act``: address, size
-7, 8   their derivatives ``dact`` (:attr:`KernelData.dact`): address, size
-9      the probe record ``out`` (:attr:`KernelData.out`): address
-16+4k  kind ``k`` of :data:`KINDS`: records address, count, data address, size
-=====  ==================================================================
+=====================  ==============================================================
+``qpos``, ``nq``       ``qpos`` address, size
+``qvel``, ``nv``       ``qvel`` address, size
+``qfrc``               ``qfrc_applied`` address
+``act``, ``nact``      activations: address, size
+``dact``, ``ndact``    their derivatives (:attr:`KernelData.dact`): address, size
+``out``                the probe record (:attr:`KernelData.out`): address
+``kinds[k]``           kind ``k`` of :data:`KINDS`: records address, count, data address, size
+=====================  ==============================================================
 """
 
 from __future__ import annotations
@@ -39,6 +39,7 @@ from functools import cache
 import numpy as np
 
 from vproto.results.air_engine import PROBES  # the layout of the probes: the results' contract
+from vproto.sim.kernel_cache import clear_context, context_dtype
 from vproto.sim.elements import (
     air_engine_crank, air_engine_cylinder, air_engine_starter, air_engine_valve_train,
 )
@@ -50,8 +51,9 @@ KINDS = (air_engine_valve_train, air_engine_cylinder, air_engine_crank, air_engi
 PROBE_DTYPE = np.dtype([(n, np.float64) for n in PROBES])
 NOUT = len(PROBES)
 NSTATE = 6  # gas activations
-KINDS_AT = 16
-CTX_SIZE = KINDS_AT + 4 * len(KINDS)
+#: the context record: the run's arrays (addresses and sizes; ``out`` the probe record), then ``kinds[k]``
+CTX_FIELDS = ("qpos", "nq", "qvel", "nv", "qfrc", "act", "nact", "dact", "ndact", "out")
+CTX_DTYPE = context_dtype(CTX_FIELDS, len(KINDS))
 
 AirEngineState = namedtuple("AirEngineState", "qpos qvel qfrc act dact out")
 AirEngineState.__doc__ = """What an air-engine force law sees at one evaluation of the dynamics:
@@ -73,7 +75,7 @@ class KernelData:
     data: dict
     dact: np.ndarray
     out: np.ndarray
-    context: np.ndarray  # the kinds' slots of a context block (their records' addresses), for probe()
+    context: np.ndarray  # a context record with the kinds' records (their addresses), for probe()
 
     @classmethod
     def from_build(cls, b) -> "KernelData":
@@ -84,7 +86,7 @@ class KernelData:
             records[kind.NAME] = np.ascontiguousarray(recs, dtype=kind.DTYPE)
             data[kind.NAME] = np.ascontiguousarray(x, dtype=np.float64)
         kd = cls(records=records, data=data, dact=np.zeros(NSTATE), out=np.zeros(1, PROBE_DTYPE),
-                 context=np.zeros(CTX_SIZE, dtype=np.int64))
+                 context=np.zeros(1, CTX_DTYPE))
         _fill_kinds(kd.context, kd)
         return kd
 
@@ -112,20 +114,19 @@ import numba
 from numba import carray, types
 
 from vproto.controllers._jit import _register
-from vproto.sim.air_engine_kernel import AirEngineState, NOUT, PROBE_DTYPE
+from vproto.sim.air_engine_kernel import CTX_DTYPE, AirEngineState, NOUT, PROBE_DTYPE
 from vproto.sim.native import global_address, voidptr
 {imports}
 
 _register()
-CTX_SIZE = {ctx_size}
 context_address = global_address("{symbol}")
 {adapters}
 
 
 @numba.njit(cache=True, nogil=True)
 def at_state(c, qpos, qvel, qfrc, act, dact, out):
-    """Every kind's force law on these arrays, the records at the kinds' slots of context block
-    ``c``; ``out`` the probes as NOUT floats (viewed as the probe record)."""
+    """Every kind's force law on these arrays, the records at ``c.kinds`` of context record ``c``;
+    ``out`` the probes as NOUT floats (viewed as the probe record)."""
     for k in range(qfrc.size):
         qfrc[k] = 0.0
     rec = carray(voidptr(out.ctypes.data), (1,), dtype=PROBE_DTYPE)
@@ -135,16 +136,16 @@ def at_state(c, qpos, qvel, qfrc, act, dact, out):
 
 @numba.cfunc(types.void(types.voidptr, types.voidptr), nopython=True, cache=True)
 def callback(m_, d_):
-    c = carray(voidptr(context_address()), (CTX_SIZE,), dtype=np.int64)
-    at_state(c, carray(voidptr(c[0]), (c[1],), dtype=np.float64), carray(voidptr(c[2]), (c[3],), dtype=np.float64),
-             carray(voidptr(c[4]), (c[3],), dtype=np.float64), carray(voidptr(c[5]), (c[6],), dtype=np.float64),
-             carray(voidptr(c[7]), (c[8],), dtype=np.float64), carray(voidptr(c[9]), (NOUT,), dtype=np.float64))
+    c = carray(voidptr(context_address()), (1,), dtype=CTX_DTYPE)[0]
+    at_state(c, carray(voidptr(c.qpos), (c.nq,), dtype=np.float64), carray(voidptr(c.qvel), (c.nv,), dtype=np.float64),
+             carray(voidptr(c.qfrc), (c.nv,), dtype=np.float64), carray(voidptr(c.act), (c.nact,), dtype=np.float64),
+             carray(voidptr(c.dact), (c.ndact,), dtype=np.float64), carray(voidptr(c.out), (NOUT,), dtype=np.float64))
 
 
 @numba.cfunc(types.float64(types.voidptr, types.voidptr, types.int32), nopython=True, cache=True)
 def act_dyn(m_, d_, i):
-    c = carray(voidptr(context_address()), (CTX_SIZE,), dtype=np.int64)
-    return carray(voidptr(c[7]), (c[8],), dtype=np.float64)[i]
+    c = carray(voidptr(context_address()), (1,), dtype=CTX_DTYPE)[0]
+    return carray(voidptr(c.dact), (c.ndact,), dtype=np.float64)[i]
 '''
 
 
@@ -152,8 +153,8 @@ def act_dyn(m_, d_, i):
 def _source() -> str:
     from vproto.sim import kernel_cache
 
-    return _SOURCE.format(names=", ".join(k.NAME for k in KINDS), ctx_size=CTX_SIZE, symbol=SYMBOL,
-                          **kernel_cache.kind_lines(enumerate(KINDS), KINDS_AT))
+    return _SOURCE.format(names=", ".join(k.NAME for k in KINDS), symbol=SYMBOL,
+                          **kernel_cache.kind_lines(enumerate(KINDS)))
 
 
 @cache
@@ -161,7 +162,7 @@ def _context() -> np.ndarray:
     """This process's context block, bound to :data:`SYMBOL` (the kernel reads it through that name)."""
     from vproto.sim import kernel_cache
 
-    ctx = np.zeros(CTX_SIZE, dtype=np.int64)
+    ctx = np.zeros(1, CTX_DTYPE)
     kernel_cache.bind_symbol(SYMBOL, ctx.ctypes.data)
     return ctx
 
@@ -184,21 +185,22 @@ def _callbacks() -> dict:
 
 
 def _fill(c: np.ndarray, kd: KernelData, qpos, qvel, qfrc, act, dact, out) -> None:
-    """Write the context block ``c`` for these arrays (the caller keeps them alive while it is used)."""
-    c[:] = 0
-    c[0:2] = qpos.ctypes.data, qpos.size
-    c[2:4] = qvel.ctypes.data, qvel.size
-    c[4] = qfrc.ctypes.data
-    c[5:7] = act.ctypes.data, act.size
-    c[7:9] = dact.ctypes.data, dact.size
-    c[9] = out.ctypes.data
+    """Write the context record ``c`` for these arrays (the caller keeps them alive while it is used)."""
+    clear_context(c)
+    c["qpos"], c["nq"] = qpos.ctypes.data, qpos.size
+    c["qvel"], c["nv"] = qvel.ctypes.data, qvel.size
+    c["qfrc"] = qfrc.ctypes.data
+    c["act"], c["nact"] = act.ctypes.data, act.size
+    c["dact"], c["ndact"] = dact.ctypes.data, dact.size
+    c["out"] = out.ctypes.data
     _fill_kinds(c, kd)
 
 
 def _fill_kinds(c: np.ndarray, kd: KernelData) -> None:
+    kinds = c["kinds"][0]
     for k, kind in enumerate(KINDS):
         recs, data = kd.records[kind.NAME], kd.data[kind.NAME]
-        c[KINDS_AT + 4 * k: KINDS_AT + 4 * k + 4] = recs.ctypes.data, recs.size, data.ctypes.data, data.size
+        kinds[k] = recs.ctypes.data, recs.size, data.ctypes.data, data.size
 
 
 def compile_kernel() -> None:
@@ -221,7 +223,7 @@ def uninstall() -> None:
     from vproto.sim import mjcb
 
     mjcb.unregister()
-    _context()[:] = 0
+    clear_context(_context())
 
 
 def probe(kd: KernelData, qpos: np.ndarray, qvel: np.ndarray, act: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -231,6 +233,6 @@ def probe(kd: KernelData, qpos: np.ndarray, qvel: np.ndarray, act: np.ndarray) -
     qfrc = np.zeros(qvel.size)
     dact = np.zeros(NSTATE)
     out = np.zeros(NOUT)
-    at_state(kd.context, np.ascontiguousarray(qpos, float), np.ascontiguousarray(qvel, float), qfrc,
+    at_state(kd.context[0], np.ascontiguousarray(qpos, float), np.ascontiguousarray(qvel, float), qfrc,
              np.ascontiguousarray(act, float), dact, out)
     return qfrc, dact, out

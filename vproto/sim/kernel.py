@@ -11,23 +11,23 @@ from Python.
 The kernel is generated for the kinds a run has records of (:attr:`KernelPlan.kinds`: an I4 does
 not compile the motor, the meshes or the CVT's laws), compiled once per machine and kept in the
 kernel cache (:mod:`vproto.sim.native`): a later process loads its machine code in a fraction of a
-second.  It finds the arrays of the current run through a context block of int64
-(:data:`CTX_SIZE`, one per process, named in the code by a symbol, not by its address), filled by
-:func:`install`:
+second.  It finds the arrays of the current run through a context record (:data:`CTX_DTYPE`, one per
+process, named in the code by a symbol, not by its address), filled by :func:`install`:
 
-=====  ==================================================================
-0, 1   ``qpos`` address, ``nq``
-2, 3   ``qvel`` address, ``nv``
-4      ``qfrc_applied`` address (``nv``)
-5, 6   activations ``act``: address, size
-7, 8   their derivatives ``dact`` (:attr:`KernelPlan.dact`): address, size
-9, 10  the node → dof map (:attr:`KernelPlan.nodes`): address, size
-11     the driver's dof (the mean-speed reference)
-12     address of ``mjData.time``
-13     number of nodes
-14, 15 the numba callbacks' work array: address, stride (:data:`MAX_USER_NODES`)
-16+4k  kind ``k`` of :data:`~vproto.sim.elements.KINDS`: records address, count, data address, size
-=====  ==================================================================
+=========================  ======================================================================
+``qpos``, ``nq``           ``qpos`` address and size
+``qvel``, ``nv``           ``qvel`` address and size
+``qfrc``                   ``qfrc_applied`` address (``nv``)
+``act``, ``nact``          activations: address, size
+``dact``, ``ndact``        their derivatives (:attr:`KernelPlan.dact`): address, size
+``nodes``, ``nnodes``      the node → dof map (:attr:`KernelPlan.nodes`): address, size
+``driver_dof``             the driver's dof (the mean-speed reference)
+``time``                   address of ``mjData.time`` (0: none)
+``n_nodes``                number of nodes
+``work``, ``stride``       the numba callbacks' work array: address, stride (:data:`MAX_USER_NODES`)
+``kinds[k]``               kind ``k`` of :data:`~vproto.sim.elements.KINDS`: records address, count,
+                           data address, size
+=========================  ======================================================================
 """
 
 from __future__ import annotations
@@ -40,15 +40,16 @@ import numpy as np
 
 from vproto.errors import SimulationError
 from vproto.sim import mjcb
-from vproto.sim.kernel_cache import MUJOCO_CALLBACKS
+from vproto.sim.kernel_cache import MUJOCO_CALLBACKS, clear_context, context_dtype
 from vproto.sim.elements import KINDS
 
 __all__ = ["KernelPlan", "compile_kernel", "is_compiled", "install", "uninstall", "kernel_torques", "user_kernel",
            "user_functions", "callable_key", "time_offset",
-           "kernel_source", "kernel_module", "fill_context"]
+           "kernel_source", "kernel_module", "fill_context", "new_context", "CTX_DTYPE"]
 
-KINDS_AT = 16  # first context slot of the kinds
-CTX_SIZE = KINDS_AT + 4 * len(KINDS)
+CTX_FIELDS = ("qpos", "nq", "qvel", "nv", "qfrc", "act", "nact", "dact", "ndact", "nodes", "nnodes", "driver_dof",
+              "time", "n_nodes", "work", "stride")
+CTX_DTYPE = context_dtype(CTX_FIELDS, len(KINDS))  # the context record (the table above)
 
 
 @dataclass(frozen=True, eq=False)
@@ -114,9 +115,14 @@ def _context() -> np.ndarray:
     """This process's context block, bound to :data:`SYMBOL` (the kernels read it through that name)."""
     from vproto.sim import kernel_cache
 
-    ctx = np.zeros(CTX_SIZE, dtype=np.int64)
+    ctx = new_context()
     kernel_cache.bind_symbol(SYMBOL, ctx.ctypes.data)
     return ctx
+
+
+def new_context() -> np.ndarray:
+    """A context record (a one-element array of :data:`CTX_DTYPE`), every field zero."""
+    return np.zeros(1, CTX_DTYPE)
 
 
 _WORK = np.zeros(0)
@@ -141,44 +147,44 @@ from numba import carray, types
 
 from vproto.controllers._jit import _register
 from vproto.sim.elements import State
+from vproto.sim.kernel import CTX_DTYPE
 from vproto.sim.native import global_address, voidptr
 {imports}
 
 _register()
-CTX_SIZE = {ctx_size}
 context_address = global_address("{symbol}")
 {adapters}
 
 
 @numba.njit(cache=True, nogil=True)
 def body(c):
-    """Every kind's force law on the arrays of context block ``c``; returns the state."""
-    qpos = carray(voidptr(c[0]), (c[1],), dtype=np.float64)
-    qvel = carray(voidptr(c[2]), (c[3],), dtype=np.float64)
-    qfrc = carray(voidptr(c[4]), (c[3],), dtype=np.float64)
-    act = carray(voidptr(c[5]), (c[6],), dtype=np.float64)
-    dact = carray(voidptr(c[7]), (c[8],), dtype=np.float64)
-    nodes = carray(voidptr(c[9]), (c[10],), dtype=np.int64)
+    """Every kind's force law on the arrays of context record ``c``; returns the state."""
+    qpos = carray(voidptr(c.qpos), (c.nq,), dtype=np.float64)
+    qvel = carray(voidptr(c.qvel), (c.nv,), dtype=np.float64)
+    qfrc = carray(voidptr(c.qfrc), (c.nv,), dtype=np.float64)
+    act = carray(voidptr(c.act), (c.nact,), dtype=np.float64)
+    dact = carray(voidptr(c.dact), (c.ndact,), dtype=np.float64)
+    nodes = carray(voidptr(c.nodes), (c.nnodes,), dtype=np.int64)
     for k in range(qfrc.size):
         qfrc[k] = 0.0
     t = 0.0
-    if c[12] != 0:
-        t = carray(voidptr(c[12]), (1,), dtype=np.float64)[0]
-    s = State(nodes, qpos, qvel, qfrc, act, dact, qpos[c[11]], qvel[c[11]], t)
+    if c.time != 0:
+        t = carray(voidptr(c.time), (1,), dtype=np.float64)[0]
+    s = State(nodes, qpos, qvel, qfrc, act, dact, qpos[c.driver_dof], qvel[c.driver_dof], t)
 {calls}
     return s
 
 
 @numba.cfunc(types.void(types.voidptr, types.voidptr), nopython=True, cache=True)
 def callback(m_, d_):
-    body(carray(voidptr(context_address()), (CTX_SIZE,), dtype=np.int64))
+    body(carray(voidptr(context_address()), (1,), dtype=CTX_DTYPE)[0])
 
 
 @numba.cfunc(types.float64(types.voidptr, types.voidptr, types.int32), nopython=True, cache=True)
 def act_dyn(m_, d_, i):
     """d(act_i)/dt: what the kernel left in ``dact`` (the motor's flux derivatives)."""
-    c = carray(voidptr(context_address()), (CTX_SIZE,), dtype=np.int64)
-    return carray(voidptr(c[7]), (c[8],), dtype=np.float64)[i]
+    c = carray(voidptr(context_address()), (1,), dtype=CTX_DTYPE)[0]
+    return carray(voidptr(c.dact), (c.ndact,), dtype=np.float64)[i]
 '''
 
 _USER_PART = '''
@@ -209,10 +215,10 @@ def user_torques(t, s, n_nodes, angle, speed, torque):
 
 @numba.cfunc(types.void(types.voidptr, types.voidptr), nopython=True, cache={cacheable})
 def user_callback(m_, d_):
-    c = carray(voidptr(context_address()), (CTX_SIZE,), dtype=np.int64)
+    c = carray(voidptr(context_address()), (1,), dtype=CTX_DTYPE)[0]
     s = body(c)
-    w = carray(voidptr(c[14]), (3 * c[15],), dtype=np.float64)
-    n, nw = c[13], c[15]
+    w = carray(voidptr(c.work), (3 * c.stride,), dtype=np.float64)
+    n, nw = c.n_nodes, c.stride
     user_torques(s.t, s, n, w[:n], w[nw:nw + n], w[2 * nw:2 * nw + n])
 '''
 
@@ -223,9 +229,9 @@ def kernel_source(kinds: tuple[str, ...], user: tuple[str, int, bool] | None = N
     from vproto.sim import kernel_cache
 
     index = {k.NAME: (i, k) for i, k in enumerate(KINDS)}
-    lines = kernel_cache.kind_lines([index[name] for name in kinds], KINDS_AT)
+    lines = kernel_cache.kind_lines([index[name] for name in kinds])
     text = _HEADER.format(names=", ".join(kinds) or "(none)", users="" if user is None else " and user callbacks",
-                          ctx_size=CTX_SIZE, symbol=SYMBOL, **{**lines, "calls": lines["calls"] or "    pass"})
+                          symbol=SYMBOL, **{**lines, "calls": lines["calls"] or "    pass"})
     if user is not None:
         key, count, cacheable = user
         names = [f"fn{k}" for k in range(count)]
@@ -294,20 +300,22 @@ def _find_time_offset(data) -> int:
 
 
 def fill_context(c: np.ndarray, plan: KernelPlan, qpos, qvel, qfrc, act, time_address: int = 0) -> None:
-    """Write the context block ``c`` for these arrays (the caller keeps them alive while it is used)."""
-    c[:] = 0
-    c[0:2] = qpos.ctypes.data, qpos.size
-    c[2:4] = qvel.ctypes.data, qvel.size
-    c[4] = qfrc.ctypes.data
-    c[5:7] = act.ctypes.data, act.size
-    c[7:9] = plan.dact.ctypes.data, plan.dact.size
-    c[9:11] = plan.nodes.ctypes.data, plan.nodes.size
-    c[11] = plan.driver
-    c[12] = time_address
-    c[13] = plan.nodes[0] - 1  # the CSR's first entry is the position of the first dof: n_nodes + 1
+    """Write the context record ``c`` (:func:`new_context`) for these arrays (the caller keeps them alive
+    while it is used)."""
+    clear_context(c)
+    c["qpos"], c["nq"] = qpos.ctypes.data, qpos.size
+    c["qvel"], c["nv"] = qvel.ctypes.data, qvel.size
+    c["qfrc"] = qfrc.ctypes.data
+    c["act"], c["nact"] = act.ctypes.data, act.size
+    c["dact"], c["ndact"] = plan.dact.ctypes.data, plan.dact.size
+    c["nodes"], c["nnodes"] = plan.nodes.ctypes.data, plan.nodes.size
+    c["driver_dof"] = plan.driver
+    c["time"] = time_address
+    c["n_nodes"] = plan.nodes[0] - 1  # the CSR's first entry is the position of the first dof: n_nodes + 1
+    kinds = c["kinds"][0]
     for k, kind in enumerate(KINDS):
         recs, data = plan.records[kind.NAME], plan.data[kind.NAME]
-        c[KINDS_AT + 4 * k: KINDS_AT + 4 * k + 4] = recs.ctypes.data, recs.size, data.ctypes.data, data.size
+        kinds[k] = recs.ctypes.data, recs.size, data.ctypes.data, data.size
 
 
 _USER: dict[str, tuple] = {}
@@ -432,12 +440,12 @@ def install(model, data, plan: KernelPlan, *, python_hook=None, numba_callback=N
     ctx = _context()
     fill_context(ctx, plan, data.qpos, data.qvel, data.qfrc_applied, act, time_address)
     work = _work()
-    ctx[14:16] = work.ctypes.data, MAX_USER_NODES
+    ctx["work"], ctx["stride"] = work.ctypes.data, MAX_USER_NODES
 
 
 def uninstall() -> None:
     mjcb.unregister()
-    _context()[:] = 0
+    clear_context(_context())
 
 
 def kernel_torques(plan: KernelPlan, qpos: np.ndarray, qvel: np.ndarray,
@@ -445,10 +453,10 @@ def kernel_torques(plan: KernelPlan, qpos: np.ndarray, qvel: np.ndarray,
     """The generalised forces the kernel writes for one state (for tests and probes): the same compiled
     ``body`` as the MuJoCo callback's."""
     body = kernel_module(plan.kinds).body
-    c = np.zeros(CTX_SIZE, dtype=np.int64)
+    c = new_context()
     qfrc = np.zeros(qvel.size)
     a = np.zeros(1) if act is None else np.ascontiguousarray(act, float)
     qpos, qvel = np.ascontiguousarray(qpos, float), np.ascontiguousarray(qvel, float)
     fill_context(c, plan, qpos, qvel, qfrc, a)
-    body(c)
+    body(c[0])
     return qfrc

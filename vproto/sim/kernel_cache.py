@@ -117,20 +117,34 @@ def is_compiled(stem: str, source: str) -> bool:
     return name in LOADED or (cache_dir() / f"{name}.done").is_file()
 
 
-def kind_lines(kinds, first_slot: int) -> dict[str, str]:
+def context_dtype(names, n_kinds: int):
+    """A kernel's context block as a typed record: the int64 fields ``names`` (the addresses and sizes of
+    the run's arrays), then ``kinds``, per element kind of the kernel's ``KINDS`` its records' address and
+    count and its bulk data's address and size.  The compiled code reads it by field name
+    (``c.qpos``, ``c.kinds[k, 0]``); Python fills it by field name."""
+    import numpy as np
+
+    return np.dtype([(n, np.int64) for n in names] + [("kinds", np.int64, (max(n_kinds, 1), 4))])
+
+
+def kind_lines(kinds) -> dict[str, str]:
     """The generated source's lines for the element kinds ``kinds``, pairs ``(k, module)`` of the kind's
     index in its kernel's ``KINDS`` and its module: ``imports`` (the modules), ``adapters`` (each kind's
     ``apply`` inlined into the kernel: one function to type and lower) and ``calls`` (each kind on its
-    records and data, found in the context block ``c`` at ``first_slot + 4k``: records address, count,
-    data address, size; then the state ``s``)."""
+    records and data, found in the context record ``c`` at ``c.kinds[k]``: records address, count, data
+    address, size; then the state ``s``)."""
     imports, adapters, calls = [], [], []
     for k, kind in kinds:
-        at = first_slot + 4 * k
         imports.append(f"from vproto.sim.elements import {kind.__name__.rsplit('.', 1)[1]} as kind{k}")
         adapters.append(f"apply{k} = numba.njit(nogil=True, inline=\"always\")(kind{k}.apply.py_func)")
-        calls.append(f"    apply{k}(carray(voidptr(c[{at}]), (c[{at + 1}],), dtype=kind{k}.DTYPE), "
-                     f"carray(voidptr(c[{at + 2}]), (c[{at + 3}],), dtype=np.float64), s)  # {kind.NAME}")
+        calls.append(f"    apply{k}(carray(voidptr(c.kinds[{k}, 0]), (c.kinds[{k}, 1],), dtype=kind{k}.DTYPE), "
+                     f"carray(voidptr(c.kinds[{k}, 2]), (c.kinds[{k}, 3],), dtype=np.float64), s)  # {kind.NAME}")
     return {"imports": "\n".join(imports), "adapters": "\n".join(adapters), "calls": "\n".join(calls)}
+
+
+def clear_context(ctx) -> None:
+    """Every field of a context record array zero (no run's arrays)."""
+    ctx.view(f"({ctx.dtype.itemsize // 8},)i8")[...] = 0
 
 
 def bind_symbol(symbol: str, address: int) -> None:
