@@ -364,3 +364,14 @@ def test_a_simulate_folder_has_a_manifest_of_its_model_tables_and_callbacks(tmp_
     data = json.loads((out / "manifest.json").read_text())
     assert data["inputs"]["callbacks"] == {str(cb): file_sha256(cb)}
     assert len(data["inputs"]["models"][0]["input_files"]) == 48 and "simulation.npz" in data["files"]
+
+
+def test_warnings_before_an_error_are_summed_up_in_its_one_line(tmp_path, capsys):
+    """Every inertia of the I4 a million million times too small: the plausibility warnings (one per node)
+    and then the modes' conditioning error: stderr holds the error's one line, the warnings counted in it."""
+    text = (EX / "i4_crank.toml").read_text()
+    path = tmp_path / "i4.toml"
+    path.write_text(re.sub(r'inertia = "([0-9.e+-]+) kg\*mm\^2"', r'inertia = "\1e-12 kg*mm^2"', text))
+    (tmp_path / "pressure").symlink_to(EX / "pressure")
+    line = _error(capsys, "modes", path)
+    assert re.search(r"\(\d+ warnings before it, the first: .*field 'inertia': .* is far outside", line), line

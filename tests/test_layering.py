@@ -62,9 +62,10 @@ def _later(i: int) -> list[str]:
 # layers, low to high: the physics cores, then LAYERS above, then the package's API, then the CLI.
 ORDER = [("cores", ("vproto.controllers",))] + [(name, prefixes) for name, prefixes, _ in LAYERS if name != "cli"] \
     + [("api", ("vproto",)), ("cli", ("vproto.cli", "vproto.__main__"))]
-#: imports of a later layer still to cut (issue 24): the loader resolves a coupling's reference frequency and
-#: a tuned governor with the lumped twin; the resolve step belongs above the model layer
-KNOWN_LATER = {("vproto.model.assemble", "vproto.lumped.twin"), ("vproto.model.files", "vproto.lumped.governor")}
+#: imports of a later layer still to cut (issue 24): the loader resolves a coupling's default reference
+#: frequency (the train's first flexible mode) with the lumped twin; that resolve step belongs above the
+#: model layer
+KNOWN_LATER = {("vproto.model.assemble", "vproto.lumped.twin")}
 
 
 def source_modules(root: Path = ROOT, package: str = "vproto") -> dict[str, Path]:
@@ -277,3 +278,30 @@ def test_load_names_the_examples_when_the_name_is_wrong():
 
     with pytest.raises(vproto.ModelError, match="did you mean 'air_engine'"):
         vproto.load("air_engin")
+
+
+@pytest.mark.parametrize("case", ["i4_crank", "i4_crank_damper", "compressor_startup", "geared_compressor",
+                                  "cvt_powertrain", "propulsion_line", "geared_train", "meshed_train"])
+def test_the_model_layers_rigid_inertia_is_the_twins(case):
+    """The tuned governor's inertia, now computed in the model layer (no twin on load): Σ Jᵢ uᵢ² over the
+    twin's own diagonal and rigid motion, to the bit, on the examples and on generated geared and meshed
+    trains (gear signs and ratios, bearings)."""
+    import numpy as np
+
+    import vproto
+    from vproto.lumped.twin import LumpedTwin
+    from vproto.model.rigid_motion import rigid_inertia
+
+    sys.path.insert(0, str(ROOT / "tests"))
+    import _trains
+
+    machines = ([getattr(_trains, case)(seed) for seed in range(4)] if case.endswith("_train")
+                else [vproto.load(case)])
+    for m in machines:
+        twin = LumpedTwin.cached(m)
+        for at in (m.flywheel, m.node_names[0]):
+            u = twin.rigid_motion
+            if u[twin.node_names.index(at)] == 0:
+                continue
+            u = u / u[twin.node_names.index(at)]
+            assert rigid_inertia(m, at) == float(np.sum(twin.J * u**2)), (m.name, at)

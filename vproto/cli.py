@@ -131,8 +131,12 @@ def _plausible(found, args: argparse.Namespace) -> None:
         raise ModelError(file=f.file, element=f.element, field=f.field,
                          allowed=f"a value inside what {f.practice} (--strict: implausible values are errors; "
                                  f"{f.hint})", given=f.shown)
+    held = getattr(args, "held_warnings", None)
     for f in found:
-        print(f"vproto: warning: {f}", file=sys.stderr)
+        if held is None:
+            print(f"vproto: warning: {f}", file=sys.stderr)
+        else:
+            held.append(str(f))
 
 
 def _orders(values: Sequence[str] | None) -> list[float] | None:
@@ -756,25 +760,39 @@ def _negative_values(argv: Sequence[str]) -> list[str]:
     return out
 
 
-def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
-    """A warning as ``vproto: warning: MESSAGE`` on one line of stderr (its category where it is not ours)."""
+def _warning_text(message, category) -> str:
+    """A warning's message on one line (its category where it is not ours)."""
     text = " ".join(str(message).split())
     text = text[len("vproto: "):] if text.startswith("vproto: ") else text
-    kind = "" if category is UserWarning else f"{category.__name__}: "
-    print(f"vproto: warning: {kind}{text}", file=sys.stderr if file is None else file)
+    return ("" if category is UserWarning else f"{category.__name__}: ") + text
+
+
+def _error_line(exc: BaseException, held: list[str]) -> str:
+    """The one line of an error, with the warnings held back before it summed up in it."""
+    if not held:
+        return f"vproto: error: {exc}"
+    return (f"vproto: error: {exc} ({len(held)} warning{'s' if len(held) > 1 else ''} before it, the first: "
+            f"{held[0]})")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """The ``vproto`` command.  Warnings (Python's and the plausibility checks') are held back until the
+    command ends: printed one line each after a success, summed up in the one line of an error."""
     single_threaded_blas()
     args = _parser().parse_args(_negative_values(sys.argv[1:] if argv is None else list(argv)))
     import warnings
 
+    held: list[str] = []
+    args.held_warnings = held
     try:
-        with warnings.catch_warnings():  # Python warnings as one line each, like vproto's own (no source lines)
-            warnings.showwarning = _show_warning
-            return int(args.func(args))
+        with warnings.catch_warnings():
+            warnings.showwarning = lambda message, category, *_, **__: held.append(_warning_text(message, category))
+            code = int(args.func(args))
+        for w in held:
+            print(f"vproto: warning: {w}", file=sys.stderr)
+        return code
     except VprotoError as exc:
-        print(f"vproto: error: {exc}", file=sys.stderr)
+        print(_error_line(exc, held), file=sys.stderr)
         return 2
     except BrokenPipeError:  # `vproto ... --json | head`: the reader left; no traceback
         try:
@@ -784,7 +802,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     except OSError as exc:  # a file the user named cannot be read or written
         name = f" {exc.filename}" if exc.filename else ""
-        print(f"vproto: error: cannot access{name}: {exc.strerror or exc}", file=sys.stderr)
+        print(_error_line(f"cannot access{name}: {exc.strerror or exc}", held), file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("vproto: interrupted", file=sys.stderr)

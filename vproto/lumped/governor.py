@@ -14,30 +14,13 @@ import math
 import numpy as np
 
 from vproto.model.machine import Governor, Machine
+from vproto.model.rigid_motion import rigid_inertia, tuned_governor  # noqa: F401 - part of this API
 
 __all__ = ["rigid_inertia", "tuned_governor", "default_governor", "DEFAULT_FREQUENCY_RATIO",
            "DEFAULT_DAMPING_RATIO", "hold_gains", "hold_loop_radius", "hold_settling_cycles", "HOLD_RADIUS"]
 
 DEFAULT_FREQUENCY_RATIO = 0.01  # governor frequency / lowest excited frequency
 DEFAULT_DAMPING_RATIO = 0.5
-
-
-def rigid_inertia(machine: Machine, at: str | None = None) -> float:
-    """Inertia [kg m²] of the rigid train referred to node ``at`` (gear ratios squared)."""
-    from vproto.lumped.twin import LumpedTwin
-    twin = LumpedTwin.cached(machine)
-    at = at or machine.flywheel
-    u = twin.rigid_motion  # the rigid-body mode on the nodes (gear ratios with their signs; bearings at rest)
-    u = u / u[twin.node_names.index(at)]  # per unit rotation of `at`
-    return float(np.sum(twin.J * u**2))
-
-
-def tuned_governor(machine: Machine, frequency_hz: float, damping_ratio: float,
-                   at: str | None = None) -> tuple[float, float]:
-    """(stiffness, damping) giving the rigid train a governor mode at ``frequency_hz``."""
-    J = rigid_inertia(machine, at)
-    k = J * (2 * math.pi * frequency_hz) ** 2
-    return k, 2 * damping_ratio * math.sqrt(k * J)
 
 
 def default_governor(machine: Machine, rpm: float, lowest_order: float) -> Governor:

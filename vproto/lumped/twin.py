@@ -146,7 +146,7 @@ class LumpedTwin:
                      dtype=float)
         K = np.zeros((n, n))
         C = np.zeros((n, n))
-        for cyl in machine.cylinders:
+        for cyl in machine.cylinders:  # with "mean": vproto.model.rigid_motion.node_inertias, the same sums
             J[idx[cyl.at]] += _cylinder_inertia(cyl, cylinder_inertia)
             C[idx[cyl.at], idx[cyl.at]] += cyl.damping
 

@@ -226,8 +226,7 @@ class _Loader:
         if g == "tuned":
             if a not in kw:
                 raise self.err("[governor]", a, "a governor frequency, e.g. '2 Hz'", "<missing>")
-            from vproto.lumped.governor import tuned_governor
-            from vproto.model.rigid_motion import rigid_motion
+            from vproto.model.rigid_motion import rigid_motion, tuned_governor
 
             if not rigid_motion(machine)[machine.node_names.index(at)]:
                 raise self.err("[governor]", a, "a train that turns freely (frequency and damping_ratio tune the "

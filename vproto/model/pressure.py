@@ -190,7 +190,8 @@ def load_pressure_tables(prefix: str, directory: Path, *, model_file: str | None
         t = read_pressure_table(path, rpm)
         from vproto.io import file_sha256
 
-        t = replace(t, sha256=file_sha256(path))
+        # the resolved path: the cache serves every folder that resolves to this one (a link to it)
+        t = replace(t, sha256=file_sha256(path), source=str(path.resolve()))
         t.angle.flags.writeable = False
         t.pressure.flags.writeable = False
         tables.append(t)

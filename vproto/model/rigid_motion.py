@@ -22,7 +22,7 @@ import numpy as np
 from vproto.errors import UsageError
 
 # "Machine" in the annotations is vproto.model.machine.Machine, named, not imported: machine imports this module
-__all__ = ["rigid_motion", "check_turns", "rigid_body_mode_count", "propagate", "links", "driveline_links", "held_nodes",
+__all__ = ["rigid_motion", "node_inertias", "rigid_inertia", "tuned_governor", "check_turns", "rigid_body_mode_count", "propagate", "links", "driveline_links", "held_nodes",
            "free_planetaries", "RATIO_TOLERANCE"]
 
 RATIO_TOLERANCE = 1e-9  # relative mismatch of two paths' speed factors that counts as a contradiction
@@ -130,6 +130,35 @@ def rigid_motion(machine: "Machine") -> np.ndarray:
     if conflict is not None:  # Machine validation refuses such trains; reached only by hand-made objects
         raise UsageError(f"machine {machine.name!r}: element {conflict[0]!r} closes a loop that cannot turn")
     return np.array([factor[n] for n in machine.node_names])
+
+
+def node_inertias(machine: "Machine") -> np.ndarray:
+    """Each node's lumped inertia [kg m²] (``machine.node_names`` order): its own, plus the mean
+    equivalent inertia of the cylinders on it (the lumped twin's diagonal, :mod:`vproto.lumped.twin`)."""
+    J = np.array([machine.inertia_of(x) for x in machine.node_names], dtype=float)
+    idx = {n: i for i, n in enumerate(machine.node_names)}
+    for cyl in machine.cylinders:
+        J[idx[cyl.at]] += cyl.mean_inertia
+    return J
+
+
+def rigid_inertia(machine: "Machine", at: str | None = None) -> float:
+    """Inertia [kg m²] of the rigid train referred to node ``at`` (default the flywheel): Σ Jᵢ (uᵢ/u_at)²,
+    the gear ratios squared (bearing translations and held nodes at rest)."""
+    at = at or machine.flywheel
+    u = rigid_motion(machine)
+    u = u / u[machine.node_names.index(at)]  # per unit rotation of `at`
+    return float(np.sum(node_inertias(machine) * u**2))
+
+
+def tuned_governor(machine: "Machine", frequency_hz: float, damping_ratio: float,
+                   at: str | None = None) -> tuple[float, float]:
+    """(stiffness, damping) giving the rigid train a governor mode at ``frequency_hz`` with ``damping_ratio``."""
+    import math
+
+    J = rigid_inertia(machine, at)
+    k = J * (2 * math.pi * frequency_hz) ** 2
+    return k, 2 * damping_ratio * math.sqrt(k * J)
 
 
 def check_turns(machine: "Machine") -> None:
