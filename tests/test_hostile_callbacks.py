@@ -164,15 +164,14 @@ def test_hostile_python_callbacks_end_in_one_line_or_a_result(tmp_path, capsys, 
 
 
 NUMBA_BODIES = [
-    ("torque[0] += 1.0", None),
+    ("torque[0] += 1.0\n    torque[-1] += angle[0] * 0.0", None),  # a negative index wraps, as in numpy: fine
     ("torque[len(torque)] = 1.0", "wrote torque[6]"),
-    ("torque[-1] += angle[0] * 0.0", None),
     ("speed[10] = 1.0", "wrote speed[10]"),
     ("torque[0] = t / 0.0", None),  # inf at t > 0 in compiled code: the run's health check, or its error
 ]
 
 
-@pytest.mark.parametrize("body,phrase", NUMBA_BODIES, ids=[b for b, _ in NUMBA_BODIES])
+@pytest.mark.parametrize("body,phrase", NUMBA_BODIES, ids=[b.split("\n")[0] for b, _ in NUMBA_BODIES])
 def test_hostile_numba_callbacks_end_in_one_line_or_a_result(tmp_path, capsys, body, phrase):
     pytest.importorskip("numba")
     code, out, err = _cli(tmp_path, capsys, f"import numba\n\n@numba.njit\ndef f(t, angle, speed, torque):\n    {body}\n")
