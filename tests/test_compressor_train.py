@@ -36,7 +36,7 @@ from vproto.assets import example_model
 from vproto.controllers.compressor import indicated_work as chamber_work
 from vproto.model.pressure import pressure_angle
 from vproto.errors import ModelError
-from vproto.lumped.twin import LumpedTwin, assemble_machine, with_viscous_dampers
+from vproto.lumped.twin import LumpedTwin, assemble_machine, resolved, with_viscous_dampers
 from vproto.model.machine import (
     AnalysisSettings, CompressorLoad, Coupling, Cylinder, Inertia, Load, Machine, Shaft, ViscousDamper,
 )
@@ -283,7 +283,10 @@ def test_python_api_checks():
 @pytest.mark.analytic
 def test_coupling_psi_to_viscous_damping(tmp_path):
     """At ω_ref the viscous c dissipates ψ × the peak elastic energy per cycle."""
-    m = load_machine(write(tmp_path, TWO_MASS))
+    raw = load_machine(write(tmp_path, TWO_MASS))
+    assert not raw.resolved and raw.couplings[0].reference_frequency is None  # the loader leaves the default
+    assert {s.name: s for s in raw.shafts}["coupling"].damping == 0.0  # ... and the coupling's shaft undamped
+    m = resolved(raw)  # the resolve step (the twin's first mode), as vproto.load and every consumer do
     rec = m.couplings[0]
     shaft = {s.name: s for s in m.shafts}["coupling"]
     k, c, psi = shaft.stiffness, shaft.damping, rec.relative_damping
@@ -301,6 +304,7 @@ def test_coupling_psi_to_viscous_damping(tmp_path):
     # an explicit reference frequency is used as given
     m10 = loads_machine(TWO_MASS.replace("relative_damping = 0.8",
                                          'relative_damping = 0.8\nreference_frequency = "10 Hz"'))
+    assert m10.resolved and resolved(m10) is m10
     assert m10.couplings[0].reference_frequency == 10.0
     assert_allclose(m10.shafts[0].damping, 0.8 * 5e5 / (2 * math.pi * 2 * math.pi * 10.0), rtol=1e-15)
 
@@ -417,9 +421,11 @@ def test_example_loads_with_its_elements(example):
     twin = LumpedTwin.from_machine(m)
     idx = {n: i for i, n in enumerate(twin.node_names)}
     assert twin.C[idx["throw1"], idx["throw1"]] >= 6.0  # [[load]] linear is an absolute damper
-    # default reference frequency = first flexible mode
+    # default reference frequency = first flexible mode (resolved by the twin: twin.machine, vproto.load)
     f = vproto.modes(m)
-    assert_allclose(m.couplings[0].reference_frequency, f.frequencies_hz[0], rtol=1e-12)
+    assert_allclose(twin.machine.couplings[0].reference_frequency, f.frequencies_hz[0], rtol=1e-12)
+    assert vproto.load("compressor_startup").couplings[0].reference_frequency == \
+        twin.machine.couplings[0].reference_frequency
     assert f.rigid_body_modes == 1 and len(f.frequencies_hz) == 6
     assert 10.0 < f.frequencies_hz[0] < 11.0  # the coupling mode (10.45 Hz)
     # the indicated power of the chosen cylinders: 2.12 MW at 375 rev/min, zero unloaded
@@ -578,3 +584,21 @@ def test_mount_and_stator_errors(tmp_path):
     p.write_text(base + '[[mount]]\nat = "nowhere"\nstiffness = 1e7\n')
     with pytest.raises(ModelError, match="field 'at'"):
         load_machine(p)
+
+
+@pytest.mark.mujoco
+@pytest.mark.parametrize("name", ["compressor_startup", "propulsion_line"])
+def test_every_consumer_resolves_a_couplings_default_damping(name):
+    """The loader leaves a coupling's default reference frequency to the twin (the model layer imports no
+    twin); the twin, the MuJoCo build and vproto.load resolve it, so an unresolved machine and the resolved
+    one give the same damping matrix and the same compiled MuJoCo model, to the bit."""
+    from vproto.mujoco.build import build_spec
+
+    raw = load_machine(example_model(name))
+    res = vproto.load(name)
+    assert not raw.resolved and res.resolved and resolved(res) is res
+    np.testing.assert_array_equal(LumpedTwin.from_machine(raw).C, LumpedTwin.from_machine(res).C)
+    a, b = build_spec(raw).compile(), build_spec(res).compile()
+    for field in ("dof_damping", "tendon_damping", "jnt_stiffness", "tendon_stiffness"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(b, field), err_msg=field)
+    assert np.any(b.tendon_damping > 0) or np.any(b.dof_damping > 0)

@@ -62,10 +62,8 @@ def _later(i: int) -> list[str]:
 # layers, low to high: the physics cores, then LAYERS above, then the package's API, then the CLI.
 ORDER = [("cores", ("vproto.controllers",))] + [(name, prefixes) for name, prefixes, _ in LAYERS if name != "cli"] \
     + [("api", ("vproto",)), ("cli", ("vproto.cli", "vproto.__main__"))]
-#: imports of a later layer still to cut (issue 24): the loader resolves a coupling's default reference
-#: frequency (the train's first flexible mode) with the lumped twin; that resolve step belongs above the
-#: model layer
-KNOWN_LATER = {("vproto.model.assemble", "vproto.lumped.twin")}
+#: imports of a later layer still to cut (none left; a later one goes here with the issue that cuts it)
+KNOWN_LATER: set[tuple[str, str]] = set()
 
 
 def source_modules(root: Path = ROOT, package: str = "vproto") -> dict[str, Path]:

@@ -69,7 +69,12 @@ def load(model: str | _Path):
     :class:`~vproto.model.air_engine.AirEngine`.  Imports none of MuJoCo, numba, matplotlib, rerun."""
     from vproto.model.load import load_model
 
-    return load_model(model_path(str(model)))
+    machine = load_model(model_path(str(model)))
+    if getattr(machine, "resolved", True):
+        return machine
+    from vproto.lumped.twin import resolved  # a coupling's default damping: the twin's first mode
+
+    return resolved(machine)
 
 
 def modes(machine: Machine, *, engine: str = "lumped", crank_angle: float | None = None,

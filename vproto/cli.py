@@ -112,6 +112,10 @@ def _load(text: str, args: argparse.Namespace | None = None):
     from vproto.model.files import load_machine
 
     machine = load_machine(_model_path(text))
+    if not machine.resolved:  # a coupling's default damping: the twin's first mode (vproto.lumped.twin.resolved)
+        from vproto.lumped.twin import resolved
+
+        machine = resolved(machine)
     if args is not None:
         from vproto.model.plausibility import check_machine
 

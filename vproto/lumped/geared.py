@@ -63,6 +63,9 @@ def pitch_error_response(machine: Machine, frequencies_hz, *, meshes=None,
 
 def shaft_torque_amplitude(machine: Machine, shaft: str, frequencies_hz, response: np.ndarray) -> np.ndarray:
     """Amplitude [N m] of the oscillating torque ``k Δθ + c Δθ̇`` in ``shaft`` from complex node amplitudes."""
+    from vproto.lumped.twin import resolved
+
+    machine = resolved(machine)  # a coupling's default damping
     s = next((x for x in machine.shafts if x.name == shaft), None)
     if s is None:
         raise UsageError(f"machine {machine.name!r}: no shaft {shaft!r} (shafts: {[x.name for x in machine.shafts]})")

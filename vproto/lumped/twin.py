@@ -26,7 +26,7 @@ from vproto.lumped.modes import ModalResult, generalized_eigh, modal_analysis
 from vproto.model import slider_crank
 from vproto.lumped.driveline import constraint_transform, needs_constraint_transform, variator_gradients
 from vproto.model.assemble import assemble_machine  # noqa: F401  (re-exported: its home before)
-__all__ = ["LumpedTwin", "CylinderInertia", "gear_transform", "coordinate_transform", "mesh_gradients", "tuned_damper_stiffness", "first_flexible_frequency",
+__all__ = ["LumpedTwin", "CylinderInertia", "gear_transform", "coordinate_transform", "mesh_gradients", "tuned_damper_stiffness", "first_flexible_frequency", "resolved",
            "assemble_machine", "with_couplings", "with_viscous_dampers"]
 
 ACCURACY_LOSS = 1e-6  # largest relative error of the lowest flexible frequency accepted from eigh
@@ -138,6 +138,12 @@ class LumpedTwin:
 
     @classmethod
     def from_machine(cls, machine: Machine, *, cylinder_inertia: CylinderInertia = "mean") -> "LumpedTwin":
+        """The twin of ``machine``, its couplings' default damping resolved first
+        (:func:`resolved`; :attr:`machine` is the resolved machine)."""
+        return cls._assemble(resolved(machine), cylinder_inertia)
+
+    @classmethod
+    def _assemble(cls, machine: Machine, cylinder_inertia: CylinderInertia = "mean") -> "LumpedTwin":
         # nodes (angles [rad]), then one translation [m] per bearing, named <node>/y
         names = machine.node_names + tuple(b.coordinate for b in machine.bearings)
         idx = {n: i for i, n in enumerate(names)}
@@ -398,6 +404,41 @@ def first_flexible_frequency(machine: Machine) -> float:
     return float(f[0])
 
 
+def resolved(machine: Machine) -> Machine:
+    """The resolve step above the model layer: ``machine`` with every coupling's default reference frequency
+    filled in and its shaft damped at it (``c = ψ k / (2π ω_ref)``), ``machine`` itself when nothing is left.
+
+    The default is the train's first flexible natural frequency with those couplings undamped
+    (``cylinder_inertia="mean"``; undamped frequencies do not depend on damping).  The loader
+    (:mod:`vproto.model`) cannot compute that mode, so it leaves the coupling unresolved and its shaft
+    undamped; every consumer of the damping resolves first (the twin, the MuJoCo build, the runtime), and
+    ``vproto.load`` returns the resolved machine."""
+    if machine.resolved:
+        return machine
+    return _resolve(machine)
+
+
+@lru_cache(maxsize=64)
+def _resolve(machine: Machine) -> Machine:
+    import dataclasses
+
+    f1 = undamped_first_frequency(machine)
+    records = tuple(dataclasses.replace(c, reference_frequency=f1) if c.reference_frequency is None else c
+                    for c in machine.couplings)
+    by_name = {c.name: c for c in records}
+    shafts = tuple(dataclasses.replace(s, damping=by_name[s.name].damping) if s.name in by_name else s
+                   for s in machine.shafts)
+    return dataclasses.replace(machine, shafts=shafts, couplings=records)
+
+
+def undamped_first_frequency(machine: Machine) -> float:
+    """The same of ``machine`` as it is, unresolved couplings undamped (the resolve step's own question)."""
+    f = LumpedTwin._assemble(machine).natural_frequencies_hz
+    if not len(f):
+        raise UsageError(f"machine {machine.name!r} has no flexible mode")
+    return float(f[0])
+
+
 def with_couplings(machine: Machine, *couplings) -> Machine:
     """``machine`` plus highly flexible couplings (see :func:`assemble_machine` for the damping)."""
     return _extend(machine, couplings=couplings)
@@ -415,4 +456,4 @@ def _extend(machine: Machine, *, couplings=(), viscous_dampers=()) -> Machine:
     kw["_expanded_viscous_dampers"] = kw.pop("viscous_dampers")
     existing = kw.pop("couplings")
     out = assemble_machine(couplings=couplings, viscous_dampers=viscous_dampers, **kw)
-    return dataclasses.replace(out, couplings=existing + out.couplings) if existing else out
+    return resolved(dataclasses.replace(out, couplings=existing + out.couplings) if existing else out)

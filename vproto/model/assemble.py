@@ -18,13 +18,11 @@ def assemble_machine(*, couplings=(), viscous_dampers=(), **kwargs) -> Machine:
     fluid shaft (:meth:`~vproto.model.machine.ViscousDamper.elements`); each
     :class:`~vproto.model.machine.Coupling` adds the shaft of the same name with its
     stiffness, allowable torque and the equivalent viscous damping
-    ``c = ψ k / (2π ω_ref)``.  A coupling without ``reference_frequency`` is
-    damped at the train's first flexible natural frequency: the lumped twin
-    (``cylinder_inertia="mean"``) of the whole machine with every coupling
-    undamped (undamped frequencies do not depend on damping anyway; viscous
-    damper rings without stiffness are zero-frequency modes, not counted).
-    The records in the result carry the frequency used.  Shaft order: the
-    given shafts, the damper fluids, the couplings.
+    ``c = ψ k / (2π ω_ref)``.  A coupling without ``reference_frequency`` is left
+    unresolved, its shaft undamped: :func:`vproto.lumped.twin.resolved` damps it at
+    the train's first flexible natural frequency (every consumer of the damping, the
+    twin, the MuJoCo build and the runtime, resolves first; ``vproto.load`` returns the
+    resolved machine).  Shaft order: the given shafts, the damper fluids, the couplings.
     """
     inertias = tuple(kwargs.pop("inertias", ()))
     shafts = tuple(kwargs.pop("shafts", ()))
@@ -52,16 +50,8 @@ def assemble_machine(*, couplings=(), viscous_dampers=(), **kwargs) -> Machine:
     m0 = Machine(shafts=shafts + undamped, **common)
     if not couplings:
         return m0
-    f1 = None
-    resolved = []
-    for c in couplings:
-        if c.reference_frequency is None:
-            if f1 is None:
-                from vproto.lumped.twin import first_flexible_frequency  # the twin only when needed
-
-                f1 = first_flexible_frequency(m0)
-            c = replace(c, reference_frequency=f1)
-        resolved.append(c)
-    # m0's own shafts: shafts with their own mass are already cut into elements there (the couplings last)
-    return replace(m0, shafts=m0.shafts[:-len(undamped)] + tuple(c.shaft() for c in resolved),
-                   couplings=tuple(resolved))
+    # a coupling without reference_frequency stays unresolved here (its shaft undamped): its default, the
+    # train's first flexible mode, is the lumped twin's to compute (vproto.lumped.twin.resolved), a
+    # layer above this one
+    return replace(m0, shafts=m0.shafts[:-len(undamped)] + tuple(c.shaft() for c in couplings),
+                   couplings=tuple(couplings))

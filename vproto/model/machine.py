@@ -807,6 +807,12 @@ class Machine:
 
         return replace(self, tuned_dampers=())
 
+    @property
+    def resolved(self) -> bool:
+        """Every coupling has its reference frequency (:func:`vproto.lumped.twin.resolved` fills the
+        defaults, the first flexible mode, which the lumped twin computes)."""
+        return all(c.reference_frequency is not None for c in self.couplings)
+
     def input_files(self) -> dict[str, str]:
         """The files the model read beside its own file (the cylinders' pressure tables), each with the
         SHA-256 of its bytes: what a study's cases and a report's manifest are keyed on, so that an edited
@@ -1075,8 +1081,10 @@ def _validate_records(m: Machine, seen: dict[str, str], ref) -> None:
               c.stiffness)
         _need(el, "allowable_torque", s.allowable_torque == c.allowable_torque,
               f"the allowable torque of its shaft ({s.allowable_torque!r} N*m)", c.allowable_torque)
-        _need(el, "reference_frequency", c.reference_frequency is not None,
-              "a resolved reference frequency [Hz] (vproto.lumped.twin.with_couplings resolves the default)", None)
+        if c.reference_frequency is None:  # unresolved (vproto.lumped.twin.resolved): its shaft undamped
+            _need(el, "relative_damping", s.damping == 0.0, "its shaft undamped until the reference frequency is "
+                  "resolved (vproto.lumped.twin.resolved)", s.damping)
+            continue
         want = c.damping
         _need(el, "relative_damping", abs(s.damping - want) <= 1e-12 * max(want, 1e-300) or s.damping == want,
               f"its shaft damping to be psi k / (2 pi w_ref) = {want:.9g} N*m*s/rad", s.damping)

@@ -518,6 +518,9 @@ def build_spec(
     visuals : add the visual meshes (massless, contact-free geoms).  ``False`` builds the
         same dynamics without them (faster to build and compile; the linearisation uses it).
     """
+    from vproto.lumped.twin import resolved as resolve_couplings
+
+    machine = resolve_couplings(machine)  # the couplings' default damping (the lumped twin's first mode)
     key = str(integrator).lower()
     if key not in _INTEGRATORS:
         allowed = "'implicitfast', 'Euler', 'implicit' or 'RK4' ('discrete' adds numerical damping)"

@@ -536,6 +536,9 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
     from vproto.sim import kernel as native
     from vproto.mujoco.build import build_spec
 
+    from vproto.lumped.twin import resolved
+
+    machine = resolved(machine)  # the couplings' default damping (the lumped twin's first mode)
     check_turns(machine)
     controllers = list(controllers) if controllers is not None else default_controllers(machine, config)
     motor = next((c for c in controllers if isinstance(c, InductionMotor)), None)

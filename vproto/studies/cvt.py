@@ -425,6 +425,9 @@ def cvt_study(machine: Machine, *, progress=None, paper_form: bool = True) -> "C
 
     ``progress(step, total, message)``; ``paper_form``: one more run of the low-damping case with the
     paper's contact form (:class:`vproto.sim.elements.variator.VariatorContacts`) for comparison."""
+    from vproto.lumped.twin import resolved
+
+    machine = resolved(machine)  # a coupling's default damping, before any run reads the shafts
     import time as _time
 
     from vproto.results.cvt import CvtResult

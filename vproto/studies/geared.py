@@ -267,6 +267,9 @@ def geared_study(machine: Machine, *, progress=None) -> "GearedSetResult":
     """The three studies of ``machine``'s ``[gear_set]`` (module docstring) and their summary.
 
     ``progress(step, total, message)`` is told of each run."""
+    from vproto.lumped.twin import resolved
+
+    machine = resolved(machine)  # a coupling's default damping, before any run reads the shafts
     import time as _time
 
     from vproto.lumped.geared import classic_equivalent, pitch_error_response, shaft_torque_amplitude
