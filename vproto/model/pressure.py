@@ -82,17 +82,17 @@ def _table_error(path: Path, line: int | None, allowed: str, given: object) -> M
 
 
 def read_pressure_table(path: Path, rpm: float) -> PressureTable:
-    """Read and check one table file."""
-    from vproto.model.text_file import read_text_file
+    """Read and check one table file (read once: its SHA-256 from the same bytes)."""
+    from vproto.model.text_file import read_text_with_sha256
 
-    text = read_text_file(path, "pressure table", "a readable two-column text file")
+    text, sha256 = read_text_with_sha256(path, "pressure table", "a readable two-column text file")
     points = sum(1 for raw in text.splitlines() if raw.split("#", 1)[0].strip())
     if points > MAX_TABLE_POINTS:
         raise _table_error(path, None, f"at most {MAX_TABLE_POINTS} points", f"{points} points")
     table = parse_at_once(text)
     if table is None:  # a table with a fault: line by line, to name the line
         table = parse_by_line(path, text)
-    return _checked_table(path, rpm, table[:, 0], table[:, 1])
+    return replace(_checked_table(path, rpm, table[:, 0], table[:, 1]), sha256=sha256)
 
 
 def parse_at_once(text: str) -> np.ndarray | None:
@@ -187,11 +187,8 @@ def load_pressure_tables(prefix: str, directory: Path, *, model_file: str | None
         return _READ[key]
     tables: list[PressureTable] = []
     for path, rpm, _ in found:
-        t = read_pressure_table(path, rpm)
-        from vproto.io import file_sha256
-
         # the resolved path: the cache serves every folder that resolves to this one (a link to it)
-        t = replace(t, sha256=file_sha256(path), source=str(path.resolve()))
+        t = replace(read_pressure_table(path, rpm), source=str(path.resolve()))
         t.angle.flags.writeable = False
         t.pressure.flags.writeable = False
         tables.append(t)

@@ -16,6 +16,7 @@ analysis).  A loop of shafts and gears whose ratios multiply to anything but
 
 from __future__ import annotations
 
+import math
 from typing import Iterable
 
 import numpy as np
@@ -154,8 +155,6 @@ def rigid_inertia(machine: "Machine", at: str | None = None) -> float:
 def tuned_governor(machine: "Machine", frequency_hz: float, damping_ratio: float,
                    at: str | None = None) -> tuple[float, float]:
     """(stiffness, damping) giving the rigid train a governor mode at ``frequency_hz`` with ``damping_ratio``."""
-    import math
-
     J = rigid_inertia(machine, at)
     k = J * (2 * math.pi * frequency_hz) ** 2
     return k, 2 * damping_ratio * math.sqrt(k * J)

@@ -11,13 +11,19 @@ from pathlib import Path
 
 from vproto.errors import ModelError
 
-__all__ = ["MAX_FILE_BYTES", "MAX_KEY_PARTS", "read_text_file", "parse_toml"]
+__all__ = ["MAX_FILE_BYTES", "MAX_KEY_PARTS", "read_text_file", "read_text_with_sha256", "parse_toml"]
 
 MAX_FILE_BYTES = 16 * 2**20  # a model file or pressure table larger than this is not one
 
 
 def read_text_file(path: Path, element: str, allowed: str) -> str:
     """The UTF-8 text of a user's file, or a ModelError naming it (missing, a folder, binary, too large)."""
+    return read_text_with_sha256(path, element, allowed)[0]
+
+
+def read_text_with_sha256(path: Path, element: str, allowed: str) -> tuple[str, str]:
+    """:func:`read_text_file` and the SHA-256 of the bytes it read (one read: what a manifest records)."""
+    import hashlib
     import stat
 
     try:
@@ -43,7 +49,7 @@ def read_text_file(path: Path, element: str, allowed: str) -> str:
         raise ModelError(file=str(path), element=element, field=None, allowed=allowed,
                          given=f"<{exc.strerror or exc}>") from None
     try:
-        return data.decode("utf-8-sig")
+        return data.decode("utf-8-sig"), hashlib.sha256(data).hexdigest()
     except UnicodeDecodeError as exc:
         utf16 = data[:2] in (b"\xff\xfe", b"\xfe\xff")
         raise ModelError(file=str(path), element=element, field=None,

@@ -789,8 +789,12 @@ def stale_cases(params: Sequence[Mapping[str, Any]], cases_dir: Path) -> dict[in
     def same_case(p: Mapping[str, Any]) -> str:
         return json.dumps({k: v for k, v in p.items() if k not in ("sha256", "inputs")}, sort_keys=True)
 
+    ids = [case_id(p) for p in params]
+    current = set(ids)
     old: dict[str, Mapping[str, Any]] = {}
     for rec in cases_dir.glob("*.json"):
+        if rec.stem in current:  # a record of a planned case: resumed as it is, nothing to compare
+            continue
         try:
             data = json.loads(rec.read_text())
         except (OSError, ValueError):
@@ -798,8 +802,8 @@ def stale_cases(params: Sequence[Mapping[str, Any]], cases_dir: Path) -> dict[in
         if isinstance(data, dict) and data.get("status") == "ok" and isinstance(data.get("params"), dict):
             old.setdefault(same_case(data["params"]), data["params"])
     out: dict[int, list[str]] = {}
-    for i, p in enumerate(params):
-        if (cases_dir / f"{case_id(p)}.json").is_file():
+    for i, (p, cid) in enumerate(zip(params, ids)):
+        if (cases_dir / f"{cid}.json").is_file():
             continue
         before = old.get(same_case(p))
         if before is None:
