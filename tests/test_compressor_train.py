@@ -574,7 +574,7 @@ def test_mount_and_stator_errors(tmp_path):
     """)
     p = tmp_path / "m.toml"
     p.write_text(base + '[[mount]]\nat = "frame"\nstiffness = "1e7 N*m/rad"\n')
-    assert load_machine(p).mounts[0].stiffness == 1e7
+    assert load_machine(p).of_kind("mount")[0].stiffness == 1e7
     p.write_text(base)
     with pytest.raises(ModelError, match="not connected: frame"):
         load_machine(p)

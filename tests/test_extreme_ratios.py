@@ -18,7 +18,8 @@ import vproto
 from vproto.assets import example_model
 from vproto.errors import ModelError
 from vproto.lumped.twin import ACCURACY_LOSS, LumpedTwin
-from vproto.model.machine import Inertia, Mount, ViscousDamper
+from vproto.model.kinds.mount import Mount
+from vproto.model.machine import Inertia, ViscousDamper
 from vproto.model.rigid_motion import rigid_body_mode_count
 
 pytestmark = pytest.mark.analytic
@@ -74,7 +75,7 @@ def test_rigid_modes_are_counted_from_the_structure(i4):
 
     assert rigid_body_mode_count(with_viscous_dampers(i4, ring)) == 2  # the ring turns freely (no stiffness)
     held = replace(i4, inertias=i4.inertias + (Inertia(name="frame", inertia=1.0),),
-                   mounts=(Mount(at="frame", stiffness=1e6, damping=0.0),))
+                   elements=(Mount(at="frame", stiffness=1e6, damping=0.0),))
     assert rigid_body_mode_count(held) == 1  # the mounted frame is held, the train is free
     light = replace(i4, inertias=tuple(replace(x, inertia=1e-8) if x.name == "nose" else x for x in i4.inertias))
     assert vproto.modes(light).rigid_body_modes == 1

@@ -105,13 +105,13 @@ def test_stator_reaction_on_a_mounted_frame():
     −T_load / k_mount (the motor's mean torque equals the load), and the lumped twin has the frame's own
     mode sqrt(k/J) next to the train's."""
     from vproto.lumped.twin import LumpedTwin
-    from vproto.model.machine import Mount
+    from vproto.model.kinds.mount import Mount
 
     J1, J2, Jf, kf = 1500.0, 500.0, 4000.0, 4.0e7
     m = Machine(name="framed", inertias=(Inertia(name="motor", inertia=J1), Inertia(name="load", inertia=J2),
                                          Inertia(name="frame", inertia=Jf)),
                 shafts=(Shaft(name="coupling", between=("motor", "load"), stiffness=2e6, damping=800.0),),
-                mounts=(Mount(at="frame", stiffness=kf, damping=2e4),))
+                elements=(Mount(at="frame", stiffness=kf, damping=2e4),))
     f = LumpedTwin.from_machine(m).modes().frequencies_hz
     assert np.min(np.abs(f - np.sqrt(kf / Jf) / (2 * np.pi))) < 1e-9 * f.max()
     c0 = 0.5 * PARAMS.rated_torque

@@ -38,7 +38,8 @@ from vproto import Excitation, Gear, Inertia, Machine, Shaft
 from vproto.errors import ModelError
 from vproto.lumped.governor import HOLD_RADIUS, hold_gains, hold_loop_radius, hold_settling_cycles
 from vproto.lumped.twin import LumpedTwin
-from vproto.model.machine import AnalysisSettings, Mount
+from vproto.model.kinds.mount import Mount
+from vproto.model.machine import AnalysisSettings
 from vproto.model.rigid_motion import rigid_motion
 
 from _trains import compare, geared_train, resonance_rpm
@@ -96,7 +97,7 @@ def test_rigid_motion_is_the_null_space_of_random_geared_trains(seed):
 def test_a_mounted_frame_does_not_turn():
     m = replace(_motor_gear_compressor(),
                 inertias=_motor_gear_compressor().inertias + (Inertia(name="frame", inertia=50.0),),
-                mounts=(Mount(at="frame", stiffness=1e8, damping=0.0),))
+                elements=(Mount(at="frame", stiffness=1e8, damping=0.0),))
     assert_allclose(rigid_motion(m), [1.0, 1.0, -3.73, -3.73, -3.73, 0.0])
 
 

@@ -19,6 +19,7 @@ reports).  SI units and radians everywhere inside.
 
 from __future__ import annotations
 
+import math as _math
 from pathlib import Path as _Path
 from typing import TYPE_CHECKING
 
@@ -83,7 +84,9 @@ def modes(machine: Machine, *, engine: str = "lumped", crank_angle: float | None
 
     An :class:`~vproto.model.air_engine.AirEngine` gets its lumped twin at an operating point
     (:func:`vproto.lumped.air_engine.air_engine_twin`): ``crank_angle`` [rad] (default: both valves
-    seated), ``rpm`` for the crank's damping (default the ``[study] validation_speed``)."""
+    seated), ``rpm`` for the crank's damping (default the ``[study] validation_speed``).  A crank train's
+    lumped modes are linearised at ``rpm`` [rev/min of the first node] where an element depends on the mean
+    speed (a pendulum absorber; default the top of ``[analysis] sweep_rpm``)."""
     from vproto.lumped.twin import LumpedTwin
     from vproto.model.air_engine import AirEngine
 
@@ -94,11 +97,17 @@ def modes(machine: Machine, *, engine: str = "lumped", crank_angle: float | None
         from vproto.lumped.air_engine import air_engine_modes
 
         return air_engine_modes(machine, crank_angle=crank_angle, rpm=rpm)
-    if crank_angle is not None or rpm is not None:
-        raise UsageError("crank_angle and rpm set the operating point of an air engine's modes; a crank train's "
-                         "modes take neither")
+    if crank_angle is not None:
+        raise UsageError("crank_angle sets the operating point of an air engine's modes; a crank train's modes "
+                         "take rpm only (the speed its speed-dependent elements are linearised about)")
+    if rpm is not None and not any(e.speed_dependent for e in machine.elements):
+        raise UsageError(f"rpm sets the speed the lumped twin's speed-dependent elements (pendulum absorbers) are "
+                         f"linearised about; machine {machine.name!r} has none, its modes take no rpm")
     if engine == "lumped":
-        return LumpedTwin.from_machine(machine).modes()
+        speed = None if rpm is None else float(rpm) * _math.pi / 30.0
+        return LumpedTwin.from_machine(machine, speed=speed).modes()
+    if rpm is not None:
+        raise UsageError("rpm sets the speed of the lumped twin's linearisation; engine 'mujoco' takes none")
     if engine == "mujoco":
         from vproto.mujoco.linearise import mujoco_modes
 

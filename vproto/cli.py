@@ -167,25 +167,39 @@ def _cmd_modes(args: argparse.Namespace) -> int:
     path = _model_path(args.model)
     if is_air_engine_file(path):
         return _air_engine_modes(path, args)
-    for option, value in (("--rpm", args.rpm), ("--crank-angle", args.crank_angle)):
-        if value is not None:
-            raise OptionError(option, "an air-engine model with it (it sets the operating point of its lumped "
-                              "twin); a crank train's modes take none", value)
+    if args.crank_angle is not None:
+        raise OptionError("--crank-angle", "an air-engine model with it (it sets the operating point of its lumped "
+                          "twin); a crank train's modes take none", args.crank_angle)
     machine = _load(args.model, args)
+    speed_dependent = any(e.speed_dependent for e in machine.elements)
+    if args.rpm is not None and not (speed_dependent and args.engine == "lumped"):
+        raise OptionError("--rpm", "an air-engine model, or a lumped twin with speed-dependent elements (a "
+                          "[[pendulum_absorber]]: the speed they are linearised about); this model's modes take "
+                          "none", args.rpm)
+    import math
+
+    from vproto.model.machine import MAX_RPM
+
+    if args.rpm is not None and not (math.isfinite(args.rpm) and 0.0 < args.rpm <= MAX_RPM):
+        raise OptionError("--rpm", f"a speed above 0 and up to {MAX_RPM:g} rev/min", args.rpm)
     if args.engine == "mujoco":  # its progress bar on stderr (drawn once the work takes a second), or none: --quiet
         from vproto.mujoco.linearise import mujoco_modes
 
         result = mujoco_modes(machine, progress=not args.quiet)
     else:
-        result = vproto.modes(machine, engine=args.engine)
+        result = vproto.modes(machine, engine=args.engine, rpm=args.rpm)
     from vproto.model.plausibility import check_modes
 
     _plausible(check_modes(result.modes, machine), args)
     if args.json:
         _print_json(result.to_dict())
         return 0
+    at = ""
+    if speed_dependent and args.engine == "lumped":
+        rpm = args.rpm if args.rpm is not None else machine.analysis.sweep_rpm[1]
+        at = f" at {rpm:g} rev/min (speed-dependent elements linearised there; --rpm sets it)"
     print(f"{machine.name}: natural frequencies ({result.engine} engine), "
-          f"{result.rigid_body_modes} rigid-body mode(s)")
+          f"{result.rigid_body_modes} rigid-body mode(s){at}")
     _print_modes(result)
     return 0
 
@@ -626,7 +640,8 @@ def _parser() -> argparse.ArgumentParser:
                         "bar on stderr on large trains)")
     m.add_argument("--json", action="store_true", help="print JSON to stdout")
     m.add_argument("--rpm", type=float, help="air engine: speed for the crank's damping (default [study] "
-                   "validation_speed)")
+                   "validation_speed); a train with speed-dependent elements (pendulum absorbers): the speed "
+                   "they are linearised about (default the top of [analysis] sweep_rpm)")
     m.add_argument("--crank-angle", type=float, help="air engine: crank angle of the operating point [deg from "
                    "TDC] (default: both valves seated)")
     m.add_argument("--quiet", action="store_true", help="no progress output on stderr")

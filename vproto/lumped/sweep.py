@@ -4,7 +4,9 @@ At each speed Ω and order n the lumped twin is solved for the steady
 harmonic response ``(K(1 + i·loss) − (nΩ)² J + i nΩ C) X = T_n``; node
 angles are ``θ(t) = Re(X e^{i n Ω t})`` about the mean rotation.  "Total"
 values synthesise all orders with their phases over one cycle and report
-half the peak-to-peak.
+half the peak-to-peak.  A machine with speed-dependent elements (a centrifugal pendulum absorber) is
+solved with its twin linearised at each speed (:meth:`vproto.lumped.twin.LumpedTwin.at_speed`); its
+``natural_frequencies_hz`` are then those at the default speed (:func:`vproto.lumped.twin.default_speed`).
 """
 
 from __future__ import annotations
@@ -108,7 +110,11 @@ def sweep(machine: Machine, rpm: Sequence[float] | np.ndarray, *, orders: Sequen
             F = Fr
         else:
             F = F @ T
-    X = twin.harmonic_solver.solve(F.reshape(-1, F.shape[-1]), w_all.ravel()).reshape(F.shape)
+    if twin.speed_dependent:  # an element linearised about the mean speed: the twin at each speed
+        X = np.stack([twin.at_speed(float(w)).harmonic_solver.solve(F[i], w_all[i])
+                      for i, w in enumerate(rpm_to_rad_s(rpm))])
+    else:
+        X = twin.harmonic_solver.solve(F.reshape(-1, F.shape[-1]), w_all.ravel()).reshape(F.shape)
     if geared:
         X = X[..., gather[0]] * gather[1] if gather is not None and T.shape[0] > MIN_BANDED else X @ T.T
     S, ks, cs = twin.shaft_operator

@@ -74,12 +74,14 @@ def gear_transform(machine: Machine) -> tuple[np.ndarray, tuple[str, ...]]:
 def coordinate_transform(machine: Machine) -> tuple[np.ndarray, tuple[str, ...]]:
     """``θ = T q`` on the twin's coordinates: rigid gears as a tree (:func:`gear_transform`), or with locked
     clutches or planetary sets the general elimination (:func:`vproto.lumped.driveline.constraint_transform`);
-    then one independent coordinate per bearing translation ``<node>/y`` (identity)."""
+    then one independent coordinate per bearing translation ``<node>/y`` and per coordinate an element of
+    the protocol adds (identity)."""
     T, coords = constraint_transform(machine) if needs_constraint_transform(machine) else gear_transform(machine)
-    if machine.bearings:
+    extra = tuple(b.coordinate for b in machine.bearings) + tuple(c.name for c in machine.element_coordinates)
+    if extra:
         import scipy.linalg  # on first use: loading a model needs none
-        T = scipy.linalg.block_diag(T, np.eye(len(machine.bearings)))
-        coords = coords + tuple(b.coordinate for b in machine.bearings)
+        T = scipy.linalg.block_diag(T, np.eye(len(extra)))
+        coords = coords + extra
     return T, coords
 
 
@@ -115,6 +117,56 @@ def tuned_damper_stiffness(machine: Machine) -> dict[str, float]:
     return out
 
 
+class Assembly:
+    """What an element of the protocol adds to the twin (:meth:`vproto.model.element.Element.lumped`).
+
+    Coordinates by name (the nodes, the bearing translations, the elements' coordinates); ``b = None``
+    is the ground.  ``mean_speed(node)`` [rad/s] is the node's mean speed in the rigid motion at the
+    speed the twin is linearised about (:attr:`LumpedTwin.speed`, the first node's).
+    """
+
+    def __init__(self, machine: Machine, index: dict[str, int], J: np.ndarray, K: np.ndarray, C: np.ndarray,
+                 K_loss: np.ndarray, C_rubber: np.ndarray, speed: float, rigid: np.ndarray) -> None:
+        self.machine, self.index, self._speed, self._rigid = machine, index, speed, rigid
+        self.J, self.K, self.C, self.K_loss, self.C_rubber = J, K, C, K_loss, C_rubber
+
+    def mean_speed(self, node: str) -> float:
+        return float(self._rigid[self.index[node]]) * self._speed
+
+    def inertia(self, coordinate: str, J: float) -> None:
+        self.J[self.index[coordinate]] += J
+
+    def _couple(self, M: np.ndarray, a: str, b: str | None, v: float) -> None:
+        i = self.index[a]
+        M[i, i] += v
+        if b is not None:
+            j = self.index[b]
+            M[j, j] += v
+            M[i, j] -= v
+            M[j, i] -= v
+
+    def spring(self, a: str, b: str | None, k: float) -> None:
+        self._couple(self.K, a, b, k)
+
+    def damper(self, a: str, b: str | None, c: float) -> None:
+        self._couple(self.C, a, b, c)
+
+    def loss(self, a: str, b: str | None, k_loss: float, c_equivalent: float) -> None:
+        """A hysteretic element: ``i k_loss`` in the frequency domain, its viscous equivalent elsewhere
+        (time domain, damped modes)."""
+        self._couple(self.K_loss, a, b, k_loss)
+        self._couple(self.C_rubber, a, b, c_equivalent)
+
+
+def default_speed(machine: Machine) -> float:
+    """The speed [rad/s of the first node] a twin with speed-dependent elements is linearised about when
+    none is given: the top of ``[analysis] sweep_rpm`` (the rated speed); 0 for a machine without such
+    elements (their twin does not depend on it)."""
+    if not any(e.speed_dependent for e in machine.elements):
+        return 0.0
+    return machine.analysis.sweep_rpm[1] * math.pi / 30.0
+
+
 @dataclass(frozen=True, eq=False)
 class LumpedTwin:
     """Linear torsional model of a machine (full node space plus gear reduction).
@@ -135,21 +187,38 @@ class LumpedTwin:
     K_loss: np.ndarray
     transform: np.ndarray
     coordinates: tuple[str, ...]
+    speed: float = 0.0  # [rad/s of the first node] the mean speed the speed-dependent elements are linearised at
+
+    @property
+    def speed_dependent(self) -> bool:
+        """Some element's contribution depends on the mean speed (:meth:`at_speed` rebuilds the twin)."""
+        return any(e.speed_dependent for e in self.machine.elements)
+
+    def at_speed(self, speed: float) -> "LumpedTwin":
+        """The twin linearised about ``speed`` [rad/s of the first node]; itself if nothing depends on it."""
+        if not self.speed_dependent or speed == self.speed:
+            return self
+        return type(self)._assemble(self.machine, speed=speed)
 
     @classmethod
-    def from_machine(cls, machine: Machine, *, cylinder_inertia: CylinderInertia = "mean") -> "LumpedTwin":
+    def from_machine(cls, machine: Machine, *, cylinder_inertia: CylinderInertia = "mean",
+                     speed: float | None = None) -> "LumpedTwin":
         """The twin of ``machine``, its couplings' default damping resolved first
-        (:func:`resolved`; :attr:`machine` is the resolved machine)."""
-        return cls._assemble(resolved(machine), cylinder_inertia)
+        (:func:`resolved`; :attr:`machine` is the resolved machine), linearised about ``speed`` [rad/s of
+        the first node; default :func:`default_speed`]."""
+        return cls._assemble(resolved(machine), cylinder_inertia, speed)
 
     @classmethod
-    def _assemble(cls, machine: Machine, cylinder_inertia: CylinderInertia = "mean") -> "LumpedTwin":
-        # nodes (angles [rad]), then one translation [m] per bearing, named <node>/y
-        names = machine.node_names + tuple(b.coordinate for b in machine.bearings)
+    def _assemble(cls, machine: Machine, cylinder_inertia: CylinderInertia = "mean",
+                  speed: float | None = None) -> "LumpedTwin":
+        # nodes (angles [rad]), then one translation [m] per bearing, named <node>/y, then the coordinates
+        # the elements of the protocol add
+        extra = machine.element_coordinates
+        names = machine.node_names + tuple(b.coordinate for b in machine.bearings) + tuple(c.name for c in extra)
         idx = {n: i for i, n in enumerate(names)}
         n = len(names)
-        J = np.array([machine.inertia_of(x) for x in machine.node_names] + [b.mass for b in machine.bearings],
-                     dtype=float)
+        J = np.array([machine.inertia_of(x) for x in machine.node_names] + [b.mass for b in machine.bearings]
+                     + [c.inertia for c in extra], dtype=float)
         K = np.zeros((n, n))
         C = np.zeros((n, n))
         for cyl in machine.cylinders:  # with "mean": vproto.model.rigid_motion.node_inertias, the same sums
@@ -168,9 +237,6 @@ class LumpedTwin:
             couple(C, *s.between, s.damping)
         for d in machine.dampers:
             C[idx[d.at], idx[d.at]] += d.damping
-        for mt in machine.mounts:
-            K[idx[mt.at], idx[mt.at]] += mt.stiffness
-            C[idx[mt.at], idx[mt.at]] += mt.damping
         for ld in machine.loads:  # the linear part of a [[load]] is an absolute damper; the rest is ignored
             C[idx[ld.at], idx[ld.at]] += ld.linear
         for br in machine.bearings:  # the shaft centre on its bearing spring and damper to ground
@@ -184,8 +250,17 @@ class LumpedTwin:
             C += c * np.outer(g, g)
         if machine.vehicle is not None:  # the road load linearised at the vehicle's speed: a damper to ground
             C[idx[machine.vehicle.name], idx[machine.vehicle.name]] += machine.vehicle.road_load_damping()
+        K_loss, C_rubber = np.zeros((n, n)), np.zeros((n, n))
+        speed = default_speed(machine) if speed is None else float(speed)
+        if machine.elements:  # the element protocol: each kind adds its own (vproto.model.element)
+            from vproto.model.rigid_motion import rigid_motion
+
+            rigid = _coordinate_rigid_motion(machine, rigid_motion(machine), names)
+            asm = Assembly(machine, idx, J, K, C, K_loss, C_rubber, speed, rigid)
+            for e in machine.elements:
+                e.lumped(asm)
         C_no_rubber = C.copy()
-        K_loss = np.zeros((n, n))
+        C += C_rubber
         if machine.tuned_dampers:
             ks = tuned_damper_stiffness(machine)
             for td in machine.tuned_dampers:
@@ -196,7 +271,7 @@ class LumpedTwin:
                 couple(C, td.at, td.name, k / (td.dynamic_magnifier * wd))
         T, coords = coordinate_transform(machine)
         return cls(machine=machine, node_names=names, J=J, K=K, C=C, C_no_rubber=C_no_rubber,
-                   K_loss=K_loss, transform=T, coordinates=coords)
+                   K_loss=K_loss, transform=T, coordinates=coords, speed=speed)
 
     @cached_property
     def M(self) -> np.ndarray:
@@ -222,11 +297,11 @@ class LumpedTwin:
     @cached_property
     def rigid_motion(self) -> np.ndarray:
         """The rigid-body motion on the twin's coordinates ``node_names``
-        (:func:`vproto.model.rigid_motion.rigid_motion` on the nodes, 0 for the bearing translations)."""
+        (:func:`vproto.model.rigid_motion.rigid_motion` on the nodes, 0 for the bearing translations, an
+        element's coordinate its factor times its node's)."""
         from vproto.model.rigid_motion import rigid_motion
 
-        u = rigid_motion(self.machine)
-        return np.concatenate([u, np.zeros(len(self.node_names) - u.size)])
+        return _coordinate_rigid_motion(self.machine, rigid_motion(self.machine), self.node_names)
 
     # reduced matrices (gear constraints eliminated)
     @cached_property
@@ -361,6 +436,15 @@ class LumpedTwin:
         """Highest natural frequency [Hz] (for time-step checks)."""
         f = self.modes().frequencies_hz
         return float(f[-1]) if len(f) else 0.0
+
+
+def _coordinate_rigid_motion(machine: Machine, u: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
+    """The rigid motion ``u`` on the nodes extended to every twin coordinate ``names``."""
+    out = np.concatenate([u, np.zeros(len(names) - u.size)])
+    at = {n: i for i, n in enumerate(names)}
+    for c in machine.element_coordinates:
+        out[at[c.name]] = c.factor * u[at[c.follows]]
+    return out
 
 
 def _reduce(T: np.ndarray, A: np.ndarray) -> np.ndarray:

@@ -17,7 +17,7 @@ from vproto.model import fields
 from vproto.model.fields import Spec, keys, made, read
 from vproto.model.machine import (
     AnalysisSettings, Bearing, CompressorLoad, Coupling, Cylinder, Damper, Excitation, Gear, Governor, Inertia, Load,
-    Machine, Mesh, Mount, Shaft, TunedDamper, ViscousDamper,
+    Machine, Mesh, Shaft, TunedDamper, ViscousDamper,
 )
 from vproto.model.driveline import Clutch, EngineMap, Planetary, Variator, Vehicle
 from vproto.model.cvt_runs import CvtRuns
@@ -26,6 +26,7 @@ from vproto.model.motor import CIRCUIT_FIELDS, MotorSpec
 from vproto.model.pressure import load_pressure_tables
 from vproto.model.text_file import MAX_FILE_BYTES, parse_toml, read_text_file  # noqa: F401 - part of this API
 from vproto.model.scenario import Scenario
+from vproto.model.kinds import kinds
 
 __all__ = ["load_machine", "loads_machine", "SCHEMA", "COMPRESSOR_FIELDS", "TABLES", "field_tables"]
 
@@ -50,17 +51,18 @@ GOVERNOR_EXTRA: dict[str, Spec] = {
 #: model-file table -> (its record class, keys the loader resolves); [[kind]] arrays first
 TABLES: dict[str, tuple[type, dict[str, Spec]]] = {
     "inertia": (Inertia, {}), "shaft": (Shaft, {}), "coupling": (Coupling, {}),
-    "viscous_damper": (ViscousDamper, {}), "mount": (Mount, {}), "load": (Load, {}), "damper": (Damper, {}),
+    "viscous_damper": (ViscousDamper, {}), "load": (Load, {}), "damper": (Damper, {}),
     "gear": (Gear, {}), "mesh": (Mesh, {}), "bearing": (Bearing, {}), "excitation": (Excitation, {}),
     "cylinder": (Cylinder, CYLINDER_EXTRA),
     "tuned_damper": (TunedDamper, {}),
     "variator": (Variator, {}), "clutch": (Clutch, {}), "planetary": (Planetary, {}),
+    **{table: (kind, {}) for table, kind in kinds().items()},  # the element protocol's kinds (vproto.model.kinds)
     "vehicle": (Vehicle, {}), "engine_map": (EngineMap, {}), "scenario": (Scenario, {}), "gear_set": (GearSet, {}),
     "cvt_runs": (CvtRuns, {}),
     "analysis": (AnalysisSettings, {}), "governor": (Governor, GOVERNOR_EXTRA), "motor": (MotorSpec, CIRCUIT_FIELDS),
 }
-_ARRAYS = ("inertia", "shaft", "coupling", "viscous_damper", "mount", "load", "damper", "gear", "mesh", "bearing",
-           "excitation", "cylinder", "tuned_damper", "variator", "clutch", "planetary")
+_ARRAYS = ("inertia", "shaft", "coupling", "viscous_damper", "load", "damper", "gear", "mesh", "bearing",
+           "excitation", "cylinder", "tuned_damper", "variator", "clutch", "planetary", *kinds())
 #: the keys of every [[kind]] array of elements
 SCHEMA: dict[str, dict[str, Spec]] = {k: keys(*TABLES[k]) for k in _ARRAYS}
 ANALYSIS, GOVERNOR, MOTOR, SCENARIO = (keys(*TABLES[k]) for k in ("analysis", "governor", "motor", "scenario"))
@@ -149,7 +151,8 @@ class _Loader:
         machine = self.wrap(lambda: assemble_machine(
             name=name, inertias=inertias, shafts=built["shaft"], dampers=built["damper"], gears=built["gear"],
             excitations=built["excitation"], cylinders=cyls, tuned_dampers=built["tuned_damper"], analysis=analysis,
-            source=self.file, loads=built["load"], mounts=built["mount"], couplings=built["coupling"],
+            source=self.file, loads=built["load"], couplings=built["coupling"],
+            elements=tuple(e for table in kinds() for e in built[table]),
             viscous_dampers=built["viscous_damper"], meshes=built["mesh"], bearings=built["bearing"],
             variators=built["variator"], clutches=built["clutch"], planetaries=built["planetary"],
             vehicle=vehicle, engine_map=engine_map,

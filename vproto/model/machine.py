@@ -32,6 +32,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from vproto.model.motor import MotorSpec
     from vproto.model.pressure import PressureTables
     from vproto.model.scenario import Scenario
+    from vproto.model.element import Element
 
 
 def _need(element: str, field: str, ok: bool, allowed: str, given: object) -> None:
@@ -343,20 +344,6 @@ class ViscousDamper:
         return (Inertia(name=self.name, inertia=self.ring_inertia),
                 DamperShaft(name=self.shaft_name, between=(self.at, self.name), stiffness=self.stiffness,
                             damping=self.damping))
-
-
-@dataclass(frozen=True, kw_only=True)
-class Mount:
-    """Torsional spring and damper from node ``at`` to the ground (foundation), e.g. the
-    flexibly mounted frame that carries a motor's stator reaction.  A node held only by
-    mounts may stand apart from the train: it is a train of its own, grounded."""
-
-    at: str = spec("str", doc="the node held")
-    stiffness: float = spec("stiffness", positive=True, what="mount stiffness", doc="to the ground")
-    damping: float = spec("damping", 0.0, lo=0.0, what="mount damping", doc="to the ground")
-
-    def __post_init__(self) -> None:
-        check(self, f"[[mount]] at '{self.at}'")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -733,7 +720,6 @@ class Machine:
     couplings: tuple[Coupling, ...] = ()  # each is also the Shaft of the same name
     viscous_dampers: tuple[ViscousDamper, ...] = ()  # each is also an Inertia (ring) and a DamperShaft
     loads: tuple[Load, ...] = ()  # time-domain load torques (lumped twin: `linear` as absolute damper)
-    mounts: tuple[Mount, ...] = ()  # springs to ground (a motor frame)
     # shafts with their own mass: each is also element shafts and station inertias above (shaft_geometry.expand)
     distributed_shafts: tuple[DistributedShaft, ...] = ()
     meshes: tuple[Mesh, ...] = ()  # [[mesh]]: elastic gear meshes
@@ -744,6 +730,9 @@ class Machine:
     planetaries: tuple[Planetary, ...] = ()  # [[planetary]]: kinematic constraints
     vehicle: Optional[Vehicle] = None  # [vehicle]: its node (an Inertia of mass r_w^2) under road load
     engine_map: Optional[EngineMap] = None  # [engine_map]: torque over speed x throttle (time domain)
+    # elements of the kinds of vproto.model.kinds (the element protocol: each declares its own fields and its
+    # contributions to every layer), by kind in registry order, each kind in file order
+    elements: tuple["Element", ...] = ()
 
     @property
     def has_driveline(self) -> bool:
@@ -801,6 +790,20 @@ class Machine:
     def cycle_angle(self) -> float:
         """Length of the working cycle [rad]: 4π for 4-stroke, 2π for 2-stroke."""
         return 2.0 * math.pi * self.analysis.strokes / 2.0
+
+    def of_kind(self, table: str) -> tuple:
+        """The elements of one kind of :mod:`vproto.model.kinds`, by its table name (``"mount"``)."""
+        return tuple(e for e in self.elements if e.table == table)
+
+    @property
+    def element_coordinates(self) -> tuple:
+        """The coordinates the elements add to the lumped twin (:meth:`vproto.model.element.Element.coordinates`)."""
+        return tuple(c for e in self.elements for c in e.coordinates())
+
+    @property
+    def grounded_nodes(self) -> tuple[str, ...]:
+        """Nodes the elements hold at rest in rigid motion (mounts)."""
+        return tuple(n for e in self.elements for n in e.grounded())
 
     def without_tuned_dampers(self) -> "Machine":
         from dataclasses import replace
@@ -914,6 +917,7 @@ def _validate_topology(m: Machine) -> None:
     for t in m.tuned_dampers:
         ref(f"[[tuned_damper]] '{t.name}'", "at", t.at)
     _validate_records(m, seen, ref)
+    _validate_elements(m, seen, ref)
     if m.governor is not None:
         ref("[governor]", "at", m.governor.at)
     if m.motor is not None:
@@ -978,9 +982,7 @@ def _validate_topology(m: Machine) -> None:
         adj[a].append((b, None))
         adj[b].append((a, None))
     reach = _component(adj, m.node_names[0])
-    for mt in m.mounts:
-        ref(f"[[mount]] at '{mt.at}'", "at", mt.at)
-    grounded = {mt.at for mt in m.mounts}
+    grounded = set(m.grounded_nodes)
     missing = [n for n in m.node_names if n not in reach]
     # nodes apart from the train are allowed when their group is held by a mount (a motor frame)
     rest = set(missing)
@@ -1018,6 +1020,23 @@ def _validate_topology(m: Machine) -> None:
         _need(f"[[shaft]] '{el.name}'", "between", False,
               "a shaft that closes no loop through gears whose ratios multiply to other than 1 "
               "(the train could not turn)", list(el.between))
+
+
+def _validate_elements(m: Machine, seen: dict[str, str], ref) -> None:
+    """The elements of the protocol: one name per kind, their nodes known, their coordinates new names."""
+    names: dict[str, set[str]] = {}
+    coords: set[str] = set()
+    for e in m.elements:
+        el = e.label
+        _need(el, "name", e.name not in names.setdefault(e.table, set()), f"a [[{e.table}]] name not already used",
+              e.name)
+        names[e.table].add(e.name)
+        for fld, node in e.nodes():
+            ref(el, fld, node)
+        for c in e.coordinates():
+            _need(el, "name", c.name not in seen and c.name not in coords,
+                  "a name whose coordinates are new (not a node's or another element's)", e.name)
+            coords.add(c.name)
 
 
 def _validate_driveline(m: Machine, nodes: set[str], ref) -> None:

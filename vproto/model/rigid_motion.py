@@ -127,7 +127,7 @@ def free_planetaries(machine: "Machine") -> list:
 def rigid_motion(machine: "Machine") -> np.ndarray:
     """Mean speed of each node (``machine.node_names`` order) per unit speed of the first node."""
     factor, conflict = propagate(machine.node_names, links(machine),
-                                 [mt.at for mt in machine.mounts] + held_nodes(machine))
+                                 list(getattr(machine, "grounded_nodes", ())) + held_nodes(machine))
     if conflict is not None:  # Machine validation refuses such trains; reached only by hand-made objects
         raise UsageError(f"machine {machine.name!r}: element {conflict[0]!r} closes a loop that cannot turn")
     return np.array([factor[n] for n in machine.node_names])
@@ -145,11 +145,14 @@ def node_inertias(machine: "Machine") -> np.ndarray:
 
 def rigid_inertia(machine: "Machine", at: str | None = None) -> float:
     """Inertia [kg m²] of the rigid train referred to node ``at`` (default the flywheel): Σ Jᵢ (uᵢ/u_at)²,
-    the gear ratios squared (bearing translations and held nodes at rest)."""
+    the gear ratios squared (bearing translations and held nodes at rest), the coordinates the elements add
+    included (each its factor times its node's motion)."""
     at = at or machine.flywheel
     u = rigid_motion(machine)
     u = u / u[machine.node_names.index(at)]  # per unit rotation of `at`
-    return float(np.sum(node_inertias(machine) * u**2))
+    index = {n: i for i, n in enumerate(machine.node_names)}
+    extra = sum(c.inertia * (c.factor * u[index[c.follows]]) ** 2 for c in getattr(machine, "element_coordinates", ()))
+    return float(np.sum(node_inertias(machine) * u**2)) + extra
 
 
 def tuned_governor(machine: "Machine", frequency_hz: float, damping_ratio: float,
@@ -167,24 +170,24 @@ def check_turns(machine: "Machine") -> None:
     from vproto.errors import ModelError
 
     first = machine.node_names[0]
-    factor, _ = propagate(machine.node_names, links(machine), [mt.at for mt in machine.mounts] + held_nodes(machine))
+    factor, _ = propagate(machine.node_names, links(machine), list(getattr(machine, "grounded_nodes", ())) + held_nodes(machine))
     if factor[first] != 0.0:
         return
     roots, _ = _join(list(machine.node_names), links(machine))
     group = roots[first][0]
     brakes = [c for c in getattr(machine, "clutches", ()) if c.locked and c.is_brake and roots[c.between[0]][0] == group]
-    mounts = [mt for mt in machine.mounts if roots[mt.at][0] == group]
+    mounts = [(e, n) for e in getattr(machine, "elements", ()) for n in e.grounded() if roots[n][0] == group]
     joints = [c.name for c in getattr(machine, "clutches", ()) if c.locked and not c.is_brake
               and roots[c.between[0]][0] == group]
-    holder = (f"[[clutch]] '{brakes[0].name}'", "state") if brakes else (f"[[mount]] at '{mounts[0].at}'", "at")
+    holder = (f"[[clutch]] '{brakes[0].name}'", "state") if brakes else (mounts[0][0].label, "at")
     what = ", ".join([f"the locked brake '{c.name}' ({c.between[0]} to ground)" for c in brakes]
-                     + [f"the mount at '{mt.at}'" for mt in mounts])
+                     + [f"the {e.table} at '{n}'" for e, n in mounts])
     through = f" through the locked clutch{'es' if len(joints) > 1 else ''} {', '.join(map(repr, joints))}" if joints else ""
     raise ModelError(file=machine.source, element=holder[0], field=holder[1],
                      allowed=(f"a train that turns: {what} hold{'s' if len(brakes) + len(mounts) == 1 else ''} "
                               f"'{first}' and everything joined to it{through} at rest; open one of them "
                               "(state = \"open\")"),
-                     given="locked" if brakes else mounts[0].at)
+                     given="locked" if brakes else mounts[0][1])
 
 
 def rigid_body_mode_count(machine: "Machine") -> int:
@@ -196,7 +199,7 @@ def rigid_body_mode_count(machine: "Machine") -> int:
     """
     stiff = [link for link in links(machine) if getattr(link[3], "stiffness", 1.0) != 0.0]
     roots, _ = _join(list(machine.node_names), stiff)
-    held = {roots[mt.at][0] for mt in machine.mounts if mt.stiffness > 0} | {roots[n][0] for n in held_nodes(machine)}
+    held = {roots[n][0] for n in getattr(machine, "grounded_nodes", ())} | {roots[n][0] for n in held_nodes(machine)}
     groups = {root for root, _ in roots.values()} - held
     # a free planetary set joins its members' groups by one constraint (two degrees of freedom out of three)
     for p in free_planetaries(machine):

@@ -79,7 +79,7 @@ import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import mujoco
 import numpy as np
@@ -208,6 +208,8 @@ class MujocoBuild:
     planetary_equality: Mapping[str, str] = field(default_factory=dict)  # planetary name -> its tendon equality
     states: tuple[str, ...] = ()  # actuators whose activations are kernel states: <variator>/delta1, .../delta2,
     # <clutch>/stick (after the motor's flux states)
+    # an element coordinate (vproto.model.element.Coordinate) -> {joint: coefficient}: its value from the joints
+    element_coordinate: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
 
     def compile(self) -> mujoco.MjModel:
         """Compile the spec; MuJoCo's compile errors come back as :class:`BuildError`."""
@@ -243,19 +245,25 @@ class MujocoBuild:
             return values
         names = self.machine.node_names
         values = list(values)
-        if len(values) == len(names) + len(self.machine.bearings):
-            names = names + tuple(br.coordinate for br in self.machine.bearings)
+        if len(values) > len(names):  # the twin's coordinates
+            names = names + tuple(br.coordinate for br in self.machine.bearings) + \
+                tuple(c.name for c in self.machine.element_coordinates)
         return dict(zip(names, values, strict=True))
 
     def coordinate_map(self, model: mujoco.MjModel) -> np.ndarray:
         """``A`` (n_coordinates × nv) over the lumped twin's coordinates: :meth:`node_map`'s node rows,
-        then one row per bearing translation ``<node>/y`` [m] (its slide)."""
+        then one row per bearing translation ``<node>/y`` [m] (its slide), then one per element coordinate
+        (the joints its element named, :attr:`element_coordinate`)."""
         A = self.node_map(model)
-        if not self.machine.bearings:
+        extra = self.machine.element_coordinates
+        if not self.machine.bearings and not extra:
             return A
-        Y = np.zeros((len(self.machine.bearings), model.nv))
+        Y = np.zeros((len(self.machine.bearings) + len(extra), model.nv))
         for i, br in enumerate(self.machine.bearings):
             Y[i, model.jnt_dofadr[model.joint(self.bearing_joint[br.at]).id]] = 1.0
+        for i, c in enumerate(extra, start=len(self.machine.bearings)):
+            for j, coef in self.element_coordinate[c.name].items():
+                Y[i, model.jnt_dofadr[model.joint(j).id]] += coef
         return np.vstack([A, Y])
 
     def rigid_node_angles(self, crank_angle: float) -> dict[str, float]:
@@ -292,6 +300,9 @@ class MujocoBuild:
             rod, piston, _ = _rod_and_piston(cyl, node_angles[cyl.at])
             q[model.jnt_qposadr[model.joint(self.cylinder_rod_joint[cyl.name]).id]] = rod
             q[model.jnt_qposadr[model.joint(self.cylinder_piston_joint[cyl.name]).id]] = piston
+        for el in self.machine.elements:
+            for j, value in el.qpos(node_angles).items():
+                q[model.jnt_qposadr[model.joint(j).id]] = value
         return q
 
     def qvel(self, model: mujoco.MjModel, node_angles: Mapping[str, float] | Sequence[float],
@@ -318,7 +329,54 @@ class MujocoBuild:
             v[model.jnt_dofadr[model.joint(self.cylinder_rod_joint[cyl.name]).id]] = (-r * math.cos(tc) / s - 1.0) * w
             v[model.jnt_dofadr[model.joint(self.cylinder_piston_joint[cyl.name]).id]] = float(
                 slider_crank.dx_dtheta(tc, r, l, e)) * w
+        for el in self.machine.elements:
+            for j, value in el.qvel(node_angles, node_speeds).items():
+                v[model.jnt_dofadr[model.joint(j).id]] = value
         return v
+
+
+@dataclass
+class ElementBuild:
+    """What an element of the protocol builds on (:meth:`vproto.model.element.Element.mjspec`): the spec,
+    the nodes' bodies and joints, and where it says how its coordinates read from the joints."""
+
+    machine: Machine
+    spec: mujoco.MjSpec
+    bodies: Mapping[str, mujoco.MjsBody]
+    visual: mujoco.MjsDefault | None
+    node_joint: Mapping[str, str]
+    absolute: Callable[[str], dict[str, float]]
+    angle_tendon: Callable[[str, str], str]
+    coordinates: dict[str, dict[str, float]] = field(default_factory=dict)
+    mj: Any = mujoco
+
+    def body(self, node: str) -> mujoco.MjsBody:
+        return self.bodies[node]
+
+    def size(self, node: str) -> Any:
+        """The node's disc (``radius``, ``thickness`` [m]) as its visual draws it."""
+        return _meshes.node_size(self.machine, node)
+
+    def ground(self, node: str, *, stiffness: float = 0.0, damping: float = 0.0, info: str = "") -> None:
+        """A spring and damper from the node's absolute angle to the ground: on its hinge when the node is a
+        root of the shaft forest, else on a tendon of its absolute angle."""
+        path = self.absolute(node)
+        if len(path) == 1:
+            joint = self.spec.joint(self.node_joint[node])
+            joint.stiffness[0] += stiffness
+            joint.damping[0] += damping
+            joint.info += f"; to ground: {info}"
+        else:
+            t = self.spec.tendon(self.angle_tendon(node, f"to ground: {info}"))
+            t.stiffness[0] += stiffness
+            t.damping[0] += damping
+
+    def coordinate(self, name: str, joints: Mapping[str, float], node: str) -> None:
+        """Coordinate ``name`` = absolute angle of ``node`` + Σ coefficient · joint."""
+        row = dict(self.absolute(node))
+        for j, coef in joints.items():
+            row[j] = row.get(j, 0.0) + coef
+        self.coordinates[name] = row
 
 
 def _rod_and_piston(cyl: Cylinder, theta: float) -> tuple[float, float, float]:
@@ -620,11 +678,6 @@ def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | No
         abs_damping[d.at] = abs_damping.get(d.at, 0.0) + d.damping
         abs_sources.setdefault(d.at, []).append(f"damper at {d.at!r} ({d.damping:g} N*m*s/rad)")
     abs_stiffness: dict[str, float] = {}
-    for mt in machine.mounts:
-        abs_stiffness[mt.at] = abs_stiffness.get(mt.at, 0.0) + mt.stiffness
-        if mt.damping:
-            abs_damping[mt.at] = abs_damping.get(mt.at, 0.0) + mt.damping
-            abs_sources.setdefault(mt.at, []).append(f"mount at {mt.at!r} ({mt.damping:g} N*m*s/rad)")
     for c in machine.cylinders:
         if c.damping:
             abs_damping[c.at] = abs_damping.get(c.at, 0.0) + c.damping
@@ -812,6 +865,14 @@ def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | No
         eq.data[:5] = [0.0, 0.0, 0.0, 0.0, 0.0]
         planetary_equality[pl.name] = eq.name
 
+    ctx = ElementBuild(machine=machine, spec=spec, bodies=bodies, visual=visual if visuals else None,
+                       node_joint=node_joint, absolute=absolute, angle_tendon=angle_tendon)
+    for el in machine.elements:  # the element protocol: each kind adds its own (vproto.model.element)
+        el.mjspec(ctx)
+    missing = [c.name for c in machine.element_coordinates if c.name not in ctx.coordinates]
+    if missing:  # pragma: no cover - a kind's mistake, not a user's
+        raise BuildError(f"machine {machine.name!r}: the elements gave no joints for their coordinates {missing}")
+
     states = [f"{v.name}/{c}" for v in machine.variators for c in ("delta1", "delta2")] + \
         [f"{c.name}/stick" for c in machine.clutches]
     if motor_states is not None:
@@ -832,7 +893,7 @@ def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | No
         cylinder_piston_joint=piston_joint, cylinder_equality=cyl_eq, mesh_files=mesh_files,
         driver_joint=driver_joint, formulation="absolute" if absolute_angles else "relative",
         bearing_joint=bearing_joint, mesh_tendon=mesh_tendon, planetary_equality=planetary_equality,
-        states=tuple(states),
+        states=tuple(states), element_coordinate=ctx.coordinates,
     )
 
 

@@ -479,11 +479,38 @@ def _probes(machine: Machine, build, model, qpos: np.ndarray, qvel: np.ndarray,
         add(label("cylinder", c.name, "piston_position"), "m", x)
     if machine.cylinders:
         add("constraint/loop/residual", "m", residual)
+    if machine.elements:  # the element protocol: each kind adds its own (vproto.model.element)
+        run = ElementRun(build, model, qpos, qvel, lambda kind, el, q, unit, v: add(label(kind, el, q), unit, v))
+        for el in machine.elements:
+            el.probes(run)
     if machine.gears:  # largest violation of θb = ratio·θa (the absolute angles start at 0)
         gear_res = np.max(np.abs(np.stack([theta[:, idx[g.between[1]]] - g.ratio * theta[:, idx[g.between[0]]]
                                            for g in machine.gears], axis=1)), axis=1)
         add("constraint/gear/residual", "rad", gear_res)
     return np.stack(cols, axis=1), labels, units
+
+
+class ElementRun:
+    """What an element of the protocol reads its probes from (:meth:`vproto.model.element.Element.probes`):
+    the sampled joints and twin coordinates of a run."""
+
+    def __init__(self, build, model, qpos: np.ndarray, qvel: np.ndarray, add) -> None:
+        self._build, self._model, self._qpos, self._qvel, self.add = build, model, qpos, qvel, add
+        self._rows: np.ndarray | None = None
+
+    def joint(self, name: str) -> np.ndarray:
+        return self._qpos[:, int(self._model.jnt_qposadr[self._model.joint(name).id])]
+
+    def joint_speed(self, name: str) -> np.ndarray:
+        return self._qvel[:, int(self._model.jnt_dofadr[self._model.joint(name).id])]
+
+    def coordinate(self, name: str) -> np.ndarray:
+        """A lumped-twin coordinate (node, bearing translation, element coordinate) over the samples."""
+        if self._rows is None:
+            self._rows = self._build.coordinate_map(self._model)
+        names = self._build.machine.node_names + tuple(b.coordinate for b in self._build.machine.bearings) + \
+            tuple(c.name for c in self._build.machine.element_coordinates)
+        return self._qpos[:, :self._model.nv] @ self._rows[names.index(name)]
 
 
 def _mesh_probes(machine: Machine, build, model, qpos, qvel, theta, omega, drv: int, add) -> None:

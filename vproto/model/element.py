@@ -1,0 +1,113 @@
+"""The element protocol: what a kind of element declares, once, for every layer.
+
+A kind is one module of :mod:`vproto.model.kinds` holding one frozen dataclass that derives from
+:class:`Element`.  The class declares
+
+- its **fields**, with :func:`vproto.model.fields.spec` (units, ranges, documentation: the loader reads
+  them, ``__post_init__`` checks them, the README's table is generated from them);
+- its **table**, the model file's ``[[table]]`` name (:data:`Element.table`);
+- the **nodes it joins** (:meth:`Element.nodes`) and the **coordinates it adds** to the lumped twin
+  (:meth:`Element.coordinates`: each follows a node in rigid motion with a factor);
+- its **lumped contribution** (:meth:`Element.lumped`): inertia, stiffness, damping and loss on the
+  twin's coordinates, linearised about the mean speed the context gives (a kind whose contribution
+  depends on it sets :data:`Element.speed_dependent`; the twin is then built per speed);
+- its **MjSpec contribution** (:meth:`Element.mjspec`): bodies, joints, tendons and visuals on the
+  bodies the build made for the nodes, and the joint combination that reads each coordinate it adds;
+- its **time-domain hooks**: the joint values of a state given the node angles (:meth:`Element.qpos`,
+  :meth:`Element.qvel`) and its probes (:meth:`Element.probes`).
+
+Each hook receives a context object from the layer that calls it (the lumped twin, the MuJoCo build,
+the runtime), so a kind imports nothing above the model layer; the layers loop over
+``Machine.elements`` and call the hooks, with no branch on the kind.  The contexts' methods are
+listed on the hooks below.  A kind whose hooks need no more than these contexts is added by its
+module alone: the registry (:mod:`vproto.model.kinds`) finds it, the loader maps its table to it,
+and the twin, the build and the runtime take it as they are.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, ClassVar, Mapping
+
+__all__ = ["Element", "Coordinate"]
+
+
+@dataclass(frozen=True)
+class Coordinate:
+    """A coordinate an element adds to the lumped twin (after the nodes).
+
+    ``follows``: the node it moves with in rigid motion, ``factor`` times that node's angle (1 for an
+    angle that turns with it, 0 for a translation held by a spring to ground); ``unit``: ``"rad"`` or
+    ``"m"``; ``inertia``: its own inertia [kg m²] (mass [kg] for a translation), on the twin's diagonal and
+    in the rigid train's inertia; ``what``: a line for tables and probes.
+    """
+
+    name: str
+    follows: str
+    inertia: float
+    factor: float = 1.0
+    unit: str = "rad"
+    what: str = ""
+
+
+class Element:
+    """Base of the element kinds of :mod:`vproto.model.kinds` (see the module docstring).
+
+    Subclasses are frozen, keyword-only dataclasses with a ``name`` field.  Every hook has a default
+    that contributes nothing, so a kind defines only the hooks it needs.
+    """
+
+    #: the model file's table: ``[[table]]``
+    table: ClassVar[str] = ""
+    #: one line for the README's list of kinds
+    summary: ClassVar[str] = ""
+    #: the lumped contribution depends on the mean speed (the twin is linearised per speed)
+    speed_dependent: ClassVar[bool] = False
+
+    name: str
+
+    @property
+    def label(self) -> str:
+        """How errors and the MJCF name it: ``[[table]] 'name'``."""
+        return f"[[{self.table}]] '{self.name}'"
+
+    def nodes(self) -> tuple[tuple[str, str], ...]:
+        """``(field, node)`` for every node it joins (the machine checks each exists)."""
+        return ()
+
+    def grounded(self) -> tuple[str, ...]:
+        """Nodes it holds at rest in rigid motion (a spring to ground): their group does not turn."""
+        return ()
+
+    def coordinates(self) -> tuple[Coordinate, ...]:
+        """The coordinates it adds to the lumped twin, after the nodes and bearing translations."""
+        return ()
+
+    def lumped(self, twin: Any) -> None:
+        """Add the linear contribution through ``twin`` (:class:`vproto.lumped.twin.Assembly`):
+        ``twin.inertia(coordinate, J)`` (beyond the coordinates' own), ``twin.spring(a, b, k)`` (``b`` may be ``None``: to ground),
+        ``twin.damper(a, b, c)``, ``twin.loss(a, b, k_loss)`` (hysteretic part in the frequency domain)
+        and ``twin.mean_speed(node)`` [rad/s], the mean speed it is linearised about."""
+
+    def mjspec(self, build: Any) -> None:
+        """Add bodies, joints and visuals through ``build`` (:class:`vproto.mujoco.build.ElementBuild`):
+        ``build.spec``, ``build.mj`` (the ``mujoco`` module), ``build.body(node)`` (the node's
+        ``MjsBody``), ``build.size(node)`` (its disc's radius and thickness [m]), ``build.visual`` (the
+        visual default, ``None`` without visuals), ``build.ground(node, stiffness=, damping=, info=)`` (a
+        spring and damper on the node's absolute angle) and ``build.coordinate(name, {joint: coefficient},
+        node)``: a coordinate of :meth:`coordinates` as ``node``'s absolute angle plus a combination of
+        joints (every coordinate it adds must be given)."""
+
+    def qpos(self, values: Mapping[str, float]) -> dict[str, float]:
+        """Joint positions for a state with the given coordinate values (nodes and this element's
+        coordinates, by name; a coordinate missing from ``values`` is at rest on its node)."""
+        return {}
+
+    def qvel(self, values: Mapping[str, float], speeds: Mapping[str, float]) -> dict[str, float]:
+        """Joint speeds for a state with the given coordinate speeds (as :meth:`qpos`)."""
+        return {}
+
+    def probes(self, run: Any) -> None:
+        """Add time-domain outputs through ``run``: ``run.joint(name)`` (positions over the samples),
+        ``run.joint_speed(name)``, ``run.coordinate(name)`` (a twin coordinate over the samples) and
+        ``run.add(element, quantity, unit, values)``."""
