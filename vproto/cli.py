@@ -254,6 +254,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     machine = _load(args.model, args)
     rpm = parse_rpm_range(args.rpm)
     result = sweep(machine, rpm, orders=_orders(args.orders))
+    _plausible(list(result.implausible), args)
     if args.json:
         _print_json(result.to_dict())
     if csv:

@@ -21,6 +21,7 @@ from vproto.lumped.excitation import check_orders, excitation_vectors, excited_o
 from vproto.errors import ModelError
 from vproto.lumped.twin import LumpedTwin
 from vproto.model.machine import MAX_RPM, MAX_SPEEDS, MIN_RPM, Machine
+from vproto.model.plausibility import check_response
 from vproto.results.sweep import SweepResult, order_key  # the result class lives in the results layer
 from vproto.units import rpm_to_rad_s
 
@@ -125,10 +126,12 @@ def sweep(machine: Machine, rpm: Sequence[float] | np.ndarray, *, orders: Sequen
         twist = X @ S.T
     torque = twist * (ks[None, None, :] + 1j * w_all[..., None] * cs[None, None, :])
     fn = tuple(float(f) for f in twin.natural_frequencies_hz)
+    index = {c: i for i, c in enumerate(twin.node_names)}
+    beyond = check_response(machine, lambda c: X[..., index[c]], rpm, tuple(orders)) if machine.elements else []
     return SweepResult(
         machine_name=machine.name, rpm=rpm, orders=tuple(float(x) for x in orders),
         node_names=twin.node_names, shaft_names=tuple(s.name for s in machine.shafts),
         response=X, shaft_torque=torque, cycle_angle=machine.cycle_angle, nose=machine.nose,
         flywheel=machine.flywheel, twist_nodes=machine.twist_nodes, nose_limit=machine.analysis.nose_limit,
-        natural_frequencies_hz=fn, meta={"model": machine.name},
+        natural_frequencies_hz=fn, meta={"model": machine.name}, implausible=tuple(beyond),
     )

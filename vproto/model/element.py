@@ -98,6 +98,13 @@ class Element:
         node)``: a coordinate of :meth:`coordinates` as ``node``'s absolute angle plus a combination of
         joints (every coordinate it adds must be given)."""
 
+    def check_response(self, response: Any, rpm: Any, orders: Any) -> list:
+        """Where a linear response leaves the range this element's linearisation holds:
+        :class:`vproto.model.plausibility.Implausible` records (warnings; errors with ``--strict``).
+        ``response(coordinate)`` is a coordinate's complex amplitude [rad or m] per speed and order
+        (``(len(rpm), len(orders))``), ``rpm`` [rev/min of the first node], ``orders`` the orders."""
+        return []
+
     def qpos(self, values: Mapping[str, float]) -> dict[str, float]:
         """Joint positions for a state with the given coordinate values (nodes and this element's
         coordinates, by name; a coordinate missing from ``values`` is at rest on its node)."""

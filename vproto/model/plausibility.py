@@ -14,7 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Iterable
 
-__all__ = ["Implausible", "RULES", "OVERDAMPED", "check_machine", "check_modes"]
+__all__ = ["Implausible", "RULES", "OVERDAMPED", "check_machine", "check_modes", "check_response"]
 
 OVERDAMPED = 10.0  # a modal damping ratio above this (1000 % of critical) is a unit slip
 
@@ -98,3 +98,9 @@ def check_modes(modes: Iterable[Any], machine: Any) -> list[Implausible]:
                                    "check the dampers' and couplings' damping and the stiffnesses for a unit slip "
                                    "(a bare number is N*m*s/rad or N*m/rad)"))
     return out
+
+
+def check_response(machine: Any, response: Any, rpm: Any, orders: Any) -> list[Implausible]:
+    """Where a linear response (a sweep's) leaves an element's linear range
+    (:meth:`vproto.model.element.Element.check_response`; ``response(coordinate)`` per speed and order)."""
+    return [f for e in getattr(machine, "elements", ()) for f in e.check_response(response, rpm, orders)]

@@ -125,6 +125,8 @@ class SweepResult(Result):
     nose_limit: float | None  # [rad] per order; None: the model names no limit (nothing is checked)
     natural_frequencies_hz: tuple[float, ...] = ()
     meta: dict = field(default_factory=dict)
+    #: where the response leaves an element's linear range (vproto.model.plausibility.Implausible records)
+    implausible: tuple = ()
 
     # ----- indexing helpers
     def _node(self, name: str) -> int:
@@ -237,6 +239,7 @@ class SweepResult(Result):
             "flywheel_speed_rpm": {order_key(o): self.flywheel_speed_rpm()[:, k].tolist()
                                    for k, o in enumerate(self.orders)},
             "flywheel_speed_total_rpm": self.flywheel_speed_total_rpm.tolist(),
+            "warnings": [str(f) for f in self.implausible],
         }
 
     def to_json(self, path=None, *, indent: int | None = None) -> str:
