@@ -223,3 +223,32 @@ def test_vproto_modes_linearises_at_rpm(tmp_path):
     p = subprocess.run([sys.executable, "-m", "vproto", "modes", "i4_crank", "--rpm", "1000"], capture_output=True,
                        text=True)
     assert p.returncode == 2 and "--rpm" in p.stderr
+
+
+@pytest.mark.analytic
+def test_the_sweep_carries_the_frequencies_at_each_speed_and_the_campbell_draws_them_as_curves():
+    from vproto.output.plots import moving_crossings, plot_campbell
+
+    m = _train(2.0)
+    rpm = np.arange(500.0, 3001.0, 250.0)
+    res = vproto.sweep(m, rpm)
+    twin = LumpedTwin.from_machine(m)
+    for i, r in enumerate(rpm):
+        assert_allclose(res.frequencies_by_rpm[i], twin.at_speed(r * math.pi / 30).natural_frequencies_hz, rtol=1e-12)
+    assert "natural_frequencies_by_rpm_hz" in res.to_dict()
+    # a frequency on an order line runs along it: no crossing, neither with it nor with the other orders
+    line = (2.5 * rpm / 60.0)[:, None]
+    assert moving_crossings(rpm, line, [1.0, 2.5, 3.0], (500, 3000)) == []
+    assert_allclose([c[2] for c in moving_crossings(rpm, np.full((rpm.size, 1), 100.0), [2.0], (500, 3000))],
+                    [3000.0])  # a constant 100 Hz meets order 2 at 3000 rev/min
+    fig = plot_campbell(res, rpm_range=(500, 3000), orders=[1, 2, 3])
+    curve = [ln for ln in fig.axes[0].lines if ln.get_gid() == "f1"][0]
+    assert_allclose(curve.get_ydata(), res.frequencies_by_rpm[:, 0])
+
+
+@pytest.mark.mujoco
+def test_mujoco_modes_at_rest_are_refused_with_the_reason():
+    from vproto.mujoco.linearise import mujoco_modes
+
+    with pytest.raises(vproto.UsageError, match="linearised at rest.*pendulum_absorber.*--rpm"):
+        mujoco_modes(_train(2.0))

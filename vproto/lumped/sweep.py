@@ -111,9 +111,13 @@ def sweep(machine: Machine, rpm: Sequence[float] | np.ndarray, *, orders: Sequen
             F = Fr
         else:
             F = F @ T
+    by_rpm = None
     if twin.speed_dependent:  # an element linearised about the mean speed: the twin at each speed
-        X = np.stack([twin.at_speed(float(w)).harmonic_solver.solve(F[i], w_all[i])
-                      for i, w in enumerate(rpm_to_rad_s(rpm))])
+        twins = [twin.at_speed(float(w)) for w in rpm_to_rad_s(rpm)]
+        X = np.stack([t.harmonic_solver.solve(F[i], w_all[i]) for i, t in enumerate(twins)])
+        freqs = [t.natural_frequencies_hz for t in twins]
+        if len({f.size for f in freqs}) == 1:
+            by_rpm = np.stack(freqs)
     else:
         X = twin.harmonic_solver.solve(F.reshape(-1, F.shape[-1]), w_all.ravel()).reshape(F.shape)
     if geared:
@@ -133,5 +137,5 @@ def sweep(machine: Machine, rpm: Sequence[float] | np.ndarray, *, orders: Sequen
         node_names=twin.node_names, shaft_names=tuple(s.name for s in machine.shafts),
         response=X, shaft_torque=torque, cycle_angle=machine.cycle_angle, nose=machine.nose,
         flywheel=machine.flywheel, twist_nodes=machine.twist_nodes, nose_limit=machine.analysis.nose_limit,
-        natural_frequencies_hz=fn, meta={"model": machine.name}, implausible=tuple(beyond),
+        natural_frequencies_hz=fn, meta={"model": machine.name}, implausible=tuple(beyond), frequencies_by_rpm=by_rpm,
     )

@@ -40,6 +40,7 @@ __all__ = [
     "plot_shaft_torque",
     "plot_campbell",
     "critical_speeds",
+    "moving_crossings",
     "plot_mode_shapes",
     "plot_sweep",
     "plot_comparison",
@@ -461,6 +462,24 @@ def critical_speeds(freqs_hz: Sequence[float], orders: Sequence[float],
     return out
 
 
+def moving_crossings(rpm: np.ndarray, F: np.ndarray, orders: Sequence[float],
+                      rpm_range: Sequence[float]) -> list[tuple[int, float, float]]:
+    """:func:`critical_speeds` of frequencies that move with the speed (``F[i_rpm, mode]`` [Hz] at ``rpm``):
+    where ``F(rpm) = n · rpm / 60``, linearly interpolated between the sweep's speeds."""
+    lo, hi = float(min(rpm_range)), float(max(rpm_range))
+    out = []
+    for k in range(F.shape[1]):
+        for o in orders:
+            g = F[:, k] - float(o) * rpm / 60.0
+            for i in np.nonzero(np.sign(g[:-1]) * np.sign(g[1:]) <= 0)[0]:
+                if g[i] == g[i + 1]:
+                    continue
+                rc = float(rpm[i] - g[i] * (rpm[i + 1] - rpm[i]) / (g[i + 1] - g[i]))
+                if lo <= rc <= hi and not any(c[0] == k + 1 and c[1] == float(o) and abs(c[2] - rc) < 1e-9 for c in out):
+                    out.append((k + 1, float(o), rc))
+    return out
+
+
 def plot_campbell(sweep_or_modes: "SweepResult | ModalResult", *,
                   rpm_range: Sequence[float] | None = None, orders: Sequence[float] | None = None,
                   margin: float = 0.10, half_orders: bool = True, ax: "Axes | None" = None) -> Figure:
@@ -476,14 +495,19 @@ def plot_campbell(sweep_or_modes: "SweepResult | ModalResult", *,
     range) is marked, and the crossings of the orders that respond (the orders
     of the nose and twist plots, :func:`main_orders`) are annotated with their
     speed.  With a :class:`~vproto.lumped.modes.ModalResult` ``rpm_range`` and
-    ``orders`` are required and every crossing is annotated.  Modes too high
+    ``orders`` are required and every crossing is annotated.  A sweep whose frequencies move with the speed
+    (:attr:`~vproto.results.sweep.SweepResult.frequencies_by_rpm`: a pendulum absorber) draws each mode as
+    its curve over the speeds, and its crossings where the curves meet the order lines.  Modes too high
     for the chart are named in the legend.
     """
     from vproto.lumped.sweep import SweepResult
 
     sw = sweep_or_modes if isinstance(sweep_or_modes, SweepResult) else None
+    curves = None  # (rpm, (n_rpm, n_modes) Hz): frequencies that move with the speed (a pendulum absorber)
+    if sw is not None and sw.frequencies_by_rpm is not None:
+        curves = (np.asarray(sw.rpm, float), np.asarray(sw.frequencies_by_rpm, float))
     if sw is not None:
-        freqs = np.asarray(sw.natural_frequencies_hz, float)
+        freqs = np.asarray(sw.natural_frequencies_hz, float) if curves is None else curves[1].max(axis=0)
         name = sw.machine_name
         lim = None if sw.nose_limit is None else sw.nose_limit * RAD2DEG
         if rpm_range is None:
@@ -525,8 +549,26 @@ def plot_campbell(sweep_or_modes: "SweepResult | ModalResult", *,
     ax.axvspan(lo, hi, color="0.5", alpha=0.07, lw=0, zorder=0, label="speed range", gid="speed range")
     for k in inside:
         f = freqs[k]
-        ax.axhspan(f * (1 - margin), f * (1 + margin), color="tab:red", alpha=0.10, lw=0,
-                   label=f"\u00b1{margin * 100:g} % margin" if k == 0 else None, gid=f"band f{k + 1}")
+        band = f"\u00b1{margin * 100:g} % margin" if k == 0 else None
+        if curves is not None:  # the mode's frequency at each speed of the sweep
+            x, F = curves[0], curves[1][:, k]
+            ax.fill_between(x, F * (1 - margin), F * (1 + margin), color="tab:red", alpha=0.10, lw=0, label=band,
+                            gid=f"band f{k + 1}")
+            moving = bool(F.max() > 1.01 * F.min())  # a mode tied to the speed: drawn above the order lines
+            ax.plot(x, F, color="darkred" if moving else "tab:red", lw=2.6 if moving else 1.5, zorder=4 if moving else 2,
+                    gid=f"f{k + 1}")
+            if moving:  # tied to the speed: said as the order it follows, on a white box over the order lines
+                i = len(x) // 3
+                ax.text(x[i], F[i], f"f{k + 1} \u2248 order {60.0 * F[-1] / x[-1]:.3g} ({F[0]:.0f}\u2013{F[-1]:.0f} Hz)",
+                        color="darkred", fontsize=10, va="bottom", ha="right", fontweight="bold", zorder=8,
+                        bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.85},
+                        gid=f"label f{k + 1}")
+            else:
+                ax.text(xpad, f, f"f{k + 1} {f:.0f} Hz", color="darkred", fontsize=10, va="bottom", ha="left",
+                        fontweight="bold", gid=f"label f{k + 1}")
+            continue
+        ax.axhspan(f * (1 - margin), f * (1 + margin), color="tab:red", alpha=0.10, lw=0, label=band,
+                   gid=f"band f{k + 1}")
         ax.axhline(f, color="tab:red", lw=1.5, gid=f"f{k + 1}")
         ax.text(xpad, f, f"f{k + 1} {f:.0f} Hz", color="darkred", fontsize=10, va="bottom", ha="left",
                 fontweight="bold", gid=f"label f{k + 1}")
@@ -546,29 +588,33 @@ def plot_campbell(sweep_or_modes: "SweepResult | ModalResult", *,
 
     # critical speeds: every crossing marked, those of the responding orders labelled with their speed;
     # crowded labels turn vertical and alternate below / above the frequency line
-    crit = critical_speeds(freqs[:len(inside)], orders, (lo, hi))
+    crit = critical_speeds(freqs[:len(inside)], orders, (lo, hi)) if curves is None else \
+        moving_crossings(curves[0], curves[1][:, :len(inside)], orders, (lo, hi))
+
+    def f_at(k: int, rc: float) -> float:  # mode k's frequency at the crossing speed rc
+        return float(freqs[k - 1]) if curves is None else float(np.interp(rc, curves[0], curves[1][:, k - 1]))
+
     key = [c for c in crit if c[1] in labelled]
     minor = [c for c in crit if c[1] not in labelled]
     min_dx = 0.035 * (hi + xpad)
     for k in sorted({c[0] for c in key}):
         rcs = sorted(c[2] for c in key if c[0] == k)
-        f = freqs[k - 1]
         crowded = len(rcs) > 1 and float(np.min(np.diff(rcs))) < 0.07 * hi
         last = {"below": -np.inf, "above": -np.inf}
         for rc in rcs:
             side = "below" if rc - last["below"] >= min_dx or rc - last["above"] < min_dx else "above"
             last[side] = rc
             dy = -8 if side == "below" else 8
-            ax.annotate(f"{rc:.0f}", (rc, f), xytext=(0, dy) if crowded else (4, dy * 5 / 8),
+            ax.annotate(f"{rc:.0f}", (rc, f_at(k, rc)), xytext=(0, dy) if crowded else (4, dy * 5 / 8),
                         textcoords="offset points", fontsize=8 if crowded else 8.5,
                         rotation=90 if crowded else 0, ha="center" if crowded else "left",
                         va="top" if side == "below" else "bottom",
                         bbox={"boxstyle": "round,pad=0.12", "fc": "white", "ec": "none", "alpha": 0.8},
                         zorder=7, gid="critical speed label")
-    ax.plot([c[2] for c in key], [freqs[c[0] - 1] for c in key], ls="none", marker="o", ms=7, mfc="white",
+    ax.plot([c[2] for c in key], [f_at(c[0], c[2]) for c in key], ls="none", marker="o", ms=7, mfc="white",
             mec="black", mew=1.6, zorder=6, label="critical speed [rev/min]", gid="critical speeds")
     if minor:
-        ax.plot([c[2] for c in minor], [freqs[c[0] - 1] for c in minor], ls="none", marker="o", ms=4.5,
+        ax.plot([c[2] for c in minor], [f_at(c[0], c[2]) for c in minor], ls="none", marker="o", ms=4.5,
                 mfc="0.55", mec="0.3", mew=0.8, zorder=6, label="crossing of an order with a small response",
                 gid="minor crossings")
     above = [f"f{k + 1} {f:.0f} Hz" for k, f in enumerate(freqs) if k >= len(inside)]

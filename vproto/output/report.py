@@ -15,6 +15,7 @@ never mistaken for a finished report.
 from __future__ import annotations
 
 import datetime as _dt
+import math
 import sys
 from pathlib import Path
 from typing import Sequence
@@ -141,10 +142,12 @@ def run_report(models: Sequence[str | Path] | None, out: Path, *, progress: bool
         say(f"{tag}: modes (lumped twin)")
         twin = LumpedTwin.from_machine(machine)
         modes = twin.modes()
-        say(f"{tag}: modes (MuJoCo linearisation)")
         from vproto.mujoco.linearise import mujoco_modes
 
-        mj = mujoco_modes(machine)
+        mj = None  # the MuJoCo model linearised at rest has no modes of elements that the spinning holds
+        if not twin.speed_dependent:
+            say(f"{tag}: modes (MuJoCo linearisation)")
+            mj = mujoco_modes(machine)
         a, b, c = machine.analysis.sweep_rpm
         rpm = parse_rpm_range(f"{a}:{b}:{c}")
         say(f"{tag}: order-response sweep, {len(rpm)} speeds")
@@ -152,7 +155,8 @@ def run_report(models: Sequence[str | Path] | None, out: Path, *, progress: bool
         sweeps[machine.name] = result
         say(f"{tag}: plots and tables -> {folder}")
         modes.to_json(folder / "modes.json")
-        mj.to_json(folder / "modes_mujoco.json")
+        if mj is not None:
+            mj.to_json(folder / "modes_mujoco.json")
         result.to_json(folder / "sweep.json")
         result.to_csv(folder / "sweep.csv")
         save_figure(plots.plot_nose_motion(result), folder / "nose_motion.png")
@@ -166,6 +170,10 @@ def run_report(models: Sequence[str | Path] | None, out: Path, *, progress: bool
         save_figure(plots.plot_sweep(result), folder / "sweep_summary.png")
         block = model_summary(machine, modes, result, mj)
         block["folder"] = folder.name
+        if twin.speed_dependent:  # its modes hold at one speed: say which (the Campbell draws them at each)
+            block["modes_at_rpm"] = twin.speed * 30.0 / math.pi
+        if result.implausible:
+            block["sweep_warnings"] = [str(f) for f in result.implausible]
         if getattr(machine, "motor", None) is not None and getattr(machine, "scenarios", ()):
             say(f"{tag}: motor scenarios -> {folder / 'scenarios'}")
             block["scenarios"] = scenario_report(machine, folder / "scenarios", say=say)

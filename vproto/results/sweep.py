@@ -127,6 +127,9 @@ class SweepResult(Result):
     meta: dict = field(default_factory=dict)
     #: where the response leaves an element's linear range (vproto.model.plausibility.Implausible records)
     implausible: tuple = ()
+    #: (n_rpm, n_modes) [Hz] the flexible undamped frequencies at each speed, when an element's linearisation
+    #: depends on the speed (a pendulum absorber); None when they are ``natural_frequencies_hz`` at every speed
+    frequencies_by_rpm: np.ndarray | None = None
 
     # ----- indexing helpers
     def _node(self, name: str) -> int:
@@ -240,6 +243,8 @@ class SweepResult(Result):
                                    for k, o in enumerate(self.orders)},
             "flywheel_speed_total_rpm": self.flywheel_speed_total_rpm.tolist(),
             "warnings": [str(f) for f in self.implausible],
+            **({} if self.frequencies_by_rpm is None else
+               {"natural_frequencies_by_rpm_hz": np.asarray(self.frequencies_by_rpm).tolist()}),
         }
 
     def to_json(self, path=None, *, indent: int | None = None) -> str:
