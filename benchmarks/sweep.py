@@ -69,7 +69,7 @@ def absolute_damping(machine: Machine, twin: LumpedTwin) -> np.ndarray:
     absolute = np.zeros(len(idx))
     for c in machine.cylinders:
         absolute[idx[c.at]] += c.damping
-    for d in machine.dampers:
+    for d in machine.of_kind("damper"):
         absolute[idx[d.at]] += d.damping
     return absolute
 

@@ -115,4 +115,4 @@ def meshed_train(seed: int, *, meshes: int = 1, bearings: bool = True, zeta_scal
                                             damping=zeta_scale * 3e-5 * kb))
     dampers.append(Damper(at=chains[0][0], damping=zeta_scale * 0.5))
     return Machine(name=f"meshed{seed}", inertias=tuple(inertias), shafts=tuple(shafts), meshes=tuple(mesh_list),
-                   bearings=tuple(bearing_list), dampers=tuple(dampers))
+                   bearings=tuple(bearing_list), elements=tuple(dampers))

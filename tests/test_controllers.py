@@ -148,7 +148,8 @@ def test_governor_torque_formula_and_pi_equivalence():
 def _small_machine(i4):
     """Three nodes in a chain, one slider-crank (with a kinematic offset) on the middle one, an
     absolute damper, two harmonic excitations and a governor at the end node."""
-    from vproto.model.machine import Cylinder, Damper, Excitation, Governor, Inertia, Machine, Shaft
+    from vproto.model.kinds.damper import Damper
+    from vproto.model.machine import Cylinder, Excitation, Governor, Inertia, Machine, Shaft
 
     cyl = i4.cylinders[0]
     return Machine(
@@ -156,7 +157,7 @@ def _small_machine(i4):
         inertias=(Inertia(name="n0", inertia=0.01), Inertia(name="n1", inertia=0.02), Inertia(name="n2", inertia=0.2)),
         shafts=(Shaft(name="s0", between=("n0", "n1"), stiffness=1e5, damping=1.0),
                 Shaft(name="s1", between=("n1", "n2"), stiffness=2e5, damping=2.0)),
-        dampers=(Damper(at="n2", damping=3.5),),
+        elements=(Damper(at="n2", damping=3.5),),
         excitations=(Excitation(at="n1", order=2.0, amplitude=40.0, phase=0.4),
                      Excitation(at="n0", order=4.5, amplitude=-7.0, phase=-1.1)),
         cylinders=(Cylinder(name="c1", at="n1", bore=0.08, throw=0.04, rod_length=0.13, reciprocating_mass=0.4,

@@ -16,7 +16,7 @@ from scipy.integrate import cumulative_trapezoid
 from vproto import Inertia, LumpedTwin, Machine, Shaft
 from vproto.lumped.parametric import at_ratio
 from vproto.model.driveline import Clutch, EngineHarmonic, EngineMap, EngineMapRow, RatioPoint, Variator
-from vproto.model.machine import Damper
+from vproto.model.kinds.damper import Damper
 from vproto.sim.elements.clutch import ClutchFriction, stick_damping, stick_stiffness
 from vproto.sim.elements.engine import EngineDrive
 from vproto.sim.elements.variator import VariatorContacts
@@ -57,7 +57,7 @@ def generated_train(seed: int) -> tuple[Machine, dict]:
                               damping=rng.uniform(5.0, 20.0)),
                         Shaft(name="s2", between=("out", "load"), stiffness=rng.uniform(5e3, 2e4),
                               damping=rng.uniform(5.0, 20.0))),
-                variators=(v,), dampers=(Damper(at="load", damping=abs(torque) / (s0 ** 2 * w0)),), engine_map=em)
+                variators=(v,), elements=(Damper(at="load", damping=abs(torque) / (s0 ** 2 * w0)),), engine_map=em)
     r1, _ = v.stage_ratios(s0)
     start = {"eng": w0, "inp": w0, "rol": r1 * w0, "out": s0 * w0, "load": s0 * w0}
     return m, {n: sign * w for n, w in start.items()}
@@ -145,7 +145,7 @@ def clutch_train(seed: int, margin: float) -> tuple[Machine, dict]:
                 shafts=(Shaft(name="s", between=("hub", "load"), stiffness=rng.uniform(5e3, 2e4),
                               damping=rng.uniform(5.0, 20.0)),),
                 clutches=(Clutch(name="cl", between=("eng", "hub"), capacity=1.0, friction_ratio=ratio),),
-                dampers=(Damper(at="load", damping=tm / w0),), engine_map=em)
+                elements=(Damper(at="load", damping=tm / w0),), engine_map=em)
     peak = tm + abs(stuck_harmonic(m, w0)[1])
     m = replace(m, clutches=(replace(m.clutches[0], capacity=margin * peak / ratio),))
     return m, {n: sign * w0 for n in m.node_names}

@@ -45,7 +45,7 @@ def test_a_very_stiff_shaft_keeps_one_rigid_mode_and_the_low_modes(i4, k0):
                                         else x for x in i4.inertias if x.name != "nose"),
                      shafts=tuple(s for s in i4.shafts if s.name != "K0"), analysis=replace(i4.analysis, nose="throw1",
                                                                                         twist=("throw1", "flywheel")),
-                     cylinders=i4.cylinders, dampers=())
+                     cylinders=i4.cylinders, elements=())
     f_lim = LumpedTwin.from_machine(merged).modes().frequencies_hz[0]
     # the finite k0 lowers f1 below the limit by the nose's compliance, ~ (f1/f_K0)² relative
     f = r.frequencies_hz

@@ -47,7 +47,7 @@ def independent(machine: Machine):
         for me in machine.meshes:
             e += 0.5 * (me.stiffness if which == "k" else me.damping) * delta(q, me) ** 2
         if which == "c":
-            for d in machine.dampers:
+            for d in machine.of_kind("damper"):
                 e += 0.5 * d.damping * th(q, d.at) ** 2
         return e
 

@@ -19,7 +19,8 @@ import pytest
 from vproto.model import slider_crank
 from vproto.errors import BuildError
 from vproto.lumped.twin import tuned_damper_stiffness
-from vproto.model.machine import Damper, Gear, Inertia, Machine, Shaft, TunedDamper
+from vproto.model.kinds.damper import Damper
+from vproto.model.machine import Gear, Inertia, Machine, Shaft, TunedDamper
 from vproto.mujoco.meshes import build_meshes, generate_meshes, stl_bytes
 from vproto.mujoco.build import SOLIMP, MujocoBuild, build_spec, constraint_solref, export_mjcf, gear_solref
 
@@ -53,7 +54,7 @@ def geared_machine() -> Machine:
             Gear(between=("bull", "pinion2"), ratio=-4.5),
             Gear(between=("gear3", "wheel"), ratio=-0.4),
         ),
-        dampers=(Damper(at="comp1", damping=2.0), Damper(at="bull", damping=1.0), Damper(at="motor", damping=0.5)),
+        elements=(Damper(at="comp1", damping=2.0), Damper(at="bull", damping=1.0), Damper(at="motor", damping=0.5)),
     )
 
 

@@ -27,7 +27,8 @@ import numpy as np
 import pytest
 
 from vproto.lumped.twin import LumpedTwin
-from vproto.model.machine import Damper, Inertia, Machine, Shaft
+from vproto.model.kinds.damper import Damper
+from vproto.model.machine import Inertia, Machine, Shaft
 from vproto.mujoco.build import SOLIMP, build_spec, constraint_solref
 from vproto.mujoco.linearise import linearize, linearize_build, mujoco_modes
 
@@ -48,7 +49,7 @@ def chain_machine() -> Machine:
         inertias=tuple(Inertia(name=n, inertia=j) for n, j in zip(names, J)),
         shafts=tuple(Shaft(name=f"k{i}", between=(names[i], names[i + 1]), stiffness=ki, damping=2e-6 * ki)
                      for i, ki in enumerate(k)),
-        dampers=(Damper(at="n0", damping=0.3), Damper(at="n3", damping=0.8)),
+        elements=(Damper(at="n0", damping=0.3), Damper(at="n3", damping=0.8)),
     )
 
 
@@ -115,7 +116,7 @@ def test_i4_reduced_inertia_is_lumped_variable_inertia(i4):
 # ---------------------------------------------------------------- soft constraints (raw transitionFD)
 
 def _undamped(mc: Machine) -> Machine:
-    return replace(mc, shafts=tuple(replace(s, damping=0.0) for s in mc.shafts), dampers=(),
+    return replace(mc, shafts=tuple(replace(s, damping=0.0) for s in mc.shafts), elements=(),
                    cylinders=tuple(replace(c, damping=0.0) for c in mc.cylinders))
 
 

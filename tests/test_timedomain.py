@@ -37,7 +37,8 @@ from vproto.model import slider_crank
 from vproto.assets import example_model
 from vproto.errors import ModelError, SimulationError
 from vproto.lumped.twin import LumpedTwin
-from vproto.model.machine import Damper, Excitation, Governor, Inertia, Machine, Shaft
+from vproto.model.kinds.damper import Damper
+from vproto.model.machine import Excitation, Governor, Inertia, Machine, Shaft
 from vproto.model.files import load_machine
 from vproto.mujoco.build import build_spec
 from vproto.sim.runtime import SimConfig, simulate
@@ -353,7 +354,7 @@ def _linear_train(governor: Governor | None) -> Machine:
         shafts=(Shaft(name="s1", between=("a", "b"), stiffness=2e5, damping=6.0),
                 Shaft(name="s2", between=("b", "c"), stiffness=3e5, damping=4.0),
                 Shaft(name="s3", between=("c", "d"), stiffness=2.5e5, damping=3.0)),
-        dampers=(Damper(at="a", damping=8.0),),
+        elements=(Damper(at="a", damping=8.0),),
         excitations=(Excitation(at="b", order=2.0, amplitude=80.0),
                      Excitation(at="c", order=4.0, amplitude=40.0, phase=0.7),
                      Excitation(at="a", order=6.0, amplitude=15.0, phase=-1.2)),
@@ -511,7 +512,7 @@ def test_speed_ramp_follows_the_driver(i4):
     th_fly = r["node/flywheel/angle"]
     g = i4.governor
     J = float(LumpedTwin.cached(i4).J.sum())
-    c_tot = g.damping + sum(c.damping for c in i4.cylinders) + sum(d.damping for d in i4.dampers)
+    c_tot = g.damping + sum(c.damping for c in i4.cylinders) + sum(d.damping for d in i4.of_kind("damper"))
     grid = np.arange(720) * (4 * math.pi / 720)
     speeds = np.linspace(1500.0, 3500.0, 41)
     t_mean = np.array([sum(cylinder_torque(c, s, grid, inertia=False).mean() for c in i4.cylinders) for s in speeds])

@@ -35,8 +35,11 @@ if TYPE_CHECKING:  # the names below are imported on first use (PEP 562), so tha
     from vproto.lumped.sweep import SweepResult, parse_rpm_range, sweep
     from vproto.lumped.twin import LumpedTwin
     from vproto.model.files import load_machine, loads_machine
+    from vproto.model.kinds.damper import Damper
+    from vproto.model.kinds.mount import Mount
+    from vproto.model.kinds.pendulum_absorber import PendulumAbsorber
     from vproto.model.machine import (
-        AnalysisSettings, Bearing, Cylinder, Damper, Excitation, Gear, Inertia, Machine, Mesh, Shaft, TunedDamper,
+        AnalysisSettings, Bearing, Cylinder, Excitation, Gear, Inertia, Machine, Mesh, Shaft, TunedDamper,
     )
     from vproto.results.sim import SimResult
     from vproto.sim.runtime import SimConfig
@@ -48,8 +51,10 @@ _LAZY = {
     "SweepResult": "vproto.lumped.sweep", "parse_rpm_range": "vproto.lumped.sweep", "sweep": "vproto.lumped.sweep",
     "LumpedTwin": "vproto.lumped.twin",
     "load_machine": "vproto.model.files", "loads_machine": "vproto.model.files",
-    **{n: "vproto.model.machine" for n in ("AnalysisSettings", "Bearing", "Cylinder", "Damper", "Excitation",
+    **{n: "vproto.model.machine" for n in ("AnalysisSettings", "Bearing", "Cylinder", "Excitation",
                                            "Gear", "Inertia", "Machine", "Mesh", "Shaft", "TunedDamper")},
+    "Damper": "vproto.model.kinds.damper", "Mount": "vproto.model.kinds.mount",
+    "PendulumAbsorber": "vproto.model.kinds.pendulum_absorber",
     "SimResult": "vproto.results.sim",
     "SimConfig": "vproto.sim.runtime",
 }
@@ -58,7 +63,7 @@ from vproto.version import __version__  # noqa: E402 - re-exported
 
 __all__ = [
     "AnalysisSettings", "Bearing", "BuildError", "Cylinder", "Damper", "Excitation", "Gear", "Inertia",
-    "LumpedTwin", "Machine", "Mesh", "ModalResult", "Result", "load_result", "ModelError", "OrderResult", "Shaft", "SimConfig", "SimResult",
+    "LumpedTwin", "Machine", "Mesh", "ModalResult", "Mount", "PendulumAbsorber", "Result", "load_result", "ModelError", "OrderResult", "Shaft", "SimConfig", "SimResult",
     "SimulationError", "SweepResult", "TunedDamper", "VprotoError", "example_model", "load", "load_machine",
     "loads_machine", "modes", "order_analysis", "parse_rpm_range", "run", "simulate", "sweep",
 ]

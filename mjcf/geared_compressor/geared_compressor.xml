@@ -18,7 +18,7 @@
     <!-- inertia 'motor': 1308 kg*m^2 about the shaft axis x -->
     <body name="motor">
       <inertial pos="0 0 0" mass="4863.830785972119" diaginertia="1308 708.5 708.5" />
-      <!-- node 'motor': absolute angle (root of its shaft line, hinged to the world); damping: damper at 'motor' (0.0453783 N*m*s/rad) -->
+      <!-- node 'motor': absolute angle (root of its shaft line, hinged to the world); to ground: damper at 'motor' (0.0453783 N*m*s/rad) -->
       <joint name="motor/hinge" damping="0.04537825573444396" axis="1 0 0" />
       <geom name="motor/visual" class="visual" rgba="0.3 0.32 0.36 1" mesh="motor_pulley" />
     </body>
@@ -27,7 +27,7 @@
       <inertial pos="0 0 0" mass="2000" diaginertia="273.8 148.30833333333334 148.30833333333334" />
       <!-- bearing at 'gear': shaft-centre translation 'gear/y' along the line of action, stiffness 5e+08 N/m, damping 200000 N*s/m -->
       <joint name="gear/slide" type="slide" stiffness="500000000" damping="200000" />
-      <!-- node 'gear': absolute angle (root of its shaft line, hinged to the world); damping: damper at 'gear' (0.0724187 N*m*s/rad) -->
+      <!-- node 'gear': absolute angle (root of its shaft line, hinged to the world); to ground: damper at 'gear' (0.0724187 N*m*s/rad) -->
       <joint name="gear/hinge" damping="0.07241872319264002" axis="1 0 0" />
       <geom name="gear/visual" class="visual" rgba="0.72 0.6 0.3 1" mesh="gear_wheel" />
     </body>
@@ -36,21 +36,21 @@
       <inertial pos="0 0 0" mass="134.7" diaginertia="0.8195148 0.44390385 0.44390385" />
       <!-- bearing at 'pinion': shaft-centre translation 'pinion/y' along the line of action, stiffness 1e+09 N/m, damping 100000 N*s/m -->
       <joint name="pinion/slide" type="slide" stiffness="1000000000" damping="100000" axis="0 0 -1" />
-      <!-- node 'pinion': absolute angle (root of its shaft line, hinged to the world); damping: damper at 'pinion' (0.00565674 N*m*s/rad) -->
+      <!-- node 'pinion': absolute angle (root of its shaft line, hinged to the world); to ground: damper at 'pinion' (0.00565674 N*m*s/rad) -->
       <joint name="pinion/hinge" damping="0.005656741468266302" axis="1 0 0" />
       <geom name="pinion/visual" class="visual" rgba="0.72 0.6 0.3 1" mesh="pinion_wheel" />
     </body>
     <!-- inertia 'compressor': 20.78 kg*m^2 about the shaft axis x -->
     <body name="compressor" pos="0.4666666053141574 0.653 0">
       <inertial pos="0 0 0" mass="405.1362807424653" diaginertia="20.78 11.255833333333333 11.255833333333333" />
-      <!-- node 'compressor': absolute angle (root of its shaft line, hinged to the world); damping: damper at 'compressor' (0.0217567 N*m*s/rad) -->
+      <!-- node 'compressor': absolute angle (root of its shaft line, hinged to the world); to ground: damper at 'compressor' (0.0217567 N*m*s/rad) -->
       <joint name="compressor/hinge" damping="0.021756697954870393" axis="1 0 0" />
       <geom name="compressor/visual" class="visual" rgba="0.55 0.57 0.6 1" mesh="compressor_disk" />
     </body>
     <!-- inertia 'turbine': 32 kg*m^2 about the shaft axis x -->
     <body name="turbine" pos="0.6540307003705693 0.653 0">
       <inertial pos="0 0 0" mass="524.9329060591355" diaginertia="32 17.333333333333332 17.333333333333332" />
-      <!-- node 'turbine': absolute angle (root of its shaft line, hinged to the world); damping: damper at 'turbine' (0.0140486 N*m*s/rad) -->
+      <!-- node 'turbine': absolute angle (root of its shaft line, hinged to the world); to ground: damper at 'turbine' (0.0140486 N*m*s/rad) -->
       <joint name="turbine/hinge" damping="0.014048610679430596" axis="1 0 0" />
       <geom name="turbine/visual" class="visual" rgba="0.55 0.57 0.6 1" mesh="turbine_disk" />
     </body>

@@ -79,6 +79,11 @@ class Element:
         """Nodes it holds at rest in rigid motion (a spring to ground): their group does not turn."""
         return ()
 
+    def reference_damping(self) -> tuple[tuple[str, float], ...]:
+        """``(node, c)``: damping it puts on a node's absolute speed in MuJoCo (``build.ground``) that the
+        time domain measures against the mean-speed reference (the kernel adds ``c f Ω_ref``)."""
+        return ()
+
     def coordinates(self) -> tuple[Coordinate, ...]:
         """The coordinates it adds to the lumped twin, after the nodes and bearing translations."""
         return ()

@@ -71,7 +71,6 @@ __all__ = [
     "ViscousDamper",
     "Load",
     "CompressorLoad",
-    "Damper",
     "Gear",
     "Mesh",
     "Bearing",
@@ -420,17 +419,6 @@ class CompressorLoad:
 
 
 @dataclass(frozen=True, kw_only=True)
-class Damper:
-    """Absolute viscous damper from a node to a reference turning at the mean speed."""
-
-    at: str = spec("str", doc="the node damped")
-    damping: float = spec("damping", lo=0.0, doc="to a reference turning at the mean speed")
-
-    def __post_init__(self) -> None:
-        check(self, f"[[damper]] at '{self.at}'")
-
-
-@dataclass(frozen=True, kw_only=True)
 class Gear:
     """Rigid gear mesh: ``θb = ratio · θa`` (ratio = speed of b / speed of a)."""
 
@@ -704,7 +692,6 @@ class Machine:
     name: str
     inertias: tuple[Inertia, ...]
     shafts: tuple[Shaft, ...] = ()
-    dampers: tuple[Damper, ...] = ()
     gears: tuple[Gear, ...] = ()
     excitations: tuple[Excitation, ...] = ()
     cylinders: tuple[Cylinder, ...] = ()
@@ -903,8 +890,6 @@ def _validate_topology(m: Machine) -> None:
         _need(el, "at", br.at not in bearing_nodes, "a node with no other [[bearing]]", br.at)
         bearing_nodes.add(br.at)
     _validate_driveline(m, nodes, ref)
-    for d in m.dampers:
-        ref(f"[[damper]] at '{d.at}'", "at", d.at)
     for x in m.excitations:
         ref(f"[[excitation]] at '{x.at}'", "at", x.at)
     cyl_names: set[str] = set()
@@ -1023,14 +1008,10 @@ def _validate_topology(m: Machine) -> None:
 
 
 def _validate_elements(m: Machine, seen: dict[str, str], ref) -> None:
-    """The elements of the protocol: one name per kind, their nodes known, their coordinates new names."""
-    names: dict[str, set[str]] = {}
+    """The elements of the protocol: their nodes known, their coordinates new names."""
     coords: set[str] = set()
     for e in m.elements:
         el = e.label
-        _need(el, "name", e.name not in names.setdefault(e.table, set()), f"a [[{e.table}]] name not already used",
-              e.name)
-        names[e.table].add(e.name)
         for fld, node in e.nodes():
             ref(el, fld, node)
         for c in e.coordinates():

@@ -16,7 +16,7 @@ Topology (world x is the shaft axis of every shaft line; angles in radians):
   angles: a joint equality when both nodes are roots (the root of a tree is
   its first gear node, in node order, so this is the usual case), a tendon
   equality between the two ``angle`` tendons otherwise.
-* **absolute dampers** (``Damper`` and cylinder damping) act on the node's
+* **absolute dampers** (``[[damper]]`` and cylinder damping) act on the node's
   absolute speed: joint damping of a root hinge, else tendon damping of the
   node's ``angle`` tendon.  The mean-speed reference of these dampers is a
   constant torque ``c·Ω`` that the simulator adds; the model damps to rest.
@@ -674,9 +674,6 @@ def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | No
     # absolute damping per node
     abs_damping: dict[str, float] = {}
     abs_sources: dict[str, list[str]] = {}
-    for d in machine.dampers:
-        abs_damping[d.at] = abs_damping.get(d.at, 0.0) + d.damping
-        abs_sources.setdefault(d.at, []).append(f"damper at {d.at!r} ({d.damping:g} N*m*s/rad)")
     abs_stiffness: dict[str, float] = {}
     for c in machine.cylinders:
         if c.damping:
@@ -1121,7 +1118,7 @@ def _readme(build: MujocoBuild, model: mujoco.MjModel) -> str:
             "   shaft's stiffness/damping, so the joint-space inertia stays diagonal in the nodes (a step",
             "   costs O(n); vproto builds this for RK4, `vproto.mujoco.build.resolve_formulation`).",
             "3. Rigid gears `angle(b) = ratio * angle(a)` are joint equalities between the two hinges.",
-            "4. Absolute dampers (`Damper`, cylinder damping) are joint damping on the node's hinge. Their",
+            "4. Absolute dampers (`[[damper]]`, cylinder damping) are joint damping on the node's hinge. Their",
             "   mean-speed reference (a constant torque c*Omega) is added by the simulator, not by the model.",
         ]
     else:
@@ -1133,7 +1130,7 @@ def _readme(build: MujocoBuild, model: mujoco.MjModel) -> str:
             "3. The absolute angle of a non-root node is the fixed tendon `<node>/angle` (coefficient 1 on the",
             "   node's hinge and every ancestor hinge). Rigid gears `angle(b) = ratio * angle(a)` are joint",
             "   equalities between root hinges, else tendon equalities between `angle` tendons.",
-            "4. Absolute dampers (`Damper`, cylinder damping) are joint damping on a root hinge or tendon damping",
+            "4. Absolute dampers (`[[damper]]`, cylinder damping) are joint damping on a root hinge or tendon damping",
             "   on the node's `angle` tendon. Their mean-speed reference (a constant torque c*Omega) is added by",
             "   the simulator, not by the model.",
         ]

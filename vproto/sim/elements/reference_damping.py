@@ -39,7 +39,7 @@ CONTROLLER = ReferenceDamping
 def records(d):
     rows = []
     for _ in d.of(ReferenceDamping):
-        pairs = [(x.at, x.damping) for x in d.machine.dampers]
+        pairs = [pair for e in d.machine.elements for pair in e.reference_damping()]  # [[damper]]s
         pairs += [(c.at, c.damping) for c in d.machine.cylinders if c.damping]
         rows += [(d.node(n), c * d.factors[d.node(n)]) for n, c in pairs]
     return table(DTYPE, rows), NO_DATA
