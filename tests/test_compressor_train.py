@@ -38,9 +38,10 @@ from vproto.model.pressure import pressure_angle
 from vproto.errors import ModelError
 from vproto.lumped.twin import LumpedTwin, assemble_machine, resolved, with_viscous_dampers
 from vproto.model.machine import (
-    AnalysisSettings, CompressorLoad, Coupling, Cylinder, Inertia, Load, Machine, Shaft, ViscousDamper,
+    AnalysisSettings, CompressorLoad, Coupling, Cylinder, Inertia, Machine, Shaft, ViscousDamper,
 )
 from vproto.model.files import load_machine, loads_machine
+from vproto.model.kinds.load import Load
 
 EXAMPLE = example_model("compressor_startup")
 
@@ -415,7 +416,7 @@ def example():
 def test_example_loads_with_its_elements(example):
     m = example
     assert m.analysis.strokes == 2 and m.cycle_angle == 2 * math.pi
-    assert [c.name for c in m.couplings] == ["coupling"] and len(m.loads) == 4
+    assert [c.name for c in m.couplings] == ["coupling"] and len(m.of_kind("load")) == 4
     assert all(c.compressor is not None and c.pressure is not None for c in m.cylinders)
     assert_allclose([c.tdc_angle for c in m.cylinders], np.radians([0, 0, 270, 270]), rtol=1e-15)
     twin = LumpedTwin.from_machine(m)

@@ -321,12 +321,13 @@ def test_cli_warns_on_stderr_and_in_json_when_too_few_cycles_settle(tmp_path):
 def test_a_mean_speed_off_the_request_is_reported():
     """A weak [governor] against a large load: the crank's measured mean speed falls short of the
     request and the order analysis says so (the driver's angle would have read the request)."""
-    from vproto.model.machine import Governor, Load
+    from vproto.model.kinds.load import Load
+    from vproto.model.machine import Governor
     from vproto.lumped.order_analysis import order_analysis
     from vproto.sim.runtime import SimConfig, simulate
 
     m = replace(_motor_gear_compressor(), governor=Governor(at="motor", stiffness=0.0, damping=2e4),
-                loads=(Load(at="turb", constant=3e4),))
+                elements=(Load(at="turb", constant=3e4),))
     r = simulate(m, SimConfig(rpm=1000.0, cycles=30))
     o = order_analysis(r, m, discard=20)
     expected = -3.73 * 3e4 / 2e4  # the governor's damping takes the load: Δω = T_load·u / c

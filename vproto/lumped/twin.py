@@ -235,8 +235,6 @@ class LumpedTwin:
         for s in machine.shafts:
             couple(K, *s.between, s.stiffness)
             couple(C, *s.between, s.damping)
-        for ld in machine.loads:  # the linear part of a [[load]] is an absolute damper; the rest is ignored
-            C[idx[ld.at], idx[ld.at]] += ld.linear
         for br in machine.bearings:  # the shaft centre on its bearing spring and damper to ground
             K[idx[br.coordinate], idx[br.coordinate]] += br.stiffness
             C[idx[br.coordinate], idx[br.coordinate]] += br.damping

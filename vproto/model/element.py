@@ -110,6 +110,16 @@ class Element:
         (``(len(rpm), len(orders))``), ``rpm`` [rev/min of the first node], ``orders`` the orders."""
         return []
 
+    def mean_torques(self, speed: Any) -> tuple[tuple[str, float], ...]:
+        """``(node, torque)``: the cycle-mean torques [N m] it applies at the nodes' mean speeds
+        (``speed(node)`` [rad/s]): what loads the train's static twist at the start of a run."""
+        return ()
+
+    def controllers(self) -> tuple[tuple[str, dict], ...]:
+        """``(kernel kind, fields)``: the time-domain kernel's controllers it needs, by the ``NAME`` of
+        their module in :mod:`vproto.sim.elements` (a force law MuJoCo does not model: a load torque)."""
+        return ()
+
     def qpos(self, values: Mapping[str, float]) -> dict[str, float]:
         """Joint positions for a state with the given coordinate values (nodes and this element's
         coordinates, by name; a coordinate missing from ``values`` is at rest on its node)."""

@@ -69,7 +69,6 @@ __all__ = [
     "DamperShaft",
     "Coupling",
     "ViscousDamper",
-    "Load",
     "CompressorLoad",
     "Gear",
     "Mesh",
@@ -343,38 +342,6 @@ class ViscousDamper:
         return (Inertia(name=self.name, inertia=self.ring_inertia),
                 DamperShaft(name=self.shaft_name, between=(self.at, self.name), stiffness=self.stiffness,
                             damping=self.damping))
-
-
-@dataclass(frozen=True, kw_only=True)
-class Load:
-    """Speed-dependent load / friction torque on node ``at`` (time domain).
-
-    ``T = −sign(ω) (constant + linear |ω| + quadratic ω²)`` with ω the node's
-    absolute speed: opposing rotation, 0 at standstill.  The lumped twin (modes,
-    sweep) keeps only ``linear`` as an absolute damper to ground (the sweep is
-    linear and ignores the constant and quadratic parts, whose linearisation
-    about the mean speed Ω would add ``2·quadratic·Ω`` of damping); the MuJoCo
-    model does not contain it (the time-domain kernel applies the torque).
-    """
-
-    at: str = spec("str", doc="the node loaded")
-    constant: float = spec("torque", 0.0, lo=0.0, what="friction torque",
-                           doc="T = -sign(w) (constant + linear |w| + quadratic w^2)")
-    linear: float = spec("damping", 0.0, lo=0.0, what="linear coefficient")
-    quadratic: float = spec("quadratic_damping", 0.0, lo=0.0, what="quadratic coefficient")
-
-    def __post_init__(self) -> None:
-        el = f"[[load]] at '{self.at}'"
-        check(self, el)
-        _need(el, "constant", self.constant > 0 or self.linear > 0 or self.quadratic > 0,
-              "at least one of 'constant', 'linear', 'quadratic' > 0", "all zero")
-
-    def torque(self, omega: float) -> float:
-        """Load torque [N m] on the node at absolute speed ``omega`` [rad/s]."""
-        if omega == 0.0:
-            return 0.0
-        w = abs(omega)
-        return -math.copysign(self.constant + self.linear * w + self.quadratic * w * w, omega)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -706,7 +673,6 @@ class Machine:
     # records of elements that are represented by shafts and inertias above (see each class)
     couplings: tuple[Coupling, ...] = ()  # each is also the Shaft of the same name
     viscous_dampers: tuple[ViscousDamper, ...] = ()  # each is also an Inertia (ring) and a DamperShaft
-    loads: tuple[Load, ...] = ()  # time-domain load torques (lumped twin: `linear` as absolute damper)
     # shafts with their own mass: each is also element shafts and station inertias above (shaft_geometry.expand)
     distributed_shafts: tuple[DistributedShaft, ...] = ()
     meshes: tuple[Mesh, ...] = ()  # [[mesh]]: elastic gear meshes
@@ -1122,8 +1088,6 @@ def _validate_records(m: Machine, seen: dict[str, str], ref) -> None:
             and all(seen.get(n) == "inertia" for n in d.nodes) and d.mass_model in ("consistent", "lumped"),
             "element shafts and station inertias of the machine as vproto.model.shaft_geometry.expand makes them",
             list(d.elements))
-    for ld in m.loads:
-        ref(f"[[load]] at '{ld.at}'", "at", ld.at)
     comp = [c for c in m.cylinders if c.compressor is not None]
     if comp:
         _need("[analysis]", "strokes", m.analysis.strokes == 2,

@@ -160,9 +160,8 @@ def default_controllers(machine: Machine, config: SimConfig) -> list:
     from vproto.lumped.excitation import excited_orders
     from vproto.lumped.governor import default_governor
 
-    loads = [LoadTorque(at=ld.at, constant=ld.constant, linear=ld.linear, quadratic=ld.quadratic)
-             for ld in machine.loads]
-    common = [GasPressure(misfire=tuple(config.misfire)), ReferenceDamping(), HarmonicExcitation(), *loads]
+    common = [GasPressure(misfire=tuple(config.misfire)), ReferenceDamping(), HarmonicExcitation(),
+              *element_controllers(machine)]
     if machine.meshes:
         common.append(GearMeshes())
     if machine.governor is not None:
@@ -172,6 +171,15 @@ def default_controllers(machine: Machine, config: SimConfig) -> list:
     orders = excited_orders(machine) or (1.0,)
     gov = default_governor(machine, min(config.rpm, config.rpm_end or config.rpm), min(orders))
     return common + [SpeedGovernor(gov)]
+
+
+def element_controllers(machine: Machine) -> list:
+    """The kernel's controllers the machine's elements name (:meth:`vproto.model.element.Element.controllers`),
+    each made from its kind's ``CONTROLLER`` in :mod:`vproto.sim.elements`."""
+    from vproto.sim.elements import KINDS
+
+    by_name = {k.NAME: k.CONTROLLER for k in KINDS if getattr(k, "CONTROLLER", None) is not None}
+    return [by_name[kind](**fields) for el in machine.elements for kind, fields in el.controllers()]
 
 
 def kernel_plan(machine: Machine, build, model, controllers: Sequence, *, ramp_accel: float = 0.0,
@@ -299,10 +307,10 @@ def mean_torques(machine: Machine, rpm: float) -> np.ndarray:
         for c in machine.cylinders:
             mean[names.index(c.at)] += float(np.mean(cylinder_torque(c, rpm, theta)))
     u = rigid_motion(machine)
-    for ld in machine.loads:
-        w = rpm_to_rad_s(rpm) * u[names.index(ld.at)]
-        if w:  # a load opposes the motion; a node that does not turn (a mounted frame) takes none
-            mean[names.index(ld.at)] -= math.copysign(ld.constant + ld.linear * abs(w) + ld.quadratic * w * w, w)
+    speed = {n: rpm_to_rad_s(rpm) * float(f) for n, f in zip(names, u)}  # a mounted frame does not turn
+    for el in machine.elements:  # the element protocol: each kind's own (a [[load]]'s torque)
+        for node, torque in el.mean_torques(speed.__getitem__):
+            mean[names.index(node)] += torque
     return mean
 
 

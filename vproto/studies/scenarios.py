@@ -15,6 +15,7 @@ import numpy as np
 
 from vproto.errors import ArgumentTypeError, ModelError
 from vproto.model.machine import Machine
+from vproto.model.rigid_motion import rigid_motion
 from vproto.model.scenario import Scenario  # the description (re-exported)
 from vproto.results.scenario import ScenarioResult  # the result class lives in the results layer
 from vproto.units import RPM_PER_RAD_S
@@ -73,21 +74,21 @@ def operating_point(machine: Machine) -> tuple[float, float]:
 
     p = machine.motor.params
     ws = p.synchronous_speed
+    f = dict(zip(machine.node_names, rigid_motion(machine)))
+    u = {n: v / f[machine.motor.at] for n, v in f.items()}  # node speeds per unit motor speed
 
     def load(w: float) -> float:
         rpm = w * RPM_PER_RAD_S
         theta = np.linspace(0, machine.cycle_angle, 720, endpoint=False)
         t = -sum(float(np.mean(cylinder_torque(c, rpm, theta))) for c in machine.cylinders)
-        for ld in machine.loads:
-            t += ld.constant + ld.linear * w + ld.quadratic * w * w
-        return t
+        return t - sum(torque for el in machine.elements for _, torque in el.mean_torques(lambda n: w * u[n]))
 
     s = brentq(lambda s: float(steady_torque(p, s)) - load((1 - s) * ws), 1e-6, 0.5)
     return s, (1 - s) * ws
 
 
 def scenario_controllers(machine: Machine, sc: Scenario, slip: float | None):
-    from vproto.sim.runtime import GasPressure, InductionMotor, LoadTorque, ReferenceDamping
+    from vproto.sim.runtime import GasPressure, InductionMotor, ReferenceDamping, element_controllers
 
     mot = machine.motor
     events = [(0.0, "on")]
@@ -98,9 +99,7 @@ def scenario_controllers(machine: Machine, sc: Scenario, slip: float | None):
     ctrl = [InductionMotor(at=mot.at, params=mot.params, kloss=mot.model == "kloss", events=tuple(events),
                            initial_slip=slip, stator=mot.stator),
             GasPressure(), ReferenceDamping()]
-    ctrl += [LoadTorque(at=ld.at, constant=ld.constant, linear=ld.linear, quadratic=ld.quadratic)
-             for ld in machine.loads]
-    return ctrl
+    return ctrl + element_controllers(machine)
 
 
 def run_scenario(machine: Machine, sc: Scenario) -> ScenarioResult:
