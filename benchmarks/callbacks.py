@@ -35,12 +35,12 @@ def main() -> None:
 
     from vproto.assets import example_model
     from vproto.sim.callbacks import load_callback
-    from vproto.model.machine import Excitation
+    from vproto.model.kinds.excitation import Excitation
     from vproto.model.files import load_machine
     from vproto.sim.runtime import SimConfig, simulate
 
     i4 = load_machine(example_model("i4_crank"))
-    declared = replace(i4, excitations=(Excitation(at="nose", order=2.0, amplitude=15.0,
+    declared = replace(i4, elements=i4.elements + (Excitation(at="nose", order=2.0, amplitude=15.0,
                                                    phase=math.radians(30.0)),))
     cbs = ROOT / "examples" / "callbacks.py"
     py = load_callback(f"{cbs}:alternator_ripple")

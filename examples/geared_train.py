@@ -29,7 +29,7 @@ machine = Machine(
         Shaft(name="pump_shaft", between=("pinion", "pump"), stiffness=2.5e4, damping=5.0),
     ),
     gears=(Gear(between=("gear", "pinion"), ratio=-2.5),),  # external mesh: pinion turns the other way
-    excitations=(Excitation(at="engine", order=2.0, amplitude=400.0),
+    elements=(Excitation(at="engine", order=2.0, amplitude=400.0),
                  Excitation(at="engine", order=4.0, amplitude=120.0)),
 )
 

@@ -62,7 +62,7 @@ def geared_train(seed: int, *, gears: int = 1, zeta: float = 0.015, signs: tuple
     return Machine(name=f"train{seed}", inertias=tuple(inertias),
                    shafts=tuple(Shaft(name=s[0], between=(s[1], s[2]), stiffness=s[3] * scale,
                                       damping=beta * s[3] * scale) for s in shafts),
-                   gears=tuple(gear_list), excitations=tuple(excitations),
+                   gears=tuple(gear_list), elements=tuple(excitations),
                    analysis=AnalysisSettings(strokes=2))
 
 

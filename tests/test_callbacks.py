@@ -21,7 +21,7 @@ from vproto.assets import example_model
 from vproto.sim.callbacks import load_callback, rigid_harmonics
 from vproto.cli import main
 from vproto.errors import SimulationError
-from vproto.model.machine import Excitation
+from vproto.model.kinds.excitation import Excitation
 from vproto.model.files import load_machine
 from vproto.sim.runtime import SimConfig, simulate
 
@@ -38,7 +38,7 @@ def i4():
 @pytest.fixture(scope="module")
 def declared(i4):
     """The I4 with the ripple of examples/callbacks.py declared as an [[excitation]], run for 6 cycles."""
-    m = replace(i4, excitations=(Excitation(at="nose", order=2.0, amplitude=15.0, phase=math.radians(30.0)),))
+    m = replace(i4, elements=i4.elements + (Excitation(at="nose", order=2.0, amplitude=15.0, phase=math.radians(30.0)),))
     return simulate(m, SimConfig(rpm=3000.0, cycles=6))
 
 
@@ -70,7 +70,7 @@ def test_python_and_numba_callbacks_add(i4):
     py = load_callback(f"{CALLBACKS}:alternator_ripple")
     nb = load_callback(f"{CALLBACKS}:alternator_ripple_numba")
     both = simulate(i4, SimConfig(rpm=3000.0, cycles=3), callbacks=[py, nb])
-    m = replace(i4, excitations=(Excitation(at="nose", order=2.0, amplitude=30.0, phase=math.radians(30.0)),))
+    m = replace(i4, elements=i4.elements + (Excitation(at="nose", order=2.0, amplitude=30.0, phase=math.radians(30.0)),))
     ref = simulate(m, SimConfig(rpm=3000.0, cycles=3))
     assert_allclose(both["shaft/K0/torque"], ref["shaft/K0/torque"], rtol=0,
                     atol=1e-7 * np.abs(ref["shaft/K0/torque"]).max())

@@ -18,7 +18,8 @@ import pytest
 
 import vproto
 from vproto.cli import main
-from vproto.model.machine import Excitation, Inertia, Machine, Shaft
+from vproto.model.kinds.excitation import Excitation
+from vproto.model.machine import Inertia, Machine, Shaft
 
 pytestmark = pytest.mark.cli
 ROOT = Path(__file__).resolve().parents[1]
@@ -92,7 +93,7 @@ def _three() -> Machine:
                                            Inertia(name="c", inertia=0.3)),
                    shafts=(Shaft(name="s1", between=("a", "b"), stiffness=1e4),
                            Shaft(name="s2", between=("b", "c"), stiffness=2e4)),
-                   excitations=(Excitation(at="a", order=1, amplitude=500.0),))
+                   elements=(Excitation(at="a", order=1, amplitude=500.0),))
 
 
 def test_the_nose_limit_applies_only_where_a_model_names_one(tmp_path, capsys):

@@ -507,7 +507,7 @@ def test_viscous_damper_free_train_sweep_is_exact():
         name="free", inertias=(Inertia(name="a", inertia=709.0), Inertia(name="b", inertia=124.0)),
         couplings=(Coupling(name="c", between=("a", "b"), stiffness=5e5, relative_damping=0.8,
                             allowable_torque=3e5),),
-        excitations=(vproto.Excitation(at="b", order=1, amplitude=1e3),))
+        elements=(vproto.Excitation(at="b", order=1, amplitude=1e3),))
     m = with_viscous_dampers(base, ViscousDamper(name="ring", at="b", ring_inertia=3.0, damping=2000.0))
     assert vproto.modes(m).rigid_body_modes == 2
     twin = LumpedTwin.from_machine(m)

@@ -149,7 +149,8 @@ def _small_machine(i4):
     """Three nodes in a chain, one slider-crank (with a kinematic offset) on the middle one, an
     absolute damper, two harmonic excitations and a governor at the end node."""
     from vproto.model.kinds.damper import Damper
-    from vproto.model.machine import Cylinder, Excitation, Governor, Inertia, Machine, Shaft
+    from vproto.model.kinds.excitation import Excitation
+    from vproto.model.machine import Cylinder, Governor, Inertia, Machine, Shaft
 
     cyl = i4.cylinders[0]
     return Machine(
@@ -157,9 +158,9 @@ def _small_machine(i4):
         inertias=(Inertia(name="n0", inertia=0.01), Inertia(name="n1", inertia=0.02), Inertia(name="n2", inertia=0.2)),
         shafts=(Shaft(name="s0", between=("n0", "n1"), stiffness=1e5, damping=1.0),
                 Shaft(name="s1", between=("n1", "n2"), stiffness=2e5, damping=2.0)),
-        elements=(Damper(at="n2", damping=3.5),),
-        excitations=(Excitation(at="n1", order=2.0, amplitude=40.0, phase=0.4),
-                     Excitation(at="n0", order=4.5, amplitude=-7.0, phase=-1.1)),
+        elements=(Damper(at="n2", damping=3.5),
+                  Excitation(at="n1", order=2.0, amplitude=40.0, phase=0.4),
+                  Excitation(at="n0", order=4.5, amplitude=-7.0, phase=-1.1)),
         cylinders=(Cylinder(name="c1", at="n1", bore=0.08, throw=0.04, rod_length=0.13, reciprocating_mass=0.4,
                             tdc_angle=math.radians(30.0), offset=0.002, pin_offset=0.001, damping=1.5,
                             pressure=cyl.pressure, motored_pressure=cyl.motored_pressure),),
@@ -210,7 +211,7 @@ def test_kernel_torques_are_the_controllers_generalised_forces(i4, misfire):
         torque_on(g.at, g.stiffness * (th_ref - theta[i]) + g.damping * (w_ref - omega[i]))
         torque_on("n2", 3.5 * w_ref)  # [[damper]]: the model damps −cω, the kernel adds cΩ_ref
         torque_on("n1", 1.5 * w_ref)  # cylinder damping
-        for x in m.excitations:
+        for x in m.of_kind("excitation"):
             torque_on(x.at, x.amplitude * math.cos(x.order * th_ref + x.phase))
         speed_rpm = omega[i] * 30 / math.pi  # tables are read at the governed node's speed
         psi = theta[1] - cyl.tdc_angle - slider_crank.tdc_angle_offset(cyl.throw, cyl.rod_length, cyl.eccentricity)

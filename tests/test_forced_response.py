@@ -23,7 +23,8 @@ from numpy.testing import assert_allclose
 from scipy.optimize import minimize_scalar
 
 from vproto.model.kinds.damper import Damper
-from vproto.model.machine import Excitation, Gear, Inertia, Machine, Shaft
+from vproto.model.kinds.excitation import Excitation
+from vproto.model.machine import Gear, Inertia, Machine, Shaft
 from vproto.model.files import loads_machine
 from vproto.lumped.sweep import sweep
 
@@ -124,7 +125,7 @@ def test_grounded_1dof_as_the_limit_of_a_huge_inertia():
             name="grounded",
             inertias=(Inertia(name="mass", inertia=J), Inertia(name="ground", inertia=JG)),
             shafts=(Shaft(name="spring", between=("mass", "ground"), stiffness=k, damping=c),),
-            excitations=(Excitation(at="mass", order=1.0, amplitude=A),),
+            elements=(Excitation(at="mass", order=1.0, amplitude=A),),
         )
         X = sweep(m, rpm).response[:, 0, 0]
         eps = np.abs(kc / (w**2 * JG)) + (J / JG) * np.abs(kc / (kc - w**2 * J))
@@ -201,10 +202,9 @@ def test_two_dof_relative_and_absolute_damping():
     # flywheel (largest inertia: load) speed variation i ω X, in rev/min
     assert_allclose(res.flywheel_speed_rpm(1.5), np.abs(w * Xb) * 60 / (2 * math.pi), rtol=1e-10)
     # each excitation alone adds up to the pair (linearity, phase kept)
-    only_a = Machine(name="a", inertias=m.inertias, shafts=m.shafts, elements=m.elements,
-                     excitations=m.excitations[:1])
-    only_b = Machine(name="b", inertias=m.inertias, shafts=m.shafts, elements=m.elements,
-                     excitations=m.excitations[1:])
+    others = tuple(e for e in m.elements if e.table != "excitation")
+    only_a = Machine(name="a", inertias=m.inertias, shafts=m.shafts, elements=others + m.of_kind("excitation")[:1])
+    only_b = Machine(name="b", inertias=m.inertias, shafts=m.shafts, elements=others + m.of_kind("excitation")[1:])
     assert_allclose(sweep(only_a, rpm).response + sweep(only_b, rpm).response, res.response,
                     rtol=1e-10, atol=1e-12 * np.abs(res.response).max())
 
@@ -295,9 +295,9 @@ def test_rigid_gear_train_equals_reflected_inertia_train():
                   Inertia(name="C", inertia=JC), Inertia(name="D", inertia=JD)),
         shafts=(Shaft(name="k1", between=("A", "B"), stiffness=k1, damping=c1),
                 Shaft(name="k2", between=("C", "D"), stiffness=k2, damping=c2)),
-        elements=(Damper(at="D", damping=dD),),
         gears=(Gear(between=("B", "C"), ratio=n),),
-        excitations=(Excitation(at="A", order=1.0, amplitude=abs(TA), phase=float(np.angle(TA))),
+        elements=(Damper(at="D", damping=dD),
+                  Excitation(at="A", order=1.0, amplitude=abs(TA), phase=float(np.angle(TA))),
                      Excitation(at="D", order=1.0, amplitude=abs(TD), phase=float(np.angle(TD))),
                      Excitation(at="D", order=3.0, amplitude=abs(TD), phase=0.0)),
     )
@@ -309,8 +309,8 @@ def test_rigid_gear_train_equals_reflected_inertia_train():
                   Inertia(name="D'", inertia=n**2 * JD)),
         shafts=(Shaft(name="k1", between=("A", "BC"), stiffness=k1, damping=c1),
                 Shaft(name="k2", between=("BC", "D'"), stiffness=n**2 * k2, damping=n**2 * c2)),
-        elements=(Damper(at="D'", damping=n**2 * dD),),
-        excitations=(Excitation(at="A", order=1.0, amplitude=abs(TA), phase=float(np.angle(TA))),
+        elements=(Damper(at="D'", damping=n**2 * dD),
+                  Excitation(at="A", order=1.0, amplitude=abs(TA), phase=float(np.angle(TA))),
                      Excitation(at="D'", order=1.0, amplitude=abs(n) * abs(TD),
                                 phase=float(np.angle(TD)) + pn),
                      Excitation(at="D'", order=3.0, amplitude=abs(n) * abs(TD), phase=pn)),

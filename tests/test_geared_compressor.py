@@ -110,7 +110,7 @@ def test_sweep_equals_a_direct_solve(seed):
     at = m0.inertias[0].name
     from dataclasses import replace
 
-    m = replace(m0, excitations=(Excitation(at=at, order=1.0, amplitude=100.0),))
+    m = replace(m0, elements=m0.elements + (Excitation(at=at, order=1.0, amplitude=100.0),))
     M, K, C, names = independent(m)
     rpm = np.array([600.0, 1500.0, 4000.0, 9000.0])
     res = sweep(m, rpm)

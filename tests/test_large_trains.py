@@ -35,10 +35,10 @@ def random_chain(n: int, seed: int = 0, *, branch_damping: float = 2.0, damper_a
     shafts.append(vproto.Shaft(name="rubber", between=("n0", "ring"), stiffness=2e4, damping=branch_damping))
     dampers = (vproto.Damper(at=names[damper_at], damping=damper),) if damper_at is not None else ()
     return vproto.Machine(
-        name=f"chain{n}", inertias=tuple(inertias), shafts=tuple(shafts), elements=dampers,
+        name=f"chain{n}", inertias=tuple(inertias), shafts=tuple(shafts),
         gears=(vproto.Gear(between=(names[mid - 1], names[mid]), ratio=-1.7),),
-        excitations=tuple(vproto.Excitation(at=names[k], order=float(k + 1), amplitude=100.0, phase=0.3 * k)
-                          for k in range(4)))
+        elements=dampers + tuple(vproto.Excitation(at=names[k], order=float(k + 1), amplitude=100.0, phase=0.3 * k)
+                                 for k in range(4)))
 
 
 def dense_reference(J, K, C):

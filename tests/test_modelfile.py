@@ -57,7 +57,7 @@ def test_subset_parses_with_units(tmp_path):
     assert_allclose(m.inertias[0].inertia, 1.2e-3, rtol=1e-15)
     assert_allclose(m.shafts[0].stiffness, 3e5, rtol=1e-15)
     assert_allclose(m.shafts[0].damping, 2.0, rtol=1e-15)
-    assert_allclose(m.excitations[0].phase, math.pi / 2, rtol=1e-15)
+    assert_allclose(m.of_kind("excitation")[0].phase, math.pi / 2, rtol=1e-15)
     assert m.shafts[0].between == ("a", "b")
 
 

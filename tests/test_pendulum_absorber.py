@@ -83,7 +83,7 @@ def test_the_sweep_is_the_closed_form_through_gears_of_either_sign_and_stands_th
     J = float(10 ** rng.uniform(-2, 0))
     if seed < 2:  # the hub is the first node
         g, m = 1.0, Machine(name="hub", inertias=(Inertia(name="hub", inertia=J),),
-                            excitations=(Excitation(at="hub", order=1.0, amplitude=1.0),), elements=(pa,),
+                            elements=(Excitation(at="hub", order=1.0, amplitude=1.0), pa),
                             analysis=TWO_STROKE)
         J_crank = 0.0
     else:  # behind a gear of either sign and an extreme ratio
@@ -91,7 +91,7 @@ def test_the_sweep_is_the_closed_form_through_gears_of_either_sign_and_stands_th
         J_crank = float(10 ** rng.uniform(-2, 0))
         m = Machine(name="geared", inertias=(Inertia(name="crank", inertia=J_crank), Inertia(name="hub", inertia=J)),
                     gears=(Gear(between=("crank", "hub"), ratio=g),),
-                    excitations=(Excitation(at="crank", order=1.0, amplitude=1.0),), elements=(pa,),
+                    elements=(Excitation(at="crank", order=1.0, amplitude=1.0), pa),
                     analysis=TWO_STROKE)
     tuned = abs(g) * pa.tuned_order  # the order of the crank at which the hub stands still
     rpm = np.array([400.0, 1200.0, 5000.0])
@@ -99,26 +99,26 @@ def test_the_sweep_is_the_closed_form_through_gears_of_either_sign_and_stands_th
     for n in (0.7 * tuned, tuned, 1.3 * tuned):
         res = vproto.sweep(replace_excitation(m, n), rpm, orders=[n])
         if n == tuned and not damped:  # the hub stands still: zero up to rounding (the closed form's 1/∞)
-            bare = vproto.sweep(Machine(**{**_fields(replace_excitation(m, n)), "elements": ()}), rpm, orders=[n])
+            bare = vproto.sweep(without_absorber(replace_excitation(m, n)), rpm, orders=[n])
             assert np.all(np.abs(res.response[:, 0, crank]) < 1e-9 * np.abs(bare.response[:, 0, crank]))
             continue
         want = np.array([_receptance(J, pa, g, r * math.pi / 30, n, J_crank) for r in rpm])
         assert_allclose(res.response[:, 0, crank], want, rtol=1e-9)
         if n == tuned:  # damped: absorbed, not cancelled
-            bare = vproto.sweep(Machine(**{**_fields(replace_excitation(m, n)), "elements": ()}), rpm, orders=[n])
+            bare = vproto.sweep(without_absorber(replace_excitation(m, n)), rpm, orders=[n])
             assert np.all(np.abs(res.response[:, 0, crank]) < 0.2 * np.abs(bare.response[:, 0, crank]))
 
 
-def _fields(m: Machine) -> dict:
+def without_absorber(m: Machine) -> Machine:
     import dataclasses
 
-    return {f.name: getattr(m, f.name) for f in dataclasses.fields(m)}
+    return dataclasses.replace(m, elements=tuple(e for e in m.elements if e.table != "pendulum_absorber"))
 
 
 def replace_excitation(m: Machine, order: float) -> Machine:
     import dataclasses
 
-    return dataclasses.replace(m, excitations=(dataclasses.replace(m.excitations[0], order=order),))
+    return dataclasses.replace(m, elements=m.elements + (dataclasses.replace(m.of_kind("excitation")[0], order=order),))
 
 
 def _train(order: float, gear: float | None = None) -> Machine:
@@ -134,7 +134,7 @@ def _train(order: float, gear: float | None = None) -> Machine:
         shaft_to = "pinion"
     return Machine(name="absorber_train", inertias=tuple(inertias),
                    shafts=(Shaft(name="s", between=("fly", shaft_to), stiffness=2e4, damping=2.0),), gears=gears,
-                   excitations=(Excitation(at="hub", order=order, amplitude=5.0),), elements=(pa,),
+                   elements=(Excitation(at="hub", order=order, amplitude=5.0), pa),
                    analysis=TWO_STROKE)
 
 
@@ -157,7 +157,7 @@ def test_the_swing_probe_is_the_twins_swing_and_the_build_has_real_pendulums():
     from vproto.sim.runtime import SimConfig, simulate
 
     m = _train(2.0)
-    pa = m.elements[0]
+    (pa,) = m.of_kind("pendulum_absorber")
     model = build_spec(m).compile()
     for k in range(pa.count):
         body = model.body(f"{pa.name}/pendulum{k}")

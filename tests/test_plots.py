@@ -21,7 +21,8 @@ from numpy.testing import assert_allclose
 
 from vproto.output import plots
 from vproto.lumped.twin import LumpedTwin
-from vproto.model.machine import Excitation, Inertia, Machine, Shaft
+from vproto.model.kinds.excitation import Excitation
+from vproto.model.machine import Inertia, Machine, Shaft
 from vproto.lumped.sweep import parse_rpm_range, sweep
 
 RPM = "750:6500:250"
@@ -295,7 +296,7 @@ def test_small_machine_without_cylinders(tmp_path):
     """Excitation-only two-mass train: one order, one mode, every plot still draws."""
     m = Machine(name="two_mass", inertias=(Inertia(name="a", inertia=0.01), Inertia(name="b", inertia=0.1)),
                 shafts=(Shaft(name="k", between=("a", "b"), stiffness=1e4, damping=0.5),),
-                excitations=(Excitation(at="a", order=1.0, amplitude=10.0),))
+                elements=(Excitation(at="a", order=1.0, amplitude=10.0),))
     r = sweep(m, np.linspace(100, 3000, 30))
     f = math.sqrt(1e4 * (1 / 0.01 + 1 / 0.1)) / (2 * math.pi)
     assert_allclose(r.natural_frequencies_hz, [f], rtol=1e-9)

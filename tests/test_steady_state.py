@@ -81,7 +81,7 @@ def _governed_solution(m, rpm: float, orders) -> np.ndarray:
     for n in orders:
         w = n * W
         F = np.zeros(len(m.node_names), complex)
-        for x in m.excitations:
+        for x in m.of_kind("excitation"):
             if abs(x.order - n) < 1e-12:
                 F[m.node_names.index(x.at)] += x.amplitude * np.exp(1j * x.phase)
         Z = twin.K - w * w * np.diag(twin.J) + 1j * w * twin.C

@@ -38,7 +38,8 @@ from vproto.assets import example_model
 from vproto.errors import ModelError, SimulationError
 from vproto.lumped.twin import LumpedTwin
 from vproto.model.kinds.damper import Damper
-from vproto.model.machine import Excitation, Governor, Inertia, Machine, Shaft
+from vproto.model.kinds.excitation import Excitation
+from vproto.model.machine import Governor, Inertia, Machine, Shaft
 from vproto.model.files import load_machine
 from vproto.mujoco.build import build_spec
 from vproto.sim.runtime import SimConfig, simulate
@@ -354,8 +355,8 @@ def _linear_train(governor: Governor | None) -> Machine:
         shafts=(Shaft(name="s1", between=("a", "b"), stiffness=2e5, damping=6.0),
                 Shaft(name="s2", between=("b", "c"), stiffness=3e5, damping=4.0),
                 Shaft(name="s3", between=("c", "d"), stiffness=2.5e5, damping=3.0)),
-        elements=(Damper(at="a", damping=8.0),),
-        excitations=(Excitation(at="b", order=2.0, amplitude=80.0),
+        elements=(Damper(at="a", damping=8.0),
+                  Excitation(at="b", order=2.0, amplitude=80.0),
                      Excitation(at="c", order=4.0, amplitude=40.0, phase=0.7),
                      Excitation(at="a", order=6.0, amplitude=15.0, phase=-1.2)),
         governor=governor,
@@ -370,7 +371,7 @@ def _linear_solution(m: Machine, rpm: float, gov: dict | None) -> np.ndarray:
     for n in (2.0, 4.0, 6.0):
         w = n * W
         F = np.zeros(len(m.node_names), complex)
-        for x in m.excitations:
+        for x in m.of_kind("excitation"):
             if x.order == n:
                 F[m.node_names.index(x.at)] += x.amplitude * np.exp(1j * x.phase)
         Z = twin.K - w * w * np.diag(twin.J) + 1j * w * twin.C

@@ -60,7 +60,7 @@ def _motor_gear_compressor(ratio: float = -3.73, **kw) -> Machine:
                 Shaft(name="s2", between=("pinion", "comp"), stiffness=2.92e6, damping=300.0),
                 Shaft(name="s3", between=("comp", "turb"), stiffness=4.48e6, damping=400.0)),
         gears=(Gear(between=("bull", "pinion"), ratio=ratio),),
-        excitations=(Excitation(at="motor", order=1.0, amplitude=5000.0),
+        elements=(Excitation(at="motor", order=1.0, amplitude=5000.0),
                      Excitation(at="comp", order=2.0, amplitude=200.0, phase=0.3)),
         analysis=AnalysisSettings(strokes=2), **kw)
 
@@ -198,7 +198,7 @@ def _three_inertias(zeta: float, ratio: float | None = None) -> Machine:
     return Machine(name="three", inertias=tuple(inertias), gears=gears,
                    shafts=tuple(Shaft(name=s[0], between=(s[1], s[2]), stiffness=s[3], damping=beta * s[3])
                                 for s in shafts),
-                   excitations=(Excitation(at="a", order=1.0, amplitude=100.0),),
+                   elements=(Excitation(at="a", order=1.0, amplitude=100.0),),
                    analysis=AnalysisSettings(strokes=2))
 
 
@@ -296,7 +296,7 @@ def test_cli_simulate_json_on_a_geared_train_matches_an_independent_solve(tmp_pa
         w = order * omega
         Z = T.T @ (twin.K - w**2 * np.diag(twin.J) + 1j * w * twin.C) @ T
         F = np.zeros(len(m.node_names), complex)
-        for x in m.excitations:
+        for x in m.of_kind("excitation"):
             if x.order == order:
                 F[m.node_names.index(x.at)] += x.amplitude * np.exp(1j * x.phase)
         X = T @ np.linalg.solve(Z, T.T @ F)

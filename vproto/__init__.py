@@ -36,10 +36,11 @@ if TYPE_CHECKING:  # the names below are imported on first use (PEP 562), so tha
     from vproto.lumped.twin import LumpedTwin
     from vproto.model.files import load_machine, loads_machine
     from vproto.model.kinds.damper import Damper
+    from vproto.model.kinds.excitation import Excitation
     from vproto.model.kinds.mount import Mount
     from vproto.model.kinds.pendulum_absorber import PendulumAbsorber
     from vproto.model.machine import (
-        AnalysisSettings, Bearing, Cylinder, Excitation, Gear, Inertia, Machine, Mesh, Shaft, TunedDamper,
+        AnalysisSettings, Bearing, Cylinder, Gear, Inertia, Machine, Mesh, Shaft, TunedDamper,
     )
     from vproto.results.sim import SimResult
     from vproto.sim.runtime import SimConfig
@@ -51,9 +52,9 @@ _LAZY = {
     "SweepResult": "vproto.lumped.sweep", "parse_rpm_range": "vproto.lumped.sweep", "sweep": "vproto.lumped.sweep",
     "LumpedTwin": "vproto.lumped.twin",
     "load_machine": "vproto.model.files", "loads_machine": "vproto.model.files",
-    **{n: "vproto.model.machine" for n in ("AnalysisSettings", "Bearing", "Cylinder", "Excitation",
+    **{n: "vproto.model.machine" for n in ("AnalysisSettings", "Bearing", "Cylinder",
                                            "Gear", "Inertia", "Machine", "Mesh", "Shaft", "TunedDamper")},
-    "Damper": "vproto.model.kinds.damper", "Mount": "vproto.model.kinds.mount",
+    "Damper": "vproto.model.kinds.damper", "Excitation": "vproto.model.kinds.excitation", "Mount": "vproto.model.kinds.mount",
     "PendulumAbsorber": "vproto.model.kinds.pendulum_absorber",
     "SimResult": "vproto.results.sim",
     "SimConfig": "vproto.sim.runtime",

@@ -91,7 +91,7 @@ def cylinder_harmonics(cyl: Cylinder, rpm: float, *, cycle: float = 4 * math.pi,
 def excited_orders(machine: Machine) -> tuple[float, ...]:
     """Every order the machine's excitations produce: ``[[excitation]]`` orders plus,
     with cylinders, all orders of the cycle up to ``[analysis] max_order``."""
-    orders = {float(x.order) for x in machine.excitations}
+    orders = {float(o) for e in machine.elements for o in e.orders()}
     if machine.cylinders:
         step = 2 * math.pi / machine.cycle_angle
         k = 1
@@ -159,10 +159,10 @@ def excitation_vectors(machine: Machine, rpm: float | Sequence[float], orders: S
     names = machine.node_names
     idx = {n: i for i, n in enumerate(names)}
     F = np.zeros((rpms.size, len(orders), len(names)), dtype=complex)
-    for k, o in enumerate(orders):
-        for x in machine.excitations:
-            if abs(float(x.order) - float(o)) < 1e-12:
-                F[:, k, idx[x.at]] += x.amplitude * np.exp(1j * x.phase)
+    for k, o in enumerate(orders):  # the element protocol: each kind's harmonic torques ([[excitation]])
+        for e in machine.elements:
+            for node, amplitude in e.harmonic_torques(float(o), rpms):
+                F[:, k, idx[node]] += amplitude
     if machine.cylinders:
         points, cycle = machine.analysis.harmonics_points, machine.cycle_angle
         j = np.asarray(orders, dtype=float) * cycle / (2 * math.pi)
@@ -209,12 +209,12 @@ def check_orders(orders: Sequence[float], machine: Machine | None = None, *,
 
 
 def _check_excited(machine: Machine, order: float, field: str) -> None:
-    if any(abs(float(x.order) - order) < 1e-12 for x in machine.excitations):
+    exc = sorted({float(o) for e in machine.elements for o in e.orders()})
+    if any(abs(x - order) < 1e-12 for x in exc):
         return
     base = 2 * math.pi / machine.cycle_angle  # 0.5 for a 720 deg cycle
     j = order / base
     cycle_deg = math.degrees(machine.cycle_angle)
-    exc = sorted({float(x.order) for x in machine.excitations})
     also = f" or an [[excitation]] order ({', '.join(f'{x:g}' for x in exc)})" if exc else ""
     if abs(j - round(j)) > 1e-9 or round(j) < 1:
         raise ModelError(file=machine.source, element="sweep", field=field,

@@ -110,6 +110,15 @@ class Element:
         (``(len(rpm), len(orders))``), ``rpm`` [rev/min of the first node], ``orders`` the orders."""
         return []
 
+    def orders(self) -> tuple[float, ...]:
+        """The orders (per revolution of the first node) at which it puts harmonic torques on the train."""
+        return ()
+
+    def harmonic_torques(self, order: float, rpm: Any) -> tuple[tuple[str, Any], ...]:
+        """``(node, amplitude)``: its harmonic torque at ``order``, a complex amplitude [N m] (a number, or an
+        array over the speeds ``rpm`` [rev/min of the first node]) of ``Re(T e^{i order θ})``."""
+        return ()
+
     def mean_torques(self, speed: Any) -> tuple[tuple[str, float], ...]:
         """``(node, torque)``: the cycle-mean torques [N m] it applies at the nodes' mean speeds
         (``speed(node)`` [rad/s]): what loads the train's static twist at the start of a run."""

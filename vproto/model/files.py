@@ -16,7 +16,7 @@ from vproto.errors import ModelError
 from vproto.model import fields
 from vproto.model.fields import Spec, keys, made, read
 from vproto.model.machine import (
-    AnalysisSettings, Bearing, CompressorLoad, Coupling, Cylinder, Excitation, Gear, Governor, Inertia,
+    AnalysisSettings, Bearing, CompressorLoad, Coupling, Cylinder, Gear, Governor, Inertia,
     Machine, Mesh, Shaft, TunedDamper, ViscousDamper,
 )
 from vproto.model.driveline import Clutch, EngineMap, Planetary, Variator, Vehicle
@@ -52,7 +52,7 @@ GOVERNOR_EXTRA: dict[str, Spec] = {
 TABLES: dict[str, tuple[type, dict[str, Spec]]] = {
     "inertia": (Inertia, {}), "shaft": (Shaft, {}), "coupling": (Coupling, {}),
     "viscous_damper": (ViscousDamper, {}),
-    "gear": (Gear, {}), "mesh": (Mesh, {}), "bearing": (Bearing, {}), "excitation": (Excitation, {}),
+    "gear": (Gear, {}), "mesh": (Mesh, {}), "bearing": (Bearing, {}),
     "cylinder": (Cylinder, CYLINDER_EXTRA),
     "tuned_damper": (TunedDamper, {}),
     "variator": (Variator, {}), "clutch": (Clutch, {}), "planetary": (Planetary, {}),
@@ -62,7 +62,7 @@ TABLES: dict[str, tuple[type, dict[str, Spec]]] = {
     "analysis": (AnalysisSettings, {}), "governor": (Governor, GOVERNOR_EXTRA), "motor": (MotorSpec, CIRCUIT_FIELDS),
 }
 _ARRAYS = ("inertia", "shaft", "coupling", "viscous_damper", "gear", "mesh", "bearing",
-           "excitation", "cylinder", "tuned_damper", "variator", "clutch", "planetary", *kinds())
+           "cylinder", "tuned_damper", "variator", "clutch", "planetary", *kinds())
 #: the keys of every [[kind]] array of elements
 SCHEMA: dict[str, dict[str, Spec]] = {k: keys(*TABLES[k]) for k in _ARRAYS}
 ANALYSIS, GOVERNOR, MOTOR, SCENARIO = (keys(*TABLES[k]) for k in ("analysis", "governor", "motor", "scenario"))
@@ -150,7 +150,7 @@ class _Loader:
             inertias += (Inertia(name=vehicle.name, inertia=vehicle.inertia),)
         machine = self.wrap(lambda: assemble_machine(
             name=name, inertias=inertias, shafts=built["shaft"], gears=built["gear"],
-            excitations=built["excitation"], cylinders=cyls, tuned_dampers=built["tuned_damper"], analysis=analysis,
+            cylinders=cyls, tuned_dampers=built["tuned_damper"], analysis=analysis,
             source=self.file, couplings=built["coupling"],
             elements=tuple(e for table in kinds() for e in built[table]),
             viscous_dampers=built["viscous_damper"], meshes=built["mesh"], bearings=built["bearing"],

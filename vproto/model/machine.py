@@ -73,7 +73,6 @@ __all__ = [
     "Gear",
     "Mesh",
     "Bearing",
-    "Excitation",
     "Cylinder",
     "TunedDamper",
     "Governor",
@@ -475,21 +474,6 @@ class Bearing:
 
 
 @dataclass(frozen=True, kw_only=True)
-class Excitation:
-    """Harmonic torque ``amplitude · cos(order · θ + phase)`` at a node (θ: crank angle)."""
-
-    at: str = spec("str", doc="the node excited")
-    order: float = spec("ratio", positive=True, hi=MAX_ORDER, what="order (per crank revolution)")
-    amplitude: float = spec("torque", what="torque amplitude",
-                            doc="amplitude·cos(order·θ + phase), θ the crank angle")
-    phase: float = spec("angle", 0.0, hi=MAX_PHASE, lo=0.0, magnitude=True)
-
-    def __post_init__(self) -> None:
-        check(self, f"[[excitation]] at '{self.at}' order {self.order:g}" if isinstance(self.order, (int, float))
-              else f"[[excitation]] at '{self.at}'")
-
-
-@dataclass(frozen=True, kw_only=True)
 class Cylinder:
     """One slider-crank unit acting on the throw node ``at``.
 
@@ -660,7 +644,6 @@ class Machine:
     inertias: tuple[Inertia, ...]
     shafts: tuple[Shaft, ...] = ()
     gears: tuple[Gear, ...] = ()
-    excitations: tuple[Excitation, ...] = ()
     cylinders: tuple[Cylinder, ...] = ()
     tuned_dampers: tuple[TunedDamper, ...] = ()
     analysis: AnalysisSettings = field(default_factory=AnalysisSettings)
@@ -856,8 +839,6 @@ def _validate_topology(m: Machine) -> None:
         _need(el, "at", br.at not in bearing_nodes, "a node with no other [[bearing]]", br.at)
         bearing_nodes.add(br.at)
     _validate_driveline(m, nodes, ref)
-    for x in m.excitations:
-        ref(f"[[excitation]] at '{x.at}'", "at", x.at)
     cyl_names: set[str] = set()
     for c in m.cylinders:
         el = f"[[cylinder]] '{c.name}'"

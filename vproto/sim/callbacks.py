@@ -247,11 +247,12 @@ def rigid_harmonics(callbacks: Sequence[Callable], machine, rpm: float):
     """The callbacks' torques on the rigid motion at ``rpm``, as ``[[excitation]]`` harmonics and a mean.
 
     Each callback is sampled over one cycle with every node at its rigid-body angle and speed; the
-    cycle's harmonics become :class:`~vproto.model.machine.Excitation` records (order, amplitude, phase)
+    cycle's harmonics become :class:`~vproto.model.kinds.excitation.Excitation` records (order, amplitude, phase)
     and the mean a torque vector.  The periodic start solves the linear steady state with them, so
     a callback that is a function of time or crank angle starts settled, like a declared excitation.
     """
-    from vproto.model.machine import MAX_ORDER, Excitation
+    from vproto.model.kinds.excitation import Excitation
+    from vproto.model.machine import MAX_ORDER
     from vproto.model.rigid_motion import rigid_motion
     from vproto.units import rpm_to_rad_s
 

@@ -637,7 +637,7 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
         from vproto.sim.callbacks import rigid_harmonics
 
         cb_exc, cb_mean = rigid_harmonics(callbacks, as_run, config.rpm)
-        as_run = replace(as_run, excitations=as_run.excitations + cb_exc)
+        as_run = replace(as_run, elements=as_run.elements + cb_exc)
     drives = [c for c in controllers if isinstance(c, DriveTorque) and c.steady]
     static_mean = cb_mean
     if drives:  # their steady torques deflect the train at the start like the mean torques

@@ -33,7 +33,7 @@ CONTROLLER = HarmonicExcitation
 
 def records(d):
     rows = [(d.node(x.at), x.amplitude, x.order, x.phase)
-            for _ in d.of(HarmonicExcitation) for x in d.machine.excitations]
+            for _ in d.of(HarmonicExcitation) for x in d.machine.of_kind("excitation")]
     return table(DTYPE, rows), NO_DATA
 
 
