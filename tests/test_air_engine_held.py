@@ -62,3 +62,17 @@ def test_bad_held_runs_give_one_line(capsys, argv, phrase):
     code = main(["simulate", "air_engine", *argv, "--quiet"])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and err[0].startswith("vproto: error: ") and phrase in err[0], err
+
+
+def test_vproto_simulate_takes_the_air_engine_as_the_cli_does(held):
+    """``vproto.simulate(vproto.load("air_engine"), SimConfig(rpm=200, cycles=10))``: the held run of the
+    CLI, to the bit, with the acceptance figure (indicated 2.198 N m at 200 rev/min, printed to 4 digits)."""
+    block, r = held
+    res = vproto.simulate(vproto.load("air_engine"), vproto.SimConfig(rpm=200.0, cycles=10))
+    assert type(res).__name__ == "AirEngineResult"
+    assert res.summary()["mean_torque_nm"] == r.summary()["mean_torque_nm"]
+    assert_allclose(block["indicated_torque_nm"], 2.198, atol=5e-4)
+    with pytest.raises(vproto.UsageError, match="callbacks is not taken yet"):
+        vproto.simulate(vproto.load("air_engine"), vproto.SimConfig(rpm=200.0, cycles=10), callbacks=[print])
+    with pytest.raises(vproto.ModelError, match="field 'machine'.*periodic excitation to sweep.*got 'AirEngine'"):
+        vproto.sweep(vproto.load("air_engine"), [200.0])

@@ -125,9 +125,31 @@ def simulate(machine: Machine, config: "SimConfig", *, controllers=None, probes=
     """A MuJoCo time-domain run of ``machine`` (see :func:`vproto.sim.runtime.simulate`): ``controllers``
     default to the machine's own, ``probes`` are glob patterns of the signals to keep, ``callbacks``
     are user torque functions ``f(t, angle, speed) -> {node: torque}``."""
+    from vproto.model.air_engine import AirEngine
+
+    if isinstance(machine, AirEngine):  # its own kernel until it is built of kinds (issue 24)
+        return _held_air_engine(machine, config, controllers, probes, callbacks)
     from vproto.sim.runtime import simulate as _simulate
 
     return _simulate(machine, config, controllers=controllers, probes=probes, callbacks=callbacks)
+
+
+def _held_air_engine(engine, config, controllers, probes, callbacks):
+    """An air engine held at ``config.rpm`` as on a dynamometer (``vproto simulate air_engine --rpm N``):
+    its :class:`~vproto.results.air_engine.AirEngineResult`."""
+    from vproto.sim.dyno import held_run
+
+    given = [name for name, v in (("controllers", controllers), ("probes", probes), ("callbacks", callbacks))
+             if v] + [name for name in ("rpm_end", "ramp_time") if getattr(config, name) is not None]
+    if config.misfire:
+        given.append("misfire")
+    if given:
+        raise UsageError(f"vproto.simulate of an air engine: {given[0]} is not taken yet (the air engine runs its own "
+                         "kernel, held at config.rpm with cycles or duration; issue 24 builds it of element kinds)")
+    if not config.rpm > 0:
+        raise UsageError("vproto.simulate of an air engine holds it at config.rpm > 0 (a start-up from its [start] "
+                         "state: vproto.sim.air_engine.simulate)")
+    return held_run(engine, config.rpm, cycles=config.cycles, duration=config.duration)[1]
 
 
 def run(models=None, out: str | _Path = "report", *, progress: bool = True) -> _Path:

@@ -79,6 +79,12 @@ def sweep(machine: Machine, rpm: Sequence[float] | np.ndarray, *, orders: Sequen
 
     ``orders`` default to every excited order (:func:`vproto.lumped.excitation.excited_orders`).
     """
+    if not isinstance(machine, Machine):  # an air engine: its torque comes from its gas exchange, in time
+        raise ModelError(file=getattr(machine, "source", None), element="sweep", field="machine",
+                         allowed="a machine with a periodic excitation to sweep (a crank train, compressor or "
+                                 "driveline: [[cylinder]] pressure tables or [[excitation]]s); an air engine's torque "
+                                 "comes from its own gas exchange in the time domain (vproto.simulate, vproto run)",
+                         given=type(machine).__name__)
     rpm = np.atleast_1d(np.asarray(rpm, dtype=float))
     if rpm.size == 0 or np.any(~np.isfinite(rpm)) or np.any(rpm < MIN_RPM) or np.any(rpm > MAX_RPM):
         raise ModelError(file=machine.source, element="sweep", field="rpm",
