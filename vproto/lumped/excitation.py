@@ -88,10 +88,36 @@ def cylinder_harmonics(cyl: Cylinder, rpm: float, *, cycle: float = 4 * math.pi,
     return _harmonics(cylinder_torque(cyl, rpm, theta, gas=gas, inertia=inertia), cycle)
 
 
+@dataclass(frozen=True)
+class Drive:
+    """What the harmonic sources of the element protocol are driven at
+    (:meth:`vproto.model.element.Element.harmonic_torques`): the first node's speeds ``rpm`` [rev/min]
+    (``None`` where only the orders are asked), each node's rigid-motion speed factor and the highest
+    order analysed (``[analysis] max_order``)."""
+
+    rpm: np.ndarray | None
+    factors: dict
+    max_order: float
+
+    @classmethod
+    def of(cls, machine: Machine, rpm: np.ndarray | None = None) -> "Drive":
+        from vproto.model.rigid_motion import rigid_motion
+
+        return cls(rpm=rpm, factors=dict(zip(machine.node_names, map(float, rigid_motion(machine)))),
+                   max_order=float(machine.analysis.max_order))
+
+    def factor(self, node: str) -> float:
+        return self.factors[node]
+
+    def speed(self, node: str) -> np.ndarray:
+        return rpm_to_rad_s(np.asarray(self.rpm, float)) * self.factors[node]
+
+
 def excited_orders(machine: Machine) -> tuple[float, ...]:
     """Every order the machine's excitations produce: ``[[excitation]]`` orders plus,
     with cylinders, all orders of the cycle up to ``[analysis] max_order``."""
-    orders = {float(o) for e in machine.elements for o in e.orders()}
+    drive = Drive.of(machine)
+    orders = {float(o) for e in machine.elements for o in e.orders(drive)}
     if machine.cylinders:
         step = 2 * math.pi / machine.cycle_angle
         k = 1
@@ -159,9 +185,10 @@ def excitation_vectors(machine: Machine, rpm: float | Sequence[float], orders: S
     names = machine.node_names
     idx = {n: i for i, n in enumerate(names)}
     F = np.zeros((rpms.size, len(orders), len(names)), dtype=complex)
+    drive = Drive.of(machine, rpms)
     for k, o in enumerate(orders):  # the element protocol: each kind's harmonic torques ([[excitation]])
         for e in machine.elements:
-            for node, amplitude in e.harmonic_torques(float(o), rpms):
+            for node, amplitude in e.harmonic_torques(float(o), drive):
                 F[:, k, idx[node]] += amplitude
     if machine.cylinders:
         points, cycle = machine.analysis.harmonics_points, machine.cycle_angle
@@ -209,7 +236,7 @@ def check_orders(orders: Sequence[float], machine: Machine | None = None, *,
 
 
 def _check_excited(machine: Machine, order: float, field: str) -> None:
-    exc = sorted({float(o) for e in machine.elements for o in e.orders()})
+    exc = sorted({float(o) for e in machine.elements for o in e.orders(Drive.of(machine))})
     if any(abs(x - order) < 1e-12 for x in exc):
         return
     base = 2 * math.pi / machine.cycle_angle  # 0.5 for a 720 deg cycle

@@ -110,13 +110,16 @@ class Element:
         (``(len(rpm), len(orders))``), ``rpm`` [rev/min of the first node], ``orders`` the orders."""
         return []
 
-    def orders(self) -> tuple[float, ...]:
-        """The orders (per revolution of the first node) at which it puts harmonic torques on the train."""
+    def orders(self, drive: Any) -> tuple[float, ...]:
+        """The orders (per revolution of the first node) at which it puts harmonic torques on the train, up
+        to ``drive.max_order`` where it has more (``drive``: :class:`vproto.lumped.excitation.Drive`)."""
         return ()
 
-    def harmonic_torques(self, order: float, rpm: Any) -> tuple[tuple[str, Any], ...]:
-        """``(node, amplitude)``: its harmonic torque at ``order``, a complex amplitude [N m] (a number, or an
-        array over the speeds ``rpm`` [rev/min of the first node]) of ``Re(T e^{i order θ})``."""
+    def harmonic_torques(self, order: float, drive: Any) -> tuple[tuple[str, Any], ...]:
+        """``(node, amplitude)``: its harmonic torque at ``order``, a complex amplitude [N m] of
+        ``Re(T e^{i order θ})`` (θ the first node's angle): a number, or an array over ``drive.rpm``
+        [rev/min of the first node]; ``drive.factor(node)`` is a node's rigid-motion speed factor and
+        ``drive.speed(node)`` its mean speed [rad/s] at each of those speeds."""
         return ()
 
     def mean_torques(self, speed: Any) -> tuple[tuple[str, float], ...]:
@@ -140,5 +143,6 @@ class Element:
 
     def probes(self, run: Any) -> None:
         """Add time-domain outputs through ``run``: ``run.joint(name)`` (positions over the samples),
-        ``run.joint_speed(name)``, ``run.coordinate(name)`` (a twin coordinate over the samples) and
+        ``run.joint_speed(name)``, ``run.coordinate(name)`` (a twin coordinate over the samples; a node's
+        absolute angle), ``run.coordinate_speed(name)`` and
         ``run.add(element, quantity, unit, values)``."""

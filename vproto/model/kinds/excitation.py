@@ -48,10 +48,10 @@ class Excitation(Element):
     def nodes(self):
         return (("at", self.at),)
 
-    def orders(self):
+    def orders(self, drive):
         return (float(self.order),)
 
-    def harmonic_torques(self, order, rpm):
+    def harmonic_torques(self, order, drive):
         if abs(float(self.order) - float(order)) >= ORDER_MATCH:
             return ()
         return ((self.at, self.amplitude * cmath.exp(1j * self.phase)),)
