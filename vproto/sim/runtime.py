@@ -512,13 +512,20 @@ class ElementRun:
     def joint_speed(self, name: str) -> np.ndarray:
         return self._qvel[:, int(self._model.jnt_dofadr[self._model.joint(name).id])]
 
-    def coordinate(self, name: str) -> np.ndarray:
-        """A lumped-twin coordinate (node, bearing translation, element coordinate) over the samples."""
+    def _row(self, name: str) -> np.ndarray:
         if self._rows is None:
             self._rows = self._build.coordinate_map(self._model)
         names = self._build.machine.node_names + tuple(b.coordinate for b in self._build.machine.bearings) + \
             tuple(c.name for c in self._build.machine.element_coordinates)
-        return self._qpos[:, :self._model.nv] @ self._rows[names.index(name)]
+        return self._rows[names.index(name)]
+
+    def coordinate(self, name: str) -> np.ndarray:
+        """A lumped-twin coordinate (node, bearing translation, element coordinate) over the samples."""
+        return self._qpos[:, :self._model.nv] @ self._row(name)
+
+    def coordinate_speed(self, name: str) -> np.ndarray:
+        """Its speed over the samples."""
+        return self._qvel @ self._row(name)
 
 
 def _mesh_probes(machine: Machine, build, model, qpos, qvel, theta, omega, drv: int, add) -> None:

@@ -39,9 +39,9 @@ __all__ = ["KINDS", "State", "RunDescription", "CONTROLLERS", "NO_DATA", "node_a
 
 from vproto.sim.elements import (
     clutch, cylinder, drive_torque, engine, excitation, governor, hold, load, mesh, motor, ramp, reference_damping,
-    road_load, variator,
+    road_load, valve_train, variator,
 )
 
-KINDS = (ramp, governor, hold, reference_damping, excitation, cylinder, load, motor, mesh, drive_torque, variator,
-         clutch, road_load, engine)
+KINDS = (ramp, governor, hold, reference_damping, excitation, cylinder, load, valve_train, motor, mesh, drive_torque,
+         variator, clutch, road_load, engine)
 CONTROLLERS = tuple(k.CONTROLLER for k in KINDS if getattr(k, "CONTROLLER", None) is not None)
