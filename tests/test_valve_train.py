@@ -158,3 +158,22 @@ def test_the_i4_with_its_valve_train_through_modes_sweep_and_simulate():
     for node in ("nose", "flywheel", "camshaft"):
         want = math.degrees(abs(fd.response[0, 0, fd.node_names.index(node)]))
         assert_allclose(td[node]["2"], want, rtol=2e-2)  # 0.03 % to 0.5 % measured (100 cycles)
+
+
+@pytest.mark.validation
+def test_a_sweep_past_the_float_speed_warns_and_a_step_too_large_for_the_contact_is_refused():
+    from vproto.errors import SimulationError
+    from vproto.sim.runtime import SimConfig, simulate
+
+    vt = _valves()
+    top = vt.float_speed() * 30 / math.pi
+    quiet = vproto.sweep(_held(vt), [0.5 * top, 0.9 * top])
+    assert quiet.implausible == ()
+    loud = vproto.sweep(_held(vt), [0.5 * top, 1.2 * top, 1.5 * top])
+    (w,) = loud.implausible
+    assert (w.element, w.field) == ("[[valve_train]] 'camshaft_valves'", "stiffness")
+    assert f"from {1.2 * top:.6g} rev/min" in str(w) and f"{top:.6g} rev/min of the camshaft" in str(w)
+    stiff = _valves(contact_stiffness=1e9)
+    f = math.sqrt((1e9 + stiff.stiffness) / stiff.mass) / (2 * math.pi)
+    with pytest.raises(SimulationError, match=rf"valve on its cam contact .*\({f:.0f} Hz\).*--dt"):
+        simulate(_held(stiff), SimConfig(rpm=1000.0, cycles=5))

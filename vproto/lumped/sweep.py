@@ -17,7 +17,7 @@ from typing import Sequence
 import numpy as np
 
 from vproto.lumped.banded import MIN_BANDED, one_per_row
-from vproto.lumped.excitation import check_orders, excitation_vectors, excited_orders
+from vproto.lumped.excitation import Drive, check_orders, excitation_vectors, excited_orders
 from vproto.errors import ModelError
 from vproto.lumped.twin import LumpedTwin
 from vproto.model.machine import MAX_RPM, MAX_SPEEDS, MIN_RPM, Machine
@@ -137,7 +137,8 @@ def sweep(machine: Machine, rpm: Sequence[float] | np.ndarray, *, orders: Sequen
     torque = twist * (ks[None, None, :] + 1j * w_all[..., None] * cs[None, None, :])
     fn = tuple(float(f) for f in twin.natural_frequencies_hz)
     index = {c: i for i, c in enumerate(twin.node_names)}
-    beyond = check_response(machine, lambda c: X[..., index[c]], rpm, tuple(orders)) if machine.elements else []
+    beyond = check_response(machine, lambda c: X[..., index[c]], Drive.of(machine, rpm), tuple(orders)) \
+        if machine.elements else []
     return SweepResult(
         machine_name=machine.name, rpm=rpm, orders=tuple(float(x) for x in orders),
         node_names=twin.node_names, shaft_names=tuple(s.name for s in machine.shafts),

@@ -103,12 +103,18 @@ class Element:
         node)``: a coordinate of :meth:`coordinates` as ``node``'s absolute angle plus a combination of
         joints (every coordinate it adds must be given)."""
 
-    def check_response(self, response: Any, rpm: Any, orders: Any) -> list:
+    def check_response(self, response: Any, drive: Any, orders: Any) -> list:
         """Where a linear response leaves the range this element's linearisation holds:
         :class:`vproto.model.plausibility.Implausible` records (warnings; errors with ``--strict``).
         ``response(coordinate)`` is a coordinate's complex amplitude [rad or m] per speed and order
-        (``(len(rpm), len(orders))``), ``rpm`` [rev/min of the first node], ``orders`` the orders."""
+        (``(len(drive.rpm), len(orders))``); ``drive`` (:class:`vproto.lumped.excitation.Drive`) gives the
+        first node's speeds ``drive.rpm`` [rev/min] and each node's ``drive.speed(node)`` [rad/s]."""
         return []
+
+    def time_domain_frequencies(self) -> tuple[tuple[float, str], ...]:
+        """``(frequency [Hz], what)``: the natural frequencies its time-domain model adds that the lumped twin
+        does not have (a contact's); the runtime holds the time step against them as it does the twin's."""
+        return ()
 
     def orders(self, drive: Any) -> tuple[float, ...]:
         """The orders (per revolution of the first node) at which it puts harmonic torques on the train, up

@@ -100,7 +100,7 @@ def check_modes(modes: Iterable[Any], machine: Any) -> list[Implausible]:
     return out
 
 
-def check_response(machine: Any, response: Any, rpm: Any, orders: Any) -> list[Implausible]:
+def check_response(machine: Any, response: Any, drive: Any, orders: Any) -> list[Implausible]:
     """Where a linear response (a sweep's) leaves an element's linear range
     (:meth:`vproto.model.element.Element.check_response`; ``response(coordinate)`` per speed and order)."""
-    return [f for e in getattr(machine, "elements", ()) for f in e.check_response(response, rpm, orders)]
+    return [f for e in getattr(machine, "elements", ()) for f in e.check_response(response, drive, orders)]

@@ -223,12 +223,21 @@ def expected_frequency_error(f_hz: float, h: float, integrator: str, zeta: float
 def _check_step(machine: Machine, h: float, integrator: str, gov: Governor | None) -> dict:
     from vproto.lumped.twin import LumpedTwin
 
+    limit = RK4_STABILITY if integrator == "RK4" else 2.0
+    for el in machine.elements:  # what the elements' time-domain models add beyond the twin (a contact)
+        for f_el, what in el.time_domain_frequencies():
+            w_el = 2 * math.pi * f_el
+            if w_el * h > 0.9 * limit:
+                h_ok = 0.8 * limit / w_el
+                raise SimulationError(
+                    f"time step {h:.3g} s is too large for {what} ({f_el:.0f} Hz): {integrator} is stable only for "
+                    f"ω·h < {limit:g} (here {w_el * h:.2f}); use a step of at most {h_ok:.2g} s (--dt {h_ok:.2g}), "
+                    "or a softer contact")
     modes = LumpedTwin.cached(machine).modes()
     f = modes.frequencies_hz
     if not len(f):
         return {"first_mode_hz": None, "max_mode_hz": None, "expected_first_mode_error": 0.0}
     w_max = 2 * math.pi * float(f[-1])
-    limit = RK4_STABILITY if integrator == "RK4" else 2.0
     if w_max * h > 0.9 * limit:
         h_ok = 0.8 * limit / w_max
         raise SimulationError(

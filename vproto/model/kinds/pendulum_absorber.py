@@ -136,7 +136,7 @@ class PendulumAbsorber(Element):
         share = r / ((R + r) * self.count)
         build.coordinate(self.name, {j: share for j in self.joints()}, self.at)
 
-    def check_response(self, response, rpm, orders) -> list:
+    def check_response(self, response, drive, orders) -> list:
         import numpy as np
 
         from vproto.model.plausibility import Implausible
@@ -146,10 +146,11 @@ class PendulumAbsorber(Element):
         worst = int(np.argmax(swing))
         if swing[worst] <= SMALL_SWING:
             return []
-        beyond = np.asarray(rpm)[swing > SMALL_SWING]
+        rpm = np.asarray(drive.rpm)
+        beyond = rpm[swing > SMALL_SWING]
         return [Implausible(None, self.label, "swing", math.degrees(float(swing[worst])), "deg",
                             f"the linear twin assumes (a small swing, up to {math.degrees(SMALL_SWING):.0f} deg)",
-                            f"at {float(np.asarray(rpm)[worst]):.6g} rev/min (beyond it "
+                            f"at {float(rpm[worst]):.6g} rev/min (beyond it "
                             + (f"from {beyond.min():.6g} to {beyond.max():.6g} rev/min" if beyond.size > 1 else
                                "there only") + ") the pendulums' sum of order amplitudes is this large: the "
                             "response there is the nonlinear pendulums' (vproto simulate: the real pendulum bodies), "

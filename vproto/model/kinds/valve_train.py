@@ -128,6 +128,29 @@ class ValveTrain(Element):
         amplitude = fixed[k] + inertia[k] * drive.speed(self.at) ** 2
         return ((self.at, amplitude if u > 0 else amplitude.conjugate()),)
 
+    def check_response(self, response, drive, orders) -> list:
+        import numpy as np
+
+        from vproto.model.plausibility import Implausible
+
+        cam = np.abs(drive.speed(self.at))
+        over = cam > self.float_speed()
+        if not over.any():
+            return []
+        rpm = np.asarray(drive.rpm)
+        return [Implausible(None, self.label, "stiffness", self.stiffness, "N/m",
+                            f"holds the valves on their cams over the sweep (their float speed, "
+                            f"{self.float_speed() * 30 / math.pi:.6g} rev/min of the camshaft, is below its "
+                            f"{cam.max() * 30 / math.pi:.6g} rev/min there)",
+                            f"from {rpm[over].min():.6g} rev/min of the first node the valves float and the linear "
+                            "twin's response is not theirs (vproto simulate: the real valve bodies); a stiffer spring, "
+                            "more preload or a longer event holds them")]
+
+    def time_domain_frequencies(self):
+        return ((math.sqrt((self.contact_stiffness + self.stiffness) / self.mass) / (2 * math.pi),
+                 f"{self.label}: a valve on its cam contact (contact_stiffness {self.contact_stiffness:g} N/m, "
+                 f"mass {self.mass:g} kg)"),)
+
     def controllers(self):
         return (("valve_train", {"name": self.name}),)
 
