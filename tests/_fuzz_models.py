@@ -24,7 +24,9 @@ CRANK = ("i4_crank", "i4_crank_damper", "compressor_startup")
 #: the newer kinds: meshes, bearings, the gear set and its motor; variators, clutches, planetaries, the vehicle,
 #: the engine map and the CVT runs; geometry shafts with their own mass and a catalogue coupling
 DRIVELINES = ("geared_compressor", "cvt_powertrain", "propulsion_line")
-PRESSURE_USERS = ("i4_crank", "i4_crank_damper", "propulsion_line")
+#: the element protocol's new kinds on the I4: a centrifugal pendulum absorber, a belt-driven valve train
+PROTOCOL = ("i4_crank_absorber", "i4_valve_train")
+PRESSURE_USERS = ("i4_crank", "i4_crank_damper", "propulsion_line", *PROTOCOL)
 
 
 # ------------------------------------------------------------------------------------------ TOML writer

@@ -57,7 +57,7 @@ from vproto.errors import ModelError
 from vproto.model.files import load_machine
 
 from _fuzz_models import (
-    CRANK, DRIVELINES, EXAMPLES, Case, air_engine_cases, dumps, example_doc, model_cases, pressure_cases, text_cases,
+    CRANK, DRIVELINES, EXAMPLES, PROTOCOL, Case, air_engine_cases, dumps, example_doc, model_cases, pressure_cases, text_cases,
 )
 
 pytestmark = pytest.mark.validation
@@ -221,7 +221,7 @@ def run_air_case(case: Case) -> str:
 
 # ------------------------------------------------------------------------------------------ model properties
 
-@pytest.mark.parametrize("name", [*CRANK, *DRIVELINES, "air_engine"])
+@pytest.mark.parametrize("name", [*CRANK, *DRIVELINES, *PROTOCOL, "air_engine"])
 def test_the_toml_writer_round_trips_the_examples(name):
     import tomllib
 
@@ -240,6 +240,14 @@ def test_crank_and_compressor_model_files(case):
 def test_geared_driveline_and_geometry_model_files(case):
     """The newer kinds (meshes, bearings, gear set, motor; variators, clutches, planetaries, vehicle, engine map,
     CVT runs; geometry shafts, a catalogue coupling), mutated as the crank trains are."""
+    run_model_case(case)
+
+
+@_examples(25)
+@given(case=model_cases(PROTOCOL))
+def test_pendulum_absorber_and_valve_train_model_files(case):
+    """The element protocol's new kinds (a pendulum absorber; valve trains on a belt-driven camshaft), mutated
+    as the crank trains are."""
     run_model_case(case)
 
 
