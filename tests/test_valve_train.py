@@ -177,3 +177,11 @@ def test_a_sweep_past_the_float_speed_warns_and_a_step_too_large_for_the_contact
     f = math.sqrt((1e9 + stiff.stiffness) / stiff.mass) / (2 * math.pi)
     with pytest.raises(SimulationError, match=rf"valve on its cam contact .*\({f:.0f} Hz\).*--dt"):
         simulate(_held(stiff), SimConfig(rpm=1000.0, cycles=5))
+
+
+@pytest.mark.mujoco
+def test_mujoco_modes_at_rest_are_refused_with_the_reason():
+    from vproto.mujoco.linearise import mujoco_modes
+
+    with pytest.raises(vproto.UsageError, match="linearised at rest.*valve_train.*compiled kernel.*engine 'lumped'"):
+        mujoco_modes(_held(_valves()))

@@ -797,7 +797,8 @@ def _error_line(exc: BaseException, held: list[str]) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """The ``vproto`` command.  Warnings (Python's and the plausibility checks') are held back until the
-    command ends: printed one line each after a success, summed up in the one line of an error."""
+    command ends: printed one line each after a success (a repeated one once, with its count), summed up in
+    the one line of an error."""
     single_threaded_blas()
     args = _parser().parse_args(_negative_values(sys.argv[1:] if argv is None else list(argv)))
     import warnings
@@ -808,8 +809,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         with warnings.catch_warnings():
             warnings.showwarning = lambda message, category, *_, **__: held.append(_warning_text(message, category))
             code = int(args.func(args))
-        for w in held:
-            print(f"vproto: warning: {w}", file=sys.stderr)
+        for w, n in {w: held.count(w) for w in held}.items():  # each once, in the order first given
+            print(f"vproto: warning: {w}" + (f" ({n} times)" if n > 1 else ""), file=sys.stderr)
         return code
     except VprotoError as exc:
         print(_error_line(exc, held), file=sys.stderr)

@@ -63,6 +63,9 @@ class Element:
     summary: ClassVar[str] = ""
     #: the lumped contribution depends on the mean speed (the twin is linearised per speed)
     speed_dependent: ClassVar[bool] = False
+    #: why the MuJoCo model linearised at rest has not this element's modes ("" when it has): the MuJoCo
+    #: modes (``--engine mujoco``, the report's) are then refused with it, and left out of the report
+    not_at_rest: ClassVar[str] = ""
 
     name: str
 

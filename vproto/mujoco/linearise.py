@@ -316,11 +316,12 @@ def mujoco_modes(machine: Machine, *, crank_angle: float | None = None, n_angles
     """
     from vproto.progress import Progress
 
-    held = [e.label for e in machine.elements if e.speed_dependent]
+    held = [e for e in machine.elements if e.not_at_rest]
     if held:
-        raise UsageError(f"machine {machine.name!r}: the MuJoCo model is linearised at rest, where {held[0]} has no "
-                         "stiffness (the spinning holds its pendulums out); its modes come from the lumped twin "
-                         "linearised at a speed: engine 'lumped' (vproto modes MODEL --rpm N)")
+        raise UsageError(f"machine {machine.name!r}: the MuJoCo model is linearised at rest, where {held[0].label} "
+                         f"{held[0].not_at_rest}; its modes come from the lumped twin: engine 'lumped'"
+                         + (" (vproto modes MODEL --rpm N: the speed it is linearised at)" if held[0].speed_dependent
+                            else ""))
     if crank_angle is None and int(n_angles) < 1:
         raise UsageError(f"n_angles: expected a positive number of crank angles, got {n_angles!r}")
     angles = [float(crank_angle)] if crank_angle is not None else (

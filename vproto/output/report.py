@@ -144,8 +144,8 @@ def run_report(models: Sequence[str | Path] | None, out: Path, *, progress: bool
         modes = twin.modes()
         from vproto.mujoco.linearise import mujoco_modes
 
-        mj = None  # the MuJoCo model linearised at rest has no modes of elements that the spinning holds
-        if not twin.speed_dependent:
+        mj = None  # the MuJoCo model linearised at rest lacks the modes of some elements (not_at_rest)
+        if not any(e.not_at_rest for e in machine.elements):
             say(f"{tag}: modes (MuJoCo linearisation)")
             mj = mujoco_modes(machine)
         a, b, c = machine.analysis.sweep_rpm

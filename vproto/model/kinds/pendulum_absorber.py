@@ -53,6 +53,7 @@ class PendulumAbsorber(Element):
     table = "pendulum_absorber"
     summary = "centrifugal pendulums on a node, tuned to the order sqrt(radius / length)"
     speed_dependent = True
+    not_at_rest = "has no stiffness at rest (the spinning holds its pendulums out)"
 
     at: str = spec("str", doc="the node whose disc carries the pendulums")
     mass: float = spec("mass", positive=True, what="pendulum mass", doc="of one pendulum")

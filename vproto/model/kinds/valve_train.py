@@ -45,6 +45,7 @@ class ValveTrain(Element):
 
     table = "valve_train"
     summary = "cam-driven valves on a camshaft node: valve bodies on their springs, cam contact in the kernel"
+    not_at_rest = "rides its cams through the compiled kernel, which the linearised MuJoCo model does not hold"
 
     at: str = spec("str", doc="the camshaft node")
     count: int = spec("int", 1, lo=1, hi=64, doc="lobes (valves), evenly spaced in cam angle")
