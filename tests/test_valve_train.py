@@ -136,6 +136,12 @@ def test_the_i4_with_its_valve_train_through_modes_sweep_and_simulate():
     m = vproto.load("i4_valve_train")
     assert {"cam_sprocket", "camshaft"} <= set(m.node_names)
     assert_allclose(LumpedTwin.from_machine(m).rigid_motion[m.node_names.index("camshaft")], 0.5, rtol=1e-15)
+    from vproto.model.rigid_motion import node_inertias
+
+    twin = LumpedTwin.from_machine(m)  # the valves' mean inertia on the camshaft, the twin's and the rigid train's
+    cam = m.node_names.index("camshaft")
+    assert_allclose(twin.J[cam], 1.8e-3 + sum(v.mean_inertia for v in m.of_kind("valve_train")), rtol=1e-15)
+    assert_allclose(twin.J[:len(m.node_names)], node_inertias(m), rtol=0, atol=0)
     modes = json.loads(subprocess.run([sys.executable, "-m", "vproto", "modes", "i4_valve_train", "--json"],
                                       capture_output=True, text=True, check=True).stdout)
     assert len(modes["frequencies_hz"]) == len(LumpedTwin.from_machine(m).coordinates) - 1  # less the gear, the rigid mode

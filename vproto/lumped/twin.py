@@ -224,6 +224,9 @@ class LumpedTwin:
         for cyl in machine.cylinders:  # with "mean": vproto.model.rigid_motion.node_inertias, the same sums
             J[idx[cyl.at]] += _cylinder_inertia(cyl, cylinder_inertia)
             C[idx[cyl.at], idx[cyl.at]] += cyl.damping
+        for el in machine.elements:  # the element protocol's mean inertias on nodes (a valve train's)
+            for node, inertia in el.inertias():
+                J[idx[node]] += inertia
 
         def couple(M: np.ndarray, a: str, b: str, v: float) -> None:
             i, j = idx[a], idx[b]

@@ -87,13 +87,18 @@ class Element:
         time domain measures against the mean-speed reference (the kernel adds ``c f Ω_ref``)."""
         return ()
 
+    def inertias(self) -> tuple[tuple[str, float], ...]:
+        """``(node, J)``: mean inertia [kg m²] it adds to a node (a valve train's ``m mean(h'²)``), in the
+        twin's diagonal and the rigid train's inertia alike."""
+        return ()
+
     def coordinates(self) -> tuple[Coordinate, ...]:
         """The coordinates it adds to the lumped twin, after the nodes and bearing translations."""
         return ()
 
     def lumped(self, twin: Any) -> None:
         """Add the linear contribution through ``twin`` (:class:`vproto.lumped.twin.Assembly`):
-        ``twin.inertia(coordinate, J)`` (beyond the coordinates' own), ``twin.spring(a, b, k)`` (``b`` may be ``None``: to ground),
+        ``twin.inertia(coordinate, J)`` (beyond the coordinates' own and :meth:`inertias`), ``twin.spring(a, b, k)`` (``b`` may be ``None``: to ground),
         ``twin.damper(a, b, c)``, ``twin.loss(a, b, k_loss)`` (hysteretic part in the frequency domain)
         and ``twin.mean_speed(node)`` [rad/s], the mean speed it is linearised about."""
 

@@ -140,6 +140,9 @@ def node_inertias(machine: "Machine") -> np.ndarray:
     idx = {n: i for i, n in enumerate(machine.node_names)}
     for cyl in machine.cylinders:
         J[idx[cyl.at]] += cyl.mean_inertia
+    for el in getattr(machine, "elements", ()):  # the element protocol: a valve train's mean inertia
+        for node, inertia in el.inertias():
+            J[idx[node]] += inertia
     return J
 
 

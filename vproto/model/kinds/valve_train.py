@@ -105,8 +105,8 @@ class ValveTrain(Element):
     def nodes(self):
         return (("at", self.at),)
 
-    def lumped(self, twin) -> None:
-        twin.inertia(self.at, self.mean_inertia)
+    def inertias(self):
+        return ((self.at, self.mean_inertia),)
 
     def orders(self, drive):
         u = abs(drive.factor(self.at))
