@@ -405,3 +405,31 @@ def test_mode_recording_arguments(modes, build, tmp_path):
 def test_import_vproto_does_not_import_rerun():
     code = "import sys, vproto, vproto.output.recording; assert 'rerun' not in sys.modules, 'rerun imported'"
     subprocess.run([sys.executable, "-c", code], check=True, cwd=str(__import__("pathlib").Path(__file__).parents[1]))
+
+
+# ---------------------------------------------------------------- the element kinds' own bodies
+
+@pytest.mark.parametrize("example,bodies,parts", [
+    ("i4_crank_absorber", [f"flywheel_absorber/pendulum{k}" for k in range(4)], ("arm", "bob")),
+    ("i4_valve_train", [f"{v}/valve{k}" for v in ("intake", "exhaust") for k in range(4)], ("stem",)),
+])
+def test_the_element_kinds_bodies_are_recorded_with_their_primitive_visuals_and_poses(example, bodies, parts,
+                                                                                      tmp_path):
+    """A pendulum absorber's pendulums and a valve train's valves: primitive visuals, static in their
+    bodies' frames, and the bodies' poses over the run (the pendulums swing, the valves lift)."""
+    from vproto.sim.runtime import SimConfig, simulate
+
+    m = vproto.load(example)
+    run = simulate(m, SimConfig(rpm=3000.0, cycles=2, check_timestep=False))
+    b = build_spec(m, driver=True, integrator="RK4", formulation=run.meta["formulation"])  # the run's own build
+    path = rerun_io.record_simulation(run, b, tmp_path / "run.rrd")
+    ents = entities(path)
+    model = b.compile()
+    for body in bodies:
+        ent = body_entity("world", body)
+        for part in parts:
+            assert f"{ent}/{part}" in ents
+        _, tr = column(path, ent, "Transform3D:translation")
+        pos, _ = rerun_io.body_poses(model, run.qpos, [body])
+        np.testing.assert_allclose(tr[:, 0], pos[:, 0], rtol=0, atol=1e-6)  # float32 in the recording
+        assert np.ptp(pos[:, 0], axis=0).max() > 1e-4  # it moves: the pendulum swings, the valve lifts

@@ -165,9 +165,65 @@ def _visuals(build: "MujocoBuild") -> list[_Visual]:
     return out
 
 
+def _primitive_geoms(build: "MujocoBuild") -> list:
+    """The visual geoms drawn as primitives (spheres, capsules, cylinders: an element kind's pendulums and
+    valves), in spec order."""
+    import mujoco
+
+    kinds = (mujoco.mjtGeom.mjGEOM_SPHERE, mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_CYLINDER)
+    return [g for g in build.spec.geoms if not g.meshname and g.type in kinds and g.contype == 0 and g.group == 2]
+
+
+def _log_primitive(rec: "rerun.RecordingStream", path: str, g) -> None:
+    """One primitive visual geom, static in its body's frame: a sphere as an ellipsoid, a capsule (its
+    ``fromto`` segment or its frame's z axis) and a cylinder (its frame's z axis, ``size = [r, half-length]``)."""
+    import mujoco
+    import rerun as rr
+
+    color = [_rgba8(g.rgba)]
+    fill = rr.components.FillMode.Solid
+    r = float(g.size[0])
+    if g.type == mujoco.mjtGeom.mjGEOM_SPHERE:
+        rec.log(path, rr.Ellipsoids3D(centers=[list(g.pos)], half_sizes=[[r, r, r]], colors=color, fill_mode=fill),
+                static=True)
+        return
+    fromto = np.asarray(g.fromto, float)
+    if np.all(np.isfinite(fromto)) and np.any(fromto[:3] != fromto[3:]):
+        a, axis = fromto[:3], fromto[3:] - fromto[:3]
+    else:
+        quat = wxyz_to_xyzw(np.asarray(g.quat, float))
+        z = _rotate(quat, np.array([0.0, 0.0, 1.0])) * 2.0 * float(g.size[1])
+        a, axis = np.asarray(g.pos, float) - 0.5 * z, z
+    length = float(np.linalg.norm(axis))
+    q = _z_to(axis / length)
+    if g.type == mujoco.mjtGeom.mjGEOM_CAPSULE:
+        rec.log(path, rr.Capsules3D(translations=[a], quaternions=[q], lengths=[length], radii=[r], colors=color),
+                static=True)
+    else:
+        rec.log(path, rr.Cylinders3D(centers=[a + 0.5 * axis], quaternions=[q], lengths=[length], radii=[r],
+                                     colors=color, fill_mode=fill), static=True)
+
+
+def _rotate(q_xyzw: np.ndarray, v: np.ndarray) -> np.ndarray:
+    x, y, z, w = q_xyzw
+    u = np.array([x, y, z])
+    return v + 2.0 * np.cross(u, np.cross(u, v) + w * v)
+
+
+def _z_to(d: np.ndarray) -> list[float]:
+    """The quaternion (x, y, z, w) that turns the z axis onto the unit vector ``d``."""
+    z = np.array([0.0, 0.0, 1.0])
+    c = float(np.dot(z, d))
+    if c < -1.0 + 1e-12:
+        return [1.0, 0.0, 0.0, 0.0]
+    axis = np.cross(z, d)
+    q = np.array([axis[0], axis[1], axis[2], 1.0 + c])
+    return list(q / np.linalg.norm(q))
+
+
 def _moving_bodies(model: "mujoco.MjModel", build: "MujocoBuild") -> list[str]:
-    """Names of the bodies that carry a mesh geom, in body order."""
-    have = {g.parent.name for g in build.spec.geoms if g.meshname}
+    """Names of the bodies that carry a mesh geom or a primitive visual, in body order."""
+    have = {g.parent.name for g in build.spec.geoms if g.meshname} | {g.parent.name for g in _primitive_geoms(build)}
     return [model.body(i).name for i in range(1, model.nbody) if model.body(i).name in have]
 
 
@@ -195,7 +251,8 @@ def body_poses(model: "mujoco.MjModel", qpos: np.ndarray,
 
 
 def log_mechanism(rec: "rerun.RecordingStream", build: "MujocoBuild", root: str = "world") -> list[str]:
-    """Log every visual mesh of ``build`` once, static, at ``<root>/<body>/visual``; returns the body names.
+    """Log every visual mesh of ``build`` once, static, at ``<root>/<body>/visual`` (and every primitive
+    visual of an element kind at ``<root>/<body>/<geom>``); returns the body names.
 
     Each mesh is an ``Asset3D`` (the STL data as built, media type
     ``model/stl``, the geom colour as albedo) with a static ``Transform3D``
@@ -210,7 +267,10 @@ def log_mechanism(rec: "rerun.RecordingStream", build: "MujocoBuild", root: str 
         rec.log(path, rr.Transform3D(translation=v.pos, quaternion=wxyz_to_xyzw(v.quat_wxyz)), static=True)
         rec.log(path, rr.Asset3D(contents=v.stl, media_type=rr.MediaType.STL, albedo_factor=_rgba8(v.rgba)),
                 static=True)
-    return list(dict.fromkeys(v.body for v in visuals))
+    primitives = _primitive_geoms(build)  # an element kind's own visuals (pendulums, valves)
+    for g in primitives:
+        _log_primitive(rec, f"{root}/{_part(g.parent.name)}/{_part(g.name.rsplit('/', 1)[-1])}", g)
+    return list(dict.fromkeys([v.body for v in visuals] + [g.parent.name for g in primitives]))
 
 
 def _send_poses(rec: "rerun.RecordingStream", root: str, bodies: Sequence[str], index,

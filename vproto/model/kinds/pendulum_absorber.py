@@ -127,7 +127,7 @@ class PendulumAbsorber(Element):
                                    info=f"{self.label}: swing of pendulum {k + 1} relative to {self.at!r}")
             hinge.damping[0] = self.damping
             if build.visual is not None:
-                size = max(0.05 * r, 0.15 * (m / 7850.0) ** (1 / 3))
+                size = min((3.0 * m / (4.0 * math.pi * 7850.0)) ** (1 / 3), 0.8 * r)  # a steel bob
                 for part, kw in (("arm", dict(type=mj.mjtGeom.mjGEOM_CAPSULE, size=[0.2 * size, 0, 0],
                                               fromto=[0.0, 0.0, 0.0, 0.0, r * radial[1], r * radial[2]])),
                                  ("bob", dict(type=mj.mjtGeom.mjGEOM_SPHERE, size=[size, 0, 0],
