@@ -6,15 +6,22 @@ A kind is one module of :mod:`vproto.model.kinds` holding one frozen dataclass t
 - its **fields**, with :func:`vproto.model.fields.spec` (units, ranges, documentation: the loader reads
   them, ``__post_init__`` checks them, the README's table is generated from them);
 - its **table**, the model file's ``[[table]]`` name (:data:`Element.table`);
-- the **nodes it joins** (:meth:`Element.nodes`) and the **coordinates it adds** to the lumped twin
-  (:meth:`Element.coordinates`: each follows a node in rigid motion with a factor);
-- its **lumped contribution** (:meth:`Element.lumped`): inertia, stiffness, damping and loss on the
-  twin's coordinates, linearised about the mean speed the context gives (a kind whose contribution
-  depends on it sets :data:`Element.speed_dependent`; the twin is then built per speed);
+- its **topology**: the nodes it joins (:meth:`Element.nodes`), the nodes it holds to ground in rigid
+  motion (:meth:`Element.grounded`) and the coordinates it adds to the lumped twin
+  (:meth:`Element.coordinates`: each follows a node in rigid motion with a factor, with its own inertia);
+- its **lumped contribution**: mean inertia on nodes (:meth:`Element.inertias`), and stiffness, damping
+  and loss (:meth:`Element.lumped`), linearised about the mean speed the context gives (a kind whose
+  contribution depends on it sets :data:`Element.speed_dependent`; the twin is then built per speed);
+- its **harmonic load**, the sweep's (:meth:`Element.orders`, :meth:`Element.harmonic_torques`), and its
+  mean torques at the mean speed (:meth:`Element.mean_torques`);
 - its **MjSpec contribution** (:meth:`Element.mjspec`): bodies, joints, tendons and visuals on the
   bodies the build made for the nodes, and the joint combination that reads each coordinate it adds;
-- its **time-domain hooks**: the joint values of a state given the node angles (:meth:`Element.qpos`,
-  :meth:`Element.qvel`) and its probes (:meth:`Element.probes`).
+  why the model linearised at rest lacks its modes, if it does (:data:`Element.not_at_rest`);
+- its **time-domain hooks**: the kernel controllers it needs (:meth:`Element.controllers`), damping the
+  kernel measures against the mean-speed reference (:meth:`Element.reference_damping`), the frequencies
+  the step is held against (:meth:`Element.time_domain_frequencies`), the joint values of a state given
+  the node angles (:meth:`Element.qpos`, :meth:`Element.qvel`) and its probes (:meth:`Element.probes`);
+- where a linear response leaves its linear range (:meth:`Element.check_response`: the sweep's warnings).
 
 Each hook receives a context object from the layer that calls it (the lumped twin, the MuJoCo build,
 the runtime), so a kind imports nothing above the model layer; the layers loop over
