@@ -38,7 +38,9 @@ if TYPE_CHECKING:  # the names below are imported on first use (PEP 562), so tha
     from vproto.model.kinds.damper import Damper
     from vproto.model.kinds.excitation import Excitation
     from vproto.model.kinds.mount import Mount
+    from vproto.model.kinds.load import Load
     from vproto.model.kinds.pendulum_absorber import PendulumAbsorber
+    from vproto.model.kinds.valve_train import ValveTrain
     from vproto.model.machine import (
         AnalysisSettings, Bearing, Cylinder, Gear, Inertia, Machine, Mesh, Shaft, TunedDamper,
     )
@@ -55,7 +57,8 @@ _LAZY = {
     **{n: "vproto.model.machine" for n in ("AnalysisSettings", "Bearing", "Cylinder",
                                            "Gear", "Inertia", "Machine", "Mesh", "Shaft", "TunedDamper")},
     "Damper": "vproto.model.kinds.damper", "Excitation": "vproto.model.kinds.excitation", "Mount": "vproto.model.kinds.mount",
-    "PendulumAbsorber": "vproto.model.kinds.pendulum_absorber",
+    "PendulumAbsorber": "vproto.model.kinds.pendulum_absorber", "ValveTrain": "vproto.model.kinds.valve_train",
+    "Load": "vproto.model.kinds.load",
     "SimResult": "vproto.results.sim",
     "SimConfig": "vproto.sim.runtime",
 }
@@ -64,7 +67,7 @@ from vproto.version import __version__  # noqa: E402 - re-exported
 
 __all__ = [
     "AnalysisSettings", "Bearing", "BuildError", "Cylinder", "Damper", "Excitation", "Gear", "Inertia",
-    "LumpedTwin", "Machine", "Mesh", "ModalResult", "Mount", "PendulumAbsorber", "Result", "load_result", "ModelError", "OrderResult", "Shaft", "SimConfig", "SimResult",
+    "Load", "LumpedTwin", "Machine", "Mesh", "ModalResult", "Mount", "PendulumAbsorber", "ValveTrain", "Result", "load_result", "ModelError", "OrderResult", "Shaft", "SimConfig", "SimResult",
     "SimulationError", "SweepResult", "TunedDamper", "VprotoError", "example_model", "load", "load_machine",
     "loads_machine", "modes", "order_analysis", "parse_rpm_range", "run", "simulate", "sweep",
 ]
