@@ -36,6 +36,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, ClassVar, Mapping
 
+from vproto.model.fields import check
+
 __all__ = ["Element", "Coordinate"]
 
 
@@ -75,6 +77,20 @@ class Element:
     not_at_rest: ClassVar[str] = ""
 
     name: str
+
+    def __post_init__(self) -> None:
+        """The default name where none is given, then every field's range, then :meth:`validate`."""
+        if not self.name:
+            object.__setattr__(self, "name", self.default_name())
+        check(self, self.label)
+        self.validate()
+
+    def default_name(self) -> str:
+        """The name of an element given none: ``<at>_<table>``."""
+        return f"{self.at}_{self.table}"
+
+    def validate(self) -> None:
+        """Relations between fields (each field's own range is its declaration's, checked before)."""
 
     @property
     def label(self) -> str:

@@ -191,34 +191,20 @@ def _log_primitive(rec: "rerun.RecordingStream", path: str, g) -> None:
     if np.all(np.isfinite(fromto)) and np.any(fromto[:3] != fromto[3:]):
         a, axis = fromto[:3], fromto[3:] - fromto[:3]
     else:
-        quat = wxyz_to_xyzw(np.asarray(g.quat, float))
-        z = _rotate(quat, np.array([0.0, 0.0, 1.0])) * 2.0 * float(g.size[1])
+        z = np.zeros(3)
+        mujoco.mju_rotVecQuat(z, np.array([0.0, 0.0, 1.0]), np.asarray(g.quat, float))
+        z *= 2.0 * float(g.size[1])
         a, axis = np.asarray(g.pos, float) - 0.5 * z, z
     length = float(np.linalg.norm(axis))
-    q = _z_to(axis / length)
+    q_wxyz = np.zeros(4)
+    mujoco.mju_quatZ2Vec(q_wxyz, axis)  # the rotation of the z axis onto the segment
+    q = wxyz_to_xyzw(q_wxyz)
     if g.type == mujoco.mjtGeom.mjGEOM_CAPSULE:
         rec.log(path, rr.Capsules3D(translations=[a], quaternions=[q], lengths=[length], radii=[r], colors=color),
                 static=True)
     else:
         rec.log(path, rr.Cylinders3D(centers=[a + 0.5 * axis], quaternions=[q], lengths=[length], radii=[r],
                                      colors=color, fill_mode=fill), static=True)
-
-
-def _rotate(q_xyzw: np.ndarray, v: np.ndarray) -> np.ndarray:
-    x, y, z, w = q_xyzw
-    u = np.array([x, y, z])
-    return v + 2.0 * np.cross(u, np.cross(u, v) + w * v)
-
-
-def _z_to(d: np.ndarray) -> list[float]:
-    """The quaternion (x, y, z, w) that turns the z axis onto the unit vector ``d``."""
-    z = np.array([0.0, 0.0, 1.0])
-    c = float(np.dot(z, d))
-    if c < -1.0 + 1e-12:
-        return [1.0, 0.0, 0.0, 0.0]
-    axis = np.cross(z, d)
-    q = np.array([axis[0], axis[1], axis[2], 1.0 + c])
-    return list(q / np.linalg.norm(q))
 
 
 def _moving_bodies(model: "mujoco.MjModel", build: "MujocoBuild") -> list[str]:

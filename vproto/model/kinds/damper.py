@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from vproto.model.element import Element
-from vproto.model.fields import check, spec
+from vproto.model.fields import spec
 
 __all__ = ["Damper"]
 
@@ -27,10 +27,6 @@ class Damper(Element):
     damping: float = spec("damping", lo=0.0, doc="to a reference turning at the mean speed")
     name: str = spec("str", "", required=False, doc="default <at>_damper")
 
-    def __post_init__(self) -> None:
-        if not self.name:
-            object.__setattr__(self, "name", f"{self.at}_damper")
-        check(self, self.label)
 
     @property
     def label(self) -> str:

@@ -12,7 +12,7 @@ import cmath
 from dataclasses import dataclass
 
 from vproto.model.element import Element
-from vproto.model.fields import check, spec
+from vproto.model.fields import spec
 from vproto.model.machine import MAX_ORDER, MAX_PHASE
 
 __all__ = ["Excitation"]
@@ -34,11 +34,8 @@ class Excitation(Element):
     phase: float = spec("angle", 0.0, hi=MAX_PHASE, lo=0.0, magnitude=True)
     name: str = spec("str", "", required=False, doc="default <at>_order<order>")
 
-    def __post_init__(self) -> None:
-        if not self.name:
-            object.__setattr__(self, "name", f"{self.at}_order{self.order:g}" if isinstance(self.order, (int, float))
-                               else f"{self.at}_excitation")
-        check(self, self.label)
+    def default_name(self) -> str:
+        return f"{self.at}_order{self.order:g}" if isinstance(self.order, (int, float)) else f"{self.at}_excitation"
 
     @property
     def label(self) -> str:

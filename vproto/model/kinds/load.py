@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 from vproto.errors import ModelError
 from vproto.model.element import Element
-from vproto.model.fields import check, spec
+from vproto.model.fields import spec
 
 __all__ = ["Load"]
 
@@ -41,10 +41,7 @@ class Load(Element):
     quadratic: float = spec("quadratic_damping", 0.0, lo=0.0, what="quadratic coefficient")
     name: str = spec("str", "", required=False, doc="default <at>_load")
 
-    def __post_init__(self) -> None:
-        if not self.name:
-            object.__setattr__(self, "name", f"{self.at}_load")
-        check(self, self.label)
+    def validate(self) -> None:
         if not (self.constant > 0 or self.linear > 0 or self.quadratic > 0):
             raise ModelError(file=None, element=self.label, field="constant",
                              allowed="at least one of 'constant', 'linear', 'quadratic' > 0", given="all zero")

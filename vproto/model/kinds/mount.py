@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from vproto.model.element import Element
-from vproto.model.fields import check, spec
+from vproto.model.fields import spec
 
 __all__ = ["Mount"]
 
@@ -29,10 +29,6 @@ class Mount(Element):
     damping: float = spec("damping", 0.0, lo=0.0, what="mount damping", doc="to the ground")
     name: str = spec("str", "", required=False, doc="default <at>_mount")
 
-    def __post_init__(self) -> None:
-        if not self.name:
-            object.__setattr__(self, "name", f"{self.at}_mount")
-        check(self, self.label)
 
     @property
     def label(self) -> str:

@@ -32,7 +32,7 @@ import math
 from dataclasses import dataclass
 
 from vproto.model.element import Coordinate, Element
-from vproto.model.fields import check, spec
+from vproto.model.fields import spec
 
 __all__ = ["PendulumAbsorber"]
 
@@ -66,10 +66,8 @@ class PendulumAbsorber(Element):
                           doc="viscous, on each pendulum's hinge")
     name: str = spec("str", "", required=False, doc="default <at>_absorber (also its twin coordinate)")
 
-    def __post_init__(self) -> None:
-        if not self.name:
-            object.__setattr__(self, "name", f"{self.at}_absorber")
-        check(self, self.label)
+    def default_name(self) -> str:
+        return f"{self.at}_absorber"
 
     @property
     def tuned_order(self) -> float:
@@ -157,17 +155,17 @@ class PendulumAbsorber(Element):
                             "response there is the nonlinear pendulums' (vproto simulate: the real pendulum bodies), "
                             "or give the absorber more mass or radius")]
 
-    def _swing(self, values, node_values) -> float:
+    def _swing(self, values) -> float:
         if self.name not in values:
             return 0.0
-        return (self.radius + self.length) / self.length * (values[self.name] - node_values[self.at])
+        return (self.radius + self.length) / self.length * (values[self.name] - values[self.at])
 
     def qpos(self, values):
-        phi = self._swing(values, values)
+        phi = self._swing(values)
         return {j: phi for j in self.joints()}
 
     def qvel(self, values, speeds):
-        phi_dot = self._swing(speeds, speeds)
+        phi_dot = self._swing(speeds)
         return {j: phi_dot for j in self.joints()}
 
     def probes(self, run) -> None:

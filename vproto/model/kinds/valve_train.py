@@ -28,7 +28,7 @@ from functools import lru_cache
 
 from vproto.controllers import valve_train as core
 from vproto.model.element import Element
-from vproto.model.fields import check, spec
+from vproto.model.fields import spec
 
 __all__ = ["ValveTrain", "CONTACT_DAMPING_RATIO", "HARMONIC_POINTS"]
 
@@ -61,10 +61,8 @@ class ValveTrain(Element):
                                     doc="k_c of the cam and the seat (time domain)")
     name: str = spec("str", "", required=False, doc="default <at>_valves")
 
-    def __post_init__(self) -> None:
-        if not self.name:
-            object.__setattr__(self, "name", f"{self.at}_valves")
-        check(self, self.label)
+    def default_name(self) -> str:
+        return f"{self.at}_valves"
 
     # the physics
     def peaks(self) -> tuple[float, ...]:
