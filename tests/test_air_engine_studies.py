@@ -164,9 +164,23 @@ def test_cli_doe_runs_the_study_with_a_progress_bar(tmp_path):
     assert "8/8 cases" in p.stderr
     block = json.loads((out / "timing.json").read_text())
     assert block["array_runs"] == 8
-    assert len(list((out / "cases" / "timing").glob("*.json"))) == 8
+    # the preset of `vproto study`: its study folder, the analysis in results.json
+    assert len(list((out / "timing" / "cases").glob("*.json"))) == 8
     assert (out / "timing.png").stat().st_size > 10_000
+    assert (out / "timing" / "grey_relational.png").stat().st_size > 10_000
     assert "best of 8 runs" in p.stdout
+    study = json.loads((out / "timing" / "results.json").read_text())
+    assert study["design"] == "taguchi" and study["analysis"]["name"] == "grey_relational"
+    # the grades are the source's variant recomputed from the runs' indicators: D / D* with
+    # D* = (expected power, best efficiency, warmest gas of the array), projected on the weights
+    D = np.array([[r["ideal_power_w"], r["efficiency"], r["mean_gas_temperature_k"]] for r in block["runs"]])
+    ref = np.array([1000.0, D[:, 1].max(), D[:, 2].max()])
+    delta = np.abs(1.0 - D / ref)
+    xi = (delta.min() + 0.5 * delta.max()) / (delta + 0.5 * delta.max())
+    w = np.array([0.31, 0.53, 0.16])
+    grades = xi @ (w**2 / np.sqrt(np.sum(w**2)))
+    assert_allclose([r["grade"] for r in block["runs"]], grades, rtol=1e-13)
+    assert block["best_run"] == int(np.argmax(grades)) + 1
     # a bad model file: one line naming the file, exit status 2
     bad = tmp_path / "bad.toml"
     bad.write_text(text.replace('bore = "52 mm"', 'bore = "-52 mm"'))

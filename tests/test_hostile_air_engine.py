@@ -205,7 +205,7 @@ def test_doe_workers_exit_when_the_parent_is_killed_and_the_rerun_resumes(tmp_pa
             return kids if len(spawned) == 2 else None
 
         kids = wait_for(workers, 60, "2 worker processes", p)
-        records = out / "cases" / "timing"
+        records = out / "timing" / "cases"
         # most cases finished (the resumed run then has little left to do), workers busy with the rest
         wait_for(lambda: sum(not r.name.startswith(".") for r in records.glob("*.json")) >= 5, 90,
                  "5 finished cases", p)

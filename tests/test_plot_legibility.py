@@ -13,6 +13,7 @@ import math
 from types import SimpleNamespace
 
 import numpy as np
+from numpy.testing import assert_allclose
 import pytest
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 
@@ -20,7 +21,6 @@ from vproto.lumped.sweep import parse_rpm_range, sweep
 from vproto.lumped.twin import LumpedTwin
 from vproto.model.files import load_machine
 from vproto.output import plots, time_plots
-from vproto.output.air_engine_plots import timing_figure
 from vproto.results.sim import SimResult
 
 EXAMPLES = __import__("pathlib").Path(__file__).resolve().parents[1] / "examples"
@@ -266,10 +266,24 @@ def test_time_history_title_and_unit_spelling():
 
 
 # ------------------------------------------------------------------ timing study
-def test_timing_factors_share_one_y_scale():
-    eff = {"supply_pressure": ([0.4, 0.6, 0.8], [0.5, 0.6, 0.8]), "intake_advance": ([0, 10, 20], [0.63, 0.64, 0.62]),
-           "exhaust_duration": ([150, 170, 190], [0.58, 0.66, 0.7])}
-    fig = timing_figure(eff, list(eff), ["MPa", "deg", "deg"])
+def test_grade_effects_share_one_y_scale_in_the_display_units():
+    from vproto.output.study_plots import grey_relational_figure
+    from vproto.results.param_study import ParamStudyResult
+
+    factors = tuple({"field": f, "element": f, "key": f, "kind": k, "unit": u, "levels": lv, "levels_as_given": lv,
+                     "given_unit": None} for f, k, u, lv in (("supply.pressure", "pressure", "Pa", [4e5, 6e5, 8e5]),
+                                                            ("valve.intake.advance", "angle", "rad", [0.0, 0.1, 0.2])))
+    cases = [{"id": str(i), "values": {"supply.pressure": p, "valve.intake.advance": a}, "results": {"e": 1.0},
+              "status": "ok"} for i, (p, a) in enumerate([(4e5, 0.0), (6e5, 0.1), (8e5, 0.2)])]
+    analysis = {"name": "grey_relational", "objectives": ["e"], "grades": [0.5, 0.6, 0.8], "best": 2,
+                "main_effects": {"supply.pressure": [[4e5, 0.5], [6e5, 0.6], [8e5, 0.8]],
+                                 "valve.intake.advance": [[0.0, 0.63], [0.1, 0.64], [0.2, 0.62]]}}
+    r = ParamStudyResult(model="toy", model_file="toy.toml", design="taguchi", seed=0, factors=factors,
+                         objectives=({"name": "e", "unit": "1", "doc": ""},), cases=cases, analysis=analysis)
+    fig = grey_relational_figure(r, display={"supply.pressure": ("supply_pressure", "MPa", 1e-6),
+                                             "valve.intake.advance": ("intake_advance", "deg", 180 / np.pi)})
+    assert [ax.get_xlabel() for ax in fig.axes] == ["supply_pressure [MPa]", "intake_advance [deg]"]
+    assert_allclose(fig.axes[0].lines[0].get_xdata(), [0.4, 0.6, 0.8])
     lims = {ax.get_ylim() for ax in fig.axes}
     assert len(lims) == 1
     lo, hi = lims.pop()

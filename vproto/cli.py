@@ -6,7 +6,11 @@
     vproto export-mjcf MODEL --out DIR
     vproto doe AIR_ENGINE_MODEL [--out DIR] [--executor local|serial|dask] [--workers N]
     vproto study MODEL --vary FIELD=LEVELS ... [--design full|taguchi|lhs N|random N] [--objective NAME ...]
+                 [--set FIELD=VALUE ...] [--analysis grey_relational [--weights W ...] [--reference V|best ...]]
                  [--executor serial|local|dask] [--out DIR] [--json]
+
+``vproto doe`` is a preset of ``vproto study``: the air engine's ``[study]`` timing levels on an
+orthogonal array, graded by the source's grey relational analysis.
 
 MODEL is a model file or the name of a shipped example (``i4_crank``).
 Errors in the input print one line naming the file, element and field and
@@ -382,8 +386,39 @@ def _cmd_doe(args: argparse.Namespace) -> int:
     print(f"  -> {b['ideal_power_w']:.0f} W, efficiency {100 * b['efficiency']:.1f} %, mean gas temperature "
           f"{b['mean_gas_temperature_k']:.0f} K at {b['mean_speed_rpm']:.0f} rev/min")
     print("  source optimum: 1 MPa, 5 / 46 / - / 124 deg -> 1.31 kW, 51.1 %, 234 K")
-    print(f"results in {out.resolve()} (timing.json, timing.png, cases/timing/*.json, manifest.json)")
+    print(f"results in {out.resolve()} (timing.json, timing.png, manifest.json; the study in timing/: "
+          "results.csv, results.json, main_effects.png, grey_relational.png, cases/*.json)")
     return 0
+
+
+def _analysis(args: argparse.Namespace):
+    """The analysis step of ``vproto study`` (``--analysis`` with ``--grade``, ``--weights``, ``--reference``,
+    ``--projection``), or None."""
+    from vproto.errors import OptionError
+
+    extra = [o for o, v in (("--grade", args.grade), ("--weights", args.weights), ("--reference", args.reference),
+                            ("--projection", args.projection or None)) if v is not None]
+    if args.analysis is None:
+        if extra:
+            raise OptionError(extra[0], "with --analysis grey_relational", extra[0])
+        return None
+    from vproto.studies.analysis import GreyRelational
+
+    ref = None
+    if args.reference is not None:
+        ref = []
+        for text in args.reference:
+            if text.strip().lower() == "best":
+                ref.append(None)
+                continue
+            try:
+                ref.append(float(text))
+            except ValueError:
+                raise OptionError("--reference", "expected values (numbers in each objective's unit) or 'best'",
+                                  text) from None
+    return GreyRelational(objectives=None if args.grade is None else tuple(args.grade),
+                          weights=None if args.weights is None else tuple(args.weights),
+                          reference=None if ref is None else tuple(ref), projection=bool(args.projection))
 
 
 def _cmd_study(args: argparse.Namespace) -> int:
@@ -415,9 +450,10 @@ def _cmd_study(args: argparse.Namespace) -> int:
     from vproto.studies.doe import SCHEDULER_TIMEOUT, connect_scheduler
     from vproto.studies.study import format_table, plan_study, run_plan
 
+    objectives = args.objective or ["first_mode_hz"]
     plan = plan_study(_model_path(args.model), args.vary or [], design=design, cases=n,
-                      objectives=args.objective or ["first_mode_hz"], seed=args.seed, maximize=args.maximize,
-                      rpm=args.rpm)
+                      objectives=objectives, seed=args.seed, maximize=args.maximize,
+                      rpm=args.rpm, fixed=args.set or [], analysis=_analysis(args))
     out = output_folder(args.out, "--out")
     client = connect_scheduler(args.scheduler, timeout=SCHEDULER_TIMEOUT, option="--scheduler") \
         if args.scheduler else None
@@ -436,7 +472,14 @@ def _cmd_study(args: argparse.Namespace) -> int:
     print(format_table(result))
     best = result.best
     sense = "largest" if result.maximize else "smallest"
-    if best is not None:
+    if best is not None and result.analysis:
+        a = result.analysis
+        print(f"best (largest grey relational grade of {', '.join(a['objectives'])}): case {best['id']}: "
+              + ", ".join(f"{k} = {v:.6g}" if isinstance(v, float) else f"{k} = {v}" for k, v in best["values"].items())
+              + f" -> grade {a['grades'][a['best']]:.4f}; best levels by main effects: "
+              + ", ".join(f"{k} = {v:.6g}" if isinstance(v, float) else f"{k} = {v}"
+                          for k, v in a["best_levels"].items()))
+    elif best is not None:
         first = result.objective_names[0]
         print(f"best ({sense} {first}): case {best['id']}: "
               + ", ".join(f"{k} = {v:.6g}" if isinstance(v, float) else f"{k} = {v}" for k, v in best["values"].items())
@@ -446,7 +489,8 @@ def _cmd_study(args: argparse.Namespace) -> int:
               f"{td['first_mode_hz']:.1f} Hz mode): tuning ratio 1/(1+mu) = {td['den_hartog_tuning_ratio']:.4f}, "
               f"damping ratio {td['den_hartog_damping_ratio']:.4f} (dynamic magnifier ~ "
               f"{td['equivalent_dynamic_magnifier']:.2f})")
-    written = [n for n in ("results.csv", "results.json", "main_effects.png", "response_surface.png")
+    written = [n for n in ("results.csv", "results.json", "main_effects.png", "response_surface.png",
+                           "grey_relational.png")
                if (out / n).exists()]
     print(f"results in {out.resolve()} ({', '.join(written)}, cases/*.json, manifest.json)")
     return 0
@@ -670,7 +714,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--no-doe", action="store_true", help="air engine: skip the valve-timing study")
     r.set_defaults(func=_cmd_run)
 
-    d = sub.add_parser("doe", help="air engine: valve-timing study (orthogonal array + grey relational analysis)")
+    d = sub.add_parser("doe", help="air engine: valve-timing study, a preset of `vproto study` (the [study] levels "
+                       "on an orthogonal array, --analysis grey_relational)")
     d.add_argument("model", help="air-engine model file (.toml) or shipped example name (air_engine)")
     d.add_argument("--out", default="vproto-doe", help="results folder; finished cases are kept and reused")
     d.add_argument("--executor", choices=("local", "serial", "dask"), default="local",
@@ -691,7 +736,22 @@ def _parser() -> argparse.ArgumentParser:
     st.add_argument("--objective", nargs="+", action="extend", metavar="NAME",
                     help="named results of each case (default first_mode_hz); the best case is by the first; "
                          "see --list-objectives")
-    st.add_argument("--maximize", action="store_true", help="the best case has the largest first objective")
+    st.add_argument("--maximize", action="store_true", help="the best case has the largest first objective (and "
+                    "larger is better for every objective of --analysis)")
+    st.add_argument("--set", nargs="+", action="extend", metavar="FIELD=VALUE",
+                    help="a model-file value set in every case (as --vary, with one value)")
+    st.add_argument("--analysis", choices=("grey_relational",),
+                    help="an analysis step on the finished cases: grey_relational ranks the cases by the grey "
+                         "relational grade of the objectives (Deng; with --reference the variant of Xu et al. "
+                         "2014) and gives the main effects of the grade (grey_relational.png)")
+    st.add_argument("--grade", nargs="+", metavar="OBJECTIVE", help="--analysis: the objectives graded (default "
+                    "all)")
+    st.add_argument("--weights", nargs="+", type=float, metavar="W", help="--analysis: a weight per graded "
+                    "objective (default equal)")
+    st.add_argument("--reference", nargs="+", metavar="VALUE|best", help="--analysis: the expected value of each "
+                    "graded objective (its unit), or best (the best case's): deviations |1 - D/D*|")
+    st.add_argument("--projection", action="store_true", help="--analysis: the grade as the projection on the "
+                    "weight vector (Xu et al. 2014)")
     st.add_argument("--list-objectives", action="store_true", help="print the objectives and exit")
     st.add_argument("--rpm", help="sweep speeds START:STOP:STEP [rev/min] of the sweep objectives "
                     "(default [analysis] sweep_rpm)")

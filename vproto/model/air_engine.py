@@ -48,7 +48,7 @@ from vproto.model.fields import Spec, check, spec
 
 __all__ = [
     "AirEngine", "Geometry", "Gas", "Reservoir", "Valve", "LoadLaw", "Friction", "Start", "Settings", "Studies",
-    "load_air_engine", "loads_air_engine", "is_air_engine_file", "air_engine_hint", "DEFAULT_TIMING_LEVELS",
+    "load_air_engine", "loads_air_engine", "engine_from_doc", "file_tables", "is_air_engine_file", "air_engine_hint", "DEFAULT_TIMING_LEVELS",
     "SPRING_DAMPING_RATIO", "ROCKER_SPRING_STIFFNESS", "ROD_GYRATION",
 ]
 
@@ -399,6 +399,13 @@ TABLE_OF = {attr: f"[{sec}]" for sec, (attr, _) in _SECTIONS.items()} | {
 REQUIRED_TABLES = ("geometry", "supply", "exhaust", "valve.intake", "valve.exhaust")
 
 
+def file_tables() -> dict[str, type]:
+    """Every table of the model file whose fields describe the engine -> its frozen class
+    (``"valve.intake"`` for ``[valve.intake]``; ``[study]``, the studies' levels, left out)."""
+    out = {sec: cls for sec, (_, cls) in _SECTIONS.items() if cls is not Studies}
+    return out | {"valve.intake": Valve, "valve.exhaust": Valve}
+
+
 def field_tables() -> str:
     """The README's tables of the air-engine model file (from the declarations; defaults of the
     engine's tables, ``intake / exhaust`` where the two valves differ)."""
@@ -424,7 +431,12 @@ def load_air_engine(path: str | Path) -> AirEngine:
 def loads_air_engine(text: str, *, file: str | None = None) -> AirEngine:
     from vproto.model.text_file import parse_toml  # syntax, nesting and size errors as ModelError
 
-    return _Loader(file).engine(parse_toml(text, file))
+    return engine_from_doc(parse_toml(text, file), file=file)
+
+
+def engine_from_doc(doc: dict, *, file: str | None = None) -> AirEngine:
+    """The engine of a parsed model file (errors name ``file``)."""
+    return _Loader(file).engine(doc)
 
 
 class _Loader:

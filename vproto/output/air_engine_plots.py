@@ -15,7 +15,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from vproto.results.air_engine import AirEngineResult
     from vproto.results.study import StudyResult
 
-__all__ = ["result_figure", "study_figure", "overview", "pv_diagram", "p_theta", "flywheel_figure", "timing_figure",
+__all__ = ["result_figure", "study_figure", "overview", "pv_diagram", "p_theta", "flywheel_figure",
            "impact_figure", "rise_figure", "compare_runs"]
 
 DPI = FIGURE_DPI  # the one resolution of every figure (vproto.output.figures)
@@ -138,8 +138,7 @@ def p_theta(r: "AirEngineResult") -> Figure:
 
 
 def study_figure(study: "StudyResult") -> Figure:
-    """The figure of an air-engine study: flywheel (start-ups, fluctuation fit), timing (main effects),
-    preload (impact force), rise (efficiency and impact force against the rise angle)."""
+    """The figure of an air-engine study: flywheel (start-ups, fluctuation fit), preload (impact force), rise (efficiency and impact force against the rise angle)."""
     kind = study.study
     if kind == "flywheel":
         return flywheel_figure(study.rows, study["fit"])
@@ -147,16 +146,7 @@ def study_figure(study: "StudyResult") -> Figure:
         return impact_figure(study.rows)
     if kind == "rise":
         return rise_figure(study.rows)
-    if kind == "timing":
-        units = study["factor_units"]
-        names = list(units)
-        eff = {}
-        for name in names:
-            means = study["effects"].means[name]
-            lv = sorted(means)
-            eff[name] = ([v * units[name][1] for v in lv], [means[v] for v in lv])
-        return timing_figure(eff, names, [units[n][0] for n in names])
-    raise UsageError(f"study kind: expected one of ['flywheel', 'preload', 'rise', 'timing'], got {kind!r}")
+    raise UsageError(f"study kind: expected one of ['flywheel', 'preload', 'rise'], got {kind!r}")
 
 
 def flywheel_figure(rows: Sequence[dict], fit: dict) -> Figure:
@@ -183,28 +173,6 @@ def flywheel_figure(rows: Sequence[dict], fit: dict) -> Figure:
     b.set_title("steady running")
     b.legend(fontsize=8)
     b.grid(True, which="both", alpha=0.35)
-    return fig
-
-
-def timing_figure(effects, names: Sequence[str], units: Sequence[str]) -> Figure:
-    """Main effects of the grey relational grade per factor level, on one y-scale shared by all factors
-    (so the factors' effects compare at a glance), with the overall mean grade dotted."""
-    n = len(names)
-    fig, axs = _fig(1, n, (3.0 * n, 4.0), sharey=True)
-    means = [float(np.mean(effects[name][1])) for name in names]
-    grand = float(np.mean(means)) if means else None
-    for j, name in enumerate(names):
-        a = axs[0, j]
-        lv = effects[name]
-        a.plot(lv[0], lv[1], "o-")
-        if grand is not None:
-            a.axhline(grand, color="0.4", ls=":", lw=1.0, label="overall mean")
-        a.set_xlabel(f"{name} [{units[j]}]")
-        if j == 0:
-            a.set_ylabel("mean grey relational grade")
-            a.legend(fontsize=8, loc="best")
-        _grid(a)
-    fig.suptitle("valve timing study: main effects on the grey relational grade (one scale for all factors)")
     return fig
 
 

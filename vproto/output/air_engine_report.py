@@ -154,46 +154,55 @@ def timing_report(engine: AirEngine, out: Path, *, executor: str = "local", work
 
 def _timing_block(engine: AirEngine, out: Path, manifest, *, executor: str = "local", workers: int | None = None,
                   client: Any = None, progress: bool = True) -> dict:
-    from vproto.studies.air_engine import timing_cases, timing_design, timing_study
+    """The valve-timing study (:func:`vproto.studies.air_engine.timing_plan`, a ``vproto study`` preset)
+    into ``out/timing/``, its source comparison into ``out/timing.json`` and ``out/timing.png``."""
+    from vproto.output.study_plots import grey_relational_figure
+    from vproto.studies.air_engine import TIMING_FACTORS, TIMING_OBJECTIVES, file_field, timing_study
     from vproto.io import write_text_atomic
 
     say = _say(progress)
     n = len(engine.studies.levels)
     say(f"{engine.name}: valve-timing study, orthogonal array over {n} factors")
-    t = timing_study(engine, Path(out) / "cases" / "timing", executor=executor, workers=workers, client=client,
-                     progress=progress)
-    save_figure(t.plot(), Path(out) / "timing.png")
-    best = t["results"][t["best_run"]]
+    folder = Path(out) / "timing"
+    t = timing_study(engine, folder, executor=executor, workers=workers, client=client, progress=progress)
+    name_of = {file_field(v): k for k, v in TIMING_FACTORS.items()}  # file field -> the study's factor name
+    display = {f: (name_of[f], *FACTOR_UNITS[name_of[f]]) for f in t.fields}
+    save_figure(grey_relational_figure(t, display=display, title="valve timing study: main effects on the grey "
+                                       "relational grade (one scale for all factors)"), Path(out) / "timing.png")
+    a = t.analysis
 
-    def conv(row):
-        return {f"{k}_{FACTOR_UNITS[k][0].lower()}": round(v * FACTOR_UNITS[k][1], 9) for k, v in row.items()}
+    def conv(values: dict) -> dict:
+        return {f"{name_of[f]}_{FACTOR_UNITS[name_of[f]][0].lower()}": round(v * FACTOR_UNITS[name_of[f]][1], 9)
+                for f, v in values.items()}
 
+    def indicators(case: dict) -> dict:
+        return {k: case["results"][k] for k in (*TIMING_OBJECTIVES, "mean_speed_rpm")}
+
+    cases = t.cases
+    best = cases[a["best"]]
     block = {
-        "array_runs": len(t["rows"]), "weights": list(engine.studies.weights),
-        "expected_indicators": {"ideal_power_w": t["expected"][0], "efficiency": t["expected"][1],
-                                "mean_gas_temperature_k": t["expected"][2]},
-        "best_run": t["best_run"] + 1, "best_combination": conv(t["rows"][t["best_run"]]),
-        "best_indicators": {k: best[k] for k in ("ideal_power_w", "efficiency", "mean_gas_temperature_k",
-                                                 "mean_speed_rpm")},
-        "best_levels_main_effects": conv(t["best_levels"]),
-        "main_effect_rank": dict(t["effects"].rank),
+        "array_runs": len(cases), "weights": list(engine.studies.weights),
+        "expected_indicators": dict(zip(TIMING_OBJECTIVES, a["reference_used"])),
+        "best_run": a["best"] + 1, "best_combination": conv(best["values"]),
+        "best_indicators": indicators(best),
+        "best_levels_main_effects": conv(a["best_levels"]),
+        "main_effect_rank": {name_of[f]: r for f, r in a["rank"].items()},
         "source_optimum": SOURCE["timing_optimum"], "source_optimum_indicators": SOURCE["timing_optimum_indicators"],
-        "runs": [{"run": i + 1, **conv(row), "ideal_power_w": res["ideal_power_w"], "efficiency": res["efficiency"],
-                  "mean_gas_temperature_k": res["mean_gas_temperature_k"], "mean_speed_rpm": res["mean_speed_rpm"],
-                  "grade": g} for i, (row, res, g) in enumerate(zip(t["rows"], t["results"], t["grades"]))],
+        "runs": [{"run": i + 1, **conv(c["values"]), **indicators(c), "grade": g}
+                 for i, (c, g) in enumerate(zip(cases, a["grades"]))],
+        "study": str(folder.relative_to(out)),
     }
     # the source designs for 1 MPa: the best-graded run at the highest supply level of the array
-    p_top = max(row["supply_pressure"] for row in t["rows"])
-    at_top = [i for i in t["ranking"] if t["rows"][i]["supply_pressure"] == p_top]
+    p = file_field(TIMING_FACTORS["supply_pressure"])
+    p_top = max(c["values"][p] for c in cases)
+    at_top = [i for i in a["ranking"] if cases[i]["values"][p] == p_top]
     if at_top:
         i = at_top[0]
-        block["best_at_design_pressure"] = {
-            "run": i + 1, **conv(t["rows"][i]),
-            **{k: t["results"][i][k] for k in ("ideal_power_w", "efficiency", "mean_gas_temperature_k",
-                                               "mean_speed_rpm")}}
+        block["best_at_design_pressure"] = {"run": i + 1, **conv(cases[i]["values"]), **indicators(cases[i])}
     write_text_atomic(Path(out) / "timing.json", json.dumps(block, indent=2, default=float) + "\n")
-    manifest.use(_records(timing_cases(engine, timing_design(engine)), Path(out) / "cases" / "timing"))
+    manifest.use(p for p in folder.rglob("*") if p.is_file())
     return block
+
 
 
 def _fmt(v, d=3):

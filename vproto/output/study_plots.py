@@ -28,7 +28,8 @@ if TYPE_CHECKING:  # pragma: no cover
 
     from vproto.results.param_study import ParamStudyResult
 
-__all__ = ["study_figure", "main_effects_figure", "response_surface_figure", "write_study_plots"]
+__all__ = ["study_figure", "main_effects_figure", "response_surface_figure", "grey_relational_figure",
+           "write_study_plots"]
 
 BINS = 5  # bins of a continuous factor's main effect (Latin hypercube, random)
 
@@ -55,7 +56,10 @@ def study_figure(result: "ParamStudyResult", kind: str = "main_effects") -> "Fig
         return main_effects_figure(result)
     if kind == "response_surface":
         return response_surface_figure(result)
-    raise UsageError(f"study plot kind: expected 'main_effects' or 'response_surface', got {kind!r}")
+    if kind == "grey_relational":
+        return grey_relational_figure(result)
+    raise UsageError(f"study plot kind: expected 'main_effects', 'response_surface' or 'grey_relational', got "
+                     f"{kind!r}")
 
 
 def _numeric(f: dict) -> bool:
@@ -126,8 +130,10 @@ def main_effects_figure(result: "ParamStudyResult") -> "Figure":
                 a.legend(fontsize=7, loc="best")
     sense = "maximised" if result.maximize else "minimised"
     shared = "; the panels of a row share the y-scale" if nf > 1 else ""
+    by = (f"the largest grey relational grade of {', '.join(result.analysis['objectives'])}" if result.analysis
+          else f"{result.objective_names[0]} {sense}")
     fig.suptitle(f"{result.model}: main effects, {result.design} design, {len(result.cases)} cases\n"
-                 f"best case: {result.objective_names[0]} {sense}{shared}", fontsize=10)
+                 f"best case: {by}{shared}", fontsize=10)
     return fig
 
 
@@ -200,13 +206,63 @@ def response_surface_figure(result: "ParamStudyResult") -> "Figure":
     return fig
 
 
+def grey_relational_figure(result: "ParamStudyResult", *, display: dict | None = None,
+                           title: str | None = None) -> "Figure":
+    """Main effects of the grey relational grade: a panel per factor, all on one y-scale (so the
+    factors' effects compare at a glance), the mean grade dotted, the best-graded case's level starred.
+
+    ``display``: ``{field: (label, unit, factor from SI)}`` to show a factor in other units (deg, MPa)."""
+    a_ = result.analysis
+    if a_.get("name") != "grey_relational":
+        raise UsageError("grey_relational figure: the study has no grey relational analysis "
+                         "(vproto study --analysis grey_relational)")
+    factors = list(result.factors)
+    n = len(factors)
+    fig = new_figure((max(7.6, 3.0 * n), 4.2))
+    axs = np.atleast_2d(fig.subplots(1, n, squeeze=False, sharey="row"))
+    grades = [g for g in a_["grades"] if g is not None]
+    grand = float(np.mean(grades)) if grades else None
+    best = None if a_.get("best") is None else result.cases[a_["best"]]
+    for j, f in enumerate(factors):
+        a = axs[0, j]
+        name, unit, k = (display or {}).get(f["field"], (None, f["unit"], 1.0))
+        pairs = a_["main_effects"].get(f["field"], [])
+        num = _numeric(f)
+        levels = [lv for lv, _ in pairs]
+        pos = (lambda v: v * k) if num else (lambda v: levels.index(v))
+        order = sorted(range(len(pairs)), key=lambda i: pos(levels[i])) if num else range(len(pairs))
+        a.plot([pos(levels[i]) for i in order], [pairs[i][1] for i in order], "o-", color="C0", lw=1.6,
+               label="mean grade per level")
+        if grand is not None:
+            a.axhline(grand, color="0.4", ls=":", lw=1.0, label="mean grade of the cases")
+        if best is not None:
+            v = best["values"][f["field"]]
+            m = dict((repr(lv), mean) for lv, mean in pairs).get(repr(v))
+            if m is not None:
+                a.plot(pos(v), m, "*", color="C3", ms=12, zorder=4, label="level of the best-graded case")
+        if not num:
+            a.set_xticks(range(len(levels)), [str(v) for v in levels])
+        a.set_xlabel(_label(name, unit) if name else _factor_label({**f, "unit": unit}))
+        if j == 0:
+            a.set_ylabel("mean grey relational grade")
+            a.legend(fontsize=8, loc="best")
+        a.grid(True, alpha=0.35)
+    fig.suptitle(title or f"{result.model}: main effects on the grey relational grade (one scale for all "
+                 f"factors)\ngraded: {', '.join(a_['objectives'])}; {result.design} design, {len(result.cases)} cases",
+                 fontsize=10)
+    return fig
+
+
 def write_study_plots(result: "ParamStudyResult", folder: str | Path) -> list[Path]:
-    """``main_effects.png`` and, for two numeric factors, ``response_surface.png`` in ``folder``."""
+    """``main_effects.png``, for two numeric factors ``response_surface.png``, and with a grey
+    relational analysis ``grey_relational.png`` in ``folder``."""
     folder = Path(folder)
     out: list[Path] = []
     if not result.ok_cases:
         return out
     out.append(save_figure(main_effects_figure(result), folder / "main_effects.png"))
+    if result.analysis.get("name") == "grey_relational":
+        out.append(save_figure(grey_relational_figure(result), folder / "grey_relational.png"))
     if len(result.factors) == 2 and all(_numeric(f) for f in result.factors):
         out.append(save_figure(response_surface_figure(result), folder / "response_surface.png"))
     return out

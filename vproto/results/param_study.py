@@ -29,7 +29,10 @@ class ParamStudyResult(Result):
     ``doc``; ``cases``: ``{"id", "values": {field: SI}, "results": {objective: value},
     "status": "ok" | "failed"}`` (and ``"message"`` when failed), in design order;
     ``reference``: the Den Hartog optimum of each tuned damper of the base model
-    (``{"tuned_dampers": [...]}``, see :func:`vproto.studies.study.den_hartog`).
+    (``{"tuned_dampers": [...]}``, see :func:`vproto.studies.study.den_hartog`); ``held``: the
+    values set in every case (``--set``, SI); ``analysis``: the analysis step's result
+    (:mod:`vproto.studies.analysis`: ``{"name": "grey_relational", "grades", "ranking", "best",
+    "main_effects", ...}``; empty without one).
     """
 
     KIND: ClassVar[str] = "param_study"
@@ -44,6 +47,8 @@ class ParamStudyResult(Result):
     cases: list
     maximize: bool = False
     reference: dict = field(default_factory=dict)
+    held: dict = field(default_factory=dict)
+    analysis: dict = field(default_factory=dict)
     meta: dict = field(default_factory=dict)
 
     # ----- reading
@@ -78,8 +83,17 @@ class ParamStudyResult(Result):
 
     @property
     def best(self) -> dict | None:
-        """:meth:`best_by` the first objective."""
+        """:meth:`best_by` the first objective, or the best-graded case of a grey relational analysis."""
+        if self.analysis.get("best") is not None:
+            return self.cases[self.analysis["best"]]
         return self.best_by()
+
+    def grades(self) -> list[float | None]:
+        """The grey relational grade of every case (``None`` where it failed); needs the analysis step."""
+        if self.analysis.get("name") != "grey_relational":
+            raise UnknownNameError("the study has no grey relational analysis (vproto study --analysis "
+                                   "grey_relational)")
+        return list(self.analysis["grades"])
 
     def values(self, field_: str) -> list:
         """The SI values of a factor over every case, in design order."""
@@ -101,6 +115,7 @@ class ParamStudyResult(Result):
             "factors": list(self.factors), "objectives": list(self.objectives),
             "sense": "maximize" if self.maximize else "minimize",
             "cases": self.cases, "best": self.best, "reference": self.reference,
+            **({"set": self.held} if self.held else {}), **({"analysis": self.analysis} if self.analysis else {}),
             "counts": {"cases": len(self.cases), "ok": len(self.ok_cases), "failed": len(self.failed_cases)},
         })
 

@@ -1,4 +1,7 @@
-"""Results of the air engine's studies (flywheel, valve timing, spring preload, rise angle)."""
+"""Results of the air engine's fixed studies (flywheel, spring preload, rise angle).
+
+The valve-timing study is a ``vproto study`` (:func:`vproto.studies.air_engine.timing_plan`) and gives
+a :class:`~vproto.results.param_study.ParamStudyResult` like any study."""
 
 from __future__ import annotations
 
@@ -15,13 +18,13 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = ["StudyResult", "STUDIES"]
 
-STUDIES = ("flywheel", "timing", "preload", "rise")
+STUDIES = ("flywheel", "preload", "rise")  # the valve-timing study is a `vproto study`: ParamStudyResult
 
 
 @dataclass(frozen=True, eq=False)
 class StudyResult(Result):
     """One study: a row per case (``rows``) and what the study derives from them (``data``: the
-    flywheel's power-law ``fit``; the timing study's ``grades``, ``ranking``, ``effects``…).
+    flywheel's power-law ``fit``).
 
     Read as before the protocol: ``study["rows"]``, ``study["fit"]`` (a key of ``data``),
     ``study[0]`` (a row), ``for row in study``, ``len(study)``.

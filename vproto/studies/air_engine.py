@@ -25,11 +25,13 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from vproto.model.air_engine import AirEngine
+from vproto.studies.air_engine_case import case_engine, engine_case, flatten
 from vproto.results.study import StudyResult
 from vproto.units import RPM_PER_RAD_S
 
-__all__ = ["engine_case", "case_engine", "flatten", "adjust_load", "flywheel_study", "timing_study", "preload_study",
-           "rise_study", "SOURCE", "TIMING_FACTORS", "fit_power_law", "run_study", "check_studies"]
+__all__ = ["engine_case", "case_engine", "flatten", "adjust_load", "flywheel_study", "timing_plan", "timing_study",
+           "preload_study", "rise_study", "SOURCE", "TIMING_FACTORS", "TIMING_OBJECTIVES", "file_field",
+           "fit_power_law", "run_study", "check_studies"]
 
 SOURCE = {
     "validation_mean_torque_nm_basic_model": 2.11,
@@ -46,67 +48,6 @@ TIMING_FACTORS = {"supply_pressure": "supply.pressure", "intake_advance": "intak
 FACTOR_UNITS = {"supply_pressure": ("MPa", 1e-6), "intake_advance": ("deg", 180 / math.pi),
                 "intake_duration": ("deg", 180 / math.pi), "exhaust_advance": ("deg", 180 / math.pi),
                 "exhaust_duration": ("deg", 180 / math.pi)}
-
-
-_RUN_SECTIONS = ("geometry", "gas", "supply", "exhaust", "intake_valve", "exhaust_valve", "load", "friction",
-                 "start", "settings")
-
-
-def flatten(engine: AirEngine) -> dict[str, Any]:
-    """Everything a run depends on as ``{"section.field": value}`` (JSON-able; the studies' levels left out)."""
-    from dataclasses import fields
-
-    out: dict[str, Any] = {"name": engine.name}
-    for sec in _RUN_SECTIONS:
-        obj = getattr(engine, sec)
-        for f in fields(obj):
-            if not f.name.startswith("_"):
-                out[f"{sec}.{f.name}"] = getattr(obj, f.name)
-    return out
-
-
-def case_engine(engine: Mapping[str, Any]) -> AirEngine:
-    """The engine of a case from its flat description (:func:`flatten`)."""
-    flat = dict(engine)
-    name = flat.pop("name", "air_engine")
-    return AirEngine(name=name).replace(**flat)
-
-
-def engine_case(engine: dict, duration: float, until_steady: bool = True, curves: bool = False) -> dict:
-    """Run one case and return its steady indicators (and the per-cycle curves if ``curves``).
-
-    Top-level and JSON in / JSON out, for :func:`vproto.studies.doe.run_cases`.
-    """
-    from vproto.sim.air_engine import simulate, steady_speed
-
-    e = case_engine(engine)
-    found = None
-    if until_steady and e.start.torque == 0.0 and e.start.speed > 0.0:  # a steady-state case: start there
-        w, found = steady_speed(e, e.start.speed)
-        e = e.replace(**{"start.speed": w})
-    r = simulate(e, duration=duration, until_steady=until_steady, progress=False)
-    s = r.steady()
-    out = r.summary()
-    out.update({
-        "load_linear": e.load.linear, "peak_push_force_in_n": _peak_last(r, "push_force_in"),
-        "peak_cam_force_in_n": _peak_last(r, "cam_force_in"), "peak_seat_force_in_n": _peak_last(r, "seat_force_in"),
-        "simulated_s": float(r.t[-1]), "steps": r.steps, "wall_s": r.wall_time, "mass_balance_kg": s.mass_change,
-        "exhaust_mass_per_cycle_g": s.exhaust_mass * 1e3,
-    })
-    if found is not None:
-        out["steady_speed_search"] = found
-    if curves:
-        cyc = r.cycles()
-        out["cycle_end_s"] = [c.start + c.period for c in cyc]
-        out["cycle_speed_rpm"] = [c.mean_speed_rpm for c in cyc]
-    return out
-
-
-def _peak_last(r, name: str, n: int = 3) -> float:
-    b = r.cycle_bounds()[-n:]
-    if not b:
-        return float(np.max(r.signal(name)))
-    return float(np.max(r.signal(name)[b[0][0]: b[-1][1]]))
 
 
 def _case(engine: AirEngine, changes: Mapping[str, float], duration: float, until_steady: bool = True,
@@ -216,36 +157,82 @@ def timing_design(engine: AirEngine) -> list[dict]:
                          given={k: len(v) for k, v in levels.items()}) from None
 
 
+def _timing_common(engine: AirEngine) -> dict[str, float]:
+    """What every valve-timing case sets beside its factors: the timing load, a spinning start without the
+    starter (each case finds its steady speed), rise and return angles of 30°."""
+    rise = math.radians(30.0)
+    return {"load.linear": engine.studies.timing_load, "start.torque": 0.0, "start.speed": 1000.0 / RPM_PER_RAD_S,
+            "intake_valve.rise_angle": rise, "intake_valve.return_angle": rise,
+            "exhaust_valve.rise_angle": rise, "exhaust_valve.return_angle": rise}
+
+
 def timing_cases(engine: AirEngine, rows: Sequence[dict] | None = None) -> list[dict]:
+    """The valve-timing cases as :func:`engine_case` runs them (checked by :func:`check_studies`)."""
     st = engine.studies
     rows = timing_design(engine) if rows is None else rows
-    rise = math.radians(30.0)
-    common = {"load.linear": st.timing_load, "start.torque": 0.0, "start.speed": 1000.0 / RPM_PER_RAD_S,
-              "intake_valve.rise_angle": rise, "intake_valve.return_angle": rise,
-              "exhaust_valve.rise_angle": rise, "exhaust_valve.return_angle": rise}
+    common = _timing_common(engine)
     return [_case(engine, {**common, **{TIMING_FACTORS[k]: v for k, v in row.items()}}, st.timing_duration)
             for row in rows]
 
 
-def timing_study(engine: AirEngine, out_dir, **kw) -> StudyResult:
-    """Orthogonal array over the timing factors, grey relational analysis (weights of ``[study]``)."""
-    from vproto.studies.doe import best_levels, grey_relational, main_effects
+#: the objectives of the valve-timing study, in the order of [study] weights
+TIMING_OBJECTIVES = ("ideal_power_w", "efficiency", "mean_gas_temperature_k")
 
-    rows = timing_design(engine)
-    res = run_study(timing_cases(engine, rows), out_dir, **kw)
-    D = np.array([[r["ideal_power_w"], r["efficiency"], r["mean_gas_temperature_k"]] for r in res])
-    # the source's variant: deviation from the expected indicators D* (design power; the best efficiency
-    # and the warmest mean gas temperature of the array) and the projection on the weight vector
-    expected = [engine.studies.expected_power, float(D[:, 1].max()), float(D[:, 2].max())]
-    gra = grey_relational(D, larger_is_better=[True, True, True], weights=engine.studies.weights,
-                          reference=expected, projection=True)
-    best = int(gra.ranking[0])
-    effects = main_effects(rows, gra.grades)
-    levels = best_levels(rows, gra.grades)
-    return StudyResult(study="timing", rows=rows, data={
-        "results": res, "grades": gra.grades.tolist(), "ranking": gra.ranking.tolist(), "best_run": best,
-        "best_levels": levels, "effects": effects, "responses": D.tolist(), "expected": expected,
-        "factor_units": {k: list(FACTOR_UNITS[k]) for k in rows[0]} if rows else {}}, meta={"model": engine.name})
+
+def file_field(attr: str) -> str:
+    """The model-file address of an engine field: ``intake_valve.advance`` -> ``valve.intake.advance``."""
+    sec, _, key = attr.partition(".")
+    table = {"intake_valve": "valve.intake", "exhaust_valve": "valve.exhaust", "settings": "simulation",
+             "studies": "study"}.get(sec, sec)
+    return f"{table}.{key}"
+
+
+def timing_plan(engine: AirEngine):
+    """The valve-timing study as a :func:`vproto.studies.study.plan_study` preset (``vproto doe``).
+
+    The ``[study]`` levels of the five timing factors on the smallest orthogonal array that holds
+    them (L25); every case at the timing load, from a spinning start, for ``[study]
+    timing_duration``; the three indicators as objectives, ranked by the source's grey relational
+    analysis: deviations from the expected indicators ``D* = ([study] expected_power, the best
+    efficiency, the warmest mean gas temperature of the array)`` and the grade projected on the
+    ``[study] weights`` (Xu et al. 2014)."""
+    from pathlib import Path
+
+    from vproto.errors import ModelError
+    from vproto.studies.analysis import GreyRelational
+    from vproto.studies.study import plan_study
+
+    if not engine.source or not Path(engine.source).is_file():
+        raise ModelError(file=engine.source, element="[air_engine]", field=None,
+                         allowed="an engine read from a model file (the study varies the file's values)",
+                         given=engine.source)
+    st = engine.studies
+    vary = [f"{file_field(TIMING_FACTORS[k])}=" + ",".join(repr(float(v)) for v in levels)
+            for k, levels in st.levels.items()]
+    held = {**_timing_common(engine), "settings.duration": st.timing_duration}
+    fixed = [f"{file_field(k)}={float(v)!r}" for k, v in held.items()]
+    return plan_study(Path(engine.source), vary, design="taguchi", objectives=(*TIMING_OBJECTIVES, "mean_speed_rpm"),
+                      maximize=True, fixed=fixed,
+                      analysis=GreyRelational(objectives=TIMING_OBJECTIVES, weights=tuple(st.weights),
+                                                           reference=(st.expected_power, None, None),
+                                                           projection=True))
+
+
+def timing_study(engine: AirEngine, out_dir, *, executor: str = "local", workers: int | None = None,
+                 client: Any = None, progress: bool = True):
+    """Run :func:`timing_plan` into ``out_dir`` (:func:`vproto.studies.study.run_plan`: results, plots and
+    the cases' records there); a failed case stops the study (its analysis needs the whole array)."""
+    from vproto.errors import SimulationError
+    from vproto.studies.study import run_plan
+
+    res = run_plan(timing_plan(engine), out_dir, executor=executor, workers=workers, client=client,
+                   progress=progress)
+    bad = res.failed_cases
+    if bad:
+        raise SimulationError(f"{len(bad)} of {len(res.cases)} valve-timing cases failed (records in "
+                              f"{out_dir}/cases; a rerun resumes); first: case {bad[0]['id']}: "
+                              f"{bad[0].get('message', '')}")
+    return res
 
 
 def preload_cases(engine: AirEngine, rise_deg: float = 15.0) -> list[dict]:

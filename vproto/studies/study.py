@@ -1,4 +1,4 @@
-"""Parameter studies on any crank-train or drive-train model file (``vproto study``).
+"""Parameter studies on any model file: crank and drive trains, the air engine (``vproto study``).
 
 A study varies model-file values (*factors*), runs every case of a design through the one
 resumable case runner (:func:`vproto.studies.doe.run_cases`: per-case atomic records,
@@ -36,6 +36,16 @@ and ``random`` (N cases uniform over the same ranges, ``numpy.random.default_rng
 factor of text or true/false levels takes the level of the stratum its unit coordinate falls in.
 
 The values of a case are the model-file values (``changes``); results report them in SI.
+``fixed`` (``--set FIELD=VALUE``) holds a value in every case (it enters the case id).
+
+**The air engine** is a model like the others: its factors are ``table.field`` of its file
+(``supply.pressure``, ``valve.intake.advance``, ``load.linear``, ``simulation.duration``), its
+objectives the steady indicators of one run (``ideal_power_w``, ``efficiency``, ...;
+:mod:`vproto.studies.air_engine_case`). ``vproto doe`` is a preset of this study
+(:func:`vproto.studies.air_engine.timing_plan`).
+
+**Analysis steps** (:mod:`vproto.studies.analysis`, ``--analysis grey_relational``) run on the
+finished cases: the grey relational grade of the objectives, its ranking and main effects.
 """
 
 from __future__ import annotations
@@ -54,7 +64,11 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from vproto.errors import DesignError, ModelError, OptionError, UnknownNameError
+from vproto.model.kind import is_air_engine
 from vproto.results.param_study import ParamStudyResult
+from vproto.studies import air_engine_case
+from vproto.studies.air_engine_case import OBJECTIVES as AIR_ENGINE_OBJECTIVES
+from vproto.studies.analysis import GreyRelational
 
 __all__ = [
     "OBJECTIVES", "DESIGNS", "Factor", "Objective", "StudyPlan", "plan_study", "parameter_study", "run_plan",
@@ -134,6 +148,8 @@ def resolve_field(doc: Mapping[str, Any], text: str, *,
     """``(table, index, key, element label, spec)`` of a factor address in the parsed model file ``doc``."""
     from vproto.model.fields import keys
 
+    if is_air_engine(doc):
+        return air_engine_case.resolve_field(doc, text, option=option)
     tables, arrays, single = _doc_tables()
     parts = text.split(".")
     if len(parts) < 2 or not all(parts):
@@ -301,13 +317,20 @@ def apply_changes(doc: Mapping[str, Any], factors: Sequence[Factor], changes: Ma
     """A deep copy of the parsed model file with each factor's value of ``changes`` set."""
     out = copy.deepcopy(dict(doc))
     for f in factors:
-        if f.field not in changes:
-            continue
-        if f.index is None:
-            out.setdefault(f.table, {})[f.key] = changes[f.field]
-        else:
-            out[f.table][f.index][f.key] = changes[f.field]
+        if f.field in changes:
+            _set(out, f.table, f.index, f.key, changes[f.field])
     return out
+
+
+def _set(doc: dict, table: str, index: int | None, key: str, value: Any) -> None:
+    """Put ``value`` at ``table[index].key`` of the parsed file (``valve.intake``: a table in a table)."""
+    if index is not None:
+        doc[table][index][key] = value
+        return
+    t = doc
+    for part in table.split("."):
+        t = t.setdefault(part, {})
+    t[key] = value
 
 
 # --------------------------------------------------------------------------------------------
@@ -345,6 +368,8 @@ OBJECTIVES: dict[str, ObjectiveKind] = {o.base: o for o in (
                   "scenario"),
     ObjectiveKind("line_share", "<shaft>.<scenario>", "1", "share of the shaft torque's variance within ±15 % of line "
                   "frequency in the [[scenario]] (time domain)", "scenario"),
+    *(ObjectiveKind(name, "", unit, f"air engine: {doc} (one MuJoCo run of [simulation] duration)", "air_engine")
+      for name, (unit, doc) in AIR_ENGINE_OBJECTIVES.items()),
 )}
 
 
@@ -384,6 +409,12 @@ def _order(text: str, name: str) -> float:
     return v
 
 
+def _is_engine(model: Any) -> bool:
+    from vproto.model.air_engine import AirEngine
+
+    return isinstance(model, AirEngine)
+
+
 def resolve_objective(name: str, machine: Any) -> Objective:
     """Parse ``name`` against ``machine`` (its shafts, scenarios, orders and modes); an unknown name lists them."""
     from vproto.lumped.excitation import check_orders
@@ -395,6 +426,11 @@ def resolve_objective(name: str, machine: Any) -> Objective:
                           f"{', '.join(objective_names())}", name)
     if bool(rest) != bool(kind.args):
         raise OptionError("--objective", f"{base}{'.' + kind.args if kind.args else ''} ({kind.doc})", name)
+    engine = _is_engine(machine)
+    if engine != (kind.needs == "air_engine"):
+        mine = [n for n in objective_names() if (OBJECTIVES[n.split(".")[0]].needs == "air_engine") == engine]
+        raise OptionError("--objective", f"an objective of {'an air-engine' if engine else 'a drive-train'} model: "
+                          f"{', '.join(mine)}", name)
     if kind.args == "":
         return Objective(name=name, base=base)
     if kind.args == "<k>":
@@ -460,6 +496,11 @@ class _Evaluation:
         a, b, c = self.machine.analysis.sweep_rpm
         return parse_rpm_range(f"{a!r}:{b!r}:{c!r}", field="[analysis] sweep_rpm")
 
+    @cached_property
+    def engine_run(self) -> dict[str, float]:
+        names = [o.base for o in self.objectives if o.needs == "air_engine"]
+        return air_engine_case.evaluate(self.machine, names)
+
     def scenario(self, name: str) -> Any:
         if name not in self._scenarios:
             from vproto.studies.scenarios import run_scenario
@@ -470,6 +511,8 @@ class _Evaluation:
 
     def value(self, o: Objective) -> float:
         b = o.base
+        if o.needs == "air_engine":
+            return self.engine_run[b]
         if b in ("first_mode_hz", "mode_hz"):
             k = 1 if b == "first_mode_hz" else int(o.k)
             f = self.frequencies
@@ -511,18 +554,18 @@ def _sha(text: str) -> str:
 def case_machine(model: str | Path, changes: Mapping[str, Any], fields_: Sequence[Mapping[str, Any]],
                  text: str | None = None) -> Any:
     """The machine of one case: the model file with ``changes`` applied, built by the normal loader."""
-    from vproto.model.files import _Loader, parse_toml
+    from vproto.model.files import machine_from_doc, parse_toml
 
     path = Path(model)
     text = _model_text(path) if text is None else text
     doc = parse_toml(text, str(path))
     for f in fields_:
-        value = changes[f["field"]]
-        if f["index"] is None:
-            doc.setdefault(f["table"], {})[f["key"]] = value
-        else:
-            doc[f["table"]][f["index"]][f["key"]] = value
-    return _Loader(str(path), path.parent).machine(doc)
+        _set(doc, f["table"], f["index"], f["key"], changes[f["field"]])
+    if is_air_engine(doc):
+        from vproto.model.air_engine import engine_from_doc
+
+        return engine_from_doc(doc, file=str(path))
+    return machine_from_doc(doc, base_dir=path.parent, file=str(path))
 
 
 def study_case(model: str, sha256: str, fields: list, changes: dict, objectives: list,
@@ -559,7 +602,7 @@ def _study_case(model: str, sha256: str, fields: list, changes: dict, objectives
                          allowed="the model file the study was planned on (its SHA-256 changed since: start the "
                                  "study again)", given=f"<sha256 {_sha(text)[:12]}>")
     machine = case_machine(path, changes, fields, text)
-    now = machine.input_files()
+    now = _input_files(machine)
     changed = sorted(f for f in set(now) | set(inputs) if now.get(f) != inputs.get(f))
     if changed:
         raise ModelError(file=changed[0], element="input file", field=None,
@@ -597,16 +640,20 @@ class StudyPlan:
     cases: tuple[dict, ...]  #: per case ``{field: file value}``
     reference: dict = field(default_factory=dict)  #: Den Hartog optimum of each tuned damper of the base model
     inputs: dict = field(default_factory=dict)  #: the other files the model reads (pressure tables) -> SHA-256
+    fixed: tuple[Factor, ...] = ()  #: values set in every case (``--set FIELD=VALUE``: one level each)
+    analysis: GreyRelational | None = None  #: the analysis step run on the finished cases
 
     def params(self) -> list[dict]:
         """The runner's parameters of every case (what its id hashes)."""
-        fields_ = [{"field": f.field, "table": f.table, "index": f.index, "key": f.key} for f in self.factors]
+        every = (*self.fixed, *self.factors)
+        fields_ = [{"field": f.field, "table": f.table, "index": f.index, "key": f.key} for f in every]
+        held = {f.field: f.levels[0] for f in self.fixed}
         rpm = None if self.rpm is None else list(self.rpm)
         return [{"model": str(self.model), "sha256": self.sha256, "inputs": dict(self.inputs), "fields": fields_,
-                 "changes": dict(c), "objectives": list(self.objectives), "rpm": rpm} for c in self.cases]
+                 "changes": held | dict(c), "objectives": list(self.objectives), "rpm": rpm} for c in self.cases]
 
-    def si_values(self, changes: Mapping[str, Any]) -> dict[str, Any]:
-        return {f.field: _si(changes[f.field], f.kind) for f in self.factors}
+    def si_values(self, changes: Mapping[str, Any], factors: Sequence[Factor] | None = None) -> dict[str, Any]:
+        return {f.field: _si(changes[f.field], f.kind) for f in (self.factors if factors is None else factors)}
 
 
 def _design_points(factors: Sequence[Factor], design: str, n: int | None, seed: int) -> list[dict]:
@@ -701,7 +748,7 @@ def den_hartog(machine: Any) -> list[dict]:
 def _dry_run(machine: Any, bound: Sequence[Objective], rpm: tuple[float, ...] | None) -> None:
     """Evaluate the frequency-domain objectives on the base model (a tenth of a second), so that an objective
     the model cannot give (no excitation to sweep, fewer modes) stops the study before any case runs."""
-    quick = [o for o in bound if o.needs != "scenario"]
+    quick = [o for o in bound if o.needs not in ("scenario", "air_engine")]
     if not quick:
         return
     ev = _Evaluation(machine, quick, None if rpm is None else np.asarray(rpm))
@@ -713,18 +760,22 @@ def _dry_run(machine: Any, bound: Sequence[Objective], rpm: tuple[float, ...] | 
                               o.name, str(exc)) from None
 
 
+def _input_files(model: Any) -> dict:
+    return {} if _is_engine(model) else model.input_files()
+
+
 def plan_study(model: str | Path, vary: Sequence[str], *, design: str = "full", cases: int | None = None,
                objectives: Sequence[str] = ("first_mode_hz",), seed: int = 0, maximize: bool = False,
-               rpm: str | Sequence[float] | None = None) -> StudyPlan:
-    """Check everything (model, factors, objectives, design) and list the cases; no case is run."""
+               rpm: str | Sequence[float] | None = None, fixed: Sequence[str] = (),
+               analysis: GreyRelational | None = None) -> StudyPlan:
+    """Check everything (model, factors, objectives, design) and list the cases; no case is run.
+
+    ``fixed``: ``FIELD=VALUE`` set in every case (``--set``); ``analysis``: a step run on the finished
+    cases (:mod:`vproto.studies.analysis`, ``--analysis grey_relational``)."""
     from vproto.assets import model_path as _model_path
-    from vproto.model.kind import is_air_engine_file
-    from vproto.model.files import load_machine, parse_toml
+    from vproto.model.files import parse_toml
 
     path = _model_path(str(model)).resolve() if not isinstance(model, Path) else model.resolve()
-    if is_air_engine_file(path):
-        raise OptionError("MODEL", "a crank-train or drive-train model (the air engine's studies: `vproto doe`)",
-                          str(model))
     if design not in DESIGNS:
         raise OptionError("--design", f"one of {', '.join(DESIGNS)}", design)
     if design in ("full", "taguchi") and cases is not None:
@@ -738,17 +789,24 @@ def plan_study(model: str | Path, vary: Sequence[str], *, design: str = "full", 
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**32:
         raise OptionError("--seed", "a whole number from 0 to 2^32 - 1", seed)
     text = _model_text(path)
-    machine = load_machine(path)  # the base model must load: its errors come first
     doc = parse_toml(text, str(path))
+    machine = case_machine(path, {}, [], text)  # the base model must load: its errors come first
     factors = tuple(parse_factor(doc, v) for v in vary)
-    seen = [f.field for f in factors]
+    held = tuple(parse_factor(doc, v, option="--set") for v in fixed)
+    for f in held:
+        if len(f.levels) != 1:
+            raise OptionError("--set", "FIELD=VALUE with one value (the levels of a varied field go to --vary)",
+                              f.field)
+    seen = [f.field for f in (*held, *factors)]
     dup = sorted({x for x in seen if seen.count(x) > 1})
     if dup:
         raise OptionError("--vary", "each FIELD once", dup)
-    same = [(f.table, f.index, f.key) for f in factors]
+    same = [(f.table, f.index, f.key) for f in (*held, *factors)]
     if len(set(same)) != len(same):
         raise OptionError("--vary", "each model-file value once (two addresses name the same element's field)", seen)
     bound = [resolve_objective(o, machine) for o in objectives]
+    if analysis is not None:
+        analysis.check(objectives)
     rpm_t = None
     if rpm is not None:
         from vproto.lumped.sweep import parse_rpm_range
@@ -758,8 +816,9 @@ def plan_study(model: str | Path, vary: Sequence[str], *, design: str = "full", 
     points = _design_points(factors, design, cases, int(seed))
     return StudyPlan(model=path, sha256=_sha(text), machine_name=machine.name, factors=factors, design=design,
                      seed=int(seed), objectives=tuple(objectives), maximize=bool(maximize), rpm=rpm_t,
-                     cases=tuple(points), reference={"tuned_dampers": den_hartog(machine)},
-                     inputs=machine.input_files())
+                     cases=tuple(points),
+                     reference={} if _is_engine(machine) else {"tuned_dampers": den_hartog(machine)},
+                     inputs=_input_files(machine), fixed=held, analysis=analysis)
 
 
 # --------------------------------------------------------------------------------------------
@@ -829,7 +888,9 @@ def run_plan(plan: StudyPlan, out: str | Path, *, executor: str = "serial", work
     manifest = ReportManifest(folder, command="vproto study", inputs={
         "model": str(plan.model), "model_sha256": plan.sha256, "input_files": dict(plan.inputs),
         "design": plan.design, "seed": plan.seed,
-        "factors": [f.field for f in plan.factors], "objectives": list(plan.objectives)}).start()
+        "factors": [f.field for f in plan.factors], "objectives": list(plan.objectives),
+        **({"set": {f.field: f.levels[0] for f in plan.fixed}} if plan.fixed else {}),
+        **({"analysis": plan.analysis.to_dict()} if plan.analysis is not None else {})}).start()
     params = plan.params()
     stale = stale_cases(params, folder / "cases") if resume else {}
     if stale:
@@ -856,6 +917,9 @@ def run_plan(plan: StudyPlan, out: str | Path, *, executor: str = "serial", work
         objectives=tuple({"name": o, "unit": OBJECTIVES[o.split(".")[0]].unit,
                           "doc": OBJECTIVES[o.split(".")[0]].doc} for o in plan.objectives),
         cases=rows, maximize=plan.maximize, reference=dict(plan.reference),
+        held={f.field: plan.si_values({f.field: f.levels[0]}, (f,))[f.field] for f in plan.fixed},
+        analysis={} if plan.analysis is None else
+        plan.analysis.run([f.field for f in plan.factors], rows, list(plan.objectives), plan.maximize),
         meta={"model": plan.machine_name, "executor": executor, "rpm": None if plan.rpm is None else list(plan.rpm)},
     )
     result.to_json(folder / "results.json")
@@ -868,7 +932,8 @@ def run_plan(plan: StudyPlan, out: str | Path, *, executor: str = "serial", work
 
 def parameter_study(model: str | Path, vary: Sequence[str], out: str | Path, *, design: str = "full",
                     cases: int | None = None, objectives: Sequence[str] = ("first_mode_hz",), seed: int = 0,
-                    maximize: bool = False, rpm: str | Sequence[float] | None = None, executor: str = "serial",
+                    maximize: bool = False, rpm: str | Sequence[float] | None = None, fixed: Sequence[str] = (),
+                    analysis: GreyRelational | None = None, executor: str = "serial",
                     workers: int | None = None, client: Any = None, progress: bool = True, resume: bool = True,
                     plots: bool = True) -> ParamStudyResult:
     """:func:`plan_study` then :func:`run_plan`: the Python form of ``vproto study``.
@@ -879,7 +944,7 @@ def parameter_study(model: str | Path, vary: Sequence[str], out: str | Path, *, 
     >>> r.best["values"]                                                            # doctest: +SKIP
     """
     plan = plan_study(model, vary, design=design, cases=cases, objectives=objectives, seed=seed,
-                      maximize=maximize, rpm=rpm)
+                      maximize=maximize, rpm=rpm, fixed=fixed, analysis=analysis)
     return run_plan(plan, out, executor=executor, workers=workers, client=client, progress=progress,
                     resume=resume, plots=plots)
 
