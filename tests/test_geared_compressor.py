@@ -262,28 +262,64 @@ stiffness = "1e8 N/m"
 MOTOR_RPM = 1780.0  # 4-pole 60 Hz induction motor at full load
 
 
-def test_geared_compressor_example_third_mode_near_twice_motor_speed():
+def test_the_example_reads_simmons_printed_values():
+    """Appendix II as printed, the SI column's lost exponents restored (issue 25): the gear 7.73e3 kg
+    ("7.73 kg"), the tooth damping 1.0e3 lb s/ft = 14.6e3 N s/m ("14.6 N sec/m"), the bearings' "x 10^6
+    N sec/m" (mantissa lost: 1), full load from "about 7000 lb ft" = "1.4 times full load torque"."""
     import vproto
+
+    m = vproto.load("geared_compressor")
+    inertia = {i.name: i.inertia for i in m.inertias}
+    assert_allclose(inertia["gear"], 7.73e3 * 0.37**2, rtol=1e-15)
+    assert_allclose([b.mass for b in m.bearings], [7.73e3, 134.7], rtol=1e-15)
+    assert_allclose(m.meshes[0].damping, 1.0e3 * 4.4482216152605 / 0.3048, rtol=1e-12)  # lbf s/ft exactly
+    assert_allclose([b.damping for b in m.bearings], [1.0e6, 1.0e6], rtol=0)
+    from vproto.studies.geared import full_load_torque
+
+    lbf_ft = 4.4482216152605 * 0.3048
+    at_compressor = full_load_torque(m, m.gear_set) * 130.0 / 523.0
+    assert_allclose(at_compressor, 7000.0 / 1.4 * lbf_ft, rtol=2e-5)  # "5.0837 MW": the rating to 5 digits
+
+
+def test_geared_compressor_example_resonance_near_twice_motor_speed():
+    import vproto
+    from vproto.lumped.geared import classic_equivalent
 
     m = vproto.load("geared_compressor")
     res = LumpedTwin.from_machine(m).modes()
     assert res.node_names == ("motor", "gear", "pinion", "compressor", "turbine", "gear/y", "pinion/y")
     assert res.rigid_body_modes == 1
-    third = res.modes[2]
     twice = 2 * MOTOR_RPM / 60.0  # 59.3 Hz; the paper's resonance about 3625 per min = 60.4 Hz
-    assert abs(third.frequency_hz / twice - 1) < 0.03  # 60.2 Hz
-    assert third.shape["compressor"] * third.shape["turbine"] < 0  # compressor and turbine in antiphase
-    # the compressor moves most, little movement elsewhere (the paper's Fig. 4)
-    assert third.shape["compressor"] == 1.0
-    assert max(abs(third.shape[n]) for n in ("motor", "gear", "pinion")) < 0.2
-    # the classic single-shaft equivalent (rigid gear of ratio -r_g/r_p, rigid bearings): its third mode
-    # near twice motor speed too (63.2 Hz), above the full model's (the bearings soften the train)
-    from vproto.lumped.geared import classic_equivalent
-
+    mode = min(res.modes, key=lambda x: abs(x.frequency_hz - twice))
+    assert_allclose(60.0 * mode.frequency_hz, 3625.0, rtol=0.01)  # "about 3625" (60.67 Hz: 3640)
+    assert mode.shape["compressor"] * mode.shape["turbine"] < 0  # compressor and turbine in antiphase
+    # the compressor moves most, "very little movement in the rest of the system" (Fig. 3, 4); the gear
+    # "barely moving" once its mass is read as printed (2000 kg made it swing at -0.49 in the classic model)
+    assert mode.shape["compressor"] == 1.0
+    assert max(abs(mode.shape[n]) for n in ("motor", "gear")) < 0.05 and abs(mode.shape["pinion"]) < 0.2
+    # the classic single-shaft equivalent (rigid gear of ratio -r_g/r_p, rigid bearings): its third mode is
+    # the paper's "about 3625, almost exactly twice motor speed" with the 7.73e3 kg gear (2000 kg gave 3793)
     classic = classic_equivalent(m)
     assert classic.gears == (Gear(between=("gear", "pinion"), ratio=m.meshes[0].ratio),) and not classic.bearings
-    f3 = LumpedTwin.from_machine(classic).modes().frequencies_hz[2]
-    assert third.frequency_hz < f3 < 1.1 * twice
+    cres = LumpedTwin.from_machine(classic).modes()
+    assert_allclose(60.0 * cres.frequencies_hz[2], 3625.0, rtol=0.002)  # 3626.8
+    shape = cres.modes[2].shape
+    assert shape["compressor"] * shape["turbine"] < 0 and abs(shape["motor"]) < 0.01
+
+
+def test_the_bearings_damp_the_resonant_mode_linearly():
+    """The bearings' damping is nearly all the resonant mode's damping: lightly damped, its damping ratio
+    is proportional to the bearings' damping (ratio 10 for 10 times the damping, to the 2 % the next-order
+    terms leave at ζ = 1e-3), and the response is inversely proportional."""
+    import vproto
+    from vproto.studies.geared import bearing_damping_sensitivity
+
+    m = vproto.load("geared_compressor")
+    s = bearing_damping_sensitivity(m, m.gear_set, 2 * MOTOR_RPM / 60.0, dampings=(1e4, 1e5))
+    a, b = s["rows"]
+    assert_allclose(b["damping_ratio"] / a["damping_ratio"], 10.0, rtol=0.02)
+    assert_allclose(a["per_full_load"] / b["per_full_load"], 10.0, rtol=0.02)
+    assert s["printed_range_n_s_per_m"] == [1e6, 9.99e6]
 
 
 def test_lumped_paths_take_meshes_and_bearings(capsys):

@@ -273,10 +273,15 @@ def test_switch_on_envelope_core():
 
     T = 0.8
     assert envelope(0.0, T) == envelope(T, T) == envelope(-0.1, T) == envelope(1.2 * T, T) == 0.0
-    assert envelope(T / 2, T) == pytest.approx(1.0)
-    eps = 1e-4  # zero slope at both ends: the pulsation starts and stops without a step
-    assert envelope(eps, T) / eps < 1e-2 and envelope(T - eps, T) / eps < 1e-2
-    assert enveloped_sine(T / 2, 4.0, 2 * math.pi * 60.0, T) == pytest.approx(4.0 * math.sin(2 * math.pi * 60 * T / 2))
+    # Simmons' eq. 2 with t in seconds: ½ [1 + sin π(2√t − ½)], the same function at T = 1 s
+    for t in (0.01, 0.1, 0.25, 0.5, 0.9):
+        assert envelope(t, 1.0) == pytest.approx(0.5 * (1 + math.sin(math.pi * (2 * math.sqrt(t) - 0.5))), abs=1e-15)
+    assert envelope(T / 4, T) == pytest.approx(1.0)  # the peak at a quarter of the envelope (0.25 s of 1 s)
+    assert envelope(0.99 * T / 4, T) < 1.0 and envelope(1.01 * T / 4, T) < 1.0
+    eps = 1e-6  # no step at switch-on: rising linearly with slope π²/T; zero slope at the end
+    assert envelope(eps, T) / eps == pytest.approx(math.pi**2 / T, rel=1e-4)
+    assert envelope(T - eps, T) / eps < 1e-4
+    assert enveloped_sine(T / 4, 4.0, 2 * math.pi * 60.0, T) == pytest.approx(4.0 * math.sin(2 * math.pi * 60 * T / 4))
 
 
 def test_drive_torque_acts_at_the_simulation_time():
@@ -319,12 +324,67 @@ def test_gear_set_studies_reproduce_the_papers_findings(geared, tmp_path):
     pk = s["peak_coupling_torque_nm"]
     assert pk["switch_on"] < pk["pitch_error"]  # the transient gives less than the sustained excitation
     assert s["load_shift"][0]["separated"] is False and s["load_shift"][1]["separated"] is True
-    assert 0.05 <= s["separation_load_fraction"] < 0.2  # only at a low gear load
+    # the teeth part where the mean tooth force falls below the twin's oscillating tooth force at
+    # resonance: the bisection (6 halvings of 1.0 - 0.05) finds that load to its step
+    assert_allclose(s["separation_load_fraction"], _separation_of_twin(m, s["resonance_cpm"] / 60.0),
+                    atol=0.95 / 2**6)
     assert s["response_ratio_with_separation"] < 1.0  # separation detunes
-    assert s["frequencies_hz"]["classic"][2] > s["frequencies_hz"]["full"][2]  # flexible bearings soften
+    assert s["load_shift"][-1]["amplitude_nm"] < 0.1 * pk["pitch_error"]  # zero load: "did not respond at all"
+    assert (tmp_path / "bearing_damping.png").stat().st_size > 10_000
     r = vproto.load_result(tmp_path / "geared_set.npz")
     assert r.summary["resonance_cpm"] == s["resonance_cpm"]
     assert len(r.sweep) == 5 and r.resonance_run is not None
+
+
+def _separation_of_twin(machine, frequency_hz: float) -> float:
+    """The gear load fraction at which the twin's tooth-force amplitude at ``frequency_hz`` equals the
+    mean tooth force (the motor's share of full load over the gear's pitch radius)."""
+    from vproto.lumped.geared import mesh_gradients
+    from vproto.studies.geared import full_load_torque
+
+    tw = LumpedTwin.cached(machine)
+    me = machine.meshes[0]
+    g = mesh_gradients(machine, {c: i for i, c in enumerate(tw.node_names)})[0]
+    x = pitch_error_response(machine, [frequency_hz])[0]
+    w = 2 * math.pi * frequency_hz
+    force = abs((me.stiffness + 1j * w * me.damping) * (g @ x - 1j * me.pitch_error))
+    return force * me.pitch_radius[0] / full_load_torque(machine, machine.gear_set)
+
+
+def test_switch_on_equals_the_linear_twins_transient(geared):
+    """The envelope switch-on at full load (the teeth stay in contact: linear) against the lumped twin's
+    state-space response to the same torque (scipy lsim from rest, superposed on the static load): the
+    coupling's oscillation to 2 % (the runs are sampled at 5 kHz, the twin at 10 kHz; RK4 at 50 us)."""
+    from scipy.signal import StateSpace, lsim
+
+    from vproto.lumped.twin import resolved
+    from vproto.studies.geared import full_load_torque, oscillating_amplitude, switch_on
+
+    m = resolved(geared)
+    gs = m.gear_set
+    f0 = 60.5
+    run = switch_on(m, gs, f0, tail=0.5)
+    period = 1.0 / f0
+    td = oscillating_amplitude(run.time, run[f"shaft/{gs.coupling}/torque"], period)
+    tw = LumpedTwin.cached(m)
+    T, J, K, C = tw.transform, tw.Jr, tw.Kr, tw.Cr
+    n, names = J.shape[0], tw.node_names
+    Ji = np.linalg.inv(J)
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-Ji @ K, -Ji @ C]])
+    f = np.zeros(len(names))
+    f[names.index(gs.motor)] = 1.0
+    B = np.concatenate([np.zeros(n), Ji @ (T.T @ f)])[:, None]
+    sh = next(x for x in m.shafts if x.name == gs.coupling)
+    row = np.zeros(len(names))
+    row[names.index(sh.between[0])], row[names.index(sh.between[1])] = sh.stiffness, -sh.stiffness
+    out = np.concatenate([row @ T, np.zeros(n)])[None, :]
+    t = np.arange(0.0, run.time[-1], 1e-4)
+    tau = t - 0.1
+    env = np.where((tau > 0) & (tau < 1.0), 0.5 * (1 - np.cos(2 * np.pi * np.sqrt(np.clip(tau, 0, 1)))), 0.0)
+    u = gs.switch_on_peak * full_load_torque(m, gs) * env * np.sin(2 * np.pi * f0 * tau)
+    _, y, _ = lsim(StateSpace(A, B, out, np.zeros((1, 1))), u, t)
+    lin = oscillating_amplitude(t, y, period)
+    assert_allclose(td, lin, rtol=0.02)
 
 
 def test_gear_set_checks(geared, tmp_path):

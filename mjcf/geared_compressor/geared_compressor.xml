@@ -22,11 +22,11 @@
       <joint name="motor/hinge" damping="0.04537825573444396" axis="1 0 0" />
       <geom name="motor/visual" class="visual" rgba="0.3 0.32 0.36 1" mesh="motor_pulley" />
     </body>
-    <!-- inertia 'gear': 273.8 kg*m^2 about the shaft axis x; on its bearing: 2000 kg translating -->
+    <!-- inertia 'gear': 1058.24 kg*m^2 about the shaft axis x; on its bearing: 7730 kg translating -->
     <body name="gear" pos="0.33409524444802796 0 0">
-      <inertial pos="0 0 0" mass="2000" diaginertia="273.8 148.30833333333334 148.30833333333334" />
-      <!-- bearing at 'gear': shaft-centre translation 'gear/y' along the line of action, stiffness 5e+08 N/m, damping 200000 N*s/m -->
-      <joint name="gear/slide" type="slide" stiffness="500000000" damping="200000" />
+      <inertial pos="0 0 0" mass="7730" diaginertia="1058.237 573.2117083333334 573.2117083333334" />
+      <!-- bearing at 'gear': shaft-centre translation 'gear/y' along the line of action, stiffness 5e+08 N/m, damping 1e+06 N*s/m -->
+      <joint name="gear/slide" type="slide" stiffness="500000000" damping="1000000" />
       <!-- node 'gear': absolute angle (root of its shaft line, hinged to the world); to ground: damper at 'gear' (0.0724187 N*m*s/rad) -->
       <joint name="gear/hinge" damping="0.07241872319264002" axis="1 0 0" />
       <geom name="gear/visual" class="visual" rgba="0.72 0.6 0.3 1" mesh="gear_wheel" />
@@ -34,8 +34,8 @@
     <!-- inertia 'pinion': 0.819515 kg*m^2 about the shaft axis x; on its bearing: 134.7 kg translating -->
     <body name="pinion" pos="0.33409524444802796 0.653 0">
       <inertial pos="0 0 0" mass="134.7" diaginertia="0.8195148 0.44390385 0.44390385" />
-      <!-- bearing at 'pinion': shaft-centre translation 'pinion/y' along the line of action, stiffness 1e+09 N/m, damping 100000 N*s/m -->
-      <joint name="pinion/slide" type="slide" stiffness="1000000000" damping="100000" axis="0 0 -1" />
+      <!-- bearing at 'pinion': shaft-centre translation 'pinion/y' along the line of action, stiffness 1e+09 N/m, damping 1e+06 N*s/m -->
+      <joint name="pinion/slide" type="slide" stiffness="1000000000" damping="1000000" axis="0 0 -1" />
       <!-- node 'pinion': absolute angle (root of its shaft line, hinged to the world); to ground: damper at 'pinion' (0.00565674 N*m*s/rad) -->
       <joint name="pinion/hinge" damping="0.005656741468266302" axis="1 0 0" />
       <geom name="pinion/visual" class="visual" rgba="0.72 0.6 0.3 1" mesh="pinion_wheel" />
@@ -71,7 +71,7 @@
       <joint joint="compressor/hinge" coef="1" />
       <joint joint="turbine/hinge" coef="-1" />
     </fixed>
-    <!-- mesh gear-pinion: delta = 0.523 angle(gear) + 0.13 angle(pinion) + y(gear) + y(pinion) [m], teeth pressed together for delta > backlash/2 = 5e-05 m; no stiffness here: the time-domain kernel applies the tooth law (k = 1.12e+10 N/m, c = 14.6 N*s/m, pitch error 2.54e-05 m at order 2) -->
+    <!-- mesh gear-pinion: delta = 0.523 angle(gear) + 0.13 angle(pinion) + y(gear) + y(pinion) [m], teeth pressed together for delta > backlash/2 = 5e-05 m; no stiffness here: the time-domain kernel applies the tooth law (k = 1.12e+10 N/m, c = 14593.9 N*s/m, pitch error 2.54e-05 m at order 2) -->
     <fixed name="gear-pinion/mesh" springlength="0">
       <joint joint="gear/hinge" coef="0.523" />
       <joint joint="gear/slide" coef="1" />

@@ -5,6 +5,7 @@
 * :func:`plot_load_shift`: the response as the gear load shifts to the turbine, and the time traces of
   the first separating load with the separations shaded (Fig. 6);
 * :func:`plot_switch_on`: the envelope switch-on beside the dq motor's (Fig. 7);
+* :func:`plot_bearing_damping`: the resonant response against the bearings' damping (the twin);
 * :func:`plot_mode_shape`: the resonant mode of the full model beside the classic single-shaft
   equivalent's (shapes referred to the motor's speed, as the paper's linear model at unit radius).
 """
@@ -22,7 +23,8 @@ if TYPE_CHECKING:  # pragma: no cover
 
     from vproto.results.geared import GearedSetResult
 
-__all__ = ["plot_response_curve", "plot_load_shift", "plot_switch_on", "plot_mode_shape", "separation_spans"]
+__all__ = ["plot_response_curve", "plot_load_shift", "plot_switch_on", "plot_mode_shape", "plot_bearing_damping",
+           "separation_spans"]
 
 _TD = "#1f77b4"  # time domain
 _LIN = "#7f7f7f"  # lumped twin
@@ -195,4 +197,34 @@ def plot_mode_shape(res: "GearedSetResult") -> "Figure":
             fontsize=8, bbox=dict(boxstyle="round", fc="white", ec="0.7"))
     ax.set_title(f"{res.machine_name}: the resonant mode, compressor and turbine "
                  f"{'in antiphase' if s['antiphase_compressor_turbine'] else 'in phase'}", fontsize=10)
+    return fig
+
+
+def plot_bearing_damping(res: "GearedSetResult") -> "Figure":
+    """The lumped twin's resonant response against the bearings' damping: the coupling's pitch-error
+    response at resonance (per full load) and the mode's damping ratio, with the model's value, the range
+    the paper's printed exponent allows and the paper's 1.4 × full load."""
+    s = res.summary["bearing_damping_sensitivity"]
+    rows = s["rows"]
+    c = np.array([r["bearing_damping_n_s_per_m"] for r in rows])
+    y = np.array([r["per_full_load"] for r in rows])
+    z = np.array([100.0 * r["damping_ratio"] for r in rows])
+    fig = new_figure((9.0, 6.0))
+    ax = fig.add_subplot(1, 1, 1)
+    lo, hi = s["printed_range_n_s_per_m"]
+    ax.axvspan(lo, hi, color="0.88", label='the paper\'s "x 10^6 N s/m", mantissa 1 - 9.99')
+    ax.loglog(c, y, "-", color=_TD, lw=2, label=f"{res.coupling}: pitch-error response at resonance (twin)")
+    ax.axhline(1.4, color=_SEP, ls="--", lw=1.2, label="the paper: 1.4 x full load")
+    for k, cm in enumerate(sorted(set(s["model_bearing_damping_n_s_per_m"]))):
+        yk = float(np.exp(np.interp(np.log(cm), np.log(c), np.log(y))))
+        ax.plot(cm, yk, "o", color=_TD, ms=8, label="this model" if k == 0 else None)
+    ax.set_xlabel("bearing damping along the line of action, every bearing [N s/m]")
+    ax.set_ylabel("oscillating coupling torque / full load")
+    ax.grid(True, which="both", alpha=0.3)
+    b = ax.twinx()
+    b.semilogx(c, z, ":", color=_LIN, lw=1.5)
+    b.set_ylabel("damping ratio of the resonant mode [%] (dotted)", color=_LIN)
+    b.tick_params(axis="y", colors=_LIN)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2, fontsize=8)
+    ax.set_title(f"{res.machine_name}: the bearings are the resonant mode's damping", fontsize=10)
     return fig

@@ -10,6 +10,7 @@ Files written into the output folder::
     load_shift.png          the response as the gear load shifts to the turbine; separation traces (Fig. 6)
     switch_on.png           the envelope switch-on beside the dq motor's (Fig. 7)
     mode_shape.png          the resonant mode, full model and classic equivalent
+    bearing_damping.png     the resonant response against the bearings' damping (lumped twin)
     resonance.rrd           rerun recording of the run at resonance (gear and pinion in their bearings)
     geared_set.npz          the whole result (vproto.load_result)
     manifest.json           inputs, outputs, versions
@@ -26,8 +27,8 @@ from vproto.output.figures import save_figure
 
 __all__ = ["geared_report", "FILES"]
 
-FILES = ("summary.json", "response_curve.png", "load_shift.png", "switch_on.png", "mode_shape.png", "resonance.rrd",
-         "geared_set.npz")
+FILES = ("summary.json", "response_curve.png", "load_shift.png", "switch_on.png", "mode_shape.png",
+         "bearing_damping.png", "resonance.rrd", "geared_set.npz")
 
 
 def geared_report(machine: Machine, out: Path, *, progress: bool = True) -> dict:
@@ -63,11 +64,13 @@ def geared_report(machine: Machine, out: Path, *, progress: bool = True) -> dict
     save_figure(gp.plot_load_shift(res), out / "load_shift.png")
     save_figure(gp.plot_switch_on(res), out / "switch_on.png")
     save_figure(gp.plot_mode_shape(res), out / "mode_shape.png")
+    if "bearing_damping_sensitivity" in res.summary:
+        save_figure(gp.plot_bearing_damping(res), out / "bearing_damping.png")
     run = res.resonance_run
     build = build_spec(machine, timestep=run.meta["timestep"], integrator=run.meta["integrator"], driver=True)
     record_simulation(run, build, out / "resonance.rrd")
     res.save(out / "geared_set.npz")
-    summary = {**res.to_dict(), "files": list(FILES)}
+    summary = {**res.to_dict(), "files": [f for f in FILES if f == "summary.json" or (out / f).exists()]}
     write_text_atomic(out / "summary.json", json_text(summary, indent=2) + "\n")
     manifest.finish()
     return summary

@@ -37,7 +37,8 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = ["full_load_torque", "motor_speed_rpm", "load_sharing", "SteadyRun", "steady_run", "pitch_error_sweep",
            "load_shift", "switch_on", "dq_switch_on", "resonance_of_twin", "oscillating_amplitude", "gear_set_of",
-           "referred_shape", "geared_study", "SAMPLE_RATE", "WINDOW"]
+           "referred_shape", "geared_study", "bearing_damping_sensitivity", "BEARING_DAMPINGS", "SAMPLE_RATE",
+           "WINDOW"]
 
 SAMPLE_RATE = 5000.0  # [Hz] of the runs' samples (a 60 Hz peak read to 0.07 %)
 WINDOW = 0.25  # [s] windows of the steadiness test
@@ -244,6 +245,35 @@ def dq_switch_on(machine: Machine, gs: GearSet, frequency_hz: float, *, duration
                                        integrator="RK4", sample_rate=SAMPLE_RATE), controllers=ctrl)
 
 
+#: bearing dampings [N s/m] of the sensitivity study: the printed exponent "x 10^6" spans 1e6 - 9.99e6
+BEARING_DAMPINGS = tuple(float(x) for x in np.geomspace(1e4, 1e8, 33))
+
+
+def bearing_damping_sensitivity(machine: Machine, gs: GearSet, around_hz: float,
+                                dampings: tuple[float, ...] = BEARING_DAMPINGS) -> dict:
+    """The lumped twin's resonance against the bearings' damping: for each ``c`` [N s/m] (every
+    ``[[bearing]]`` at ``c``), the resonance near ``around_hz``, the damping ratio of the mode there and
+    the coupling's pitch-error response at it (per full load at the coupling's speed).  The bearings are
+    nearly the only damping of the resonant mode, so this is how much the absolute responses rest on them."""
+    from vproto.lumped.twin import LumpedTwin
+
+    coupling = next(s for s in machine.shafts if s.name == gs.coupling)
+    full_load = full_load_torque(machine, gs) / abs(_factor(machine, coupling.between[0]) / _factor(machine, gs.motor))
+    rows = []
+    for c in dampings:
+        m = replace(machine, bearings=tuple(replace(b, damping=float(c)) for b in machine.bearings))
+        f = resonance_of_twin(m, gs, around_hz)
+        modes = LumpedTwin.cached(m).modes().modes
+        mode = min(modes, key=lambda x: abs(x.frequency_hz - f))
+        from vproto.lumped.geared import pitch_error_response, shaft_torque_amplitude
+
+        a = float(shaft_torque_amplitude(m, gs.coupling, [f], pitch_error_response(m, [f]))[0])
+        rows.append({"bearing_damping_n_s_per_m": float(c), "resonance_hz": f, "damping_ratio": mode.damping_ratio,
+                     "coupling_torque_nm": a, "per_full_load": a / full_load})
+    own = [b.damping for b in machine.bearings]
+    return {"rows": rows, "model_bearing_damping_n_s_per_m": own, "printed_range_n_s_per_m": [1e6, 9.99e6]}
+
+
 def referred_shape(shape: dict, machine: Machine) -> np.ndarray:
     """A mode's node angles referred to the driver's speed (θ / speed factor; a node that does not turn
     keeps its angle), largest |value| 1: the paper's linear model at unit radius."""
@@ -326,6 +356,8 @@ def geared_study(machine: Machine, *, progress=None) -> "GearedSetResult":
     period = 1.0 / f_res
     sw_env = oscillating_amplitude(env.time, env[f"shaft/{gs.coupling}/torque"], period)
     sw_dq = oscillating_amplitude(dq.time, dq[f"shaft/{gs.coupling}/torque"], period) if dq is not None else None
+    sw_shafts = {s.name: oscillating_amplitude(env.time, env[f"shaft/{s.name}/torque"], period) for s in machine.shafts}
+    sensitivity = bearing_damping_sensitivity(machine, gs, twice_gear) if machine.bearings else None
 
     full = LumpedTwin.cached(machine).modes()
     classic = LumpedTwin.from_machine(classic_equivalent(machine)).modes()
@@ -365,7 +397,8 @@ def geared_study(machine: Machine, *, progress=None) -> "GearedSetResult":
         "pitch_error_m": me.pitch_error, "pitch_error_order": me.pitch_error_order,
         "motor_shaft": motor_shaft, "coupling": gs.coupling,
         "switch_on": {"start_s": 0.1, "peak_nm": gs.switch_on_peak * t_fl, "frequency_hz": f_res,
-                      "duration_s": gs.switch_on_duration},
+                      "duration_s": gs.switch_on_duration, "oscillating_torque_nm": sw_shafts},
+        **({"bearing_damping_sensitivity": sensitivity} if sensitivity is not None else {}),
         "runs": len(sweep) + len(runs) + 6 + 4, "wall_time_s": _time.perf_counter() - t_wall,
     }
     return GearedSetResult(machine_name=machine.name, summary=summary, sweep=sweep, linear_frequency_hz=lin_f,

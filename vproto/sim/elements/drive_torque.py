@@ -1,7 +1,7 @@
 """Prescribed torques on a node: a steady part and a pulsation under a smooth envelope.
 
 Core: :func:`vproto.controllers.transient_torque.enveloped_sine` (Simmons' motor switch-on torque).
-The torque is ``steady + A · ½ (1 − cos(2π τ / T)) · sin(ω τ)`` for ``0 ≤ τ = t − start ≤ T``.
+The torque is ``steady + A · ½ (1 − cos 2π√(τ/T)) · sin(ω τ)`` for ``0 ≤ τ = t − start ≤ T``.
 
 Record (one per :class:`DriveTorque`):
 
@@ -33,7 +33,7 @@ DTYPE = np.dtype([("node", np.int64), ("steady", np.float64), ("amplitude", np.f
 @dataclass(frozen=True)
 class DriveTorque:
     """A torque on node ``at``: ``steady`` [N m] plus, from ``start`` [s], a pulsation of peak ``amplitude``
-    [N m] at ``frequency`` [Hz] under a raised-cosine envelope ``duration`` [s] long."""
+    [N m] at ``frequency`` [Hz] under Simmons' envelope ``duration`` [s] long (peak at a quarter of it)."""
 
     at: str
     steady: float = 0.0
