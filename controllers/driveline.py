@@ -13,7 +13,8 @@ Plain numbers and arrays in and out, SI; nothing of vproto is imported.
 * :func:`clutch_torque` — an elasto-plastic friction clutch: a stick spring ``k`` with deflection ``z``
   (a state) carries ``k z + c ω_slip`` while ``|k z|`` stays below the static limit
   ``friction_ratio · T_c``; beyond it the clutch slips with the kinetic torque
-  ``T_c tanh(ω_slip / ω_s)`` and ``z`` relaxes to ``T_c / k`` (time constant :data:`RELAX`), so a released
+  ``T_c tanh(ω_slip / ω_s) + c_μ ω_slip`` (``c_μ`` the friction's speed slope, ``N F_n r_m² dμ/dv``, times
+  the engagement; the kinetic torque never turns against the slip) and ``z`` relaxes to ``T_c / k`` (time constant :data:`RELAX`), so a released
   clutch (``T_c → 0``) lets go.  ``T_c = capacity · engagement``.  In slip the power ``T ω_slip`` is
   the friction work (dissipated); in stick the spring stores ``½ k z²``.
 * :func:`engine_torque` — bilinear in (speed, throttle) over a table, clamped at its edges.
@@ -58,17 +59,22 @@ def contact_torque(delta, ratio, w_driver, w_driven, stiffness, damping):
 
 
 @njit
-def clutch_torque(z, w_slip, capacity, stiffness, damping, friction_ratio, slip_speed):
+def clutch_torque(z, w_slip, capacity, stiffness, damping, friction_ratio, slip_speed, slip_damping):
     """``(T, ż)``: the torque [N m] the clutch passes from side a to side b (``−T`` on a, ``+T`` on b) and the
-    rate of its stick deflection ``z`` [rad], at slip speed ``w_slip = ω_a − ω_b`` and torque capacity
-    ``capacity`` (already times the engagement)."""
+    rate of its stick deflection ``z`` [rad], at slip speed ``w_slip = ω_a − ω_b``, torque capacity
+    ``capacity`` and kinetic speed slope ``slip_damping`` [N m s/rad] (both already times the engagement)."""
     if capacity <= 0.0:
         return 0.0, -z / RELAX
     elastic = stiffness * z + damping * w_slip
     static = friction_ratio * capacity
     if abs(stiffness * z) < static and abs(elastic) <= static:
         return elastic, w_slip  # stick
-    kinetic = capacity * math.tanh(w_slip / slip_speed) if w_slip != 0.0 else math.copysign(capacity, z)
+    if w_slip != 0.0:
+        kinetic = capacity * math.tanh(w_slip / slip_speed) + slip_damping * w_slip
+        if kinetic * w_slip < 0.0:  # friction falling with the sliding speed stops at zero, never drives
+            kinetic = 0.0
+    else:
+        kinetic = math.copysign(capacity, z)
     target = kinetic / stiffness
     rate = (target - z) / RELAX
     if (z - target) * w_slip < 0.0:  # unloading towards the kinetic level: follow the slip, not faster

@@ -169,8 +169,20 @@ def test_cvt_runs_short(tmp_path):
     s = res.summary
     assert s["clutch_change_s"] == 5.5 and s["clutch_change_end_s"] == 6.0
     assert set(s["min_damping_ratio"]) == set(s["roller_growth_ratio"]) == set(cvt.CASES)
-    # every frozen point is damped (no negative damping in the model), low damping least
-    assert 0 < s["min_damping_ratio"]["low_damping"] < s["min_damping_ratio"]["nominal"]
+    # without the engine's speed slope every frozen point is damped (the paper's elements cannot self-excite),
+    # low damping least
+    free = s["min_damping_ratio_without_engine_slope"]
+    assert 0 < free["low_damping"] < free["nominal"]
+    # with it the ~2 Hz shuffle mode's damping goes negative early in the run, while the engine turns on the
+    # rising part of the 80 % map (800 - 1500 rpm: +0.68 N m s/rad, a negative damper)
+    for case in ("nominal", "low_damping"):
+        d = res.damping[case]
+        z = np.array(d["damping_ratios"])
+        i, k = np.unravel_index(np.argmin(z), z.shape)
+        assert s["min_damping_ratio"][case] == z[i, k] < 0
+        assert k == 0 and 1.5 < d["frequencies_hz"][i][k] < 2.5 and 800 < d["engine_speed_rpm"][i] < 1500
+        assert np.array(d["damping_ratios_without_engine_slope"])[i, k] > 0
+    assert set(s["critical_damping_scale"]) == set(cvt.CASES)
     assert all(math.isfinite(g) and g > 0 for g in s["roller_growth_ratio"].values())
     assert 40.0 < s["vehicle_speed_at_clutch_change_km_h"] < 90.0
     # the roller's oscillation is the firing harmonics' forced response where no clutch slips (the study's

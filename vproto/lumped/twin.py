@@ -5,7 +5,10 @@ node's absolute angle), then one per ``[[bearing]]`` (the translation ``<node>/y
 shaft centre along the line of action), rigid gears (and locked clutches, planetary sets:
 :mod:`vproto.lumped.driveline`) eliminated by the constraint transformation ``θ = T q``, the
 mean slider-crank inertia added at each throw.  A ``[[variator]]`` held at its ratio adds its two
-contacts' ``k g gᵀ``, ``c g gᵀ``; a ``[vehicle]`` its road load linearised at its speed (a damper).  An elastic
+contacts' ``k g gᵀ``, ``c g gᵀ``; a ``[vehicle]`` its road load linearised at its speed (a damper); an
+``[engine_map]`` its torque's speed slope at its operating point (a damper ``−∂T/∂ω``, negative where the
+torque rises with speed: :func:`engine_speed`); a ``[[clutch]]`` in state ``"slipping"`` its kinetic
+torque's slope ``slip_damping`` (negative where the friction falls with the sliding speed).  An elastic
 ``[[mesh]]`` in contact adds ``k g gᵀ`` to ``K`` and ``c g gᵀ`` to ``C``, ``g`` the gradient of
 ``δ = r_a θ_a + r_b θ_b + y_a + y_b`` (:func:`mesh_gradients`).
 """
@@ -26,7 +29,7 @@ from vproto.lumped.modes import ModalResult, generalized_eigh, modal_analysis
 from vproto.model import slider_crank
 from vproto.lumped.driveline import constraint_transform, needs_constraint_transform, variator_gradients
 from vproto.model.assemble import assemble_machine  # noqa: F401  (re-exported: its home before)
-__all__ = ["LumpedTwin", "CylinderInertia", "gear_transform", "coordinate_transform", "mesh_gradients", "tuned_damper_stiffness", "first_flexible_frequency", "resolved",
+__all__ = ["LumpedTwin", "CylinderInertia", "engine_speed", "gear_transform", "coordinate_transform", "mesh_gradients", "tuned_damper_stiffness", "first_flexible_frequency", "resolved",
            "assemble_machine", "with_couplings", "with_viscous_dampers"]
 
 ACCURACY_LOSS = 1e-6  # largest relative error of the lowest flexible frequency accepted from eigh
@@ -158,6 +161,25 @@ class Assembly:
         self._couple(self.C_rubber, a, b, c_equivalent)
 
 
+def engine_speed(machine: Machine) -> float:
+    """The engine speed [rad/s] the twin linearises ``[engine_map]`` about: its ``speed``; else the speed
+    ``[vehicle] speed`` gives the engine through the train's rigid motion (clutch states and variator ratio
+    as held); else (no vehicle, or the engine not joined to it) the map's lowest speed."""
+    em = machine.engine_map
+    if em.speed is not None:
+        return em.speed
+    veh = machine.vehicle
+    if veh is not None:
+        from vproto.model.rigid_motion import rigid_motion
+
+        u = rigid_motion(machine)
+        names = machine.node_names
+        ue, uv = float(u[names.index(em.at)]), float(u[names.index(veh.name)])
+        if uv != 0.0 and ue != 0.0:
+            return abs(veh.speed / veh.wheel_radius * ue / uv)
+    return float(em.speeds[0])
+
+
 def default_speed(machine: Machine) -> float:
     """The speed [rad/s of the first node] a twin with speed-dependent elements is linearised about when
     none is given: the top of ``[analysis] sweep_rpm`` (the rated speed); 0 for a machine without such
@@ -249,6 +271,17 @@ class LumpedTwin:
             C += c * np.outer(g, g)
         if machine.vehicle is not None:  # the road load linearised at the vehicle's speed: a damper to ground
             C[idx[machine.vehicle.name], idx[machine.vehicle.name]] += machine.vehicle.road_load_damping()
+        for cl in machine.clutches:  # a slipping clutch: its kinetic torque's speed slope, a damper (judder: < 0)
+            if cl.state == "slipping" and cl.slip_damping:
+                a_, b_ = idx[cl.between[0]], (None if cl.is_brake else idx[cl.between[1]])
+                C[a_, a_] += cl.slip_damping
+                if b_ is not None:
+                    C[b_, b_] += cl.slip_damping
+                    C[a_, b_] -= cl.slip_damping
+                    C[b_, a_] -= cl.slip_damping
+        if machine.engine_map is not None:  # the map's speed slope at its operating point: −∂T/∂ω, a damper
+            em = machine.engine_map
+            C[idx[em.at], idx[em.at]] += em.damping(engine_speed(machine))
         K_loss, C_rubber = np.zeros((n, n)), np.zeros((n, n))
         speed = default_speed(machine) if speed is None else float(speed)
         if machine.elements:  # the element protocol: each kind adds its own (vproto.model.element)

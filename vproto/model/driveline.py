@@ -175,20 +175,28 @@ class Clutch:
     """Friction clutch between two nodes, or a brake (``between = [node, "ground"]``).
 
     The lumped twin takes ``state``: ``"locked"`` joins the two nodes rigidly (a gear of ratio 1; a locked
-    brake holds its node), ``"open"`` couples nothing.  The time domain
-    (:mod:`vproto.sim.elements.clutch`) uses the torque ``T_c = capacity · engagement(t or V)`` with the
-    kinetic law ``T = T_c tanh(ω_slip / slip_speed)`` while slipping and a stick spring below
+    brake holds its node), ``"open"`` couples nothing, ``"slipping"`` couples them by the kinetic torque's
+    slope, a damper ``slip_damping`` (negative where the friction falls with the sliding speed: judder).
+    The time domain (:mod:`vproto.sim.elements.clutch`) uses the torque capacity ``T_c = capacity ·
+    engagement(t or V)`` with the kinetic law ``T = T_c tanh(ω_slip / slip_speed) + e · slip_damping ·
+    ω_slip`` while slipping (``e`` the engagement; never against the slip) and a stick spring below
     ``friction_ratio · T_c`` (static over kinetic friction).
+
+    ``slip_damping`` is ``N F_n r_m² dμ/dv`` for N friction faces clamped by ``F_n`` at mean radius ``r_m``
+    with a kinetic coefficient that changes by ``dμ/dv`` per m/s of sliding speed (``capacity = N F_n r_m μ_k``).
     """
 
     name: str = spec("str", doc="clutch name")
     between: tuple[str, str] = spec("nodes", doc='[a, b]: the two nodes it joins (b = "ground": a brake)')
     capacity: float = spec("torque", positive=True, what="torque capacity", doc="fully engaged, slipping")
-    state: str = spec("str", "locked", choices=("locked", "open"), doc="for the lumped twin")
+    state: str = spec("str", "locked", choices=("locked", "open", "slipping"),
+                      doc="for the lumped twin (slipping: the slip_damping damper)")
     engagement: Optional[tuple[EngagementPoint, ...]] = spec(
         "tables", None, record=EngagementPoint, doc="[{time (or speed), engagement}, ...] for the time domain")
     friction_ratio: float = spec("ratio", 1.0, lo=1.0, hi=3.0, what="static / kinetic friction ratio")
     slip_speed: float = spec("speed", 0.1, positive=True, doc="w_s of the slip law tanh(w_slip / w_s)")
+    slip_damping: float = spec("damping", 0.0, lo=-1e9, hi=1e9,
+                               doc="dT/dw_slip of the kinetic torque, N F_n r_m^2 dmu/dv (negative: judder)")
 
     def __post_init__(self) -> None:
         el = f"[[clutch]] '{self.name}'"
@@ -320,8 +328,10 @@ class EngineMap:
     """Engine torque from a speed × throttle map (``[engine_map]``), bilinear, clamped at its edges.
 
     The time domain drives node ``at`` with it (:mod:`vproto.sim.elements.engine`), times
-    ``1 + Σ a_k cos(n_k θ)`` of its ``harmonics`` (θ the engine's own angle).  The lumped twin does not use the map (its slope
-    ``∂T/∂ω`` would be a damper at the engine node; see the README)."""
+    ``1 + Σ a_k cos(n_k θ)`` of its ``harmonics`` (θ the engine's own angle).  The lumped twin linearises
+    it about its operating point (``speed`` and ``throttle``): the torque's speed slope at fixed throttle
+    is a damper ``c = −∂T/∂ω`` at the engine node, *negative* where the torque rises with speed (the map is
+    clamped at its edges: no slope outside its speeds, as the time domain has it)."""
 
     at: str = spec("str", doc="the engine node")
     speeds: tuple[float, ...] = spec("list", of="speed", doc="engine speeds of the map, increasing")
@@ -330,6 +340,11 @@ class EngineMap:
     throttle: float = spec("ratio", 0.8, lo=0.0, hi=1.0, doc="throttle of constant-throttle runs")
     harmonics: tuple[EngineHarmonic, ...] = spec("tables", (), record=EngineHarmonic,
                                                  doc="[{order, amplitude}, ...]: T (1 + sum a cos(n theta))")
+    speed: Optional[float] = spec("speed", None, lo=0.0,
+                                  doc="engine speed the lumped twin linearises the map about (default: the speed "
+                                      "[vehicle] speed gives through the train, else the map's lowest speed)")
+    linearised: bool = spec("bool", True, doc="the lumped twin takes the map's speed slope, a damper -dT/dw at the "
+                            "engine node (false: left out)")
 
     def __post_init__(self) -> None:
         el = f"[engine_map] at '{self.at}'"
@@ -345,6 +360,24 @@ class EngineMap:
         for i, r in enumerate(self.rows):
             _need(el, "rows", len(r.torque) == len(w), f"{len(w)} torques per row, one per speed "
                   f"(row {i + 1} has {len(r.torque)})", list(r.torque))
+
+    def slope(self, speed: float, throttle: float | None = None) -> float:
+        """``∂T/∂ω`` [N m s/rad] of the map at ``speed`` [rad/s] and fixed ``throttle`` (default
+        :attr:`throttle`): the slope of the speed segment it lies on (the right one at a speed of the map),
+        0 outside the map's speeds (clamped), interpolated across the throttle rows as :meth:`torque` is."""
+        th = self.throttle if throttle is None else throttle
+        w = np.asarray(self.speeds, float)
+        if speed < w[0] or speed >= w[-1]:
+            return 0.0
+        i = min(int(np.searchsorted(w, speed, side="right")) - 1, w.size - 2)
+        per_row = np.array([(r.torque[i + 1] - r.torque[i]) / (w[i + 1] - w[i]) for r in self.rows])
+        levels = [r.throttle for r in self.rows]
+        return float(np.interp(th, levels, per_row)) if len(levels) > 1 else float(per_row[0])
+
+    def damping(self, speed: float, throttle: float | None = None) -> float:
+        """The twin's damper at the engine node, ``−∂T/∂ω`` [N m s/rad] (:meth:`slope`): negative where the
+        torque rises with speed; 0 when not :attr:`linearised`."""
+        return -self.slope(speed, throttle) if self.linearised else 0.0
 
     def torque(self, speed: float, throttle: float | None = None) -> float:
         """Engine torque [N m] at ``speed`` [rad/s] and ``throttle`` (default :attr:`throttle`)."""

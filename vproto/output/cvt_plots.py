@@ -4,6 +4,8 @@
   ratios, over a run (the paper's Figs. 7-9; 11-13 for the varied throttle);
 * :func:`plot_damping`: damping ratios of the global modes against the variator ratio along each case's
   run (the paper's Tables 1-3 as curves), the margin marked;
+* :func:`plot_stability`: the least damping ratio of each global mode over each run against the scale of
+  the tyres' and variator contacts' damping, the critical scale marked;
 * :func:`plot_growth`: the roller speed's oscillation over each run with the two windows of the growth ratio;
 * :func:`plot_forced`: the roller's oscillation after the clutch change, measured in MuJoCo against the lumped
   twin's frozen-ratio response to the firing harmonics, and the run's Campbell diagram (the harmonics'
@@ -24,7 +26,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
     from vproto.results.cvt import CvtResult
 
-__all__ = ["plot_run", "plot_damping", "plot_growth", "plot_forced", "output_shaft"]
+__all__ = ["plot_run", "plot_damping", "plot_stability", "plot_growth", "plot_forced", "output_shaft"]
 
 _CASE_STYLE = {"nominal": ("#1f77b4", "nominal damping"), "low_damping": ("#d62728", "low tyre and variator damping"),
                "low_damping_lockup": ("#2ca02c", "low damping, lock-up clutch engaged")}
@@ -104,14 +106,58 @@ def plot_damping(res: "CvtResult") -> "Figure":
             ax.plot(ratio[~high], z[~high, k], "o--", ms=3, lw=0.8, color=colour, mfc="none")
             ax.plot(ratio[high], z[high, k], "o-", ms=3, lw=1.0, color=colour, label=f"mode {k + 1}")
         ax.axhline(100.0 * s["margin"], color="k", ls=":", lw=1, label=f"margin {100 * s['margin']:g} %")
-        ax.set_title(f"{_CASE_STYLE[case][1]}\nleast {100 * d['min_damping_ratio']:.2f} %", fontsize=9)
+        ax.axhline(0.0, color="k", lw=0.8)
+        ax.set_title(f"{_CASE_STYLE[case][1]}\nleast {100 * d['min_damping_ratio']:.2f} % "
+                     f"({100 * d['min_damping_ratio_without_engine_slope']:.2f} % without the engine's slope)",
+                     fontsize=9)
         ax.set_xlabel("variator speed ratio s = w_out / w_in")
-        ax.set_yscale("log")
+        ax.set_yscale("symlog", linthresh=0.1)  # negative damping shows below the line at 0
         ax.grid(True, which="both", alpha=0.3)
     axes[0].set_ylabel("damping ratio of the global modes [%]")
-    axes[-1].legend(loc="upper right", fontsize=7, title="filled: high range; open: low range", title_fontsize=7)
+    handles, labels = axes[-1].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=len(labels), fontsize=8,
+               title="filled: high range; open: low range (below the line at 0: negative damping)", title_fontsize=8)
     fig.suptitle(f"{res.machine_name}: damping of the global modes along the run (the twin frozen at each point)",
                  fontsize=10)
+    return fig
+
+
+def plot_stability(res: "CvtResult") -> "Figure":
+    """The stability map: per case, the least damping ratio of each global mode over the run (every source,
+    the engine's slope included) against the scale of the tyres' and variator contacts' damping, with the
+    critical scale below which a mode goes unstable and the case's own damping (scale 1)."""
+    cases = [c for c in _CASE_STYLE if c in res.stability]
+    fig = new_figure((11.0, 4.6))
+    axes = fig.subplots(1, len(cases), sharey=True, squeeze=False)[0]
+    for ax, case in zip(axes, cases):
+        st = res.stability[case]
+        x = np.array(st["scales"])
+        z = np.array(st["min_damping_ratio_by_mode"]) * 100.0
+        for k in range(z.shape[1]):
+            ax.plot(x, z[:, k], "o-", ms=3, lw=1.2, color=f"C{k}", label=f"mode {k + 1}")
+        ax.axhline(0.0, color="k", lw=0.8)
+        ax.axvline(1.0, color="0.5", ls="--", lw=1, label="this case's damping")
+        crit = st["critical_damping_scale"]
+        if crit is not None and 0.0 < crit < float("inf"):
+            ax.axvline(crit, color="#d62728", lw=1.5, label=f"critical scale {crit:.3g}")
+            what = f"unstable below {crit:.3g} x"
+        elif crit == 0.0:
+            what = "stable down to 0.001 x"
+        else:
+            what = "unstable at any scale up to 1000 x"
+        ax.set_title(f"{_CASE_STYLE[case][1]}\n{what}", fontsize=9)
+        ax.set_xscale("log")
+        ax.set_yscale("symlog", linthresh=0.1)
+        ax.set_xlabel("tyre and variator damping / the case's own")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].set_ylabel("least damping ratio over the run [%]")
+    handles, labels = {}, {}
+    for ax in axes:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(lab, h)
+    fig.legend(list(handles.values()), list(handles), loc="outside lower center", ncol=len(handles), fontsize=8)
+    fig.suptitle(f"{res.machine_name}: stability map, every source of damping (the engine's speed slope "
+                 "included), the twin frozen along each run", fontsize=10)
     return fig
 
 

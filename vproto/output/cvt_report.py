@@ -7,6 +7,7 @@ Files written into the output folder::
     run_nominal.png     engine and CVT output torque, vehicle speed, roller and output-toroid speeds, ratios
     run_throttle_map.png  the same for the varied throttle (when [cvt_runs] has a throttle_map)
     damping.png         damping ratios of the global modes against the variator ratio, per case
+    stability.png       the least damping ratio of each mode against the tyre and variator damping's scale
     roller_growth.png   the roller's speed oscillation per case with the windows of the growth ratio
     forced_response.png the roller's oscillation after the clutch change, MuJoCo against the twin's frozen-ratio
                         response to the firing harmonics, and the run's Campbell diagram
@@ -43,13 +44,17 @@ def cvt_report(machine: Machine, out: Path, *, progress: bool = True) -> dict:
             print(f"{machine.name}: run {k}/{n}: {msg}", file=sys.stderr, flush=True)
 
     res = cvt_study(machine, progress=tell)
-    files = ["summary.json", "run_nominal.png", "damping.png", "roller_growth.png", "forced_response.png",
-             "clutch_change.rrd", "cvt.npz"]
+    files = ["summary.json", "run_nominal.png", "damping.png", "stability.png", "roller_growth.png",
+             "forced_response.png", "clutch_change.rrd", "cvt.npz"]
     save_figure(cp.plot_run(res, "nominal"), out / "run_nominal.png")
     if "throttle_map" in res.runs:
         save_figure(cp.plot_run(res, "throttle_map"), out / "run_throttle_map.png")
         files.insert(2, "run_throttle_map.png")
     save_figure(cp.plot_damping(res), out / "damping.png")
+    if res.stability:
+        save_figure(cp.plot_stability(res), out / "stability.png")
+    else:
+        files.remove("stability.png")
     save_figure(cp.plot_growth(res), out / "roller_growth.png")
     save_figure(cp.plot_forced(res), out / "forced_response.png")
     run = res.runs["nominal"]

@@ -28,6 +28,7 @@ class CvtResult(Result):
     damping: dict  # case -> damping_along_run dict
     engine_torque: dict  # case -> the engine's torque over the run [N m] (numpy array)
     forced: dict = field(default_factory=dict)  # case -> forced_response_study dict (measured and predicted)
+    stability: dict = field(default_factory=dict)  # case -> stability_map dict (damping scale -> min ratios)
     meta: dict = field(default_factory=dict)
 
     def decimated(self, every: int = 10) -> "CvtResult":
@@ -47,7 +48,8 @@ class CvtResult(Result):
                            "forced_response": {k: {kk: vv for kk, vv in v.items() if kk != "modes_hz"}
                                                for k, v in self.forced.items()},
                            "damping": {k: {kk: vv for kk, vv in v.items() if kk != "frequencies_hz"}
-                                       for k, v in self.damping.items()}})
+                                       for k, v in self.damping.items()},
+                           **({"stability": self.stability} if self.stability else {})})
 
     def plot(self, *args: Any, **kwargs: Any) -> "Figure":
         """The nominal run's torques, speeds and ratio (:func:`vproto.output.cvt_plots.plot_run`)."""

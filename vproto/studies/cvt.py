@@ -31,6 +31,7 @@ the response (the capacity is exceeded).
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from typing import TYPE_CHECKING
 
@@ -48,7 +49,7 @@ __all__ = ["CASES", "case_machine", "run_controllers", "run_case", "run_duration
            "oscillation", "roller_growth", "frozen_machine", "damping_along_run", "detrend_gain",
            "harmonic_response", "forced_response_along_run", "forced_response_study", "clutches_slipping", "slipped",
            "predicted_growth", "engine_torque_of", "GLOBAL_MODES", "MARGIN", "DETREND", "SAMPLE_RATE",
-           "cvt_study"]
+           "cvt_study", "stability_map", "scaled_damping", "negative_damping_growth", "STABILITY_SCALES"]
 
 CASES = ("nominal", "low_damping", "low_damping_lockup")
 GLOBAL_MODES = 4  # the paper's zeta_1 ... zeta_4
@@ -199,10 +200,14 @@ def roller_growth(machine: Machine, res: "SimResult") -> dict:
             "ratio": b / a}
 
 
-def frozen_machine(machine: Machine, case: str, time: float, speed: float, *, locked: str = "rigid") -> Machine:
+def frozen_machine(machine: Machine, case: str, time: float, speed: float, *, locked: str = "rigid",
+                   engine_speed: float | None = None, throttle: float | None = None,
+                   engine_slope: bool = True, damping_scale: float = 1.0) -> Machine:
     """The case's machine frozen at ``time`` [s] and vehicle ``speed`` [m/s] of its run: the variator at its
     map's ratio, every clutch locked where its engagement is at least ½ (the lock-up clutch open but in the
-    lock-up case), the road load linearised at ``speed``.
+    lock-up case), the road load linearised at ``speed``, the engine map's slope at ``engine_speed``
+    [rad/s] and ``throttle`` (default: the speed the vehicle's gives, the map's throttle; left out without
+    ``engine_slope``); ``damping_scale`` scales the tyres' and the variator contacts' damping.
 
     ``locked="rigid"``: a locked clutch is a rigid joint (the physics); ``"stick"``: a locked clutch between two
     nodes is the stick spring of the MuJoCo run (:func:`vproto.sim.elements.clutch.stick_stiffness`, 20 times
@@ -223,9 +228,24 @@ def frozen_machine(machine: Machine, case: str, time: float, speed: float, *, lo
             states[c.name] = "open"
         elif prof is not None:
             states[c.name] = "locked" if prof(time if prof.axis == "time" else speed)[0] >= 0.5 else "open"
+    if damping_scale != 1.0:
+        m = scaled_damping(m, damping_scale)
     frozen = with_clutch_states(at_ratio(m, sch(time if sch.axis == "time" else speed)[0]), states)
-    frozen = replace(frozen, vehicle=replace(frozen.vehicle, speed=float(max(speed, 0.0))))
+    em = replace(frozen.engine_map, linearised=bool(engine_slope),
+                 speed=None if engine_speed is None else abs(float(engine_speed)),
+                 throttle=frozen.engine_map.throttle if throttle is None else float(throttle))
+    frozen = replace(frozen, vehicle=replace(frozen.vehicle, speed=float(max(speed, 0.0))), engine_map=em)
     return _stick_springs(frozen) if locked == "stick" else frozen
+
+
+def scaled_damping(machine: Machine, scale: float) -> Machine:
+    """``machine`` with the tyres' (``[cvt_runs] tyre``) and every variator contact's damping times ``scale``."""
+    cr = _runs(machine)
+    return replace(machine,
+                   shafts=tuple(replace(s, damping=s.damping * scale) if s.name == cr.tyre else s
+                                for s in machine.shafts),
+                   variators=tuple(replace(v, input_damping=v.input_damping * scale,
+                                           output_damping=v.output_damping * scale) for v in machine.variators))
 
 
 def _stick_springs(m: Machine) -> Machine:
@@ -246,24 +266,115 @@ def _along(machine: Machine, res: "SimResult", times: np.ndarray) -> np.ndarray:
     return np.interp(times, res.time, res[f"node/{veh.name}/speed"]) * veh.wheel_radius
 
 
-def damping_along_run(machine: Machine, case: str, res: "SimResult", *, points: int = 40) -> dict:
-    """Damping ratios of the lowest :data:`GLOBAL_MODES` flexible modes of the twin frozen at ``points``
-    times of the run (:func:`frozen_machine`): times, ratios, vehicle speeds, frequencies, damping ratios."""
+def _operating_points(machine: Machine, res: "SimResult", points: int, throttle_map: tuple = ()):
+    """``(times, vehicle speeds [m/s], engine speeds [rad/s], throttles)`` at ``points`` times of the run and
+    where the engine's speed first reaches the middle of each of its map's speed segments (each slope of the
+    map is linearised about at least once, however fast the engine runs through it)."""
+    em = machine.engine_map
+    w = np.abs(res[f"node/{em.at}/speed"])
+    mids = 0.5 * (np.asarray(em.speeds[:-1]) + np.asarray(em.speeds[1:]))
+    crossings = [float(res.time[int(np.argmax(w >= x))]) for x in mids if np.any(w >= x)]
+    grid = np.unique(np.concatenate([np.linspace(res.time[0], res.time[-1], points), crossings]))
+    engine = np.interp(grid, res.time, w)
+    thr = _throttle(machine, throttle_map)
+    return grid, _along(machine, res, grid), engine, np.array([thr(float(x)) for x in grid])
+
+
+def _frozen_damping(machine: Machine, case: str, ops, *, engine_slope: bool = True,
+                    damping_scale: float = 1.0) -> tuple[list, np.ndarray, np.ndarray]:
+    """``(ratios, frequencies [Hz], damping ratios)`` of the lowest :data:`GLOBAL_MODES` flexible modes of the
+    twin frozen at each operating point ``ops`` (:func:`_operating_points`)."""
     from vproto.lumped.twin import LumpedTwin
 
-    grid = np.linspace(res.time[0], res.time[-1], points)
-    speeds = _along(machine, res, grid)
     ratios, f_out, z_out = [], [], []
-    for x, vel in zip(grid, speeds):
-        frozen = frozen_machine(machine, case, float(x), float(vel))
+    for x, vel, we, th in zip(*ops):
+        frozen = frozen_machine(machine, case, float(x), float(vel), engine_speed=float(we), throttle=float(th),
+                                engine_slope=engine_slope, damping_scale=damping_scale)
         modes = LumpedTwin.from_machine(frozen).modes()
         ratios.append(frozen.variators[0].ratio)
         f_out.append(list(modes.frequencies_hz[:GLOBAL_MODES]))
         z_out.append(list(modes.damping_ratios[:GLOBAL_MODES]))
-    z = np.array(z_out)
+    return ratios, np.array(f_out), np.array(z_out)
+
+
+def damping_along_run(machine: Machine, case: str, res: "SimResult", *, points: int = 40,
+                      throttle_map: tuple = ()) -> dict:
+    """Damping ratios of the lowest :data:`GLOBAL_MODES` flexible modes of the twin frozen at ``points``
+    times of the run (:func:`frozen_machine`, the engine map's slope at the run's engine speed and
+    throttle): times, ratios, vehicle and engine speeds, frequencies, damping ratios with every source of
+    damping and without the engine's slope, their minima."""
+    ops = _operating_points(machine, res, points, throttle_map)
+    ratios, f, z = _frozen_damping(machine, case, ops)
+    _, _, z0 = _frozen_damping(machine, case, ops, engine_slope=False)
+    grid, speeds, engine, _ = ops
     return {"time_s": grid.tolist(), "ratio": ratios, "vehicle_speed_m_s": speeds.tolist(),
-            "frequencies_hz": f_out, "damping_ratios": z.tolist(), "min_damping_ratio": float(z.min()),
+            "engine_speed_rpm": (engine * 30.0 / np.pi).tolist(),
+            "frequencies_hz": f.tolist(), "damping_ratios": z.tolist(), "min_damping_ratio": float(z.min()),
+            "min_damping_ratio_by_mode": z.min(axis=0).tolist(),
+            "damping_ratios_without_engine_slope": z0.tolist(),
+            "min_damping_ratio_without_engine_slope": float(z0.min()),
             "flagged": int(np.sum(z < MARGIN))}
+
+
+def negative_damping_growth(machine: Machine, case: str, res: "SimResult", *, step: float = 0.02,
+                            throttle_map: tuple = ()) -> dict:
+    """How much the engine's rising torque can make an oscillation grow along the run: the frozen twin at
+    every ``step`` [s] of the run where the engine turns on a rising part of its map (``∂T/∂ω > 0``, the only
+    source of negative damping of this model; the others are positive semi-definite), the largest growth
+    rate ``max(0, Re λ)`` of its global modes there, and ``exp(Σ rate · step)``: the factor an oscillation can
+    grow by over the run (1: nowhere negative)."""
+    from vproto.lumped.twin import LumpedTwin
+
+    em = machine.engine_map
+    t = np.arange(res.time[0], res.time[-1], step)
+    w = np.abs(np.interp(t, res.time, res[f"node/{em.at}/speed"]))
+    thr = _throttle(machine, throttle_map)
+    rising = [i for i in range(t.size) if em.slope(float(w[i]), thr(float(t[i]))) > 0.0]
+    total, span = 0.0, 0.0
+    for i in rising:
+        frozen = frozen_machine(machine, case, float(t[i]), float(_along(machine, res, np.array([t[i]]))[0]),
+                                engine_speed=float(w[i]), throttle=thr(float(t[i])))
+        modes = LumpedTwin.from_machine(frozen).modes()
+        rates = [-z * 2.0 * math.pi * f for f, z in zip(modes.frequencies_hz[:GLOBAL_MODES],
+                                                          modes.damping_ratios[:GLOBAL_MODES])]
+        rate = max(0.0, max(rates, default=0.0))
+        total += rate * step
+        span += step if rate > 0 else 0.0
+    return {"rising_map_s": len(rising) * step, "negative_damping_s": span, "growth_factor": math.exp(total)}
+
+
+#: damping scales of the stability map (tyres' and variator contacts' damping, times the case's own)
+STABILITY_SCALES = tuple(float(x) for x in np.geomspace(0.02, 200.0, 17))
+
+
+def stability_map(machine: Machine, case: str, res: "SimResult", *, points: int = 40,
+                  scales: tuple[float, ...] = STABILITY_SCALES, throttle_map: tuple = ()) -> dict:
+    """The frozen twins along the run (:func:`damping_along_run`'s points, every source of damping) with the
+    tyres' and variator contacts' damping scaled: the minimum damping ratio of each global mode over the run
+    at each scale, and the critical scale below which a mode goes unstable (its minimum damping ratio
+    crosses 0; bisected in log scale to 0.1 %). ``critical_damping_scale`` is 0 where no scale down to 1e-3
+    destabilises, ``inf`` where even 1e3 does not stabilise (a mode the tyres and contacts do not damp)."""
+    ops = _operating_points(machine, res, points, throttle_map)
+
+    def min_by_mode(s: float) -> np.ndarray:
+        return _frozen_damping(machine, case, ops, damping_scale=s)[2].min(axis=0)
+
+    rows = [min_by_mode(s).tolist() for s in scales]
+    lo, hi = 1e-3, 1e3
+    if min(min_by_mode(lo)) > 0:
+        critical = 0.0
+    elif min(min_by_mode(hi)) <= 0:
+        critical = float("inf")
+    else:  # min damping ratio rises with the scale through 0: bisect on log s
+        a, b = math.log(lo), math.log(hi)
+        while b - a > 1e-3:
+            c = 0.5 * (a + b)
+            if min(min_by_mode(math.exp(c))) > 0:
+                b = c
+            else:
+                a = c
+        critical = math.exp(b)
+    return {"scales": list(scales), "min_damping_ratio_by_mode": rows, "critical_damping_scale": critical}
 
 
 def detrend_gain(frequency_hz: np.ndarray, detrend: float = DETREND) -> np.ndarray:
@@ -420,6 +531,13 @@ def engine_torque_of(machine: Machine, res: "SimResult", throttle_map: tuple = (
     return torque * (1.0 + sum(h.amplitude * np.cos(h.order * th) for h in em.harmonics))
 
 
+def _min_after(damping: dict, t0: float) -> float:
+    """The least damping ratio of the frozen points at or after ``t0`` [s] (every source)."""
+    t = np.asarray(damping["time_s"])
+    z = np.asarray(damping["damping_ratios"])[t >= t0]
+    return float(z.min()) if z.size else float("nan")
+
+
 def cvt_study(machine: Machine, *, progress=None, paper_form: bool = True) -> "CvtResult":
     """Every run of ``[cvt_runs]``, their roller growth and damping along the run, and the summary.
 
@@ -438,12 +556,14 @@ def cvt_study(machine: Machine, *, progress=None, paper_form: bool = True) -> "C
     t_wall = _time.perf_counter()
     throttle = tuple((p.time, p.throttle) for p in cr.throttle_map)
     total = len(CASES) + bool(throttle) + bool(paper_form)
-    runs, growth, damping, torque, forced = {}, {}, {}, {}, {}
+    runs, growth, damping, torque, forced, stability = {}, {}, {}, {}, {}, {}
     for k, case in enumerate(CASES, start=1):
         say(k, total, f"{case}: standstill to {run_duration(machine):g} s")
         runs[case] = run_case(machine, case)
         growth[case] = roller_growth(machine, runs[case])
         damping[case] = damping_along_run(machine, case, runs[case])
+        stability[case] = stability_map(machine, case, runs[case])
+        stability[case]["negative_damping"] = negative_damping_growth(machine, case, runs[case])
         forced[case] = forced_response_study(machine, case, runs[case], growth[case])
         torque[case] = engine_torque_of(machine, runs[case])
     if throttle:
@@ -468,6 +588,12 @@ def cvt_study(machine: Machine, *, progress=None, paper_form: bool = True) -> "C
         "vehicle_speed_at_clutch_change_km_h": 3.6 * veh.wheel_radius * at(nominal, start, speed),
         "final_vehicle_speed_km_h": 3.6 * veh.wheel_radius * float(nominal[speed][-1]),
         "min_damping_ratio": {c: damping[c]["min_damping_ratio"] for c in CASES},
+        "min_damping_ratio_without_engine_slope": {c: damping[c]["min_damping_ratio_without_engine_slope"]
+                                                   for c in CASES},
+        "critical_damping_scale": {c: stability[c]["critical_damping_scale"] for c in CASES},
+        "min_damping_ratio_after_clutch_change": {c: _min_after(damping[c], end) for c in CASES},
+        # the factor the negative damping (the engine's rising torque) can grow an oscillation by over the run
+        "negative_damping_growth": {c: stability[c]["negative_damping"]["growth_factor"] for c in CASES},
         "roller_growth_ratio": {c: growth[c]["ratio"] for c in CASES},
         # the frozen twin's growth ratio; None where a clutch slips in a window (the run is not linear there)
         "predicted_roller_growth_ratio": {c: forced[c]["predicted_growth"]["ratio"]
@@ -482,6 +608,7 @@ def cvt_study(machine: Machine, *, progress=None, paper_form: bool = True) -> "C
         summary["paper_form"] = {"roller_growth_ratio": growth["paper_form"]["ratio"],
                                  "final_vehicle_speed_km_h": 3.6 * veh.wheel_radius * float(runs["paper_form"][speed][-1])}
     return CvtResult(machine_name=machine.name, summary=summary, runs=runs, growth=growth, damping=damping,
+                     stability=stability,
                      engine_torque=torque, forced=forced,
                      meta={"machine": machine.name, "source": machine.source, "vehicle": veh.name,
                            "wheel_radius": veh.wheel_radius,

@@ -17,6 +17,7 @@ capacity      float64  torque capacity, fully engaged [N m]
 k, c          float64  stick stiffness [N m/rad], stick damping [N m s/rad]
 ratio         float64  static / kinetic friction
 ws            float64  slip speed of the kinetic law tanh(ω / ω_s) [rad/s]
+cs            float64  speed slope of the kinetic torque, fully engaged [N m s/rad]
 at, n         int64    the profile's abscissae ``data[at:at+n]``, engagements ``data[at+n:at+2n]``
 ============  =======  ==========================================================
 """
@@ -35,7 +36,8 @@ from vproto.sim.elements.state import add_torque, node_speed, table
 NAME = "clutch"
 DTYPE = np.dtype([("a", np.int64), ("b", np.int64), ("z", np.int64), ("axis", np.int64), ("veh", np.int64),
                   ("rw", np.float64), ("capacity", np.float64), ("k", np.float64), ("c", np.float64),
-                  ("ratio", np.float64), ("ws", np.float64), ("at", np.int64), ("n", np.int64)])
+                  ("ratio", np.float64), ("ws", np.float64), ("cs", np.float64), ("at", np.int64),
+                  ("n", np.int64)])
 
 
 @dataclass(frozen=True)
@@ -84,7 +86,7 @@ def records(d):
                          int(d.model.actuator(f"{c.name}/stick").actadr[0]), axis,
                          d.node(veh.name) if axis == 1 else -1, veh.wheel_radius if axis == 1 else 0.0,
                          c.capacity, stick_stiffness(d.machine, c), stick_damping(d.machine, c), c.friction_ratio,
-                         c.slip_speed, at, len(xs)))
+                         c.slip_speed, c.slip_damping, at, len(xs)))
     return table(DTYPE, rows), np.array(data, float)
 
 
@@ -97,7 +99,7 @@ def apply(recs, data, s):
             e = schedule(x, data[r.at:r.at + r.n], data[r.at + r.n:r.at + 2 * r.n], r.n)
         wa = node_speed(s, r.a)
         wb = node_speed(s, r.b) if r.b >= 0 else 0.0
-        t, rate = clutch_torque(s.act[r.z], wa - wb, r.capacity * e, r.k, r.c, r.ratio, r.ws)
+        t, rate = clutch_torque(s.act[r.z], wa - wb, r.capacity * e, r.k, r.c, r.ratio, r.ws, r.cs * e)
         s.dact[r.z] = rate
         add_torque(s, r.a, -t)
         if r.b >= 0:
