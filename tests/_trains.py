@@ -15,6 +15,7 @@ import math
 
 import numpy as np
 
+from vproto.lumped.excitation import excited_orders
 from vproto import Bearing, Damper, Excitation, Gear, Inertia, Machine, Mesh, Shaft
 
 
@@ -81,7 +82,7 @@ def compare(machine: Machine, rpm: float, *, cycles: int | None = None, **config
 
     n = cycles if cycles is not None else settling_cycles(machine, rpm) + 20
     run = simulate(machine, SimConfig(rpm=rpm, cycles=n, **config))
-    td = order_analysis(run, machine)
+    td = order_analysis(run, machine, orders=excited_orders(machine))
     fd = vproto.sweep(machine, [rpm], orders=td.orders)
     return np.abs(td.response), np.abs(fd.response[0])
 

@@ -135,3 +135,58 @@ def test_a_failing_callback_is_reported_not_a_crash(i4):
         simulate(i4, SimConfig(rpm=3000.0, cycles=1), callbacks=[unknown_node])
     with pytest.raises(SimulationError, match="sensor lost"):
         simulate(i4, SimConfig(rpm=3000.0, cycles=1), callbacks=[raises])
+
+
+def test_the_run_analyses_the_orders_a_callback_adds(tmp_path, capsys):
+    """A train excited at order 2 only, with a callback at order 3: the time domain analyses every order of
+    the cycle up to [analysis] max_order (issue 25), so order 3 shows, equal to the same torque declared as an
+    [[excitation]] of order 3 (the same equations: rounding, within the 1e-11 rad of the test above)."""
+    text = '''name = "three"
+[analysis]
+max_order = 6
+[[inertia]]
+name = "a"
+inertia = "0.5 kg*m^2"
+[[inertia]]
+name = "b"
+inertia = "0.2 kg*m^2"
+[[inertia]]
+name = "c"
+inertia = "1.5 kg*m^2"
+[[shaft]]
+name = "ab"
+between = ["a", "b"]
+stiffness = "4e4 N*m/rad"
+damping = "2 N*m*s/rad"
+[[shaft]]
+name = "bc"
+between = ["b", "c"]
+stiffness = "6e4 N*m/rad"
+damping = "2 N*m*s/rad"
+[[excitation]]
+at = "a"
+order = 2
+amplitude = "20 N*m"
+'''
+    (tmp_path / "m.toml").write_text(text)
+    (tmp_path / "m3.toml").write_text(text + '[[excitation]]\nat = "b"\norder = 3\namplitude = "8 N*m"\n')
+    (tmp_path / "cb.py").write_text("import math\nW = 1200.0 * math.pi / 30.0\n\n\ndef third(t, angle, speed):\n"
+                                    "    return {'b': 8.0 * math.cos(3.0 * W * t)}\n")
+    args = ["--rpm", "1200", "--cycles", "12", "--json", "--quiet"]
+    assert main(["simulate", str(tmp_path / "m3.toml"), *args]) == 0
+    ref = json.loads(capsys.readouterr().out)
+    assert main(["simulate", str(tmp_path / "m.toml"), *args, "--callback", f"{tmp_path / 'cb.py'}:third"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    # every order of the cycle (0.5 for the default 4-stroke analysis) up to max_order 6
+    assert sorted(float(k) for k in got["amplitude_deg"]["b"]) == [0.5 * k for k in range(1, 13)]
+    three = next(k for k in got["amplitude_deg"]["b"] if float(k) == 3.0)
+    assert got["amplitude_deg"]["b"][three] > 100 * got["amplitude_deg"]["b"][next(
+        k for k in got["amplitude_deg"]["b"] if float(k) == 4.0)]  # the callback's order stands out
+    for node in ("a", "b", "c"):
+        assert_allclose(got["amplitude_deg"][node][three], ref["amplitude_deg"][node][three],
+                        rtol=0, atol=math.degrees(1e-11))
+    # --orders picks them, any positive order (no excited-order check in the time domain)
+    assert main(["simulate", str(tmp_path / "m.toml"), *args, "--orders", "2", "3",
+                 "--callback", f"{tmp_path / 'cb.py'}:third"]) == 0
+    picked = json.loads(capsys.readouterr().out)
+    assert len(picked["amplitude_deg"]["b"]) == 2

@@ -27,6 +27,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from _trains import geared_train, resonance_rpm
+from vproto.lumped.excitation import excited_orders
 from vproto.errors import ModelError
 from vproto.lumped.order_analysis import order_analysis
 from vproto.model.machine import Governor
@@ -46,8 +47,8 @@ def test_the_i4_in_ten_cycles_equals_the_long_run(i4):
     shot = periodic_start(i4, cfg)
     assert shot.converged and shot.cycles_simulated <= 20, shot.describe()
     short = simulate(i4, cfg, initial=shot.state)
-    o10 = order_analysis(short, i4, discard=0)
-    long = order_analysis(simulate(i4, SimConfig(rpm=3000.0, cycles=150)), i4)
+    o10 = order_analysis(short, i4, orders=excited_orders(i4), discard=0)
+    long = order_analysis(simulate(i4, SimConfig(rpm=3000.0, cycles=150)), i4, orders=excited_orders(i4))
     assert o10.cycles == 10 and long.discarded_cycles == 143
     for a, b in ((o10.response, long.response), (o10.shaft_torque, long.shaft_torque)):
         A, B = np.abs(a), np.abs(b)
@@ -109,7 +110,7 @@ def test_generated_linear_trains_in_ten_cycles_equal_the_forced_response(seed, g
     shot = periodic_start(m, cfg)
     assert shot.converged and shot.iterations <= 6, shot.describe()
     run = simulate(m, cfg, initial=shot.state)
-    o = order_analysis(run, m, discard=0)
+    o = order_analysis(run, m, orders=excited_orders(m), discard=0)
     X = _governed_solution(m, rpm, o.orders)
     tol = 3 * _rk4_tolerance(m, rpm, run.meta["timestep"], o.orders) + 1e-6
     scale = np.abs(X).max(axis=1)

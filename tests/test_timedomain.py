@@ -33,6 +33,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from vproto.lumped.excitation import excited_orders
 from vproto.model import slider_crank
 from vproto.assets import example_model
 from vproto.errors import ModelError, SimulationError
@@ -420,7 +421,7 @@ def test_steady_state_orders_match_the_sweep(rpm):
     k, c = tuned_governor(base, 1.0, 0.5, at="d")
     m = _linear_train(Governor(at="d", stiffness=k, damping=c))
     r = simulate(m, SimConfig(rpm=rpm, cycles=20, start="rigid"))
-    o = order_analysis(r, m, discard=10)
+    o = order_analysis(r, m, orders=excited_orders(m), discard=10)
     assert o.orders == (2.0, 4.0, 6.0) and o.cycles == 10
     X_sweep = sweep(m, [rpm]).response[0]
     X_gov = _linear_solution(m, rpm, r.meta["governor"])
@@ -451,7 +452,7 @@ def test_without_a_governor_the_hold_leaves_every_order_phasor_as_the_sweep_has_
     m = _linear_train(None)
     r = simulate(m, SimConfig(rpm=rpm, cycles=20, start="rigid"))
     assert r.meta["governor"] is None and r.meta["mean_speed_hold"]["at"] == "d"
-    o = order_analysis(r, m, discard=12)
+    o = order_analysis(r, m, orders=excited_orders(m), discard=12)
     X_sweep = sweep(m, [rpm]).response[0]
     tol = 3 * _integrator_tolerance(m, rpm, r.meta["timestep"]) + 1e-5
     scale = np.abs(X_sweep).max(axis=1)

@@ -34,6 +34,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 import vproto
+from vproto.lumped.excitation import excited_orders
 from vproto import Excitation, Gear, Inertia, Machine, Shaft
 from vproto.errors import ModelError
 from vproto.lumped.governor import HOLD_RADIUS, hold_gains, hold_loop_radius, hold_settling_cycles
@@ -144,7 +145,7 @@ def test_hold_torque_is_constant_over_each_cycle_and_holds_the_mean_speed():
         seg = tq[k * S + 1:(k + 1) * S + 1]
         assert np.ptp(seg) == 0.0
     assert tq[0] == pytest.approx(-float(np.sum(mean_torques(i4, 3000.0))), rel=1e-12)
-    o = order_analysis(r, i4, discard=12)
+    o = order_analysis(r, i4, orders=excited_orders(i4), discard=12)
     assert o.rpm == pytest.approx(3000.0, rel=1e-4)
     assert o.warnings == ()
 
@@ -329,7 +330,7 @@ def test_a_mean_speed_off_the_request_is_reported():
     m = replace(_motor_gear_compressor(), governor=Governor(at="motor", stiffness=0.0, damping=2e4),
                 elements=(Load(at="turb", constant=3e4),))
     r = simulate(m, SimConfig(rpm=1000.0, cycles=30))
-    o = order_analysis(r, m, discard=20)
+    o = order_analysis(r, m, orders=excited_orders(m), discard=20)
     expected = -3.73 * 3e4 / 2e4  # the governor's damping takes the load: Δω = T_load·u / c
     assert o.rpm == pytest.approx(1000.0 + expected * 30 / math.pi, rel=2e-3)
     assert len(o.warnings) == 1 and "differs from the requested" in o.warnings[0]

@@ -542,7 +542,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     orders = None
     warnings_ = []
     if shot is not None:  # started on the periodic orbit: every simulated cycle is steady
-        orders = order_analysis(result, machine, discard=0)
+        orders = order_analysis(result, machine, discard=0, orders=_orders(args.orders))
         out.update(orders.to_dict())
         out["steady"] = {"method": "shooting", "iterations": shot.iterations, "cycles_simulated": shot.cycles_simulated,
                          "residual": shot.residuals[-1], "tolerance": shot.tolerance}
@@ -552,7 +552,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         total = (result.time.size - 1) // int(result.meta["samples_per_cycle"])
         need = settling_cycles(machine, args.rpm)
         discard = min(need, max(total - 1, 0))
-        orders = order_analysis(result, machine, discard=discard)
+        orders = order_analysis(result, machine, discard=discard, orders=_orders(args.orders))
         out.update(orders.to_dict())
         warnings_ = list(orders.warnings)
         if discard < need:
@@ -634,7 +634,7 @@ def _simulate_air_engine(args: argparse.Namespace) -> int:
 
     for option, value in (("--rpm-end", args.rpm_end), ("--ramp-time", args.ramp_time), ("--misfire", args.misfire),
                           ("--dt", args.dt), ("--integrator", args.integrator), ("--callback", args.callback),
-                          ("--rerun", args.rerun), ("--formulation", args.formulation)):
+                          ("--rerun", args.rerun), ("--formulation", args.formulation), ("--orders", args.orders)):
         if value is not None:
             raise OptionError(option, "no such option for an air-engine model (its run is held at --rpm; "
                               "[simulation] of the model file sets the step)", value)
@@ -775,6 +775,8 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--rpm-end", type=float, help="ramp the driver to this speed [rev/min] ...")
     t.add_argument("--ramp-time", type=float, help="... over this time [s]")
     t.add_argument("--misfire", nargs="+", help="cylinders that misfire (their motored pressure trace)")
+    t.add_argument("--orders", nargs="+", help="orders to analyse (default: every order of the cycle up to "
+                   "[analysis] max_order and every excited order)")
     t.add_argument("--steady", action="store_true",
                    help="start on the periodic steady state, found by shooting (Newton on the one-cycle map, a "
                         "simulated cycle per iteration; needs a [governor]), and analyse every simulated cycle: "

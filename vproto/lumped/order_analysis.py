@@ -21,7 +21,7 @@ from vproto.results.orders import SPEED_TOLERANCE, OrderResult  # the result cla
 from vproto.results.sim import SimResult
 from vproto.units import RPM_PER_RAD_S
 
-__all__ = ["OrderResult", "order_analysis", "settling_cycles", "SPEED_TOLERANCE"]
+__all__ = ["OrderResult", "order_analysis", "analysis_orders", "settling_cycles", "SPEED_TOLERANCE"]
 
 def settling_cycles(machine: Machine, rpm: float, *, decay: float = 0.01) -> int:
     """Whole cycles for the slowest transient of a constant-speed run to decay to ``decay``.
@@ -51,14 +51,29 @@ def settling_cycles(machine: Machine, rpm: float, *, decay: float = 0.01) -> int
     return max(1, n_modes, n_gov)
 
 
+def analysis_orders(machine: Machine) -> tuple[float, ...]:
+    """The orders a time-domain run is analysed at by default: every multiple of the cycle's first order
+    (0.5 for a 720° cycle) up to ``[analysis] max_order``, and every excited order
+    (:func:`vproto.lumped.excitation.excited_orders`)."""
+    from vproto.lumped.excitation import excited_orders
+
+    step = 2.0 * math.pi / machine.cycle_angle
+    out = {round(k * step, 12) for k in range(1, int(machine.analysis.max_order / step + 1e-9) + 1)}
+    return tuple(sorted(out | {float(x) for x in excited_orders(machine)}))
+
+
 def order_analysis(result: SimResult, machine: Machine, *, orders: Sequence[float] | None = None,
                    discard: int | None = None, cycles: int | None = None) -> OrderResult:
     """Order phasors of a constant-speed run over whole cycles after ``discard`` cycles.
 
     ``discard`` defaults to :func:`settling_cycles`; ``cycles`` to all whole
-    cycles that remain.
+    cycles that remain.  ``orders`` (any positive orders up to ``MAX_ORDER``) default to
+    :func:`analysis_orders`: every order of the cycle up to ``[analysis] max_order`` and every
+    excited order, so that what a callback or a controller adds at another order shows too.  An
+    order that does not complete a whole number of periods in the analysed window leaks into the
+    others: it is warned about.
     """
-    from vproto.lumped.excitation import check_orders, excited_orders
+    from vproto.lumped.excitation import check_orders
 
     meta = result.meta
     if meta.get("rpm_end") is not None or not meta.get("samples_per_cycle"):
@@ -73,7 +88,7 @@ def order_analysis(result: SimResult, machine: Machine, *, orders: Sequence[floa
         raise ModelError(file=None, element="order analysis", field="cycles",
                          allowed=f"at least one whole cycle after {d} settling cycles "
                                  f"(the run has {total}); simulate more cycles", given=n)
-    orders = check_orders(orders, machine) if orders is not None else excited_orders(machine)
+    orders = check_orders(orders, field="--orders") if orders is not None else analysis_orders(machine)
     i0 = result.time.size - 1 - n * S  # use the last n cycles
     sl = slice(i0, i0 + n * S)
     theta_ref = result["driver/driver/angle"][sl]
@@ -92,6 +107,14 @@ def order_analysis(result: SimResult, machine: Machine, *, orders: Sequence[floa
     crank = result[f"node/{nodes[0]}/angle"][sl]
     rpm_mean = float((crank[-1] - crank[0]) / span * RPM_PER_RAD_S)  # whole cycles: the periodic part cancels
     notes = []
+    revs = n * machine.cycle_angle / (2.0 * math.pi)  # revolutions of the reference in the window
+    partial = [x for x in o if abs(x * revs - round(x * revs)) > 1e-6]
+    if partial:
+        shown = ", ".join(f"{x:g}" for x in partial[:5]) + (" ..." if len(partial) > 5 else "")
+        notes.append(f"order{'s' if len(partial) > 1 else ''} {shown} do{'' if len(partial) > 1 else 'es'} not "
+                     f"complete a whole number of periods in the analysed {n} cycle(s) ({revs:g} revolutions): "
+                     "the fit separates it from the cycle's orders only approximately (leakage); analyse a number of "
+                     "cycles in which order x revolutions is whole")
     if abs(rpm_mean / rpm - 1.0) > SPEED_TOLERANCE:
         notes.append(f"the crank's measured mean speed {rpm_mean:.6g} rev/min differs from the requested {rpm:.6g} "
                      f"by {100 * (rpm_mean / rpm - 1):+.3g} % (more than {100 * SPEED_TOLERANCE:g} %): the mean-speed "
