@@ -205,3 +205,18 @@ def test_air_engine_study_errors_name_what_is_allowed(vary, objective, fragment)
 def test_a_drive_train_refuses_the_air_engine_objectives():
     with pytest.raises(OptionError, match="an objective of a drive-train model"):
         plan_study("i4_crank", ["shaft.K1.stiffness=1e6,2e6"], objectives=["efficiency"])
+
+
+def test_a_latin_hypercube_is_graded_and_ranked_without_main_effects(tmp_path):
+    """Each case of a Latin hypercube has levels of its own: the grades and the ranking, no main effects
+    (they need a design of levels) and no grey_relational.png."""
+    plan = plan_study("i4_crank_damper", ["tuned_damper.damper_ring.tuning_ratio=0.8:1.0:5",
+                                          "tuned_damper.damper_ring.dynamic_magnifier=2:5:4"], design="lhs", cases=6,
+                      objectives=["max_twist_deg.6", "first_mode_hz"], analysis=GreyRelational())
+    r = run_plan(plan, tmp_path, progress=False)
+    a = r.analysis
+    D = np.array([[c["results"]["max_twist_deg.6"], c["results"]["first_mode_hz"]] for c in r.cases])
+    assert_allclose(a["grades"], _deng(D, False, np.ones(2)), rtol=1e-13)
+    assert a["main_effects"] == {} and a["best_levels"] == {}
+    assert r.best["id"] == r.cases[int(np.argmax(a["grades"]))]["id"]
+    assert not (tmp_path / "grey_relational.png").exists() and (tmp_path / "main_effects.png").exists()

@@ -476,9 +476,10 @@ def _cmd_study(args: argparse.Namespace) -> int:
         a = result.analysis
         print(f"best (largest grey relational grade of {', '.join(a['objectives'])}): case {best['id']}: "
               + ", ".join(f"{k} = {v:.6g}" if isinstance(v, float) else f"{k} = {v}" for k, v in best["values"].items())
-              + f" -> grade {a['grades'][a['best']]:.4f}; best levels by main effects: "
-              + ", ".join(f"{k} = {v:.6g}" if isinstance(v, float) else f"{k} = {v}"
-                          for k, v in a["best_levels"].items()))
+              + f" -> grade {a['grades'][a['best']]:.4f}"
+              + ("; best levels by main effects: " + ", ".join(
+                  f"{k} = {v:.6g}" if isinstance(v, float) else f"{k} = {v}" for k, v in a["best_levels"].items())
+                 if a["best_levels"] else ""))
     elif best is not None:
         first = result.objective_names[0]
         print(f"best ({sense} {first}): case {best['id']}: "

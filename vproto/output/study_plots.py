@@ -261,7 +261,7 @@ def write_study_plots(result: "ParamStudyResult", folder: str | Path) -> list[Pa
     if not result.ok_cases:
         return out
     out.append(save_figure(main_effects_figure(result), folder / "main_effects.png"))
-    if result.analysis.get("name") == "grey_relational":
+    if result.analysis.get("name") == "grey_relational" and result.analysis.get("main_effects"):
         out.append(save_figure(grey_relational_figure(result), folder / "grey_relational.png"))
     if len(result.factors) == 2 and all(_numeric(f) for f in result.factors):
         out.append(save_figure(response_surface_figure(result), folder / "response_surface.png"))

@@ -78,8 +78,10 @@ class GreyRelational:
                 "projection": self.projection, "zeta": self.zeta}
 
     def run(self, factors: Sequence[str], cases: Sequence[dict], objectives: Sequence[str],
-            maximize: bool) -> dict:
-        """The analysis of the ok cases (``cases`` as in :class:`~vproto.results.param_study.ParamStudyResult`)."""
+            maximize: bool, *, effects: bool = True) -> dict:
+        """The analysis of the ok cases (``cases`` as in :class:`~vproto.results.param_study.ParamStudyResult`);
+        ``effects``: the main effects of the grade too (a design of levels: full or Taguchi; a Latin
+        hypercube's cases each have levels of their own, so it gets the grades and the ranking only)."""
         from vproto.studies.doe import grey_relational, main_effects
 
         objectives = list(self.objectives or objectives)
@@ -94,16 +96,17 @@ class GreyRelational:
             [float(b) if r is None else float(r) for r, b in zip(self.reference, best)]
         gra = grey_relational(D, larger_is_better=[maximize] * len(objectives), weights=self.weights,
                               zeta=self.zeta, reference=reference, projection=self.projection)
-        rows = [{f: cases[i]["values"][f] for f in factors} for i in ok]
-        eff = main_effects(rows, gra.grades)
         grades: list[Any] = [None] * len(cases)
         for i, g in zip(ok, gra.grades):
             grades[i] = float(g)
-        out.update({
-            "reference_used": reference, "grades": grades, "ranking": [ok[int(k)] for k in gra.ranking],
-            "best": ok[int(gra.ranking[0])],
-            "main_effects": {f: [[level, mean] for level, mean in m.items()] for f, m in eff.means.items()},
-            "delta": dict(eff.delta), "rank": dict(eff.rank), "best_levels": dict(eff.best)})
+        out.update({"reference_used": reference, "grades": grades, "ranking": [ok[int(k)] for k in gra.ranking],
+                    "best": ok[int(gra.ranking[0])]})
+        if effects:
+            rows = [{f: cases[i]["values"][f] for f in factors} for i in ok]
+            eff = main_effects(rows, gra.grades)
+            out.update({
+                "main_effects": {f: [[level, mean] for level, mean in m.items()] for f, m in eff.means.items()},
+                "delta": dict(eff.delta), "rank": dict(eff.rank), "best_levels": dict(eff.best)})
         return out
 
 

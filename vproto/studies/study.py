@@ -919,7 +919,8 @@ def run_plan(plan: StudyPlan, out: str | Path, *, executor: str = "serial", work
         cases=rows, maximize=plan.maximize, reference=dict(plan.reference),
         held={f.field: plan.si_values({f.field: f.levels[0]}, (f,))[f.field] for f in plan.fixed},
         analysis={} if plan.analysis is None else
-        plan.analysis.run([f.field for f in plan.factors], rows, list(plan.objectives), plan.maximize),
+        plan.analysis.run([f.field for f in plan.factors], rows, list(plan.objectives), plan.maximize,
+                          effects=plan.design in ("full", "taguchi")),
         meta={"model": plan.machine_name, "executor": executor, "rpm": None if plan.rpm is None else list(plan.rpm)},
     )
     result.to_json(folder / "results.json")
