@@ -118,7 +118,8 @@ def test_sweep_dataset_has_named_dimensions_units_and_the_values_of_the_result(x
     assert ds["shaft_torque_nm"].dims == ("rpm", "order", "shaft")
     units = {k: ds[k].attrs["units"] for k in [*ds.data_vars, "rpm", "order"]}
     assert units == {"amplitude_deg": "deg", "phase_deg": "deg", "total_deg": "deg", "shaft_torque_nm": "N*m",
-                     "shaft_torque_phase_deg": "deg", "shaft_torque_total_nm": "N*m", "twist_deg": "deg",
+                     "shaft_torque_phase_deg": "deg", "shaft_torque_total_nm": "N*m", "shaft_stress_pa": "Pa",
+                     "shaft_stress_total_pa": "Pa", "twist_deg": "deg",
                      "twist_total_deg": "deg", "flywheel_speed_rpm": "rev/min", "flywheel_speed_total_rpm": "rev/min",
                      "rpm": "rev/min", "order": "1"}
     assert all(ds[k].attrs["description"] for k in ds.data_vars)
@@ -160,7 +161,8 @@ def test_sweep_dataframe_has_one_row_per_rpm_order_and_node(pd, sweep):
                     rtol=1e-15, atol=0)
     assert df.attrs["units"]["amplitude_deg"] == "deg"
     shafts = sweep.to_dataframe("shaft")
-    assert list(shafts.columns) == ["rpm", "order", "shaft", "shaft_torque_nm", "shaft_torque_phase_deg"]
+    assert list(shafts.columns) == ["rpm", "order", "shaft", "shaft_torque_nm", "shaft_torque_phase_deg",
+                                    "shaft_stress_pa"]
     assert len(shafts) == len(sweep.rpm) * len(sweep.orders) * len(sweep.shaft_names)
     with pytest.raises(vproto.errors.UsageError, match="'node' or 'shaft'"):
         sweep.to_dataframe("cylinder")

@@ -134,6 +134,11 @@ class Shaft:
                                            doc="or: target element length (ceil(L/h) elements per section)")
     mass_model: str = spec("str", "consistent", choices=MASS_MODELS,
                            doc="lumped twin: consistent element mass matrix or half to each end")
+    section_modulus: Optional[float] = spec("volume", None, positive=True,
+                                            doc="polar section modulus W_p of the stress SCF T / W_p (default: "
+                                                "pi (D^4 - d^4) / (16 D) of the geometry, its smallest section)")
+    stress_concentration: float = spec("ratio", 1.0, lo=1.0, hi=10.0, what="stress concentration factor",
+                                       doc="SCF of the shaft's vibratory shear stress (keyways, shoulders)")
 
     def __post_init__(self) -> None:
         el = f"[[shaft]] '{self.name}'"
@@ -145,6 +150,19 @@ class Shaft:
     @property
     def has_geometry(self) -> bool:
         return self.length is not None or self.diameter is not None or self.sections is not None
+
+    @property
+    def stress_factor(self) -> Optional[float]:
+        """``SCF / W_p`` [1/m³]: the vibratory shear stress per N m of torque, ``τ = SCF · T / W_p``, with
+        ``section_modulus`` or, from the geometry, the smallest section's ``π (D⁴ − d⁴) / (16 D)`` (the
+        highest stress along the shaft); None without either."""
+        if self.section_modulus is not None:
+            w = self.section_modulus
+        elif self.segments:
+            w = min(seg.section_modulus for seg in self.segments)
+        else:
+            return None
+        return self.stress_concentration / w
 
     @property
     def carries_mass(self) -> bool:

@@ -79,6 +79,12 @@ def polar_moment(diameter: float, inner_diameter: float = 0.0) -> float:
     return math.pi * (diameter ** 4 - inner_diameter ** 4) / 32.0
 
 
+def section_modulus(diameter: float, inner_diameter: float = 0.0) -> float:
+    """Polar section modulus ``W_p = π (D⁴ − d⁴) / (16 D)`` [m³]: the shear stress at the surface is
+    ``τ = T / W_p``."""
+    return math.pi * (diameter ** 4 - inner_diameter ** 4) / (16.0 * diameter)
+
+
 @dataclass(frozen=True, kw_only=True)
 class ShaftSection:
     """One step of a stepped shaft (``sections = [{length = ..., diameter = ...}, ...]``, in order a → b)."""
@@ -98,6 +104,10 @@ class ShaftSection:
     @property
     def polar_moment(self) -> float:
         return polar_moment(self.diameter, self.inner_diameter)
+
+    @property
+    def section_modulus(self) -> float:
+        return section_modulus(self.diameter, self.inner_diameter)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -149,11 +159,12 @@ def _counts(lengths: Sequence[float], n: int | None, h: float | None) -> list[in
     return c
 
 
-def discretise(shaft: "Shaft") -> list[tuple[float, float]]:
-    """The elements of a shaft with ``elements`` or ``element_length``: (length, polar moment) of each, a → b."""
+def discretise(shaft: "Shaft") -> list[tuple[float, float, float]]:
+    """The elements of a shaft with ``elements`` or ``element_length``: (length, polar moment, section
+    modulus) of each, a → b."""
     secs = shaft.segments
     counts = _counts([s.length for s in secs], shaft.elements, shaft.element_length)
-    return [(s.length / c, s.polar_moment) for s, c in zip(secs, counts) for _ in range(c)]
+    return [(s.length / c, s.polar_moment, s.section_modulus) for s, c in zip(secs, counts) for _ in range(c)]
 
 
 def expand(inertias: Sequence["Inertia"], shafts: Sequence["Shaft"], *, inertia_type: type, shaft_type: type,
@@ -191,12 +202,13 @@ def expand(inertias: Sequence["Inertia"], shafts: Sequence["Shaft"], *, inertia_
                                          f"'{s.name}.1' … '{s.name}.{n - 1}'", given=name)
             used.add(name)
         nodes = (s.between[0], *inner, s.between[1])
-        m = [rho * Ip * Le for Le, Ip in parts]
-        k = [G * Ip / Le for Le, Ip in parts]
+        m = [rho * Ip * Le for Le, Ip, _ in parts]
+        k = [G * Ip / Le for Le, Ip, _ in parts]
         names = (s.name,) if n == 1 else tuple(f"{s.name}.e{i}" for i in range(1, n + 1))
         for i in range(n):  # damping in proportion to stiffness: the series of the elements is the shaft's
             out_shafts.append(Shaft(name=names[i], between=(nodes[i], nodes[i + 1]), stiffness=k[i],
-                                    damping=s.damping * k[i] / s.stiffness, allowable_torque=s.allowable_torque))
+                                    damping=s.damping * k[i] / s.stiffness, allowable_torque=s.allowable_torque,
+                                    section_modulus=parts[i][2], stress_concentration=s.stress_concentration))
         for end, add in ((s.between[0], m[0] / 2.0), (s.between[1], m[-1] / 2.0)):
             j = position[end]
             out_inertias[j] = replace(out_inertias[j], inertia=out_inertias[j].inertia + add)

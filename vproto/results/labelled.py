@@ -157,6 +157,12 @@ def sweep_dataset(r) -> "xr.Dataset":
         "shaft_torque_total_nm": (("rpm", "shaft"), tq_total,
                                   _attrs("N*m", "synthesised vibratory shaft torque",
                                          "half peak-to-peak of all orders summed")),
+        "shaft_stress_pa": (("rpm", "order", "shaft"), tq * _factors(r)[None, None, :],
+                            _attrs("Pa", "vibratory shear stress amplitude",
+                                   "SCF T / W_p per order; NaN for a shaft without a section")),
+        "shaft_stress_total_pa": (("rpm", "shaft"), tq_total * _factors(r)[None, :],
+                                  _attrs("Pa", "synthesised vibratory shear stress", "SCF / W_p times the "
+                                         "synthesised torque; NaN for a shaft without a section")),
         "twist_deg": (("rpm", "order"), np.abs(r.twist) * RAD2DEG,
                       _attrs("deg", f"crank twist {a} - {b}", f"amplitude of theta_{a} - theta_{b} per order")),
         "twist_total_deg": (("rpm",), np.asarray(r.twist_total_deg, float),
@@ -185,10 +191,18 @@ def sweep_dataset(r) -> "xr.Dataset":
     return ds
 
 
+def _factors(r) -> np.ndarray:
+    """``SCF / W_p`` per shaft of a sweep (NaN without a section)."""
+    f = list(r.shaft_stress_factors) or [None] * len(r.shaft_names)
+    return np.array([np.nan if x is None else float(x) for x in f], dtype=float)
+
+
 def sweep_dataframe(r, element: str = "node") -> "pd.DataFrame":
     """Long form, one row per (rpm, order, node): columns ``rpm, order, node, amplitude_deg, phase_deg``;
-    ``element="shaft"``: one row per (rpm, order, shaft) with ``shaft_torque_nm, shaft_torque_phase_deg``."""
-    names = {"node": ["amplitude_deg", "phase_deg"], "shaft": ["shaft_torque_nm", "shaft_torque_phase_deg"]}
+    ``element="shaft"``: one row per (rpm, order, shaft) with ``shaft_torque_nm, shaft_torque_phase_deg,
+    shaft_stress_pa`` (NaN for a shaft without a section)."""
+    names = {"node": ["amplitude_deg", "phase_deg"],
+             "shaft": ["shaft_torque_nm", "shaft_torque_phase_deg", "shaft_stress_pa"]}
     if element not in names:
         raise UsageError(f"to_dataframe(element={element!r}): expected 'node' or 'shaft'")
     require("pandas")

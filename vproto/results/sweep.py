@@ -130,6 +130,9 @@ class SweepResult(Result):
     #: (n_rpm, n_modes) [Hz] the flexible undamped frequencies at each speed, when an element's linearisation
     #: depends on the speed (a pendulum absorber); None when they are ``natural_frequencies_hz`` at every speed
     frequencies_by_rpm: np.ndarray | None = None
+    #: per shaft ``SCF / W_p`` [1/m³] (the vibratory shear stress per N m), None for a shaft without a
+    #: section (no geometry, no ``section_modulus``): :meth:`shaft_stress_pa`
+    shaft_stress_factors: tuple = ()
 
     # ----- indexing helpers
     def _node(self, name: str) -> int:
@@ -208,6 +211,30 @@ class SweepResult(Result):
         tot = self._total(np.moveaxis(self.shaft_torque, 1, -1))
         return {s: tot[:, i] for i, s in enumerate(self.shaft_names)}
 
+    @property
+    def stressed_shafts(self) -> tuple[str, ...]:
+        """The shafts with a section (geometry or ``section_modulus``): those :meth:`shaft_stress_pa` gives."""
+        return tuple(s for s, f in zip(self.shaft_names, self.shaft_stress_factors) if f is not None)
+
+    def _stress_factor(self, shaft: str) -> float:
+        i = self.shaft_names.index(shaft) if shaft in self.shaft_names else -1
+        f = self.shaft_stress_factors[i] if 0 <= i < len(self.shaft_stress_factors) else None
+        if f is None:
+            raise UnknownNameError(f"shaft {shaft!r} has no section (give its geometry or a section_modulus); "
+                                   f"the shafts with one are {list(self.stressed_shafts)}")
+        return float(f)
+
+    def shaft_stress_pa(self, shaft: str, order: float | None = None) -> np.ndarray:
+        """Vibratory shear stress amplitude [Pa] in ``shaft``: ``τ = SCF · T / W_p`` (per speed and order, or at
+        ``order``)."""
+        return self.shaft_torque_nm(shaft, order) * self._stress_factor(shaft)
+
+    @cached_property
+    def shaft_stress_total_pa(self) -> dict[str, np.ndarray]:
+        """The synthesised stress [Pa] of each shaft with a section: its synthesised torque times ``SCF / W_p``."""
+        tot = self.shaft_torque_total_nm
+        return {s: tot[s] * self._stress_factor(s) for s in self.stressed_shafts}
+
     def nose_exceedances(self) -> list[dict]:
         """Orders whose nose amplitude exceeds the limit anywhere in the sweep (none without a limit)."""
         if self.nose_limit is None:
@@ -237,6 +264,10 @@ class SweepResult(Result):
             "shaft_torque_nm": {s: {order_key(o): tq[:, k, i].tolist() for k, o in enumerate(self.orders)}
                                 for i, s in enumerate(self.shaft_names)},
             "shaft_torque_total_nm": {s: v.tolist() for s, v in self.shaft_torque_total_nm.items()},
+            "shaft_stress_pa": {s: {order_key(o): (tq[:, k, i] * float(f)).tolist() for k, o in enumerate(self.orders)}
+                                for i, (s, f) in enumerate(zip(self.shaft_names, self.shaft_stress_factors))
+                                if f is not None},
+            "shaft_stress_total_pa": {s: v.tolist() for s, v in self.shaft_stress_total_pa.items()},
             "twist_deg": {order_key(o): self.twist_deg()[:, k].tolist() for k, o in enumerate(self.orders)},
             "twist_total_deg": self.twist_total_deg.tolist(),
             "flywheel_speed_rpm": {order_key(o): self.flywheel_speed_rpm()[:, k].tolist()
@@ -264,10 +295,15 @@ class SweepResult(Result):
                     w.writerow([f"{r:g}", order_key(o), "amplitude", n, f"{amp[i, k, j]:.9g}", "deg"])
                 for j, s in enumerate(self.shaft_names):
                     w.writerow([f"{r:g}", order_key(o), "shaft_torque", s, f"{tq[i, k, j]:.9g}", "N*m"])
+                for j, (s, f) in enumerate(zip(self.shaft_names, self.shaft_stress_factors)):
+                    if f is not None:
+                        w.writerow([f"{r:g}", order_key(o), "shaft_stress", s, f"{tq[i, k, j] * f:.9g}", "Pa"])
             for n, v in self.total_deg.items():
                 w.writerow([f"{r:g}", "total", "amplitude", n, f"{v[i]:.9g}", "deg"])
             for s, v in self.shaft_torque_total_nm.items():
                 w.writerow([f"{r:g}", "total", "shaft_torque", s, f"{v[i]:.9g}", "N*m"])
+            for s, v in self.shaft_stress_total_pa.items():
+                w.writerow([f"{r:g}", "total", "shaft_stress", s, f"{v[i]:.9g}", "Pa"])
         text = buf.getvalue()
         if path is not None:
             from vproto.io import write_text_atomic
