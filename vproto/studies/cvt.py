@@ -344,30 +344,40 @@ def negative_damping_growth(machine: Machine, case: str, res: "SimResult", *, st
 
 
 #: damping scales of the stability map (tyres' and variator contacts' damping, times the case's own)
-STABILITY_SCALES = tuple(float(x) for x in np.geomspace(0.02, 200.0, 17))
+STABILITY_SCALES = tuple(float(x) for x in np.geomspace(0.02, 200.0, 9))
 
 
 def stability_map(machine: Machine, case: str, res: "SimResult", *, points: int = 40,
                   scales: tuple[float, ...] = STABILITY_SCALES, throttle_map: tuple = ()) -> dict:
     """The frozen twins along the run (:func:`damping_along_run`'s points, every source of damping) with the
     tyres' and variator contacts' damping scaled: the minimum damping ratio of each global mode over the run
-    at each scale, and the critical scale below which a mode goes unstable (its minimum damping ratio
-    crosses 0; bisected in log scale to 0.1 %). ``critical_damping_scale`` is 0 where no scale down to 1e-3
-    destabilises, ``inf`` where even 1e3 does not stabilise (a mode the tyres and contacts do not damp)."""
+    at each scale, and the critical scale below which a mode goes unstable: the largest scale of the grid
+    where the least damping ratio is not positive and the next where it is bracket it, bisected in log scale
+    to 1 %. ``critical_damping_scale`` is 0 where no scale down to 1e-3 destabilises, ``inf`` where even 1e3
+    does not stabilise (a mode the tyres and contacts do not damp)."""
     ops = _operating_points(machine, res, points, throttle_map)
 
     def min_by_mode(s: float) -> np.ndarray:
         return _frozen_damping(machine, case, ops, damping_scale=s)[2].min(axis=0)
 
     rows = [min_by_mode(s).tolist() for s in scales]
+    ok = [min(r) > 0 for r in rows]
     lo, hi = 1e-3, 1e3
-    if min(min_by_mode(lo)) > 0:
+    if ok[0] and min(min_by_mode(lo)) > 0:
         critical = 0.0
-    elif min(min_by_mode(hi)) <= 0:
+    elif not ok[-1] and min(min_by_mode(hi)) <= 0:
         critical = float("inf")
-    else:  # min damping ratio rises with the scale through 0: bisect on log s
+    else:  # the least damping ratio crosses 0 between two scales: bisect on log s
+        if ok[0]:
+            b_s = scales[0]
+        elif not ok[-1]:
+            lo, b_s = scales[-1], hi
+        else:
+            k = max(i for i, good in enumerate(ok) if not good)
+            lo, b_s = scales[k], scales[min(k + 1, len(scales) - 1)]
+        hi = b_s
         a, b = math.log(lo), math.log(hi)
-        while b - a > 1e-3:
+        while b - a > 1e-2:
             c = 0.5 * (a + b)
             if min(min_by_mode(math.exp(c))) > 0:
                 b = c
