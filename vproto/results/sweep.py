@@ -15,6 +15,8 @@ from vproto.errors import UnknownNameError
 from vproto.results.base import Result
 from vproto.units import RAD2DEG, RPM_PER_RAD_S, rpm_to_rad_s
 
+MAX_SYNTHESIS_CYCLES = 360  #: the longest common period of the orders the totals are synthesised over
+
 if TYPE_CHECKING:  # pragma: no cover
     from pathlib import Path
 
@@ -148,8 +150,30 @@ class SweepResult(Result):
         raise UnknownNameError(f"order {order:g} not in the sweep; orders are {[order_key(o) for o in self.orders]}")
 
     @cached_property
+    def synthesis_cycles(self) -> int:
+        """The number of working cycles over which every order repeats (1 when they are all orders of the
+        cycle; 9 for a blade order 8/9 with half orders); 0 when the orders have no common period within
+        :data:`MAX_SYNTHESIS_CYCLES` (an irrational ratio): the synthesised total is then the sum of the
+        amplitudes, the supremum the phases come arbitrarily close to."""
+        from fractions import Fraction
+
+        c = self.cycle_angle / (2 * math.pi)
+        period = 1
+        for o in self.orders:
+            x = float(o) * c
+            f = Fraction(x).limit_denominator(MAX_SYNTHESIS_CYCLES)
+            if abs(float(f) - x) > 1e-9 * max(1.0, x):
+                return 0
+            period = period * f.denominator // math.gcd(period, f.denominator)
+            if period > MAX_SYNTHESIS_CYCLES:
+                return 0
+        return period
+
+    @cached_property
     def _cycle_index(self) -> np.ndarray:
-        return np.rint(np.asarray(self.orders) * self.cycle_angle / (2 * math.pi)).astype(int)
+        """Each order's harmonic index over :attr:`synthesis_cycles` cycles."""
+        p = max(self.synthesis_cycles, 1)
+        return np.rint(np.asarray(self.orders) * self.cycle_angle * p / (2 * math.pi)).astype(int)
 
     @cached_property
     def _n_samples(self) -> int:
@@ -157,8 +181,25 @@ class SweepResult(Result):
         return int(max(8192, 2 ** math.ceil(math.log2(64 * jmax))))
 
     def _total(self, spectrum: np.ndarray) -> np.ndarray:
-        """spectrum (..., n_orders) -> half peak-to-peak (...)"""
+        """spectrum (..., n_orders) -> half peak-to-peak (...) over the orders' common period (the sum of the
+        amplitudes where they have none)."""
+        if self.synthesis_cycles == 0:
+            return np.abs(spectrum).sum(axis=-1)
         return _half_peak_to_peak(spectrum, self._cycle_index, self._n_samples)
+
+    @property
+    def synthesis_note(self) -> str | None:
+        """What the synthesised totals are when the orders are not all orders of the cycle (None when they are)."""
+        p = self.synthesis_cycles
+        if p == 1:
+            return None
+        odd = [order_key(o) for o in self.orders
+               if abs(o * self.cycle_angle / (2 * math.pi) - round(o * self.cycle_angle / (2 * math.pi))) > 1e-9]
+        if p == 0:
+            return (f"orders {', '.join(odd[:5])} have no common period with the cycle's: the synthesised totals "
+                    "are the sums of the amplitudes (the peaks the phases come arbitrarily close to)")
+        return (f"orders {', '.join(odd[:5])} are not orders of the working cycle: the totals are synthesised over "
+                f"their common period of {p} cycles")
 
     # ----- quantities
     def amplitude_deg(self, node: str, order: float | None = None) -> np.ndarray:
@@ -273,7 +314,7 @@ class SweepResult(Result):
             "flywheel_speed_rpm": {order_key(o): self.flywheel_speed_rpm()[:, k].tolist()
                                    for k, o in enumerate(self.orders)},
             "flywheel_speed_total_rpm": self.flywheel_speed_total_rpm.tolist(),
-            "warnings": [str(f) for f in self.implausible],
+            "warnings": [str(f) for f in self.implausible] + ([self.synthesis_note] if self.synthesis_note else []),
             **({} if self.frequencies_by_rpm is None else
                {"natural_frequencies_by_rpm_hz": np.asarray(self.frequencies_by_rpm).tolist()}),
         }
