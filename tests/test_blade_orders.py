@@ -86,3 +86,24 @@ def test_orders_of_the_cycle_keep_one_cycle():
     m = _train([0.5, 1.0, 3.0], np.random.default_rng(2))
     r = vproto.sweep(m, [500.0])
     assert r.synthesis_cycles == 1 and r.synthesis_note is None
+
+
+@pytest.mark.mujoco
+def test_the_time_domain_analyses_a_blade_order_over_whole_common_periods():
+    """MuJoCo at constant speed, the blade order 8/9 with half orders: the analysis takes whole common periods
+    (27 of the 27 cycles after settling: 3 periods of 9) and gives the sweep's phasors to the 1 % the settling
+    leaves (settling_cycles: the slowest transient decayed to 1 %); a window of 20 cycles, not whole periods,
+    is warned about (the fit leaks between 8/9 and the half orders)."""
+    from vproto.lumped.excitation import excited_orders
+    from vproto.lumped.order_analysis import order_analysis, settling_cycles
+    from vproto.sim.runtime import SimConfig, simulate
+
+    m = _train([8 / 9, 0.5, 1.0], np.random.default_rng(1))
+    rpm = 600.0
+    run = simulate(m, SimConfig(rpm=rpm, cycles=settling_cycles(m, rpm) + 30))
+    o = order_analysis(run, m, orders=excited_orders(m))
+    assert o.cycles == 27 and not o.warnings  # 30 cycles left after settling: the 27 of 3 whole periods
+    sw = vproto.sweep(m, [rpm], orders=list(o.orders))
+    assert_allclose(np.abs(o.response), np.abs(sw.response[0]), rtol=1e-2)
+    short = order_analysis(run, m, orders=excited_orders(m), cycles=20)
+    assert any("whole number of periods" in w for w in short.warnings)

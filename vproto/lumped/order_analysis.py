@@ -19,6 +19,7 @@ from vproto.errors import ModelError
 from vproto.model.machine import Machine
 from vproto.results.orders import SPEED_TOLERANCE, OrderResult  # the result class lives in the results layer
 from vproto.results.sim import SimResult
+from vproto.results.sweep import common_period_cycles
 from vproto.units import RPM_PER_RAD_S
 
 __all__ = ["OrderResult", "order_analysis", "analysis_orders", "settling_cycles", "SPEED_TOLERANCE"]
@@ -67,7 +68,8 @@ def order_analysis(result: SimResult, machine: Machine, *, orders: Sequence[floa
     """Order phasors of a constant-speed run over whole cycles after ``discard`` cycles.
 
     ``discard`` defaults to :func:`settling_cycles`; ``cycles`` to all whole
-    cycles that remain.  ``orders`` (any positive orders up to ``MAX_ORDER``) default to
+    cycles that remain, or, with orders that repeat only over several cycles (a blade order), the most whole
+    common periods among them.  ``orders`` (any positive orders up to ``MAX_ORDER``) default to
     :func:`analysis_orders`: every order of the cycle up to ``[analysis] max_order`` and every
     excited order, so that what a callback or a controller adds at another order shows too.  An
     order that does not complete a whole number of periods in the analysed window leaks into the
@@ -89,6 +91,9 @@ def order_analysis(result: SimResult, machine: Machine, *, orders: Sequence[floa
                          allowed=f"at least one whole cycle after {d} settling cycles "
                                  f"(the run has {total}); simulate more cycles", given=n)
     orders = check_orders(orders, field="--orders") if orders is not None else analysis_orders(machine)
+    period = common_period_cycles(orders, machine.cycle_angle)
+    if period > 1 and cycles is None and n >= period:
+        n -= n % period  # whole common periods (a blade order's): the orders separate exactly
     i0 = result.time.size - 1 - n * S  # use the last n cycles
     sl = slice(i0, i0 + n * S)
     theta_ref = result["driver/driver/angle"][sl]

@@ -24,7 +24,27 @@ if TYPE_CHECKING:  # pragma: no cover
     import xarray as xr
     from matplotlib.figure import Figure
 
-__all__ = ["SweepResult", "order_key"]
+__all__ = ["SweepResult", "order_key", "common_period_cycles", "MAX_SYNTHESIS_CYCLES"]
+
+
+def common_period_cycles(orders, cycle_angle: float, limit: int = None) -> int:
+    """The number of working cycles (of ``cycle_angle`` [rad]) over which every order (per revolution)
+    repeats: 1 for orders of the cycle, 9 for 8/9 with half orders; 0 when they have none within
+    ``limit`` cycles (:data:`MAX_SYNTHESIS_CYCLES`)."""
+    from fractions import Fraction
+
+    limit = MAX_SYNTHESIS_CYCLES if limit is None else limit
+    c = cycle_angle / (2 * math.pi)
+    period = 1
+    for o in orders:
+        x = float(o) * c
+        f = Fraction(x).limit_denominator(limit)
+        if abs(float(f) - x) > 1e-9 * max(1.0, x):
+            return 0
+        period = period * f.denominator // math.gcd(period, f.denominator)
+        if period > limit:
+            return 0
+    return period
 
 
 def order_key(order: float) -> str:
@@ -155,19 +175,7 @@ class SweepResult(Result):
         cycle; 9 for a blade order 8/9 with half orders); 0 when the orders have no common period within
         :data:`MAX_SYNTHESIS_CYCLES` (an irrational ratio): the synthesised total is then the sum of the
         amplitudes, the supremum the phases come arbitrarily close to."""
-        from fractions import Fraction
-
-        c = self.cycle_angle / (2 * math.pi)
-        period = 1
-        for o in self.orders:
-            x = float(o) * c
-            f = Fraction(x).limit_denominator(MAX_SYNTHESIS_CYCLES)
-            if abs(float(f) - x) > 1e-9 * max(1.0, x):
-                return 0
-            period = period * f.denominator // math.gcd(period, f.denominator)
-            if period > MAX_SYNTHESIS_CYCLES:
-                return 0
-        return period
+        return common_period_cycles(self.orders, self.cycle_angle)
 
     @cached_property
     def _cycle_index(self) -> np.ndarray:
