@@ -186,3 +186,35 @@ def test_the_twin_takes_a_slipping_clutch_as_its_slope():
         assert not np.any(LumpedTwin.from_machine(replace(m, clutches=(replace(c, state=state),))).C)
     brake = replace(c, between=("b", "ground"))
     assert_allclose(LumpedTwin.from_machine(replace(m, clutches=(brake,))).C, [[0.0, 0.0], [0.0, -0.7]], rtol=0)
+
+
+def test_a_linearised_motor_is_its_slip_curves_slope():
+    """``[motor] linearised = true``: the twin's damper at the rotor is ``−∂T/∂ω`` of the single-cage circuit's
+    steady torque, written out here in closed form (Thevenin: ``T = 3 |V_th|² (R_r/s) / (ω_s |Z_th + R_r/s +
+    j X_r|²)``) and differentiated analytically; positive at the rated slip, negative beyond breakdown."""
+    import vproto
+    from vproto.model.motor import MotorSpec
+
+    c = {"stator_resistance": 0.05, "rotor_resistance": 0.04, "stator_leakage_inductance": 6e-4,
+         "rotor_leakage_inductance": 6e-4, "magnetizing_inductance": 0.02}
+    mot = MotorSpec(at="rotor", poles=4, frequency=50.0, voltage=400.0, rated_speed=1470 * math.pi / 30,
+                    circuit=c, linearised=True)
+    we, ws = 2 * math.pi * 50.0, 2 * math.pi * 50.0 / 2
+    zs, zm = c["stator_resistance"] + 1j * we * c["stator_leakage_inductance"], 1j * we * c["magnetizing_inductance"]
+    vth, zth = (400.0 / math.sqrt(3)) * zm / (zs + zm), zs * zm / (zs + zm)
+    xr, rr = we * c["rotor_leakage_inductance"], c["rotor_resistance"]
+
+    def dT_ds(s: float) -> float:  # d/ds of 3|Vth|² (rr/s) / (ws ((Rth + rr/s)² + (Xth + xr)²))
+        a, b = zth.real + rr / s, zth.imag + xr
+        num, den = rr / s, a * a + b * b
+        return 3 * abs(vth) ** 2 / ws * ((-rr / s**2) * den - num * 2 * a * (-rr / s**2)) / den**2
+
+    for rpm in (1470.0, 1300.0, 900.0):
+        s = 1 - rpm / 1500.0
+        assert_allclose(mot.damping(rpm * math.pi / 30), dT_ds(s) / ws, rtol=1e-6)
+    assert mot.damping() > 0 > mot.damping(900 * math.pi / 30)  # stable at rated, unstable past breakdown
+    m = Machine(name="driven", inertias=(Inertia(name="rotor", inertia=2.0), Inertia(name="fan", inertia=5.0)),
+                shafts=(Shaft(name="s", between=("rotor", "fan"), stiffness=1e5),), motor=mot)
+    assert_allclose(LumpedTwin.from_machine(m).C[0, 0], mot.damping(), rtol=1e-15)
+    assert not np.any(LumpedTwin.from_machine(replace(m, motor=replace(mot, linearised=False))).C)
+    assert vproto.load("compressor_startup").motor.linearised is False  # opt-in: `vproto simulate` holds speed

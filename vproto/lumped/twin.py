@@ -8,7 +8,8 @@ mean slider-crank inertia added at each throw.  A ``[[variator]]`` held at its r
 contacts' ``k g gᵀ``, ``c g gᵀ``; a ``[vehicle]`` its road load linearised at its speed (a damper); an
 ``[engine_map]`` its torque's speed slope at its operating point (a damper ``−∂T/∂ω``, negative where the
 torque rises with speed: :func:`engine_speed`); a ``[[clutch]]`` in state ``"slipping"`` its kinetic
-torque's slope ``slip_damping`` (negative where the friction falls with the sliding speed).  An elastic
+torque's slope ``slip_damping`` (negative where the friction falls with the sliding speed); a ``[motor]``
+with ``linearised = true`` its steady torque–speed slope at the rated speed (electrical damping).  An elastic
 ``[[mesh]]`` in contact adds ``k g gᵀ`` to ``K`` and ``c g gᵀ`` to ``C``, ``g`` the gradient of
 ``δ = r_a θ_a + r_b θ_b + y_a + y_b`` (:func:`mesh_gradients`).
 """
@@ -279,6 +280,15 @@ class LumpedTwin:
                     C[b_, b_] += cl.slip_damping
                     C[a_, b_] -= cl.slip_damping
                     C[b_, a_] -= cl.slip_damping
+        if machine.motor is not None and machine.motor.linearised:  # the slip curve's slope: electrical damping
+            mot = machine.motor
+            c = mot.damping()
+            a_, b_ = idx[mot.at], (idx[mot.stator] if mot.stator is not None else None)
+            C[a_, a_] += c
+            if b_ is not None:
+                C[b_, b_] += c
+                C[a_, b_] -= c
+                C[b_, a_] -= c
         if machine.engine_map is not None:  # the map's speed slope at its operating point: −∂T/∂ω, a damper
             em = machine.engine_map
             C[idx[em.at], idx[em.at]] += em.damping(engine_speed(machine))

@@ -60,6 +60,8 @@ class MotorSpec:
     efficiency: Optional[float] = spec("ratio", None, positive=True, hi=1.0, doc="optional nameplate data")
     power_factor: Optional[float] = spec("ratio", None, positive=True, hi=1.0, doc="optional nameplate data")
     rotor: str = spec("str", "double", choices=("single", "double"), what="cage", doc="cage of the fit")
+    linearised: bool = spec("bool", False, doc="the lumped twin takes the steady torque-speed slope at rated_speed: "
+                                               "a damper -dT/dw (positive below breakdown) to the stator")
     circuit: Optional[dict] = field(default=None)  # CIRCUIT_FIELDS -> value [ohm, H]
     source: Optional[str] = None
 
@@ -82,6 +84,24 @@ class MotorSpec:
             for f in NAMEPLATE:
                 need(f, getattr(self, f) is not None, f"a value (nameplate data need {', '.join(NAMEPLATE)}, "
                                                       f"or give the circuit: {', '.join(CIRCUIT)})", "<missing>")
+
+    def damping(self, speed: float | None = None) -> float:
+        """``−∂T/∂ω`` [N m s/rad] of the steady torque–speed curve of the equivalent circuit at ``speed``
+        [rad/s] (default ``rated_speed``): positive between no load and breakdown, negative beyond.  The
+        twin's electrical damping when :attr:`linearised`; it holds for vibration well below the rotor's
+        slip frequency (the flux linkages' own dynamics, :mod:`vproto.controllers.induction_motor`, are
+        not in it)."""
+        from vproto.controllers.induction_motor import steady_torque
+
+        w = self.rated_speed if speed is None else speed
+        if w is None:
+            raise ModelError(file=self.source, element=f"[motor] at '{self.at}'", field="rated_speed",
+                             allowed="a rated speed (the linearised motor's operating point)", given=None)
+        p = self.params
+        ws = p.synchronous_speed
+        s0, h = 1.0 - w / ws, 1e-6
+        dT_ds = float(steady_torque(p, s0 + h) - steady_torque(p, s0 - h)) / (2.0 * h)
+        return dT_ds / ws  # ω = ω_s (1 − s): −∂T/∂ω = (∂T/∂s) / ω_s
 
     @cached_property
     def params(self):
