@@ -7,7 +7,10 @@ Folder layout::
     report.md           the tables, next to the source's numbers
     startup.png pv.png ptheta.png startup.npz startup.rrd
     flywheel.png timing.png impact.png rise.png
-    cases/<study>/<case id>.json   one record per finished case (resumable)
+    timing.json         the valve-timing study against the source's optimum
+    timing/             the valve-timing study (a `vproto study`: results.csv, results.json,
+                        main_effects.png, grey_relational.png, cases/<id>.json, manifest.json)
+    cases/<study>/<case id>.json   one record per finished case of the other studies (resumable)
     manifest.json       written first with "complete": false, last with "complete": true, the model file's
                         hash and every file of the run (vproto.io.ReportManifest)
 
