@@ -391,6 +391,11 @@ def _cmd_doe(args: argparse.Namespace) -> int:
     return 0
 
 
+def _values_text(values: dict) -> str:
+    """``field = value, ...`` of a study's case (floats to 6 significant digits)."""
+    return ", ".join(f"{k} = {v:.6g}" if isinstance(v, float) else f"{k} = {v}" for k, v in values.items())
+
+
 def _analysis(args: argparse.Namespace):
     """The analysis step of ``vproto study`` (``--analysis`` with ``--grade``, ``--weights``, ``--reference``,
     ``--projection``), or None."""
@@ -475,15 +480,11 @@ def _cmd_study(args: argparse.Namespace) -> int:
     if best is not None and result.analysis:
         a = result.analysis
         print(f"best (largest grey relational grade of {', '.join(a['objectives'])}): case {best['id']}: "
-              + ", ".join(f"{k} = {v:.6g}" if isinstance(v, float) else f"{k} = {v}" for k, v in best["values"].items())
-              + f" -> grade {a['grades'][a['best']]:.4f}"
-              + ("; best levels by main effects: " + ", ".join(
-                  f"{k} = {v:.6g}" if isinstance(v, float) else f"{k} = {v}" for k, v in a["best_levels"].items())
-                 if a["best_levels"] else ""))
+              + _values_text(best["values"]) + f" -> grade {a['grades'][a['best']]:.4f}"
+              + ("; best levels by main effects: " + _values_text(a["best_levels"]) if a["best_levels"] else ""))
     elif best is not None:
         first = result.objective_names[0]
-        print(f"best ({sense} {first}): case {best['id']}: "
-              + ", ".join(f"{k} = {v:.6g}" if isinstance(v, float) else f"{k} = {v}" for k, v in best["values"].items())
+        print(f"best ({sense} {first}): case {best['id']}: " + _values_text(best["values"])
               + f" -> {first} = {best['results'][first]:.6g}")
     for td in result.reference.get("tuned_dampers", []):
         print(f"Den Hartog optimum of tuned damper '{td['damper']}' (mass ratio mu = {td['mass_ratio']:.4f} on the "

@@ -7,7 +7,7 @@ shaft centre along the line of action), rigid gears (and locked clutches, planet
 mean slider-crank inertia added at each throw.  A ``[[variator]]`` held at its ratio adds its two
 contacts' ``k g gᵀ``, ``c g gᵀ``; a ``[vehicle]`` its road load linearised at its speed (a damper); an
 ``[engine_map]`` its torque's speed slope at its operating point (a damper ``−∂T/∂ω``, negative where the
-torque rises with speed: :func:`engine_speed`); a ``[[clutch]]`` in state ``"slipping"`` its kinetic
+torque rises with speed: :meth:`~vproto.model.driveline.EngineMap.operating_speed`); a ``[[clutch]]`` in state ``"slipping"`` its kinetic
 torque's slope ``slip_damping`` (negative where the friction falls with the sliding speed); a ``[motor]``
 with ``linearised = true`` its steady torque–speed slope at the rated speed (electrical damping).  An elastic
 ``[[mesh]]`` in contact adds ``k g gᵀ`` to ``K`` and ``c g gᵀ`` to ``C``, ``g`` the gradient of
@@ -30,7 +30,7 @@ from vproto.lumped.modes import ModalResult, generalized_eigh, modal_analysis
 from vproto.model import slider_crank
 from vproto.lumped.driveline import constraint_transform, needs_constraint_transform, variator_gradients
 from vproto.model.assemble import assemble_machine  # noqa: F401  (re-exported: its home before)
-__all__ = ["LumpedTwin", "CylinderInertia", "engine_speed", "gear_transform", "coordinate_transform", "mesh_gradients", "tuned_damper_stiffness", "first_flexible_frequency", "resolved",
+__all__ = ["LumpedTwin", "CylinderInertia", "gear_transform", "coordinate_transform", "mesh_gradients", "tuned_damper_stiffness", "first_flexible_frequency", "resolved",
            "assemble_machine", "with_couplings", "with_viscous_dampers"]
 
 ACCURACY_LOSS = 1e-6  # largest relative error of the lowest flexible frequency accepted from eigh
@@ -130,12 +130,23 @@ class Assembly:
     """
 
     def __init__(self, machine: Machine, index: dict[str, int], J: np.ndarray, K: np.ndarray, C: np.ndarray,
-                 K_loss: np.ndarray, C_rubber: np.ndarray, speed: float, rigid: np.ndarray) -> None:
-        self.machine, self.index, self._speed, self._rigid = machine, index, speed, rigid
+                 K_loss: np.ndarray, C_rubber: np.ndarray, speed: float) -> None:
+        self.machine, self.index, self._speed = machine, index, speed
         self.J, self.K, self.C, self.K_loss, self.C_rubber = J, K, C, K_loss, C_rubber
+
+    @cached_property
+    def _rigid(self) -> np.ndarray:
+        from vproto.model.rigid_motion import rigid_motion
+
+        return _coordinate_rigid_motion(self.machine, rigid_motion(self.machine), tuple(self.index))
 
     def mean_speed(self, node: str) -> float:
         return float(self._rigid[self.index[node]]) * self._speed
+
+    def speed_ratio(self, a: str, b: str) -> float:
+        """``ω_a / ω_b`` in the rigid motion (0 where either does not turn with the train)."""
+        ua, ub = float(self._rigid[self.index[a]]), float(self._rigid[self.index[b]])
+        return ua / ub if ua != 0.0 and ub != 0.0 else 0.0
 
     def inertia(self, coordinate: str, J: float) -> None:
         self.J[self.index[coordinate]] += J
@@ -160,25 +171,6 @@ class Assembly:
         (time domain, damped modes)."""
         self._couple(self.K_loss, a, b, k_loss)
         self._couple(self.C_rubber, a, b, c_equivalent)
-
-
-def engine_speed(machine: Machine) -> float:
-    """The engine speed [rad/s] the twin linearises ``[engine_map]`` about: its ``speed``; else the speed
-    ``[vehicle] speed`` gives the engine through the train's rigid motion (clutch states and variator ratio
-    as held); else (no vehicle, or the engine not joined to it) the map's lowest speed."""
-    em = machine.engine_map
-    if em.speed is not None:
-        return em.speed
-    veh = machine.vehicle
-    if veh is not None:
-        from vproto.model.rigid_motion import rigid_motion
-
-        u = rigid_motion(machine)
-        names = machine.node_names
-        ue, uv = float(u[names.index(em.at)]), float(u[names.index(veh.name)])
-        if uv != 0.0 and ue != 0.0:
-            return abs(veh.speed / veh.wheel_radius * ue / uv)
-    return float(em.speeds[0])
 
 
 def default_speed(machine: Machine) -> float:
@@ -270,37 +262,13 @@ class LumpedTwin:
         for g, k, c in variator_gradients(machine, idx):  # variator contacts at the held ratio
             K += k * np.outer(g, g)
             C += c * np.outer(g, g)
-        if machine.vehicle is not None:  # the road load linearised at the vehicle's speed: a damper to ground
-            C[idx[machine.vehicle.name], idx[machine.vehicle.name]] += machine.vehicle.road_load_damping()
-        for cl in machine.clutches:  # a slipping clutch: its kinetic torque's speed slope, a damper (judder: < 0)
-            if cl.state == "slipping" and cl.slip_damping:
-                a_, b_ = idx[cl.between[0]], (None if cl.is_brake else idx[cl.between[1]])
-                C[a_, a_] += cl.slip_damping
-                if b_ is not None:
-                    C[b_, b_] += cl.slip_damping
-                    C[a_, b_] -= cl.slip_damping
-                    C[b_, a_] -= cl.slip_damping
-        if machine.motor is not None and machine.motor.linearised:  # the slip curve's slope: electrical damping
-            mot = machine.motor
-            c = mot.damping()
-            a_, b_ = idx[mot.at], (idx[mot.stator] if mot.stator is not None else None)
-            C[a_, a_] += c
-            if b_ is not None:
-                C[b_, b_] += c
-                C[a_, b_] -= c
-                C[b_, a_] -= c
-        if machine.engine_map is not None:  # the map's speed slope at its operating point: −∂T/∂ω, a damper
-            em = machine.engine_map
-            C[idx[em.at], idx[em.at]] += em.damping(engine_speed(machine))
         K_loss, C_rubber = np.zeros((n, n)), np.zeros((n, n))
         speed = default_speed(machine) if speed is None else float(speed)
-        if machine.elements:  # the element protocol: each kind adds its own (vproto.model.element)
-            from vproto.model.rigid_motion import rigid_motion
-
-            rigid = _coordinate_rigid_motion(machine, rigid_motion(machine), names)
-            asm = Assembly(machine, idx, J, K, C, K_loss, C_rubber, speed, rigid)
-            for e in machine.elements:
-                e.lumped(asm)
+        asm = Assembly(machine, idx, J, K, C, K_loss, C_rubber, speed)
+        # the torque sources with a speed slope (road load, a slipping clutch, a linearised motor, the engine
+        # map), each linearised about its operating point by its own record; then the element protocol's kinds
+        for part in (*machine.torque_sources, *machine.elements):
+            part.lumped(asm)
         C_no_rubber = C.copy()
         C += C_rubber
         if machine.tuned_dampers:

@@ -212,6 +212,12 @@ class Clutch:
     def is_brake(self) -> bool:
         return self.between[1] == GROUND
 
+    def lumped(self, twin) -> None:
+        """Slipping, the kinetic torque's speed slope between its nodes (to ground for a brake); locked or
+        open it adds nothing here (a locked clutch is a constraint of the twin)."""
+        if self.state == "slipping" and self.slip_damping:
+            twin.damper(self.between[0], None if self.is_brake else self.between[1], self.slip_damping)
+
     @property
     def locked(self) -> bool:
         return self.state == "locked"
@@ -293,6 +299,10 @@ class Vehicle:
 
         return float(road_load_torque(speed, self.wheel_radius, *self._law()))
 
+    def lumped(self, twin) -> None:
+        """The twin's road load at :attr:`speed`: a damper to ground at the vehicle's node."""
+        twin.damper(self.name, None, self.road_load_damping())
+
     def road_load_damping(self, speed: float | None = None) -> float:
         """``r_w² dF/dV`` [N m s/rad] at ``speed`` (default :attr:`speed`)."""
         from vproto.controllers.road_load import road_load_slope
@@ -373,6 +383,20 @@ class EngineMap:
         per_row = np.array([(r.torque[i + 1] - r.torque[i]) / (w[i + 1] - w[i]) for r in self.rows])
         levels = [r.throttle for r in self.rows]
         return float(np.interp(th, levels, per_row)) if len(levels) > 1 else float(per_row[0])
+
+    def operating_speed(self, twin) -> float:
+        """The engine speed [rad/s] the twin linearises the map about: :attr:`speed`; else the speed
+        ``[vehicle] speed`` gives the engine through the train's rigid motion (clutch states and variator
+        ratio as held); else (no vehicle, or the engine not joined to it) the map's lowest speed."""
+        if self.speed is not None:
+            return self.speed
+        veh = twin.machine.vehicle
+        ratio = twin.speed_ratio(self.at, veh.name) if veh is not None else 0.0
+        return abs(veh.speed / veh.wheel_radius * ratio) if ratio else float(self.speeds[0])
+
+    def lumped(self, twin) -> None:
+        """The map's speed slope at its operating point: a damper ``−∂T/∂ω`` to ground at the engine node."""
+        twin.damper(self.at, None, self.damping(self.operating_speed(twin)))
 
     def damping(self, speed: float, throttle: float | None = None) -> float:
         """The twin's damper at the engine node, ``−∂T/∂ω`` [N m s/rad] (:meth:`slope`): negative where the

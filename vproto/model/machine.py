@@ -689,6 +689,12 @@ class Machine:
     elements: tuple["Element", ...] = ()
 
     @property
+    def torque_sources(self) -> tuple:
+        """The records whose torque has a speed slope the lumped twin linearises (each by its ``lumped``):
+        the ``[vehicle]``'s road load, the ``[[clutch]]``es, a ``[motor]``, the ``[engine_map]``."""
+        return tuple(x for x in (self.vehicle, *self.clutches, self.motor, self.engine_map) if x is not None)
+
+    @property
     def has_driveline(self) -> bool:
         """Any of the driveline kinds (variators, clutches, planetaries, vehicle, engine map): the MuJoCo
         build does not take them yet."""

@@ -85,6 +85,12 @@ class MotorSpec:
                 need(f, getattr(self, f) is not None, f"a value (nameplate data need {', '.join(NAMEPLATE)}, "
                                                       f"or give the circuit: {', '.join(CIRCUIT)})", "<missing>")
 
+    def lumped(self, twin) -> None:
+        """With :attr:`linearised`, the slip curve's slope at the rated speed: a damper from the rotor to the
+        stator (the ground without one)."""
+        if self.linearised:
+            twin.damper(self.at, self.stator, self.damping())
+
     def damping(self, speed: float | None = None) -> float:
         """``−∂T/∂ω`` [N m s/rad] of the steady torque–speed curve of the equivalent circuit at ``speed``
         [rad/s] (default ``rated_speed``): positive between no load and breakdown, negative beyond.  The

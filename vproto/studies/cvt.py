@@ -330,10 +330,11 @@ def negative_damping_growth(machine: Machine, case: str, res: "SimResult", *, st
     w = np.abs(np.interp(t, res.time, res[f"node/{em.at}/speed"]))
     thr = _throttle(machine, throttle_map)
     rising = [i for i in range(t.size) if em.slope(float(w[i]), thr(float(t[i]))) > 0.0]
+    vehicle = _along(machine, res, t[rising])
     total, span = 0.0, 0.0
-    for i in rising:
-        frozen = frozen_machine(machine, case, float(t[i]), float(_along(machine, res, np.array([t[i]]))[0]),
-                                engine_speed=float(w[i]), throttle=thr(float(t[i])))
+    for i, vel in zip(rising, vehicle):
+        frozen = frozen_machine(machine, case, float(t[i]), float(vel), engine_speed=float(w[i]),
+                                throttle=thr(float(t[i])))
         modes = LumpedTwin.from_machine(frozen).modes()
         rates = [-z * 2.0 * math.pi * f for f, z in zip(modes.frequencies_hz[:GLOBAL_MODES],
                                                           modes.damping_ratios[:GLOBAL_MODES])]
