@@ -105,7 +105,7 @@ def plot_load_shift(res: "GearedSetResult", *, window: float = 0.2) -> "Figure":
     ax.set_ylabel("oscillating torque [kN m]")
     ax.set_ylim(0.0, 1.15 * amp.max())
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="lower left", fontsize=8)
+    ax.legend(loc="upper right", fontsize=8)  # the response falls with the load: upper right is free
     ax.set_title(f"{res.machine_name}: {res.coupling} torque, pitch error at {s['resonance_cpm']:.0f} per min,\n"
                  "the gear load shifted to the turbine", fontsize=10)
     run = res.separation_run
@@ -193,7 +193,7 @@ def plot_mode_shape(res: "GearedSetResult") -> "Figure":
     rows = ["mode  full [Hz]  classic [Hz]"] + [
         f"{k + 1:>4}  {full[k]:9.2f}  {classic[k]:12.2f}" if k < len(classic) else f"{k + 1:>4}  {full[k]:9.2f}  {'-':>12}"
         for k in range(min(len(full), 6))]
-    ax.text(0.5, 0.03, "\n".join(rows), transform=ax.transAxes, ha="center", va="bottom", family="monospace",
+    ax.text(0.02, 0.97, "\n".join(rows), transform=ax.transAxes, ha="left", va="top", family="monospace",
             fontsize=8, bbox=dict(boxstyle="round", fc="white", ec="0.7"))
     ax.set_title(f"{res.machine_name}: the resonant mode, compressor and turbine "
                  f"{'in antiphase' if s['antiphase_compressor_turbine'] else 'in phase'}", fontsize=10)
