@@ -72,7 +72,27 @@ def test_vproto_simulate_takes_the_air_engine_as_the_cli_does(held):
     assert type(res).__name__ == "AirEngineResult"
     assert res.summary()["mean_torque_nm"] == r.summary()["mean_torque_nm"]
     assert_allclose(block["indicated_torque_nm"], 2.198, atol=5e-4)
-    with pytest.raises(vproto.UsageError, match="callbacks is not taken yet"):
-        vproto.simulate(vproto.load("air_engine"), vproto.SimConfig(rpm=200.0, cycles=10), callbacks=[print])
+    with pytest.raises(vproto.UsageError, match="probes is not taken"):
+        vproto.simulate(vproto.load("air_engine"), vproto.SimConfig(rpm=200.0, cycles=10), probes=["node/*"])
     with pytest.raises(vproto.ModelError, match="field 'machine'.*periodic excitation to sweep.*got 'AirEngine'"):
         vproto.sweep(vproto.load("air_engine"), [200.0])
+
+
+def test_a_user_callback_drives_the_air_engine_as_any_train():
+    """The air engine runs on the common runtime (its machine of kinds), so a user's torque callback acts on
+    its crank as on any train's node.  A callback of 1.5 N m while t < 0.3 s, beside the 3 N m starter, is the
+    same law as a 4.5 N m starter: the two start-ups agree to rounding (1e-12 of the speed; the callback is
+    evaluated at the RK4 stages' times as the starter is)."""
+    from vproto.sim.air_engine import simulate
+
+    engine = vproto.load("air_engine")
+    boost = 1.5
+
+    def push(t, angle, speed):
+        return {"crank": boost if t < engine.start.duration else 0.0}
+
+    a = simulate(engine, duration=0.5, progress=False, callbacks=[push])
+    b = simulate(engine.replace(**{"start.torque": engine.start.torque + boost}), duration=0.5, progress=False)
+    assert a.speed.max() > 5.0  # it started
+    assert_allclose(a.speed, b.speed, rtol=0, atol=1e-12 * np.abs(b.speed).max())
+    assert_allclose(a.signal("pressure"), b.signal("pressure"), rtol=1e-12)

@@ -209,15 +209,15 @@ def test_the_twin_imports_no_engine():
 
 
 def _mujoco_state(engine, twin):
-    """Build, kernel data with the gas switched off (piston area 0: V stays the clearance, no gas force —
-    the twin leaves the gas out), and the twin's operating point as joint positions."""
-    from vproto.mujoco.air_engine import build_spec, initial_qpos
-    from vproto.sim.air_engine import kernel_data
+    """The mechanism as the runs build it, its kernel plan with the gas switched off (piston area 0: V stays
+    the clearance, no gas force — the twin leaves the gas out), and the twin's operating point as joint
+    positions."""
+    from vproto.sim.air_engine import Mechanism
 
-    b = build_spec(engine)
-    kd = kernel_data(b)
+    b = Mechanism.of(engine)
+    kd = b.plan
     kd.set("air_cylinder", area=0.0)
-    q0 = initial_qpos(b, twin.crank_angle)  # crank, rod, piston, camshaft with the loop closed exactly
+    q0 = b.qpos(twin.crank_angle)  # crank, rod, piston, camshaft with the loop closed exactly
     for name in twin.coordinates[1:]:
         q0[b.qadr(name)] = twin.qpos[name]
     act = np.zeros(b.model.na)
@@ -238,7 +238,6 @@ def test_matrices_equal_the_mujoco_model_linearised(theta):
     import mujoco
     import scipy.linalg
 
-    from vproto.sim import air_engine as probes, kernel
 
     twin = air_engine_twin(ENGINE, crank_angle=theta, rpm=0.0)
     b, kd, q0, act = _mujoco_state(ENGINE, twin)
@@ -250,7 +249,7 @@ def test_matrices_equal_the_mujoco_model_linearised(theta):
     def forces(q, v):
         d.qpos[:], d.qvel[:], d.act[:] = q, v, act
         mujoco.mj_forward(m, d)
-        return d.qfrc_passive + probes.probe(kd, q, v, act)[0]
+        return d.qfrc_passive + b.probe(q, v, act)[0]
 
     h = 1e-8
     K, C = np.zeros((nv, nv)), np.zeros((nv, nv))
@@ -267,8 +266,10 @@ def test_matrices_equal_the_mujoco_model_linearised(theta):
     mujoco.mj_fullM(m, d, Mf)
     rows = np.flatnonzero(d.efc_type[: d.nefc] == int(mujoco.mjtConstraint.mjCNSTR_EQUALITY))
     assert float(np.max(np.abs(d.efc_pos[rows]))) < 1e-12  # the loop and the gears closed exactly
-    N = scipy.linalg.null_space(d.efc_J[: d.nefc * nv].reshape(d.nefc, nv)[rows])
-    basis = N @ np.linalg.inv(N[[b.dadr(n) for n in twin.coordinates]])  # the twin's 7 coordinates
+    keep = [j for j in range(nv) if j != b.plan.driver]  # the run's driver: a free body, nothing on it
+    Mf, K, C = (X[np.ix_(keep, keep)] for X in (Mf, K, C))
+    N = scipy.linalg.null_space(d.efc_J[: d.nefc * nv].reshape(d.nefc, nv)[rows][:, keep])
+    basis = N @ np.linalg.inv(N[[keep.index(b.dadr(n)) for n in twin.coordinates]])  # the twin's 7 coordinates
     for X, Y in ((Mf, twin.M), (K, twin.K), (C, twin.C)):
         R = basis.T @ X @ basis
         assert_allclose(0.5 * (R + R.T), Y, rtol=0, atol=1e-8 * np.abs(Y).max())
@@ -291,7 +292,7 @@ def test_the_rk4_step_as_simulated_has_the_twins_eigenvalues(theta):
     the twin's by RK4's own frequency error, about |λh|⁴/120 (6e-4 at 4 kHz): bounded at 2.5x that."""
     import mujoco
 
-    from vproto.sim import air_engine as probes, kernel
+    from vproto.sim import kernel
 
     twin = air_engine_twin(ENGINE, crank_angle=theta, rpm=0.0)
     b, kd, q0, act = _mujoco_state(ENGINE, twin)

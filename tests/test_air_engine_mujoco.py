@@ -27,15 +27,13 @@ import pytest
 from numpy.testing import assert_allclose
 from vproto.controllers import air_engine as core
 
-from vproto.mujoco.air_engine import build_spec, initial_qpos
 from vproto.results.air_engine import PROBES
 from vproto.model.air_engine import load_air_engine, loads_air_engine
 from vproto.sim.air_engine import (
     RK4_LIMIT,
     SAFETY,
+    Mechanism,
     check_timestep,
-    kernel_data,
-    probe,
     simulate,
     stiffest_rates,
 )
@@ -46,15 +44,16 @@ pytestmark = pytest.mark.mujoco
 
 EPS = np.finfo(float).eps
 RPM = math.pi / 30.0
-# MuJoCo's soft equality constraints (vproto.mujoco.build: solref (5 dt, 1), solimp d = 0.9999): in
-# constraint space a1 + d (b v + k r) = (1 − d) a0, with k = 1/(d² τ² ζ²), τ = 5 dt, ζ = 1.  A constant
-# unconstrained relative acceleration a0 therefore leaves the violation r = (1 − d) a0 / (d k).
+# MuJoCo's soft equality constraints (vproto.mujoco.build: solref (τ, 1), solimp d = 0.9999, τ = 5 dt for
+# the slider-crank loop, dt for the timing gears with RK4, gear_solref): in constraint space
+# a1 + d (b v + k r) = (1 − d) a0, with k = 1/(d² τ² ζ²), ζ = 1.  A constant unconstrained relative
+# acceleration a0 therefore leaves the violation r = (1 − d) a0 / (d k).
 D_IMP = 0.9999
 
 
-def constraint_compliance(h: float) -> float:
-    """Violation per unit unconstrained acceleration [s²] of the equalities at time step ``h``."""
-    k = 1.0 / (D_IMP**2 * (5.0 * h) ** 2)
+def constraint_compliance(h: float, steps: float = 5.0) -> float:
+    """Violation per unit unconstrained acceleration [s²] of an equality of time constant ``steps``·``h``."""
+    k = 1.0 / (D_IMP**2 * (steps * h) ** 2)
     return (1.0 - D_IMP) / (D_IMP * k)
 
 
@@ -189,11 +188,11 @@ def test_camshaft_is_geared_to_minus_crank_angle(steady):
     err = r.signal("camshaft") + r.theta
     # Tolerance: the joint equality's violation r = (1 − d) a0/(d k) (constraint_compliance) under the
     # unconstrained relative acceleration a0 ≈ cam torque / camshaft inertia (the crank side, 5000×
-    # heavier, is negligible); factor 3 for the dynamic terms b v and a1 ≠ 0.  ~1e-7 rad, below the
+    # heavier, is negligible); factor 3 for the dynamic terms b v and a1 ≠ 0.  ~4e-9 rad, far below the
     # issue's 1e-6 rad.
     a0 = np.max(np.abs(r.signal("cam_torque"))) / r.engine.geometry.camshaft_inertia
-    tol = 3.0 * constraint_compliance(r.engine.settings.timestep) * a0
-    assert tol < 1e-6
+    tol = 3.0 * constraint_compliance(r.engine.settings.timestep, 1.0) * a0
+    assert tol < 1e-7
     assert_allclose(err, 0.0, rtol=0, atol=tol)
 
 
@@ -372,11 +371,10 @@ def test_cycle_indicators_follow_their_definitions(steady):
 @pytest.mark.parametrize("deg, flank", [(20.0, "intake rise"), (120.0, "intake return"),
                                         (320.0, "exhaust return")])
 def test_cam_torque_is_follower_force_times_lift_slope(engine, deg, flank):
-    b = build_spec(engine)
-    kd = kernel_data(b)
+    b = Mechanism.of(engine)
     theta = math.radians(deg)
     w = 25.0
-    q = initial_qpos(b, theta)
+    q = b.qpos(theta)
     qv = np.zeros(b.model.nv)
     qv[b.dadr("crank")] = w
     qv[b.dadr("camshaft")] = -w
@@ -384,7 +382,7 @@ def test_cam_torque_is_follower_force_times_lift_slope(engine, deg, flank):
     for v in ("intake", "exhaust"):  # both followers pressed 20 µm into their cams, at rest
         q[b.qadr(f"{v}/follower")] -= pen
     act = np.array([1e-4, 300.0, 0.0, 0.0, 0.0, 0.0])
-    qfrc, _, out = probe(kd, q, qv, act)
+    qfrc, _, out = b.probe(q, qv, act)
     torque = torque_fd = 0.0
     for v, ref, tag in (("intake", 0.0, "in"), ("exhaust", math.pi, "ex")):
         valve = getattr(engine, f"{v}_valve")

@@ -16,7 +16,6 @@ name.
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 import pytest
@@ -27,8 +26,9 @@ from vproto.assets import example_model
 
 rr = pytest.importorskip("rerun")
 from vproto.output import air_engine_recording as recording
-from vproto.mujoco.air_engine import VALVE_Y, VALVES, cam_mesh, build_spec
-from vproto.sim.air_engine import simulate
+from vproto.model.air_engine_kinds.air_valve import ALONG, SIDES as VALVES, cam_outline
+from vproto.model.air_engine_kinds.engine import air_engine_machine
+from vproto.sim.air_engine import Mechanism, simulate
 
 pytestmark = pytest.mark.mujoco
 
@@ -47,7 +47,7 @@ def result(engine):
 
 @pytest.fixture(scope="module")
 def built(engine):
-    return build_spec(engine, engine.settings.timestep)
+    return Mechanism.of(engine, visuals=True)
 
 
 @pytest.fixture(scope="module")
@@ -157,7 +157,7 @@ def test_one_transform_per_decimated_sample(chunks, result, frames):
 
 def test_valve_translation_follows_the_valve_lift(chunks, result, frames, built):
     _, trans = column(chunks, "/world/intake\\/valve", "Transform3D:translation")
-    seat = built.layout["head_z"]  # the valve body sits on its seat at joint coordinate 0
+    seat = built.model.body("intake/valve").pos[2]  # the valve body sits on its seat at joint coordinate 0
     q = result.signal("intake/valve")[frames]
     lift = result.valve_lift["intake"][frames]
     z = trans[:, 2]
@@ -175,10 +175,10 @@ def test_valve_translation_follows_the_valve_lift(chunks, result, frames, built)
     assert np.all(z[~open_] - seat < 2 * valve.spring_preload / valve.contact_stiffness)
 
 
-def test_crank_turns_about_y_by_the_crank_angle(chunks, result, frames):
+def test_crank_turns_about_x_by_the_crank_angle(chunks, result, frames):
     _, quat = column(chunks, "/world/crank", "Transform3D:quaternion")
     th = result.theta[frames]
-    expected = np.column_stack([np.zeros_like(th), np.sin(th / 2), np.zeros_like(th), np.cos(th / 2)])
+    expected = np.column_stack([np.sin(th / 2), np.zeros_like(th), np.zeros_like(th), np.cos(th / 2)])
     sign = np.sign(np.sum(quat * expected, axis=1))[:, None]  # q and −q are the same rotation
     assert_allclose(quat * sign, expected, atol=1e-9)
 
@@ -188,11 +188,11 @@ def test_crank_turns_about_y_by_the_crank_angle(chunks, result, frames):
 def test_cam_meshes_are_the_built_cam_prisms(chunks, engine):
     from scipy.spatial import cKDTree
 
-    for v, ref in zip(VALVES, (0.0, math.pi)):
-        pos, quat, verts = visual(chunks, "camshaft", f"{v}/cam")
+    for valve in air_engine_machine(engine).of_kind("air_valve"):
+        pos, quat, verts = visual(chunks, "camshaft", f"{valve.side}/cam")
         body_frame = rotate(quat, verts) + pos
-        built_verts, _ = cam_mesh(getattr(engine, f"{v}_valve"), ref)
-        expected = built_verts + [0.0, VALVE_Y[v], 0.0]
+        built_verts, _ = cam_outline(valve)
+        expected = built_verts + [ALONG[valve.side], 0.0, 0.0]
         d, _ = cKDTree(expected).query(body_frame)
         assert d.max() < 1e-6
         d, _ = cKDTree(body_frame).query(expected)

@@ -164,14 +164,13 @@ def test_air_engine_kernel_records_are_typed_by_kind():
     from vproto.assets import example_model
     from vproto.controllers.air_engine import valve_area
     from vproto.model.air_engine import load_air_engine
-    from vproto.mujoco.air_engine import build_spec, initial_qpos
     from vproto.results.air_engine import PROBES
-    from vproto.sim.air_engine import kernel_data, probe
+    from vproto.sim.air_engine import Mechanism
     from vproto.sim.elements import KINDS, PROBE_DTYPE
 
     e = load_air_engine(example_model("air_engine"))
-    b = build_spec(e)
-    kd = kernel_data(b)
+    b = Mechanism.of(e)
+    kd = b.plan
     # the one kernel's kinds: the air engine has records of its four only, and compiles only those
     assert list(kd.records) == [k.NAME for k in KINDS]
     assert kd.kinds == ("air_valve_train", "air_cylinder", "air_crank", "starter")
@@ -181,13 +180,13 @@ def test_air_engine_kernel_records_are_typed_by_kind():
     vt = kd.records["air_valve_train"]
     assert list(vt["side"]) == [0, 1] and vt["k_contact"][0] == e.intake_valve.contact_stiffness
     assert kd.records["air_cylinder"]["area"][0] == e.geometry.piston_area
-    q = initial_qpos(b, math.radians(30.0))
+    q = b.qpos(math.radians(30.0))
     v = np.zeros(b.model.nv)
     w = 12.0
     v[b.dadr("crank")] = w
     act = np.array([1e-4, 300.0, 0, 0, 0, 0])
     kd.set("starter", torque=3.5)
-    qfrc, dact, out = probe(kd, q, v, act)
+    qfrc, dact, out = b.probe(q, v, act)
     o = dict(zip(PROBES, out))
     c = kd.records["air_crank"][0]
     th = math.tanh(w / c["w_smooth"])
@@ -201,5 +200,5 @@ def test_air_engine_kernel_records_are_typed_by_kind():
                                                                     valve.port_area)
     assert qfrc[b.dadr("piston")] == o["gas_force"]
     kd.set("air_cylinder", area=0.0)  # a field written in place: no gas force
-    qfrc, _, out = probe(kd, q, v, act)
+    qfrc, _, out = b.probe(q, v, act)
     assert qfrc[b.dadr("piston")] == 0.0 and dict(zip(PROBES, out))["gas_force"] == 0.0

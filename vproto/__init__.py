@@ -142,17 +142,18 @@ def _held_air_engine(engine, config, controllers, probes, callbacks):
     its :class:`~vproto.results.air_engine.AirEngineResult`."""
     from vproto.sim.dyno import held_run
 
-    given = [name for name, v in (("controllers", controllers), ("probes", probes), ("callbacks", callbacks))
-             if v] + [name for name in ("rpm_end", "ramp_time") if getattr(config, name) is not None]
+    given = [name for name, v in (("controllers", controllers), ("probes", probes)) if v] + \
+        [name for name in ("rpm_end", "ramp_time") if getattr(config, name) is not None]
     if config.misfire:
         given.append("misfire")
     if given:
-        raise UsageError(f"vproto.simulate of an air engine: {given[0]} is not taken yet (the air engine runs its own "
-                         "kernel, held at config.rpm with cycles or duration; issue 24 builds it of element kinds)")
+        raise UsageError(f"vproto.simulate of an air engine: {given[0]} is not taken (it is held at config.rpm "
+                         "with cycles or duration, as on a dynamometer; its machine of kinds, "
+                         "vproto.model.air_engine_kinds.engine.air_engine_machine, runs with any of them)")
     if not config.rpm > 0:
         raise UsageError("vproto.simulate of an air engine holds it at config.rpm > 0 (a start-up from its [start] "
                          "state: vproto.sim.air_engine.simulate)")
-    return held_run(engine, config.rpm, cycles=config.cycles, duration=config.duration)[1]
+    return held_run(engine, config.rpm, cycles=config.cycles, duration=config.duration, callbacks=callbacks)[1]
 
 
 def run(models=None, out: str | _Path = "report", *, progress: bool = True) -> _Path:

@@ -665,12 +665,13 @@ def _cmd_export(args: argparse.Namespace) -> int:
     import vproto
     from vproto.io import output_folder
 
+    from vproto.model.air_engine_kinds.engine import air_engine_machine
+    from vproto.mujoco.build import export_mjcf
+
     model = vproto.load(args.model)  # any machine kind
     out = output_folder(args.out, "--out")
-    if isinstance(model, vproto.Machine):
-        from vproto.mujoco.build import export_mjcf
-    else:
-        from vproto.mujoco.air_engine import export_mjcf
+    if not isinstance(model, vproto.Machine):  # an air engine: its machine of kinds, as its runs build it
+        model = air_engine_machine(model)
     folder = export_mjcf(model, out)
     print(f"MJCF written to {Path(folder).resolve()}")
     return 0

@@ -1,10 +1,10 @@
 """The air engine's lumped twin at an operating point: ``vproto modes air_engine``.
 
-The MuJoCo build (:mod:`vproto.mujoco.air_engine`) has nine joints: crank, rod, piston,
-camshaft and, per valve, follower, rocker and valve.  The slider-crank loop and the timing
-gears are equality constraints (rigid as designed; their ``solref`` softness is a numerical
-stabilisation at ``1/(5 dt)``, critically damped), so the mechanism has **seven degrees of
-freedom**, the coordinates of this twin::
+The MuJoCo mechanism (the air engine's machine of kinds, :mod:`vproto.model.air_engine_kinds`, as the
+common build makes it) has nine joints: crank, rod, piston, camshaft and, per valve, follower, rocker
+and valve.  The slider-crank loop and the timing gears are equality constraints (rigid as designed;
+their ``solref`` softness is a numerical stabilisation, critically damped), so the mechanism has
+**seven degrees of freedom**, the coordinates of this twin::
 
     crank              θ [rad]   crank + flywheel + rod + piston + camshaft (geared 1:1, q_cam = −θ)
     <v>/follower       y_f [m]   follower with its pushrod, lift from the cam's base circle

@@ -48,13 +48,13 @@ from vproto.model.fields import Spec, check, spec
 
 __all__ = [
     "AirEngine", "Geometry", "Gas", "Reservoir", "Valve", "LoadLaw", "Friction", "Start", "Settings", "Studies",
-    "load_air_engine", "loads_air_engine", "engine_from_doc", "file_tables", "is_air_engine_file", "air_engine_hint", "DEFAULT_TIMING_LEVELS",
+    "load_air_engine", "loads_air_engine", "engine_from_doc", "file_tables", "DEFAULT_TIMING_LEVELS",
     "SPRING_DAMPING_RATIO", "ROCKER_SPRING_STIFFNESS", "ROD_GYRATION",
 ]
 
 INF = math.inf
 
-# Choices of the mechanism as built (vproto.mujoco.air_engine) that the model file does not set; here so
+# Choices of the mechanism as built (vproto.model.air_engine_kinds) that the model file does not set; here so
 # that the build and the lumped twin (vproto.lumped.air_engine) share them.
 SPRING_DAMPING_RATIO = 0.05  # internal damping of the valve and follower springs (on the joints)
 ROCKER_SPRING_STIFFNESS = 1.0  # N m/rad; its preload torque comes from [valve.*] rocker_preload

@@ -136,7 +136,9 @@ class Element:
         """Add bodies, joints and visuals through ``build`` (:class:`vproto.mujoco.build.ElementBuild`):
         ``build.spec``, ``build.mj`` (the ``mujoco`` module), ``build.body(node)`` (the node's
         ``MjsBody``), ``build.size(node)`` (its disc's radius and thickness [m]), ``build.visual`` (the
-        visual default, ``None`` without visuals), ``build.ground(node, stiffness=, damping=, info=)`` (a
+        visual default, ``None`` without visuals), ``build.solref`` and ``build.solimp`` (a loop closure's
+        constraint settings), ``build.absolute(node)`` (the joints whose sum is the node's absolute angle,
+        ``{joint: 1.0}``), ``build.ground(node, stiffness=, damping=, info=)`` (a
         spring and damper on the node's absolute angle) and ``build.coordinate(name, {joint: coefficient},
         node)``: a coordinate of :meth:`coordinates` as ``node``'s absolute angle plus a combination of
         joints (every coordinate it adds must be given)."""
@@ -190,8 +192,25 @@ class Element:
         """Joint speeds for a state with the given coordinate speeds (as :meth:`qpos`)."""
         return {}
 
+    def activations(self, values: Mapping[str, float], speeds: Mapping[str, float]) -> dict[str, float]:
+        """Initial activations of the kernel states it adds (actuators of user dynamics, by name) for a state
+        with the given coordinate values and speeds (as :meth:`qpos`): an air cylinder's gas at ambient."""
+        return {}
+
+    def loops(self) -> tuple[str, ...]:
+        """Names of the loop-closing equalities it adds in MuJoCo (a slider crank's ``connect``): the run's
+        health check holds their residual under ``SimConfig.max_residual``."""
+        return ()
+
+    def state_checks(self, model: Any) -> tuple:
+        """``f(data, where)`` raising a :class:`~vproto.errors.SimulationError` (with the cause and a remedy)
+        where the run's state leaves what its model holds (a gas of negative mass), called by the run's
+        health check; ``model`` the compiled ``MjModel``."""
+        return ()
+
     def probes(self, run: Any) -> None:
         """Add time-domain outputs through ``run``: ``run.joint(name)`` (positions over the samples),
         ``run.joint_speed(name)``, ``run.coordinate(name)`` (a twin coordinate over the samples; a node's
-        absolute angle), ``run.coordinate_speed(name)`` and
+        absolute angle), ``run.coordinate_speed(name)``, ``run.activation(actuator)`` (a kernel state),
+        ``run.kernel_probe(field)`` (a field of the kernel's probe record at the samples) and
         ``run.add(element, quantity, unit, values)``."""

@@ -334,6 +334,17 @@ class MujocoBuild:
                 v[model.jnt_dofadr[model.joint(j).id]] = value
         return v
 
+    def act(self, model: mujoco.MjModel, node_angles: Mapping[str, float] | Sequence[float],
+            node_speeds: Mapping[str, float] | Sequence[float]) -> np.ndarray:
+        """``act`` at the given node angles and speeds: the elements' kernel states
+        (:meth:`vproto.model.element.Element.activations`), every other activation at 0."""
+        node_angles, node_speeds = self._by_name(node_angles), self._by_name(node_speeds)
+        a = np.zeros(model.na)
+        for el in self.machine.elements:
+            for name, value in el.activations(node_angles, node_speeds).items():
+                a[int(model.actuator(name).actadr[0])] = value
+        return a
+
 
 @dataclass
 class ElementBuild:
@@ -348,6 +359,8 @@ class ElementBuild:
     absolute: Callable[[str], dict[str, float]]
     angle_tendon: Callable[[str, str], str]
     coordinates: dict[str, dict[str, float]] = field(default_factory=dict)
+    solref: tuple[float, float] = (0.02, 1.0)  # a loop closure's (constraint_solref of the step)
+    solimp: tuple[float, ...] = SOLIMP
     mj: Any = mujoco
 
     def body(self, node: str) -> mujoco.MjsBody:
@@ -863,7 +876,7 @@ def _build(machine: Machine, timestep: float, key: str, meshdir: str | Path | No
         planetary_equality[pl.name] = eq.name
 
     ctx = ElementBuild(machine=machine, spec=spec, bodies=bodies, visual=visual if visuals else None,
-                       node_joint=node_joint, absolute=absolute, angle_tendon=angle_tendon)
+                       node_joint=node_joint, absolute=absolute, angle_tendon=angle_tendon, solref=tuple(solref))
     for el in machine.elements:  # the element protocol: each kind adds its own (vproto.model.element)
         el.mjspec(ctx)
     missing = [c.name for c in machine.element_coordinates if c.name not in ctx.coordinates]

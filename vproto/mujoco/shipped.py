@@ -32,11 +32,13 @@ def regenerate(root: str | Path) -> list[Path]:
         meshes = root / "meshes" / machine.name
         written.append(export_mjcf(machine, root / "mjcf" / machine.name, meshdir=meshes).parent)
         written.append(meshes)
-    from vproto.mujoco.air_engine import export_mjcf as export_air_engine
     from vproto.model.air_engine import load_air_engine
+    from vproto.model.air_engine_kinds.engine import air_engine_machine
 
-    engine = load_air_engine(example_model("air_engine"))
-    written.append(export_air_engine(engine, root / "mjcf" / engine.name).parent)
+    machine = air_engine_machine(load_air_engine(example_model("air_engine")))  # its machine of kinds
+    meshes = root / "meshes" / machine.name
+    written.append(export_mjcf(machine, root / "mjcf" / machine.name, meshdir=meshes).parent)
+    written.append(meshes)
     return written
 
 

@@ -1,9 +1,9 @@
 """Rerun recording (``.rrd``) of an air-engine run: :func:`record_simulation`.
 
-The run's joint positions are replayed on the MuJoCo mechanism of
-:mod:`vproto.mujoco.air_engine` (rebuilt from ``result.engine``): for each of
+The run's joint positions are replayed on the MuJoCo mechanism the run was built on
+(:class:`vproto.sim.air_engine.Mechanism`, rebuilt from ``result.engine`` with visuals): for each of
 at most ``max_frames`` evenly spaced samples, ``mj_kinematics`` gives the
-world pose of every body — crank, flywheel, rod, piston, camshaft and, per
+world pose of every body — crank (with the flywheel), rod, piston, camshaft and, per
 valve, follower (with its pushrod), rocker and valve — logged on the duration
 timeline ``sim_time`` [s].  Written headless to a file (open with
 ``rerun file.rrd``).
@@ -196,10 +196,9 @@ def record_simulation(result: AirEngineResult, path: str | Path, *, max_frames: 
     """
     import rerun as rr
 
-    from vproto.mujoco.air_engine import build_spec
+    from vproto.sim.air_engine import Mechanism
 
-    b = build_spec(result.engine, result.engine.settings.timestep)
-    model = b.model
+    model = Mechanism.of(result.engine, visuals=True).model
     t = np.asarray(result.t, dtype=float)
     qpos = np.asarray(result.qpos, dtype=float)
     if qpos.shape != (t.size, model.nq):

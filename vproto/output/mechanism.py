@@ -115,19 +115,20 @@ def machine_picture(machine, modes=None, *, n_modes: int = MODES_SHOWN) -> Pictu
 
 
 def air_engine_picture(engine, modes=None, *, n_modes: int = MODES_SHOWN) -> Picture:
-    """The picture of an :class:`~vproto.model.air_engine.AirEngine`: the crank at TDC, its bodies
-    labelled, the frames of the lumped twin's first ``n_modes`` modes (joint coordinates: a hinge turns
-    by :data:`MODE_ANGLE` at most, a slide moves :data:`MODE_SHIFT` of the model's size)."""
-    from vproto.mujoco.air_engine import build_spec, initial_qpos
+    """The picture of an :class:`~vproto.model.air_engine.AirEngine`: its mechanism as the runs build it
+    (:class:`vproto.sim.air_engine.Mechanism`, with visuals), the crank at TDC, its bodies labelled, the frames
+    of the lumped twin's first ``n_modes`` modes (joint coordinates: a hinge turns by :data:`MODE_ANGLE` at
+    most, a slide moves :data:`MODE_SHIFT` of the model's size)."""
+    from vproto.sim.air_engine import JOINTS, Mechanism
 
-    b = build_spec(engine)
-    _style(b.spec)
-    model = b.spec.compile()
-    b = type(b)(engine=b.engine, spec=b.spec, model=model, timestep=b.timestep, joints=b.joints, layout=b.layout)
-    rest = initial_qpos(b, 0.0)
-    names = ("crank", "flywheel", "rod", "piston", "camshaft", "intake/rocker", "intake/valve", "exhaust/rocker",
-             "exhaust/valve")
-    labels = {n: model.body(n).id for n in names}
+    mech = Mechanism.of(engine, visuals=True)
+    _style(mech.build.spec)
+    model = mech.build.spec.compile()
+    mech = Mechanism(mech.engine, mech.machine, mech.build, model, mech.plan)
+    rest = mech.qpos(0.0)
+    names = {"crank": "crank", "rod": "cylinder/rod", "piston": "cylinder/piston", "camshaft": "camshaft",
+             **{f"{v}/{p}": f"{v}/{p}" for v in ("intake", "exhaust") for p in ("rocker", "valve")}}
+    labels = {label: model.body(body).id for label, body in names.items()}
     if modes is None:
         from vproto.lumped.air_engine import air_engine_modes
 
@@ -138,13 +139,11 @@ def air_engine_picture(engine, modes=None, *, n_modes: int = MODES_SHOWN) -> Pic
         q = rest.copy()
         peak = max((abs(v) for v in mode.shape.values()), default=0.0) or 1.0
         for joint, v in mode.shape.items():
-            slide = model.jnt_type[model.joint(joint).id] == 2  # mjJNT_SLIDE
-            q[b.qadr(joint)] += (MODE_SHIFT * size if slide else MODE_ANGLE) * v / peak
+            slide = model.jnt_type[model.joint(JOINTS[joint]).id] == 2  # mjJNT_SLIDE
+            q[mech.qadr(joint)] += (MODE_SHIFT * size if slide else MODE_ANGLE) * v / peak
         frames.append((f"mode {k}: {_hz(mode.frequency_hz)}", q, dict(mode.shape)))
-    shape_bodies = {j: model.body(j).id for m in modes.modes for j in m.shape}
-    # the crankshaft along y, the flywheel on its −y end: the slider crank seen nearly along the crankshaft
-    # from the +y side, the flywheel behind it
-    return Picture(engine.name, model, rest, labels, frames, shape_bodies, azimuth=-65.0)
+    shape_bodies = {j: model.jnt_bodyid[model.joint(JOINTS[j]).id] for m in modes.modes for j in m.shape}
+    return Picture(engine.name, model, rest, labels, frames, shape_bodies)
 
 
 def _hz(f: float) -> str:

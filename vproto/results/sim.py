@@ -51,6 +51,8 @@ class SimResult(Result):
     units: tuple[str, ...]
     meta: dict = field(default_factory=dict)
     qpos: np.ndarray | None = None  # (n, nq) MuJoCo positions at the samples, for 3-D replay
+    qvel: np.ndarray | None = None  # (n, nv) MuJoCo speeds at the samples
+    act: np.ndarray | None = None  # (n, na) the kernel states (MuJoCo activations) at the samples
 
     def __post_init__(self) -> None:
         if self.data.shape != (self.time.size, len(self.labels)) or len(self.units) != len(self.labels):
@@ -85,10 +87,11 @@ class SimResult(Result):
         """The samples with ``t0 <= time <= t1``."""
         t1 = self.time[-1] if t1 is None else t1
         keep = (self.time >= t0 - 1e-15) & (self.time <= t1 + 1e-15)
+        cut = lambda a: None if a is None else a[keep]  # noqa: E731
         return SimResult(self.time[keep], self.data[keep], self.labels, self.units, dict(self.meta),
-                         None if self.qpos is None else self.qpos[keep])
+                         cut(self.qpos), cut(self.qvel), cut(self.act))
 
-    # ----- persistence (Result.save / Result.load: arrays time, data, qpos; labels, units, meta in the header)
+    # ----- persistence (Result.save / Result.load: arrays time, data, qpos, qvel, act; labels, units, meta in the header)
     @classmethod
     def _load_legacy(cls, path, z) -> "SimResult":
         """A file of vproto before the result protocol (entries time, data, labels, units, meta, qpos)."""

@@ -1,10 +1,11 @@
 """Time-domain runs of the air engine: :func:`simulate` and its :class:`AirEngineResult`.
 
-A run starts the MuJoCo mechanism of :mod:`vproto.mujoco.air_engine` with the
-compiled kernel of every run (:mod:`vproto.sim.kernel`) on the air engine's element kinds
-(:func:`controllers`: the valve trains, the cylinder gas, the load and friction, the starter; RK4,
-the gas state as activations) from the ``[start]`` state — at rest with a starting torque, or
-spinning at ``start.speed`` — and records every ``record_interval``.
+A run is the common run of every machine (:func:`vproto.sim.runtime.simulate`) on the air engine's
+:class:`~vproto.model.machine.Machine` of element kinds (:func:`vproto.model.air_engine_kinds.engine.air_engine_machine`,
+:mod:`vproto.model.air_engine_kinds`): the common MuJoCo build, the compiled kernel on the kinds' force laws
+(the valve trains, the cylinder gas, the load and friction, the starter; RK4, the gas state as activations)
+and the one step loop, free of any driver, from the ``[start]`` state — at rest with a starting torque,
+or spinning at ``start.speed`` — recorded every ``record_interval``.
 
 Cycles are counted from TDC to TDC (crank angle passing 2πk, one working
 cycle per revolution).  The indicators of a cycle come from the integrated
@@ -14,102 +15,119 @@ with ``m_in`` the net intake mass of the cycle, mean gas temperature
 ``∫T dθ / 2π``, and the mass balance ``m_in − m_out`` against the change of
 the cylinder's gas mass.
 
-The stepping is the one step loop of every run (:func:`vproto.sim.loop.step_loop`);
-its health check (:class:`vproto.sim.loop.Health`) after every recorded chunk stops a
-run with a :class:`~vproto.errors.SimulationError` naming the cause and a remedy: NaN or
-non-physical gas state, the crank turning backwards past one revolution, runaway
-speed, an open slider-crank loop or slipped timing gears (every 50 samples).  Before a run, the time step is
-checked against the stiffest contact of the valve train and the gas filling
-rate (RK4's stability limit 2.78/ω).
+The run's health check (:class:`vproto.sim.loop.Health`, in the air engine's words: remedies name the
+model file's tables) stops it with a :class:`~vproto.errors.SimulationError` naming the cause and a remedy:
+NaN or non-physical gas state, the crank turning backwards past one revolution, runaway speed, an open
+slider-crank loop or slipped timing gears.  Before a run, the time step is checked against the stiffest
+contact of the valve train and the gas filling rate (RK4's stability limit 2.78/ω).
 """
 
 from __future__ import annotations
 
 import math
 import sys
-import time
+from dataclasses import dataclass
+from typing import Callable, Sequence
 
 import numpy as np
 
-from vproto.mujoco.air_engine import (
-    GAS_STATES,
-    VALVES,
-    AirEngineBuild,
-    build_spec,
-    initial_qpos,
-)
-from vproto.model.air_engine import AirEngine
 from vproto.errors import SimulationError
+from vproto.model.air_engine import AirEngine
+from vproto.model.air_engine_kinds.engine import air_engine_machine
 from vproto.results.air_engine import PROBES, AirEngineResult, CycleIndicators  # the results' contract
-from vproto.sim.elements import RunDescription
-from vproto.sim.elements.air_engine_crank import CrankLoad
-from vproto.sim.elements.air_engine_cylinder import PneumaticCylinder
-from vproto.sim.elements.air_engine_starter import Starter
-from vproto.sim.elements.air_engine_valve_train import CamValveTrain
-from vproto.sim.kernel import KernelPlan
 from vproto.units import RPM_PER_RAD_S
 
-__all__ = ["simulate", "AirEngineResult", "CycleIndicators", "controllers", "kernel_data", "probe", "stiffest_rates",
-           "RK4_LIMIT", "steady_speed"]
+__all__ = ["simulate", "AirEngineResult", "CycleIndicators", "Mechanism", "stiffest_rates", "RK4_LIMIT",
+           "steady_speed", "check_timestep", "JOINTS", "SIGNALS"]
 
 RK4_LIMIT = 2.785  # |λ h| on the imaginary axis; 2.785 also bounds the negative real axis
 SAFETY = 0.8
 
-
-def controllers(engine: AirEngine) -> tuple:
-    """The kernel's controllers of an air engine: a valve train per valve, the cylinder gas, the load and
-    friction, the starter (off until the run sets its torque), in the order the kernel runs them."""
-    e = engine
-    return (*(CamValveTrain(valve=getattr(e, f"{v}_valve"), side=v) for v in VALVES),
-            PneumaticCylinder(geometry=e.geometry, gas=e.gas, supply=e.supply, exhaust=e.exhaust,
-                              atmosphere=e.atmosphere, linear_ratio=e.settings.linear_ratio),
-            CrankLoad(load=e.load, friction=e.friction), Starter())
-
-
-def kernel_data(b: AirEngineBuild) -> KernelPlan:
-    """The kernel's plan for a build: the records of :func:`controllers` (one record array per kind of
-    :data:`vproto.sim.elements.KINDS`, empty for the kinds an air engine has not)."""
-    for n in ["crank", "piston", "camshaft"] + [f"{v}/{p}" for v in VALVES for p in ("follower", "rocker", "valve")]:
-        if b.qadr(n) != b.dadr(n):  # pragma: no cover - no free/ball joints in this model
-            raise SimulationError(f"joint {n!r}: qpos and dof addresses differ; the kernel assumes 1-dof joints")
-    return KernelPlan.from_description(RunDescription(machine=b.engine, build=b, model=b.model,
-                                                      controllers=controllers(b.engine)))
+#: the result's joint names (:class:`AirEngineResult`'s signals) -> the joints of the MuJoCo model
+JOINTS = {"crank": "crank/hinge", "rod": "cylinder/rod", "piston": "cylinder/piston", "camshaft": "camshaft/hinge",
+          **{f"{v}/{part}": f"{v}/{part}" for v in ("intake", "exhaust") for part in ("follower", "rocker", "valve")}}
+#: the result's probes (:data:`~vproto.results.air_engine.PROBES`) -> the run's signals (a sum of several)
+SIGNALS = {
+    **{p: (f"air_cylinder/cylinder/{p}",) for p in ("pressure", "volume", "dvdt", "flow_in", "flow_out", "gas_force")},
+    "area_in": ("air_valve/intake/area",), "area_out": ("air_valve/exhaust/area",),
+    **{f"{what}_{end}": (f"air_valve/{side}/{what}",) for side, end in (("intake", "in"), ("exhaust", "ex"))
+       for what in ("cam_force", "push_force", "valve_force", "seat_force", "lift", "cam_lift")},
+    "cam_torque": ("air_valve/intake/cam_torque", "air_valve/exhaust/cam_torque"),
+    "load_torque": ("crank_load/crank_load/load_torque",), "friction_torque": ("crank_load/crank_load/friction_torque",),
+    "start_torque": ("starter/starter/torque",),
+}
 
 
-def probe(plan: KernelPlan, qpos: np.ndarray, qvel: np.ndarray,
-          act: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The kernel at one state (no MuJoCo involved): ``(qfrc, activation derivatives, probes)``, the probes as
-    floats in the order of :data:`~vproto.results.air_engine.PROBES`."""
-    from vproto.sim.kernel import kernel_state
+@dataclass(frozen=True, eq=False)
+class Mechanism:
+    """The air engine's MuJoCo model as its runs build it (the common build of its
+    :func:`~vproto.model.air_engine_kinds.engine.air_engine_machine`, RK4, absolute angles, with the driver; ``visuals`` for
+    pictures and recordings, the same joints either way) and the kernel's plan on it: the mechanism's
+    states and its force laws at one state (tests, the recording, the picture)."""
 
-    qfrc, dact, out = kernel_state(plan, qpos, qvel, act)
-    return qfrc, dact, np.array([out[0][n] for n in PROBES])
+    engine: AirEngine
+    machine: object  # vproto.model.machine.Machine
+    build: object  # vproto.mujoco.build.MujocoBuild
+    model: object  # mujoco.MjModel
+    plan: object  # vproto.sim.kernel.KernelPlan
+
+    @classmethod
+    def of(cls, engine: AirEngine, *, timestep: float | None = None, visuals: bool = False) -> Mechanism:
+        from vproto.mujoco.build import build_spec
+        from vproto.sim.runtime import element_controllers, kernel_plan
+
+        machine = air_engine_machine(engine)
+        h = float(engine.settings.timestep if timestep is None else timestep)
+        build = build_spec(machine, timestep=h, integrator="RK4", driver=True, formulation="absolute",
+                           visuals=visuals)
+        model = build.compile()
+        return cls(engine, machine, build, model, kernel_plan(machine, build, model, element_controllers(machine)))
+
+    @property
+    def joints(self) -> dict[str, tuple[int, int]]:
+        """The result's joint names (:data:`JOINTS`) -> (qpos address, dof address)."""
+        m = self.model
+        return {name: (int(m.jnt_qposadr[m.joint(j).id]), int(m.jnt_dofadr[m.joint(j).id])) for name, j in JOINTS.items()}
+
+    def qadr(self, name: str) -> int:
+        """The qpos address of a joint, by the result's name (``"crank"``, ``"intake/valve"``)."""
+        return self.joints[name][0]
+
+    def dadr(self, name: str) -> int:
+        return self.joints[name][1]
+
+    def qpos(self, theta: float) -> np.ndarray:
+        """The joints with the crank at ``theta`` [rad]: the loop closed exactly, each follower on its cam, each
+        rocker on its pushrod and each valve on its rocker."""
+        return self.build.qpos(self.model, {"crank": theta, "camshaft": -theta})
+
+    def qvel(self, theta: float, speed: float) -> np.ndarray:
+        """The joint speeds with the crank turning at ``speed`` [rad/s] at ``theta``, the valve trains riding
+        their cams."""
+        return self.build.qvel(self.model, {"crank": theta, "camshaft": -theta}, {"crank": speed, "camshaft": -speed})
+
+    def act(self, theta: float) -> np.ndarray:
+        """The activations at ``theta``: ambient gas in the cylinder, its integrals at 0."""
+        return self.build.act(self.model, {"crank": theta, "camshaft": -theta}, {})
+
+    def probe(self, qpos: np.ndarray, qvel: np.ndarray, act: np.ndarray,
+              t: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The kernel at one state (no MuJoCo involved): ``(qfrc, activation derivatives, probes)``, the
+        probes in the order of :data:`~vproto.results.air_engine.PROBES`."""
+        from vproto.sim.kernel import kernel_state
+
+        qfrc, dact, out = kernel_state(self.plan, qpos, qvel, act, t)
+        return qfrc, dact, np.array([out[0][n] for n in PROBES])
 
 
 def stiffest_rates(engine: AirEngine) -> dict[str, float]:
     """Fastest rates [1/s] the integrator must resolve: each contact's ω = sqrt(k/m) and the gas filling λ."""
-    from vproto.controllers.air_engine import nozzle_mass_flow, valve_area
-
+    machine = air_engine_machine(engine)
+    valves = machine.of_kind("air_valve")
     out: dict[str, float] = {}
-    for v in VALVES:
-        valve = getattr(engine, f"{v}_valve")
-        k = valve.contact_stiffness
-        m_push = 1.0 / (1.0 / valve.follower_mass + valve.pushrod_arm**2 / valve.rocker_inertia)
-        m_valve = 1.0 / (1.0 / valve.valve_mass + valve.valve_arm**2 / valve.rocker_inertia)
-        for what, m in (("cam on follower", valve.follower_mass), ("pushrod on rocker", m_push),
-                        ("rocker on valve", m_valve), ("valve seat", valve.valve_mass)):
-            # damping raises the magnitude of the eigenvalue pair only slightly for ζ < 1
-            out[f"{v} {what}"] = math.sqrt(k / m) * math.sqrt(1.0 + valve.contact_damping_ratio**2)
-    g, gas = engine.geometry, engine.gas
-    r = engine.settings.linear_ratio
-    for v, reservoir in (("intake", engine.supply), ("exhaust", engine.exhaust)):
-        valve = getattr(engine, f"{v}_valve")
-        A = valve.discharge_coefficient * valve_area(valve.max_valve_lift, valve.diameter, valve.seat_angle,
-                                                     valve.port_area)
-        p_hi = max(engine.supply.pressure, engine.exhaust.pressure)
-        T = max(reservoir.temperature, gas.wall_temperature)
-        slope = nozzle_mass_flow(A, p_hi, T, r * p_hi, gas.k, gas.R) / ((1.0 - r) * p_hi)  # dG/dp near Δp = 0
-        out[f"{v} gas flow"] = gas.k * gas.R * T / g.clearance_volume * slope
+    for v in valves:
+        out.update(v.contact_rates())
+    out.update(machine.of_kind("air_cylinder")[0].filling_rates(valves))
     return out
 
 
@@ -126,115 +144,58 @@ def check_timestep(engine: AirEngine, h: float) -> None:
             f"remedy: timestep <= {h_ok:.3g} s, or {what}")
 
 
-def _velocity(b: AirEngineBuild, theta: float, w: float) -> np.ndarray:
-    eps = 1e-6
-    qp, qm = initial_qpos(b, theta + eps), initial_qpos(b, theta - eps)
-    return (qp - qm) / (2 * eps) * w
-
-
 def simulate(engine: AirEngine, *, duration: float | None = None, until_steady: bool = False,
              steady_tolerance: float = 2e-3, steady_cycles: int = 4, progress: bool | None = None,
-             max_rpm: float = 6000.0) -> AirEngineResult:
+             max_rpm: float = 6000.0, callbacks: Sequence[Callable] = ()) -> AirEngineResult:
     """Run the air engine from its ``[start]`` state.
 
     ``duration`` [s] (default ``[simulation] duration``); ``until_steady``: stop
     early once the mean speed of ``steady_cycles`` consecutive cycles changes by
-    less than ``steady_tolerance`` (relative) from cycle to cycle.
+    less than ``steady_tolerance`` (relative) from cycle to cycle; ``callbacks``: user torque
+    functions on the nodes ``crank`` and ``camshaft``, as in every run (:func:`vproto.sim.runtime.simulate`).
     """
-    import mujoco
-
-    from vproto.progress import Progress
-    from vproto.sim import kernel
-    from vproto.sim.loop import Health, equality_residual, step_loop
+    from vproto.sim.runtime import SimConfig, element_controllers
+    from vproto.sim.runtime import simulate as run
 
     e = engine
     h = e.settings.timestep
     check_timestep(e, h)
-    T_end = float(e.settings.duration if duration is None else duration)
-    b = build_spec(e, h)
-    m = b.model
-    kd = kernel_data(b)
-    d = mujoco.MjData(m)
-    d.qpos[:] = initial_qpos(b, e.start.angle)
-    d.qvel[:] = _velocity(b, e.start.angle, e.start.speed)
-    V0 = e.geometry.clearance_volume + e.geometry.piston_area * d.qpos[b.qadr("piston")]
-    d.act[:] = [e.atmosphere * V0 / (e.gas.R * e.gas.wall_temperature), e.gas.wall_temperature, 0, 0, 0, 0]
-    start_on = e.start.torque > 0 and e.start.duration > 0
-    kd.set("starter", torque=e.start.torque if start_on else 0.0)
-    # the starting torque goes off at its step, not at a record boundary
-    events = [(int(round(e.start.duration / h)), lambda: kd.set("starter", torque=0.0))] if start_on else []
     every = max(1, int(round(e.settings.record_interval / h)))
-    n_rec = int(math.ceil(T_end / (every * h) - 1e-9)) + 1  # "20 us" reads as 1.9999999999999998e-05
-    t = np.empty(n_rec)
-    Q = np.empty((n_rec, m.nq))
-    W = np.empty((n_rec, m.nv))
-    A = np.empty((n_rec, 6))
-    PR = np.empty((n_rec, len(PROBES)))
-    crank = b.dadr("crank")
-    prober = kernel.KernelProbe(kd, m.nq, m.nv, m.na)
-    columns = np.array([list(kd.out.dtype.names).index(name) for name in PROBES])
-
-    def record(n: int) -> None:
-        """The state, and the probes of the kernel evaluated at it."""
-        t[n], Q[n], W[n], A[n] = d.time, d.qpos, d.qvel, d.act
-        PR[n] = prober(d.qpos, d.qvel, d.act)[2].view(np.float64)[columns]
-
+    T_end = float(e.settings.duration if duration is None else duration)
+    samples = int(math.ceil(T_end / (every * h) - 1e-9))  # "20 us" reads as 1.9999999999999998e-05
+    machine = air_engine_machine(e)
+    show = sys.stderr.isatty() if progress is None else progress
+    config = SimConfig(rpm=0.0, start="rest", duration=samples * every * h, timestep=h, integrator="RK4",
+                       sample_rate=1.0 / (every * h), formulation="absolute", progress=show, check_timestep=False)
+    theta, w = e.start.angle, e.start.speed
     cyc_speeds: list[float] = []
-    last = [math.floor(d.qpos[crank] / (2 * math.pi)), None]  # revolution and time of the last TDC
+    last: list = [math.floor(theta / (2 * math.pi)), None]  # revolution and time of the last TDC
 
-    def steady(n: int) -> bool:
+    def steady(t: float, angles: np.ndarray, speeds: np.ndarray) -> bool:
         """Stop once the cycle-mean speed settled (the sample just taken closes the cycle)."""
-        k = math.floor(d.qpos[crank] / (2 * math.pi))
-        if not (until_steady and k > last[0]):
+        k = math.floor(angles[0] / (2 * math.pi))
+        if k <= last[0]:
             return False
         if last[1] is not None:
-            cyc_speeds.append(2 * math.pi * (k - last[0]) / (d.time - last[1]))
-        last[:] = k, d.time
+            cyc_speeds.append(2 * math.pi * (k - last[0]) / (t - last[1]))
+        last[:] = k, t
         if len(cyc_speeds) > steady_cycles:
             sp = np.array(cyc_speeds[-steady_cycles - 1:])
-            return bool(np.max(np.abs(np.diff(sp))) < steady_tolerance * sp[-1] and d.time > e.start.duration)
+            return bool(np.max(np.abs(np.diff(sp))) < steady_tolerance * sp[-1] and t > e.start.duration)
         return False
 
-    health = Health(name=e.source or e.name, timestep=h, wording="air_engine", finite_act=True,
-                    stiffest_rate=max(stiffest_rates(e).values()), speed_rows=np.eye(m.nv)[[crank]],
-                    speed_limit=max_rpm / RPM_PER_RAD_S, loop_residual=equality_residual(m, ["slider_crank"]),
-                    gear_residual=equality_residual(m, ["timing_gears"]), constraint_every=50,
-                    state_checks=(_gas_state, _backwards(e, b)))
-    show = sys.stderr.isatty() if progress is None else progress
-    bar = Progress(T_end, label=e.name, enabled=show)
-    kernel.compile_kernel(kd)
-    tic = time.perf_counter()
-    n = step_loop(m, d, samples=n_rec - 1, every=every, record=record, install=lambda: kernel.install(m, d, kd),
-                  uninstall=kernel.uninstall, events=events, health=health, check_every=1, stop=steady, bar=bar,
-                  status=lambda n: (d.time, f"t = {d.time:6.2f} s  n = {d.qvel[crank] * RPM_PER_RAD_S:7.1f} rev/min"),
-                  check_first=True)
-    wall = time.perf_counter() - tic
-    meta = {"timestep": h, "integrator": "RK4", "record_every": every,
-            "stiffest": max(stiffest_rates(e).items(), key=lambda kv: kv[1])}
-    meta["model"] = e.name
-    return AirEngineResult(engine=e, t=t[:n].copy(), qpos=Q[:n].copy(), qvel=W[:n].copy(), act=A[:n].copy(),
-                           probes=PR[:n].copy(), joints=b.joints, wall_time=wall, steps=(n - 1) * every, meta=meta,
-                           probe_names=tuple(PROBES), gas_states=tuple(GAS_STATES))
-
-
-def _gas_state(d, where: str) -> None:
-    m, T = d.act[0], d.act[1]
-    if m <= 0.0 or not 20.0 < T < 3000.0:
-        raise SimulationError(f"{where}: non-physical cylinder gas (m = {m:.3g} kg, T = {T:.4g} K); cause: the gas "
-                              "filling or emptying is faster than the step resolves; remedy: a smaller [simulation] "
-                              "timestep or linear_ratio further from 1")
-
-
-def _backwards(e: AirEngine, b: AirEngineBuild):
-    crank = b.qadr("crank")
-
-    def check(d, where: str) -> None:
-        if d.qpos[crank] < e.start.angle - 2 * math.pi:
-            raise SimulationError(f"{where}: the crank turned backwards a whole revolution; cause: the starting "
-                                  "torque cannot overcome the gas and load torque at the start angle; remedy: a "
-                                  "larger [start] torque or another start angle")
-
-    return check
+    r = run(machine, config, controllers=element_controllers(machine), initial=(np.array([theta, -theta]),
+                                                                                np.array([w, -w])),
+            until=steady if until_steady else None, wording="air_engine", max_rpm=max_rpm, callbacks=callbacks)
+    joints = {name: tuple(r.meta["joints"][j]) for name, j in JOINTS.items()}
+    first = r.meta["actuators"]["cylinder/gas/mass"]
+    probes = np.column_stack([sum(r[s] for s in SIGNALS[p]) for p in PROBES])
+    rates = stiffest_rates(e)
+    meta = {"timestep": h, "integrator": "RK4", "record_every": every, "stiffest": max(rates.items(), key=lambda kv: kv[1]),
+            "model": e.name, "wall_time_s": r.meta["wall_time_s"], "cpu_time_s": r.meta["cpu_time_s"]}
+    return AirEngineResult(engine=e, t=r.time, qpos=r.qpos, qvel=r.qvel, act=r.act[:, first:first + 6].copy(),
+                           probes=probes, joints=joints, wall_time=r.meta["wall_time_s"], steps=r.meta["steps"],
+                           meta=meta, probe_names=tuple(PROBES))
 
 
 def steady_speed(engine: AirEngine, guess: float, *, cycles: int = 6, iterations: int = 4,

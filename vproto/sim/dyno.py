@@ -20,7 +20,7 @@ Indicated less output torque is the friction plus the valve train's mean torque 
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -36,9 +36,10 @@ MAX_HELD_SECONDS = 3600.0  # as [simulation] duration
 
 
 def held_run(engine: AirEngine, rpm: float, *, cycles: float | None = None, duration: float | None = None,
-             progress: bool = False) -> tuple[dict[str, Any], Any]:
+             progress: bool = False, callbacks: Sequence = ()) -> tuple[dict[str, Any], Any]:
     """Run ``engine`` held at ``rpm`` for ``cycles`` revolutions (or ``duration`` s); returns the
-    JSON block (torques, powers, speeds of the kept cycles) and the :class:`AirEngineResult`."""
+    JSON block (torques, powers, speeds of the kept cycles) and the :class:`AirEngineResult`.  ``callbacks``:
+    user torques on the crank and camshaft nodes (:func:`vproto.sim.runtime.simulate`), beside the engine's."""
     from vproto.sim.air_engine import simulate
 
     if not (isinstance(rpm, (int, float)) and math.isfinite(rpm) and 1.0 <= rpm <= 6000.0):
@@ -63,7 +64,7 @@ def held_run(engine: AirEngine, rpm: float, *, cycles: float | None = None, dura
     J_dyno = DYNO_INERTIA_RATIO * g.crank_train_inertia
     held = engine.replace(**{"geometry.flywheel_inertia": g.flywheel_inertia + J_dyno, "start.speed": w,
                              "start.torque": 0.0, "start.angle": 0.0})
-    result = simulate(held, duration=length + 0.25 * period, progress=progress)
+    result = simulate(held, duration=length + 0.25 * period, progress=progress, callbacks=callbacks)
     cyc = result.cycles()[DISCARDED_CYCLES:]
     if len(cyc) < 2:
         from vproto.errors import SimulationError

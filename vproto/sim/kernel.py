@@ -471,30 +471,33 @@ def kernel_torques(plan: KernelPlan, qpos: np.ndarray, qvel: np.ndarray,
 
 class KernelProbe:
     """The kernel evaluated at many states through one context (a run's recorded probes): ``probe(qpos, qvel,
-    act)`` returns ``(qfrc, dact, out)`` in arrays of its own, overwritten at the next call (the run's
+    act, t)`` returns ``(qfrc, dact, out)`` in arrays of its own, overwritten at the next call (the run's
     ``plan.dact`` and ``plan.out`` are left alone; the records are the plan's, so :meth:`KernelPlan.set`
-    applies).  Filling a context costs more than the kernel: this fills it once."""
+    applies); ``t`` [s] is the time the force laws see (a starter's).  Filling a context costs more than
+    the kernel: this fills it once."""
 
     def __init__(self, plan: KernelPlan, nq: int, nv: int, na: int) -> None:
         self.plan = dataclasses.replace(plan, dact=np.zeros_like(plan.dact), out=np.zeros_like(plan.out))
         self.qpos, self.qvel, self.qfrc, self.act = np.zeros(nq), np.zeros(nv), np.zeros(nv), np.zeros(max(na, 1))
+        self.time = np.zeros(1)
         self.context = new_context()
-        fill_context(self.context, self.plan, self.qpos, self.qvel, self.qfrc, self.act)
+        fill_context(self.context, self.plan, self.qpos, self.qvel, self.qfrc, self.act, self.time.ctypes.data)
         self._body = kernel_module(plan.kinds).body
 
-    def __call__(self, qpos, qvel, act=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def __call__(self, qpos, qvel, act=None, t: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         self.qpos[:], self.qvel[:] = qpos, qvel
         if act is not None:
             self.act[:len(act)] = act
+        self.time[0] = t
         self._body(self.context[0])
         return self.qfrc, self.plan.dact, self.plan.out
 
 
 def kernel_state(plan: KernelPlan, qpos: np.ndarray, qvel: np.ndarray,
-                 act: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """What the kernel writes for one state: ``(qfrc, dact, out)``, the generalised forces, the activation
-    derivatives (the first ``act.size``) and the probe record, in arrays of their own (a run's ``plan.dact``
-    and ``plan.out`` are left as they are; the records are the plan's)."""
+                 act: np.ndarray | None = None, t: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What the kernel writes for one state at time ``t``: ``(qfrc, dact, out)``, the generalised forces, the
+    activation derivatives (the first ``act.size``) and the probe record, in arrays of their own (a run's
+    ``plan.dact`` and ``plan.out`` are left as they are; the records are the plan's)."""
     na = 0 if act is None else np.size(act)
-    qfrc, dact, out = KernelProbe(plan, np.size(qpos), np.size(qvel), na)(qpos, qvel, act)
+    qfrc, dact, out = KernelProbe(plan, np.size(qpos), np.size(qvel), na)(qpos, qvel, act, t)
     return qfrc, dact[:max(na, 1)], out

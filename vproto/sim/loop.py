@@ -229,7 +229,7 @@ def step_loop(model, data, *, samples: int, every: int, record: Callable[[int], 
               check_every: int = 32, after_chunk: Callable[[], None] | None = None,
               on_sample: Callable[[int], None] | None = None, stop: Callable[[int], bool] | None = None,
               bar=None, status: Callable[[int], tuple[float, str]] | None = None,
-              cancel=None, check_first: bool = False) -> int:
+              cancel=None, check_first: bool = False, until: Callable[[int], bool] | None = None) -> int:
     """Step ``samples`` chunks of ``every`` steps from the state in ``data``; returns the number of
     samples recorded (``samples + 1`` unless stopped early), counting the initial state, sample 0.
 
@@ -242,6 +242,7 @@ def step_loop(model, data, *, samples: int, every: int, record: Callable[[int], 
     samples and at the last: ``health.check``, the progress ``bar`` (``bar.update(*status(k))``,
     default ``(k, "")``), ``cancel`` (an object with ``is_set()``, e.g. a ``threading.Event``: stops the
     run with a :class:`SimulationError`) and ``stop(k)`` (True: end the run after this sample);
+    ``until(k)`` is asked after every sample (True: end the run there: a steady state reached);
     ``check_first``: check the initial state too.
     """
     import mujoco
@@ -280,6 +281,11 @@ def step_loop(model, data, *, samples: int, every: int, record: Callable[[int], 
             record(k)
             if on_sample is not None:
                 on_sample(k)
+            if until is not None and until(k):
+                if health is not None:
+                    health.check(data, k)
+                n = k + 1
+                break
             if k % check_every == 0 or k == samples:
                 if health is not None:
                     health.check(data, k)

@@ -53,7 +53,7 @@ from vproto.sim.elements.motor import InductionMotor
 from vproto.sim.elements.reference_damping import ReferenceDamping
 from vproto.sim.kernel import KernelPlan
 from vproto.sim.loop import (
-    EnergyGrowth, Health, gear_residual_of_train, loop_residual_of_train, step_loop,
+    EnergyGrowth, Health, equality_residual, gear_residual_of_train, loop_residual_of_train, step_loop,
 )
 from vproto.model.rigid_motion import check_turns, rigid_motion
 from vproto.results.sim import SimResult, label
@@ -442,7 +442,7 @@ def _balanced_static(twin, mean: np.ndarray) -> np.ndarray:
 
 def _probes(machine: Machine, build, model, qpos: np.ndarray, qvel: np.ndarray,
             gov: Governor | None, cyl_tables: dict, hold: tuple[str, np.ndarray] | None = None,
-            acts: np.ndarray | None = None) -> tuple[np.ndarray, list[str], list[str]]:
+            acts: np.ndarray | None = None, kernel: tuple | None = None) -> tuple[np.ndarray, list[str], list[str]]:
     A = build.node_map(model)
     theta = qpos[:, :model.nv] @ A.T  # hinges and slides: qpos index = dof index (no free/ball joints)
     omega = qvel @ A.T
@@ -510,7 +510,8 @@ def _probes(machine: Machine, build, model, qpos: np.ndarray, qvel: np.ndarray,
     if machine.cylinders:
         add("constraint/loop/residual", "m", residual)
     if machine.elements:  # the element protocol: each kind adds its own (vproto.model.element)
-        run = ElementRun(build, model, qpos, qvel, lambda kind, el, q, unit, v: add(label(kind, el, q), unit, v))
+        run = ElementRun(build, model, qpos, qvel, lambda kind, el, q, unit, v: add(label(kind, el, q), unit, v),
+                         acts, kernel)
         for el in machine.elements:
             el.probes(run)
     if machine.gears:  # largest violation of θb = ratio·θa (the absolute angles start at 0)
@@ -524,9 +525,33 @@ class ElementRun:
     """What an element of the protocol reads its probes from (:meth:`vproto.model.element.Element.probes`):
     the sampled joints and twin coordinates of a run."""
 
-    def __init__(self, build, model, qpos: np.ndarray, qvel: np.ndarray, add) -> None:
+    def __init__(self, build, model, qpos: np.ndarray, qvel: np.ndarray, add, acts: np.ndarray | None = None,
+                 kernel: tuple | None = None) -> None:
         self._build, self._model, self._qpos, self._qvel, self.add = build, model, qpos, qvel, add
+        self._acts, self._kernel = acts, kernel
         self._rows: np.ndarray | None = None
+        self._out: np.ndarray | None = None
+
+    def activation(self, actuator: str) -> np.ndarray:
+        """A kernel state (the activation of ``actuator``) over the samples."""
+        return self._acts[:, int(self._model.actuator(actuator).actadr[0])]
+
+    def kernel_probe(self, name: str) -> np.ndarray:
+        """A field of the kernel's probe record (:data:`vproto.sim.elements.PROBE_DTYPE`) over the samples: the
+        kernel evaluated again at each sample's state and time (a single state's force laws, the user's
+        callbacks left out); only where the run had a kernel plan (a time-domain run)."""
+        if self._out is None:
+            from vproto.sim.kernel import KernelProbe
+
+            plan, times = self._kernel
+            m = self._model
+            probe = KernelProbe(plan, m.nq, m.nv, m.na)
+            out = np.empty(len(times), dtype=plan.out.dtype)
+            for k, t in enumerate(times):
+                out[k] = probe(self._qpos[k], self._qvel[k], None if self._acts is None else self._acts[k],
+                               float(t))[2][0]
+            self._out = out
+        return self._out[name].copy()
 
     def joint(self, name: str) -> np.ndarray:
         return self._qpos[:, int(self._model.jnt_qposadr[self._model.joint(name).id])]
@@ -616,7 +641,9 @@ def run_sampling(machine: Machine, config: SimConfig, controllers: Sequence | No
 def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | None = None,
              probes: Sequence[str] | None = None, callbacks: Sequence[Callable] = (),
              initial: tuple[np.ndarray, np.ndarray] | dict | None = None,
-             observer: Callable[[int, float, Callable], None] | None = None) -> SimResult:
+             observer: Callable[[int, float, Callable], None] | None = None,
+             until: Callable[[float, np.ndarray, np.ndarray], bool] | None = None,
+             wording: str = "train", max_rpm: float | None = None) -> SimResult:
     """Run ``machine`` in the time domain; returns the sampled probes (see :mod:`vproto.results.sim`).
 
     ``controllers`` default to :func:`default_controllers`; ``probes`` are glob
@@ -627,11 +654,18 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
     or numba ``f(t, angle, speed, torque)`` (see :mod:`vproto.sim.callbacks`), called
     at every evaluation of the dynamics after the built-in controllers.  ``initial``: the node angles
     [rad] and speeds [rad/s] at t = 0 (the twin's coordinates; the driver at angle 0), or the whole MuJoCo
-    state ``{"qpos": ..., "qvel": ...}`` of this model, instead of those of ``config.start``
-    (:func:`vproto.sim.steady.periodic_start` finds the periodic ones).  ``meta["final_qvel"]`` is the last
+    state ``{"qpos": ..., "qvel": ...}`` (and ``"act"``) of this model, instead of those of ``config.start``
+    (:func:`vproto.sim.steady.periodic_start` finds the periodic ones); the elements' kernel states start
+    at their :meth:`~vproto.model.element.Element.activations`.  ``meta["final_qvel"]`` is the last
     ``qvel`` (the last ``qpos`` is ``result.qpos[-1]``).  ``observer(k, t, probe)`` is called after every
     sample ``k`` (0: the initial state) at time ``t``; ``probe()`` gives that sample's probes as the result
     will hold them, ``(values (1, n), labels, units)`` (a co-simulation's outputs: :mod:`vproto.sim.cosim`).
+    ``until(t, angles, speeds)`` (the node angles [rad] and speeds [rad/s]) is asked after every sample: True
+    ends the run there (a steady state reached).  ``wording``: the health check's remedies in the words of the
+    front end (:class:`vproto.sim.loop.Health`); ``max_rpm``: the speed [rev/min] beyond which a node runs away
+    (default 20 times the run's top speed, at least 2000).  The result keeps ``qpos``, ``qvel`` and the
+    activations ``act`` at the samples, and ``meta["joints"]`` (each joint's qpos and dof address) and
+    ``meta["actuators"]`` (each activation's address).
     """
     import mujoco
 
@@ -699,6 +733,9 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
             angles, speeds = angles + da, speeds + ds
         initial = (angles, speeds)
     data.qpos[:], data.qvel[:] = _mujoco_state(machine, build, model, initial)
+    if model.na:  # the elements' kernel states (an air cylinder's gas), or the whole state's
+        data.act[:] = initial["act"] if isinstance(initial, dict) and "act" in initial else \
+            build.act(model, *((initial[0], initial[1]) if not isinstance(initial, dict) else ({}, {})))
     drv = int(model.jnt_dofadr[model.joint(build.driver_joint).id])
     data.qpos[drv] = 0.0
     data.qvel[drv] = omega0
@@ -714,8 +751,7 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
     qpos = np.empty((n_samples + 1, model.nq))
     qvel = np.empty((n_samples + 1, model.nv))
     times = np.empty(n_samples + 1)
-    chains = [c for c in machine.couplings if c.hysteretic]  # their torque is their chain's: its states kept
-    acts = np.empty((n_samples + 1, model.na)) if chains else None
+    acts = np.empty((n_samples + 1, model.na)) if model.na else None  # kernel states: a chain's torque, a gas
     sync = motor.params.synchronous_speed_rpm if motor is not None else 0.0
     cyl_cols = [(int(model.jnt_qposadr[model.joint(build.cylinder_piston_joint[c.name]).id]), c)
                 for c in machine.cylinders]
@@ -729,9 +765,17 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
         hold_torque[0] = hold.torque
     top = max((max(machine.engine_map.speeds) * RPM_PER_RAD_S for c in controllers if isinstance(c, EngineDrive)
                and machine.engine_map is not None), default=0.0)  # an engine's map bounds its speed
-    health = Health(name=machine.name, timestep=h, speed_rows=A,
-                    speed_limit=20.0 * rpm_to_rad_s(max(config.rpm, config.rpm_end or 0.0, sync, top, 100.0)),
-                    loop_residual=loop_residual_of_train(machine, model, A, cyl_cols) if cyl_cols else None,
+    loops = [eq for el in machine.elements for eq in el.loops()]
+    element_loops = equality_residual(model, loops) if loops else None
+    train_loops = loop_residual_of_train(machine, model, A, cyl_cols) if cyl_cols else None
+    rates = [2 * math.pi * f for el in machine.elements for f, _ in el.time_domain_frequencies()]
+    health = Health(name=machine.source or machine.name if wording != "train" else machine.name, timestep=h,
+                    speed_rows=A, wording=wording, finite_act=model.na > 0,
+                    stiffest_rate=max(rates, default=math.nan),
+                    state_checks=tuple(f for el in machine.elements for f in el.state_checks(model)),
+                    speed_limit=rpm_to_rad_s(max_rpm) if max_rpm is not None else
+                    20.0 * rpm_to_rad_s(max(config.rpm, config.rpm_end or 0.0, sync, top, 100.0)),
+                    loop_residual=_larger(train_loops, element_loops),
                     loop_limit=config.max_residual, gear_residual=gear_residual_of_train(machine, model, A),
                     growth=EnergyGrowth(machine, A, samples_per_cycle=max(1, spc) if cycle_time else 0,
                                         enabled=motor is None and config.start != "rest"),
@@ -767,10 +811,14 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
         return config.stop_below_rpm is not None and k > 32 and \
             abs(float(A[0] @ data.qvel)) * RPM_PER_RAD_S < config.stop_below_rpm
 
+    def ended(k: int) -> bool:
+        return until(float(data.time), A @ data.qpos[:model.nv], A @ data.qvel)
+
     n = step_loop(model, data, samples=n_samples, every=every, record=record,
                   install=lambda: native.install(model, data, kplan, python_hook=py_hook, numba_callback=nb_kernel),
                   uninstall=native.uninstall, events=[(s * every, a) for s, a in events], health=health,
                   after_chunk=py_hook.check if py_hook is not None else None, on_sample=on_sample, stop=stop,
+                  until=ended if until is not None else None,
                   bar=Progress(n_samples, label="simulating", enabled=config.progress))
     if n < n_samples + 1:  # stopped early
         n_samples = n - 1
@@ -778,7 +826,7 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
         acts = acts[:n] if acts is not None else None
     wall, cpu = _time.perf_counter() - t_wall, _time.thread_time() - t_cpu
     values, labels, units = _probes(machine, build, model, qpos, qvel, governor, cyl_tables,
-                                    (held.at, hold_torque) if hold is not None else None, acts)
+                                    (held.at, hold_torque) if hold is not None else None, acts, (kplan, times))
     health = {f"{kind}_residual_{unit}": float(np.max(values[:, labels.index(f"constraint/{kind}/residual")]))
               for kind, unit in (("loop", "m"), ("gear", "rad")) if f"constraint/{kind}/residual" in labels}
     if probes is not None:
@@ -807,9 +855,22 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
         "real_time_factor_cpu": (n_samples * every * h) / max(cpu, 1e-9),
         "versions": _versions(), "model_hash": _model_hash(build), "health": health,
         "final_qvel": qvel[-1].tolist(),
+        "joints": {model.joint(j).name: [int(model.jnt_qposadr[j]), int(model.jnt_dofadr[j])]
+                   for j in range(model.njnt)},
+        "actuators": {model.actuator(a).name: int(model.actuator_actadr[a]) for a in range(model.nu)
+                      if model.actuator_actadr[a] >= 0},
         **step_info,
     }
-    return SimResult(time=times, data=values, labels=tuple(labels), units=tuple(units), meta=meta, qpos=qpos)
+    return SimResult(time=times, data=values, labels=tuple(labels), units=tuple(units), meta=meta, qpos=qpos,
+                     qvel=qvel, act=acts)
+
+
+def _larger(*checks: Callable | None) -> Callable | None:
+    """``f(data)``: the largest of the residual checks given (``None``: none given)."""
+    given = [f for f in checks if f is not None]
+    if len(given) <= 1:
+        return given[0] if given else None
+    return lambda data: max(f(data) for f in given)
 
 
 def _mujoco_state(machine: Machine, build, model, initial) -> tuple[np.ndarray, np.ndarray]:

@@ -1,12 +1,16 @@
-"""Air engine: the starting torque on the crank, switched off by the runtime at the end of ``[start]``.
+"""A starting torque on a hinge: ``torque`` while the simulation time ``t < until``, then off.
 
-Controller: :class:`Starter` (on the joint ``at``; the torque is the record's, set during the run).
+The law is a function of the time, so every stage of the integrator sees it (the step that straddles
+``until`` has it on in its stages before ``until`` and off from it on).
+
+Controller: :class:`Starter` (the kind :mod:`vproto.model.air_engine_kinds.starter` names it).
 
 Record (one per starter):
 
 =======  =======  ================================================================
-crank    int64    crank hinge dof
-torque   float64  the torque [N m]; written in place during the run (0 once off)
+crank    int64    the hinge's dof
+torque   float64  the torque [N m]
+until    float64  the time it goes off [s]
 =======  =======  ================================================================
 """
 
@@ -22,19 +26,21 @@ from vproto.sim.elements.state import NO_DATA, table
 
 @dataclass(frozen=True)
 class Starter:
-    """A starting torque on the hinge ``at``, off (0) until the run sets it (``plan.set("starter", torque=T)``)."""
+    """A starting torque [N m] on the hinge ``at`` while ``t < until`` [s]."""
 
     at: str = "crank"
+    torque: float = 0.0
+    until: float = 0.0
 
 
 NAME = "starter"
 CONTROLLER = Starter
 PROBES = ("start_torque",)
-DTYPE = np.dtype([("crank", np.int64), ("torque", np.float64)])
+DTYPE = np.dtype([("crank", np.int64), ("torque", np.float64), ("until", np.float64)])
 
 
 def records(d):
-    return table(DTYPE, [(d.dof(c.at), 0.0) for c in d.of(Starter)]), NO_DATA
+    return table(DTYPE, [(d.dof(c.at), c.torque, c.until) for c in d.of(Starter)]), NO_DATA
 
 
 @njit
@@ -42,5 +48,6 @@ def apply(recs, data, s):
     o = s.out[0]
     o.start_torque = 0.0
     for r in recs:
-        s.qfrc[r.crank] += r.torque
-        o.start_torque += r.torque
+        if s.t < r.until:
+            s.qfrc[r.crank] += r.torque
+            o.start_torque += r.torque

@@ -69,8 +69,8 @@ VALVES = ("intake", "exhaust")
 NAME = "air_valve_train"
 CONTROLLER = CamValveTrain
 PROBES = ("area_in", "area_out", "cam_force_in", "cam_force_ex", "push_force_in", "push_force_ex", "valve_force_in",
-          "valve_force_ex", "seat_force_in", "seat_force_ex", "cam_torque", "lift_in", "lift_ex", "cam_lift_in",
-          "cam_lift_ex")
+          "valve_force_ex", "seat_force_in", "seat_force_ex", "cam_torque", "cam_torque_in", "cam_torque_ex",
+          "lift_in", "lift_ex", "cam_lift_in", "cam_lift_ex")
 DTYPE = np.dtype([("side", np.int64), ("cam", np.int64), ("follower", np.int64), ("rocker", np.int64),
                   ("valve", np.int64)] + [(n, np.float64) for n in (
                       "rise", "ret", "whole", "advance", "lift", "ratio", "reference", "a", "b", "lash", "k_contact",
@@ -146,6 +146,7 @@ def apply(recs, data, s):
             o.seat_force_in = f4
             o.lift_in = lift
             o.cam_lift_in = sl
+            o.cam_torque_in = f1 * ds
         else:
             o.area_out = area
             o.cam_force_ex = f1
@@ -154,3 +155,4 @@ def apply(recs, data, s):
             o.seat_force_ex = f4
             o.lift_ex = lift
             o.cam_lift_ex = sl
+            o.cam_torque_ex = f1 * ds
