@@ -26,8 +26,8 @@ from vproto.assets import example_model
 
 rr = pytest.importorskip("rerun")
 from vproto.output import air_engine_recording as recording
-from vproto.model.air_engine_kinds.air_valve import ALONG, SIDES as VALVES, cam_outline
-from vproto.model.air_engine_kinds.engine import air_engine_machine
+from vproto.model.kinds.air_valve import ALONG, SIDES as VALVES, cam_outline
+from vproto.model.air_engine_machine import air_engine_machine
 from vproto.sim.air_engine import Mechanism, simulate
 
 pytestmark = pytest.mark.mujoco

@@ -149,7 +149,7 @@ def _held_air_engine(engine, config, controllers, probes, callbacks):
     if given:
         raise UsageError(f"vproto.simulate of an air engine: {given[0]} is not taken (it is held at config.rpm "
                          "with cycles or duration, as on a dynamometer; its machine of kinds, "
-                         "vproto.model.air_engine_kinds.engine.air_engine_machine, runs with any of them)")
+                         "vproto.model.air_engine_machine.air_engine_machine, runs with any of them)")
     if not config.rpm > 0:
         raise UsageError("vproto.simulate of an air engine holds it at config.rpm > 0 (a start-up from its [start] "
                          "state: vproto.sim.air_engine.simulate)")

@@ -665,7 +665,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
     import vproto
     from vproto.io import output_folder
 
-    from vproto.model.air_engine_kinds.engine import air_engine_machine
+    from vproto.model.air_engine_machine import air_engine_machine
     from vproto.mujoco.build import export_mjcf
 
     model = vproto.load(args.model)  # any machine kind

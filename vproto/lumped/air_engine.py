@@ -1,6 +1,6 @@
 """The air engine's lumped twin at an operating point: ``vproto modes air_engine``.
 
-The MuJoCo mechanism (the air engine's machine of kinds, :mod:`vproto.model.air_engine_kinds`, as the
+The MuJoCo mechanism (the air engine's machine of kinds, :func:`vproto.model.air_engine_machine.air_engine_machine`, as the
 common build makes it) has nine joints: crank, rod, piston, camshaft and, per valve, follower, rocker
 and valve.  The slider-crank loop and the timing gears are equality constraints (rigid as designed;
 their ``solref`` softness is a numerical stabilisation, critically damped), so the mechanism has

@@ -47,14 +47,14 @@ from vproto.model import fields as _fields
 from vproto.model.fields import Spec, check, spec
 
 __all__ = [
-    "AirEngine", "Geometry", "Gas", "Reservoir", "Valve", "LoadLaw", "Friction", "Start", "Settings", "Studies",
+    "AirEngine", "CylinderGeometry", "Geometry", "Gas", "Reservoir", "Valve", "LoadLaw", "Friction", "Start", "Settings", "Studies",
     "load_air_engine", "loads_air_engine", "engine_from_doc", "file_tables", "DEFAULT_TIMING_LEVELS",
     "SPRING_DAMPING_RATIO", "ROCKER_SPRING_STIFFNESS", "ROD_GYRATION",
 ]
 
 INF = math.inf
 
-# Choices of the mechanism as built (vproto.model.air_engine_kinds) that the model file does not set; here so
+# Choices of the mechanism as built (the kinds air_cylinder, air_valve of vproto.model.kinds) that the model file does not set; here so
 # that the build and the lumped twin (vproto.lumped.air_engine) share them.
 SPRING_DAMPING_RATIO = 0.05  # internal damping of the valve and follower springs (on the joints)
 ROCKER_SPRING_STIFFNESS = 1.0  # N m/rad; its preload torque comes from [valve.*] rocker_preload
@@ -77,8 +77,9 @@ class _Checked:
 
 
 @dataclass(frozen=True)
-class Geometry(_Checked):
-    """Crank train: bore, stroke, crank ratio r/l, reciprocating mass as the source's Table 1; the rest chosen."""
+class CylinderGeometry(_Checked):
+    """The cylinder and its slider crank: bore, stroke, crank ratio r/l, reciprocating mass as the source's
+    Table 1; the rest chosen."""
 
     _element = "[geometry]"
     # from 1 mm: a smaller bore is a unit slip (and underflows)
@@ -89,15 +90,16 @@ class Geometry(_Checked):
     reciprocating_mass: float = _f("mass", 0.143, doc="piston body + the rod's share rod_com · rod_mass")
     rod_mass: float = _f("mass", 0.09)
     rod_com: float = _f("ratio", 0.3, 0.0, 1.0, open_lo=False, doc="rod centre of mass from the big end / l")
-    crank_inertia: float = _f("inertia", 2.0e-3, doc="crankshaft with its timing gear, without the flywheel")
-    flywheel_inertia: float = _f("inertia", 0.10)
-    camshaft_inertia: float = _f("inertia", 2.0e-5)
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        self.check_rod(self._element)
+
+    def check_rod(self, element: str) -> None:
+        """The rod's share of the reciprocating mass is less than the whole (``element``: the error's table)."""
         share = self.rod_mass * self.rod_com
         if share >= self.reciprocating_mass:
-            raise ModelError(file=None, element=self._element, field="rod_mass",
+            raise ModelError(file=None, element=element, field="rod_mass",
                              allowed=f"rod_mass * rod_com < reciprocating_mass ({self.reciprocating_mass:g} kg)",
                              given=self.rod_mass)
 
@@ -121,6 +123,15 @@ class Geometry(_Checked):
     def piston_mass(self) -> float:
         """Piston body mass: the reciprocating mass less the rod's share at the small end."""
         return self.reciprocating_mass - self.rod_mass * self.rod_com
+
+
+@dataclass(frozen=True)
+class Geometry(CylinderGeometry):
+    """Crank train: the cylinder's geometry and the inertias of the crank, the flywheel and the camshaft."""
+
+    crank_inertia: float = _f("inertia", 2.0e-3, doc="crankshaft with its timing gear, without the flywheel")
+    flywheel_inertia: float = _f("inertia", 0.10)
+    camshaft_inertia: float = _f("inertia", 2.0e-5)
 
     @property
     def crank_train_inertia(self) -> float:
@@ -182,15 +193,19 @@ class Valve(_Checked):
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        self.check_timing(self._element)
+
+    def check_timing(self, element: str) -> None:
+        """The event fits its rise and a revolution, the stem its port (``element``: the error's table)."""
         if self.duration < self.rise_angle:
-            raise ModelError(file=None, element=self._element, field="duration",
+            raise ModelError(file=None, element=element, field="duration",
                              allowed=f">= rise_angle ({math.degrees(self.rise_angle):g} deg) [rad]",
                              given=self.duration)
         if self.duration + self.return_angle > 2 * math.pi:
-            raise ModelError(file=None, element=self._element, field="duration",
+            raise ModelError(file=None, element=element, field="duration",
                              allowed="duration + return_angle <= 2π [rad]", given=self.duration)
         if self.stem_diameter >= self.port_diameter:
-            raise ModelError(file=None, element=self._element, field="stem_diameter",
+            raise ModelError(file=None, element=element, field="stem_diameter",
                              allowed=f"< port_diameter ({self.port_diameter:g} m)", given=self.stem_diameter)
 
     def timing(self, reference: float) -> CamTiming:

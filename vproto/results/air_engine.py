@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from vproto.errors import SimulationError, UnknownNameError, UsageError
-from vproto.model.air_engine_kinds.air_cylinder import GAS_STATES
+from vproto.model.kinds.air_cylinder import GAS_STATES
 from vproto.results.base import Result, json_ready
 from vproto.units import RPM_PER_RAD_S
 
@@ -29,7 +29,7 @@ __all__ = ["AirEngineResult", "CycleIndicators", "GAS_STATES", "PROBES"]
 
 
 #: the columns of a run's gas activations (the air cylinder's states,
-#: :data:`vproto.model.air_engine_kinds.air_cylinder.GAS_STATES`) and of its probes (the kernel's outputs, the air
+#: :data:`vproto.model.kinds.air_cylinder.GAS_STATES`) and of its probes (the kernel's outputs, the air
 #: engine's kinds of :mod:`vproto.sim.elements`): the data contract between the producers and this result
 PROBES = ("pressure", "volume", "dvdt", "flow_in", "flow_out", "area_in", "area_out", "gas_force",
           "cam_force_in", "cam_force_ex", "push_force_in", "push_force_ex", "valve_force_in", "valve_force_ex",

@@ -1,8 +1,8 @@
 """Time-domain runs of the air engine: :func:`simulate` and its :class:`AirEngineResult`.
 
 A run is the common run of every machine (:func:`vproto.sim.runtime.simulate`) on the air engine's
-:class:`~vproto.model.machine.Machine` of element kinds (:func:`vproto.model.air_engine_kinds.engine.air_engine_machine`,
-:mod:`vproto.model.air_engine_kinds`): the common MuJoCo build, the compiled kernel on the kinds' force laws
+:class:`~vproto.model.machine.Machine` of element kinds (:func:`vproto.model.air_engine_machine.air_engine_machine`,
+:mod:`vproto.model.kinds` air_cylinder, air_valve, crank_load, starter): the common MuJoCo build, the compiled kernel on the kinds' force laws
 (the valve trains, the cylinder gas, the load and friction, the starter; RK4, the gas state as activations)
 and the one step loop, free of any driver, from the ``[start]`` state — at rest with a starting torque,
 or spinning at ``start.speed`` — recorded every ``record_interval``.
@@ -33,7 +33,7 @@ import numpy as np
 
 from vproto.errors import SimulationError
 from vproto.model.air_engine import AirEngine
-from vproto.model.air_engine_kinds.engine import air_engine_machine
+from vproto.model.air_engine_machine import air_engine_machine
 from vproto.results.air_engine import PROBES, AirEngineResult, CycleIndicators  # the results' contract
 from vproto.units import RPM_PER_RAD_S
 
@@ -61,7 +61,7 @@ SIGNALS = {
 @dataclass(frozen=True, eq=False)
 class Mechanism:
     """The air engine's MuJoCo model as its runs build it (the common build of its
-    :func:`~vproto.model.air_engine_kinds.engine.air_engine_machine`, RK4, absolute angles, with the driver; ``visuals`` for
+    :func:`~vproto.model.air_engine_machine.air_engine_machine`, RK4, absolute angles, with the driver; ``visuals`` for
     pictures and recordings, the same joints either way) and the kernel's plan on it: the mechanism's
     states and its force laws at one state (tests, the recording, the picture)."""
 

@@ -39,6 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vproto.controllers._jit import njit
+from vproto.errors import ModelError
 from vproto.controllers.air_engine import cylinder_derivatives, wall_area
 from vproto.sim.elements.state import NO_DATA, table
 
@@ -69,8 +70,13 @@ DTYPE = np.dtype([("piston", np.int64), ("crank", np.int64), ("act", np.int64)] 
 
 
 def records(d):
+    cylinders = d.of(PneumaticCylinder)
+    if len(cylinders) > 1:  # the valves leave their flow areas in the one probe record (area_in, area_out)
+        raise ModelError(file=getattr(d.machine, "source", None), element="[[air_cylinder]]", field="count",
+                         allowed="one air cylinder per machine (its valves' flow areas are one record of the kernel)",
+                         given=len(cylinders))
     rows = []
-    for c in d.of(PneumaticCylinder):
+    for c in cylinders:
         g, gas = c.geometry, c.gas
         rows.append((d.dof(c.piston), d.dof(c.crank), int(d.model.actuator(c.first_state).actadr[0]), g.piston_area,
                      g.clearance_volume, c.atmosphere, gas.k, gas.R, gas.wall_temperature,

@@ -3,7 +3,7 @@
 The law is a function of the time, so every stage of the integrator sees it (the step that straddles
 ``until`` has it on in its stages before ``until`` and off from it on).
 
-Controller: :class:`Starter` (the kind :mod:`vproto.model.air_engine_kinds.starter` names it).
+Controller: :class:`Starter` (the kind :mod:`vproto.model.kinds.starter` names it).
 
 Record (one per starter):
 

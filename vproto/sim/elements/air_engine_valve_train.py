@@ -10,8 +10,8 @@ reaction ``F S'`` loads the camshaft), pushrod on rocker ``δ = y_f − a sin ψ
 Cores: :func:`vproto.controllers.air_engine.cam_lift_core` (the 3-4-5 lift law, crank-angle
 timing) and :func:`~vproto.controllers.air_engine.valve_area` (curtain area, capped by the port).
 
-Controller: :class:`CamValveTrain` (one per valve: an air engine's ``[valve.intake]`` or ``[valve.exhaust]``
-on the joints ``<side>/follower``, ``<side>/rocker``, ``<side>/valve`` and the ``camshaft``).
+Controller: :class:`CamValveTrain` (one per valve, an ``[[air_valve]]``: on the joints ``<prefix>/follower``,
+``<prefix>/rocker``, ``<prefix>/valve`` and the ``camshaft``'s hinge).
 
 Record (one per valve, intake first):
 
@@ -51,6 +51,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vproto.controllers._jit import njit
+from vproto.errors import ModelError
 from vproto.controllers.air_engine import cam_lift_core, valve_area
 from vproto.sim.elements.state import NO_DATA, table
 
@@ -63,6 +64,7 @@ class CamValveTrain:
     valve: object
     side: str
     camshaft: str = "camshaft"
+    prefix: str = ""  # its joints are <prefix>/follower, <prefix>/rocker, <prefix>/valve (default: the side)
 
 
 VALVES = ("intake", "exhaust")
@@ -78,13 +80,20 @@ DTYPE = np.dtype([("side", np.int64), ("cam", np.int64), ("follower", np.int64),
 
 
 def records(d):
+    trains = d.of(CamValveTrain)
+    sides = [c.side for c in trains]
+    if len(set(sides)) < len(sides):  # each side's probes (area_in, lift_in, ...) are one field of the record
+        raise ModelError(file=getattr(d.machine, "source", None), element="[[air_valve]]", field="side",
+                         allowed="one intake and one exhaust valve per machine (each side's flow area is one field "
+                                 "of the kernel's record)", given=sides)
     rows = []
-    for c in d.of(CamValveTrain):
+    for c in trains:
         v, valve = c.side, c.valve
         side = VALVES.index(v)
         t = valve.timing(0.0 if v == "intake" else math.pi)
         cd = valve.contact_damping()
-        rows.append((side, d.dof(c.camshaft), d.dof(f"{v}/follower"), d.dof(f"{v}/rocker"), d.dof(f"{v}/valve"),
+        j = c.prefix or v
+        rows.append((side, d.dof(c.camshaft), d.dof(f"{j}/follower"), d.dof(f"{j}/rocker"), d.dof(f"{j}/valve"),
                      t.rise_angle, t.return_angle, t.duration, t.advance, t.lift, 1.0, t.reference,
                      valve.pushrod_arm, valve.valve_arm, valve.lash, valve.contact_stiffness,
                      cd["cam"], cd["push"], cd["valve"], cd["seat"], valve.diameter, valve.seat_angle,

@@ -1,13 +1,23 @@
-"""The air engine's cylinder: the slider crank as real bodies and the cylinder gas as six activations.
+"""``[[air_cylinder]]``: a compressed-air cylinder on a crank node: the slider crank as real bodies and the
+cylinder gas as six kernel states, filled and emptied through the ``[[air_valve]]``s of the machine.
 
-**MuJoCo.**  On the crank node's body (its own hinge: the node must be a root of its shaft line) a rod
-hinged at the crank pin, radius ``r`` out along the throw, and a piston on a slide along the cylinder
-axis (travel from TDC, positive down); a ``connect`` equality closes the loop at the small end.  The
-rod's mass ``rod_mass`` sits at ``rod_com · l`` from the big end with the radius of gyration
+**Fields.**  The cylinder's geometry (:class:`~vproto.model.air_engine.CylinderGeometry`: bore, stroke, crank
+ratio, clearance volume, the reciprocating and rod masses), the gas (:class:`~vproto.model.air_engine.Gas`:
+``k``, ``R``, the wall's temperature and heat transfer), the reservoirs behind the intake and exhaust valves
+(absolute pressures; the exhaust's is also the crankcase's, under the piston) and the valve flows'
+linearisation ratio.  The air engine's model file gives them in its ``[geometry]``, ``[gas]``, ``[supply]``,
+``[exhaust]`` and ``[simulation]`` tables; :func:`vproto.model.air_engine_machine.air_engine_machine` makes the
+element.
+
+**MuJoCo.**  On the crank node's body (its own hinge: the node must be a root of its shaft line, as every
+node is with RK4) a rod hinged at the crank pin, radius ``r`` out along the throw, and a piston on a slide
+along the cylinder axis (travel from TDC, positive down); a ``connect`` equality closes the loop at the
+small end.  The rod's mass ``rod_mass`` sits at ``rod_com · l`` from the big end with the radius of gyration
 :data:`~vproto.model.air_engine.ROD_GYRATION` · l; the piston body is the reciprocating mass less the rod's
 share.  Six user-dynamics actuators of zero gain on the crank's hinge carry the gas state (mass,
 temperature, and the running integrals of intake mass, exhaust mass, ``∫p dV`` and ``∫T dθ``), which the
-kernel (``vproto.sim.elements.air_engine_cylinder``) integrates with the mechanism.
+kernel (``vproto.sim.elements.air_engine_cylinder``, the core :func:`vproto.controllers.air_engine.cylinder_derivatives`)
+integrates with the mechanism from the valves' flow areas.
 
 **Lumped twin.**  The cycle-mean inertia of the slider crank on the crank node (the rod's big-end share
 rotating, the reciprocating mass by :func:`vproto.model.slider_crank.cycle_mean_inertia`); the gas adds no
@@ -17,11 +27,11 @@ stiffness about the mean.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
-from vproto.errors import BuildError, SimulationError
-from vproto.model.air_engine import ROD_GYRATION, Gas, Geometry, Reservoir
+from vproto.errors import BuildError, ModelError, SimulationError
+from vproto.model.air_engine import ROD_GYRATION, CylinderGeometry, Gas, Reservoir
 from vproto.model.element import Element
 from vproto.model.fields import spec
 
@@ -34,22 +44,59 @@ COLORS = {"rod": (0.75, 0.55, 0.25, 1.0), "piston": (0.8, 0.8, 0.85, 1.0), "head
 
 
 @dataclass(frozen=True, kw_only=True)
-class AirCylinder(Element):
-    """The cylinder of an air engine on crank node ``at``: geometry, gas, the reservoirs behind its valves,
-    the atmosphere under the piston [Pa] and the valve flows' linearisation ratio."""
+class AirCylinder(CylinderGeometry, Gas, Element):
+    """A compressed-air cylinder on crank node ``at``: its geometry and gas (the fields of
+    :class:`~vproto.model.air_engine.CylinderGeometry` and :class:`~vproto.model.air_engine.Gas`), the reservoirs
+    behind its valves and the valve flows' linearisation ratio."""
 
     table = "air_cylinder"
-    summary = "an air engine's cylinder: slider crank as bodies, the gas as kernel states"
+    family = "air-engine"
+    summary = "a compressed-air cylinder on a crank node: slider crank as bodies, its gas as kernel states"
     not_at_rest = "drives the crank with its gas, states of the compiled kernel that the linearised model has not"
 
-    at: str = spec("str", "crank", doc="the crank node")
+    at: str = spec("str", doc="the crank node")
+    supply_pressure: float = spec("pressure", 0.24e6, positive=True, doc="absolute, of the reservoir behind the "
+                                  "intake valve")
+    supply_temperature: float = spec("temperature", 293.15, positive=True)
+    exhaust_pressure: float = spec("pressure", 101325.0, positive=True, doc="absolute, behind the exhaust valve; "
+                                   "also under the piston")
+    exhaust_temperature: float = spec("temperature", 293.15, positive=True)
+    linear_ratio: float = spec("ratio", 0.98, lo=0.5, hi=1.0, open_lo=True,
+                               doc="nozzle law linearised above this pressure ratio")
     name: str = spec("str", "cylinder", required=False)
-    geometry: Geometry = field(default_factory=Geometry)
-    gas: Gas = field(default_factory=Gas)
-    supply: Reservoir = field(default_factory=Reservoir)
-    exhaust: Reservoir = field(default_factory=lambda: Reservoir(pressure=101325.0))
-    atmosphere: float = spec("pressure", 101325.0, positive=True, doc="under the piston")
-    linear_ratio: float = spec("ratio", 0.98, lo=0.5, hi=1.0, open_lo=True)
+
+    __post_init__ = Element.__post_init__
+
+    def validate(self) -> None:
+        self.check_rod(self.label)
+        if self.supply_pressure <= self.exhaust_pressure:
+            raise ModelError(file=None, element=self.label, field="supply_pressure",
+                             allowed=f"a pressure above exhaust_pressure ({self.exhaust_pressure:g} Pa): the engine "
+                                     "runs on the difference [Pa]", given=self.supply_pressure)
+
+    # the parts the kernel and the studies read
+    @property
+    def geometry(self) -> AirCylinder:
+        """Its geometry (the fields of :class:`~vproto.model.air_engine.CylinderGeometry`: itself)."""
+        return self
+
+    @property
+    def gas(self) -> AirCylinder:
+        """Its gas (the fields of :class:`~vproto.model.air_engine.Gas`: itself)."""
+        return self
+
+    @property
+    def supply(self) -> Reservoir:
+        return Reservoir(pressure=self.supply_pressure, temperature=self.supply_temperature)
+
+    @property
+    def exhaust(self) -> Reservoir:
+        return Reservoir(pressure=self.exhaust_pressure, temperature=self.exhaust_temperature)
+
+    @property
+    def atmosphere(self) -> float:
+        """Under the piston [Pa]: the exhaust's pressure."""
+        return self.exhaust_pressure
 
     # names in the MuJoCo model
     @property
@@ -73,8 +120,7 @@ class AirCylinder(Element):
     def rod_and_piston(self, theta: float) -> tuple[float, float, float, float]:
         """Rod angle relative to the crank arm [rad], piston travel from TDC [m], and their rates per unit
         crank speed, at crank angle ``theta`` (exact slider crank)."""
-        g = self.geometry
-        r, l = g.crank_radius, g.rod_length
+        r, l = self.crank_radius, self.rod_length
         s, c = math.sin(theta), math.cos(theta)
         root = math.sqrt(l * l - (r * s) ** 2)
         rod = -math.asin(r * s / l) - theta
@@ -83,10 +129,9 @@ class AirCylinder(Element):
 
     def initial_gas(self, theta: float) -> dict[str, float]:
         """Ambient gas in the cylinder's volume at crank angle ``theta``, the integrals at 0."""
-        g, gas = self.geometry, self.gas
-        V = g.clearance_volume + g.piston_area * self.rod_and_piston(theta)[1]
-        return {self.state("mass"): self.atmosphere * V / (gas.R * gas.wall_temperature),
-                self.state("temperature"): gas.wall_temperature,
+        V = self.clearance_volume + self.piston_area * self.rod_and_piston(theta)[1]
+        return {self.state("mass"): self.atmosphere * V / (self.R * self.wall_temperature),
+                self.state("temperature"): self.wall_temperature,
                 **{self.state(k): 0.0 for k in GAS_STATES[2:]}}
 
     def filling_rates(self, valves) -> dict[str, float]:
@@ -94,7 +139,7 @@ class AirCylinder(Element):
         equal pressures at the valve's full lift: ``k R T / V_c · dG/dp``, the nozzle law's linearised slope."""
         from vproto.controllers.air_engine import nozzle_mass_flow, valve_area
 
-        g, gas, r = self.geometry, self.gas, self.linear_ratio
+        g, gas, r = self, self, self.linear_ratio
         p_hi = max(self.supply.pressure, self.exhaust.pressure)
         out = {}
         for v in valves:

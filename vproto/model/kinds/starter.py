@@ -1,7 +1,9 @@
-"""The starting torque on the crank: ``torque`` from t = 0 while ``t < duration``, then off.
+"""``[[starter]]``: a starting torque on a node, ``torque`` from t = 0 while ``t < duration``, then off.
 
 Applied by the compiled kernel (``vproto.sim.elements.air_engine_starter``) as a function of the
-simulation time, so that every stage of the integrator sees the same law.
+simulation time, so that every stage of the integrator sees the same law.  Its health check stops a run
+whose node turns backwards a whole revolution (the torque cannot overcome what holds the train at its start
+angle).  The air engine's model file gives it in its ``[start]`` table.
 """
 
 from __future__ import annotations
@@ -21,9 +23,10 @@ class Starter(Element):
     """A starting torque [N m] on node ``at`` for the first ``duration`` seconds of a run."""
 
     table = "starter"
+    family = "air-engine"
     summary = "a starting torque on a node for the first seconds of a run (time domain)"
 
-    at: str = spec("str", "crank", doc="the node it turns")
+    at: str = spec("str", doc="the node it turns")
     torque: float = spec("torque", 3.0, lo=0.0, doc="from t = 0 while t < duration")
     duration: float = spec("time", 0.3, lo=0.0)
     name: str = spec("str", "starter", required=False)

@@ -1,5 +1,11 @@
-"""The air engine's valve train: a cam on the camshaft, its follower with the pushrod, the rocker and the
-balanced valve, real bodies on their springs.
+"""``[[air_valve]]``: a cam-driven balanced valve of an ``[[air_cylinder]]`` with its train: the cam on a
+camshaft node, its follower with the pushrod, the rocker and the valve, real bodies on their springs.
+
+**Fields.**  The valve, its timing and its train (:class:`~vproto.model.air_engine.Valve`'s fields: advance
+and duration in crank angle, rise and return angles, cam lift, rocker ratio and arm, valve, port and stem
+diameters, lash, the springs and preloads, the masses, the contacts' stiffness and damping ratio) and its
+``side``: ``"intake"`` (timed from TDC, fills the cylinder from its supply) or ``"exhaust"`` (from BDC, empties
+it).  The air engine's model file gives them in its ``[valve.intake]`` and ``[valve.exhaust]`` tables.
 
 **MuJoCo.**  The follower (with its pushrod) on a slide above the cam, its spring with the preload; the
 rocker on a hinge at its pivot with a light return spring (:data:`~vproto.model.air_engine.ROCKER_SPRING_STIFFNESS`
@@ -10,7 +16,8 @@ angle through its lift law (the source's "virtual cam"): the compiled kernel
 (``vproto.sim.elements.air_engine_valve_train``) presses the follower, the pushrod the rocker, the rocker
 the valve (with the lash) and the seat the valve, unilateral penalty contacts acting on both bodies, and
 leaves the valve's flow area for the cylinder's gas.  The cam is timed in crank angle: the camshaft turns
-at minus the crank's angle (the 1:1 timing gears, an external mesh), so the crank angle is ``−θ_cam``.
+at minus the crank's angle (1:1 timing gears, an external mesh: a ``[[gear]]`` of ratio −1), so the crank
+angle is ``−θ_cam``.
 
 **Lumped twin.**  Nothing: the valve train's inertia reduced to the camshaft varies from zero (valve shut)
 to its lift's, and the air engine's own twin (:mod:`vproto.lumped.air_engine`) holds it at an operating point.
@@ -19,12 +26,12 @@ to its lift's, and the air engine's own twin (:mod:`vproto.lumped.air_engine`) h
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from vproto.model.air_engine import ROCKER_SPRING_STIFFNESS, SPRING_DAMPING_RATIO, Valve
-from vproto.model.air_engine_kinds.air_cylinder import _inertial, _visual
 from vproto.model.element import Element
 from vproto.model.fields import spec
+from vproto.model.kinds.air_cylinder import _inertial, _visual
 
 __all__ = ["AirValve", "SIDES", "cam_outline"]
 
@@ -42,27 +49,37 @@ PIVOT_HEIGHT = 0.075
 
 
 @dataclass(frozen=True, kw_only=True)
-class AirValve(Element):
-    """The ``side`` valve (``"intake"`` timed from TDC, ``"exhaust"`` from BDC) and its train on camshaft node
-    ``at``; ``valve`` its parts and timing (:class:`~vproto.model.air_engine.Valve`); ``head`` the cylinder
-    head's height above the crank axis [m] (where the valve seats), ``crank`` the crank node's name."""
+class AirValve(Valve, Element):
+    """The ``side`` valve and its train on camshaft node ``at`` (the fields of
+    :class:`~vproto.model.air_engine.Valve`); ``head`` the cylinder head's height above the crank axis [m],
+    where the valve seats in the pictures."""
 
     table = "air_valve"
-    summary = "an air engine's cam, follower, rocker and balanced valve: bodies on springs, contacts in the kernel"
+    family = "air-engine"
+    summary = "a cam-driven balanced valve of an air cylinder: follower, rocker and valve as bodies, contacts in the kernel"
     not_at_rest = "rides its cam through the compiled kernel's contacts, which the linearised model has not"
 
-    at: str = spec("str", "camshaft", doc="the camshaft node")
-    side: str = spec("str", "intake", choices=SIDES)
+    at: str = spec("str", doc="the camshaft node (turning at minus the crank angle)")
+    side: str = spec("str", choices=SIDES, doc="intake: timed from TDC, from the supply; exhaust: from BDC")
+    head: float = spec("length", 0.15, positive=True, hi=10.0, doc="cylinder head above the crank axis (pictures)")
     name: str = spec("str", "", required=False, doc="default: the side")
-    valve: Valve = field(default_factory=Valve)
-    head: float = spec("length", 0.15, positive=True, doc="cylinder head above the crank axis")
+
+    __post_init__ = Element.__post_init__
+
+    def validate(self) -> None:
+        self.check_timing(self.label)
 
     def default_name(self) -> str:
         return self.side
 
+    @property
+    def valve(self) -> AirValve:
+        """Its valve and train (the fields of :class:`~vproto.model.air_engine.Valve`: itself)."""
+        return self
+
     def joint(self, part: str) -> str:
-        """``follower``, ``rocker`` or ``valve``: the joint the kernel reads (``<side>/<part>``)."""
-        return f"{self.side}/{part}"
+        """``follower``, ``rocker`` or ``valve``: the joint the kernel reads (``<name>/<part>``)."""
+        return f"{self.name}/{part}"
 
     # the physics
     def follower_lift(self, crank_angle: float) -> float:
@@ -94,7 +111,8 @@ class AirValve(Element):
         return (("at", self.at),)
 
     def controllers(self):
-        return (("air_valve_train", {"valve": self.valve, "side": self.side, "camshaft": f"{self.at}/hinge"}),)
+        return (("air_valve_train", {"valve": self.valve, "side": self.side, "camshaft": f"{self.at}/hinge",
+                                     "prefix": self.name}),)
 
     def time_domain_frequencies(self):
         return tuple((w / (2.0 * math.pi), f"{self.label}: {what} (contact_stiffness "

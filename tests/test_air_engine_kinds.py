@@ -1,0 +1,117 @@
+"""The air engine's element kinds as tables of any machine file: ``[[air_cylinder]]``, ``[[air_valve]]``,
+``[[crank_load]]``, ``[[starter]]`` (``vproto/model/kinds/``; ``air_engine_machine`` lists them for the air
+engine).  A machine file written from the air engine's kinds loads into the same machine and runs the
+same start-up, bit for bit; the kernel refuses what its one probe record cannot hold."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+import vproto
+from vproto.errors import ModelError
+from vproto.model.air_engine_machine import air_engine_machine
+from vproto.model.fields import specs
+
+pytestmark = pytest.mark.mujoco
+
+
+def _toml(machine) -> str:
+    """A machine file with every field of the machine's nodes, gear and elements, in SI."""
+    out = [f'name = "{machine.name}"\n', "[analysis]\nstrokes = 2\nflywheel = \"crank\"\n"]
+    for node in machine.inertias:
+        out.append(f'[[inertia]]\nname = "{node.name}"\ninertia = {node.inertia!r}\n')
+    for g in machine.gears:
+        out.append(f'[[gear]]\nbetween = ["{g.between[0]}", "{g.between[1]}"]\nratio = {g.ratio!r}\n')
+    for el in machine.elements:
+        lines = [f"[[{el.table}]]"]
+        for name in specs(type(el)):
+            v = getattr(el, name)
+            lines.append(f'{name} = "{v}"' if isinstance(v, str) else f"{name} = {v!r}")
+        out.append("\n".join(lines) + "\n")
+    return "\n".join(out)
+
+
+@pytest.fixture(scope="module")
+def engine():
+    return vproto.load("air_engine")
+
+
+@pytest.fixture(scope="module")
+def machine(engine):
+    return air_engine_machine(engine)
+
+
+def test_a_machine_file_of_the_kinds_loads_into_the_same_machine(machine):
+    loaded = vproto.loads_machine(_toml(machine))
+    assert loaded.elements == machine.elements  # every field read back (frozen dataclasses compare by value)
+    assert loaded.inertias == machine.inertias and loaded.gears == machine.gears
+    assert [e.table for e in loaded.elements] == ["air_cylinder", "air_valve", "air_valve", "crank_load", "starter"]
+
+
+def test_the_loaded_machine_runs_the_air_engines_start_up_bit_for_bit(engine, machine):
+    """The runtime of every machine on the loaded file, from the air engine's start state, against the air
+    engine's own start-up (the same machine of kinds): equal to the last bit."""
+    from vproto.sim.air_engine import simulate
+    from vproto.sim.runtime import SimConfig, element_controllers
+    from vproto.sim.runtime import simulate as run
+
+    loaded = vproto.loads_machine(_toml(machine))
+    h, T = engine.settings.timestep, 0.4
+    every = round(engine.settings.record_interval / h)
+    config = SimConfig(rpm=0.0, start="rest", duration=T, timestep=h, sample_rate=1 / (every * h), integrator="RK4",
+                       check_timestep=False)
+    th = engine.start.angle
+    r = run(loaded, config, controllers=element_controllers(loaded), initial=(np.array([th, -th]), np.zeros(2)))
+    a = simulate(engine, duration=T, progress=False)
+    assert a.speed.max() > 5.0
+    assert np.array_equal(r["node/crank/speed"], a.speed)
+    assert np.array_equal(r["air_cylinder/cylinder/pressure"], a.signal("pressure"))
+
+
+def test_the_kinds_check_their_fields_and_their_relations(machine):
+    cyl, intake = machine.elements[0], machine.elements[1]
+    with pytest.raises(ModelError, match=r"\[\[air_cylinder\]\] 'cylinder'.*supply_pressure.*above exhaust_pressure"):
+        type(cyl)(**{**{n: getattr(cyl, n) for n in specs(type(cyl))}, "supply_pressure": 9e4})
+    with pytest.raises(ModelError, match=r"\[\[air_cylinder\]\] 'cylinder'.*rod_mass"):
+        type(cyl)(**{**{n: getattr(cyl, n) for n in specs(type(cyl))}, "rod_mass": 1.0})
+    with pytest.raises(ModelError, match=r"\[\[air_valve\]\] 'intake'.*duration.*rise_angle"):
+        type(intake)(**{**{n: getattr(intake, n) for n in specs(type(intake))}, "duration": math.radians(10)})
+    with pytest.raises(ModelError, match=r"\[\[air_valve\]\].*field 'side'"):
+        type(intake)(**{**{n: getattr(intake, n) for n in specs(type(intake))}, "side": "inlet"})
+
+
+def test_one_cylinder_and_one_valve_per_side_per_machine(machine):
+    """The air engine's kernel kinds share one probe record (the valves leave their flow areas there for the
+    cylinder): a second cylinder or a second intake valve is refused with a clear error, not mixed up."""
+    from dataclasses import replace
+
+    from vproto.mujoco.build import build_spec
+    from vproto.sim.runtime import element_controllers, kernel_plan
+
+    def plan(m):
+        b = build_spec(m, timestep=2e-5, integrator="RK4", driver=True, visuals=False)
+        return kernel_plan(m, b, b.compile(), element_controllers(m))
+
+    cyl, intake = machine.elements[0], machine.elements[1]
+    two = replace(machine, inertias=machine.inertias + (replace(machine.inertias[0], name="crank2"),),
+                  gears=machine.gears + (replace(machine.gears[0], between=("crank", "crank2"), ratio=1.0),),
+                  elements=machine.elements + (replace(cyl, at="crank2", name="cylinder2"),))
+    with pytest.raises(ModelError, match="one air cylinder per machine"):
+        plan(two)
+    both = replace(machine, elements=machine.elements + (replace(intake, name="intake2"),))
+    with pytest.raises(ModelError, match="one intake and one exhaust valve per machine"):
+        plan(both)
+
+
+def test_the_cylinders_probes_close_the_ideal_gas_law(engine, machine):
+    """p V = m R T at every sample of a run (the kernel's pressure against the gas states), to rounding."""
+    from vproto.sim.air_engine import simulate
+
+    r = simulate(engine, duration=0.3, progress=False)
+    cyl = machine.elements[0]
+    p, V = r.signal("pressure"), r.signal("volume")
+    assert_allclose(p * V, r.signal("mass") * cyl.R * r.signal("temperature"), rtol=1e-12)
