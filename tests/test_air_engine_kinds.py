@@ -115,3 +115,39 @@ def test_the_cylinders_probes_close_the_ideal_gas_law(engine, machine):
     cyl = machine.elements[0]
     p, V = r.signal("pressure"), r.signal("volume")
     assert_allclose(p * V, r.signal("mass") * cyl.R * r.signal("temperature"), rtol=1e-12)
+
+
+def test_an_elastic_mesh_on_the_air_engine_works_as_on_any_train(engine, machine):
+    """Machines combine: the air engine drives a wheel through a ``[[mesh]]`` (pitch radii 30 and 60 mm, tooth
+    stiffness 1e8 N/m) with its load and friction moved to the wheel (the load's slope scaled by the square
+    of the ratio, 4, to keep the speed).  Over the second half of a 3 s start-up the wheel's momentum
+    changes by the impulse of the tooth force and the load, ``J_w Δω = ∫(−F r_b + T_load) dt``, to the
+    trapezoid rule's bound on the sampled forces, ``Δt/12 Σ|Δ²f|`` (measured 5e-9 of the load's impulse),
+    and the wheel turns at −r_a/r_b of the crank to the mesh's compliance."""
+    from dataclasses import replace
+
+    from vproto.model.machine import Inertia, Mesh
+    from vproto.sim.runtime import SimConfig, element_controllers
+    from vproto.sim.runtime import simulate as run
+
+    cyl, intake, exhaust, load, starter = machine.elements
+    Jw, ra, rb = 0.02, 0.03, 0.06
+    geared = replace(machine, inertias=machine.inertias + (Inertia(name="wheel", inertia=Jw),),
+                     meshes=(Mesh(between=("crank", "wheel"), pitch_radius=(ra, rb), stiffness=1e8, damping=2e3),),
+                     elements=(cyl, intake, exhaust, replace(load, at="wheel", load_linear=4 * load.load_linear),
+                               starter))
+    config = SimConfig(rpm=0.0, start="rest", duration=3.0, timestep=engine.settings.timestep, sample_rate=5000,
+                       integrator="RK4", check_timestep=False)  # the air engine's step (its own check)
+    th = engine.start.angle
+    r = run(geared, config, controllers=element_controllers(geared),
+            initial=(np.array([th, -th, -th * ra / rb]), np.zeros(3)))
+    wc, ww, t = r["node/crank/speed"], r["node/wheel/speed"], r.time
+    assert wc[-1] > 15.0  # it started and runs
+    assert_allclose(ww[-1] / wc[-1], -ra / rb, rtol=1e-5)
+    k = len(t) // 2
+    wheel = -r["mesh/crank-wheel/force"][k:] * rb + r["crank_load/crank_load/load_torque"][k:] \
+        + r["crank_load/crank_load/friction_torque"][k:]
+    dt = float(t[1] - t[0])
+    bound = dt / 12.0 * np.sum(np.abs(np.diff(wheel, 2)))
+    assert_allclose(Jw * (ww[-1] - ww[k]), np.trapezoid(wheel, t[k:]), rtol=0, atol=bound)
+    assert bound < 1e-3 * abs(np.trapezoid(r["crank_load/crank_load/load_torque"][k:], t[k:]))
