@@ -11,13 +11,16 @@ from numpy.testing import assert_allclose
 import vproto
 from vproto.sim.dyno import DISCARDED_CYCLES, held_run
 from vproto.cli import main
+from vproto.assets import example_model
+from vproto.model.air_engine import load_air_engine
 
 pytestmark = pytest.mark.mujoco
+ENGINE = load_air_engine(example_model("air_engine"))  # the description the held run and the studies take
 
 
 @pytest.fixture(scope="module")
 def held():
-    return held_run(vproto.load("air_engine"), 200.0, cycles=10)
+    return held_run(ENGINE, 200.0, cycles=10)
 
 
 def test_the_speed_is_held_and_the_torques_balance(held):
@@ -74,8 +77,8 @@ def test_vproto_simulate_takes_the_air_engine_as_the_cli_does(held):
     assert_allclose(block["indicated_torque_nm"], 2.198, atol=5e-4)
     with pytest.raises(vproto.UsageError, match="probes is not taken"):
         vproto.simulate(vproto.load("air_engine"), vproto.SimConfig(rpm=200.0, cycles=10), probes=["node/*"])
-    with pytest.raises(vproto.ModelError, match="field 'machine'.*periodic excitation to sweep.*got 'AirEngine'"):
-        vproto.sweep(vproto.load("air_engine"), [200.0])
+    with pytest.raises(vproto.ModelError, match="field 'excitation'.*at least one .*to drive the sweep"):
+        vproto.sweep(vproto.load("air_engine"), [200.0])  # its machine: no periodic excitation
 
 
 def test_a_user_callback_drives_the_air_engine_as_any_train():
@@ -85,7 +88,7 @@ def test_a_user_callback_drives_the_air_engine_as_any_train():
     evaluated at the RK4 stages' times as the starter is)."""
     from vproto.sim.air_engine import simulate
 
-    engine = vproto.load("air_engine")
+    engine = ENGINE
     boost = 1.5
 
     def push(t, angle, speed):

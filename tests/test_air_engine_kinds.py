@@ -13,15 +13,16 @@ from numpy.testing import assert_allclose
 
 import vproto
 from vproto.errors import ModelError
-from vproto.model.air_engine_machine import air_engine_machine
+from vproto.model.air_engine_machine import air_engine_machine, air_engine_of
 from vproto.model.fields import specs
+from vproto.model.rigid_motion import rigid_motion
 
 pytestmark = pytest.mark.mujoco
 
 
 def _toml(machine) -> str:
     """A machine file with every field of the machine's nodes, gear and elements, in SI."""
-    out = [f'name = "{machine.name}"\n', "[analysis]\nstrokes = 2\nflywheel = \"crank\"\n"]
+    out = [f'name = "{machine.name}"\n', f'[analysis]\nstrokes = 2\nflywheel = "{machine.analysis.flywheel}"\n']
     for node in machine.inertias:
         out.append(f'[[inertia]]\nname = "{node.name}"\ninertia = {node.inertia!r}\n')
     for g in machine.gears:
@@ -37,7 +38,7 @@ def _toml(machine) -> str:
 
 @pytest.fixture(scope="module")
 def engine():
-    return vproto.load("air_engine")
+    return air_engine_of(vproto.load("air_engine"))
 
 
 @pytest.fixture(scope="module")
@@ -50,6 +51,7 @@ def test_a_machine_file_of_the_kinds_loads_into_the_same_machine(machine):
     assert loaded.elements == machine.elements  # every field read back (frozen dataclasses compare by value)
     assert loaded.inertias == machine.inertias and loaded.gears == machine.gears
     assert [e.table for e in loaded.elements] == ["air_cylinder", "air_valve", "air_valve", "crank_load", "starter"]
+    assert loaded.air_engine is None  # a machine file has no air engine's runs (its [air_engine] tables are the engine's file)
 
 
 def test_the_loaded_machine_runs_the_air_engines_start_up_bit_for_bit(engine, machine):
@@ -65,7 +67,8 @@ def test_the_loaded_machine_runs_the_air_engines_start_up_bit_for_bit(engine, ma
     config = SimConfig(rpm=0.0, start="rest", duration=T, timestep=h, sample_rate=1 / (every * h), integrator="RK4",
                        check_timestep=False)
     th = engine.start.angle
-    r = run(loaded, config, controllers=element_controllers(loaded), initial=(np.array([th, -th]), np.zeros(2)))
+    f = rigid_motion(loaded)
+    r = run(loaded, config, controllers=element_controllers(loaded), initial=(f * th, 0 * f))
     a = simulate(engine, duration=T, progress=False)
     assert a.speed.max() > 5.0
     assert np.array_equal(r["node/crank/speed"], a.speed)
@@ -140,7 +143,7 @@ def test_an_elastic_mesh_on_the_air_engine_works_as_on_any_train(engine, machine
                        integrator="RK4", check_timestep=False)  # the air engine's step (its own check)
     th = engine.start.angle
     r = run(geared, config, controllers=element_controllers(geared),
-            initial=(np.array([th, -th, -th * ra / rb]), np.zeros(3)))
+            initial=(rigid_motion(geared) * th, np.zeros(4)))
     wc, ww, t = r["node/crank/speed"], r["node/wheel/speed"], r.time
     assert wc[-1] > 15.0  # it started and runs
     assert_allclose(ww[-1] / wc[-1], -ra / rb, rtol=1e-5)
@@ -151,3 +154,20 @@ def test_an_elastic_mesh_on_the_air_engine_works_as_on_any_train(engine, machine
     bound = dt / 12.0 * np.sum(np.abs(np.diff(wheel, 2)))
     assert_allclose(Jw * (ww[-1] - ww[k]), np.trapezoid(wheel, t[k:]), rtol=0, atol=bound)
     assert bound < 1e-3 * abs(np.trapezoid(r["crank_load/crank_load/load_torque"][k:], t[k:]))
+
+
+def test_the_machine_and_the_description_are_one_engine(engine, machine):
+    """``air_engine_of(air_engine_machine(e)) == e`` to the bit, for the shipped engine and for changes of every
+    part a study varies (``AirEngine.replace``); a machine that is not an air engine's says what it lacks."""
+    from dataclasses import replace
+
+    assert air_engine_of(machine) == engine
+    changed = engine.replace(**{"geometry.flywheel_inertia": 0.25, "supply.pressure": 1e6,
+                                "intake_valve.duration": math.radians(46), "exhaust_valve.advance": math.radians(40),
+                                "load.linear": 0.075, "start.speed": 80.0, "start.torque": 0.0,
+                                "settings.duration": 3.0, "gas.heat_transfer_coefficient": 10.0})
+    assert air_engine_of(air_engine_machine(changed)) == changed
+    with pytest.raises(ModelError, match="field 'elements'.*one \\[\\[air_cylinder\\]\\].*0 \\[\\[air_cylinder\\]\\]"):
+        air_engine_of(replace(machine, elements=machine.elements[1:]))
+    with pytest.raises(ModelError, match="field 'air_engine'.*an air engine's runs"):
+        air_engine_of(replace(machine, air_engine=None))

@@ -14,6 +14,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 import vproto
+from vproto.model.air_engine_machine import air_engine_of
 from vproto.cli import main
 from vproto.lumped.air_engine import (
     CONTACTS,
@@ -25,7 +26,7 @@ from vproto.lumped.air_engine import (
 )
 from vproto.model.air_engine import ROCKER_SPRING_STIFFNESS, ROD_GYRATION, SPRING_DAMPING_RATIO
 
-ENGINE = vproto.load("air_engine")
+ENGINE = air_engine_of(vproto.load("air_engine"))
 SEATED = math.radians(352.5)  # exhaust shut at 180 - 30 + 150 + 45 = 345 deg, intake opens at 360 deg
 DWELL = math.radians(72.5)  # intake at full lift: rise 0-45 deg, dwell to 100 deg (duration), return to 145 deg
 FLANK = math.radians(120.0)  # intake closing flank: S' != 0, the follower couples to the crank
@@ -195,7 +196,8 @@ def test_vproto_modes_dispatches_on_the_air_engine():
 
 def test_the_twin_imports_no_engine():
     code = ("import json, sys, vproto, vproto.lumped.air_engine as a\n"
-            "a.air_engine_modes(vproto.load('air_engine'))\n"
+            "from vproto.model.air_engine_machine import air_engine_of\n"
+            "a.air_engine_modes(air_engine_of(vproto.load('air_engine')))\n"
             "print(json.dumps(sorted({k.split('.')[0] for k in sys.modules} & {'mujoco', 'numba', 'matplotlib', "
             "'rerun'})))\n")
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)

@@ -17,6 +17,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 import vproto
+from vproto.model.air_engine_machine import air_engine_of
 from vproto.cli import main
 from vproto.errors import MissingExtraError
 from vproto.results import ModalResult, OrderResult, SimResult, SweepResult
@@ -243,7 +244,7 @@ def test_study_dataset_and_dataframe(xr, pd, tmp_path):
     from vproto.results.labelled import study_dataframe
     from vproto.studies.air_engine import fixed_study
 
-    engine = vproto.load("air_engine")
+    engine = air_engine_of(vproto.load("air_engine"))
     s = fixed_study(engine, "flywheel", (0.1, 0.2),
                     [{"speed_fluctuation_rpm": 12.0, "note": "a", "cycle_end_s": [0.1, 0.2]},
                      {"speed_fluctuation_rpm": 6.5, "note": "b", "cycle_end_s": [0.1]}])

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import vproto
+from vproto.model.air_engine_machine import air_engine_of
 from vproto.output import mechanism
 from vproto.errors import RenderUnavailable
 from vproto.output.mechanism import (
@@ -89,7 +90,7 @@ def test_every_node_is_in_view_and_its_label_points_at_the_machine(seed):
 
 @needs_gl
 def test_the_air_engines_labels_land_on_its_valves():
-    anchors = _label_anchors(air_engine_picture(vproto.load("air_engine")))
+    anchors = _label_anchors(air_engine_picture(air_engine_of(vproto.load("air_engine"))))
     assert anchors["intake/valve"] == anchors["exhaust/valve"] == (True, True)
     assert all(on_machine for _, on_machine in anchors.values()), anchors
 

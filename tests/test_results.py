@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 import vproto
+from vproto.model.air_engine_machine import air_engine_of
 from vproto.results import (
     AirEngineResult, Comparison, Misfire, ModalResult, OrderResult, Result, RunUp, ScenarioResult, SimResult,
     ParamStudyResult, SweepResult, load_result, read_header,
@@ -104,7 +105,7 @@ def scenario():
 def air_engine_run():
     from vproto.sim.air_engine import simulate
 
-    engine = vproto.load("air_engine").replace(**{"start.speed": 20.0, "start.torque": 0.0})
+    engine = air_engine_of(vproto.load("air_engine")).replace(**{"start.speed": 20.0, "start.torque": 0.0})
     return simulate(engine, duration=1.2, progress=False)
 
 
@@ -140,7 +141,7 @@ def study():
 
     from vproto.studies.air_engine import engine_case, fixed_study, flatten
 
-    engine = vproto.load("air_engine")
+    engine = air_engine_of(vproto.load("air_engine"))
     rows, levels = [], [_m.radians(20.0), _m.radians(30.0)]
     for a in levels:
         r = engine_case({**flatten(engine), "start.speed": 20.0, "start.torque": 0.0,

@@ -74,9 +74,9 @@ __all__ = [
 
 
 def load(model: str | _Path):
-    """A model file or the name of a shipped example (``"i4_crank"``), of any machine kind: a
-    :class:`Machine` (crank trains, motor-driven compressors) or an
-    :class:`~vproto.model.air_engine.AirEngine`.  Imports none of MuJoCo, numba, matplotlib, rerun."""
+    """A model file or the name of a shipped example (``"i4_crank"``), of any machine kind: its
+    :class:`Machine` (crank trains, motor-driven compressors, drivelines, and the air engine as a machine of
+    element kinds with its runs, ``Machine.air_engine``).  Imports none of MuJoCo, numba, matplotlib, rerun."""
     from vproto.model.load import load_model
 
     machine = load_model(model_path(str(model)))
@@ -91,21 +91,22 @@ def modes(machine: Machine, *, engine: str = "lumped", crank_angle: float | None
           rpm: float | None = None) -> ModalResult:
     """Natural frequencies, damping ratios and shapes, from the lumped twin or the MuJoCo model.
 
-    An :class:`~vproto.model.air_engine.AirEngine` gets its lumped twin at an operating point
+    An air engine (a machine with ``air_engine`` runs, or its :class:`~vproto.model.air_engine.AirEngine`
+    description) gets its lumped twin at an operating point
     (:func:`vproto.lumped.air_engine.air_engine_twin`): ``crank_angle`` [rad] (default: both valves
     seated), ``rpm`` for the crank's damping (default the ``[study] validation_speed``).  A crank train's
     lumped modes are linearised at ``rpm`` [rev/min of the first node] where an element depends on the mean
     speed (a pendulum absorber; default the top of ``[analysis] sweep_rpm``)."""
     from vproto.lumped.twin import LumpedTwin
-    from vproto.model.air_engine import AirEngine
 
-    if isinstance(machine, AirEngine):
+    air = _air_engine(machine)
+    if air is not None:
         if engine != "lumped":
             raise UsageError(f"engine must be 'lumped' for an air engine (its modes come from the lumped twin at an "
                              f"operating point), got {engine!r}")
         from vproto.lumped.air_engine import air_engine_modes
 
-        return air_engine_modes(machine, crank_angle=crank_angle, rpm=rpm)
+        return air_engine_modes(air, crank_angle=crank_angle, rpm=rpm)
     if crank_angle is not None:
         raise UsageError("crank_angle sets the operating point of an air engine's modes; a crank train's modes "
                          "take rpm only (the speed its speed-dependent elements are linearised about)")
@@ -128,13 +129,26 @@ def simulate(machine: Machine, config: "SimConfig", *, controllers=None, probes=
     """A MuJoCo time-domain run of ``machine`` (see :func:`vproto.sim.runtime.simulate`): ``controllers``
     default to the machine's own, ``probes`` are glob patterns of the signals to keep, ``callbacks``
     are user torque functions ``f(t, angle, speed) -> {node: torque}``."""
-    from vproto.model.air_engine import AirEngine
-
-    if isinstance(machine, AirEngine):  # its own kernel until it is built of kinds (issue 24)
-        return _held_air_engine(machine, config, controllers, probes, callbacks)
+    air = _air_engine(machine)
+    if air is not None:  # an air engine's runs: held at config.rpm as on a dynamometer
+        return _held_air_engine(air, config, controllers, probes, callbacks)
     from vproto.sim.runtime import simulate as _simulate
 
     return _simulate(machine, config, controllers=controllers, probes=probes, callbacks=callbacks)
+
+
+def _air_engine(machine):
+    """The :class:`~vproto.model.air_engine.AirEngine` description of an air engine's machine (or the one
+    given), else ``None``: its modes, held run and report are its own."""
+    from vproto.model.air_engine import AirEngine
+
+    if isinstance(machine, AirEngine):
+        return machine
+    if getattr(machine, "air_engine", None) is None:
+        return None
+    from vproto.model.air_engine_machine import air_engine_of
+
+    return air_engine_of(machine)
 
 
 def _held_air_engine(engine, config, controllers, probes, callbacks):
@@ -159,23 +173,24 @@ def _held_air_engine(engine, config, controllers, probes, callbacks):
 def run(models=None, out: str | _Path = "report", *, progress: bool = True) -> _Path:
     """The report of ``vproto run``: modes, sweeps, time domain, scenarios and studies of each model
     (model files or shipped example names; default the I4 pair), written under ``out``; returns the
-    folder.  One air-engine model gets its own report (start-up, validation, flywheel and valve-timing
-    studies) as ``vproto run air_engine`` does."""
-    from vproto.model.kind import is_air_engine_file
+    folder.  An air engine's machine (its runs, ``Machine.air_engine``) gets its own report (start-up,
+    validation, flywheel and valve-timing studies) as ``vproto run air_engine`` does."""
+    from vproto.model.load import load_model
 
     paths = [model_path(str(m)) for m in ([models] if isinstance(models, (str, _Path)) else models or [])]
-    if any(is_air_engine_file(p) for p in paths):
+    machines = [load_model(p) for p in paths]  # every input checked before any work
+    if any(m.air_engine is not None for m in machines):  # an air engine's runs have their own report
         if len(paths) != 1:
             raise ModelError(file=None, element="vproto.run", field="models",
                              allowed="one air-engine model per report (it has its own report)",
                              given=[str(p) for p in paths])
-        from vproto.model.air_engine import load_air_engine
+        from vproto.model.air_engine_machine import air_engine_of
         from vproto.output.air_engine_report import air_engine_report
 
         from vproto.io import output_folder
 
         folder = output_folder(out, "out")
-        air_engine_report(load_air_engine(paths[0]), folder, progress=progress)
+        air_engine_report(air_engine_of(machines[0]), folder, progress=progress)
         return folder
     from vproto.io import output_folder
     from vproto.output.report import run_report

@@ -113,10 +113,15 @@ def _print_json(obj) -> None:
 
 
 def _load(text: str, args: argparse.Namespace | None = None):
-    """The machine of a model argument, its implausible values said as warnings (``--strict``: an error)."""
-    from vproto.model.files import load_machine
+    """The machine of a model argument (any layout: an air engine's file gives its machine of element kinds,
+    with its runs), its implausible values said as warnings (``--strict``: an error)."""
+    from vproto.model.load import load_model
 
-    machine = load_machine(_model_path(text))
+    return _prepared(load_model(_model_path(text)), args)
+
+
+def _prepared(machine, args: argparse.Namespace | None = None):
+    """A loaded machine resolved (a coupling's default damping) and its implausible values said."""
     if not machine.resolved:  # a coupling's default damping: the twin's first mode (vproto.lumped.twin.resolved)
         from vproto.lumped.twin import resolved
 
@@ -167,15 +172,13 @@ def _orders(values: Sequence[str] | None) -> list[float] | None:
 def _cmd_modes(args: argparse.Namespace) -> int:
     import vproto
     from vproto.errors import OptionError
-    from vproto.model.kind import is_air_engine_file
 
-    path = _model_path(args.model)
-    if is_air_engine_file(path):
-        return _air_engine_modes(path, args)
+    machine = _load(args.model, args)
+    if machine.air_engine is not None:  # its runs' own analysis: the lumped twin at an operating point
+        return _air_engine_modes(machine, args)
     if args.crank_angle is not None:
         raise OptionError("--crank-angle", "an air-engine model with it (it sets the operating point of its lumped "
                           "twin); a crank train's modes take none", args.crank_angle)
-    machine = _load(args.model, args)
     speed_dependent = any(e.speed_dependent for e in machine.elements)
     if args.rpm is not None and not (speed_dependent and args.engine == "lumped"):
         raise OptionError("--rpm", "an air-engine model, or a lumped twin with speed-dependent elements (a "
@@ -209,13 +212,13 @@ def _cmd_modes(args: argparse.Namespace) -> int:
     return 0
 
 
-def _air_engine_modes(path: Path, args: argparse.Namespace) -> int:
+def _air_engine_modes(machine, args: argparse.Namespace) -> int:
     """The air engine's lumped twin at an operating point (:mod:`vproto.lumped.air_engine`)."""
     import math
 
     from vproto.errors import OptionError
     from vproto.lumped.air_engine import air_engine_twin
-    from vproto.model.air_engine import load_air_engine
+    from vproto.model.air_engine_machine import air_engine_of
     from vproto.units import RPM_PER_RAD_S
 
     if args.engine != "lumped":
@@ -227,7 +230,7 @@ def _air_engine_modes(path: Path, args: argparse.Namespace) -> int:
                           args.rpm)
     if args.crank_angle is not None and not (math.isfinite(args.crank_angle) and abs(args.crank_angle) <= 3600.0):
         raise OptionError("--crank-angle", "a crank angle [deg] from TDC, within ±3600", args.crank_angle)
-    engine = load_air_engine(path)
+    engine = air_engine_of(machine)
     twin = air_engine_twin(engine, crank_angle=None if args.crank_angle is None else math.radians(args.crank_angle),
                            rpm=args.rpm)
     result = twin.modes()
@@ -257,6 +260,12 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     csv = _output_file(args.csv, "--csv", args.overwrite)
     nc = _netcdf_file(args.out, "--out", args.overwrite)
     machine = _load(args.model, args)
+    if machine.air_engine is not None:  # no periodic excitation to sweep: say what analyses it
+        from vproto.errors import ModelFileError
+        from vproto.model.kind import air_engine_hint
+
+        raise ModelFileError(air_engine_hint(machine.source), file=machine.source, element="model file",
+                             field="air_engine")
     if args.misfire:  # that cylinder on its motored tables or misfire harmonics
         machine = machine.with_misfire(args.misfire)
     if args.rpm is None:  # the model's own speeds: [analysis] sweep_rpm
@@ -297,7 +306,6 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from vproto.model.kind import is_air_engine_file
     from vproto.errors import OptionError
     from vproto.io import output_folder
     from vproto.output.report import run_report
@@ -305,35 +313,33 @@ def _cmd_run(args: argparse.Namespace) -> int:
     # every argument is checked before any work
     _check_workers(args.workers)
     models = [_model_path(m) for m in args.models] if args.models else None
-    if models and any(is_air_engine_file(m) for m in models):
-        if len(models) != 1:
+    machines = [_load(str(path), args) for path in models or ()]
+    if any(m.air_engine is not None for m in machines):  # an air engine's runs have their own report
+        if len(machines) != 1:
             from vproto.errors import ModelError
 
             raise ModelError(file=None, element="command line", field="models",
                              allowed="one air-engine model file per `vproto run` (it has its own report)",
                              given=[str(m) for m in models])
-        return _run_air_engine(models[0], args)
+        return _run_air_engine(machines[0], args)
     for opt, value in (("--workers", args.workers), ("--no-doe", args.no_doe or None)):
         if value is not None:
             raise OptionError(opt, "an air-engine model with it (it sets the air engine's studies)", value,
                               "the models are crank-train or compressor models")
     out = output_folder(args.out, "--out")
-    if models:
-        for path in models:
-            _load(str(path), args)
     out = run_report(models, out, progress=not args.quiet)
     print(f"report written to {out.resolve()}")
     print(f"  summary: {(out / 'summary.json').resolve()}")
     return 0
 
 
-def _run_air_engine(path: Path, args: argparse.Namespace) -> int:
-    from vproto.model.air_engine import load_air_engine
+def _run_air_engine(machine, args: argparse.Namespace) -> int:
+    from vproto.model.air_engine_machine import air_engine_of
     from vproto.output.air_engine_report import air_engine_report
     from vproto.studies.air_engine import check_studies
     from vproto.io import output_folder
 
-    engine = load_air_engine(path)
+    engine = air_engine_of(machine)
     check_studies(engine, timing=not args.no_doe)  # every case of every study, before any work
     out = output_folder(args.out, "--out")
     s = air_engine_report(engine, out, progress=not args.quiet, workers=args.workers, timing=not args.no_doe)
@@ -506,10 +512,11 @@ def _cmd_study(args: argparse.Namespace) -> int:
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    from vproto.model.kind import is_air_engine_file
+    from vproto.model.load import load_model
 
-    if is_air_engine_file(_model_path(args.model)):
-        return _simulate_air_engine(args)
+    machine = load_model(_model_path(args.model))
+    if machine.air_engine is not None:  # an air engine's runs: held at --rpm as on a dynamometer
+        return _simulate_air_engine(machine, args)
     from vproto.lumped.order_analysis import order_analysis, settling_cycles
     from vproto.sim.runtime import SimConfig, simulate
 
@@ -518,7 +525,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
     nc = _netcdf_file(args.out, "--out", args.overwrite) if args.out and args.out.strip().lower().endswith(".nc") else None
     folder = output_folder(args.out, "--out") if args.out and nc is None else None
-    machine = _load(args.model, args)
+    machine = _prepared(machine, args)
     kw = {"rpm": args.rpm, "cycles": args.cycles, "duration": args.duration, "misfire": tuple(args.misfire or ()),
           "progress": not args.quiet}
     if args.dt is not None:
@@ -627,10 +634,10 @@ def _n(k: int, word: str) -> str:
     return f"{k} {word}" + ("" if k == 1 else "s")
 
 
-def _simulate_air_engine(args: argparse.Namespace) -> int:
+def _simulate_air_engine(machine, args: argparse.Namespace) -> int:
     """The air engine held at ``--rpm`` as on a dynamometer (:mod:`vproto.sim.dyno`)."""
+    from vproto.model.air_engine_machine import air_engine_of
     from vproto.sim.dyno import held_run
-    from vproto.model.air_engine import load_air_engine
     from vproto.errors import OptionError
     from vproto.io import json_text, output_folder, write_text_atomic
 
@@ -644,7 +651,7 @@ def _simulate_air_engine(args: argparse.Namespace) -> int:
         raise OptionError("--out", "a folder for an air-engine model (its held run has no netCDF form; "
                           "simulation.npz and held.json are written there)", args.out)
     folder = output_folder(args.out, "--out") if args.out else None
-    engine = load_air_engine(_model_path(args.model))
+    engine = air_engine_of(machine)
     block, result = held_run(engine, args.rpm, cycles=args.cycles, duration=args.duration, progress=not args.quiet)
     if folder is not None:
         result.save(folder / "simulation.npz")
@@ -665,13 +672,10 @@ def _cmd_export(args: argparse.Namespace) -> int:
     import vproto
     from vproto.io import output_folder
 
-    from vproto.model.air_engine_machine import air_engine_machine
     from vproto.mujoco.build import export_mjcf
 
-    model = vproto.load(args.model)  # any machine kind
+    model = vproto.load(args.model)  # any machine kind (an air engine: its machine of element kinds)
     out = output_folder(args.out, "--out")
-    if not isinstance(model, vproto.Machine):  # an air engine: its machine of kinds, as its runs build it
-        model = air_engine_machine(model)
     folder = export_mjcf(model, out)
     print(f"MJCF written to {Path(folder).resolve()}")
     return 0

@@ -47,7 +47,7 @@ from vproto.model import fields as _fields
 from vproto.model.fields import Spec, check, spec
 
 __all__ = [
-    "AirEngine", "CylinderGeometry", "Geometry", "Gas", "Reservoir", "Valve", "LoadLaw", "Friction", "Start", "Settings", "Studies",
+    "AirEngine", "AirEngineRuns", "CylinderGeometry", "Geometry", "Gas", "Reservoir", "Valve", "LoadLaw", "Friction", "Start", "Settings", "Studies",
     "load_air_engine", "loads_air_engine", "engine_from_doc", "file_tables", "DEFAULT_TIMING_LEVELS",
     "SPRING_DAMPING_RATIO", "ROCKER_SPRING_STIFFNESS", "ROD_GYRATION",
 ]
@@ -331,6 +331,22 @@ class Studies(_Checked):
     @property
     def levels(self) -> dict[str, tuple[float, ...]]:
         return dict(self.timing_levels)
+
+
+@dataclass(frozen=True)
+class AirEngineRuns:
+    """What an air engine's runs and studies take beside its machine's elements
+    (:attr:`vproto.model.machine.Machine.air_engine`): its description, the start state (the starter's
+    torque and duration are the ``[[starter]]``'s), the ``[simulation]`` settings (its ``linear_ratio`` is
+    the ``[[air_cylinder]]``'s) and the ``[study]`` levels."""
+
+    description: str = ""
+    start_angle: float = Start().angle
+    start_speed: float = Start().speed
+    timestep: float = Settings().timestep
+    duration: float = Settings().duration
+    record_interval: float = Settings().record_interval
+    studies: Studies = Studies()
 
 
 @dataclass(frozen=True)

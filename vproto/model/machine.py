@@ -29,6 +29,7 @@ from vproto.model.rigid_motion import RATIO_TOLERANCE, links, propagate
 from vproto.model.driveline import GROUND, Clutch, EngineMap, Planetary, Variator, Vehicle
 
 if TYPE_CHECKING:  # pragma: no cover
+    from vproto.model.air_engine import AirEngineRuns
     from vproto.model.cvt_runs import CvtRuns
     from vproto.model.gear_set import GearSet
     from vproto.model.motor import MotorSpec
@@ -830,6 +831,8 @@ class Machine:
     scenarios: tuple["Scenario", ...] = ()  # [[scenario]]: runs of the motor-driven train
     gear_set: Optional["GearSet"] = None  # [gear_set]: the geared set's runs (vproto.studies.geared)
     cvt_runs: Optional["CvtRuns"] = None  # [cvt_runs]: a CVT powertrain's runs (vproto.studies.cvt)
+    # an air engine's runs and studies (its start, settings, study levels; vproto.model.air_engine_machine)
+    air_engine: Optional["AirEngineRuns"] = None
     source: Optional[str] = None  # the model file it came from, if any
     # records of elements that are represented by shafts and inertias above (see each class)
     couplings: tuple[Coupling, ...] = ()  # each is also the Shaft of the same name

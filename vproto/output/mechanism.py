@@ -126,7 +126,8 @@ def air_engine_picture(engine, modes=None, *, n_modes: int = MODES_SHOWN) -> Pic
     model = mech.build.spec.compile()
     mech = Mechanism(mech.engine, mech.machine, mech.build, model, mech.plan)
     rest = mech.qpos(0.0)
-    names = {"crank": "crank", "rod": "cylinder/rod", "piston": "cylinder/piston", "camshaft": "camshaft",
+    names = {"crank": "crank", "flywheel": "flywheel", "rod": "cylinder/rod", "piston": "cylinder/piston",
+             "camshaft": "camshaft",
              **{f"{v}/{p}": f"{v}/{p}" for v in ("intake", "exhaust") for p in ("rocker", "valve")}}
     labels = {label: model.body(body).id for label, body in names.items()}
     if modes is None:
@@ -375,9 +376,14 @@ def mechanism_block(description, folder: str | Path, *, modes=None) -> dict[str,
 def write_mechanism(description, folder: str | Path, *, modes=None,
                     picture: Callable[..., Picture] | None = None) -> tuple[Path | None, str | None]:
     """Write ``folder/mechanism.png`` of a machine or an air engine: ``(path, None)``, or ``(None, reason)``
-    where this machine cannot render offscreen."""
+    where this machine cannot render offscreen.  An air engine's machine (its runs, ``Machine.air_engine``) or
+    description gets :func:`air_engine_picture`: its valve trains' modes at an operating point."""
     from vproto.model.air_engine import AirEngine
 
+    if getattr(description, "air_engine", None) is not None:
+        from vproto.model.air_engine_machine import air_engine_of
+
+        description = air_engine_of(description)
     make = picture or (air_engine_picture if isinstance(description, AirEngine) else machine_picture)
     try:
         return render_picture(make(description, modes), Path(folder) / "mechanism.png"), None

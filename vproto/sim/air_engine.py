@@ -34,6 +34,7 @@ import numpy as np
 from vproto.errors import SimulationError
 from vproto.model.air_engine import AirEngine
 from vproto.model.air_engine_machine import air_engine_machine
+from vproto.model.rigid_motion import rigid_motion
 from vproto.results.air_engine import PROBES, AirEngineResult, CycleIndicators  # the results' contract
 from vproto.units import RPM_PER_RAD_S
 
@@ -99,16 +100,20 @@ class Mechanism:
     def qpos(self, theta: float) -> np.ndarray:
         """The joints with the crank at ``theta`` [rad]: the loop closed exactly, each follower on its cam, each
         rocker on its pushrod and each valve on its rocker."""
-        return self.build.qpos(self.model, {"crank": theta, "camshaft": -theta})
+        return self.build.qpos(self.model, self.angles(theta))
 
     def qvel(self, theta: float, speed: float) -> np.ndarray:
         """The joint speeds with the crank turning at ``speed`` [rad/s] at ``theta``, the valve trains riding
         their cams."""
-        return self.build.qvel(self.model, {"crank": theta, "camshaft": -theta}, {"crank": speed, "camshaft": -speed})
+        return self.build.qvel(self.model, self.angles(theta), self.angles(speed))
 
     def act(self, theta: float) -> np.ndarray:
         """The activations at ``theta``: ambient gas in the cylinder, its integrals at 0."""
-        return self.build.act(self.model, {"crank": theta, "camshaft": -theta}, {})
+        return self.build.act(self.model, self.angles(theta), {})
+
+    def angles(self, theta: float) -> dict[str, float]:
+        """Each node's angle (or speed) with the crank at ``theta``: the rigid train's (camshaft at −θ)."""
+        return dict(zip(self.machine.node_names, rigid_motion(self.machine) * float(theta)))
 
     def probe(self, qpos: np.ndarray, qvel: np.ndarray, act: np.ndarray,
               t: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -184,8 +189,8 @@ def simulate(engine: AirEngine, *, duration: float | None = None, until_steady: 
             return bool(np.max(np.abs(np.diff(sp))) < steady_tolerance * sp[-1] and t > e.start.duration)
         return False
 
-    r = run(machine, config, controllers=element_controllers(machine), initial=(np.array([theta, -theta]),
-                                                                                np.array([w, -w])),
+    f = rigid_motion(machine)  # each node's turn per crank turn: the flywheel 1, the camshaft −1
+    r = run(machine, config, controllers=element_controllers(machine), initial=(f * theta, f * w),
             until=steady if until_steady else None, wording="air_engine", max_rpm=max_rpm, callbacks=callbacks)
     joints = {name: tuple(r.meta["joints"][j]) for name, j in JOINTS.items()}
     first = r.meta["actuators"]["cylinder/gas/mass"]
