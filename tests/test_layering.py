@@ -267,7 +267,7 @@ def test_loading_a_model_imports_no_engine_or_plotting(model):
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr
     kind, heavy = json.loads(run.stdout.strip().splitlines()[-1])
-    assert kind == ("AirEngine" if model == "air_engine" else "Machine")
+    assert kind == "Machine"  # the air engine too: its machine of element kinds
     assert heavy == []
 
 
