@@ -171,3 +171,25 @@ def test_the_machine_and_the_description_are_one_engine(engine, machine):
         air_engine_of(replace(machine, elements=machine.elements[1:]))
     with pytest.raises(ModelError, match="field 'air_engine'.*an air engine's runs"):
         air_engine_of(replace(machine, air_engine=None))
+
+
+def test_a_node_on_a_twist_hinge_is_refused_with_the_remedy(machine):
+    """In the relative formulation (an Euler-type integrator) a node down a shaft line turns on its shaft's
+    twist hinge; the air engine's kernel kinds read the angle, the speed and put their torques on a node's
+    own hinge, so each refuses such a node, naming the remedy, rather than run on a relative coordinate."""
+    from dataclasses import replace
+
+    from vproto.errors import BuildError
+    from vproto.model.machine import Gear, Inertia, Shaft
+    from vproto.mujoco.build import build_spec
+
+    # a pulley geared to a motor, first in the file: the root of the crank's shaft line (a line's root is its
+    # first gear node), the crank on its twist hinge
+    line = replace(machine, inertias=(Inertia(name="pulley", inertia=0.01), Inertia(name="motor", inertia=0.01))
+                   + machine.inertias, gears=(Gear(between=("pulley", "motor"), ratio=2.0),) + machine.gears,
+                   shafts=(Shaft(name="belt", between=("pulley", "crank"), stiffness=1e4),))
+    for kind in ("air_cylinder", "crank_load", "starter"):
+        only = replace(line, elements=tuple(e for e in line.elements if e.table in (kind, "air_valve")))
+        with pytest.raises(BuildError, match=rf"\[\[{kind}\]\].*'crank' must turn on a hinge of its own.*absolute"):
+            build_spec(only, integrator="implicitfast", visuals=False)
+    build_spec(line, integrator="RK4", visuals=False).compile()  # the absolute formulation takes it

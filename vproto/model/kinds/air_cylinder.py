@@ -35,7 +35,7 @@ from vproto.model.air_engine import ROD_GYRATION, CylinderGeometry, Gas, Reservo
 from vproto.model.element import Element
 from vproto.model.fields import spec
 
-__all__ = ["AirCylinder", "GAS_STATES"]
+__all__ = ["AirCylinder", "GAS_STATES", "own_hinge"]
 
 #: the six activations of the gas, in order (``<name>/gas/<state>``)
 GAS_STATES = ("mass", "temperature", "intake_mass", "exhaust_mass", "work", "temperature_angle")
@@ -172,9 +172,7 @@ class AirCylinder(CylinderGeometry, Gas, Element):
 
     def mjspec(self, build) -> None:
         mj = build.mj
-        if len(build.absolute(self.at)) != 1:
-            raise BuildError(f"{self.label}: its crank node {self.at!r} must turn on its own hinge (the kernel "
-                             "reads the crank's angle there); use the absolute formulation (RK4)")
+        own_hinge(self, build, self.at, "crank node")
         g = self.geometry
         r, l, B = g.crank_radius, g.rod_length, g.bore
         crank = build.body(self.at)
@@ -259,6 +257,16 @@ class AirCylinder(CylinderGeometry, Gas, Element):
             add(what, unit, run.kernel_probe(what))
         for which, unit in zip(GAS_STATES, ("kg", "K", "kg", "kg", "J", "K*rad")):
             add(which, unit, run.activation(self.state(which)))
+
+
+def own_hinge(element: Element, build: Any, node: str, what: str) -> None:
+    """Refuse a node that does not turn on its own hinge: the air engine's kernel kinds read a node's angle and
+    speed on its hinge and put their torques there, which only a root of its shaft line's hinge is."""
+    if len(build.absolute(node)) != 1:
+        raise BuildError(f"{element.label}: its {what} {node!r} must turn on a hinge of its own (the kernel reads "
+                         "its angle and speed there and applies its torque there), but it hangs on a shaft's twist "
+                         "hinge in the relative formulation; remedy: the absolute formulation (integrator RK4, or "
+                         "--formulation absolute), where every node turns on its own hinge")
 
 
 def _inertial(body: Any, mass: float, inertia, ipos=(0.0, 0.0, 0.0)) -> None:

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 from vproto.model.air_engine import ROCKER_SPRING_STIFFNESS, SPRING_DAMPING_RATIO, Valve
 from vproto.model.element import Element
 from vproto.model.fields import spec
-from vproto.model.kinds.air_cylinder import _inertial, _visual
+from vproto.model.kinds.air_cylinder import _inertial, _visual, own_hinge
 
 __all__ = ["AirValve", "SIDES", "cam_outline"]
 
@@ -119,6 +119,7 @@ class AirValve(Valve, Element):
                       f"{self.valve.contact_stiffness:g} N/m)") for what, w in self.contact_rates().items())
 
     def mjspec(self, build) -> None:
+        own_hinge(self, build, self.at, "camshaft node")
         mj = build.mj
         v = self.valve
         cam = build.body(self.at)

@@ -73,6 +73,11 @@ class CrankLoad(Element):
     def mean_torques(self, speed):
         return ((self.at, self.torque(speed(self.at))),)
 
+    def mjspec(self, build) -> None:
+        from vproto.model.kinds.air_cylinder import own_hinge
+
+        own_hinge(self, build, self.at, "node")
+
     def controllers(self):
         return (("air_crank", {"load": self.load, "friction": self.friction, "at": f"{self.at}/hinge"}),)
 

@@ -34,6 +34,11 @@ class Starter(Element):
     def nodes(self):
         return (("at", self.at),)
 
+    def mjspec(self, build) -> None:
+        from vproto.model.kinds.air_cylinder import own_hinge
+
+        own_hinge(self, build, self.at, "node")
+
     def controllers(self):
         if not (self.torque > 0 and self.duration > 0):
             return ()
