@@ -193,3 +193,34 @@ def test_a_node_on_a_twist_hinge_is_refused_with_the_remedy(machine):
         with pytest.raises(BuildError, match=rf"\[\[{kind}\]\].*'crank' must turn on a hinge of its own.*absolute"):
             build_spec(only, integrator="implicitfast", visuals=False)
     build_spec(line, integrator="RK4", visuals=False).compile()  # the absolute formulation takes it
+
+
+def test_a_clutch_on_the_air_engine_works_as_on_any_train(machine):
+    """Machines combine: a ``[[clutch]]`` (capacity 0.5 N m, engagement 0 until 1.5 s, full from 1.6 s) from
+    the running engine's crank to a load wheel of 0.05 kg m² at rest, nothing else on the wheel.  Open, the
+    wheel stays at rest exactly; fully engaged and slipping (the crank ahead by more than 5 rad/s, the slip
+    law ``tanh(ω_slip / 0.1 rad/s)`` at 1 to 1e-40) the wheel takes the kinetic torque, so its speed rises
+    at T_c/J = 10 rad/s² exactly: to rounding (1e-9 rad/s; RK4 integrates a constant acceleration
+    exactly).  The runtime's element controllers include the clutches' friction, as they do the meshes'."""
+    from dataclasses import replace
+
+    from vproto.model.driveline import Clutch, EngagementPoint
+    from vproto.model.machine import Inertia
+    from vproto.sim.runtime import SimConfig, element_controllers
+    from vproto.sim.runtime import simulate as run
+
+    engine = air_engine_of(machine)
+    J, capacity = 0.05, 0.5
+    engagement = tuple(EngagementPoint(time=t, engagement=e) for t, e in ((0.0, 0.0), (1.5, 0.0), (1.6, 1.0)))
+    driven = replace(machine, inertias=machine.inertias + (Inertia(name="wheel", inertia=J),),
+                     clutches=(Clutch(name="clutch", between=("crank", "wheel"), capacity=capacity, state="open",
+                                      engagement=engagement),))
+    config = SimConfig(rpm=0.0, start="rest", duration=3.0, timestep=engine.settings.timestep, sample_rate=5000,
+                       integrator="RK4", check_timestep=False)
+    f = rigid_motion(driven)
+    r = run(driven, config, controllers=element_controllers(driven), initial=(f * engine.start.angle, 0 * f))
+    t, crank, wheel = r.time, r["node/crank/speed"], r["node/wheel/speed"]
+    assert np.all(wheel[t < 1.5] == 0.0)
+    slip = (t >= 1.7) & (t <= 2.9)
+    assert np.min(crank[slip] - wheel[slip]) > 5.0
+    assert_allclose(wheel[slip], wheel[slip][0] + capacity / J * (t[slip] - t[slip][0]), rtol=0, atol=1e-9)

@@ -316,3 +316,15 @@ def test_vproto_modes_prints_the_example(capsys):
     out = capsys.readouterr().out.splitlines()
     assert out[0] == "cvt_powertrain: natural frequencies (lumped engine), 1 rigid-body mode(s)"
     assert out[2].split()[:2] == ["1", "6.11"]
+
+
+def test_a_constant_speed_run_of_the_cvt_says_its_time_domain_is_its_cases(capsys):
+    """``vproto simulate`` holds a machine at a speed with the controllers its elements need (the variators'
+    contacts, the clutches' friction, the road load); a CVT powertrain's clutches, ratio and throttle change
+    along its ``[cvt_runs]`` cases, so its constant-speed run is refused in one line naming them (before, it
+    ran with its variators transmitting nothing and reported zero amplitudes)."""
+    from vproto.cli import main
+
+    code = main(["simulate", "cvt_powertrain", "--rpm", "2000", "--cycles", "4", "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "[cvt_runs] cases" in err[0] and "vproto run MODEL" in err[0], err

@@ -162,6 +162,12 @@ def default_controllers(machine: Machine, config: SimConfig) -> list:
     from vproto.lumped.excitation import excited_orders
     from vproto.lumped.governor import default_governor
 
+    if machine.cvt_runs is not None:  # its clutches, ratio and throttle change along a run: a held speed has none
+        raise ModelError(file=machine.source, element="simulation", field="controllers",
+                         allowed="a CVT powertrain's time domain as its [cvt_runs] cases (`vproto run MODEL`, "
+                                 "vproto.studies.cvt.run_case: the engine map's throttle, the ratio map and the "
+                                 "lock-up clutch's change), or controllers given to the run",
+                         given="the default controllers of a constant-speed run")
     common = [GasPressure(misfire=tuple(config.misfire)), ReferenceDamping(), HarmonicExcitation(),
               *element_controllers(machine)]
     if machine.governor is not None:
@@ -176,10 +182,15 @@ def default_controllers(machine: Machine, config: SimConfig) -> list:
 def element_controllers(machine: Machine) -> list:
     """The kernel's controllers the machine's own elements need, whatever the run: those its elements of the
     protocol name (:meth:`vproto.model.element.Element.controllers`, each made from its kind's ``CONTROLLER``
-    in :mod:`vproto.sim.elements`), the meshes' contact (:class:`GearMeshes`) and the hysteretic couplings'
-    chains (:class:`HystereticCouplings`).  Every run's controllers include them (the default ones, a
-    scenario's, a geared study's): without them the element would be a bare MuJoCo joint."""
+    in :mod:`vproto.sim.elements`), the meshes' contact (:class:`GearMeshes`), the hysteretic couplings'
+    chains (:class:`HystereticCouplings`), the variators' contacts, the clutches' friction (their profiles,
+    else fully engaged) and the vehicle's road load.  Every run's controllers include them (the default
+    ones, a scenario's, a geared study's; the CVT study names its own): without them the element would be a
+    bare MuJoCo joint, or nothing at all (an open clutch, a variator transmitting nothing)."""
     from vproto.sim.elements import KINDS
+    from vproto.sim.elements.clutch import ClutchFriction
+    from vproto.sim.elements.road_load import RoadLoad
+    from vproto.sim.elements.variator import VariatorContacts
 
     by_name = {k.NAME: k.CONTROLLER for k in KINDS if getattr(k, "CONTROLLER", None) is not None}
     out = [by_name[kind](**fields) for el in machine.elements for kind, fields in el.controllers()]
@@ -187,6 +198,12 @@ def element_controllers(machine: Machine) -> list:
         out.append(GearMeshes())
     if any(c.hysteretic for c in machine.couplings):
         out.append(HystereticCouplings())
+    if machine.variators:
+        out.append(VariatorContacts())
+    if machine.clutches:
+        out.append(ClutchFriction())
+    if machine.vehicle is not None:
+        out.append(RoadLoad())
     return out
 
 
