@@ -1,9 +1,10 @@
-"""Which kind of machine a model file describes, told without loading the kind's modules.
+"""Which layout of tables a model file is in, told without loading the readers' modules.
 
-A file with an ``[air_engine]`` table is an air engine (:mod:`vproto.model.air_engine`); any other is
-a crank train, compressor or driveline (:mod:`vproto.model.files`).  A leaf of the model layer (the
-loaders import it); :func:`vproto.model.load.load_model` reads and parses a file once and hands the
-parsed table to the loader of its kind.
+A file with an ``[air_engine]`` table is in the air engine's own layout (:mod:`vproto.model.air_engine`
+reads it; :mod:`vproto.model.air_engine_machine` makes its machine of element kinds); any other is a
+machine file (:mod:`vproto.model.files`).  A leaf of the model layer (the loaders import it);
+:func:`vproto.model.load.load_model` reads and parses a file once and hands the parsed table to the reader
+of its layout, and gives a :class:`~vproto.model.machine.Machine` either way.
 """
 
 from __future__ import annotations
