@@ -231,10 +231,13 @@ class Valve(_Checked):
         (cam), the follower and the rocker reduced to its pushrod end in series (pushrod), the valve
         and the rocker reduced to its valve end in series (rocker on valve), the valve (seat)."""
         k, z = self.contact_stiffness, self.contact_damping_ratio
+        return {name: 2.0 * z * math.sqrt(k * m) for name, m in self.contact_masses().items()}
+
+    def contact_masses(self) -> dict[str, float]:
+        """The mass [kg] each contact sets into motion (:meth:`contact_damping` says which)."""
         m_push = 1.0 / (1.0 / self.follower_mass + self.pushrod_arm**2 / self.rocker_inertia)
         m_valve = 1.0 / (1.0 / self.valve_mass + self.valve_arm**2 / self.rocker_inertia)
-        return {name: 2.0 * z * math.sqrt(k * m) for name, m in (
-            ("cam", self.follower_mass), ("push", m_push), ("valve", m_valve), ("seat", self.valve_mass))}
+        return {"cam": self.follower_mass, "push": m_push, "valve": m_valve, "seat": self.valve_mass}
 
 
 @dataclass(frozen=True)

@@ -25,7 +25,7 @@ from vproto.model.kinds.crank_load import CrankLoad
 from vproto.model.kinds.starter import Starter
 from vproto.model.machine import AnalysisSettings, Gear, Inertia, Machine
 
-__all__ = ["air_engine_machine", "air_engine_of", "is_air_engine_machine"]
+__all__ = ["air_engine_machine", "air_engine_of"]
 
 NODES = ("crank", "flywheel", "camshaft")
 
@@ -62,11 +62,6 @@ def air_engine_machine(engine: AirEngine) -> Machine:
                           Gear(between=("crank", "camshaft"), ratio=-1.0)),
                    analysis=AnalysisSettings(strokes=2, flywheel="flywheel"), source=e.source, elements=elements,
                    air_engine=runs)
-
-
-def is_air_engine_machine(machine) -> bool:
-    """A machine with an air engine's runs (``Machine.air_engine``): its own report, studies and held run."""
-    return getattr(machine, "air_engine", None) is not None
 
 
 def air_engine_of(machine: Machine) -> AirEngine:

@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 import sys
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Callable, Sequence
 
 import numpy as np
@@ -84,7 +85,7 @@ class Mechanism:
         model = build.compile()
         return cls(engine, machine, build, model, kernel_plan(machine, build, model, element_controllers(machine)))
 
-    @property
+    @cached_property
     def joints(self) -> dict[str, tuple[int, int]]:
         """The result's joint names (:data:`JOINTS`) -> (qpos address, dof address)."""
         m = self.model
@@ -125,9 +126,10 @@ class Mechanism:
         return qfrc, dact, np.array([out[0][n] for n in PROBES])
 
 
-def stiffest_rates(engine: AirEngine) -> dict[str, float]:
-    """Fastest rates [1/s] the integrator must resolve: each contact's ω = sqrt(k/m) and the gas filling λ."""
-    machine = air_engine_machine(engine)
+def stiffest_rates(engine: AirEngine, machine=None) -> dict[str, float]:
+    """Fastest rates [1/s] the integrator must resolve: each contact's ω = sqrt(k/m) and the gas filling λ
+    (``machine``: the engine's machine of kinds, when the caller has it)."""
+    machine = air_engine_machine(engine) if machine is None else machine
     valves = machine.of_kind("air_valve")
     out: dict[str, float] = {}
     for v in valves:
@@ -136,8 +138,9 @@ def stiffest_rates(engine: AirEngine) -> dict[str, float]:
     return out
 
 
-def check_timestep(engine: AirEngine, h: float) -> None:
-    rates = stiffest_rates(engine)
+def check_timestep(engine: AirEngine, h: float, rates: dict[str, float] | None = None) -> None:
+    """Refuse a step beyond RK4's stability limit for the stiffest of ``rates`` (default :func:`stiffest_rates`)."""
+    rates = stiffest_rates(engine) if rates is None else rates
     name, lam = max(rates.items(), key=lambda kv: kv[1])
     if lam * h > SAFETY * RK4_LIMIT:
         h_ok = SAFETY * RK4_LIMIT / lam
@@ -164,11 +167,12 @@ def simulate(engine: AirEngine, *, duration: float | None = None, until_steady: 
 
     e = engine
     h = e.settings.timestep
-    check_timestep(e, h)
+    machine = air_engine_machine(e)
+    rates = stiffest_rates(e, machine)
+    check_timestep(e, h, rates)
     every = max(1, int(round(e.settings.record_interval / h)))
     T_end = float(e.settings.duration if duration is None else duration)
     samples = int(math.ceil(T_end / (every * h) - 1e-9))  # "20 us" reads as 1.9999999999999998e-05
-    machine = air_engine_machine(e)
     show = sys.stderr.isatty() if progress is None else progress
     config = SimConfig(rpm=0.0, start="rest", duration=samples * every * h, timestep=h, integrator="RK4",
                        sample_rate=1.0 / (every * h), formulation="absolute", progress=show, check_timestep=False)
@@ -195,7 +199,6 @@ def simulate(engine: AirEngine, *, duration: float | None = None, until_steady: 
     joints = {name: tuple(r.meta["joints"][j]) for name, j in JOINTS.items()}
     first = r.meta["actuators"]["cylinder/gas/mass"]
     probes = np.column_stack([sum(r[s] for s in SIGNALS[p]) for p in PROBES])
-    rates = stiffest_rates(e)
     meta = {"timestep": h, "integrator": "RK4", "record_every": every, "stiffest": max(rates.items(), key=lambda kv: kv[1]),
             "model": e.name, "wall_time_s": r.meta["wall_time_s"], "cpu_time_s": r.meta["cpu_time_s"]}
     return AirEngineResult(engine=e, t=r.time, qpos=r.qpos, qvel=r.qvel, act=r.act[:, first:first + 6].copy(),

@@ -139,17 +139,15 @@ class AirCylinder(CylinderGeometry, Gas, Element):
         equal pressures at the valve's full lift: ``k R T / V_c · dG/dp``, the nozzle law's linearised slope."""
         from vproto.controllers.air_engine import nozzle_mass_flow, valve_area
 
-        g, gas, r = self, self, self.linear_ratio
-        p_hi = max(self.supply.pressure, self.exhaust.pressure)
+        r = self.linear_ratio
+        p_hi = max(self.supply_pressure, self.exhaust_pressure)
         out = {}
         for v in valves:
-            reservoir = self.supply if v.side == "intake" else self.exhaust
-            valve = v.valve
-            A = valve.discharge_coefficient * valve_area(valve.max_valve_lift, valve.diameter, valve.seat_angle,
-                                                         valve.port_area)
-            T = max(reservoir.temperature, gas.wall_temperature)
-            slope = nozzle_mass_flow(A, p_hi, T, r * p_hi, gas.k, gas.R) / ((1.0 - r) * p_hi)  # dG/dp at Δp = 0
-            out[f"{v.side} gas flow"] = gas.k * gas.R * T / g.clearance_volume * slope
+            T_reservoir = self.supply_temperature if v.side == "intake" else self.exhaust_temperature
+            A = v.discharge_coefficient * valve_area(v.max_valve_lift, v.diameter, v.seat_angle, v.port_area)
+            T = max(T_reservoir, self.wall_temperature)
+            slope = nozzle_mass_flow(A, p_hi, T, r * p_hi, self.k, self.R) / ((1.0 - r) * p_hi)  # dG/dp at Δp = 0
+            out[f"{v.side} gas flow"] = self.k * self.R * T / self.clearance_volume * slope
         return out
 
     # the element protocol (vproto.model.element)

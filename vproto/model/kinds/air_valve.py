@@ -36,6 +36,8 @@ from vproto.model.kinds.air_cylinder import _inertial, _visual, own_hinge
 __all__ = ["AirValve", "SIDES", "cam_outline"]
 
 SIDES = ("intake", "exhaust")
+#: the contacts of :meth:`~vproto.model.air_engine.Valve.contact_masses`, as the time-step check names them
+CONTACTS = {"cam": "cam on follower", "push": "pushrod on rocker", "valve": "rocker on valve", "seat": "valve seat"}
 #: the reference dead centre of each side's timing: TDC for the intake, BDC for the exhaust [rad]
 REFERENCE = {"intake": 0.0, "exhaust": math.pi}
 COLORS = {"cam": (0.9, 0.7, 0.1, 1.0), "follower": (0.3, 0.6, 0.9, 1.0), "rocker": (0.2, 0.75, 0.4, 1.0),
@@ -98,13 +100,8 @@ class AirValve(Valve, Element):
 
     def contact_rates(self) -> dict[str, float]:
         """Each contact's ``ω = √(k/m) √(1 + ζ²)`` [rad/s] on the mass it sets into motion."""
-        v = self.valve
-        m_push = 1.0 / (1.0 / v.follower_mass + v.pushrod_arm**2 / v.rocker_inertia)
-        m_valve = 1.0 / (1.0 / v.valve_mass + v.valve_arm**2 / v.rocker_inertia)
-        scale = math.sqrt(v.contact_stiffness) * math.sqrt(1.0 + v.contact_damping_ratio**2)
-        return {f"{self.side} {what}": scale / math.sqrt(m) for what, m in (
-            ("cam on follower", v.follower_mass), ("pushrod on rocker", m_push), ("rocker on valve", m_valve),
-            ("valve seat", v.valve_mass))}
+        scale = math.sqrt(self.contact_stiffness) * math.sqrt(1.0 + self.contact_damping_ratio**2)
+        return {f"{self.side} {CONTACTS[name]}": scale / math.sqrt(m) for name, m in self.contact_masses().items()}
 
     # the element protocol (vproto.model.element)
     def nodes(self):

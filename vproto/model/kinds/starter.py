@@ -47,10 +47,10 @@ class Starter(Element):
     def state_checks(self, model):
         joint = model.joint(f"{self.at}/hinge")
         adr = int(model.jnt_qposadr[joint.id])
-        ahead: list[float] = []  # the farthest angle the checks saw
+        ahead = [-math.inf]  # the farthest angle the checks saw
 
         def backwards(d, where: str) -> None:
-            ahead[:] = [max([float(d.qpos[adr]), *ahead])]
+            ahead[0] = max(ahead[0], float(d.qpos[adr]))
             if d.qpos[adr] < ahead[0] - 2 * math.pi:
                 raise SimulationError(f"{where}: the crank turned backwards a whole revolution; cause: the starting "
                                       "torque cannot overcome the gas and load torque at the start angle; remedy: a "
