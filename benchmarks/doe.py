@@ -23,7 +23,7 @@ from pathlib import Path
 
 
 def main() -> None:
-    from vproto.model.air_engine import load_air_engine
+    from vproto.model.load import load_air_engine
     from vproto.studies.air_engine import run_study, timing_cases
     from vproto.assets import example_model
 

@@ -11,7 +11,7 @@ import os
 import re
 import shutil
 import tomllib
-from dataclasses import dataclass, fields as dc_fields
+from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 from typing import Any, Callable
@@ -216,25 +216,14 @@ def _schema_fields(doc: dict, path: tuple) -> list[str]:
     """Field names the loader knows for the table at ``path`` (so absent optional fields get fuzzed too)."""
     from vproto.model import files as modelfile
     head = path[0] if path else None
-    if "air_engine" in doc:
-        from vproto.model import air_engine as am
-
-        if not path:
-            return sorted(am._TOP)
-        if head == "valve" and len(path) == 2:
-            return [f.name for f in dc_fields(am.Valve) if not f.name.startswith("_")]
-        if head in am._SECTIONS:
-            names = [f.name for f in dc_fields(am._SECTIONS[head][1]) if not f.name.startswith("_")]
-            return names + (sorted(am.TIMING_KINDS) if head == "study" else [])
-        if head == "air_engine":
-            return ["name", "description"]
-        return []
     if not path:
         return sorted(modelfile.TOP_LEVEL)
     if len(path) == 2 and head in modelfile.SCHEMA:
         return sorted(modelfile.SCHEMA[head])
-    return sorted({"analysis": modelfile.ANALYSIS, "governor": modelfile.GOVERNOR, "motor": modelfile.MOTOR}
-                  .get(head, {}))
+    from vproto.model.fields import keys
+
+    return sorted({"analysis": modelfile.ANALYSIS, "governor": modelfile.GOVERNOR, "motor": modelfile.MOTOR,
+                   "air_engine_runs": keys(*modelfile.TABLES["air_engine_runs"])}.get(head, {}))
 
 
 # ------------------------------------------------------------------------------------------ doc mutations
@@ -760,12 +749,13 @@ def air_engine_cases(draw, *, max_ops: int = 3) -> Case:
 
 
 def op_air_lists(draw, doc: dict) -> str:
-    """[study] lists: empty, one level, duplicates, hostile items, not a list."""
-    study = doc.setdefault("study", {})
+    """[air_engine_runs] lists: empty, one level, duplicates, hostile items, not a list."""
+    study = doc.setdefault("air_engine_runs", {})
     if not isinstance(study, dict):
-        return "study is not a table"
-    key = draw(st.sampled_from(["flywheel_inertias", "weights", "preloads", "rise_angles", "supply_pressure",
-                                "intake_advance", "intake_duration", "exhaust_advance", "exhaust_duration"]))
+        return "air_engine_runs is not a table"
+    key = draw(st.sampled_from(["flywheel_inertias", "weights", "preloads", "rise_angles", "timing_supply_pressures",
+                                "timing_intake_advances", "timing_intake_durations", "timing_exhaust_advances",
+                                "timing_exhaust_durations"]))
     old = study.get(key)
     if not isinstance(old, list) or not old:
         old = ["1 kg*m^2", "2 kg*m^2"]
@@ -786,25 +776,27 @@ def op_air_lists(draw, doc: dict) -> str:
     else:
         new = [old]
     study[key] = new
-    return f"study.{key} {how}"[:200]
+    return f"air_engine_runs.{key} {how}"[:200]
 
 
 def op_air_valve(draw, doc: dict) -> str:
-    how = draw(st.sampled_from(["scalar", "unknown", "delete_intake", "list", "swap"]))
-    v = doc.get("valve")
+    """The [[air_valve]]s: not an array of tables, an unknown side, the intake missing, two intakes."""
+    how = draw(st.sampled_from(["scalar", "unknown", "delete_intake", "table", "swap"]))
+    v = doc.get("air_valve")
     if how == "scalar":
-        doc["valve"] = 3
-    elif how == "list":
-        doc["valve"] = [{"lash": 1}]
-    elif not isinstance(v, dict):
-        return "valve is not a table"
+        doc["air_valve"] = 3
+    elif how == "table":
+        doc["air_valve"] = {"lash": 1}
+    elif not isinstance(v, list) or not all(isinstance(x, dict) for x in v):
+        return "air_valve is not an array of tables"
     elif how == "unknown":
-        v["middle"] = {"lash": "0.1 mm"}
+        v[0]["side"] = "middle"
     elif how == "delete_intake":
-        v.pop("intake", None)
-    elif "intake" in v:
-        v["intake"] = 1.0
-    return f"valve {how}"
+        doc["air_valve"] = [x for x in v if x.get("side") != "intake"]
+    else:
+        for x in v:
+            x["side"] = "intake"
+    return f"air_valve {how}"
 
 
 AIR_OPS = (op_set_value, op_set_value, op_set_value, op_scale, op_scale, op_scale, op_delete_field, op_unknown_field,

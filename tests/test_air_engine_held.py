@@ -12,7 +12,7 @@ import vproto
 from vproto.sim.dyno import DISCARDED_CYCLES, held_run
 from vproto.cli import main
 from vproto.assets import example_model
-from vproto.model.air_engine import load_air_engine
+from vproto.model.load import load_air_engine
 
 pytestmark = pytest.mark.mujoco
 ENGINE = load_air_engine(example_model("air_engine"))  # the description the held run and the studies take

@@ -169,7 +169,7 @@ def test_the_machine_and_the_description_are_one_engine(engine, machine):
     assert air_engine_of(air_engine_machine(changed)) == changed
     with pytest.raises(ModelError, match="field 'elements'.*one \\[\\[air_cylinder\\]\\].*0 \\[\\[air_cylinder\\]\\]"):
         air_engine_of(replace(machine, elements=machine.elements[1:]))
-    with pytest.raises(ModelError, match="field 'air_engine'.*an air engine's runs"):
+    with pytest.raises(ModelError, match=r"field 'air_engine_runs'.*an air engine's model file, with \[air_engine_runs\]"):
         air_engine_of(replace(machine, air_engine=None))
 
 
@@ -224,3 +224,19 @@ def test_a_clutch_on_the_air_engine_works_as_on_any_train(machine):
     slip = (t >= 1.7) & (t <= 2.9)
     assert np.min(crank[slip] - wheel[slip]) > 5.0
     assert_allclose(wheel[slip], wheel[slip][0] + capacity / J * (t[slip] - t[slip][0]), rtol=0, atol=1e-9)
+
+
+def test_an_observer_sees_the_kernel_probes_of_each_sample(machine):
+    """A run's observer (the co-simulation's and the FMU's outputs) reads each sample's probes as the run
+    gives them at its end, the kernel's probe record too (it had no kernel plan: a TypeError)."""
+    from vproto.sim.runtime import SimConfig, simulate
+
+    rows = {}
+
+    def observe(k, t, probe):
+        values, labels, _ = probe()
+        rows[k] = dict(zip(labels, values[0]))
+
+    r = simulate(machine, SimConfig(rpm=300.0, duration=0.05, progress=False), observer=observe)
+    for name in ("air_cylinder/cylinder/pressure", "node/crank/speed"):
+        assert np.array_equal([rows[k][name] for k in range(len(r.time))], r[name])

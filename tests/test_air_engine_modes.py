@@ -66,7 +66,7 @@ def test_default_operating_point_is_both_valves_seated():
     assert_allclose(seated_crank_angle(ENGINE), SEATED, rtol=0, atol=1e-12)
     twin = air_engine_twin(ENGINE)
     assert twin.crank_angle == pytest.approx(SEATED)
-    assert twin.speed == pytest.approx(200 * math.pi / 30)  # [study] validation_speed
+    assert twin.speed == pytest.approx(200 * math.pi / 30)  # [air_engine_runs] validation_speed
     for v in VALVES:
         valve = getattr(ENGINE, f"{v}_valve")
         f = twin.contact_forces

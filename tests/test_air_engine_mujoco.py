@@ -28,7 +28,8 @@ from numpy.testing import assert_allclose
 from vproto.controllers import air_engine as core
 
 from vproto.results.air_engine import PROBES
-from vproto.model.air_engine import load_air_engine, loads_air_engine
+from vproto.model.files import loads_machine
+from vproto.model.load import load_air_engine
 from vproto.sim.air_engine import (
     RK4_LIMIT,
     SAFETY,
@@ -413,15 +414,16 @@ def test_cam_torque_is_follower_force_times_lift_slope(engine, deg, flank):
 # 7. bad input
 # ---------------------------------------------------------------------------------------------
 
+CYL = "[[air_cylinder]] 'cylinder'"
 BAD_FILES = {
-    "negative bore": ('bore = "52 mm"', 'bore = "-52 mm"', "[geometry]", "bore", "'-52 mm'", "> 0"),
-    "unknown field": ('[geometry]\n', '[geometry]\nbore_diameter = "52 mm"\n', "[geometry]", "bore_diameter",
+    "negative bore": ('bore = "52 mm"', 'bore = "-52 mm"', CYL, "bore", "'-52 mm'", "> 0"),
+    "unknown field": ('[[air_cylinder]]\n', '[[air_cylinder]]\nbore_diameter = "52 mm"\n', CYL, "bore_diameter",
                       "'bore_diameter'", "one of the fields"),
-    "duration < rise": ('duration = "100 deg"', 'duration = "30 deg"', "[valve.intake]", "duration",
+    "duration < rise": ('duration = "100 deg"', 'duration = "30 deg"', "[[air_valve]] 'intake'", "duration",
                         "'30 deg'", ">= rise_angle (45 deg)"),
-    "wrong dimension": ('stroke = "50 mm"', 'stroke = "50 kg"', "[geometry]", "stroke", "'50 kg'",
+    "wrong dimension": ('stroke = "50 mm"', 'stroke = "50 kg"', CYL, "stroke", "'50 kg'",
                         "a length [m]"),
-    "unknown unit": ('clearance_volume = "12 cm^3"', 'clearance_volume = "12 blorbs"', "[geometry]",
+    "unknown unit": ('clearance_volume = "12 cm^3"', 'clearance_volume = "12 blorbs"', CYL,
                      "clearance_volume", "'12 blorbs'", "a volume with a unit"),
 }
 
@@ -442,7 +444,7 @@ def test_bad_model_file_gives_a_clear_model_error(tmp_path, case):
     assert (info.value.file, info.value.element, info.value.field) == (str(path), table, fld)
     # the same through the text loader
     with pytest.raises(ModelError, match=re.escape(f"x.toml: {table}: field '{fld}'")):
-        loads_air_engine(path.read_text(), file="x.toml")
+        loads_machine(path.read_text(), file="x.toml")
 
 
 def hand_rates(e):
@@ -554,8 +556,8 @@ def test_starting_torque_acts_for_its_duration_whatever_the_record_interval(engi
 @pytest.mark.validation
 def test_temperature_without_a_space_reads_like_other_quantities(tmp_path):
     text = example_model("air_engine").read_text()
-    old = '[supply]\npressure = "0.24 MPa"              # source: the validation point\'s inlet pressure\n' \
-          'temperature = "293.15 K"'
+    old = 'supply_pressure = "0.24 MPa"       # source: the validation point\'s inlet pressure\n' \
+          'supply_temperature = "293.15 K"'
     assert text.count(old) == 1
     path = tmp_path / "engine.toml"
     path.write_text(text.replace(old, old.replace('"0.24 MPa"', '"0.24MPa"').replace('"293.15 K"', '"293.15K"')))

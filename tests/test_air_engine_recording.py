@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from vproto.model.air_engine import load_air_engine
+from vproto.model.load import load_air_engine
 from vproto.assets import example_model
 
 rr = pytest.importorskip("rerun")

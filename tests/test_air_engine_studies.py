@@ -11,7 +11,9 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from vproto.model.air_engine import AirEngine, load_air_engine, loads_air_engine
+import vproto
+from vproto.model.air_engine import AirEngine
+from vproto.model.load import load_air_engine
 from vproto.sim.air_engine import simulate
 from vproto.studies.air_engine import (
     case_engine,
@@ -136,18 +138,20 @@ def test_timing_design_is_the_l25_over_the_file_levels(engine):
 
 
 def test_study_weights_must_sum_to_one():
+    text = EXAMPLE.read_text()
+    assert text.count("weights = [0.31, 0.53, 0.16]") == 1
     with pytest.raises(ModelError) as exc:
-        loads_air_engine('[air_engine]\nname = "x"\n[study]\nweights = [0.5, 0.5, 0.5]\n', file="m.toml")
+        vproto.loads_machine(text.replace("weights = [0.31, 0.53, 0.16]", "weights = [0.5, 0.5, 0.5]"), file="m.toml")
     msg = str(exc.value)
-    assert "m.toml" in msg and "[study]" in msg and "weights" in msg
+    assert "m.toml" in msg and "[air_engine_runs]" in msg and "weights" in msg and "summing to 1" in msg
 
 
 def test_cli_doe_runs_the_study_with_a_progress_bar(tmp_path):
     text = EXAMPLE.read_text()
     # two levels per factor (L8) and short runs: the command path, not the physics
-    small = {"supply_pressure": '["0.8 MPa", "1.0 MPa"]', "intake_advance": '["0 deg", "5 deg"]',
-             "intake_duration": '["40 deg", "50 deg"]', "exhaust_advance": '["10 deg", "20 deg"]',
-             "exhaust_duration": '["110 deg", "130 deg"]'}
+    small = {"timing_supply_pressures": '["0.8 MPa", "1.0 MPa"]', "timing_intake_advances": '["0 deg", "5 deg"]',
+             "timing_intake_durations": '["40 deg", "50 deg"]', "timing_exhaust_advances": '["10 deg", "20 deg"]',
+             "timing_exhaust_durations": '["110 deg", "130 deg"]'}
     lines = []
     for line in text.splitlines():
         key = line.split("=")[0].strip()
@@ -190,5 +194,5 @@ def test_cli_doe_runs_the_study_with_a_progress_bar(tmp_path):
     p = subprocess.run([sys.executable, "-m", "vproto", "doe", str(bad), "--out", str(out)], capture_output=True,
                        text=True, timeout=120)
     assert p.returncode == 2
-    assert "bad.toml" in p.stderr and "[geometry]" in p.stderr and "bore" in p.stderr
+    assert "bad.toml" in p.stderr and "[[air_cylinder]] 'cylinder'" in p.stderr and "bore" in p.stderr
     assert "Traceback" not in p.stderr

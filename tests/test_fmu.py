@@ -168,8 +168,29 @@ def test_a_step_that_is_not_a_whole_number_of_samples_fails_with_the_reason(tmp_
     assert any("whole number of the run's samples" in m and "logStatusError" in m for m in messages), messages
 
 
+def test_the_air_engine_fmu_equals_vproto_simulate(tmp_path):
+    """The air engine is a machine like any: its FMU (an input torque on the crank, the air cylinder's supply
+    pressure a parameter) equals ``vproto.simulate`` of the machine with the same pressure and torque, two
+    revolutions from a spinning start at 300 rev/min, every output at every sample."""
+    out = export_fmu("air_engine", tmp_path / "air.fmu", inputs=["crank"],
+                     parameters=["air_cylinder.cylinder.supply_pressure"], rpm=300.0)
+    assert validate_fmu(str(out)) == []
+    md = read_model_description(str(out))
+    by_name = {v.name: v for v in md.modelVariables}
+    assert float(by_name["air_cylinder.cylinder.supply_pressure"].start) == 0.24e6
+    machine = vproto.load("air_engine")
+    stop = 2 * 2 * np.pi / (300 * np.pi / 30)
+    res, names = _fmu_run(out, stop, {"crank": 0.5}, {"air_cylinder.cylinder.supply_pressure": 0.4e6})
+    cyl = machine.elements[0]
+    changed = dataclasses.replace(machine, elements=(dataclasses.replace(cyl, supply_pressure=0.4e6),
+                                                     *machine.elements[1:]))
+    ref = simulate(changed, vproto.SimConfig(rpm=300, duration=stop), callbacks=[lambda t, a, s: {"crank": 0.5}])
+    outputs = [v.description.split(" [")[0] for v in md.modelVariables if v.causality == "output"]
+    _compare(res, names, ref, outputs)
+    assert np.ptp(res[fmi_name("node", "crank", "speed")]) > 1.0  # the gas and the valves at work
+
+
 @pytest.mark.parametrize("argv, words", [
-    (["air_engine", "--out", "a.fmu"], ["air-engine model", "crank trains"]),
     (["i4_crank", "--out", "i4.zip"], ["ending in .fmu"]),
     (["i4_crank", "--out", "i4.fmu", "--parameter", "shaft.K1.name"], ["--parameter", "name"]),
 ])
@@ -179,7 +200,7 @@ def test_export_refuses_what_it_cannot_make(argv, words, tmp_path, monkeypatch, 
     err = capsys.readouterr().err
     assert all(w in err for w in words), err
     with pytest.raises(UsageError):
-        export_fmu("air_engine", tmp_path / "a.fmu")
+        export_fmu("i4_crank", tmp_path / "a.zip")
 
 
 def test_fmi_names_quote_what_is_no_identifier():

@@ -51,7 +51,7 @@ from hypothesis import strategies as st
 from hypothesis.errors import UnsatisfiedAssumption
 
 import vproto
-from vproto.model.air_engine import load_air_engine
+from vproto.model.load import load_air_engine
 from vproto.cli import main
 from vproto.errors import ModelError
 from vproto.model.files import load_machine
@@ -487,17 +487,18 @@ REGRESSIONS = [
     pytest.param("i4_crank", _set(("cylinder", 0, "bore"), "9**9**9 mm"), id="power-tower-hangs"),
     pytest.param("i4_crank", _set(("inertia", 0, "inertia"), "10**400 kg*m^2"), id="pint-int-overflow"),
     pytest.param("compressor_startup", _set(("shaft", 0, "stiffness"), 10**400), id="toml-int-overflow"),
-    pytest.param("air_engine", _set(("geometry", "bore"), -(10**400)), id="air-toml-int-overflow"),
+    pytest.param("air_engine", _set(("air_cylinder", 0, "bore"), -(10**400)), id="air-toml-int-overflow"),
     pytest.param("i4_crank", _set(("inertia", 0, "inertia"), "x" * 10**5), id="long-unit-string"),
     # units.to_si: the value as written inside the message (a newline broke the one-line error)
-    pytest.param("air_engine", _set(("study", "intake_advance", 1), "1\nkg"), id="newline-in-message"),
+    pytest.param("air_engine", _set(("air_engine_runs", "timing_intake_advances", 1), "1\nkg"),
+                 id="newline-in-message"),
     pytest.param("i4_crank", _set(("cylinder", 1, "throw"), "1\r\nkg"), id="crlf-in-message"),
     # modelfile.parse_toml: tomllib's ValueError (integers of more than 4300 digits), dotted keys (quadratic)
     pytest.param("i4_crank", _text(lambda b: b.replace(b"max_order = 12", b"max_order = " + b"9" * 5000)),
                  id="int-digits-limit"),
     pytest.param("compressor_startup", _text(lambda b: b"deep" + b".a" * 50000 + b" = 1\n" + b), id="dotted-key"),
     pytest.param("air_engine", _text(lambda b: b"deep" + b'."a"' * 50000 + b" = 1\n" + b), id="air-dotted-key"),
-    # model.air_engine.load_air_engine: read as UTF-8 with ModelError, nesting and number limits
+    # the air engine's file (then in a layout of its own): read as UTF-8 with ModelError, nesting and number limits
     pytest.param("air_engine", _text(lambda b: b.decode().encode("utf-16")), id="air-utf16"),
     pytest.param("air_engine", _text(lambda b: b"# gr\xf6\xdfe\n" + b), id="air-latin1"),
     pytest.param("air_engine", _text(lambda b: bytes(range(256))), id="air-binary"),
@@ -507,10 +508,11 @@ REGRESSIONS = [
     pytest.param("i4_crank", _set(("inertia", 0, "inertia"), 1.2e-303), id="tiny-inertia"),
     pytest.param("i4_crank_damper", _set(("tuned_damper", 0, "ring_inertia"), "3e-300 kg*mm^2"),
                  id="tiny-ring-inertia"),
-    # model.air_engine._Loader.section: the internal Studies.timing_levels was taken as a file field (KeyError)
-    pytest.param("air_engine", _set(("study", "timing_levels"), 1e16), id="air-internal-field"),
+    # the air engine's old loader took the internal Studies.timing_levels as a file field (KeyError); the runs'
+    # description is the file's, not a field of [air_engine_runs]
+    pytest.param("air_engine", _set(("air_engine_runs", "description"), 1e16), id="air-internal-field"),
     # model.air_engine.Geometry: a subnormal stroke loaded, its rod length underflowed to 0
-    pytest.param("air_engine", _set(("geometry", "stroke"), 5e-324), id="air-subnormal-stroke"),
+    pytest.param("air_engine", _set(("air_cylinder", 0, "stroke"), 5e-324), id="air-subnormal-stroke"),
     # modelfile._Loader.governor: frequency/damping_ratio on a train held by a [[mount]] (NaN, RuntimeWarning)
     pytest.param("i4_crank", lambda doc: dumps({**doc, "mount": [{"at": "nose", "stiffness": "1e6 N*m/rad"}]})
                  .encode(), id="tuned-governor-on-mounted-train"),
@@ -535,17 +537,6 @@ def test_regressions(example, mutate):
                 ("i4_crank", "i4_crank_damper"))
     run = run_air_case if example == "air_engine" else run_model_case
     assert run(case).startswith("refused")
-
-
-def test_an_air_engine_file_that_is_not_text_is_not_an_air_engine_file(tmp_path):
-    from vproto.model.kind import is_air_engine_file
-
-    (tmp_path / "deep.toml").write_text("air_engine" + ".a" * 50000 + " = 1\n")
-    (tmp_path / "bin.toml").write_bytes(bytes(range(256)))
-    with budget("is_air_engine_file"):
-        assert not is_air_engine_file(tmp_path / "deep.toml")
-        assert not is_air_engine_file(tmp_path / "bin.toml")
-        assert not is_air_engine_file(tmp_path)
 
 
 @pytest.mark.parametrize("argv,data", [

@@ -22,8 +22,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vproto.model.kind import air_engine_hint
-from vproto.model.air_engine import load_air_engine
+from vproto.model.air_engine_runs import TIMING_LEVEL_FIELDS
+from vproto.model.load import load_air_engine
 from vproto.assets import example_model
 from vproto.cli import main
 from vproto.errors import ModelError, OptionError, VprotoError
@@ -32,6 +32,8 @@ from vproto.io import MANIFEST, output_folder, safe_name, verify_report
 pytestmark = pytest.mark.validation
 
 AIR = example_model("air_engine")
+RUNS = "[air_engine_runs]"
+CYL = "[[air_cylinder]] 'cylinder'"
 CRANK = example_model("i4_crank")
 TWO_LEVELS = {"supply_pressure": '["0.8 MPa", "1.0 MPa"]', "intake_advance": '["0 deg", "5 deg"]',
               "intake_duration": '["40 deg", "50 deg"]', "exhaust_advance": '["10 deg", "20 deg"]',
@@ -40,7 +42,9 @@ TWO_LEVELS = {"supply_pressure": '["0.8 MPa", "1.0 MPa"]', "intake_advance": '["
 
 def variant(path: Path, changes: dict[tuple[str, str], str] | None = None, *, base: Path = AIR,
             drop: tuple[str, ...] = ()) -> Path:
-    """``base`` with ``changes[(table, key)] = toml literal`` (added to the table when absent), tables dropped."""
+    """``base`` with ``changes[(table, key)] = toml literal`` (added to the table when absent), tables dropped.
+    ``table`` is a header (``[air_engine_runs]``, ``[[air_cylinder]]``), a named element's header and name
+    (``[[inertia]] 'flywheel'``) or ``""`` (the top-level keys)."""
     changes = dict(changes or {})
     out: list[str] = []
     sec = ""
@@ -49,7 +53,7 @@ def variant(path: Path, changes: dict[tuple[str, str], str] | None = None, *, ba
         pending.setdefault(table, []).append(f"{key} = {value}")
     for line in base.read_text().splitlines():
         if line.startswith("["):
-            sec = line.split("]")[0] + "]"
+            sec = line.split("#")[0].strip()
             if sec in drop:
                 continue
             out.append(line)
@@ -57,11 +61,13 @@ def variant(path: Path, changes: dict[tuple[str, str], str] | None = None, *, ba
         if sec in drop:
             continue
         key = line.split("=")[0].strip()
+        if sec.startswith("[[") and key == "name" and "'" not in sec:  # a named element: its own table
+            sec = f"{sec} '{json.loads(line.split('=', 1)[1].split('#')[0].strip())}'"
         if (sec, key) in changes:
             line = f"{key} = {changes[(sec, key)]}"
             pending[sec].remove(line)
         out.append(line)
-    for table, lines in pending.items():  # keys the base does not have: right after their table's header
+    for table, lines in [(t, x) for t, x in pending.items() if x]:  # keys the base lacks: after the table's header
         i = out.index(next(x for x in out if x.startswith(table)))
         out[i + 1:i + 1] = lines
     path.write_text("\n".join(out) + "\n")
@@ -70,9 +76,9 @@ def variant(path: Path, changes: dict[tuple[str, str], str] | None = None, *, ba
 
 def tiny_doe(path: Path, **more: str) -> Path:
     """L8 over two levels per factor, 0.2 s cases: the DOE command path, not the physics."""
-    ch = {("[study]", k): v for k, v in TWO_LEVELS.items()}
-    ch[("[study]", "timing_duration")] = '"0.2 s"'
-    ch[("[simulation]", "timestep")] = '"50 us"'  # within RK4's limit (checked before the run), 2.5x fewer steps
+    ch = {(RUNS, TIMING_LEVEL_FIELDS[k]): v for k, v in TWO_LEVELS.items()}
+    ch[(RUNS, "timing_duration")] = '"0.2 s"'
+    ch[(RUNS, "timestep")] = '"50 us"'  # within RK4's limit (checked before the run), 2.5x fewer steps
     ch.update({tuple(k.split("|")): v for k, v in more.items()})
     return variant(path, ch)
 
@@ -80,13 +86,13 @@ def tiny_doe(path: Path, **more: str) -> Path:
 def cheap_report(path: Path, name: str) -> Path:
     """A whole air-engine report in seconds: short runs, two flywheels, one preload, one rise angle,
     the load already at the validation speed (one iteration), 600 rev/min."""
-    ch = {("[air_engine]", "name"): json.dumps(name), ("[geometry]", "flywheel_inertia"): '"0.02 kg*m^2"',
-          ("[load]", "linear"): '"0.0327 N*m*s/rad"', ("[simulation]", "duration"): '"1.0 s"',
-          ("[simulation]", "timestep"): '"50 us"',
-          ("[study]", "validation_speed"): '"600 rpm"',
-          ("[study]", "flywheel_inertias"): '["0.02 kg*m^2", "0.03 kg*m^2"]',
-          ("[study]", "flywheel_duration"): '"0.4 s"', ("[study]", "preloads"): '["60 N"]',
-          ("[study]", "rise_angles"): '["30 deg"]', ("[study]", "timing_duration"): '"0.2 s"'}
+    ch = {("", "name"): json.dumps(name), ("[[inertia]] 'flywheel'", "inertia"): '"0.02 kg*m^2"',
+          ("[[crank_load]] 'crank_load'", "load_linear"): '"0.0327 N*m*s/rad"', (RUNS, "duration"): '"1.0 s"',
+          (RUNS, "timestep"): '"50 us"',
+          (RUNS, "validation_speed"): '"600 rpm"',
+          (RUNS, "flywheel_inertias"): '["0.02 kg*m^2", "0.03 kg*m^2"]',
+          (RUNS, "flywheel_duration"): '"0.4 s"', (RUNS, "preloads"): '["60 N"]',
+          (RUNS, "rise_angles"): '["30 deg"]', (RUNS, "timing_duration"): '"0.2 s"'}
     return variant(path, ch)
 
 
@@ -191,7 +197,7 @@ def manifest(folder: Path) -> dict | None:
 # ---------------------------------------------------------------------------------------------
 
 def test_doe_workers_exit_when_the_parent_is_killed_and_the_rerun_resumes(tmp_path):
-    model = tiny_doe(tmp_path / "tiny.toml", **{"[air_engine]|name": '"../../escaped"'})
+    model = tiny_doe(tmp_path / "tiny.toml", **{"|name": '"../../escaped"'})
     work = tmp_path / "a" / "b"
     work.mkdir(parents=True)
     out = work / "D"
@@ -294,12 +300,12 @@ def test_workers_zero_via_a_real_process_is_one_line_at_once(tmp_path):
     ("exhaust_duration", '["100 deg", "112 deg", "124 deg", "136 deg", "340 deg"]', ["'340 deg'", "2π"]),
 ])
 def test_doe_levels_out_of_range_are_refused_before_any_case(capsys, tmp_path, field, levels, fragments):
-    model = variant(tmp_path / "levels.toml", {("[study]", field): levels})
+    model = variant(tmp_path / "levels.toml", {(RUNS, TIMING_LEVEL_FIELDS[field]): levels})
     out = tmp_path / "doe"
     t0 = time.perf_counter()
     line = cli_error(capsys, "doe", model, "--out", out, "--executor", "serial")
     assert time.perf_counter() - t0 < 5.0
-    assert f"{model}: [study]: field '{field}': expected " in line
+    assert f"{model}: [air_engine_runs]: field '{TIMING_LEVEL_FIELDS[field]}': expected " in line
     for f in fragments:
         assert f in line, line
     assert "valve-timing study run" in line
@@ -313,11 +319,11 @@ def test_doe_levels_out_of_range_are_refused_before_any_case(capsys, tmp_path, f
     ("validation_pressure", '"0.1 MPa"', ["'0.1 MPa'", "[exhaust] pressure"]),
 ])
 def test_run_study_levels_are_refused_before_the_validation_run(capsys, tmp_path, field, levels, fragments):
-    model = variant(tmp_path / "levels.toml", {("[study]", field): levels})
+    model = variant(tmp_path / "levels.toml", {(RUNS, field): levels})
     t0 = time.perf_counter()
     line = cli_error(capsys, "run", model, "--out", tmp_path / "report", "--no-doe")
     assert time.perf_counter() - t0 < 5.0
-    assert f"{model}: [study]: field '{field}'" in line
+    assert f"{model}: [air_engine_runs]: field '{field}'" in line
     for f in fragments:
         assert f in line, line
     assert not (tmp_path / "report").exists()
@@ -328,15 +334,19 @@ def test_run_study_levels_are_refused_before_the_validation_run(capsys, tmp_path
 # ---------------------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("changes, drop, fragments", [
-    ({("[supply]", "pressure"): '"0.05 MPa"'}, (), ["[supply]: field 'pressure'", "[exhaust] pressure", "0.05 MPa"]),
-    ({("[supply]", "pressure"): '"101.325 kPa"'}, (), ["[supply]: field 'pressure'", "[exhaust] pressure"]),
-    ({("[valve.intake]", "lash"): '"5 mm"'}, (), ["[valve.intake]: field 'lash'", "3 mm", "'5 mm'"]),
-    ({("[valve.exhaust]", "cam_lift"): '"0.05 mm"'}, (), ["[valve.exhaust]: field 'lash'", "never open"]),
-    ({("[simulation]", "record_interval"): '"10 us"'}, (), ["[simulation]: field 'record_interval'", "timestep"]),
-    ({("[study]", "flywheel_inertias"): '["0.1 kg*m^2"]'}, (), ["[study]: field 'flywheel_inertias'", "two"]),
-    ({}, ("[geometry]",), ["required table [geometry] is missing"]),
-    ({}, ("[valve.exhaust]",), ["required table [valve.exhaust] is missing"]),
-    ({}, ("[supply]", "[exhaust]"), ["required table [supply] is missing"]),
+    ({(CYL, "supply_pressure"): '"0.05 MPa"'}, (), [f"{CYL}: field 'supply_pressure'", "above exhaust_pressure",
+                                                      "0.05 MPa"]),
+    ({(CYL, "supply_pressure"): '"101.325 kPa"'}, (), [f"{CYL}: field 'supply_pressure'", "above exhaust_pressure"]),
+    ({("[[air_valve]] 'intake'", "lash"): '"5 mm"'}, (), ["[[air_valve]] 'intake': field 'lash'", "3 mm", "'5 mm'"]),
+    ({("[[air_valve]] 'exhaust'", "cam_lift"): '"0.05 mm"'}, (), ["[[air_valve]] 'exhaust': field 'lash'",
+                                                                   "never open"]),
+    ({(RUNS, "record_interval"): '"10 us"'}, (), ["[air_engine_runs]: field 'record_interval'", "timestep"]),
+    ({(RUNS, "flywheel_inertias"): '["0.1 kg*m^2"]'}, (), ["[air_engine_runs]: field 'flywheel_inertias'", "two"]),
+    ({}, ("[[air_cylinder]]",), ["[air_engine_runs]: field 'elements'", "one [[air_cylinder]]", "0 [[air_cylinder]]"]),
+    ({}, ("[[air_valve]]",), ["[air_engine_runs]: field 'elements'", "an intake and an exhaust [[air_valve]]",
+                              "0 [[air_valve]]"]),
+    ({}, ("[[inertia]]",), ["field 'inertia'", "at least one [[inertia]]"]),
+    ({}, ("[air_engine_runs]",), ["model file: field 'air_engine_runs'", "an air engine's model file"]),
 ])
 def test_contradictions_and_missing_tables_are_refused(tmp_path, changes, drop, fragments):
     model = variant(tmp_path / "bad.toml", changes, drop=drop)
@@ -355,9 +365,10 @@ def test_only_the_air_engine_table_runs_nothing(capsys, tmp_path, cmd):
     t0 = time.perf_counter()
     line = cli_error(capsys, cmd, model, "--out", tmp_path / "out")
     assert time.perf_counter() - t0 < 5.0
-    assert line == (f"vproto: error: {model}: required table [geometry] is missing (an air-engine model file "
-                    "needs [geometry], [supply], [exhaust], [valve.intake], [valve.exhaust]; see "
-                    "examples/air_engine.toml)")
+    assert line == (f"vproto: error: {model}: model file: an [air_engine] table is the air engine's old layout of "
+                    "tables ([air_engine], [geometry], [valve.intake], ...); an air engine is now a machine file of "
+                    "element kinds ([[air_cylinder]], [[air_valve]], [[crank_load]], [[starter]], [air_engine_runs]; "
+                    f"see examples/air_engine.toml): `vproto upgrade {model}` writes it in that layout")
     assert not (tmp_path / "out").exists()
 
 
@@ -392,15 +403,8 @@ def test_unreachable_scheduler_is_one_line_after_a_short_wait(capsys, tmp_path):
 # 6. an air-engine file given to the crank-train commands (and the other way round)
 # ---------------------------------------------------------------------------------------------
 
-HINT = ("{f} is an air-engine model file: `vproto run {f}` and `vproto doe {f}` analyse it; sweep takes "
-        "crank-train and compressor models (modes, simulate and export-mjcf take both)")
-
-
-def test_air_engine_hint():
-    assert air_engine_hint(AIR) == HINT.format(f=AIR)
-    assert air_engine_hint(CRANK) is None
-    assert air_engine_hint({"air_engine": {"name": "x"}}, "x.toml") == HINT.format(f="x.toml")
-    assert air_engine_hint({"name": "x"}, "x.toml") is None
+HINT = ("{f} is an air engine's model file ([air_engine_runs]): `vproto run {f}` and `vproto doe {f}` analyse it; "
+        "sweep takes machines with a periodic excitation ([[cylinder]] or [[excitation]])")
 
 
 @pytest.mark.parametrize("args", [["sweep", "--rpm", "1000:2000:500"]])
@@ -412,7 +416,7 @@ def test_crank_train_commands_say_what_an_air_engine_file_is(capsys, tmp_path, a
 
 def test_doe_given_a_crank_train_says_what_it_takes(capsys, tmp_path):
     line = cli_error(capsys, "doe", CRANK, "--out", tmp_path / "doe")
-    assert "an air-engine model file" in line and "crank-train" in line
+    assert "an air engine's model file, with [air_engine_runs]" in line and "crank-train" in line
     assert not (tmp_path / "doe").exists()
 
 

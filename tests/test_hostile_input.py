@@ -134,7 +134,8 @@ def test_duplicate_scenario_names_are_refused(tmp_path, capsys):
 
 def test_an_air_engine_file_under_sweep_says_what_it_is(tmp_path, capsys):
     code, _, err = _run(["sweep", "air_engine", "--rpm", "300"], capsys)
-    _one_error(code, err, "air_engine.toml is an air-engine model file", "`vproto run ", "takes crank-train")
+    _one_error(code, err, "air_engine.toml is an air engine's model file ([air_engine_runs])", "`vproto run ",
+               "sweep takes machines with a periodic excitation")
     assert _run(["modes", "air_engine"], capsys)[0] == 0  # modes takes it: the lumped twin at an operating point
 
 

@@ -314,7 +314,7 @@ def test_air_engine_name_and_description_are_checked(tmp_path, capsys, old, new,
     path = tmp_path / "air_engine.toml"
     path.write_text(text)
     line = _error(capsys, "modes", path)
-    assert f"[air_engine]: field '{field}'" in line, line
+    assert f"model file: field '{field}'" in line, line
 
 
 def test_ctrl_c_ends_a_local_study_at_once_keeping_its_records(tmp_path):

@@ -11,8 +11,7 @@ import pytest
 
 from vproto.assets import example_model
 from vproto.errors import ModelError
-from vproto.model import air_engine, field_tables, fields, files
-from vproto.model.air_engine import AirEngine, loads_air_engine
+from vproto.model import field_tables, fields, files
 from vproto.model.field_tables import BEGIN, END
 from vproto.model.fields import PLAIN, Spec, check_value, specs
 from vproto.model.files import loads_machine
@@ -21,7 +20,10 @@ from vproto.units import DIMENSIONS
 
 ROOT = Path(__file__).resolve().parents[1]
 AIR = example_model("air_engine").read_text()
-_AIR = {table: type(getattr(AirEngine(), attr)) for attr, table in air_engine.TABLE_OF.items()}
+#: the air engine's tables in its model file -> the label its errors carry
+_AIR = {"[[air_cylinder]]": "[[air_cylinder]] 'cylinder'", "[[air_valve]]": "[[air_valve]] 'intake'",
+        "[[crank_load]]": "[[crank_load]] 'crank_load'", "[[starter]]": "[[starter]] 'starter'",
+        "[air_engine_runs]": "[air_engine_runs]"}
 
 
 def test_the_reference_tables_are_the_generated_ones():
@@ -62,9 +64,6 @@ def test_every_table_is_on_one_reference_page():
 def _all_tables():
     for name, (cls, extra) in files.TABLES.items():
         yield name, fields.keys(cls, extra)
-    for attr, table in air_engine.TABLE_OF.items():
-        cls = _AIR[table]
-        yield f"air_engine {table}", fields.keys(cls, air_engine.TIMING_FIELDS if cls is air_engine.Studies else None)
 
 
 @pytest.mark.parametrize("name,decl", list(_all_tables()), ids=[n for n, _ in _all_tables()])
@@ -86,7 +85,7 @@ def _set(text: str, table: str, key: str, value: str) -> str:
     lines, sec, done = text.splitlines(), "", False
     for i, line in enumerate(lines):
         if line.startswith("["):
-            sec = line.split("]")[0] + "]"
+            sec = line.split("#")[0].strip()
         elif sec == table and re.match(rf"{re.escape(key)}\s*=", line):
             lines[i], done = f"{key} = {value}", True
     if not done:
@@ -101,25 +100,32 @@ def _outside(s: Spec) -> float:
     return s.lo if s.open_lo else s.lo - max(1.0, abs(s.lo))
 
 
-AIR_CASES = [(table, cls, key) for table, cls in _AIR.items() if table != "[valve.intake]"
-             for key, s in specs(cls).items() if s.in_file and s.kind in DIMENSIONS]
+AIR_CASES = [(table, key) for table in _AIR for key, s in fields.keys(*files.TABLES[table.strip("[]")]).items()
+             if s.kind in DIMENSIONS]
 
 
-@pytest.mark.parametrize("table,cls,key", AIR_CASES, ids=[f"{t}{k}" for t, _, k in AIR_CASES])
-def test_each_air_engine_range_is_the_declared_one(table, cls, key):
-    """A value just outside a field's declared range is refused by the loader, naming the table, the
+def _air_record(machine, table: str):
+    name = table.strip("[]")
+    return machine.air_engine if name == "air_engine_runs" else machine.of_kind(name)[0]
+
+
+@pytest.mark.parametrize("table,key", AIR_CASES, ids=[f"{t}{k}" for t, k in AIR_CASES])
+def test_each_air_engine_range_is_the_declared_one(table, key):
+    """A value just outside a field's declared range is refused by the loader, naming the element, the
     field and the declared range, and so is the same value through the Python API."""
-    s = specs(cls)[key]
+    from dataclasses import replace
+
+    record = _air_record(loads_machine(AIR), table)
+    s = specs(type(record))[key]
     bad = _outside(s)
     with pytest.raises(ModelError) as info:
-        loads_air_engine(_set(AIR, table, key, repr(bad)), file="e.toml")
+        loads_machine(_set(AIR, table, key, repr(bad)), file="e.toml")
     exc = info.value
-    assert (exc.file, exc.element, exc.field) == ("e.toml", table, key), str(exc)
+    assert (exc.file, exc.element, exc.field) == ("e.toml", _AIR[table], key), str(exc)
     assert exc.allowed.startswith(s.allowed(key)), (exc.allowed, s.allowed(key))
     assert exc.given == bad
-    attr = {v: k for k, v in air_engine.TABLE_OF.items()}[table]
     with pytest.raises(ModelError) as info:
-        AirEngine().replace(**{f"{attr}.{key}": bad})
+        replace(record, **{key: bad})
     assert (info.value.field, info.value.allowed) == (key, exc.allowed)
 
 

@@ -265,7 +265,7 @@ def test_a_fixed_air_engine_study_is_a_study_like_any(results):
     from vproto.output.air_engine_plots import study_rows
 
     st = results["study"]
-    assert st.fields == ["intake_valve.rise_angle"] and st.meta["study"] == "rise" and len(st.ok_cases) == 2
+    assert st.fields == ["air_valve.intake.rise_angle"] and st.meta["study"] == "rise" and len(st.ok_cases) == 2
     assert st.objective_names == ["efficiency", "ideal_power_w", "peak_push_force_n", "mean_speed_rpm"]
     rows = st.rows()
     assert [r["rise_angle"] for r in rows] == [_m.radians(20.0), _m.radians(30.0)]

@@ -163,7 +163,7 @@ def test_health_checks_loop_and_gear_residuals_on_their_cadence():
 def test_air_engine_kernel_records_are_typed_by_kind():
     from vproto.assets import example_model
     from vproto.controllers.air_engine import valve_area
-    from vproto.model.air_engine import load_air_engine
+    from vproto.model.load import load_air_engine
     from vproto.results.air_engine import PROBES
     from vproto.sim.air_engine import Mechanism
     from vproto.sim.elements import KINDS, PROBE_DTYPE

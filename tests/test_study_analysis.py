@@ -170,13 +170,14 @@ def test_set_holds_a_value_in_every_case_and_enters_the_case_id(tmp_path):
 @pytest.fixture(scope="module")
 def engine_study(tmp_path_factory):
     out = tmp_path_factory.mktemp("engine_study")
-    plan = plan_study("air_engine", ["supply.pressure=0.8,1.0 MPa"], objectives=["ideal_power_w", "mean_speed_rpm"],
-                      fixed=["simulation.duration=0.6 s"], maximize=True)
+    plan = plan_study("air_engine", ["air_cylinder.cylinder.supply_pressure=0.8,1.0 MPa"],
+                      objectives=["ideal_power_w", "mean_speed_rpm"], fixed=["air_engine_runs.duration=0.6 s"],
+                      maximize=True)
     return plan, run_plan(plan, out, progress=False)
 
 
 def test_the_air_engine_is_a_model_of_vproto_study(engine_study):
-    from vproto.model.air_engine import load_air_engine
+    from vproto.model.load import load_air_engine
     from vproto.assets import example_model
 
     plan, r = engine_study
@@ -192,9 +193,11 @@ def test_the_air_engine_is_a_model_of_vproto_study(engine_study):
 
 
 @pytest.mark.parametrize("vary, objective, fragment", [
-    ("supply.pressure=0.6,0.8 MPa", "first_mode_hz", "an objective of an air-engine model"),
-    ("valve.inlet.advance=0,5 deg", "ideal_power_w", "valve.intake"),
-    ("supply.pressur=0.6,0.8 MPa", "ideal_power_w", "a field of [supply]"),
+    ("air_cylinder.cylinder.supply_pressure=0.6,0.8 MPa", "first_mode_hz", "an objective of an air-engine model"),
+    ("air_valve.inlet.advance=0,5 deg", "ideal_power_w", "(the file has ['intake', 'exhaust'])"),
+    ("air_cylinder.cylinder.supply_pressur=0.6,0.8 MPa", "ideal_power_w",
+     "a field of [[air_cylinder]] 'cylinder', one of ["),
+    ("supply.pressure=0.6,0.8 MPa", "ideal_power_w", "a table of the model file as the first part"),
 ])
 def test_air_engine_study_errors_name_what_is_allowed(vary, objective, fragment):
     with pytest.raises(OptionError) as exc:

@@ -15,7 +15,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from vproto.errors import ModelError, UnitError
-from vproto.model import air_engine, fields, files
+from vproto.model import fields, files
 from vproto.model.cvt_runs import ThrottlePoint
 from vproto.model.driveline import EngagementPoint, EngineHarmonic, EngineMapRow, RatioPoint
 from vproto.model.shaft_geometry import ShaftSection
@@ -74,14 +74,10 @@ PROBES["temperature"] = [("300 K", 300.0), ("26.85 degC", 300.0), ("300 K*rad", 
 
 def _all_fields() -> list[tuple[str, str, fields.Spec]]:
     """(table, field, spec) of every field of every model-file table (crank trains, compressors, drivelines,
-    the air engine) and of every record inside one."""
+    the air engine's kinds and runs) and of every record inside one."""
     tables = {f"[{k}]": fields.keys(*v) for k, v in files.TABLES.items()}
     for record in (ShaftSection, ThrottlePoint, EngagementPoint, EngineHarmonic, EngineMapRow, RatioPoint):
         tables[record.__name__] = fields.keys(record)
-    for sec, (_, cls) in air_engine._SECTIONS.items():
-        tables[f"air engine [{sec}]"] = fields.keys(cls, air_engine.TIMING_FIELDS if cls is air_engine.Studies
-                                                    else None)
-    tables["air engine [valve.*]"] = fields.keys(air_engine.Valve)
     return [(t, name, s) for t, d in tables.items() for name, s in d.items()]
 
 

@@ -94,7 +94,7 @@ def modes(machine: Machine, *, engine: str = "lumped", crank_angle: float | None
     An air engine (a machine with ``air_engine`` runs, or its :class:`~vproto.model.air_engine.AirEngine`
     description) gets its lumped twin at an operating point
     (:func:`vproto.lumped.air_engine.air_engine_twin`): ``crank_angle`` [rad] (default: both valves
-    seated), ``rpm`` for the crank's damping (default the ``[study] validation_speed``).  A crank train's
+    seated), ``rpm`` for the crank's damping (default the ``[air_engine_runs] validation_speed``).  A crank train's
     lumped modes are linearised at ``rpm`` [rev/min of the first node] where an element depends on the mean
     speed (a pendulum absorber; default the top of ``[analysis] sweep_rpm``)."""
     from vproto.lumped.twin import LumpedTwin

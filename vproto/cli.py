@@ -10,7 +10,7 @@
                  [--set FIELD=VALUE ...] [--analysis grey_relational [--weights W ...] [--reference V|best ...]]
                  [--executor serial|local|dask] [--out DIR] [--json]
 
-``vproto doe`` is a preset of ``vproto study``: the air engine's ``[study]`` timing levels on an
+``vproto doe`` is a preset of ``vproto study``: the air engine's ``[air_engine_runs]`` timing levels on an
 orthogonal array, graded by the source's grey relational analysis.
 
 MODEL is a model file or the name of a shipped example (``i4_crank``).
@@ -262,10 +262,12 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     machine = _load(args.model, args)
     if machine.air_engine is not None:  # no periodic excitation to sweep: say what analyses it
         from vproto.errors import ModelFileError
-        from vproto.model.kind import air_engine_hint
 
-        raise ModelFileError(air_engine_hint(machine.source), file=machine.source, element="model file",
-                             field="air_engine")
+        f = machine.source or machine.name
+        raise ModelFileError(f"{f} is an air engine's model file ([air_engine_runs]): `vproto run {f}` and "
+                             f"`vproto doe {f}` analyse it; sweep takes machines with a periodic excitation "
+                             "([[cylinder]] or [[excitation]])", file=machine.source, element="model file",
+                             field="air_engine_runs")
     if args.misfire:  # that cylinder on its motored tables or misfire harmonics
         machine = machine.with_misfire(args.misfire)
     if args.rpm is None:  # the model's own speeds: [analysis] sweep_rpm
@@ -373,7 +375,7 @@ def _check_executor(args: argparse.Namespace) -> None:
 
 
 def _cmd_doe(args: argparse.Namespace) -> int:
-    from vproto.model.air_engine import load_air_engine
+    from vproto.model.load import load_air_engine
     from vproto.output.air_engine_report import timing_report
     from vproto.studies.air_engine import check_studies
     from vproto.studies.doe import SCHEDULER_TIMEOUT, connect_scheduler
@@ -646,7 +648,7 @@ def _simulate_air_engine(machine, args: argparse.Namespace) -> int:
                           ("--rerun", args.rerun), ("--formulation", args.formulation), ("--orders", args.orders)):
         if value is not None:
             raise OptionError(option, "no such option for an air-engine model (its run is held at --rpm; "
-                              "[simulation] of the model file sets the step)", value)
+                              "[air_engine_runs] timestep of the model file sets the step)", value)
     if args.out and args.out.strip().lower().endswith(".nc"):
         raise OptionError("--out", "a folder for an air-engine model (its held run has no netCDF form; "
                           "simulation.npz and held.json are written there)", args.out)
@@ -678,6 +680,19 @@ def _cmd_export(args: argparse.Namespace) -> int:
     out = output_folder(args.out, "--out")
     folder = export_mjcf(model, out)
     print(f"MJCF written to {Path(folder).resolve()}")
+    return 0
+
+
+def _cmd_upgrade(args: argparse.Namespace) -> int:
+    from vproto.io import write_text_atomic
+    from vproto.model.air_engine_legacy import upgrade
+
+    old = Path(args.model)
+    out = _output_file(args.out or str(old.with_name(old.stem + ".machine.toml")), "--out", args.overwrite)
+    text = upgrade(old)  # read and checked before anything is written
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(out, text)
+    print(f"{old} in the machine layout written to {out.resolve()} (`vproto run {out}` runs it)")
     return 0
 
 
@@ -719,8 +734,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="lumped: the analytic twin (default); mujoco: the linearised MuJoCo model (a progress "
                         "bar on stderr on large trains)")
     m.add_argument("--json", action="store_true", help="print JSON to stdout")
-    m.add_argument("--rpm", type=float, help="air engine: speed for the crank's damping (default [study] "
-                   "validation_speed); a train with speed-dependent elements (pendulum absorbers): the speed "
+    m.add_argument("--rpm", type=float, help="air engine: speed for the crank's damping (default "
+                   "[air_engine_runs] validation_speed); a train with speed-dependent elements (pendulum absorbers): the speed "
                    "they are linearised about (default the top of [analysis] sweep_rpm)")
     m.add_argument("--crank-angle", type=float, help="air engine: crank angle of the operating point [deg from "
                    "TDC] (default: both valves seated)")
@@ -752,8 +767,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-doe", action="store_true", help="air engine: skip the valve-timing study")
     r.set_defaults(func=_cmd_run)
 
-    d = sub.add_parser("doe", help="air engine: valve-timing study, a preset of `vproto study` (the [study] levels "
-                       "on an orthogonal array, --analysis grey_relational)")
+    d = sub.add_parser("doe", help="air engine: valve-timing study, a preset of `vproto study` (the [air_engine_runs] "
+                       "timing levels on an orthogonal array, --analysis grey_relational)")
     d.add_argument("model", help="air-engine model file (.toml) or shipped example name (air_engine)")
     d.add_argument("--out", default="vproto-doe", help="results folder; finished cases are kept and reused")
     d.add_argument("--executor", choices=("local", "serial", "dask"), default="local",
@@ -859,6 +874,12 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--duration", type=float, default=None,
                    help="the default experiment's stop time [s] (default 20 working cycles at --rpm)")
     f.set_defaults(func=_cmd_export_fmu)
+    u = sub.add_parser("upgrade", help="rewrite an air-engine model file of the old layout ([air_engine], "
+                       "[geometry], [valve.*] tables) as a machine file of element kinds")
+    u.add_argument("model", help="the model file in the old layout (.toml)")
+    u.add_argument("--out", metavar="FILE", help="the file to write (default MODEL.machine.toml beside it)")
+    u.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
+    u.set_defaults(func=_cmd_upgrade)
     for each in (m, s, r, t):  # the commands that read crank-train models and say what is implausible
         each.add_argument("--strict", action="store_true",
                           help="implausible values (a coupling below 1 N*m/rad, a mode damped above 100 %%, ...: "

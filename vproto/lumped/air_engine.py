@@ -141,7 +141,7 @@ class AirEngineTwin:
         ix = np.ix_(group, group)
         w2 = scipy.linalg.eigh(self.K[ix], self.M[ix], eigvals_only=True)
         if len(w2) > 1 and abs(w2[0]) > _RIGID_SEPARATION * w2[1]:  # pragma: no cover - needs a tiny crank train
-            raise ModelError(file=self.engine.source, element="[geometry]", field="flywheel_inertia",
+            raise ModelError(file=self.engine.source, element="[[inertia]] 'flywheel'", field="inertia",
                              allowed=("a crank train much heavier than the valve trains: at this crank angle its "
                                       f"quasi-static mode ({math.sqrt(abs(w2[0])) / (2 * math.pi):.3g} Hz) is not "
                                       "separated from the valve trains'"), given=self.engine.geometry.flywheel_inertia)
@@ -272,7 +272,7 @@ def valve_equilibrium(valve: Valve, theta: float, reference: float) -> tuple[np.
 
 def air_engine_twin(engine: AirEngine, *, crank_angle: float | None = None, rpm: float | None = None) -> AirEngineTwin:
     """The lumped twin of ``engine`` at ``crank_angle`` [rad] (default :func:`seated_crank_angle`),
-    the crank's damping at ``rpm`` (default the ``[study] validation_speed``)."""
+    the crank's damping at ``rpm`` (default the ``[air_engine_runs] validation_speed``)."""
     if not isinstance(engine, AirEngine):
         raise UsageError(f"air_engine_twin takes an AirEngine, got {type(engine).__name__}")
     theta = seated_crank_angle(engine) if crank_angle is None else float(crank_angle)

@@ -38,17 +38,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields, replace
-from pathlib import Path
 from typing import Any
 
 from vproto.controllers.air_engine import CamTiming
-from vproto.errors import ModelError, ModelFileError
-from vproto.model import fields as _fields
+from vproto.errors import ModelError
 from vproto.model.fields import Spec, check, spec
 
 __all__ = [
-    "AirEngine", "AirEngineRuns", "CylinderGeometry", "Geometry", "Gas", "Reservoir", "Valve", "LoadLaw", "Friction", "Start", "Settings", "Studies",
-    "load_air_engine", "loads_air_engine", "engine_from_doc", "file_tables", "DEFAULT_TIMING_LEVELS",
+    "AirEngine", "CylinderGeometry", "Geometry", "Gas", "Reservoir", "Valve", "LoadLaw", "Friction", "Start", "Settings", "Studies",
+    "DEFAULT_TIMING_LEVELS", "TABLE_OF",
     "SPRING_DAMPING_RATIO", "ROCKER_SPRING_STIFFNESS", "ROD_GYRATION",
 ]
 
@@ -330,26 +328,18 @@ class Studies(_Checked):
             raise ModelError(file=None, element=self._element, field="flywheel_inertias",
                              allowed="at least two distinct inertias (the fluctuation's power law is fitted to them)",
                              given=list(self.flywheel_inertias))
+        if len(self.weights) != 3 or abs(sum(self.weights) - 1.0) > 1e-9:
+            raise ModelError(file=None, element=self._element, field="weights",
+                             allowed="three weights (power, efficiency, mean temperature) summing to 1",
+                             given=list(self.weights))
+        for key, vals in self.timing_levels:
+            if len(vals) < 2 or len(set(vals)) != len(vals):
+                raise ModelError(file=None, element=self._element, field=key, allowed="at least two distinct levels",
+                                 given=list(vals))
 
     @property
     def levels(self) -> dict[str, tuple[float, ...]]:
         return dict(self.timing_levels)
-
-
-@dataclass(frozen=True)
-class AirEngineRuns:
-    """What an air engine's runs and studies take beside its machine's elements
-    (:attr:`vproto.model.machine.Machine.air_engine`): its description, the start state (the starter's
-    torque and duration are the ``[[starter]]``'s), the ``[simulation]`` settings (its ``linear_ratio`` is
-    the ``[[air_cylinder]]``'s) and the ``[study]`` levels."""
-
-    description: str = ""
-    start_angle: float = Start().angle
-    start_speed: float = Start().speed
-    timestep: float = Settings().timestep
-    duration: float = Settings().duration
-    record_interval: float = Settings().record_interval
-    studies: Studies = Studies()
 
 
 @dataclass(frozen=True)
@@ -415,149 +405,7 @@ class AirEngine:
         return replace(self, **top)
 
 
-# ---------------------------------------------------------------------------------------------
-# model file
-# ---------------------------------------------------------------------------------------------
-
-_SECTIONS: dict[str, tuple[str, type]] = {
-    "geometry": ("geometry", Geometry), "gas": ("gas", Gas), "supply": ("supply", Reservoir),
-    "exhaust": ("exhaust", Reservoir), "load": ("load", LoadLaw), "friction": ("friction", Friction),
-    "start": ("start", Start), "simulation": ("settings", Settings), "study": ("studies", Studies),
-}
-_TOP = {"air_engine", "valve", *_SECTIONS}
-#: engine attribute -> its table in the model file
-TABLE_OF = {attr: f"[{sec}]" for sec, (attr, _) in _SECTIONS.items()} | {
-    "intake_valve": "[valve.intake]", "exhaust_valve": "[valve.exhaust]"}
-#: tables an air-engine model file must have: the defaults of the others (air, no load, ...) are generic,
-#: these describe the engine
-REQUIRED_TABLES = ("geometry", "supply", "exhaust", "valve.intake", "valve.exhaust")
-
-
-def file_tables() -> dict[str, type]:
-    """Every table of the model file whose fields describe the engine -> its frozen class
-    (``"valve.intake"`` for ``[valve.intake]``; ``[study]``, the studies' levels, left out)."""
-    out = {sec: cls for sec, (_, cls) in _SECTIONS.items() if cls is not Studies}
-    return out | {"valve.intake": Valve, "valve.exhaust": Valve}
-
-
-def field_tables() -> str:
-    """The reference tables of the air-engine model file (from the declarations; defaults of the
-    engine's tables, ``intake / exhaust`` where the two valves differ)."""
-    e, out = AirEngine(), []
-    for sec, (attr, cls) in _SECTIONS.items():
-        out.append(f"`[{sec}]`\n\n" + _fields.markdown_table(cls, TIMING_FIELDS if cls is Studies else None,
-                                                              defaults=getattr(e, attr)))
-        if sec == "exhaust":
-            a, b = e.intake_valve, e.exhaust_valve
-            both = {k: f"{_fields.shown(s, getattr(a, k))} / {_fields.shown(s, getattr(b, k))}"
-                    for k, s in _fields.specs(Valve).items() if getattr(a, k) != getattr(b, k)}
-            out.append("`[valve.intake]`, `[valve.exhaust]`\n\n" + _fields.markdown_table(Valve, defaults=both))
-    return "\n\n".join(out)
-
-
-def load_air_engine(path: str | Path) -> AirEngine:
-    from vproto.model.text_file import read_text_file  # UTF-8 (or a ModelError: missing, a folder, binary, too large)
-
-    path = Path(path)
-    return loads_air_engine(read_text_file(path, "model file", "a readable TOML file"), file=str(path))
-
-
-def loads_air_engine(text: str, *, file: str | None = None) -> AirEngine:
-    from vproto.model.text_file import parse_toml  # syntax, nesting and size errors as ModelError
-
-    return engine_from_doc(parse_toml(text, file), file=file)
-
-
-def engine_from_doc(doc: dict, *, file: str | None = None) -> AirEngine:
-    """The engine of a parsed model file (errors name ``file``)."""
-    return _Loader(file).engine(doc)
-
-
-class _Loader:
-    def __init__(self, file: str | None) -> None:
-        self.file = file
-
-    def err(self, element: str, fld: str | None, allowed: str, given: Any) -> ModelError:
-        return ModelError(file=self.file, element=element, field=fld, allowed=allowed, given=given)
-
-    def engine(self, doc: dict) -> AirEngine:
-        head = doc.get("air_engine")
-        if not isinstance(head, dict):
-            what = ("a crank-train or compressor model file? those go to vproto modes, sweep, simulate, run"
-                    if "name" in doc or "inertia" in doc else "no [air_engine] table")
-            raise self.err("model file", "air_engine", "an air-engine model file: a table [air_engine] with a "
-                           "name (see examples/air_engine.toml)", f"<{what}>" if head is None else head)
-        for key in doc:
-            if key not in _TOP:
-                raise self.err("model file", key, f"one of the tables {sorted(_TOP)}", key)
-        for key in head:
-            if key not in ("name", "description"):
-                raise self.err("[air_engine]", key, "one of the fields ['description', 'name']", key)
-        name = head.get("name", "air_engine")
-        if not isinstance(name, str) or not name.strip() or not name.isprintable():
-            raise self.err("[air_engine]", "name", "a non-empty string of printable characters (no newlines, tabs "
-                           "or other control characters)", name)
-        description = head.get("description", "")
-        if not isinstance(description, str):
-            raise self.err("[air_engine]", "description", "a string", description)
-        kw: dict[str, Any] = {"name": name, "description": description, "source": self.file}
-        defaults = AirEngine()
-        for sec, (attr, cls) in _SECTIONS.items():
-            if sec in doc:
-                kw[attr] = self.section(doc[sec], f"[{sec}]", cls, getattr(defaults, attr))
-        valves = doc.get("valve", {})
-        if not isinstance(valves, dict):
-            raise self.err("model file", "valve", "tables [valve.intake] and [valve.exhaust]", valves)
-        for key, table in valves.items():
-            if key not in ("intake", "exhaust"):
-                raise self.err("[valve]", key, "'intake' or 'exhaust'", key)
-            attr = f"{key}_valve"
-            kw[attr] = self.section(table, f"[valve.{key}]", Valve, getattr(defaults, attr))
-        self.required(doc)
-        for key in ("intake", "exhaust"):
-            v = kw[f"{key}_valve"]
-            if v.max_valve_lift <= 0.0:
-                raise self.err(f"[valve.{key}]", "lash",
-                               f"a lash below the lift at the valve, rocker_ratio * cam_lift = "
-                               f"{v.rocker_ratio * v.cam_lift * 1e3:g} mm (the valve would never open) [m]",
-                               valves[key].get("lash", v.lash))
-        try:
-            return AirEngine(**kw)
-        except ModelError as exc:  # cross-table checks (supply above exhaust): the value as the file gives it
-            table = doc.get(exc.element.strip("[]"))
-            given = table.get(exc.field, exc.given) if isinstance(table, dict) else exc.given
-            raise self.err(exc.element, exc.field, exc.allowed, given) from None
-
-    def required(self, doc: dict) -> None:
-        for name in REQUIRED_TABLES:
-            sec, _, sub = name.partition(".")
-            if sec not in doc or (sub and sub not in doc[sec]):
-                need = ", ".join(f"[{t}]" for t in REQUIRED_TABLES)
-                raise ModelFileError(
-                    f"{self.file or '<text>'}: required table [{name}] is missing (an air-engine model file "
-                    f"needs {need}; see examples/air_engine.toml)",
-                    file=self.file, element=f"[{name}]", allowed="a table", given=None)
-
-    def section(self, table: Any, element: str, cls: type, default: Any) -> Any:
-        if not isinstance(table, dict):
-            raise self.err("model file", element, "a table", table)
-        extra = TIMING_FIELDS if cls is Studies else None
-        values = _fields.read(cls, table, element, file=self.file, extra=extra)
-        levels = {k: self.levels(values.pop(k), element, k, table[k]) for k in TIMING_FIELDS if k in values}
-        if levels:
-            values["timing_levels"] = tuple((dict(default.levels) | levels).items())
-        if cls is Studies and "weights" in values and (len(values["weights"]) != 3
-                                                       or abs(sum(values["weights"]) - 1.0) > 1e-9):
-            raise self.err(element, "weights", "three weights (power, efficiency, mean temperature) summing to 1",
-                           list(values["weights"]))
-        try:
-            return replace(default, **values)
-        except ModelError as exc:
-            raise self.err(element, exc.field, exc.allowed, table.get(exc.field, exc.given)) from None
-
-    def levels(self, vals: tuple[float, ...], element: str, key: str, raw: Any) -> tuple[float, ...]:
-        if len(vals) < 2 or len(set(vals)) != len(vals):
-            raise self.err(element, key, "at least two distinct levels", raw)
-        return vals
-
-
+#: engine attribute -> its table in the air engine's old model-file layout (the errors of AirEngine.replace)
+TABLE_OF = {"geometry": "[geometry]", "gas": "[gas]", "supply": "[supply]", "exhaust": "[exhaust]", "load": "[load]",
+            "friction": "[friction]", "start": "[start]", "settings": "[simulation]", "studies": "[study]",
+            "intake_valve": "[valve.intake]", "exhaust_valve": "[valve.exhaust]"}

@@ -5,7 +5,7 @@ The machine has three nodes: ``crank`` (the crankshaft with its timing gear), ``
 rigid ``[[gear]]`` of ratio 1) and ``camshaft`` (the 1:1 timing gears, an external mesh: a ``[[gear]]`` of
 ratio −1); an ``[[air_cylinder]]`` and the ``[[crank_load]]`` and ``[[starter]]`` on the crank, an
 ``[[air_valve]]`` per side on the camshaft; one working cycle per revolution (a two-stroke's cycle angle).
-What the runs and studies take beside the elements is its :class:`~vproto.model.air_engine.AirEngineRuns`
+What the runs and studies take beside the elements is its :class:`~vproto.model.air_engine_runs.AirEngineRuns`
 (``Machine.air_engine``).  :func:`air_engine_of` reads the :class:`~vproto.model.air_engine.AirEngine`
 description (the parameters the air engine's studies vary) back from such a machine: the two are one
 engine, to the bit.
@@ -16,11 +16,10 @@ from __future__ import annotations
 from dataclasses import fields
 
 from vproto.errors import ModelError
-from vproto.model.air_engine import (
-    AirEngine, AirEngineRuns, CylinderGeometry, Gas, Geometry, Reservoir, Settings, Start, Valve,
-)
+from vproto.model.air_engine import AirEngine, CylinderGeometry, Gas, Geometry, Reservoir, Start, Valve
+from vproto.model.air_engine_runs import AirEngineRuns
 from vproto.model.kinds.air_cylinder import AirCylinder
-from vproto.model.kinds.air_valve import HEAD_CLEARANCE, AirValve
+from vproto.model.kinds.air_valve import AirValve
 from vproto.model.kinds.crank_load import CrankLoad
 from vproto.model.kinds.starter import Starter
 from vproto.model.machine import AnalysisSettings, Gear, Inertia, Machine
@@ -38,23 +37,19 @@ def air_engine_machine(engine: AirEngine) -> Machine:
     """``engine`` as a machine of element kinds (the module docstring)."""
     e = engine
     g = e.geometry
-    head = g.crank_radius + g.rod_length + HEAD_CLEARANCE
     elements = (
         AirCylinder(at="crank", **_fields_of(g, CylinderGeometry), **_fields_of(e.gas, Gas),
                     supply_pressure=e.supply.pressure, supply_temperature=e.supply.temperature,
                     exhaust_pressure=e.exhaust.pressure, exhaust_temperature=e.exhaust.temperature,
                     linear_ratio=e.settings.linear_ratio),
-        AirValve(at="camshaft", side="intake", head=head, **_fields_of(e.intake_valve, Valve)),
-        AirValve(at="camshaft", side="exhaust", head=head, **_fields_of(e.exhaust_valve, Valve)),
+        AirValve(at="camshaft", side="intake", **_fields_of(e.intake_valve, Valve)),
+        AirValve(at="camshaft", side="exhaust", **_fields_of(e.exhaust_valve, Valve)),
         CrankLoad(at="crank", load_constant=e.load.constant, load_linear=e.load.linear,
                   load_quadratic=e.load.quadratic, friction_constant=e.friction.constant,
                   friction_viscous=e.friction.viscous, smoothing_speed=e.friction.smoothing_speed),
         Starter(at="crank", torque=e.start.torque, duration=e.start.duration),
     )
-    s = e.settings
-    runs = AirEngineRuns(description=e.description, start_angle=e.start.angle, start_speed=e.start.speed,
-                         timestep=s.timestep, duration=s.duration, record_interval=s.record_interval,
-                         studies=e.studies)
+    runs = AirEngineRuns.of(e.description, e.start, e.settings, e.studies)
     return Machine(name=e.name, inertias=(Inertia(name="crank", inertia=g.crank_inertia),
                                           Inertia(name="flywheel", inertia=g.flywheel_inertia),
                                           Inertia(name="camshaft", inertia=g.camshaft_inertia)),
@@ -70,8 +65,9 @@ def air_engine_of(machine: Machine) -> AirEngine:
     lists them)."""
     runs = machine.air_engine
     if runs is None:
-        raise ModelError(file=machine.source, element="machine", field="air_engine",
-                         allowed="a machine with an air engine's runs (an air-engine model file)", given=machine.name)
+        raise ModelError(file=machine.source, element="model file", field="air_engine_runs",
+                         allowed="an air engine's model file, with [air_engine_runs] (examples/air_engine.toml; "
+                                 "crank-train, compressor and driveline models have none)", given="none")
     node = {n.name: n.inertia for n in machine.inertias}
     one = {t: machine.of_kind(t) for t in ("air_cylinder", "air_valve", "crank_load", "starter")}
     valves = {v.side: v for v in one["air_valve"]}
@@ -92,6 +88,6 @@ def air_engine_of(machine: Machine) -> AirEngine:
                      friction=load.friction,
                      start=Start(torque=starter.torque, duration=starter.duration, angle=runs.start_angle,
                                  speed=runs.start_speed),
-                     settings=Settings(timestep=runs.timestep, duration=runs.duration,
-                                       record_interval=runs.record_interval, linear_ratio=cyl.linear_ratio),
+                     settings=runs.settings(cyl.linear_ratio),
                      studies=runs.studies, source=machine.source)
+

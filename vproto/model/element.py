@@ -95,6 +95,11 @@ class Element:
     def validate(self) -> None:
         """Relations between fields (each field's own range is its declaration's, checked before)."""
 
+    def file_checks(self) -> None:
+        """What a model file may not give although the Python API may (the loader calls it after
+        :meth:`validate`): a value that is a slip in a file but a deliberate case of a study or a test (a
+        valve whose lash eats its lift, a deactivated valve).  Raises :class:`~vproto.errors.ModelError`."""
+
     @property
     def label(self) -> str:
         """How errors and the MJCF name it: ``[[table]] 'name'``."""

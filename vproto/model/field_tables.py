@@ -1,8 +1,7 @@
 """The generated field tables of the model-file reference (``docs/model-files/*.md``): one page per family
-of tables, the crank trains', compressors' and drivelines' (:func:`vproto.model.files.field_blocks`) and the
-air engine's (:func:`vproto.model.air_engine.field_tables`), written between the markers by
-``python -m vproto.model.field_tables``.  Above both loaders, so that :mod:`vproto.model.fields` (which
-every record imports) imports neither.
+of tables (:func:`vproto.model.files.field_blocks`), written between the markers by
+``python -m vproto.model.field_tables``.  Above the loader, so that :mod:`vproto.model.fields` (which
+every record imports) does not import it.
 
 A kind of the element protocol names its page with :data:`vproto.model.element.Element.family`; the
 tables that are not kinds are placed by :data:`PLACED`.
@@ -31,6 +30,7 @@ PLACED: dict[str, str] = {
     "bearing": "shafting", "viscous_damper": "dampers", "tuned_damper": "dampers", "cylinder": "excitation",
     "motor": "excitation", "governor": "excitation", "variator": "drivelines", "clutch": "drivelines",
     "planetary": "drivelines", "vehicle": "drivelines", "engine_map": "drivelines", "cvt_runs": "drivelines",
+    "air_engine_runs": "air-engine",
     "scenario": "analysis", "gear_set": "analysis", "analysis": "analysis",
 }
 #: where the pages are, from the repository's top
@@ -50,12 +50,11 @@ def _family(table: str) -> str:
 
 def doc_blocks() -> dict[str, str]:
     """``{family: markdown}``: the generated block of each page, its tables in the loader's order."""
-    from vproto.model import air_engine, files
+    from vproto.model import files
 
     out: dict[str, list[str]] = {family: [] for family in FAMILIES}
     for table, blocks in files.field_blocks().items():
         out[_family(table)].extend(blocks)
-    out["air-engine"].append(air_engine.field_tables())
     return {family: "\n\n".join(blocks) for family, blocks in out.items()}
 
 

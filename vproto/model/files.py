@@ -20,6 +20,7 @@ from vproto.model.machine import (
     Machine, Mesh, Shaft, TunedDamper, ViscousDamper,
 )
 from vproto.model.driveline import Clutch, EngineMap, Planetary, Variator, Vehicle
+from vproto.model.air_engine_runs import AirEngineRuns
 from vproto.model.cvt_runs import CvtRuns
 from vproto.model.gear_set import GearSet
 from vproto.model.motor import CIRCUIT_FIELDS, MotorSpec
@@ -58,7 +59,7 @@ TABLES: dict[str, tuple[type, dict[str, Spec]]] = {
     "variator": (Variator, {}), "clutch": (Clutch, {}), "planetary": (Planetary, {}),
     **{table: (kind, {}) for table, kind in kinds().items()},  # the element protocol's kinds (vproto.model.kinds)
     "vehicle": (Vehicle, {}), "engine_map": (EngineMap, {}), "scenario": (Scenario, {}), "gear_set": (GearSet, {}),
-    "cvt_runs": (CvtRuns, {}),
+    "cvt_runs": (CvtRuns, {}), "air_engine_runs": (AirEngineRuns, {}),
     "analysis": (AnalysisSettings, {}), "governor": (Governor, GOVERNOR_EXTRA), "motor": (MotorSpec, CIRCUIT_FIELDS),
 }
 _ARRAYS = ("inertia", "shaft", "coupling", "viscous_damper", "gear", "mesh", "bearing",
@@ -66,9 +67,10 @@ _ARRAYS = ("inertia", "shaft", "coupling", "viscous_damper", "gear", "mesh", "be
 #: the keys of every [[kind]] array of elements
 SCHEMA: dict[str, dict[str, Spec]] = {k: keys(*TABLES[k]) for k in _ARRAYS}
 ANALYSIS, GOVERNOR, MOTOR, SCENARIO = (keys(*TABLES[k]) for k in ("analysis", "governor", "motor", "scenario"))
-SINGLE = ("analysis", "governor", "motor", "vehicle", "engine_map", "gear_set", "cvt_runs")  # [table]s
+SINGLE = ("analysis", "governor", "motor", "vehicle", "engine_map", "gear_set", "cvt_runs",
+          "air_engine_runs")  # [table]s
 TOP_LEVEL = {"name", "description", "analysis", "governor", "motor", "scenario", "vehicle", "engine_map", "gear_set",
-             "cvt_runs", *SCHEMA}
+             "cvt_runs", "air_engine_runs", *SCHEMA}
 COMPRESSOR_FIELDS = (*_OPTIONAL, "pressure_ratio")
 
 
@@ -122,11 +124,9 @@ class _Loader:
         return ModelError(file=self.file, element=element, field=field, allowed=allowed, given=given)
 
     def machine(self, doc: dict) -> Machine:
-        from vproto.errors import ModelFileError
-        from vproto.model.kind import air_engine_hint
+        from vproto.model.kind import old_air_engine_layout
 
-        if (hint := air_engine_hint(doc, self.file)) is not None:
-            raise ModelFileError(hint, file=self.file, element="model file", field="air_engine")
+        old_air_engine_layout(doc, self.file)
         for key in doc:
             if key not in TOP_LEVEL:
                 raise self.err("model file", key, f"one of the keys {sorted(TOP_LEVEL)}", key)
@@ -168,12 +168,28 @@ class _Loader:
         if "cvt_runs" in doc:
             runs = self.single(doc, "cvt_runs")
             machine = self.wrap(lambda: replace(machine, cvt_runs=runs), doc["cvt_runs"])
+        if "air_engine_runs" in doc:
+            machine = self.air_engine(doc, machine)
         if "motor" in doc or "scenario" in doc or "gear_set" in doc:
             motor = self.motor(doc["motor"]) if "motor" in doc else None
             scenarios = tuple(self.scenario(i, t) for i, t in enumerate(self.array(doc, "scenario")))
             gear_set = self.single(doc, "gear_set")
             machine = self.wrap(lambda: replace(machine, motor=motor, scenarios=scenarios, gear_set=gear_set),
                                 doc.get("gear_set", {}))
+        return machine
+
+    def air_engine(self, doc: dict, machine: Machine) -> Machine:
+        """The machine with its ``[air_engine_runs]``, checked to be an air engine's (its nodes and kinds)."""
+        from vproto.model.air_engine_machine import air_engine_of
+
+        runs = self.single(doc, "air_engine_runs")
+        runs = self.wrap(lambda: replace(runs, description=doc.get("description", "")), doc["air_engine_runs"])
+        machine = replace(machine, air_engine=runs)
+        try:
+            air_engine_of(machine)
+        except ModelError as exc:
+            raise self.err("[air_engine_runs]", exc.field, f"{exc.allowed} (an air engine's runs need its machine)",
+                           exc.given) from None
         return machine
 
     def single(self, doc: dict, key: str):
@@ -270,7 +286,10 @@ class _Loader:
             self.cylinder_extra(kw, table, element, index)
         elif kind == "tuned_damper":
             kw.setdefault("name", f"{kw['at']}_damper_ring")
-        return self.wrap(lambda: TABLES[kind][0](**kw), table)
+        record = self.wrap(lambda: TABLES[kind][0](**kw), table)
+        if hasattr(record, "file_checks"):  # an element kind's checks of the file's values
+            self.wrap(record.file_checks, table)
+        return record
 
     def wrap(self, make: Callable[[], Any], table: dict):
         """Construct, re-raising element checks with this file and the value as written."""

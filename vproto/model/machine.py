@@ -29,7 +29,7 @@ from vproto.model.rigid_motion import RATIO_TOLERANCE, links, propagate
 from vproto.model.driveline import GROUND, Clutch, EngineMap, Planetary, Variator, Vehicle
 
 if TYPE_CHECKING:  # pragma: no cover
-    from vproto.model.air_engine import AirEngineRuns
+    from vproto.model.air_engine_runs import AirEngineRuns
     from vproto.model.cvt_runs import CvtRuns
     from vproto.model.gear_set import GearSet
     from vproto.model.motor import MotorSpec

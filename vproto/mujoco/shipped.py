@@ -32,7 +32,7 @@ def regenerate(root: str | Path) -> list[Path]:
         meshes = root / "meshes" / machine.name
         written.append(export_mjcf(machine, root / "mjcf" / machine.name, meshdir=meshes).parent)
         written.append(meshes)
-    from vproto.model.air_engine import load_air_engine
+    from vproto.model.load import load_air_engine
     from vproto.model.air_engine_machine import air_engine_machine
 
     machine = air_engine_machine(load_air_engine(example_model("air_engine")))  # its machine of kinds

@@ -15,7 +15,7 @@ Folder layout::
                         hash and every file of the run (vproto.io.ReportManifest)
 
 Before anything runs, every case of every study is built and checked
-(:func:`vproto.studies.air_engine.check_studies`): a bad level of ``[study]`` is
+(:func:`vproto.studies.air_engine.check_studies`): a bad level of ``[air_engine_runs]`` is
 refused in milliseconds, not after the cases before it ran.  No file name
 comes from the model's name.
 """

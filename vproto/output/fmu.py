@@ -86,20 +86,14 @@ def export_fmu(model: str | Path, out: str | Path, *, inputs: Sequence[str] = ()
 
         raise MissingExtraError("vproto export-fmu needs pythonfmu: pip install \"vproto[fmu]\"") from err
     from vproto.assets import model_path
-    from vproto.model.files import load_machine, parse_toml
+    from vproto.model.files import machine_from_doc, parse_toml
     from vproto.model.text_file import read_text_file
     from vproto.sim.runtime import SimConfig, run_sampling
     from vproto.version import __version__
 
     path = model_path(str(model))
-    text = read_text_file(path, "model file", "a readable TOML file")
-    doc = parse_toml(text, str(path))
-    from vproto.model.kind import is_air_engine
-
-    if is_air_engine(doc):
-        raise UsageError(f"{path}: an air-engine model: export-fmu takes crank trains, compressors and drivelines "
-                         "(the air engine runs on its own description until it is built of element kinds)")
-    machine = load_machine(path)
+    doc = parse_toml(read_text_file(path, "model file", "a readable TOML file"), str(path))
+    machine = machine_from_doc(doc, base_dir=path.parent, file=str(path))  # the file read once
     out = Path(out)
     if out.suffix != ".fmu":
         raise UsageError(f"--out {out}: expected a file name ending in .fmu")

@@ -145,9 +145,9 @@ def check_timestep(engine: AirEngine, h: float, rates: dict[str, float] | None =
     if lam * h > SAFETY * RK4_LIMIT:
         h_ok = SAFETY * RK4_LIMIT / lam
         what = ("lower contact_stiffness or raise the moving masses" if "gas" not in name
-                else "raise [simulation] linear_ratio's distance from 1 (e.g. 0.95) or lower the valve area")
+                else "move the [[air_cylinder]]'s linear_ratio further from 1 (e.g. 0.95) or lower the valve area")
         raise SimulationError(
-            f"{engine.source or engine.name}: [simulation] timestep {h:g} s is beyond RK4's stability limit for "
+            f"{engine.source or engine.name}: [air_engine_runs] timestep {h:g} s is beyond RK4's stability limit for "
             f"the stiffest rate, {name} ({lam:.4g} 1/s: λh = {lam * h:.3g} > {SAFETY * RK4_LIMIT:.3g}); "
             f"remedy: timestep <= {h_ok:.3g} s, or {what}")
 
@@ -157,7 +157,7 @@ def simulate(engine: AirEngine, *, duration: float | None = None, until_steady: 
              max_rpm: float = 6000.0, callbacks: Sequence[Callable] = ()) -> AirEngineResult:
     """Run the air engine from its ``[start]`` state.
 
-    ``duration`` [s] (default ``[simulation] duration``); ``until_steady``: stop
+    ``duration`` [s] (default ``[air_engine_runs] duration``); ``until_steady``: stop
     early once the mean speed of ``steady_cycles`` consecutive cycles changes by
     less than ``steady_tolerance`` (relative) from cycle to cycle; ``callbacks``: user torque
     functions on the nodes ``crank`` and ``camshaft``, as in every run (:func:`vproto.sim.runtime.simulate`).

@@ -32,7 +32,7 @@ __all__ = ["held_run", "DYNO_INERTIA_RATIO", "DISCARDED_CYCLES"]
 
 DYNO_INERTIA_RATIO = 1e4
 DISCARDED_CYCLES = 1
-MAX_HELD_SECONDS = 3600.0  # as [simulation] duration
+MAX_HELD_SECONDS = 3600.0  # as [air_engine_runs] duration
 
 
 def held_run(engine: AirEngine, rpm: float, *, cycles: float | None = None, duration: float | None = None,

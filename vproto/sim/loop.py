@@ -18,7 +18,7 @@ MuJoCo's warnings.  Each part is optional; each failure raises a
 :class:`~vproto.errors.SimulationError` saying when, what broke, the cause and the remedy, in the
 words of the run's front end (``wording``: ``"train"`` for :func:`vproto.sim.runtime.simulate`,
 whose remedies name the CLI's ``--dt``; ``"air_engine"`` for :func:`vproto.sim.air_engine.simulate`,
-whose remedies name the model file's ``[simulation]`` table).
+whose remedies name the model file's ``[air_engine_runs]`` timestep).
 """
 
 from __future__ import annotations
@@ -171,7 +171,7 @@ class Health:
             if air:
                 raise SimulationError(
                     f"{where}: the state became NaN/inf; cause: an unstable step — the time step {h:g} s against "
-                    f"the stiffest rate {self.stiffest_rate:.4g} 1/s; remedy: a smaller [simulation] timestep")
+                    f"the stiffest rate {self.stiffest_rate:.4g} 1/s; remedy: a smaller [air_engine_runs] timestep")
             raise SimulationError(
                 f"'{self.name}' diverged at t = {t:.4g} s (NaN in the state): the step {h:.3g} s is too large for "
                 f"the stiffest dynamics or a force is unbounded; halve --dt, or check the excitation amplitudes")

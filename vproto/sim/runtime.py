@@ -807,7 +807,7 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
     def probe_sample(k: int):
         return _probes(machine, build, model, qpos[k:k + 1], qvel[k:k + 1], governor, cyl_tables,
                        (held.at, hold_torque[k:k + 1]) if hold is not None else None,
-                       acts[k:k + 1] if acts is not None else None)
+                       acts[k:k + 1] if acts is not None else None, (kplan, times[k:k + 1]))
 
     def record(k: int) -> None:
         qpos[k], qvel[k], times[k] = data.qpos, data.qvel, data.time

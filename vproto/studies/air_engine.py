@@ -24,7 +24,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from vproto.model.air_engine import TABLE_OF, AirEngine
+from vproto.model.air_engine import AirEngine
 from vproto.studies.air_engine_case import case_engine, engine_case, flatten
 from vproto.results.param_study import ParamStudyResult
 from vproto.units import RPM_PER_RAD_S
@@ -124,8 +124,8 @@ def fit_power_law(x: Sequence[float], y: Sequence[float]) -> dict:
 
 
 def flywheel_cases(engine: AirEngine, duration: float | None = None) -> list[dict]:
-    """Start from rest with each flywheel inertia of ``[study]`` (the engine's load and start torque),
-    for ``[study] flywheel_duration`` (16 s by default) unless ``duration`` is given."""
+    """Start from rest with each flywheel inertia of ``[air_engine_runs]`` (the engine's load and start torque),
+    for its ``flywheel_duration`` (16 s by default) unless ``duration`` is given."""
     duration = engine.studies.flywheel_duration if duration is None else duration
     return [_case(engine, {"geometry.flywheel_inertia": I, "load.linear": engine.load.linear,
                            "start.speed": 0.0, "start.torque": engine.start.torque},
@@ -141,14 +141,15 @@ _FIXED = {"flywheel": ("geometry.flywheel_inertia", "inertia", "kg*m^2"),
 
 def fixed_study(engine: AirEngine, study: str, levels: Sequence[float], rows: Sequence[dict],
                 analysis: dict | None = None) -> ParamStudyResult:
-    """A fixed study of the air engine (flywheel, preload, rise: one factor at each of its ``[study]`` levels)
+    """A fixed study of the air engine (flywheel, preload, rise: one factor at each of its ``[air_engine_runs]`` levels)
     as the one study result of every study (:class:`~vproto.results.param_study.ParamStudyResult`): a case per
     level, its scalar results the objectives, its lists (a start-up's per-cycle curves) kept with the case;
     ``meta["study"]`` names the study (its report figure: :func:`vproto.output.air_engine_plots.study_figure`)."""
     from vproto.results.labelled import unit_of
 
-    field_, kind, unit = _FIXED[study]
-    table, _, name = field_.partition(".")
+    attr, kind, unit = _FIXED[study]
+    field_ = file_field(attr)  # its address in the machine file
+    name = attr.partition(".")[2]  # the rows' short name (flywheel_inertia, spring_preload, rise_angle)
     names = [k for k, v in rows[0].items() if not isinstance(v, list)]
     cases = [{"id": i, "values": {field_: float(level)},
               "results": {k: v for k, v in row.items() if k in names}, "status": "ok",
@@ -156,11 +157,17 @@ def fixed_study(engine: AirEngine, study: str, levels: Sequence[float], rows: Se
              for i, (level, row) in enumerate(zip(levels, rows))]
     return ParamStudyResult(
         model=engine.name, model_file=engine.source or "", design="full", seed=0,
-        factors=({"field": field_, "element": TABLE_OF.get(table, f"[{table}]"), "key": name, "kind": kind,
+        factors=({"field": field_, "element": _element_label(attr), "key": name, "kind": kind,
                   "unit": unit, "levels": [float(x) for x in levels], "levels_as_given": [float(x) for x in levels],
                   "given_unit": unit},),
         objectives=tuple({"name": n, "unit": unit_of(n), "doc": ""} for n in names), cases=cases,
         analysis=analysis or {}, meta={"model": engine.name, "study": study})
+
+
+def _element_label(attr: str) -> str:
+    """The model-file element of an engine field: ``[[air_valve]] 'intake'`` for ``intake_valve.rise_angle``."""
+    table, name, _ = file_field(attr).split(".")
+    return f"[{table}]" if table == "air_engine_runs" else f"[[{table}]] '{name}'"
 
 
 def flywheel_study(engine: AirEngine, out_dir, **kw) -> ParamStudyResult:
@@ -172,11 +179,11 @@ def flywheel_study(engine: AirEngine, out_dir, **kw) -> ParamStudyResult:
     fit = fit_power_law(inertias, [r["speed_fluctuation_rpm"] for r in rows])
     return fixed_study(engine, "flywheel", inertias, rows,
                        {"name": "power_law_fit", "objective": "speed_fluctuation_rpm",
-                        "factor": "geometry.flywheel_inertia", **fit})
+                        "factor": file_field("geometry.flywheel_inertia"), **fit})
 
 
 def timing_design(engine: AirEngine) -> list[dict]:
-    """The orthogonal-array rows over the five timing factors of ``[study]`` (factor name -> SI value)."""
+    """The orthogonal-array rows over the five timing factors of ``[air_engine_runs]`` (factor name -> SI value)."""
     from vproto.studies.doe import design
     from vproto.errors import DesignError, ModelError
 
@@ -184,7 +191,10 @@ def timing_design(engine: AirEngine) -> list[dict]:
     try:
         return design(levels)
     except DesignError as exc:
-        raise ModelError(file=engine.source, element="[study]", field=", ".join(levels),
+        from vproto.model.air_engine_runs import TIMING_LEVEL_FIELDS
+
+        raise ModelError(file=engine.source, element="[air_engine_runs]",
+                         field=", ".join(TIMING_LEVEL_FIELDS[k] for k in levels),
                          allowed=f"level counts that fit a standard orthogonal array ({exc})",
                          given={k: len(v) for k, v in levels.items()}) from None
 
@@ -207,27 +217,50 @@ def timing_cases(engine: AirEngine, rows: Sequence[dict] | None = None) -> list[
             for row in rows]
 
 
-#: the objectives of the valve-timing study, in the order of [study] weights
+#: the objectives of the valve-timing study, in the order of [air_engine_runs] weights
 TIMING_OBJECTIVES = ("ideal_power_w", "efficiency", "mean_gas_temperature_k")
 
 
-def file_field(attr: str) -> str:
-    """The model-file address of an engine field: ``intake_valve.advance`` -> ``valve.intake.advance``."""
+#: the engine's node of each inertia of its description's geometry
+_NODE_OF = {"crank_inertia": "crank", "flywheel_inertia": "flywheel", "camshaft_inertia": "camshaft"}
+#: the runs' fields of the description's start and settings
+_RUNS_FIELD = {"start.angle": "start_angle", "start.speed": "start_speed", "settings.timestep": "timestep",
+               "settings.duration": "duration", "settings.record_interval": "record_interval"}
+
+
+def file_field(attr: str, doc: Mapping[str, Any] | None = None) -> str:
+    """The model-file address (``table.element.field``, :func:`vproto.studies.study.resolve_field`) of a field of
+    the engine's description in its machine file: ``intake_valve.advance`` -> ``air_valve.intake.advance``,
+    ``supply.pressure`` -> ``air_cylinder.cylinder.supply_pressure``, ``start.speed`` ->
+    ``air_engine_runs.start_speed``.  The elements by the names in the parsed file ``doc`` (an element
+    without a name by its position), else by their default names."""
     sec, _, key = attr.partition(".")
-    table = {"intake_valve": "valve.intake", "exhaust_valve": "valve.exhaust", "settings": "simulation",
-             "studies": "study"}.get(sec, sec)
-    return f"{table}.{key}"
+    if attr in _RUNS_FIELD or sec == "studies":
+        return f"air_engine_runs.{_RUNS_FIELD.get(attr, key)}"
+    if sec == "geometry" and key in _NODE_OF:
+        return f"inertia.{_NODE_OF[key]}.inertia"
+    table, name = {"intake_valve": ("air_valve", "intake"), "exhaust_valve": ("air_valve", "exhaust"),
+                   "load": ("crank_load", "crank_load"), "friction": ("crank_load", "crank_load"),
+                   "start": ("starter", "starter")}.get(sec, ("air_cylinder", "cylinder"))
+    key = {"supply": f"supply_{key}", "exhaust": f"exhaust_{key}", "load": f"load_{key}"}.get(sec, key)
+    if sec == "friction" and key != "smoothing_speed":
+        key = f"friction_{key}"
+    if doc is not None:
+        entries = [e for e in doc.get(table, []) if isinstance(e, dict)]
+        pick = [i for i, e in enumerate(entries) if table != "air_valve" or e.get("side") == name][:1]
+        if pick:
+            name = str(entries[pick[0]].get("name", pick[0]))
+    return f"{table}.{name}.{key}"
 
 
 def timing_plan(engine: AirEngine):
     """The valve-timing study as a :func:`vproto.studies.study.plan_study` preset (``vproto doe``).
 
-    The ``[study]`` levels of the five timing factors on the smallest orthogonal array that holds
-    them (L25); every case at the timing load, from a spinning start, for ``[study]
-    timing_duration``; the three indicators as objectives, ranked by the source's grey relational
-    analysis: deviations from the expected indicators ``D* = ([study] expected_power, the best
-    efficiency, the warmest mean gas temperature of the array)`` and the grade projected on the
-    ``[study] weights`` (Xu et al. 2014)."""
+    The ``[air_engine_runs]`` levels of the five timing factors on the smallest orthogonal array that
+    holds them (L25); every case at the timing load, from a spinning start, for ``timing_duration``; the
+    three indicators as objectives, ranked by the source's grey relational analysis: deviations from the
+    expected indicators ``D* = (expected_power, the best efficiency, the warmest mean gas temperature of
+    the array)`` and the grade projected on the ``weights`` (Xu et al. 2014)."""
     from pathlib import Path
 
     from vproto.errors import ModelError
@@ -235,14 +268,17 @@ def timing_plan(engine: AirEngine):
     from vproto.studies.study import plan_study
 
     if not engine.source or not Path(engine.source).is_file():
-        raise ModelError(file=engine.source, element="[air_engine]", field=None,
+        raise ModelError(file=engine.source, element="[air_engine_runs]", field=None,
                          allowed="an engine read from a model file (the study varies the file's values)",
                          given=engine.source)
+    from vproto.model.text_file import parse_toml, read_text_file
+
+    doc = parse_toml(read_text_file(Path(engine.source), "model file", "a readable TOML file"), engine.source)
     st = engine.studies
-    vary = [f"{file_field(TIMING_FACTORS[k])}=" + ",".join(repr(float(v)) for v in levels)
+    vary = [f"{file_field(TIMING_FACTORS[k], doc)}=" + ",".join(repr(float(v)) for v in levels)
             for k, levels in st.levels.items()]
     held = {**_timing_common(engine), "settings.duration": st.timing_duration}
-    fixed = [f"{file_field(k)}={float(v)!r}" for k, v in held.items()]
+    fixed = [f"{file_field(k, doc)}={float(v)!r}" for k, v in held.items()]
     return plan_study(Path(engine.source), vary, design="taguchi", objectives=(*TIMING_OBJECTIVES, "mean_speed_rpm"),
                       maximize=True, fixed=fixed,
                       analysis=GreyRelational(objectives=TIMING_OBJECTIVES, weights=tuple(st.weights),
@@ -310,7 +346,7 @@ def rise_study(engine: AirEngine, out_dir, **kw) -> ParamStudyResult:
 # the whole design checked before the first case runs
 # ---------------------------------------------------------------------------------------------
 
-#: [study] field -> (the engine field each of its levels sets, display unit, SI -> display factor)
+#: [air_engine_runs] field (of the timing levels: its factor) -> (the engine field each of its levels sets, display unit, SI -> display factor)
 STUDY_FIELDS: dict[str, tuple[str, str, float]] = {
     "validation_pressure": ("supply.pressure", "MPa", 1e-6),
     "flywheel_inertias": ("geometry.flywheel_inertia", "kg*m^2", 1.0),
@@ -321,7 +357,7 @@ STUDY_FIELDS: dict[str, tuple[str, str, float]] = {
 
 
 def _study_runs(engine: AirEngine, timing: bool, others: bool) -> list[tuple[str, int, int, dict, dict]]:
-    """The cases the studies will run: ``(study, run, runs, {[study] field: level}, case)``;
+    """The cases the studies will run: ``(study, run, runs, {[air_engine_runs] field: level}, case)``;
     ``others``: validation point, flywheel, preload, rise (``vproto run``); ``timing``: the DOE."""
     st = engine.studies
     runs: list[tuple[str, int, int, dict, dict]] = []
@@ -353,7 +389,7 @@ def check_studies(engine: AirEngine, *, timing: bool = True, others: bool = True
     ``others``: the validation point, flywheel, preload and rise studies of
     ``vproto run``; ``timing``: the valve-timing study (``vproto doe``, and
     ``vproto run`` without ``--no-doe``).  A level that makes a case invalid
-    raises :class:`~vproto.errors.ModelError` naming the file, the ``[study]``
+    raises :class:`~vproto.errors.ModelError` naming the file, the ``[air_engine_runs]``
     field, the level, the allowed range and the run it belongs to; returns the
     number of cases checked.  No simulation is run (milliseconds).
     """
@@ -386,11 +422,13 @@ def check_studies(engine: AirEngine, *, timing: bool = True, others: bool = True
                 if bad_lo or value > hi:
                     allowed = (">" if md["open_lo"] else ">=") + f" {lo * scale:g}" + (
                         "" if hi == math.inf else f" and <= {hi * scale:g}") + f" {unit}"
-            raise ModelError(file=engine.source, element="[study]", field=name,
-                             allowed=f"levels for which {exc.element} '{exc.field}' is valid: {allowed} "
+            from vproto.model.air_engine_runs import TIMING_LEVEL_FIELDS
+
+            raise ModelError(file=engine.source, element="[air_engine_runs]", field=TIMING_LEVEL_FIELDS.get(name, name),
+                             allowed=f"levels for which {file_field(target)} is valid: {allowed} "
                                      f"({where})", given=_show(name, value)) from None
         try:
             check_timestep(e, e.settings.timestep)
         except SimulationError as exc:
-            raise SimulationError(f"{engine.source or engine.name}: [study] ({where}): {exc}") from None
+            raise SimulationError(f"{engine.source or engine.name}: [air_engine_runs] ({where}): {exc}") from None
     return len(runs)

@@ -4,10 +4,9 @@
 state and returns the steady indicators: the case function of every air-engine study, top-level
 and JSON in / JSON out for :func:`vproto.studies.doe.run_cases`.
 
-For :mod:`vproto.studies.study`: :func:`resolve_field` finds a factor's table and field in an
-air-engine model file (``supply.pressure``, ``valve.intake.advance``, ``load.linear``), and
-:data:`OBJECTIVES` names the indicators a case gives (``ideal_power_w``, ``efficiency``, ...),
-each the steady value of one run of ``[simulation] duration`` from the file's start.
+For :mod:`vproto.studies.study`: :data:`OBJECTIVES` names the indicators a case gives (``ideal_power_w``,
+``efficiency``, ...), each the steady value of one run of ``[air_engine_runs] duration`` from the file's
+start (:func:`evaluate`); the factors are the fields of the air engine's machine file, as of any machine.
 """
 
 from __future__ import annotations
@@ -16,10 +15,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from vproto.errors import OptionError
 from vproto.model.air_engine import AirEngine
 
-__all__ = ["flatten", "case_engine", "engine_case", "resolve_field", "OBJECTIVES", "evaluate"]
+__all__ = ["flatten", "case_engine", "engine_case", "OBJECTIVES", "evaluate"]
 
 _RUN_SECTIONS = ("geometry", "gas", "supply", "exhaust", "intake_valve", "exhaust_valve", "load", "friction",
                  "start", "settings")
@@ -99,24 +97,7 @@ def _peak_last(r, name: str, n: int = 3) -> float:
 
 
 def evaluate(engine: AirEngine, names: list[str]) -> dict[str, float]:
-    """The objectives ``names`` of one run of ``engine`` to its steady state (``[simulation] duration``)."""
+    """The objectives ``names`` of one run of ``engine`` to its steady state (``[air_engine_runs] duration``)."""
     out = engine_case(flatten(engine), engine.settings.duration, until_steady=True)
     return {n: float(out[n]) for n in names}
 
-
-def resolve_field(doc: Mapping[str, Any], text: str, *, option: str = "--vary") -> tuple[str, None, str, str, Any]:
-    """``(table, None, key, element label, spec)`` of ``table.field`` in an air-engine model file
-    (``valve.intake.advance``: the table ``valve.intake``)."""
-    from vproto.model.air_engine import file_tables
-    from vproto.model.fields import keys
-
-    tables = file_tables()
-    table, _, key = text.rpartition(".")
-    if table not in tables or not key:
-        raise OptionError(option, "FIELD=LEVELS with FIELD as table.field of the air-engine model file, the table "
-                          f"one of {sorted(tables)} (e.g. supply.pressure, valve.intake.advance)", text)
-    decl = keys(tables[table])
-    spec = decl.get(key)
-    if spec is None or not spec.in_file:
-        raise OptionError(option, f"a field of [{table}], one of {sorted(decl)}", text)
-    return table, None, key, f"[{table}]", spec

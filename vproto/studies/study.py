@@ -38,9 +38,10 @@ factor of text or true/false levels takes the level of the stratum its unit coor
 The values of a case are the model-file values (``changes``); results report them in SI.
 ``fixed`` (``--set FIELD=VALUE``) holds a value in every case (it enters the case id).
 
-**The air engine** is a model like the others: its factors are ``table.field`` of its file
-(``supply.pressure``, ``valve.intake.advance``, ``load.linear``, ``simulation.duration``), its
-objectives the steady indicators of one run (``ideal_power_w``, ``efficiency``, ...;
+**The air engine** is a model like the others: its factors are the fields of its machine file
+(``air_cylinder.cylinder.supply_pressure``, ``air_valve.intake.advance``, ``crank_load.crank_load.load_linear``,
+``air_engine_runs.duration``), its objectives the steady indicators of one run (``ideal_power_w``,
+``efficiency``, ...;
 :mod:`vproto.studies.air_engine_case`). ``vproto doe`` is a preset of this study
 (:func:`vproto.studies.air_engine.timing_plan`).
 
@@ -64,7 +65,6 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from vproto.errors import DesignError, ModelError, OptionError, UnknownNameError
-from vproto.model.kind import is_air_engine
 from vproto.results.param_study import ParamStudyResult
 from vproto.studies import air_engine_case
 from vproto.studies.air_engine_case import OBJECTIVES as AIR_ENGINE_OBJECTIVES
@@ -148,8 +148,6 @@ def resolve_field(doc: Mapping[str, Any], text: str, *,
     """``(table, index, key, element label, spec)`` of a factor address in the parsed model file ``doc``."""
     from vproto.model.fields import keys
 
-    if is_air_engine(doc):
-        return air_engine_case.resolve_field(doc, text, option=option)
     tables, arrays, single = _doc_tables()
     parts = text.split(".")
     if len(parts) < 2 or not all(parts):
@@ -368,7 +366,7 @@ OBJECTIVES: dict[str, ObjectiveKind] = {o.base: o for o in (
                   "scenario"),
     ObjectiveKind("line_share", "<shaft>.<scenario>", "1", "share of the shaft torque's variance within ±15 % of line "
                   "frequency in the [[scenario]] (time domain)", "scenario"),
-    *(ObjectiveKind(name, "", unit, f"air engine: {doc} (one MuJoCo run of [simulation] duration)", "air_engine")
+    *(ObjectiveKind(name, "", unit, f"air engine: {doc} (one MuJoCo run of [air_engine_runs] duration)", "air_engine")
       for name, (unit, doc) in AIR_ENGINE_OBJECTIVES.items()),
 )}
 
@@ -410,9 +408,7 @@ def _order(text: str, name: str) -> float:
 
 
 def _is_engine(model: Any) -> bool:
-    from vproto.model.air_engine import AirEngine
-
-    return isinstance(model, AirEngine)
+    return getattr(model, "air_engine", None) is not None  # a machine with an air engine's runs
 
 
 def resolve_objective(name: str, machine: Any) -> Objective:
@@ -499,7 +495,9 @@ class _Evaluation:
     @cached_property
     def engine_run(self) -> dict[str, float]:
         names = [o.base for o in self.objectives if o.needs == "air_engine"]
-        return air_engine_case.evaluate(self.machine, names)
+        from vproto.model.air_engine_machine import air_engine_of
+
+        return air_engine_case.evaluate(air_engine_of(self.machine), names)
 
     def scenario(self, name: str) -> Any:
         if name not in self._scenarios:
@@ -561,10 +559,6 @@ def case_machine(model: str | Path, changes: Mapping[str, Any], fields_: Sequenc
     doc = parse_toml(text, str(path))
     for f in fields_:
         _set(doc, f["table"], f["index"], f["key"], changes[f["field"]])
-    if is_air_engine(doc):
-        from vproto.model.air_engine import engine_from_doc
-
-        return engine_from_doc(doc, file=str(path))
     return machine_from_doc(doc, base_dir=path.parent, file=str(path))
 
 

@@ -5,9 +5,8 @@ cylinder gas as six kernel states, filled and emptied through the ``[[air_valve]
 ratio, clearance volume, the reciprocating and rod masses), the gas (:class:`~vproto.model.air_engine.Gas`:
 ``k``, ``R``, the wall's temperature and heat transfer), the reservoirs behind the intake and exhaust valves
 (absolute pressures; the exhaust's is also the crankcase's, under the piston) and the valve flows'
-linearisation ratio.  The air engine's model file gives them in its ``[geometry]``, ``[gas]``, ``[supply]``,
-``[exhaust]`` and ``[simulation]`` tables; :func:`vproto.model.air_engine_machine.air_engine_machine` makes the
-element.
+linearisation ratio (``examples/air_engine.toml``); :func:`vproto.model.air_engine_machine.air_engine_machine`
+makes the element of an engine's description.
 
 **MuJoCo.**  On the crank node's body (its own hinge: the node must be a root of its shaft line, as every
 node is with RK4) a rod hinged at the crank pin, radius ``r`` out along the throw, and a piston on a slide
@@ -242,8 +241,8 @@ class AirCylinder(CylinderGeometry, Gas, Element):
             if m <= 0.0 or not 20.0 < T < 3000.0:
                 raise SimulationError(
                     f"{where}: non-physical cylinder gas (m = {m:.3g} kg, T = {T:.4g} K); cause: the gas filling or "
-                    "emptying is faster than the step resolves; remedy: a smaller [simulation] timestep or "
-                    "linear_ratio further from 1")
+                    "emptying is faster than the step resolves; remedy: a smaller [air_engine_runs] timestep or "
+                    "the air cylinder's linear_ratio further from 1")
 
         return (gas,)
 

@@ -5,7 +5,7 @@ camshaft node, its follower with the pushrod, the rocker and the valve, real bod
 and duration in crank angle, rise and return angles, cam lift, rocker ratio and arm, valve, port and stem
 diameters, lash, the springs and preloads, the masses, the contacts' stiffness and damping ratio) and its
 ``side``: ``"intake"`` (timed from TDC, fills the cylinder from its supply) or ``"exhaust"`` (from BDC, empties
-it).  The air engine's model file gives them in its ``[valve.intake]`` and ``[valve.exhaust]`` tables.
+it).  ``examples/air_engine.toml`` has one per side.
 
 **MuJoCo.**  The follower (with its pushrod) on a slide above the cam, its spring with the preload; the
 rocker on a hinge at its pivot with a light return spring (:data:`~vproto.model.air_engine.ROCKER_SPRING_STIFFNESS`
@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from vproto.errors import ModelError
 from vproto.model.air_engine import ROCKER_SPRING_STIFFNESS, SPRING_DAMPING_RATIO, Valve
 from vproto.model.element import Element
 from vproto.model.fields import spec
@@ -54,7 +55,7 @@ PIVOT_HEIGHT = 0.075
 class AirValve(Valve, Element):
     """The ``side`` valve and its train on camshaft node ``at`` (the fields of
     :class:`~vproto.model.air_engine.Valve`); ``head`` the cylinder head's height above the crank axis [m],
-    where the valve seats in the pictures."""
+    where the valve seats in the pictures (0: just above the machine's air cylinder, :meth:`head_height`)."""
 
     table = "air_valve"
     family = "air-engine"
@@ -63,7 +64,8 @@ class AirValve(Valve, Element):
 
     at: str = spec("str", doc="the camshaft node (turning at minus the crank angle)")
     side: str = spec("str", choices=SIDES, doc="intake: timed from TDC, from the supply; exhaust: from BDC")
-    head: float = spec("length", 0.15, positive=True, hi=10.0, doc="cylinder head above the crank axis (pictures)")
+    head: float = spec("length", 0.0, lo=0.0, hi=10.0, doc="cylinder head above the crank axis (pictures); 0: "
+                       f"{HEAD_CLEARANCE * 1e3:g} mm above the air cylinder's top dead centre")
     name: str = spec("str", "", required=False, doc="default: the side")
 
     __post_init__ = Element.__post_init__
@@ -73,6 +75,13 @@ class AirValve(Valve, Element):
 
     def default_name(self) -> str:
         return self.side
+
+    def file_checks(self) -> None:
+        if self.max_valve_lift <= 0.0:  # a deactivated valve: a closed cylinder's test, a slip in a file
+            raise ModelError(file=None, element=self.label, field="lash",
+                             allowed=f"a lash below the lift at the valve, rocker_ratio * cam_lift = "
+                                     f"{self.rocker_ratio * self.cam_lift * 1e3:g} mm (the valve would never open) [m]",
+                             given=self.lash)
 
     @property
     def valve(self) -> AirValve:
@@ -115,6 +124,15 @@ class AirValve(Valve, Element):
         return tuple((w / (2.0 * math.pi), f"{self.label}: {what} (contact_stiffness "
                       f"{self.valve.contact_stiffness:g} N/m)") for what, w in self.contact_rates().items())
 
+    def head_height(self, machine) -> float:
+        """Where the valve seats [m]: ``head``, or (0) :data:`HEAD_CLEARANCE` above the top dead centre of
+        the machine's air cylinder (the piston pin's height at TDC, ``r + l``)."""
+        if self.head > 0.0:
+            return self.head
+        cylinders = machine.of_kind("air_cylinder")
+        g = cylinders[0] if cylinders else None
+        return (g.crank_radius + g.rod_length if g is not None else 0.12) + HEAD_CLEARANCE
+
     def mjspec(self, build) -> None:
         own_hinge(self, build, self.at, "camshaft node")
         mj = build.mj
@@ -125,7 +143,8 @@ class AirValve(Valve, Element):
         a, b = v.pushrod_arm, v.valve_arm
         x0 = cx + along  # the train's plane across the shaft
         z0 = cz + v.base_radius  # the follower on the base circle, over the cam
-        pivot_z = self.head + PIVOT_HEIGHT
+        head = self.head_height(build.machine)
+        pivot_z = head + PIVOT_HEIGHT
         y_push = cy
         y_valve = y_push + a + b
         world = build.spec.worldbody
@@ -143,7 +162,7 @@ class AirValve(Valve, Element):
         rock.add_joint(name=self.joint("rocker"), type=mj.mjtJoint.mjJNT_HINGE, axis=[1.0, 0.0, 0.0],
                        stiffness=ROCKER_SPRING_STIFFNESS, springref=-v.rocker_preload / ROCKER_SPRING_STIFFNESS,
                        info=f"{self.label}: rocker angle, pushrod end up > 0 [rad]; return spring")
-        vb = world.add_body(name=f"{self.name}/valve", pos=[x0, y_valve, self.head],
+        vb = world.add_body(name=f"{self.name}/valve", pos=[x0, y_valve, head],
                             info=f"{self.label}: balanced valve")
         _inertial(vb, v.valve_mass, [v.valve_mass * 1e-4] * 3)
         ks = v.spring_stiffness

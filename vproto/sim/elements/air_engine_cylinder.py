@@ -7,8 +7,7 @@ before this kind) left in the probes.  The gas force ``(p − p_atm) A`` acts on
 activation derivatives (gas mass, temperature, intake mass, exhaust mass, ``p dV/dt``, ``T ω``) go to
 ``dact`` from ``act`` on (``mjcb_act_dyn`` returns them).
 
-Controller: :class:`PneumaticCylinder` (the gas of an air engine's ``[geometry]``, ``[gas]``, ``[supply]``
-and ``[exhaust]``; its activations the actuators ``gas/*`` from ``gas/mass`` on).
+Controller: :class:`PneumaticCylinder` (the gas of an ``[[air_cylinder]]``; its activations the actuators ``gas/*`` from ``gas/mass`` on).
 
 Record (one per cylinder):
 
