@@ -131,3 +131,46 @@ def test_frequencies_have_three_significant_figures():
         digits = f.replace(".", "").lstrip("0")
         assert len(digits) == 3 or (float(f) >= 100 and "." not in f), title
         assert math.isfinite(float(f))
+
+
+def _boxes_overlap(a, b, w=110.0, h=26.0):
+    return abs(a[0] - b[0]) < w and abs(a[1] - b[1]) < h
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_labels_keep_off_the_drawn_parts_and_each_other(seed):
+    """Generated label layouts of a wide train: a label whose first side is over a drawn part goes to the
+    other side when that is clearer; no two labels' boxes overlap; the labels of a crowded row stand in
+    their bodies' order (no leaders crossing there)."""
+    rng = np.random.default_rng(seed)
+    W, H = 1440, 640
+    n = int(rng.integers(4, 16))
+    px = np.column_stack([np.sort(rng.uniform(300, 1100, n)), rng.uniform(250, 400, n)])
+    # the parts above every third body (pistons over a crank train)
+    parts = np.array([(x, y - dy) for k, (x, y) in enumerate(px) if k % 3 == 1 for dy in (60, 140, 220)])
+    out = mechanism.label_positions(px, W, H, obstacles=parts)
+    for k, (x, y) in enumerate(out):
+        if k % 3 == 1:
+            first_above = (k % 2 == 0)  # the alternation's first side for this rank (bodies sorted by x)
+            near = np.min(np.hypot(parts[:, 0] - x, parts[:, 1] - y))
+            assert near >= mechanism.CLEARANCE or not first_above, (k, x, y, near)
+        assert 0 <= y <= H
+    for a in range(n):
+        for b in range(a + 1, n):
+            same_side = (out[a][1] < px[a, 1]) == (out[b][1] < px[b, 1])
+            assert not (same_side and _boxes_overlap(out[a], out[b])), (a, b, out[a], out[b])
+    rows = {}
+    for k, (x, y) in enumerate(out):
+        rows.setdefault(round(y, 3), []).append(k)
+    for members in rows.values():
+        xs = [out[k][0] for k in sorted(members, key=lambda k: px[k, 0])]
+        assert xs == sorted(xs)
+
+
+def test_a_label_over_a_part_moves_to_the_clear_side():
+    px = np.array([[400.0, 300.0], [700.0, 300.0], [1000.0, 300.0]])
+    free = mechanism.label_positions(px, 1440, 640)
+    assert free[0][1] < 300 and free[1][1] > 300  # alternating: above, below, above
+    parts = np.array([[1000.0, 300.0 - 0.22 * 640]])  # a part where the third label would go, above
+    moved = mechanism.label_positions(px, 1440, 640, obstacles=parts)
+    assert moved[2][1] > 300 and moved[:2] == free[:2]

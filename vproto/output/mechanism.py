@@ -24,7 +24,8 @@ from vproto.errors import RenderUnavailable
 
 __all__ = ["offscreen_context", "Camera", "frame_camera", "Renderer", "Picture",
            "machine_picture", "air_engine_picture",
-           "render_picture", "write_mechanism", "mechanism_block", "SCENE", "MODES_SHOWN", "MODE_ANGLE", "MODE_SHIFT"]
+           "render_picture", "write_mechanism", "mechanism_block", "label_positions", "SCENE", "MODES_SHOWN",
+           "MODE_ANGLE", "MODE_SHIFT", "CLEARANCE"]
 
 #: the one scene style: the camera's elevation and its angle to the train's axis [deg], the background's
 #: gradient (top, bottom), the headlight, the main view's and each mode frame's size [px]
@@ -272,10 +273,17 @@ class Renderer:
         self.ctx.free()
 
 
-def _label_positions(px: np.ndarray, width: int, height: int, gap: float = 26.0) -> list[tuple[float, float]]:
+#: a label's box closer than this [px] to a drawn part goes to the other side of its body if that is clearer
+CLEARANCE = 45.0
+
+
+def label_positions(px: np.ndarray, width: int, height: int, gap: float = 26.0,
+                     obstacles: np.ndarray | None = None) -> list[tuple[float, float]]:
     """Where each label goes.  A train wider than tall: above or below its body, alternating along the
-    train, stacked clear of the labels already placed on that side.  A taller mechanism: in a column on
-    the left or the right of it (by the body's side of the centre), evenly spaced in the bodies' order."""
+    train (the other side where the first is over a drawn part, ``obstacles``: points of the parts in the
+    picture, and the other is clearer), stacked clear of the labels already placed on that side.  A taller
+    mechanism: in a column on the left or the right of it (by the body's side of the centre), evenly spaced
+    in the bodies' order."""
     out: list[tuple[float, float]] = [(0.0, 0.0)] * len(px)
     if np.ptp(px[:, 1]) > np.ptp(px[:, 0]):
         centre = float(np.median(px[:, 0]))
@@ -291,18 +299,43 @@ def _label_positions(px: np.ndarray, width: int, height: int, gap: float = 26.0)
     order = np.argsort(px[:, 0])
     placed: dict[int, list[tuple[float, float]]] = {1: [], -1: []}
     anchors: dict[int, list[float]] = {1: [], -1: []}
+    pts = np.empty((0, 2)) if obstacles is None else np.asarray(obstacles, dtype=float).reshape(-1, 2)
+
+    def clearance(x: float, y: float) -> float:
+        return float(np.min(np.hypot(pts[:, 0] - x, pts[:, 1] - y))) if len(pts) else np.inf
+
     for rank, i in enumerate(order):
         side = 1 if rank % 2 == 0 else -1
         x = float(px[i, 0])
+        here, there = (clearance(x, float(px[i, 1]) - s * 0.22 * height) for s in (side, -side))
+        if here < CLEARANCE and there > here:
+            side = -side
         near = sum(abs(x - a) < 30.0 for a in anchors[side])  # coaxial bodies: their leaders would coincide
         anchors[side].append(x)
         x += 70.0 * near
         y = float(px[i, 1]) - side * 0.22 * height
-        while any(abs(x - a) < 110 and abs(y - b) < gap for a, b in placed[side]):
+        edge = 14.0 if side > 0 else height - 14.0  # the picture's edge the stack grows towards
+
+        def taken(x_: float, y_: float) -> bool:
+            return any(abs(x_ - a) < 110 and abs(y_ - b) < gap for a, b in placed[side])
+
+        while taken(x, y):
+            if (y - edge) * side <= gap:  # no room further out: the free spot nearest its body along the edge
+                y = edge
+                x = min((x + d for d in np.arange(-12, 13) * 55.0 if 60 <= x + d <= width - 60
+                         and not taken(x + d, y)), key=lambda v: abs(v - float(px[i, 0])), default=x + 110.0)
+                break
             y -= side * gap
         y = float(np.clip(y, 14, height - 14))
         placed[side].append((x, y))
         out[i] = (x, y)
+    rows: dict[tuple[int, float], list[int]] = {}  # the labels of one row: in their bodies' order, no leaders crossing
+    for i, (x, y) in enumerate(out):
+        rows.setdefault((int(np.sign(y - px[i, 1])), round(y, 3)), []).append(i)
+    for members in rows.values():
+        slots = sorted(out[i][0] for i in members)
+        for i, x in zip(sorted(members, key=lambda i: px[i, 0]), slots):
+            out[i] = (x, out[i][1])
     return out
 
 
@@ -319,6 +352,19 @@ def _stems(ax, px: np.ndarray, values: Sequence[float], width: int, height: int)
         ax.plot([xi], [y], marker="o", ms=3.5, color="tab:red")
     ax.set_xlim(0, width)
     ax.set_ylim(height, 0)
+
+
+def _part_points(model, data) -> np.ndarray:
+    """Points of the drawn parts (world frame): each visible geom's centre and the ends of its long axis
+    (a pushrod's, a rod's), where a label would hide it."""
+    out = []
+    for g in range(model.ngeom):
+        if model.geom_rgba[g, 3] <= 0.0:
+            continue
+        c, axis = data.geom_xpos[g], data.geom_xmat[g].reshape(3, 3)[:, 2]
+        half = float(model.geom_size[g, 2] if model.geom_type[g] == 6 else model.geom_size[g, 1])  # 6: mjGEOM_BOX
+        out += [c, c + half * axis, c - half * axis]
+    return np.array(out) if out else np.zeros((0, 3))
 
 
 def render_picture(picture: Picture, path: str | Path) -> Path:
@@ -341,6 +387,7 @@ def render_picture(picture: Picture, path: str | Path) -> Path:
         mujoco.mj_kinematics(picture.model, d)
         names = list(picture.labels)
         px = camera.project(np.array([d.xpos[picture.labels[n]] for n in names]), W, H)
+        parts = camera.project(_part_points(picture.model, d), W, H)
         coords = list(picture.shape_bodies)
         spx = small.project(np.array([d.xpos[picture.shape_bodies[c]] for c in coords]), w, h) if coords else None
     finally:
@@ -350,7 +397,7 @@ def render_picture(picture: Picture, path: str | Path) -> Path:
     grid = fig.add_gridspec(2 if frames else 1, cols, height_ratios=[5.6, 3.0] if frames else [1.0])
     ax = fig.add_subplot(grid[0, :])
     ax.imshow(main)
-    for name, (x, y), (tx, ty) in zip(names, px, _label_positions(px, W, H)):
+    for name, (x, y), (tx, ty) in zip(names, px, label_positions(px, W, H, obstacles=parts)):
         ax.annotate(name, (x, y), (tx, ty), ha="center", va="center", fontsize=9,
                     bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="0.6", alpha=0.9),
                     arrowprops=dict(arrowstyle="-", color="0.35", lw=0.8))

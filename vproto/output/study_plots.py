@@ -10,7 +10,7 @@
   cases otherwise), the cases as dots, the best starred; the Den Hartog optimum of a tuned
   damper dashed when a factor is its ``tuning_ratio``.
 
-Units: factors in SI (``N*m/rad`` shown ``N m/rad``), objectives in their own unit.
+Units: factors in SI (``N*m/rad`` shown ``N m/rad``) but angles in degrees, objectives in their own unit.
 """
 
 from __future__ import annotations
@@ -45,9 +45,14 @@ def _label(name: str, unit: str) -> str:
     return f"{name} [{u}]" if u else name
 
 
+def _shown(f: dict) -> tuple[float, str]:
+    """(factor from SI, unit) a factor is drawn in: angles in degrees, everything else in its SI unit."""
+    return (180.0 / np.pi, "deg") if f.get("unit") == "rad" else (1.0, f.get("unit") or "")
+
+
 def _factor_label(f: dict) -> str:
     """The factor as the study names it (``tuned_damper.damper_ring.tuning_ratio``: table, element, field)."""
-    return _label(f["field"], f["unit"])
+    return _label(f["field"], _shown(f)[1])
 
 
 def study_figure(result: "ParamStudyResult", kind: str = "main_effects") -> "Figure":
@@ -106,7 +111,8 @@ def main_effects_figure(result: "ParamStudyResult") -> "Figure":
             a = axs[i, j]
             num = _numeric(f)
             levels = list(dict.fromkeys(f["levels"]))
-            pos = (lambda v: v) if num else (lambda v: levels.index(v))
+            k = _shown(f)[0]
+            pos = (lambda v, k=k: v * k) if num else (lambda v: levels.index(v))
             if ok:
                 a.plot([pos(c["values"][f["field"]]) for c in ok], y_all, ".", color="0.75", ms=4, zorder=1,
                        label="cases")
@@ -168,8 +174,9 @@ def response_surface_figure(result: "ParamStudyResult") -> "Figure":
         a = axs[k // cols, k % cols]
         name = o["name"]
         ok = [c for c in result.ok_cases if name in c["results"]]
-        x = np.array([c["values"][fx["field"]] for c in ok], dtype=float)
-        y = np.array([c["values"][fy["field"]] for c in ok], dtype=float)
+        kx, ky = _shown(fx)[0], _shown(fy)[0]
+        x = np.array([c["values"][fx["field"]] for c in ok], dtype=float) * kx
+        y = np.array([c["values"][fy["field"]] for c in ok], dtype=float) * ky
         z = np.array([c["results"][name] for c in ok], dtype=float)
         xl, yl = sorted(set(x.tolist())), sorted(set(y.tolist()))
         if len(ok) >= 3 and len(xl) >= 2 and len(yl) >= 2:
@@ -184,10 +191,10 @@ def response_surface_figure(result: "ParamStudyResult") -> "Figure":
         a.plot(x, y, "o", color="w", mec="k", ms=4, label="cases")
         fails = result.failed_cases
         if fails:
-            a.plot([c["values"][fx["field"]] for c in fails], [c["values"][fy["field"]] for c in fails], "x",
+            a.plot([kx * c["values"][fx["field"]] for c in fails], [ky * c["values"][fy["field"]] for c in fails], "x",
                    color="C3", ms=6, label="failed cases")
         if best is not None and name == result.objective_names[0]:
-            a.plot(best["values"][fx["field"]], best["values"][fy["field"]], "*", color="C3", mec="k", ms=16,
+            a.plot(kx * best["values"][fx["field"]], ky * best["values"][fy["field"]], "*", color="C3", mec="k", ms=16,
                    label="best case", clip_on=False, zorder=5)
         xlim, ylim = a.get_xlim(), a.get_ylim()
         for f, line, lim in ((fx, a.axvline, xlim), (fy, a.axhline, ylim)):
@@ -228,7 +235,7 @@ def grey_relational_figure(result: "ParamStudyResult", *, display: dict | None =
     best = None if a_.get("best") is None else result.cases[a_["best"]]
     for j, f in enumerate(factors):
         a = axs[0, j]
-        name, unit, k = (display or {}).get(f["field"], (None, f["unit"], 1.0))
+        name, unit, k = (display or {}).get(f["field"], (None, _shown(f)[1], _shown(f)[0]))
         pairs = a_["main_effects"].get(f["field"], [])
         num = _numeric(f)
         levels = [lv for lv, _ in pairs]
@@ -245,6 +252,8 @@ def grey_relational_figure(result: "ParamStudyResult", *, display: dict | None =
                 a.plot(pos(v), m, "*", color="C3", ms=12, zorder=4, label="level of the best-graded case")
         if not num:
             a.set_xticks(range(len(levels)), [str(v) for v in levels])
+        else:
+            engineering_ticks(a, "x")  # 600 k, 1 M: no 1e6 multiplier over the label
         a.set_xlabel(_label(name, unit) if name else _factor_label({**f, "unit": unit}))
         if j == 0:
             a.set_ylabel("mean grey relational grade")

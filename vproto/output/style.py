@@ -81,12 +81,36 @@ def plain_numbers(ax: "Axes", axis: str = "y") -> None:
     ax.ticklabel_format(axis=axis, style="plain", useOffset=False)
 
 
+#: the magnitudes an axis shows as plain numbers (``0.75``, ``250``): below and above, an SI prefix
+PLAIN_RANGE = (0.01, 1e4)
+
+
 def engineering_ticks(ax: "Axes", axis: str = "y") -> None:
     """A linear axis' ticks with an SI prefix where their values are large or small (``200 k``, ``2.5 M``,
-    ``50 m``): no offset, no ``1e6`` multiplier."""
-    from matplotlib.ticker import EngFormatter
+    ``5 m`` for 0.005), plain numbers where the axis' largest magnitude is in :data:`PLAIN_RANGE` (an
+    efficiency of ``0.75``, not ``750 m``): no offset, no ``1e6`` multiplier."""
+    from matplotlib.ticker import EngFormatter, Formatter
 
-    (ax.yaxis if axis == "y" else ax.xaxis).set_major_formatter(EngFormatter(sep="\u2009"))
+    class _Engineering(Formatter):
+        def __init__(self) -> None:
+            self.eng = EngFormatter(sep="\u2009")
+
+        def set_axis(self, axis_) -> None:
+            super().set_axis(axis_)
+            self.eng.set_axis(axis_)
+
+        def set_locs(self, locs) -> None:
+            super().set_locs(locs)
+            self.eng.set_locs(locs)
+
+        def __call__(self, x, pos=None) -> str:
+            lo, hi = self.axis.get_view_interval() if self.axis is not None else (x, x)
+            top = max(abs(lo), abs(hi))
+            if PLAIN_RANGE[0] <= top < PLAIN_RANGE[1]:
+                return f"{x:.10g}" if abs(x) > 1e-12 * top else "0"
+            return self.eng(x, pos)
+
+    (ax.yaxis if axis == "y" else ax.xaxis).set_major_formatter(_Engineering())
 
 
 def plain_log(ax: "Axes", axis: str = "y") -> None:
