@@ -240,3 +240,53 @@ def test_an_observer_sees_the_kernel_probes_of_each_sample(machine):
     r = simulate(machine, SimConfig(rpm=300.0, duration=0.05, progress=False), observer=observe)
     for name in ("air_cylinder/cylinder/pressure", "node/crank/speed"):
         assert np.array_equal([rows[k][name] for k in range(len(r.time))], r[name])
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_generated_load_trains_on_the_air_engine_keep_the_wheels_momentum(engine, machine, seed):
+    """Machines combine, on generated trains: the air engine drives a load wheel of random inertia through a
+    ``[[mesh]]`` (random pitch radii, ratios 1/3 to 3, random tooth stiffness) or an elastic ``[[shaft]]``
+    (random stiffness and damping), its load and friction moved to the wheel (the load's slope scaled by the
+    square of the speed ratio).  Over the last third of a 1.5 s start-up the wheel's momentum changes by the
+    impulse of what acts on it, to the trapezoid rule's bound on the sampled torques; a mesh's wheel turns at
+    −r_a/r_b of the crank, a shaft's at the crank's speed, to the coupling's compliance."""
+    from dataclasses import replace
+
+    from vproto.model.machine import Inertia, Mesh, Shaft
+    from vproto.sim.runtime import SimConfig, element_controllers
+    from vproto.sim.runtime import simulate as run
+
+    rng = np.random.default_rng(100 + seed)
+    cyl, intake, exhaust, load, starter = machine.elements
+    Jw = float(rng.uniform(0.005, 0.05))
+    if seed % 2 == 0:
+        ra = float(rng.uniform(0.02, 0.05))
+        rb = ra * float(np.exp(rng.uniform(np.log(1 / 3), np.log(3))))
+        ratio = -ra / rb
+        link = {"meshes": (Mesh(between=("crank", "wheel"), pitch_radius=(ra, rb),
+                                stiffness=float(rng.uniform(2e7, 1e8)), damping=2e3),)}
+    else:
+        ratio = 1.0
+        link = {"shafts": (Shaft(name="line", between=("crank", "wheel"), stiffness=float(rng.uniform(2e3, 2e4)),
+                                 damping=float(rng.uniform(0.05, 1.0))),)}
+    train = replace(machine, inertias=machine.inertias + (Inertia(name="wheel", inertia=Jw),),
+                    elements=(cyl, intake, exhaust, replace(load, at="wheel", load_linear=load.load_linear / ratio**2),
+                              starter), **link)
+    config = SimConfig(rpm=0.0, start="rest", duration=1.5, timestep=engine.settings.timestep, sample_rate=5000,
+                       integrator="RK4", check_timestep=False)
+    r = run(train, config, controllers=element_controllers(train),
+            initial=(rigid_motion(train) * engine.start.angle, np.zeros(4)))
+    wc, ww, t = r["node/crank/speed"], r["node/wheel/speed"], r.time
+    assert wc[-1] > 5.0  # it started and runs
+    k = 2 * len(t) // 3
+    on_wheel = r["crank_load/crank_load/load_torque"][k:] + r["crank_load/crank_load/friction_torque"][k:]
+    if seed % 2 == 0:
+        on_wheel = on_wheel - r["mesh/crank-wheel/force"][k:] * rb
+        assert_allclose(ww[-1] / wc[-1], ratio, rtol=2e-4)
+    else:
+        on_wheel = on_wheel + r["shaft/line/torque"][k:]
+        assert_allclose(np.mean(ww[k:]), np.mean(wc[k:]), rtol=2e-3)
+    dt = float(t[1] - t[0])
+    bound = dt / 12.0 * np.sum(np.abs(np.diff(on_wheel, 2)))
+    assert_allclose(Jw * (ww[-1] - ww[k]), np.trapezoid(on_wheel, t[k:]), rtol=0, atol=bound)
+    assert bound < 1e-2 * np.trapezoid(np.abs(r["crank_load/crank_load/load_torque"][k:]), t[k:])
