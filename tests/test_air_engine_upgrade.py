@@ -96,3 +96,14 @@ def test_generated_old_files_upgrade_to_the_same_engine_to_the_bit(tmp_path, see
     _same_machine(vproto.load(out), air_engine_machine(b))
     assert air_engine_of(vproto.load(out)).geometry.bore == b.geometry.bore
     assert math.isfinite(a.geometry.swept_volume)
+
+
+def test_upgrade_refuses_a_machine_file_saying_what_it_is(tmp_path, capsys):
+    from vproto.assets import example_model
+
+    out = tmp_path / "new.toml"
+    for model in (example_model("air_engine"), example_model("i4_crank")):
+        assert main(["upgrade", str(model), "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.count("\n") == 0 and "not the air engine's old layout" in err and "machine file already" in err
+        assert not out.exists()

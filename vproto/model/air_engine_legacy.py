@@ -69,8 +69,8 @@ class _Loader:
         if not isinstance(head, dict):
             what = ("a crank-train or compressor model file? those go to vproto modes, sweep, simulate, run"
                     if "name" in doc or "inertia" in doc else "no [air_engine] table")
-            raise self.err("model file", "air_engine", "an air-engine model file: a table [air_engine] with a "
-                           "name (see examples/air_engine.toml)", f"<{what}>" if head is None else head)
+            raise self.err("model file", "air_engine", "an air-engine model file of the old layout: a table "
+                           "[air_engine] with a name", f"<{what}>" if head is None else head)
         for key in doc:
             if key not in _TOP:
                 raise self.err("model file", key, f"one of the tables {sorted(_TOP)}", key)
@@ -186,7 +186,17 @@ def _toml_string(s: str) -> str:
 
 
 def upgrade(path: str | Path) -> str:
-    """The model file ``path`` in the air engine's old layout, as a model file of the machine layout."""
+    """The model file ``path`` in the air engine's old layout, as a model file of the machine layout (a file
+    in another layout is refused, saying what it is)."""
     from vproto.model.air_engine_machine import air_engine_machine
+    from vproto.model.kind import is_old_air_engine
+    from vproto.model.text_file import parse_toml, read_text_file
 
-    return machine_text(air_engine_machine(load_air_engine(path)))
+    path = Path(path)
+    doc = parse_toml(read_text_file(path, "model file", "a readable TOML file"), str(path))
+    if not is_old_air_engine(doc):
+        raise ModelFileError(
+            f"{path}: model file: no [air_engine] table, so not the air engine's old layout; it is a machine file "
+            "already (`vproto upgrade` rewrites only the old layout: [air_engine], [geometry], [valve.intake], ...)",
+            file=str(path), element="model file", field="air_engine", allowed="the old layout", given="a machine file")
+    return machine_text(air_engine_machine(engine_from_doc(doc, file=str(path))))
