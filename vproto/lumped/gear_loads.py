@@ -128,4 +128,10 @@ def gear_loads(machine: Machine, twins: list[LumpedTwin], rpm: np.ndarray, order
 def _residual(twin: LumpedTwin, row: np.ndarray, X: np.ndarray, F: np.ndarray, w: np.ndarray) -> np.ndarray:
     """``row · (Z(ω) X − F)`` for responses ``X`` (..., n) and loads ``F`` at frequencies ``w`` (...)."""
     rK = row @ (twin.K + 1j * twin.loss_matrix)
-    return X @ rK - w**2 * (X @ (row @ twin.M)) + 1j * w * (X @ (row @ twin.C_no_rubber)) - F @ row
+    out = X @ rK - w**2 * (X @ (row @ twin.M)) + 1j * w * (X @ (row @ twin.C_no_rubber)) - F @ row
+    if twin.junctions is not None:  # the traction contacts' Maxwell stiffness, at each frequency
+        w = np.broadcast_to(w, out.shape)
+        flat_x, flat_w = X.reshape(-1, X.shape[-1]), w.reshape(-1)
+        extra = np.array([x @ (row @ twin.junctions.stiffness(1j * wi)) for x, wi in zip(flat_x, flat_w)])
+        out = out + extra.reshape(out.shape)
+    return out

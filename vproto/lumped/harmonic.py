@@ -41,16 +41,23 @@ class HarmonicSolver:
     left: np.ndarray | None  # maps modal loads to displacements (n, 2m)
     right: np.ndarray | None  # maps loads to modal loads (2m, n)
     band: tuple | None = None  # (plan, zgbsv storage of Kc, C, J): a long chain or tree, solved directly
+    #: Maxwell elements (:class:`vproto.lumped.twin.Junctions`): their stiffness depends on the frequency,
+    #: so every frequency is solved directly, ``(Kc + K_M(iω) − ω² J + iω C) x = F``
+    junctions: object | None = None
 
 
     @classmethod
     def build(cls, Kc: np.ndarray, C: np.ndarray, J: np.ndarray,
-              rigid_mode: np.ndarray | None = None, *, eigenbasis: bool = True) -> "HarmonicSolver":
+              rigid_mode: np.ndarray | None = None, *, eigenbasis: bool = True,
+              junctions: object | None = None) -> "HarmonicSolver":
         """The solver of one train.  ``eigenbasis=False``: direct solves at every frequency (cheaper for a
-        train solved at a few frequencies only: a speed-dependent twin, built afresh at each speed)."""
+        train solved at a few frequencies only: a speed-dependent twin, built afresh at each speed).
+        ``junctions``: Maxwell elements (``stiffness(s)``), solved directly at every frequency."""
         Kc = np.asarray(Kc, complex)
         C = np.asarray(C, float)
         J = np.asarray(J, float)
+        if junctions is not None:  # at ω > 0 the whole dynamic stiffness is regular, a free rigid mode too
+            return cls(Kc=Kc, C=C, J=J, rigid=None, Q=None, lam=None, left=None, right=None, junctions=junctions)
         plan = band_plan(Kc, C, J)
         if plan is not None:
             # a long chain or tree: one banded solve per frequency, O(n b²) each, no eigenbasis to build
@@ -96,6 +103,12 @@ class HarmonicSolver:
         """Responses (n_freq, n) to loads ``F`` (n_freq, n) at frequencies ``w`` > 0 [rad/s]."""
         F = np.asarray(F, complex)
         w = np.asarray(w, float)
+        if self.junctions is not None:
+            x = np.empty_like(F)
+            for i, wi in enumerate(w):
+                Z = self.Kc - (wi * wi) * self.J + (1j * wi) * self.C + self.junctions.stiffness(1j * wi)
+                x[i] = np.linalg.solve(Z, F[i])
+            return x
         if self.band is not None:
             plan, gK, gC, gJ = self.band
             x = np.empty_like(F)

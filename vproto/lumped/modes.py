@@ -29,6 +29,7 @@ def modal_analysis(
     machine_name: str = "",
     rigid_modes: int | None = None,
     hysteretic: np.ndarray | None = None,
+    junctions=None,
 ) -> ModalResult:
     """Undamped and damped modes of ``J q̈ + C q̇ + K q = 0`` (reduced coordinates).
 
@@ -42,10 +43,26 @@ def modal_analysis(
     modes known from the structure (:func:`vproto.model.rigid_motion.rigid_body_mode_count`);
     the lowest that many eigenvalues are the rigid-body modes, however small the
     flexible ones are next to the largest.  ``None``: a threshold on the eigenvalues.
+
+    ``junctions``: Maxwell elements (:class:`vproto.lumped.twin.Junctions`: springs ``k`` from ``G q`` to
+    massless junctions moving by ``D_s ψ̇ = diag(k)(G q − ψ)``).  The undamped modes are then those with the
+    junctions held (the springs ``Gᵀ diag(k) G`` in ``K``); the damped ones the eigenvalues of the whole
+    first-order system ``[q, q̇, ψ]`` (a generalised eigenproblem: ``D_s`` may be singular), paired to the
+    undamped by modal projection; its real roots (a junction's relaxation, ``−k/c`` for one element alone,
+    positive where its law's slope is negative) are in ``meta["real_roots"]`` [1/s].  A mode left without an
+    oscillatory partner (its pair of roots real: a contact's damper can hold a mode overdamped) gets
+    ``ζ = 1``, or ``ζ = −1`` when some real root grows.
     """
     J = np.asarray(J, float)
     K = np.asarray(K, float)
     C = np.asarray(C, float)
+    K_free = K
+    if junctions is not None:
+        if hysteretic is not None and np.any(hysteretic):
+            from vproto.errors import UsageError
+
+            raise UsageError("modal_analysis: hysteretic elements and Maxwell junctions together are not supported")
+        K = K + junctions.G.T @ np.diag(junctions.k) @ junctions.G
     plan = band_plan(J, K, C)
     if plan is None:
         w2, vecs = generalized_eigh(K, J)
@@ -65,7 +82,10 @@ def modal_analysis(
 
     zeta = np.zeros(len(flex))
     wd = omegas.copy()
-    if hysteretic is not None and np.any(hysteretic):
+    meta: dict = {"model": machine_name}
+    if junctions is not None:
+        zeta, wd, meta["real_roots"] = _damped_junctions(J, K_free, C, junctions, vecs[:, flex], omegas, scale)
+    elif hysteretic is not None and np.any(hysteretic):
         H = np.asarray(hysteretic, float)
         zeta, wd = _damped_hysteretic(J, K, C, H, vecs[:, flex], omegas, scale)
         tol = rounding_tolerance(J, C + H / max(float(omegas.min(initial=1.0)), 1e-300), omegas, scale)
@@ -92,7 +112,7 @@ def modal_analysis(
             shape=dict(zip(node_names, shape.tolist())),
         ))
     return ModalResult(engine=engine, node_names=tuple(node_names), modes=tuple(modes),
-                       rigid_body_modes=n_rigid, machine_name=machine_name, meta={"model": machine_name})
+                       rigid_body_modes=n_rigid, machine_name=machine_name, meta=meta)
 
 
 def rounding_tolerance(J: np.ndarray, C: np.ndarray, omegas: np.ndarray, scale: float) -> np.ndarray:
@@ -234,6 +254,45 @@ def _damped_dense(J, K, C, phis, omegas, scale):
         zeta[k] = -lb.real / abs(lb)
         wd[k] = lb.imag
     return zeta, wd
+
+
+def _damped_junctions(J, K, C, junctions, phis, omegas, scale):
+    """Damped modes of a train with Maxwell junctions (:func:`modal_analysis`): the generalised eigenproblem
+    ``A x = λ B x`` of ``x = [q, q̇, ψ]``, ``B = diag(I, J, D_s)``, the oscillatory eigenvalues paired to the
+    undamped modes by modal projection; returns ``(ζ, ω_d, real roots)``."""
+    import scipy.linalg
+
+    n, m = J.shape[0], len(junctions.k)
+    G, D = junctions.G, np.diag(junctions.k)
+    Z, I = np.zeros, np.eye
+    A = np.block([[Z((n, n)), I(n), Z((n, m))],
+                  [-(K + G.T @ D @ G), -C, G.T @ D],
+                  [D @ G, Z((m, n)), -D]])
+    B = np.block([[I(n), Z((n, n)), Z((n, m))], [Z((n, n)), J, Z((n, m))], [Z((m, n)), Z((m, n)), junctions.dampers]])
+    lam, vec = scipy.linalg.eig(A, B)
+    finite = np.isfinite(lam)
+    lam, vec = lam[finite], vec[:, finite]
+    size = np.sqrt(scale)
+    osc = np.flatnonzero(lam.imag > 1e-9 * size)
+    real = lam[(np.abs(lam.imag) <= 1e-9 * size) & (np.abs(lam) > 1e-9 * size)].real
+    zeta, wd = np.zeros(len(omegas)), omegas.copy()
+    psis = vec[:n, osc]
+    j_phis = J @ phis
+    mac = np.abs(psis.conj().T @ j_phis) ** 2 / np.outer(
+        np.einsum("ij,ij->j", psis.conj(), J @ psis).real, np.einsum("ij,ij->j", phis, j_phis))
+    partner = {}
+    if len(osc):
+        rows, cols = best_pairing(np.nan_to_num(mac))
+        partner = {int(k): int(d) for d, k in zip(rows, cols)}
+    grows = bool(len(real)) and float(np.max(real)) > 0.0
+    for k in range(len(omegas)):
+        if k not in partner:  # no oscillatory partner: real roots, decaying (ζ = 1) or some growing (ζ = −1)
+            zeta[k], wd[k] = (-1.0 if grows else 1.0), 0.0
+            continue
+        lb = lam[osc[partner[k]]]
+        zeta[k] = -lb.real / abs(lb)
+        wd[k] = lb.imag
+    return zeta, wd, sorted(float(r) for r in real)
 
 
 def best_pairing(mac: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

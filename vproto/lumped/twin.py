@@ -182,10 +182,59 @@ def couple(M: np.ndarray, index: dict[str, int], a: str, b: str | None, v: float
 def default_speed(machine: Machine) -> float:
     """The speed [rad/s of the first node] a twin with speed-dependent elements is linearised about when
     none is given: the top of ``[analysis] sweep_rpm`` (the rated speed); 0 for a machine without such
-    elements (their twin does not depend on it)."""
-    if not any(e.speed_dependent for e in machine.elements):
+    elements nor a variator's traction contact (their twin does not depend on it)."""
+    if not any(e.speed_dependent for e in machine.elements) and \
+            not any(v.contact == "traction" for v in machine.variators):
         return 0.0
     return machine.analysis.sweep_rpm[1] * math.pi / 30.0
+
+
+@dataclass(frozen=True, eq=False)
+class Junctions:
+    """Maxwell elements of the twin: for element ``j`` a spring ``k_j`` from the coordinate ``G_j q`` to a
+    massless junction angle ``ψ_j``, whose motion the linearised law ``D_s ψ̇ = diag(k)(G q − ψ)`` sets
+    (``D_s`` may couple the elements: a variator's loading cam).  In the frequency domain their stiffness is
+    ``Gᵀ (D − D (iω D_s + D)⁻¹ D) G`` with ``D = diag(k)``: for one element ``k c iω / (k + c iω)``."""
+
+    G: np.ndarray  # (m, n) gradients on the twin's coordinates
+    k: np.ndarray  # (m,) the springs [N m/rad]
+    dampers: np.ndarray  # (m, m) the junctions' linearised law D_s [N m s/rad]
+
+    def reduced(self, T: np.ndarray) -> "Junctions":
+        """On the reduced coordinates ``θ = T q``."""
+        return Junctions(G=self.G @ T, k=self.k, dampers=self.dampers)
+
+    def stiffness(self, s: complex) -> np.ndarray:
+        """The elements' dynamic stiffness at ``s`` (``iω`` or an eigenvalue) on the coordinates."""
+        D = np.diag(self.k)
+        return self.G.T @ (D - D @ np.linalg.solve(s * self.dampers + D, D)) @ self.G
+
+
+def _junctions(machine: Machine, traction: list, asm: "Assembly") -> Junctions | None:
+    """The variators' traction contacts as :class:`Junctions`, linearised at the twin's rolling speeds; a
+    variator at rest (no rolling speed: the damper ``F_n r² μ′/U`` without bound) holds by its film springs
+    alone, put in ``K``."""
+    G, k, dampers = [], [], {}
+    for j, g, kj in traction:
+        v = machine.variators[j // 2]
+        w_roller, w_out = asm.mean_speed(v.roller), asm.mean_speed(v.output)
+        if w_roller == 0.0 or w_out == 0.0:
+            asm.K += kj * np.outer(g, g)
+            continue
+        if v.name not in dampers:
+            dampers[v.name] = v.traction_dampers(w_roller, w_out)
+        G.append(g)
+        k.append(kj)
+    if not G:
+        return None
+    m = len(G)
+    Ds = np.zeros((m, m))
+    row = 0
+    for v in machine.variators:  # the contacts in order, two per variator (a block per variator)
+        if v.name in dampers:
+            Ds[row:row + 2, row:row + 2] = dampers[v.name]
+            row += 2
+    return Junctions(G=np.array(G), k=np.array(k, dtype=float), dampers=Ds)
 
 
 @dataclass(frozen=True, eq=False)
@@ -212,11 +261,16 @@ class LumpedTwin:
     #: the hysteretic couplings' loss ``η k`` (``i K_hyst`` in the frequency domain; each mode's own viscous
     #: equivalent ``K_hyst / ω_n`` in the damped modes); ``None``: none
     K_hyst: np.ndarray | None = None
+    #: the variators' traction contacts (``contact = "traction"``): Maxwell elements, their film springs in
+    #: series with the linearised traction, not in ``K`` and ``C``; ``None``: none
+    junctions: Junctions | None = None
 
     @property
     def speed_dependent(self) -> bool:
-        """Some element's contribution depends on the mean speed (:meth:`at_speed` rebuilds the twin)."""
-        return any(e.speed_dependent for e in self.machine.elements)
+        """Some element's contribution depends on the mean speed (:meth:`at_speed` rebuilds the twin): a kind
+        of the element protocol, or a traction contact (its damping is over the rolling speed)."""
+        return any(e.speed_dependent for e in self.machine.elements) or \
+            any(v.contact == "traction" for v in self.machine.variators)
 
     def at_speed(self, speed: float) -> "LumpedTwin":
         """The twin linearised about ``speed`` [rad/s of the first node]; itself if nothing depends on it."""
@@ -266,12 +320,17 @@ class LumpedTwin:
         for me, g in zip(machine.meshes, mesh_gradients(machine, idx)):  # teeth in contact: k g gᵀ, c g gᵀ
             K += me.stiffness * np.outer(g, g)
             C += me.damping * np.outer(g, g)
-        for g, k, c in variator_gradients(machine, idx):  # variator contacts at the held ratio
+        traction = []  # the traction contacts: Maxwell elements, once the rolling speeds are known
+        for j, (g, k, c) in enumerate(variator_gradients(machine, idx)):  # variator contacts at the held ratio
+            if machine.variators[j // 2].contact == "traction":
+                traction.append((j, g, k))
+                continue
             K += k * np.outer(g, g)
             C += c * np.outer(g, g)
         K_loss, C_rubber = np.zeros((n, n)), np.zeros((n, n))
         speed = default_speed(machine) if speed is None else float(speed)
         asm = Assembly(machine, idx, J, K, C, K_loss, C_rubber, speed)
+        junctions = _junctions(machine, traction, asm) if traction else None
         # the torque sources with a speed slope (road load, a slipping clutch, a linearised motor, the engine
         # map), each linearised about its operating point by its own record; then the element protocol's kinds
         for part in (*machine.torque_sources, *machine.elements):
@@ -288,7 +347,7 @@ class LumpedTwin:
                 couple(C, idx, td.at, td.name, k / (td.dynamic_magnifier * wd))
         T, coords = coordinate_transform(machine)
         return cls(machine=machine, node_names=names, J=J, K=K, C=C, C_no_rubber=C_no_rubber,
-                   K_loss=K_loss, transform=T, coordinates=coords, speed=speed, K_hyst=K_hyst)
+                   K_loss=K_loss, transform=T, coordinates=coords, speed=speed, K_hyst=K_hyst, junctions=junctions)
 
     @cached_property
     def M(self) -> np.ndarray:
@@ -361,6 +420,8 @@ class LumpedTwin:
         (the sweep's for a twin linearised at one speed: it is solved at that speed's orders only)."""
         T = self.transform
         Kc, Cr = _reduce(T, self.K + 1j * self.loss_matrix), _reduce(T, self.C_no_rubber)
+        if self.junctions is not None:  # Maxwell elements: their frequency-dependent stiffness, solved directly
+            return HarmonicSolver.build(Kc, Cr, self.Jr, junctions=self.junctions.reduced(T))
         return HarmonicSolver.build(Kc, Cr, self.Jr, rigid_mode=self._free_mode(Kc, Cr), eigenbasis=eigenbasis)
 
     def _free_mode(self, Kc: np.ndarray, Cr: np.ndarray) -> np.ndarray | None:
@@ -439,7 +500,8 @@ class LumpedTwin:
         result = modal_analysis(self.Jr, self.Kr, self.Cr, self.transform, self.node_names,
                                 engine="lumped", machine_name=self.machine.name,
                                 rigid_modes=rigid_body_mode_count(self.machine),
-                                hysteretic=None if self.K_hyst is None else _reduce(self.transform, self.K_hyst))
+                                hysteretic=None if self.K_hyst is None else _reduce(self.transform, self.K_hyst),
+                                junctions=None if self.junctions is None else self.junctions.reduced(self.transform))
         self._check_conditioning(result)
         return result
 

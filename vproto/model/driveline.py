@@ -10,6 +10,7 @@ A ``[[variator]]`` turns input toroid, roller and output toroid all positively: 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Optional
 
@@ -18,7 +19,7 @@ import numpy as np
 from vproto.errors import ModelError
 from vproto.model.fields import check, spec
 
-__all__ = ["GROUND", "RatioPoint", "EngagementPoint", "Schedule", "Variator", "Clutch", "Planetary", "Vehicle",
+__all__ = ["GROUND", "RatioPoint", "EngagementPoint", "TractionPoint", "Schedule", "Variator", "CONTACTS", "Clutch", "Planetary", "Vehicle",
            "EngineMapRow", "EngineHarmonic", "EngineMap", "MIN_RATIO", "MAX_RATIO"]
 
 GROUND = "ground"  # the casing: a clutch ``between = [node, "ground"]`` is a brake
@@ -31,6 +32,19 @@ def _need(element: str, field: str, ok: bool, allowed: str, given: object) -> No
 
 
 _AXIS_DOC = "exactly one of time and speed per point (all points alike)"
+#: a variator's contact laws: a spring and damper on the slip, or the traction curve through the EHL film
+CONTACTS = ("linear", "traction")
+
+
+@dataclass(frozen=True, kw_only=True)
+class TractionPoint:
+    """One point of a traction curve (``[[variator]] traction_curve``)."""
+
+    slip: float = spec("ratio", positive=True, hi=1.0, doc="slip speed over rolling speed")
+    mu: float = spec("ratio", lo=0.0, hi=1.0, doc="traction coefficient at that slip")
+
+    def __post_init__(self) -> None:
+        check(self, "traction point")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -142,17 +156,110 @@ class Variator:
                                    doc="k2: roller-output toroid contact, on the output angle")
     input_damping: float = spec("damping", 0.0, lo=0.0, what="input contact damping", doc="c1 (with k1)")
     output_damping: float = spec("damping", 0.0, lo=0.0, what="output contact damping", doc="c2 (with k2)")
+    contact: str = spec("str", "linear", choices=CONTACTS,
+                        doc="linear: k and c on each slip; traction: mu(slip) F_n r through the film, the film's "
+                            "k in series (Maxwell form; the lumped twin: modes and sweeps)")
+    traction_peak: Optional[float] = spec("ratio", None, positive=True, hi=1.0,
+                                          doc="traction: the peak law's peak coefficient mu_p")
+    traction_peak_slip: Optional[float] = spec("ratio", None, positive=True, hi=1.0,
+                                               doc="traction: the slip of the peak sigma_p")
+    traction_curve: tuple[TractionPoint, ...] = spec("tables", (), record=TractionPoint,
+                                                     doc="traction: or the curve as [{slip, mu}, ...] (from 0, "
+                                                         "constant beyond the last)")
+    slip: Optional[float] = spec("ratio", None, positive=True, hi=1.0,
+                                 doc="traction: the operating slip the twin is linearised about (both contacts: "
+                                     "the roller's balance makes their coefficients equal)")
+    clamping_force: Optional[float] = spec("force", None, positive=True, doc="traction: the clamping preload F_0")
+    cam_radius: Optional[float] = spec("length", None, positive=True, hi=2.0,
+                                       doc="traction: loading cam's ball-track radius: F_n = F_0 + |T_in| / "
+                                           "(r_cam tan(cam_angle))")
+    cam_angle: Optional[float] = spec("angle", None, positive=True, hi=1.5, doc="traction: loading cam's ramp angle")
 
     def __post_init__(self) -> None:
         el = f"[[variator]] '{self.name}'"
-        if isinstance(self.ratio_map, list):
-            object.__setattr__(self, "ratio_map", tuple(self.ratio_map))
+        for key in ("ratio_map", "traction_curve"):
+            if isinstance(getattr(self, key), list):
+                object.__setattr__(self, key, tuple(getattr(self, key)))
         check(self, el)
         nodes = (self.input, self.roller, self.output)
         _need(el, "output", len(set(nodes)) == 3, "three different nodes (input, roller, output)", list(nodes))
         sched = self.schedule  # the map's own checks
         if self.ratio is None:
             object.__setattr__(self, "ratio", sched.y[0])
+        self._check_traction(el)
+
+    _TRACTION = ("traction_peak", "traction_peak_slip", "slip", "clamping_force", "cam_radius", "cam_angle")
+
+    def _check_traction(self, el: str) -> None:
+        if self.contact != "traction":
+            given = [k for k in self._TRACTION if getattr(self, k) is not None] + \
+                (["traction_curve"] if self.traction_curve else [])
+            _need(el, given[0] if given else "contact", not given, 'these fields with contact = "traction"', given)
+            return
+        for key in ("input_damping", "output_damping"):
+            _need(el, key, getattr(self, key) == 0.0,
+                  '0 with contact = "traction" (its damping is the traction curve\'s slope over the rolling speed)',
+                  getattr(self, key))
+        peak = self.traction_peak is not None or self.traction_peak_slip is not None
+        _need(el, "traction_peak", peak != bool(self.traction_curve),
+              "the peak law (traction_peak and traction_peak_slip) or a traction_curve, one of them",
+              "both" if peak else "neither")
+        if peak:
+            for key in ("traction_peak", "traction_peak_slip"):
+                _need(el, key, getattr(self, key) is not None, "a value (the peak law takes both)", None)
+        slips = [p.slip for p in self.traction_curve]
+        _need(el, "traction_curve", all(b > a for a, b in zip(slips, slips[1:])),
+              "points in strictly increasing slip", slips)
+        for key in ("slip", "clamping_force"):
+            _need(el, key, getattr(self, key) is not None, 'a value (contact = "traction" needs it)', None)
+        _need(el, "cam_angle", (self.cam_radius is None) == (self.cam_angle is None),
+              "cam_radius and cam_angle together (the loading cam), or neither", [self.cam_radius, self.cam_angle])
+        mu = self.traction(self.slip)[0]
+        _need(el, "slip", mu > 0.0, "a slip where the curve carries traction (mu > 0)", self.slip)
+        share = self.cam_share()
+        _need(el, "cam_angle", share < 1.0,
+              f"a cam that clamps a finite force at this slip: |T_in| / (r_cam tan a) is {share:.3g} of F_n at "
+              f"mu = {mu:.3g} (needs < 1: F_n = F_0 / (1 - that share))", self.cam_angle)
+
+    # the traction contact (contact = "traction")
+    def traction(self, sigma: float) -> tuple[float, float]:
+        """``(μ(σ), dμ/dσ(σ))`` of the traction curve (:func:`vproto.controllers.traction.traction`)."""
+        from vproto.controllers.traction import PEAK, POINTS, traction
+
+        if self.traction_curve:
+            xs = np.array([p.slip for p in self.traction_curve])
+            ys = np.array([p.mu for p in self.traction_curve])
+            return traction(float(sigma), POINTS, 0.0, 1.0, xs, ys, len(xs))
+        return traction(float(sigma), PEAK, self.traction_peak, self.traction_peak_slip, np.zeros(0), np.zeros(0), 0)
+
+    def cam_share(self, s: float | None = None) -> float:
+        """The loading cam's share of the clamping force at the operating slip, ``|T_in| / (r_cam tan α) / F_n``
+        ``= μ R1 r_roller / (r_cam tan α)`` (the input toroid's torque ``T_in = R1 μ F_n r_roller``); 0 without
+        a cam."""
+        if self.cam_radius is None:
+            return 0.0
+        r1 = self.stage_ratios(s)[0]
+        return self.traction(self.slip)[0] * r1 * self.roller_radius / (self.cam_radius * math.tan(self.cam_angle))
+
+    def normal_force(self, s: float | None = None) -> float:
+        """The clamping force at the operating slip [N]: ``F_0 / (1 − cam share)``."""
+        return self.clamping_force / (1.0 - self.cam_share(s))
+
+    def traction_dampers(self, roller_speed: float, output_speed: float, s: float | None = None) -> np.ndarray:
+        """The linearised traction of the two contacts (input: on the roller's slip angle; output: on the
+        output toroid's): ``δT = C_s δω_slip``, ``C_s`` 2×2 [N m s/rad].  Each contact's own slope
+        ``c = F_n r² μ′(σ₀) / U`` (``r`` the contact's radius on the member, ``U = r Ω`` the rolling speed),
+        the loading cam's response to the input toroid's torque in the first column (``δF_n = δT_in /
+        (r_cam tan α)``, ``T_in = R1 T1``)."""
+        r1_ratio, _ = self.stage_ratios(s)
+        r2 = 2.0 * self.mean_radius / (1.0 + (self.ratio if s is None else s))
+        mu, dmu = self.traction(self.slip)
+        fn = self.normal_force(s)
+        c1 = fn * self.roller_radius * dmu / abs(roller_speed)
+        c2 = fn * r2 * dmu / abs(output_speed)
+        kappa = 0.0 if self.cam_radius is None else 1.0 / (self.cam_radius * math.tan(self.cam_angle))
+        c1 /= 1.0 - self.cam_share(s)  # the cam's feedback on the input contact's own torque
+        return np.array([[c1, 0.0], [r2 * mu * kappa * r1_ratio * c1, c2]])
 
     @property
     def element(self) -> str:

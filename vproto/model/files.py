@@ -81,12 +81,13 @@ def field_blocks() -> dict[str, list[str]]:
     from vproto.model.shaft_geometry import ShaftSection
 
     from vproto.model.cvt_runs import ThrottlePoint
-    from vproto.model.driveline import EngagementPoint, EngineHarmonic, EngineMapRow, RatioPoint
+    from vproto.model.driveline import EngagementPoint, EngineHarmonic, EngineMapRow, RatioPoint, TractionPoint
 
     head = {k: f"`[{k}]`" if k in SINGLE else f"`[[{k}]]`" for k in TABLES}
     blocks = {k: [f"{head[k]}\n\n{fields.markdown_table(*TABLES[k])}"] for k in TABLES}
     blocks["shaft"].append(f"`[[shaft]]` `sections = [{{...}}, ...]`, each\n\n{fields.markdown_table(ShaftSection)}")
-    for owner, key, record in (("variator", "ratio_map", RatioPoint), ("clutch", "engagement", EngagementPoint),
+    for owner, key, record in (("variator", "ratio_map", RatioPoint), ("variator", "traction_curve", TractionPoint),
+                               ("clutch", "engagement", EngagementPoint),
                                ("engine_map", "harmonics", EngineHarmonic), ("engine_map", "rows", EngineMapRow),
                                ("cvt_runs", "throttle_map", ThrottlePoint)):
         blocks[owner].append(f"{head[owner]} `{key} = [{{...}}, ...]`, each\n\n{fields.markdown_table(record)}")

@@ -46,7 +46,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from vproto.lumped.twin import LumpedTwin
 
 __all__ = ["CASES", "case_machine", "run_controllers", "run_case", "run_duration", "clutch_change", "detrended",
-           "oscillation", "roller_growth", "frozen_machine", "damping_along_run", "detrend_gain",
+           "oscillation", "roller_growth", "frozen_machine", "twin_at", "damping_along_run", "detrend_gain",
            "harmonic_response", "forced_response_along_run", "forced_response_study", "clutches_slipping", "slipped",
            "predicted_growth", "engine_torque_of", "GLOBAL_MODES", "MARGIN", "DETREND", "SAMPLE_RATE",
            "cvt_study", "stability_map", "scaled_damping", "negative_damping_growth", "STABILITY_SCALES"]
@@ -280,17 +280,26 @@ def _operating_points(machine: Machine, res: "SimResult", points: int, throttle_
     return grid, _along(machine, res, grid), engine, np.array([thr(float(x)) for x in grid])
 
 
+def twin_at(frozen: Machine, node: str, speed: float) -> "LumpedTwin":
+    """The twin of a frozen machine linearised at the run's speeds: ``node`` turning at ``speed`` [rad/s]
+    (what a speed-dependent part takes: a variator's traction contact, its damper over the rolling speed)."""
+    from vproto.lumped.twin import LumpedTwin
+    from vproto.model.rigid_motion import rigid_motion
+
+    u = rigid_motion(frozen)[frozen.node_names.index(node)]
+    return LumpedTwin.from_machine(frozen, speed=abs(speed / u) if u else 0.0)
+
+
 def _frozen_damping(machine: Machine, case: str, ops, *, engine_slope: bool = True,
                     damping_scale: float = 1.0) -> tuple[list, np.ndarray, np.ndarray]:
     """``(ratios, frequencies [Hz], damping ratios)`` of the lowest :data:`GLOBAL_MODES` flexible modes of the
     twin frozen at each operating point ``ops`` (:func:`_operating_points`)."""
-    from vproto.lumped.twin import LumpedTwin
 
     ratios, f_out, z_out = [], [], []
     for x, vel, we, th in zip(*ops):
         frozen = frozen_machine(machine, case, float(x), float(vel), engine_speed=float(we), throttle=float(th),
                                 engine_slope=engine_slope, damping_scale=damping_scale)
-        modes = LumpedTwin.from_machine(frozen).modes()
+        modes = twin_at(frozen, machine.engine_map.at, float(we)).modes()
         ratios.append(frozen.variators[0].ratio)
         f_out.append(list(modes.frequencies_hz[:GLOBAL_MODES]))
         z_out.append(list(modes.damping_ratios[:GLOBAL_MODES]))
@@ -323,7 +332,6 @@ def negative_damping_growth(machine: Machine, case: str, res: "SimResult", *, st
     source of negative damping of this model; the others are positive semi-definite), the largest growth
     rate ``max(0, Re λ)`` of its global modes there, and ``exp(Σ rate · step)``: the factor an oscillation can
     grow by over the run (1: nowhere negative)."""
-    from vproto.lumped.twin import LumpedTwin
 
     em = machine.engine_map
     t = np.arange(res.time[0], res.time[-1], step)
@@ -335,7 +343,7 @@ def negative_damping_growth(machine: Machine, case: str, res: "SimResult", *, st
     for i, vel in zip(rising, vehicle):
         frozen = frozen_machine(machine, case, float(t[i]), float(vel), engine_speed=float(w[i]),
                                 throttle=thr(float(t[i])))
-        modes = LumpedTwin.from_machine(frozen).modes()
+        modes = twin_at(frozen, em.at, float(w[i])).modes()
         rates = [-z * 2.0 * math.pi * f for f, z in zip(modes.frequencies_hz[:GLOBAL_MODES],
                                                           modes.damping_ratios[:GLOBAL_MODES])]
         rate = max(0.0, max(rates, default=0.0))
@@ -421,7 +429,6 @@ def forced_response_along_run(machine: Machine, case: str, res: "SimResult", tim
 
     The frozen response holds while the ratio changes slowly against the decay of the modes near the
     harmonics (``ṡ/s ≪ ζω``) and no clutch slips."""
-    from vproto.lumped.twin import LumpedTwin
 
     em = machine.engine_map
     node = node or machine.variators[0].roller
@@ -432,7 +439,7 @@ def forced_response_along_run(machine: Machine, case: str, res: "SimResult", tim
     harmonics = [(h.order, h.amplitude) for h in em.harmonics]
     rms, freqs, modes_hz = [], [], []
     for t, vel, we in zip(times, speeds, w_e):
-        twin = LumpedTwin.from_machine(frozen_machine(machine, case, float(t), float(vel), locked=locked))
+        twin = twin_at(frozen_machine(machine, case, float(t), float(vel), locked=locked), em.at, float(we))
         mean = em.torque(float(we), throttle(float(t)))
         x, f = harmonic_response(twin, em.at, node, float(we), mean, harmonics)
         rms.append(x)

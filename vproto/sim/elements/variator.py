@@ -66,6 +66,14 @@ def records(d):
     veh = d.machine.vehicle
     for ctl in d.of(VariatorContacts):
         for v in d.machine.variators:
+            if v.contact == "traction":
+                from vproto.errors import ModelError
+
+                raise ModelError(file=d.machine.source, element=v.element, field="contact",
+                                 allowed='a contact the time domain runs: "linear" (contact = "traction" is in the '
+                                         "lumped twin only so far: modes, sweeps, damping along a run; its massless "
+                                         "film junction past the traction peak has no time-domain law yet)",
+                                 given="traction")
             sch = v.schedule
             at = len(data)
             data += list(sch.x) + list(sch.y)
