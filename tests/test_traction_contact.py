@@ -238,3 +238,31 @@ def test_at_rest_a_traction_contact_holds_by_its_film_springs():
     springs = LumpedTwin.from_machine(_train(_variator()), speed=0.0)
     assert np.array_equal(rest.K, springs.K)
     assert_allclose(rest.modes().frequencies_hz, springs.modes().frequencies_hz, rtol=1e-14)
+
+
+def test_vproto_modes_of_a_traction_model_file_lists_its_real_roots(tmp_path, capsys):
+    """The CLI takes a traction contact like any speed-dependent part: --rpm sets the rolling speed; the
+    text lists the real roots and says whether one grows, the JSON carries them."""
+    import json
+
+    from vproto.cli import main
+
+    text = (_examples() / "cvt_powertrain.toml").read_text()
+    old = 'input_damping = "2.0 N*m*s/rad"\noutput_damping = "2.0 N*m*s/rad"\n'
+    assert old in text
+    for slip, word in (("0.015", "all decaying"), ("0.045", "growing: unstable")):
+        model = tmp_path / f"traction_{slip}.toml"
+        model.write_text(text.replace(old, 'contact = "traction"\ntraction_peak = 0.09\ntraction_peak_slip = 0.03\n'
+                                           f'slip = {slip}\nclamping_force = "30 kN"\n'))
+        assert main(["modes", str(model), "--rpm", "2000"]) == 0
+        out = capsys.readouterr().out
+        assert "real roots [1/s]" in out and word in out, out
+        assert main(["modes", str(model), "--rpm", "2000", "--json"]) == 0
+        roots = json.loads(capsys.readouterr().out)["real_roots"]
+        assert (max(roots) > 0) == (slip == "0.045")
+
+
+def _examples():
+    from pathlib import Path
+
+    return Path(__file__).resolve().parents[1] / "examples"

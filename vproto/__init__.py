@@ -110,7 +110,7 @@ def modes(machine: Machine, *, engine: str = "lumped", crank_angle: float | None
     if crank_angle is not None:
         raise UsageError("crank_angle sets the operating point of an air engine's modes; a crank train's modes "
                          "take rpm only (the speed its speed-dependent elements are linearised about)")
-    if rpm is not None and not any(e.speed_dependent for e in machine.elements):
+    if rpm is not None and not machine.speed_dependent:
         raise UsageError(f"rpm sets the speed the lumped twin's speed-dependent elements (pendulum absorbers) are "
                          f"linearised about; machine {machine.name!r} has none, its modes take no rpm")
     if engine == "lumped":

@@ -179,11 +179,11 @@ def _cmd_modes(args: argparse.Namespace) -> int:
     if args.crank_angle is not None:
         raise OptionError("--crank-angle", "an air-engine model with it (it sets the operating point of its lumped "
                           "twin); a crank train's modes take none", args.crank_angle)
-    speed_dependent = any(e.speed_dependent for e in machine.elements)
+    speed_dependent = machine.speed_dependent
     if args.rpm is not None and not (speed_dependent and args.engine == "lumped"):
         raise OptionError("--rpm", "an air-engine model, or a lumped twin with speed-dependent elements (a "
-                          "[[pendulum_absorber]]: the speed they are linearised about); this model's modes take "
-                          "none", args.rpm)
+                          "[[pendulum_absorber]], a traction contact: the speed they are linearised about); this "
+                          "model's modes take none", args.rpm)
     import math
 
     from vproto.model.machine import MAX_RPM
@@ -209,6 +209,11 @@ def _cmd_modes(args: argparse.Namespace) -> int:
     print(f"{machine.name}: natural frequencies ({result.engine} engine), "
           f"{result.rigid_body_modes} rigid-body mode(s){at}")
     _print_modes(result)
+    roots = result.meta.get("real_roots")
+    if roots:  # non-oscillatory roots (a traction contact's junctions): one growing is an instability
+        grow = [r for r in roots if r > 0]
+        print(f"real roots [1/s]: {', '.join(f'{r:.4g}' for r in roots)}"
+              + (f" ({len(grow)} growing: unstable)" if grow else " (all decaying)"))
     return 0
 
 

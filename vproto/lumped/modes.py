@@ -51,7 +51,7 @@ def modal_analysis(
     undamped by modal projection; its real roots (a junction's relaxation, ``−k/c`` for one element alone,
     positive where its law's slope is negative) are in ``meta["real_roots"]`` [1/s].  A mode left without an
     oscillatory partner (its pair of roots real: a contact's damper can hold a mode overdamped) gets
-    ``ζ = 1``, or ``ζ = −1`` when some real root grows.
+    ``ζ = 1``, or ``ζ = −1`` when one of its two real roots (those whose vectors it projects on most) grows.
     """
     J = np.asarray(J, float)
     K = np.asarray(K, float)
@@ -274,7 +274,8 @@ def _damped_junctions(J, K, C, junctions, phis, omegas, scale):
     lam, vec = lam[finite], vec[:, finite]
     size = np.sqrt(scale)
     osc = np.flatnonzero(lam.imag > 1e-9 * size)
-    real = lam[(np.abs(lam.imag) <= 1e-9 * size) & (np.abs(lam) > 1e-9 * size)].real
+    is_real = np.flatnonzero((np.abs(lam.imag) <= 1e-9 * size) & (np.abs(lam) > 1e-9 * size))
+    real = lam[is_real].real
     zeta, wd = np.zeros(len(omegas)), omegas.copy()
     psis = vec[:n, osc]
     j_phis = J @ phis
@@ -284,10 +285,13 @@ def _damped_junctions(J, K, C, junctions, phis, omegas, scale):
     if len(osc):
         rows, cols = best_pairing(np.nan_to_num(mac))
         partner = {int(k): int(d) for d, k in zip(rows, cols)}
-    grows = bool(len(real)) and float(np.max(real)) > 0.0
+    rvec = vec[:n, is_real].real
+    rmac = (np.abs(rvec.T @ j_phis) ** 2 / np.outer(np.einsum("ij,ij->j", rvec, J @ rvec),
+                                                    np.einsum("ij,ij->j", phis, j_phis))) if len(real) else None
     for k in range(len(omegas)):
-        if k not in partner:  # no oscillatory partner: real roots, decaying (ζ = 1) or some growing (ζ = −1)
-            zeta[k], wd[k] = (-1.0 if grows else 1.0), 0.0
+        if k not in partner:  # no oscillatory partner: its two real roots (the best by modal projection)
+            pair = real[np.argsort(-np.nan_to_num(rmac[:, k]))[:2]] if rmac is not None else np.zeros(0)
+            zeta[k], wd[k] = (-1.0 if np.any(pair > 0.0) else 1.0), 0.0
             continue
         lb = lam[osc[partner[k]]]
         zeta[k] = -lb.real / abs(lb)

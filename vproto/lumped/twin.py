@@ -183,8 +183,7 @@ def default_speed(machine: Machine) -> float:
     """The speed [rad/s of the first node] a twin with speed-dependent elements is linearised about when
     none is given: the top of ``[analysis] sweep_rpm`` (the rated speed); 0 for a machine without such
     elements nor a variator's traction contact (their twin does not depend on it)."""
-    if not any(e.speed_dependent for e in machine.elements) and \
-            not any(v.contact == "traction" for v in machine.variators):
+    if not machine.speed_dependent:
         return 0.0
     return machine.analysis.sweep_rpm[1] * math.pi / 30.0
 
@@ -269,8 +268,7 @@ class LumpedTwin:
     def speed_dependent(self) -> bool:
         """Some element's contribution depends on the mean speed (:meth:`at_speed` rebuilds the twin): a kind
         of the element protocol, or a traction contact (its damping is over the rolling speed)."""
-        return any(e.speed_dependent for e in self.machine.elements) or \
-            any(v.contact == "traction" for v in self.machine.variators)
+        return self.machine.speed_dependent
 
     def at_speed(self, speed: float) -> "LumpedTwin":
         """The twin linearised about ``speed`` [rad/s of the first node]; itself if nothing depends on it."""

@@ -940,6 +940,12 @@ class Machine:
         """Length of the working cycle [rad]: 4π for 4-stroke, 2π for 2-stroke."""
         return 2.0 * math.pi * self.analysis.strokes / 2.0
 
+    @property
+    def speed_dependent(self) -> bool:
+        """Some part's linearisation depends on the mean speed: an element kind that says so (a pendulum
+        absorber) or a variator's traction contact (its damper over the rolling speed)."""
+        return any(e.speed_dependent for e in self.elements) or any(v.contact == "traction" for v in self.variators)
+
     def of_kind(self, table: str) -> tuple:
         """The elements of one kind of :mod:`vproto.model.kinds`, by its table name (``"mount"``)."""
         return tuple(e for e in self.elements if e.table == table)

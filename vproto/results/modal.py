@@ -71,6 +71,7 @@ class ModalResult(Result):
             "frequencies_hz": [float(f) for f in self.frequencies_hz],
             "modes": [m.to_dict() for m in self.modes],
             "rigid_body_modes": int(self.rigid_body_modes),
+            **({"real_roots": [float(r) for r in self.meta["real_roots"]]} if "real_roots" in self.meta else {}),
         }
 
     # ----- labelled views (optional extra: pip install "vproto[data]")
