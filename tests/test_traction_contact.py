@@ -140,15 +140,17 @@ def _random_train(rng, past_peak: bool, cam: bool) -> Machine:
     slip = sp * float(rng.uniform(1.3, 3.0) if past_peak else rng.uniform(0.1, 0.7))
     extra = dict(cam_radius=float(rng.uniform(0.04, 0.08)), cam_angle=math.radians(float(rng.uniform(8, 20)))) \
         if cam else {}
+    film = dict(input_damping=float(rng.uniform(0.5, 20.0)), output_damping=float(rng.uniform(0.5, 20.0))) \
+        if rng.uniform() < 0.5 else {}  # the film's dampers in parallel with its springs, or none
     v = _variator(contact="traction", traction_peak=float(rng.uniform(0.06, 0.11)), traction_peak_slip=sp, slip=slip,
                   clamping_force=float(rng.uniform(5e3, 4e4)), input_stiffness=float(rng.uniform(5e3, 5e4)),
-                  output_stiffness=float(rng.uniform(5e3, 5e4)),
+                  output_stiffness=float(rng.uniform(5e3, 5e4)), **film,
                   ratio_map=(RatioPoint(time=0.0, ratio=float(rng.uniform(0.5, 1.8))),), **extra)
     return _train(v, J=J, k=tuple(float(x) for x in rng.uniform([5e3, 2e3], [3e4, 2e4])),
                   c=tuple(float(x) for x in rng.uniform([0.2, 0.5], [3.0, 5.0])))
 
 
-CASES = [(seed, past, cam) for seed in range(4) for past in (False, True) for cam in (False, True)]
+CASES = [(seed, past, cam) for seed in range(6) for past in (False, True) for cam in (False, True)]
 
 
 @pytest.mark.parametrize("seed, past_peak, cam", CASES)
@@ -194,14 +196,15 @@ def test_the_receptance_equals_the_system_with_the_junctions_as_coordinates(seed
     J, K, C = twin.Jr, T.T @ twin.K @ T, T.T @ twin.C @ T
     junc = twin.junctions.reduced(T)
     n, m = J.shape[0], len(junc.k)
-    D, G = np.diag(junc.k), junc.G
+    D, G, Cf = np.diag(junc.k), junc.G, np.diag(junc.film)
     w = np.linspace(5.0, 4000.0, 37)
     F = np.zeros((len(w), n), complex)
     F[:, 0] = 100.0
     x = twin.harmonic_solver.solve(F, w)
     for i, wi in enumerate(w):
-        Z = np.block([[K + G.T @ D @ G - wi**2 * J + 1j * wi * C, -G.T @ D],
-                      [-D @ G, D + 1j * wi * junc.dampers]])
+        film = D + 1j * wi * Cf  # the film's impedance, spring and damper in parallel
+        Z = np.block([[K + G.T @ film @ G - wi**2 * J + 1j * wi * C, -G.T @ film],
+                      [-film @ G, film + 1j * wi * junc.dampers]])
         ref = np.linalg.solve(Z, np.concatenate([F[i], np.zeros(m)]))[:n]
         assert_allclose(x[i], ref, rtol=1e-9, atol=1e-12 * np.abs(ref).max())
 
@@ -228,16 +231,17 @@ def test_the_time_domain_refuses_a_traction_contact_naming_the_field():
         simulate(machine, SimConfig(rpm=1000.0, duration=0.01, progress=False))
 
 
-def test_at_rest_a_traction_contact_holds_by_its_film_springs():
+def test_at_rest_a_traction_contact_holds_by_its_films():
     """No rolling speed, no slip: the traction damper ``F_n r² μ′/U`` is without bound, and the contact is its
-    film springs (the linear contact's springs with no dampers), exactly."""
-    machine = _train(_variator(**PEAK, slip=0.01))
+    films, springs and dampers: the linear contact, exactly."""
+    film = dict(input_damping=3.0, output_damping=1.5)
+    machine = _train(_variator(**PEAK, slip=0.01, **film))
     rest = LumpedTwin.from_machine(machine, speed=0.0)
     assert rest.junctions is None and rest.speed_dependent
     assert rest.at_speed(300.0).junctions is not None  # rebuilt at a rolling speed
-    springs = LumpedTwin.from_machine(_train(_variator()), speed=0.0)
-    assert np.array_equal(rest.K, springs.K)
-    assert_allclose(rest.modes().frequencies_hz, springs.modes().frequencies_hz, rtol=1e-14)
+    linear = LumpedTwin.from_machine(_train(_variator(**film)), speed=0.0)
+    assert np.array_equal(rest.K, linear.K) and np.array_equal(rest.C, linear.C)
+    assert_allclose(rest.modes().damping_ratios, linear.modes().damping_ratios, rtol=1e-14)
 
 
 def test_vproto_modes_of_a_traction_model_file_lists_its_real_roots(tmp_path, capsys):
@@ -266,3 +270,17 @@ def _examples():
     from pathlib import Path
 
     return Path(__file__).resolve().parents[1] / "examples"
+
+
+@pytest.mark.parametrize("c", [250.0, 3.0, -3.0, -250.0])
+def test_one_maxwell_element_is_its_closed_form(c):
+    """One element on one coordinate: ``K_M(s) = (k + f s) c s / (k + f s + c s)``, at frequencies and at
+    complex ``s``; without the film's damper ``k c s / (k + c s)``."""
+    from vproto.lumped.twin import Junctions
+
+    k, f = 2.0e4, 7.0
+    for film in (f, 0.0):
+        j = Junctions(G=np.array([[1.0, -0.4]]), k=np.array([k]), dampers=np.array([[c]]), film=np.array([film]))
+        for s in (1j * 30.0, 1j * 3000.0, complex(-40.0, 700.0), complex(15.0, -2.0)):
+            km = (k + film * s) * c * s / (k + film * s + c * s)
+            assert_allclose(j.stiffness(s), km * np.outer([1.0, -0.4], [1.0, -0.4]), rtol=1e-12)

@@ -44,8 +44,9 @@ def modal_analysis(
     the lowest that many eigenvalues are the rigid-body modes, however small the
     flexible ones are next to the largest.  ``None``: a threshold on the eigenvalues.
 
-    ``junctions``: Maxwell elements (:class:`vproto.lumped.twin.Junctions`: springs ``k`` from ``G q`` to
-    massless junctions moving by ``D_s ψ̇ = diag(k)(G q − ψ)``).  The undamped modes are then those with the
+    ``junctions``: Maxwell elements (:class:`vproto.lumped.twin.Junctions`: films, springs ``k`` with dampers
+    ``f`` in parallel, from ``G q`` to massless junctions slipping by ``D_s ψ̇ = diag(k)(G q − ψ) + diag(f)(G q̇ −
+    ψ̇)``).  The undamped modes are then those with the
     junctions held (the springs ``Gᵀ diag(k) G`` in ``K``); the damped ones the eigenvalues of the whole
     first-order system ``[q, q̇, ψ]`` (a generalised eigenproblem: ``D_s`` may be singular), paired to the
     undamped by modal projection; its real roots (a junction's relaxation, ``−k/c`` for one element alone,
@@ -263,12 +264,14 @@ def _damped_junctions(J, K, C, junctions, phis, omegas, scale):
     import scipy.linalg
 
     n, m = J.shape[0], len(junctions.k)
-    G, D = junctions.G, np.diag(junctions.k)
+    G, D, F = junctions.G, np.diag(junctions.k), np.diag(junctions.film)
     Z, I = np.zeros, np.eye
+    # J q̈ + C q̇ + K q + Gᵀ[D(Gq − ψ) + F(Gq̇ − ψ̇)] = 0 and (D_s + F) ψ̇ = D(Gq − ψ) + F G q̇
     A = np.block([[Z((n, n)), I(n), Z((n, m))],
-                  [-(K + G.T @ D @ G), -C, G.T @ D],
-                  [D @ G, Z((m, n)), -D]])
-    B = np.block([[I(n), Z((n, n)), Z((n, m))], [Z((n, n)), J, Z((n, m))], [Z((m, n)), Z((m, n)), junctions.dampers]])
+                  [-(K + G.T @ D @ G), -(C + G.T @ F @ G), G.T @ D],
+                  [D @ G, F @ G, -D]])
+    B = np.block([[I(n), Z((n, n)), Z((n, m))], [Z((n, n)), J, -G.T @ F],
+                  [Z((m, n)), Z((m, n)), junctions.dampers + F]])
     lam, vec = scipy.linalg.eig(A, B)
     finite = np.isfinite(lam)
     lam, vec = lam[finite], vec[:, finite]

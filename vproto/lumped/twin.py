@@ -190,40 +190,46 @@ def default_speed(machine: Machine) -> float:
 
 @dataclass(frozen=True, eq=False)
 class Junctions:
-    """Maxwell elements of the twin: for element ``j`` a spring ``k_j`` from the coordinate ``G_j q`` to a
-    massless junction angle ``ψ_j``, whose motion the linearised law ``D_s ψ̇ = diag(k)(G q − ψ)`` sets
-    (``D_s`` may couple the elements: a variator's loading cam).  In the frequency domain their stiffness is
-    ``Gᵀ (D − D (iω D_s + D)⁻¹ D) G`` with ``D = diag(k)``: for one element ``k c iω / (k + c iω)``."""
+    """Maxwell elements of the twin: for element ``j`` a film, the spring ``k_j`` and the damper ``f_j`` in
+    parallel, from the coordinate ``G_j q`` to a massless junction angle ``ψ_j``, whose slip the linearised
+    law ``D_s ψ̇`` carries: ``D_s ψ̇ = diag(k)(G q − ψ) + diag(f)(G q̇ − ψ̇)`` (``D_s`` may couple the
+    elements: a variator's loading cam).  In the frequency domain their stiffness is
+    ``Gᵀ (Z − Z (Z + s D_s)⁻¹ Z) G``, ``Z = diag(k + s f)``: for one element ``(k + f s) c s / (k + f s + c s)``,
+    and ``k c s / (k + c s)`` without the film's damper."""
 
     G: np.ndarray  # (m, n) gradients on the twin's coordinates
-    k: np.ndarray  # (m,) the springs [N m/rad]
+    k: np.ndarray  # (m,) the films' springs [N m/rad]
     dampers: np.ndarray  # (m, m) the junctions' linearised law D_s [N m s/rad]
+    film: np.ndarray  # (m,) the films' dampers in parallel with their springs [N m s/rad]
 
     def reduced(self, T: np.ndarray) -> "Junctions":
         """On the reduced coordinates ``θ = T q``."""
-        return Junctions(G=self.G @ T, k=self.k, dampers=self.dampers)
+        return Junctions(G=self.G @ T, k=self.k, dampers=self.dampers, film=self.film)
 
     def stiffness(self, s: complex) -> np.ndarray:
         """The elements' dynamic stiffness at ``s`` (``iω`` or an eigenvalue) on the coordinates."""
-        D = np.diag(self.k)
-        return self.G.T @ (D - D @ np.linalg.solve(s * self.dampers + D, D)) @ self.G
+        Z = np.diag(self.k + s * self.film)
+        return self.G.T @ (Z - Z @ np.linalg.solve(s * self.dampers + Z, Z)) @ self.G
 
 
 def _junctions(machine: Machine, traction: list, asm: "Assembly") -> Junctions | None:
-    """The variators' traction contacts as :class:`Junctions`, linearised at the twin's rolling speeds; a
-    variator at rest (no rolling speed: the damper ``F_n r² μ′/U`` without bound) holds by its film springs
-    alone, put in ``K``."""
-    G, k, dampers = [], [], {}
-    for j, g, kj in traction:
+    """The variators' traction contacts as :class:`Junctions`, linearised at the twin's rolling speeds (the
+    films' dampers the contacts' ``input_damping`` and ``output_damping``); a variator at rest (no rolling
+    speed: the damper ``F_n r² μ′/U`` without bound) holds by its films alone, put in ``K`` and ``C``: the
+    linear contact."""
+    G, k, film, dampers = [], [], [], {}
+    for j, g, kj, cj in traction:
         v = machine.variators[j // 2]
         w_roller, w_out = asm.mean_speed(v.roller), asm.mean_speed(v.output)
         if w_roller == 0.0 or w_out == 0.0:
             asm.K += kj * np.outer(g, g)
+            asm.C += cj * np.outer(g, g)
             continue
         if v.name not in dampers:
             dampers[v.name] = v.traction_dampers(w_roller, w_out)
         G.append(g)
         k.append(kj)
+        film.append(cj)
     if not G:
         return None
     m = len(G)
@@ -233,7 +239,7 @@ def _junctions(machine: Machine, traction: list, asm: "Assembly") -> Junctions |
         if v.name in dampers:
             Ds[row:row + 2, row:row + 2] = dampers[v.name]
             row += 2
-    return Junctions(G=np.array(G), k=np.array(k, dtype=float), dampers=Ds)
+    return Junctions(G=np.array(G), k=np.array(k, dtype=float), dampers=Ds, film=np.array(film, dtype=float))
 
 
 @dataclass(frozen=True, eq=False)
@@ -321,7 +327,7 @@ class LumpedTwin:
         traction = []  # the traction contacts: Maxwell elements, once the rolling speeds are known
         for j, (g, k, c) in enumerate(variator_gradients(machine, idx)):  # variator contacts at the held ratio
             if machine.variators[j // 2].contact == "traction":
-                traction.append((j, g, k))
+                traction.append((j, g, k, c))
                 continue
             K += k * np.outer(g, g)
             C += c * np.outer(g, g)

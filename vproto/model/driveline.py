@@ -154,8 +154,10 @@ class Variator:
                                   doc="k1: input toroid-roller contact, on the roller angle")
     output_stiffness: float = spec("stiffness", positive=True, what="output contact stiffness",
                                    doc="k2: roller-output toroid contact, on the output angle")
-    input_damping: float = spec("damping", 0.0, lo=0.0, what="input contact damping", doc="c1 (with k1)")
-    output_damping: float = spec("damping", 0.0, lo=0.0, what="output contact damping", doc="c2 (with k2)")
+    input_damping: float = spec("damping", 0.0, lo=0.0, what="input contact damping",
+                                doc="c1 (with k1; a traction contact's: the film's, in parallel with k1)")
+    output_damping: float = spec("damping", 0.0, lo=0.0, what="output contact damping",
+                                 doc="c2 (with k2; a traction contact's: the film's, in parallel with k2)")
     contact: str = spec("str", "linear", choices=CONTACTS,
                         doc="linear: k and c on each slip; traction: mu(slip) F_n r through the film, the film's "
                             "k in series (Maxwell form; the lumped twin: modes and sweeps)")
@@ -196,10 +198,6 @@ class Variator:
                 (["traction_curve"] if self.traction_curve else [])
             _need(el, given[0] if given else "contact", not given, 'these fields with contact = "traction"', given)
             return
-        for key in ("input_damping", "output_damping"):
-            _need(el, key, getattr(self, key) == 0.0,
-                  '0 with contact = "traction" (its damping is the traction curve\'s slope over the rolling speed)',
-                  getattr(self, key))
         peak = self.traction_peak is not None or self.traction_peak_slip is not None
         _need(el, "traction_peak", peak != bool(self.traction_curve),
               "the peak law (traction_peak and traction_peak_slip) or a traction_curve, one of them",
