@@ -232,19 +232,7 @@ def _damped_dense(J, K, C, phis, omegas, scale):
     A = np.block([[np.zeros((m, m)), np.eye(m)], [-Jinv @ K, -Jinv @ C]])
     lam, lvec = np.linalg.eig(A)
     osc = np.flatnonzero(lam.imag > 1e-9 * np.sqrt(scale))
-    # modal assurance criterion of every (damped, undamped) pair, in matrix products:
-    # |ψ^H J φ|² / ((ψ^H J ψ)(φ^T J φ)); each undamped mode in turn takes its best unused one
-    psis = lvec[:m, osc]
-    j_phis = J @ phis
-    mac = np.abs(psis.conj().T @ j_phis) ** 2 / np.outer(
-        np.einsum("ij,ij->j", psis.conj(), J @ psis).real, np.einsum("ij,ij->j", phis, j_phis))
-    # one-to-one pairing that maximises the total MAC (a greedy pass in frequency order let an overdamped
-    # mode, which has no oscillatory partner, take the partner of the next mode and shift all above it);
-    # undamped modes left without a partner (overdamped) fall back to the modal-projection estimate
-    partner = {}
-    if len(osc):
-        rows, cols = best_pairing(np.nan_to_num(mac))
-        partner = {int(k): int(d) for d, k in zip(rows, cols)}
+    partner = _partners(J, lvec[:m, osc], phis)
     for k in range(len(omegas)):
         if k not in partner:
             phi = phis[:, k]
@@ -255,6 +243,24 @@ def _damped_dense(J, K, C, phis, omegas, scale):
         zeta[k] = -lb.real / abs(lb)
         wd[k] = lb.imag
     return zeta, wd
+
+
+def _mac(J, psis, phis) -> np.ndarray:
+    """The modal assurance criterion of every (damped, undamped) pair, in matrix products:
+    ``|ψᴴ J φ|² / ((ψᴴ J ψ)(φᵀ J φ))``, rows the damped vectors ``psis``."""
+    j_phis = J @ phis
+    return np.abs(psis.conj().T @ j_phis) ** 2 / np.outer(
+        np.einsum("ij,ij->j", psis.conj(), J @ psis).real, np.einsum("ij,ij->j", phis, j_phis))
+
+
+def _partners(J, psis, phis) -> dict[int, int]:
+    """Each undamped mode's damped partner (an index into ``psis``): the one-to-one pairing that maximises the
+    total MAC (a greedy pass in frequency order let an overdamped mode, which has no oscillatory partner,
+    take the partner of the next mode and shift all above it); modes left without one are overdamped."""
+    if not psis.shape[1]:
+        return {}
+    rows, cols = best_pairing(np.nan_to_num(_mac(J, psis, phis)))
+    return {int(k): int(d) for d, k in zip(rows, cols)}
 
 
 def _damped_junctions(J, K, C, junctions, phis, omegas, scale):
@@ -280,17 +286,8 @@ def _damped_junctions(J, K, C, junctions, phis, omegas, scale):
     is_real = np.flatnonzero((np.abs(lam.imag) <= 1e-9 * size) & (np.abs(lam) > 1e-9 * size))
     real = lam[is_real].real
     zeta, wd = np.zeros(len(omegas)), omegas.copy()
-    psis = vec[:n, osc]
-    j_phis = J @ phis
-    mac = np.abs(psis.conj().T @ j_phis) ** 2 / np.outer(
-        np.einsum("ij,ij->j", psis.conj(), J @ psis).real, np.einsum("ij,ij->j", phis, j_phis))
-    partner = {}
-    if len(osc):
-        rows, cols = best_pairing(np.nan_to_num(mac))
-        partner = {int(k): int(d) for d, k in zip(rows, cols)}
-    rvec = vec[:n, is_real].real
-    rmac = (np.abs(rvec.T @ j_phis) ** 2 / np.outer(np.einsum("ij,ij->j", rvec, J @ rvec),
-                                                    np.einsum("ij,ij->j", phis, j_phis))) if len(real) else None
+    partner = _partners(J, vec[:n, osc], phis)
+    rmac = _mac(J, vec[:n, is_real].real, phis) if len(real) else None
     for k in range(len(omegas)):
         if k not in partner:  # no oscillatory partner: its two real roots (the best by modal projection)
             pair = real[np.argsort(-np.nan_to_num(rmac[:, k]))[:2]] if rmac is not None else np.zeros(0)
