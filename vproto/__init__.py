@@ -77,9 +77,9 @@ def load(model: str | _Path):
     """A model file or the name of a shipped example (``"i4_crank"``), of any machine kind: its
     :class:`Machine` (crank trains, motor-driven compressors, drivelines, and the air engine as a machine of
     element kinds with its runs, ``Machine.air_engine``).  Imports none of MuJoCo, numba, matplotlib, rerun."""
-    from vproto.model.load import load_model
+    from vproto.model.files import load_machine
 
-    machine = load_model(model_path(str(model)))
+    machine = load_machine(model_path(str(model)))
     if getattr(machine, "resolved", True):
         return machine
     from vproto.lumped.twin import resolved  # a coupling's default damping: the twin's first mode
@@ -175,10 +175,10 @@ def run(models=None, out: str | _Path = "report", *, progress: bool = True) -> _
     (model files or shipped example names; default the I4 pair), written under ``out``; returns the
     folder.  An air engine's machine (its runs, ``Machine.air_engine``) gets its own report (start-up,
     validation, flywheel and valve-timing studies) as ``vproto run air_engine`` does."""
-    from vproto.model.load import load_model
+    from vproto.model.files import load_machine
 
     paths = [model_path(str(m)) for m in ([models] if isinstance(models, (str, _Path)) else models or [])]
-    machines = [load_model(p) for p in paths]  # every input checked before any work
+    machines = [load_machine(p) for p in paths]  # every input checked before any work
     if any(m.air_engine is not None for m in machines):  # an air engine's runs have their own report
         if len(paths) != 1:
             raise ModelError(file=None, element="vproto.run", field="models",

@@ -115,9 +115,9 @@ def _print_json(obj) -> None:
 def _load(text: str, args: argparse.Namespace | None = None):
     """The machine of a model argument (any layout: an air engine's file gives its machine of element kinds,
     with its runs), its implausible values said as warnings (``--strict``: an error)."""
-    from vproto.model.load import load_model
+    from vproto.model.files import load_machine
 
-    return _prepared(load_model(_model_path(text)), args)
+    return _prepared(load_machine(_model_path(text)), args)
 
 
 def _prepared(machine, args: argparse.Namespace | None = None):
@@ -519,9 +519,9 @@ def _cmd_study(args: argparse.Namespace) -> int:
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    from vproto.model.load import load_model
+    from vproto.model.files import load_machine
 
-    machine = load_model(_model_path(args.model))
+    machine = load_machine(_model_path(args.model))
     if machine.air_engine is not None:  # an air engine's runs: held at --rpm as on a dynamometer
         return _simulate_air_engine(machine, args)
     from vproto.lumped.order_analysis import order_analysis, settling_cycles

@@ -544,6 +544,8 @@ class ElementRun:
 
     def __init__(self, build, model, qpos: np.ndarray, qvel: np.ndarray, add, acts: np.ndarray | None = None,
                  kernel: tuple | None = None) -> None:
+        """``kernel``: ``(probe, times)``, ``probe()`` the run's :class:`~vproto.sim.kernel.KernelProbe` and
+        ``times`` the samples' times (a time-domain run's)."""
         self._build, self._model, self._qpos, self._qvel, self.add = build, model, qpos, qvel, add
         self._acts, self._kernel = acts, kernel
         self._rows: np.ndarray | None = None
@@ -558,12 +560,9 @@ class ElementRun:
         kernel evaluated again at each sample's state and time (a single state's force laws, the user's
         callbacks left out); only where the run had a kernel plan (a time-domain run)."""
         if self._out is None:
-            from vproto.sim.kernel import KernelProbe
-
-            plan, times = self._kernel
-            m = self._model
-            probe = KernelProbe(plan, m.nq, m.nv, m.na)
-            out = np.empty(len(times), dtype=plan.out.dtype)
+            probe_of, times = self._kernel
+            probe = probe_of()
+            out = np.empty(len(times), dtype=probe.plan.out.dtype)
             for k, t in enumerate(times):
                 out[k] = probe(self._qpos[k], self._qvel[k], None if self._acts is None else self._acts[k],
                                float(t))[2][0]
@@ -803,11 +802,21 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
     from vproto.progress import Progress
 
     cyl_tables = {c.name: t for c, t in run_tables(machine, controllers)}
+    probe_cache: list = []
+
+    def kernel_probe():
+        """The kernel at one state (the elements' kernel probes), its context filled once for the whole run
+        (an observer asks for every sample's probes)."""
+        if not probe_cache:
+            from vproto.sim.kernel import KernelProbe
+
+            probe_cache.append(KernelProbe(kplan, model.nq, model.nv, model.na))
+        return probe_cache[0]
 
     def probe_sample(k: int):
         return _probes(machine, build, model, qpos[k:k + 1], qvel[k:k + 1], governor, cyl_tables,
                        (held.at, hold_torque[k:k + 1]) if hold is not None else None,
-                       acts[k:k + 1] if acts is not None else None, (kplan, times[k:k + 1]))
+                       acts[k:k + 1] if acts is not None else None, (kernel_probe, times[k:k + 1]))
 
     def record(k: int) -> None:
         qpos[k], qvel[k], times[k] = data.qpos, data.qvel, data.time
@@ -843,7 +852,7 @@ def simulate(machine: Machine, config: SimConfig, *, controllers: Sequence | Non
         acts = acts[:n] if acts is not None else None
     wall, cpu = _time.perf_counter() - t_wall, _time.thread_time() - t_cpu
     values, labels, units = _probes(machine, build, model, qpos, qvel, governor, cyl_tables,
-                                    (held.at, hold_torque) if hold is not None else None, acts, (kplan, times))
+                                    (held.at, hold_torque) if hold is not None else None, acts, (kernel_probe, times))
     health = {f"{kind}_residual_{unit}": float(np.max(values[:, labels.index(f"constraint/{kind}/residual")]))
               for kind, unit in (("loop", "m"), ("gear", "rad")) if f"constraint/{kind}/residual" in labels}
     if probes is not None:
